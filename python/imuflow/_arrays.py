@@ -1,0 +1,60 @@
+"""Input checking shared by every module: one conversion per argument, one message style.
+
+Arrays are converted once to C-contiguous float64 (a no-op when they already are); lists,
+integers, float32 and strided views are accepted.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imuflow.errors import DTypeError, ShapeError
+
+F64 = NDArray[np.float64]
+
+
+def as_float(x: ArrayLike, name: str) -> F64:
+    """``x`` as a C-contiguous float64 array, with a clear error for non-numeric input."""
+    try:
+        a = np.asarray(x)
+    except ValueError as e:  # ragged nested lists
+        raise ShapeError(f"Expected `{name}` to be a rectangular numeric array: {e}") from None
+    if a.dtype.kind not in "iuf":
+        raise DTypeError(f"Expected `{name}` to be a real numeric array, got dtype {a.dtype}.")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def as_rows(x: ArrayLike, name: str, shape: tuple[int, ...]) -> tuple[F64, bool]:
+    """``x`` of shape ``(N, *shape)`` or ``shape``, flattened to ``(N, prod(shape))``.
+
+    Returns the array and whether the input was a single sample (so results can be squeezed back).
+    """
+    a = as_float(x, name)
+    k = len(shape)
+    if a.shape == shape:
+        return a.reshape(1, -1), True
+    if a.ndim == k + 1 and a.shape[1:] == shape:
+        return a.reshape(a.shape[0], -1), False
+    want = ", ".join(str(s) for s in shape)
+    one = f"({want},)" if k == 1 else f"({want})"
+    raise ShapeError(f"Expected `{name}` to have shape (N, {want}) or {one}, got {a.shape}.")
+
+
+def as_scalars(x: ArrayLike, name: str) -> tuple[F64, bool]:
+    """``x`` as a 1-D array of shape ``(N,)``; a scalar gives one element and ``True``."""
+    a = as_float(x, name)
+    if a.ndim == 0:
+        return a.reshape(1), True
+    if a.ndim == 1:
+        return a, False
+    raise ShapeError(f"Expected `{name}` to be a scalar or have shape (N,), got {a.shape}.")
+
+
+def shaped(out: F64, single: bool, shape: tuple[int, ...]) -> Any:
+    """Core output ``(N, prod(shape))`` back to ``(N, *shape)``, or ``shape`` for a single sample."""
+    if single:
+        return out.reshape(shape)
+    return out.reshape((out.shape[0], *shape))

@@ -1,0 +1,51 @@
+//! Array conversion without copies, and running core code with the GIL released.
+
+use crate::errors::{ImuflowError, ShapeError, to_py};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+/// Views a C-contiguous float64 array as rows of `K` values (its shape was checked in Python).
+pub fn rows<'a, const K: usize>(a: &'a PyReadonlyArrayDyn<'_, f64>, name: &str) -> PyResult<&'a [[f64; K]]> {
+    let s = a
+        .as_slice()
+        .map_err(|_| ShapeError::new_err(format!("Expected `{name}` to be a C-contiguous float64 array.")))?;
+    let (chunks, rest) = s.as_chunks::<K>();
+    if !rest.is_empty() {
+        return Err(ShapeError::new_err(format!(
+            "Expected `{name}` to have rows of {K} values, got shape {:?}.",
+            a.shape()
+        )));
+    }
+    Ok(chunks)
+}
+
+/// Views a C-contiguous float64 array as a flat slice.
+pub fn flat<'a>(a: &'a PyReadonlyArrayDyn<'_, f64>, name: &str) -> PyResult<&'a [f64]> {
+    rows::<1>(a, name).map(|r| r.as_flattened())
+}
+
+/// Hands rows back to NumPy as an `(N, O)` array without copying.
+pub fn to_array<'py, const O: usize>(
+    py: Python<'py>,
+    v: Vec<[f64; O]>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let n = v.len();
+    PyArray1::from_vec(py, v.into_flattened()).reshape([n, O])
+}
+
+/// Runs core code without the GIL; core errors become their Python exception, and a panic
+/// (a bug) becomes an `ImuflowError` instead of tearing down the interpreter.
+pub fn run<T: Send>(py: Python<'_>, f: impl FnOnce() -> imuflow::Result<T> + Send) -> PyResult<T> {
+    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+        Ok(r) => r.map_err(to_py),
+        Err(p) => {
+            let what = p
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| p.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            Err(ImuflowError::new_err(format!("internal error in imuflow (please report): {what}")))
+        }
+    }
+}

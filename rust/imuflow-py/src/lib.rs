@@ -1,0 +1,32 @@
+//! Python bindings of imuflow, built as the extension module `imuflow._core`.
+//!
+//! This crate only converts arrays, releases the GIL and maps errors; all maths lives in the
+//! `imuflow` crate. The Python package (`python/imuflow`) checks shapes and dtypes and hands
+//! C-contiguous float64 arrays to these functions.
+
+mod convert;
+mod errors;
+mod rotation;
+
+use pyo3::prelude::*;
+
+/// Sets how many threads batch functions may use (0 = one per core).
+#[pyfunction]
+fn set_num_threads(n: usize) {
+    imuflow::set_num_threads(n);
+}
+
+/// The number of threads batch functions may use.
+#[pyfunction]
+fn num_threads() -> usize {
+    imuflow::num_threads()
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    rotation::register(m)?;
+    m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(num_threads, m)?)?;
+    Ok(())
+}

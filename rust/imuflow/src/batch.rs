@@ -1,0 +1,240 @@
+//! The one loop behind every batch function: rows in, rows out, with broadcasting,
+//! the NaN-row policy, error detection and an optional rayon path.
+//!
+//! Kernels are plain per-row functions that never fail. A kernel signals an invalid finite row
+//! (zero norm, a non-rotation matrix) by returning a non-finite value; the loop then tells a NaN
+//! input row (missing data: the output row becomes all-NaN), an infinite input (an error) and an
+//! invalid finite row (the caller's error) apart. The happy path costs one `is_finite` per value.
+
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// One batch argument: `rows` rows of `width` values, flat; a single row broadcasts.
+#[derive(Clone, Copy, Debug)]
+pub struct Input<'a> {
+    /// The argument's name, for error messages.
+    pub name: &'static str,
+    /// Row-major values.
+    pub data: &'a [f64],
+    /// Values per row.
+    pub width: usize,
+}
+
+impl<'a> Input<'a> {
+    /// An argument made of fixed-size rows.
+    pub fn new<const K: usize>(name: &'static str, rows: &'a [[f64; K]]) -> Self {
+        Input { name, data: rows.as_flattened(), width: K }
+    }
+
+    /// An argument of one value per row (angles, times).
+    pub fn scalars(name: &'static str, values: &'a [f64]) -> Self {
+        Input { name, data: values, width: 1 }
+    }
+
+    fn rows(&self) -> usize {
+        self.data.len() / self.width
+    }
+
+    fn row(&self, i: usize) -> &'a [f64] {
+        let i = if self.rows() == 1 { 0 } else { i };
+        &self.data[i * self.width..(i + 1) * self.width]
+    }
+}
+
+/// Row `i` of a broadcasting argument (a single row serves every index).
+#[inline]
+pub fn at<T: Copy>(rows: &[T], i: usize) -> T {
+    rows[if rows.len() == 1 { 0 } else { i }]
+}
+
+/// The common length of broadcasting arguments: all equal, or 1.
+pub fn common_len(inputs: &[Input<'_>]) -> Result<usize> {
+    let mut n = 1;
+    let mut first: Option<&Input> = None;
+    for inp in inputs {
+        let m = inp.rows();
+        if m == 1 {
+            continue;
+        }
+        match first {
+            None => {
+                n = m;
+                first = Some(inp);
+            }
+            Some(f) if m != n => {
+                return Err(Error::Length { args: (f.name, inp.name), got: (n, m) });
+            }
+            Some(_) => {}
+        }
+    }
+    // An empty argument makes an empty batch, even beside a single row.
+    if inputs.iter().any(|i| i.rows() == 0) {
+        return Ok(0);
+    }
+    Ok(n)
+}
+
+/// Applies `kernel` to every row index in `0..n` (see the module docs for the error policy).
+pub fn map_rows<const O: usize, K, E>(inputs: &[Input<'_>], kernel: K, invalid: E) -> Result<Vec<[f64; O]>>
+where
+    K: Fn(usize) -> [f64; O] + Sync,
+    E: Fn(usize) -> Error,
+{
+    let n = common_len(inputs)?;
+    let mut out = vec![[0.0; O]; n];
+    let run = |start: usize, chunk: &mut [[f64; O]]| -> bool {
+        let mut bad = false;
+        for (k, slot) in chunk.iter_mut().enumerate() {
+            let i = start + k;
+            let r = kernel(i);
+            bad |= !r.iter().all(|x| x.is_finite());
+            for inp in inputs {
+                bad |= !inp.row(i).iter().all(|x| x.is_finite());
+            }
+            *slot = r;
+        }
+        bad
+    };
+    let bad = match threads_for(n) {
+        1 => run(0, &mut out),
+        _ => pool().install(|| {
+            out.par_chunks_mut(CHUNK)
+                .enumerate()
+                .map(|(c, chunk)| run(c * CHUNK, chunk))
+                .reduce(|| false, |a, b| a | b)
+        }),
+    };
+    if bad {
+        settle_bad_rows(inputs, &mut out, invalid)?;
+    }
+    Ok(out)
+}
+
+/// The `invalid` of kernels that cannot fail on finite input (reported, never panicking,
+/// should that ever be wrong).
+pub fn never_invalid(row: usize) -> Error {
+    Error::Value { arg: "input", msg: format!("internal error: finite row {row} gave a non-finite result.") }
+}
+
+/// The slow path: first infinite input is an error, NaN input rows give NaN output rows, any
+/// other non-finite output is the caller's `invalid` error.
+fn settle_bad_rows<const O: usize>(
+    inputs: &[Input<'_>],
+    out: &mut [[f64; O]],
+    invalid: impl Fn(usize) -> Error,
+) -> Result<()> {
+    for (i, slot) in out.iter_mut().enumerate() {
+        let mut missing = false;
+        for inp in inputs {
+            let row = inp.row(i);
+            if row.iter().any(|x| x.is_infinite()) {
+                return Err(Error::NonFinite { arg: inp.name, row: if inp.rows() == 1 { 0 } else { i } });
+            }
+            missing |= row.iter().any(|x| x.is_nan());
+        }
+        if missing {
+            *slot = [f64::NAN; O];
+        } else if !slot.iter().all(|x| x.is_finite()) {
+            return Err(invalid(i));
+        }
+    }
+    Ok(())
+}
+
+/// Rows per parallel task: large enough to amortise scheduling, small enough to balance.
+const CHUNK: usize = 1 << 14;
+
+static THREADS: AtomicUsize = AtomicUsize::new(1);
+static POOL: Mutex<Option<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
+
+/// Sets how many threads batch functions may use (1, the default, is single-threaded;
+/// 0 means one per available core). Batches below a few tens of thousands of rows always run
+/// on the calling thread, where threading would cost more than it saves.
+pub fn set_num_threads(n: usize) {
+    let n = if n == 0 { std::thread::available_parallelism().map_or(1, |p| p.get()) } else { n };
+    THREADS.store(n, Ordering::Relaxed);
+}
+
+/// The number of threads batch functions may use.
+pub fn num_threads() -> usize {
+    THREADS.load(Ordering::Relaxed)
+}
+
+fn threads_for(n: usize) -> usize {
+    if n < 2 * CHUNK { 1 } else { num_threads() }
+}
+
+/// The shared pool for the current thread setting (rebuilt when the setting changes).
+pub fn pool() -> Arc<rayon::ThreadPool> {
+    let n = num_threads();
+    let mut guard = POOL.lock().unwrap_or_else(|e| e.into_inner());
+    match &*guard {
+        Some((m, p)) if *m == n => p.clone(),
+        _ => {
+            let p = Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .expect("building a thread pool only fails when threads cannot be spawned"),
+            );
+            *guard = Some((n, p.clone()));
+            p
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nan_rows_stay_in_their_rows_and_inf_is_an_error() {
+        let a = [[1.0, 2.0], [f64::NAN, 0.0], [3.0, 4.0]];
+        let inp = [Input::new("a", &a)];
+        let out = map_rows(&inp, |i| [a[i][0] + a[i][1]], |_| unreachable!()).unwrap();
+        assert_eq!(out[0], [3.0]);
+        assert!(out[1][0].is_nan());
+        assert_eq!(out[2], [7.0]);
+        let b = [[1.0, f64::INFINITY]];
+        let inp = [Input::new("b", &b)];
+        let err = map_rows(&inp, |i| [b[i][0]], |_| unreachable!()).unwrap_err();
+        assert_eq!(err, Error::NonFinite { arg: "b", row: 0 });
+    }
+
+    #[test]
+    fn invalid_finite_rows_report_the_callers_error() {
+        let a = [[1.0], [0.0]];
+        let inp = [Input::new("a", &a)];
+        let err =
+            map_rows(&inp, |i| [1.0 / a[i][0] * 0.0 / a[i][0]], |row| Error::ZeroNorm { arg: "a", row })
+                .unwrap_err();
+        assert_eq!(err, Error::ZeroNorm { arg: "a", row: 1 });
+    }
+
+    #[test]
+    fn broadcasting_and_length_mismatch() {
+        let one = [[2.0]];
+        let many = [[1.0], [2.0], [3.0]];
+        let inp = [Input::new("p", &one), Input::new("q", &many)];
+        assert_eq!(common_len(&inp).unwrap(), 3);
+        let two = [[1.0], [2.0]];
+        let inp = [Input::new("p", &two), Input::new("q", &many)];
+        assert!(matches!(common_len(&inp), Err(Error::Length { got: (2, 3), .. })));
+        let none: [[f64; 1]; 0] = [];
+        let inp = [Input::new("p", &one), Input::new("q", &none)];
+        assert_eq!(common_len(&inp).unwrap(), 0);
+    }
+
+    #[test]
+    fn parallel_path_matches_serial() {
+        let a: Vec<[f64; 1]> = (0..100_000).map(|i| [i as f64]).collect();
+        let inp = [Input::new("a", &a)];
+        let serial = map_rows(&inp, |i| [a[i][0] * 2.0], |_| unreachable!()).unwrap();
+        set_num_threads(2);
+        let par = map_rows(&inp, |i| [a[i][0] * 2.0], |_| unreachable!()).unwrap();
+        set_num_threads(1);
+        assert_eq!(serial, par);
+    }
+}

@@ -1,0 +1,90 @@
+//! The one error type of the core crate.
+//!
+//! Every fallible function returns [`Result`]; the binding crate maps each variant to one Python
+//! exception class, so the message written here is the message a user reads.
+
+use std::fmt;
+
+/// What went wrong, with the name of the argument it concerns.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// Two arrays that must have matching lengths do not (and neither has length 1).
+    Length {
+        /// The two arguments.
+        args: (&'static str, &'static str),
+        /// The lengths received.
+        got: (usize, usize),
+    },
+    /// An infinite value where a finite one (or a NaN row for missing data) is required.
+    NonFinite {
+        /// The argument.
+        arg: &'static str,
+        /// The first offending row.
+        row: usize,
+    },
+    /// A quaternion or vector of zero norm where a direction is required.
+    ZeroNorm {
+        /// The argument.
+        arg: &'static str,
+        /// The first offending row.
+        row: usize,
+    },
+    /// A matrix that is not a rotation (not orthonormal or with determinant −1).
+    NotOrthonormal {
+        /// The argument.
+        arg: &'static str,
+        /// The first offending row.
+        row: usize,
+        /// The largest deviation of `RᵀR` from the identity, or of det(R) from 1.
+        deviation: f64,
+    },
+    /// A malformed or unknown Euler sequence.
+    Sequence(String),
+    /// Timestamps that do not increase strictly.
+    Timestamps {
+        /// The argument.
+        arg: &'static str,
+        /// The first row whose timestamp is not larger than the one before.
+        row: usize,
+    },
+    /// Any other invalid argument value.
+    Value {
+        /// The argument.
+        arg: &'static str,
+        /// What is wrong with it.
+        msg: String,
+    },
+}
+
+/// Result alias of the core crate.
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Length { args, got } => write!(
+                f,
+                "Expected `{}` and `{}` to have the same length (or length 1), got {} and {}.",
+                args.0, args.1, got.0, got.1
+            ),
+            Error::NonFinite { arg, row } => write!(
+                f,
+                "Expected `{arg}` to be finite (NaN marks missing data), got an infinite value in row {row}."
+            ),
+            Error::ZeroNorm { arg, row } => {
+                write!(f, "Expected `{arg}` to have non-zero norm, got zero norm in row {row}.")
+            }
+            Error::NotOrthonormal { arg, row, deviation } => write!(
+                f,
+                "Expected `{arg}` to be rotation matrices (orthonormal, det = +1), row {row} deviates by {deviation:.3e}."
+            ),
+            Error::Sequence(msg) => f.write_str(msg),
+            Error::Timestamps { arg, row } => {
+                write!(f, "Expected `{arg}` to increase strictly, got a non-increasing value at row {row}.")
+            }
+            Error::Value { arg, msg } => write!(f, "Invalid `{arg}`: {msg}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}

@@ -1,0 +1,212 @@
+//! Euler angles in all 12 sequences (seed Table 1, §III.1), named as scipy names them:
+//! upper case is intrinsic (rotations about the moving axes), lower case extrinsic (fixed axes).
+//! The seed's roll/pitch/yaw is intrinsic `"ZYX"` with angles `(ψ, θ, φ)`, so that
+//! `R_GS = Rz(ψ)·Ry(θ)·Rx(φ)` (seed eq. 9).
+//!
+//! Quaternion → angles uses the direct method of Bernardes & Viollet, "Quaternion to Euler
+//! angles conversion: A direct, general and computationally efficient method", PLoS ONE 17(11),
+//! 2022, the method scipy uses. At gimbal lock (middle angle within [`GIMBAL_TOL`] of 0 or π for
+//! proper sequences, of ±π/2 for Tait–Bryan ones) the first and third angles are not separable:
+//! the third is set to zero and the first carries the whole rotation, as scipy does.
+
+use super::quaternion::{Quat, quat, row, unit};
+use crate::batch::{Input, map_rows, never_invalid};
+use crate::error::{Error, Result};
+use nalgebra::Quaternion;
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// Distance (rad) of the middle angle from its singular value below which a rotation counts as
+/// gimbal-locked (scipy uses the same).
+pub const GIMBAL_TOL: f64 = 1e-7;
+
+/// A parsed Euler sequence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sequence {
+    /// Axis indices (0 = x, 1 = y, 2 = z) in the order the sequence names them.
+    pub axes: [usize; 3],
+    /// Fixed axes (lower case) or moving axes (upper case).
+    pub extrinsic: bool,
+}
+
+impl Sequence {
+    /// Parses `"xyz"`-style (extrinsic) or `"XYZ"`-style (intrinsic) names.
+    pub fn parse(seq: &str) -> Result<Self> {
+        let bad = |why: &str| {
+            Error::Sequence(format!(
+                "Expected `seq` to be 3 axes from 'xyz' (extrinsic) or 'XYZ' (intrinsic), {why}, got {seq:?}."
+            ))
+        };
+        let chars: Vec<char> = seq.chars().collect();
+        if chars.len() != 3 {
+            return Err(bad("exactly 3 of them"));
+        }
+        let extrinsic = chars.iter().all(|c| matches!(c, 'x' | 'y' | 'z'));
+        let intrinsic = chars.iter().all(|c| matches!(c, 'X' | 'Y' | 'Z'));
+        if !(extrinsic || intrinsic) {
+            return Err(bad("all of one case"));
+        }
+        let mut axes = [0; 3];
+        for (k, c) in chars.iter().enumerate() {
+            axes[k] = match c.to_ascii_lowercase() {
+                'x' => 0,
+                'y' => 1,
+                _ => 2,
+            };
+        }
+        if axes[0] == axes[1] || axes[1] == axes[2] {
+            return Err(bad("with no two consecutive axes equal"));
+        }
+        Ok(Sequence { axes, extrinsic })
+    }
+
+    /// Proper Euler (first axis repeated, e.g. ZXZ) rather than Tait–Bryan (e.g. ZYX).
+    pub fn is_proper(&self) -> bool {
+        self.axes[0] == self.axes[2]
+    }
+}
+
+fn elementary(axis: usize, angle: f64) -> Quaternion<f64> {
+    let (s, c) = (0.5 * angle).sin_cos();
+    let mut v = [0.0; 3];
+    v[axis] = s;
+    Quaternion::new(c, v[0], v[1], v[2])
+}
+
+/// The quaternion of one set of Euler angles (rad), given in the order the sequence names the axes.
+#[inline]
+pub fn quat_from_euler(seq: &Sequence, a: &[f64; 3]) -> Quat {
+    let mut q = elementary(seq.axes[0], a[0]);
+    for k in 1..3 {
+        let e = elementary(seq.axes[k], a[k]);
+        q = if seq.extrinsic { e * q } else { q * e };
+    }
+    row(&q)
+}
+
+/// The Euler angles (rad) of one unit quaternion; the first and third in [−π, π), the middle in
+/// [0, π] (proper) or [−π/2, π/2] (Tait–Bryan).
+#[inline]
+pub fn euler_from_quat(seq: &Sequence, q: &Quat) -> [f64; 3] {
+    // The method is written for extrinsic sequences; an intrinsic one is the reversed extrinsic.
+    let [mut i, j, mut k] = seq.axes;
+    if !seq.extrinsic {
+        std::mem::swap(&mut i, &mut k);
+    }
+    let proper = i == k;
+    if proper {
+        k = 3 - i - j;
+    }
+    let sign = ((i as i32 - j as i32) * (j as i32 - k as i32) * (k as i32 - i as i32) / 2) as f64;
+    let (w, v) = (q[0], [q[1], q[2], q[3]]);
+    let (a, b, c, d) = if proper {
+        (w, v[i], v[j], v[k] * sign)
+    } else {
+        (w - v[j], v[i] + v[k] * sign, v[j] + w, v[k] * sign - v[i])
+    };
+    let mid = 2.0 * (c * c + d * d).sqrt().atan2((a * a + b * b).sqrt());
+    let half_sum = b.atan2(a);
+    let half_diff = d.atan2(c);
+    let near_zero = mid.abs() <= GIMBAL_TOL;
+    let locked = near_zero || (mid - PI).abs() <= GIMBAL_TOL;
+    // Slots of the extrinsic formulation's first and third angle in the user's order.
+    let (first, third) = if seq.extrinsic { (0, 2) } else { (2, 0) };
+    let mut out = [0.0, mid, 0.0];
+    if locked {
+        // The user's third angle stays zero; the first carries the whole rotation.
+        out[0] =
+            if near_zero { 2.0 * half_sum } else { 2.0 * half_diff * if seq.extrinsic { -1.0 } else { 1.0 } };
+    } else {
+        out[first] = half_sum - half_diff;
+        out[third] = half_sum + half_diff;
+    }
+    if !proper {
+        out[third] *= sign;
+        out[1] -= FRAC_PI_2;
+    }
+    out.map(wrap)
+}
+
+/// Wraps to [−π, π).
+#[inline]
+fn wrap(x: f64) -> f64 {
+    (x + PI).rem_euclid(2.0 * PI) - PI
+}
+
+/// Whether angles returned by [`euler_from_quat`] sit at gimbal lock.
+#[inline]
+pub fn is_gimbal_locked(seq: &Sequence, angles: &[f64; 3]) -> bool {
+    let m = angles[1];
+    if seq.is_proper() {
+        m.abs() <= GIMBAL_TOL || (PI - m.abs()) <= GIMBAL_TOL
+    } else {
+        (FRAC_PI_2 - m.abs()).abs() <= GIMBAL_TOL
+    }
+}
+
+/// Euler angles (rad) to unit quaternions.
+pub fn from_euler(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>> {
+    map_rows(&[Input::new("angles", angles)], |i| quat_from_euler(seq, &angles[i]), never_invalid)
+}
+
+/// Quaternions (normalised first) to Euler angles (rad), with the number of gimbal-locked rows.
+pub fn to_euler(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
+    let out = map_rows(
+        &[Input::new("q", q)],
+        |i| {
+            let u = unit(&quat(&q[i]));
+            euler_from_quat(seq, &[u.w, u.i, u.j, u.k])
+        },
+        |row| Error::ZeroNorm { arg: "q", row },
+    )?;
+    let locked = out.iter().filter(|a| is_gimbal_locked(seq, a)).count();
+    Ok((out, locked))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::quaternion::angle_between;
+    use proptest::prelude::*;
+
+    const ALL: [&str; 12] =
+        ["xyz", "xzy", "yxz", "yzx", "zxy", "zyx", "xyx", "xzx", "yxy", "yzy", "zxz", "zyz"];
+
+    #[test]
+    fn parse_errors() {
+        for bad in ["xy", "xyzx", "xYz", "xxy", "abc", "zyy"] {
+            assert!(matches!(Sequence::parse(bad), Err(Error::Sequence(_))), "{bad}");
+        }
+        assert!(Sequence::parse("ZYX").is_ok());
+    }
+
+    #[test]
+    fn zyx_intrinsic_is_seed_eq9_order() {
+        // Intrinsic ZYX (ψ, θ, φ) = q_z(ψ) ⊗ q_y(θ) ⊗ q_x(φ), i.e. Rz·Ry·Rx.
+        let seq = Sequence::parse("ZYX").unwrap();
+        let q = quat_from_euler(&seq, &[0.4, 0.2, -0.3]);
+        let expected = elementary(2, 0.4) * elementary(1, 0.2) * elementary(0, -0.3);
+        assert!((quat(&q) - expected).norm() < 1e-15);
+    }
+
+    #[test]
+    fn gimbal_lock_keeps_the_rotation() {
+        let seq = Sequence::parse("ZYX").unwrap();
+        let q = quat_from_euler(&seq, &[0.3, FRAC_PI_2, 0.2]);
+        let (a, locked) = to_euler(&seq, &[q]).unwrap();
+        assert_eq!(locked, 1);
+        assert_eq!(a[0][2], 0.0);
+        let back = quat_from_euler(&seq, &a[0]);
+        assert!(angle_between(&[q], &[back]).unwrap()[0] < 1e-7);
+    }
+
+    proptest! {
+        #[test]
+        fn round_trip_all_sequences(k in 0usize..12, upper in any::<bool>(), a in prop::array::uniform3(-3.0f64..3.0)) {
+            let name = if upper { ALL[k].to_uppercase() } else { ALL[k].to_string() };
+            let seq = Sequence::parse(&name).unwrap();
+            let q = quat_from_euler(&seq, &a);
+            let back = quat_from_euler(&seq, &euler_from_quat(&seq, &q));
+            prop_assert!(angle_between(&[q], &[back]).unwrap()[0] < 1e-9);
+        }
+    }
+}

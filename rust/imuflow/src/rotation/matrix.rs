@@ -1,0 +1,205 @@
+//! Rotation matrices (seed eqs. 3–9): the 2D rotation `R(θ)` (eqs. 3–5), the elementary
+//! `Rx(φ)`, `Ry(θ)`, `Rz(ψ)` exactly as eqs. 6–8, and matrix ⇄ quaternion conversion.
+//! `R_GS = Rz(ψ)·Ry(θ)·Rx(φ)` (eq. 9) is the intrinsic `"ZYX"` sequence of [`super::euler`].
+//!
+//! Matrices are rows of 9 values in row-major order (`m[3 * r + c]`), matching NumPy `(N, 3, 3)`.
+
+use super::quaternion::{Quat, quat, unit};
+use crate::batch::{Input, map_rows, never_invalid};
+use crate::error::{Error, Result};
+
+/// A 3×3 matrix, row-major.
+pub type Mat3 = [f64; 9];
+
+/// `Rx(φ)` (seed eq. 6).
+#[inline]
+pub fn rx_one(a: f64) -> Mat3 {
+    let (s, c) = a.sin_cos();
+    [1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c]
+}
+
+/// `Ry(θ)` (seed eq. 7).
+#[inline]
+pub fn ry_one(a: f64) -> Mat3 {
+    let (s, c) = a.sin_cos();
+    [c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c]
+}
+
+/// `Rz(ψ)` (seed eq. 8).
+#[inline]
+pub fn rz_one(a: f64) -> Mat3 {
+    let (s, c) = a.sin_cos();
+    [c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0]
+}
+
+fn elementary(a: &[f64], f: fn(f64) -> Mat3) -> Result<Vec<Mat3>> {
+    map_rows(&[Input::scalars("angle", a)], |i| f(a[i]), never_invalid)
+}
+
+/// `Rx` of each angle (rad).
+pub fn rx(a: &[f64]) -> Result<Vec<Mat3>> {
+    elementary(a, rx_one)
+}
+
+/// `Ry` of each angle (rad).
+pub fn ry(a: &[f64]) -> Result<Vec<Mat3>> {
+    elementary(a, ry_one)
+}
+
+/// `Rz` of each angle (rad).
+pub fn rz(a: &[f64]) -> Result<Vec<Mat3>> {
+    elementary(a, rz_one)
+}
+
+/// The 2D rotation `R(θ)` of seed eq. 5, row-major 2×2.
+pub fn rot2d(a: &[f64]) -> Result<Vec<[f64; 4]>> {
+    map_rows(
+        &[Input::scalars("angle", a)],
+        |i| {
+            let (s, c) = a[i].sin_cos();
+            [c, -s, s, c]
+        },
+        never_invalid,
+    )
+}
+
+/// The rotation matrix of a unit quaternion (columns are the sensor axes in the global frame).
+#[inline]
+pub fn matrix_of(q: &Quat) -> Mat3 {
+    let [w, x, y, z] = *q;
+    let (xx, yy, zz) = (x * x, y * y, z * z);
+    let (xy, xz, yz) = (x * y, x * z, y * z);
+    let (wx, wy, wz) = (w * x, w * y, w * z);
+    [
+        1.0 - 2.0 * (yy + zz),
+        2.0 * (xy - wz),
+        2.0 * (xz + wy),
+        2.0 * (xy + wz),
+        1.0 - 2.0 * (xx + zz),
+        2.0 * (yz - wx),
+        2.0 * (xz - wy),
+        2.0 * (yz + wx),
+        1.0 - 2.0 * (xx + yy),
+    ]
+}
+
+/// The unit quaternion (w ≥ 0) of a rotation matrix by Shepperd's method (J. Guid. Control 1(3),
+/// 1978): pivot on the largest of the trace and the diagonal, so no square root of a small
+/// number is taken, for any angle.
+#[inline]
+pub fn quat_of(m: &Mat3) -> Quat {
+    let (m00, m11, m22) = (m[0], m[4], m[8]);
+    let tr = m00 + m11 + m22;
+    let q = if tr >= m00 && tr >= m11 && tr >= m22 {
+        let s = 2.0 * (1.0 + tr).sqrt();
+        [0.25 * s, (m[7] - m[5]) / s, (m[2] - m[6]) / s, (m[3] - m[1]) / s]
+    } else if m00 >= m11 && m00 >= m22 {
+        let s = 2.0 * (1.0 + m00 - m11 - m22).sqrt();
+        [(m[7] - m[5]) / s, 0.25 * s, (m[1] + m[3]) / s, (m[2] + m[6]) / s]
+    } else if m11 >= m22 {
+        let s = 2.0 * (1.0 + m11 - m00 - m22).sqrt();
+        [(m[2] - m[6]) / s, (m[1] + m[3]) / s, 0.25 * s, (m[5] + m[7]) / s]
+    } else {
+        let s = 2.0 * (1.0 + m22 - m00 - m11).sqrt();
+        [(m[3] - m[1]) / s, (m[2] + m[6]) / s, (m[5] + m[7]) / s, 0.25 * s]
+    };
+    let u = unit(&quat(&q));
+    let s = if u.w < 0.0 { -1.0 } else { 1.0 };
+    [s * u.w, s * u.i, s * u.j, s * u.k]
+}
+
+/// The largest deviation of `MᵀM` from `I`, and of `det M` from 1.
+pub fn orthonormality_error(m: &Mat3) -> f64 {
+    let mut worst: f64 = 0.0;
+    for a in 0..3 {
+        for b in 0..3 {
+            let dot: f64 = (0..3).map(|r| m[3 * r + a] * m[3 * r + b]).sum();
+            worst = worst.max((dot - if a == b { 1.0 } else { 0.0 }).abs());
+        }
+    }
+    let det = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6])
+        + m[2] * (m[3] * m[7] - m[4] * m[6]);
+    worst.max((det - 1.0).abs())
+}
+
+/// Quaternions to rotation matrices (inputs are normalised; zero norm is an error).
+pub fn to_matrix(q: &[Quat]) -> Result<Vec<Mat3>> {
+    map_rows(
+        &[Input::new("q", q)],
+        |i| {
+            let u = unit(&quat(&q[i]));
+            matrix_of(&[u.w, u.i, u.j, u.k])
+        },
+        |row| Error::ZeroNorm { arg: "q", row },
+    )
+}
+
+/// Rotation matrices to unit quaternions (w ≥ 0). A matrix whose [`orthonormality_error`]
+/// exceeds `atol` is an error, so a scaled, sheared or reflecting matrix is never silently
+/// turned into some rotation.
+pub fn from_matrix(m: &[Mat3], atol: f64) -> Result<Vec<Quat>> {
+    map_rows(
+        &[Input::new("matrix", m)],
+        |i| if orthonormality_error(&m[i]) <= atol { quat_of(&m[i]) } else { [f64::NAN; 4] },
+        |row| Error::NotOrthonormal { arg: "matrix", row, deviation: orthonormality_error(&m[row]) },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::quaternion::row;
+    use proptest::prelude::*;
+
+    fn mul(a: &Mat3, b: &Mat3) -> Mat3 {
+        let mut c = [0.0; 9];
+        for r in 0..3 {
+            for k in 0..3 {
+                c[3 * r + k] = (0..3).map(|j| a[3 * r + j] * b[3 * j + k]).sum();
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn seed_eq9_expanded_form() {
+        // R_GS = Rz(ψ)·Ry(θ)·Rx(φ), compared with the expanded matrix of seed eq. 9.
+        let (phi, theta, psi): (f64, f64, f64) = (0.3, -0.7, 1.9);
+        let r = mul(&rz_one(psi), &mul(&ry_one(theta), &rx_one(phi)));
+        let (sf, cf, st, ct, sp, cp) = (phi.sin(), phi.cos(), theta.sin(), theta.cos(), psi.sin(), psi.cos());
+        let expected = [
+            ct * cp,
+            sf * st * cp - cf * sp,
+            cf * st * cp + sf * sp,
+            ct * sp,
+            sf * st * sp + cf * cp,
+            cf * st * sp - sf * cp,
+            -st,
+            sf * ct,
+            cf * ct,
+        ];
+        for k in 0..9 {
+            assert!((r[k] - expected[k]).abs() < 1e-15, "element {k}");
+        }
+    }
+
+    #[test]
+    fn non_rotation_is_an_error() {
+        let scaled = [2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        assert!(matches!(from_matrix(&[scaled], 1e-6), Err(Error::NotOrthonormal { row: 0, .. })));
+        let reflect = [-1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        assert!(matches!(from_matrix(&[reflect], 1e-6), Err(Error::NotOrthonormal { .. })));
+    }
+
+    proptest! {
+        #[test]
+        fn matrix_round_trip(q in prop::array::uniform4(-1.0f64..1.0).prop_filter("nz", |q| quat(q).norm() > 1e-3)) {
+            let u = row(&unit(&quat(&q)));
+            let u = if u[0] < 0.0 { [-u[0], -u[1], -u[2], -u[3]] } else { u };
+            let back = quat_of(&matrix_of(&u));
+            prop_assert!(orthonormality_error(&matrix_of(&u)) < 1e-14);
+            let d = (0..4).map(|k| u[k] * back[k]).sum::<f64>().abs();
+            prop_assert!((d - 1.0).abs() < 1e-13);
+        }
+    }
+}

@@ -1,0 +1,73 @@
+//! Rotation vectors (axis × angle, rad) and axis–angle pairs (seed eq. 10:
+//! `q = (cos(α/2), sin(α/2)·n)`), through the exponential and logarithm maps.
+
+use super::quaternion::{Quat, Vec3, exp_rotvec, from_axis_angle_unit, log_rotvec, quat, row, unit};
+use crate::batch::{Input, at, map_rows, never_invalid};
+use crate::error::{Error, Result};
+use nalgebra::Vector3;
+
+/// Rotation vectors to unit quaternions (w ≥ 0 for angles up to π).
+pub fn from_rotvec(v: &[Vec3]) -> Result<Vec<Quat>> {
+    map_rows(&[Input::new("rotvec", v)], |i| row(&exp_rotvec(&Vector3::from(v[i]))), never_invalid)
+}
+
+/// Quaternions (normalised first) to rotation vectors with angle in [0, π].
+pub fn to_rotvec(q: &[Quat]) -> Result<Vec<Vec3>> {
+    map_rows(
+        &[Input::new("q", q)],
+        |i| log_rotvec(&unit(&quat(&q[i]))).into(),
+        |row| Error::ZeroNorm { arg: "q", row },
+    )
+}
+
+/// Axes (normalised; zero norm is an error) and angles (rad) to unit quaternions.
+pub fn from_axis_angle(axis: &[Vec3], angle: &[f64]) -> Result<Vec<Quat>> {
+    let inp = [Input::new("axis", axis), Input::scalars("angle", angle)];
+    map_rows(
+        &inp,
+        |i| {
+            let n = Vector3::from(at(axis, i));
+            let len = n.norm();
+            if len == 0.0 { [f64::NAN; 4] } else { row(&from_axis_angle_unit(&(n / len), at(angle, i))) }
+        },
+        |i| Error::ZeroNorm { arg: "axis", row: if axis.len() == 1 { 0 } else { i } },
+    )
+}
+
+/// Quaternions (normalised first) to unit axes and angles in [0, π]. The identity has no axis;
+/// `(1, 0, 0)` is returned for it, so the result is always a unit vector.
+pub fn to_axis_angle(q: &[Quat]) -> Result<(Vec<Vec3>, Vec<f64>)> {
+    let out = map_rows(
+        &[Input::new("q", q)],
+        |i| {
+            let v = log_rotvec(&unit(&quat(&q[i])));
+            let angle = v.norm();
+            if angle > 0.0 { [v.x / angle, v.y / angle, v.z / angle, angle] } else { [1.0, 0.0, 0.0, 0.0] }
+        },
+        |row| Error::ZeroNorm { arg: "q", row },
+    )?;
+    Ok(out.into_iter().map(|r| ([r[0], r[1], r[2]], r[3])).unzip())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quarter_turn_about_z() {
+        let q = from_rotvec(&[[0.0, 0.0, std::f64::consts::FRAC_PI_2]]).unwrap()[0];
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((q[0] - h).abs() < 1e-15 && (q[3] - h).abs() < 1e-15);
+        let (axis, angle) = to_axis_angle(&[q]).unwrap();
+        assert!((angle[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+        assert!((axis[0][2] - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn zero_axis_is_an_error() {
+        assert_eq!(
+            from_axis_angle(&[[0.0; 3]], &[1.0]).unwrap_err(),
+            Error::ZeroNorm { arg: "axis", row: 0 }
+        );
+    }
+}
