@@ -5,7 +5,6 @@ from numpy.typing import NDArray
 
 _F = NDArray[np.float64]
 
-__all__: list[str]
 
 class ImuflowError(ValueError): ...
 class ShapeError(ImuflowError): ...
