@@ -24,7 +24,7 @@ def as_float(x: ArrayLike, name: str) -> F64:
         raise ShapeError(f"Expected `{name}` to be a rectangular numeric array: {e}") from None
     if a.dtype.kind not in "iuf":
         raise DTypeError(f"Expected `{name}` to be a real numeric array, got dtype {a.dtype}.")
-    return np.ascontiguousarray(a, dtype=np.float64)
+    return np.asarray(a, dtype=np.float64, order="C")
 
 
 def as_rows(x: ArrayLike, name: str, shape: tuple[int, ...]) -> tuple[F64, bool]:
@@ -34,10 +34,11 @@ def as_rows(x: ArrayLike, name: str, shape: tuple[int, ...]) -> tuple[F64, bool]
     """
     a = as_float(x, name)
     k = len(shape)
+    width = int(np.prod(shape))
     if a.shape == shape:
-        return a.reshape(1, -1), True
+        return a.reshape(1, width), True
     if a.ndim == k + 1 and a.shape[1:] == shape:
-        return a.reshape(a.shape[0], -1), False
+        return a.reshape(a.shape[0], width), False
     want = ", ".join(str(s) for s in shape)
     one = f"({want},)" if k == 1 else f"({want})"
     raise ShapeError(f"Expected `{name}` to have shape (N, {want}) or {one}, got {a.shape}.")

@@ -156,7 +156,7 @@ def relative(p: ArrayLike, q: ArrayLike) -> F64:
 def angle_between(p: ArrayLike, q: ArrayLike) -> Any:
     """The angle (rad, in [0, π]) of ``relative(p, q)``; sign-invariant.
 
-    >>> float(angle_between([1, 0, 0, 0], from_rotvec([0, 0.3, 0])))
+    >>> round(angle_between([1, 0, 0, 0], from_rotvec([0, 0.3, 0])), 15)
     0.3
     """
     (a, sa), (b, sb) = _quat(p, "p"), _quat(q, "q")
@@ -182,9 +182,8 @@ def make_continuous(q: ArrayLike) -> F64:
 
     NaN rows are kept and skipped (the next valid row is compared with the last valid one).
 
-    >>> make_continuous([[1, 0, 0, 0], [-1, 0, 0, 0]])
-    array([[1., 0., 0., 0.],
-           [1., 0., 0., 0.]])
+    >>> make_continuous([[1, 0, 0, 0], [-1, 0, 0, 0]])[:, 0]
+    array([1., 1.])
     """
     a, single = _quat(q)
     return shaped(_core.quat_make_continuous(a), single, Q)

@@ -40,9 +40,11 @@ pub fn to_axis_angle(q: &[Quat]) -> Result<(Vec<Vec3>, Vec<f64>)> {
     let out = map_rows(
         &[Input::new("q", q)],
         |i| {
-            let v = log_rotvec(&unit(&quat(&q[i])));
-            let angle = v.norm();
-            if angle > 0.0 { [v.x / angle, v.y / angle, v.z / angle, angle] } else { [1.0, 0.0, 0.0, 0.0] }
+            let u = unit(&quat(&q[i]));
+            // From the quaternion itself (not |rotvec|), so the angle never exceeds π by rounding.
+            let u = if u.w < 0.0 { -u } else { u };
+            let s = u.imag().norm();
+            if s > 0.0 { [u.i / s, u.j / s, u.k / s, 2.0 * s.atan2(u.w)] } else { [1.0, 0.0, 0.0, 0.0] }
         },
         |row| Error::ZeroNorm { arg: "q", row },
     )?;
