@@ -1,7 +1,7 @@
 //! Array conversion without copies, and running core code with the GIL released.
 
 use crate::errors::{ImuflowError, ShapeError, to_py};
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
@@ -31,7 +31,7 @@ pub fn to_array<'py, const O: usize>(
     v: Vec<[f64; O]>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let n = v.len();
-    PyArray1::from_vec(py, v.into_flattened()).reshape([n, O])
+    v.into_flattened().into_pyarray(py).reshape([n, O])
 }
 
 /// Runs core code without the GIL; core errors become their Python exception, and a panic

@@ -4,11 +4,17 @@
 //! `imuflow` crate. The Python package (`python/imuflow`) checks shapes and dtypes and hands
 //! C-contiguous float64 arrays to these functions.
 
+#[cfg(target_os = "linux")]
+mod alloc;
 mod convert;
 mod errors;
 mod rotation;
 
 use pyo3::prelude::*;
+
+#[cfg(target_os = "linux")]
+#[global_allocator]
+static ALLOC: alloc::HugePageHint = alloc::HugePageHint;
 
 /// Sets how many threads batch functions may use (0 = one per core).
 #[pyfunction]

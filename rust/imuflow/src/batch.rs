@@ -83,34 +83,46 @@ where
     E: Fn(usize) -> Error,
 {
     let n = common_len(inputs)?;
-    let mut out = vec![[0.0; O]; n];
-    let run = |start: usize, chunk: &mut [[f64; O]]| -> bool {
+    // A broadcast row is checked once; the others block by block, right after the kernel read
+    // them (still in cache), with a branch-free test that vectorises. The output is never
+    // zero-filled first: filling it is the kernel's job, and a memset would cost as much.
+    let single_bad = inputs.iter().any(|inp| inp.rows() == 1 && any_non_finite(inp.data));
+    let many: Vec<(&[f64], usize)> =
+        inputs.iter().filter(|inp| inp.rows() > 1).map(|inp| (inp.data, inp.width)).collect();
+    let block_bad = |s: usize, rows: &[[f64; O]]| {
+        let e = s + rows.len();
+        any_non_finite(rows.as_flattened()) || many.iter().any(|(d, w)| any_non_finite(&d[s * w..e * w]))
+    };
+    let mut out = Vec::with_capacity(n);
+    let bad = if threads_for(n) == 1 {
         let mut bad = false;
-        for (k, slot) in chunk.iter_mut().enumerate() {
-            let i = start + k;
-            let r = kernel(i);
-            bad |= !r.iter().all(|x| x.is_finite());
-            for inp in inputs {
-                bad |= !inp.row(i).iter().all(|x| x.is_finite());
-            }
-            *slot = r;
+        for s in (0..n).step_by(BLOCK) {
+            let e = (s + BLOCK).min(n);
+            out.extend((s..e).map(&kernel));
+            bad |= block_bad(s, &out[s..e]);
         }
         bad
+    } else {
+        pool().install(|| {
+            (0..n).into_par_iter().with_min_len(CHUNK).map(&kernel).collect_into_vec(&mut out);
+            out.par_chunks(BLOCK).enumerate().any(|(b, rows)| block_bad(b * BLOCK, rows))
+        })
     };
-    let bad = match threads_for(n) {
-        1 => run(0, &mut out),
-        _ => pool().install(|| {
-            out.par_chunks_mut(CHUNK)
-                .enumerate()
-                .map(|(c, chunk)| run(c * CHUNK, chunk))
-                .reduce(|| false, |a, b| a | b)
-        }),
-    };
-    if bad {
+    if bad || single_bad {
         settle_bad_rows(inputs, &mut out, invalid)?;
     }
     Ok(out)
 }
+
+/// Whether any value is NaN or infinite (exponent bits all set), without branches.
+#[inline]
+fn any_non_finite(xs: &[f64]) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    xs.iter().fold(0u64, |acc, x| acc | u64::from(x.to_bits() & EXP == EXP)) != 0
+}
+
+/// Rows per block of the finiteness check (fits L1 together with its inputs).
+const BLOCK: usize = 256;
 
 /// The `invalid` of kernels that cannot fail on finite input (reported, never panicking,
 /// should that ever be wrong).

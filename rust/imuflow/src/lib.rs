@@ -17,6 +17,7 @@
 
 pub mod batch;
 pub mod error;
+pub mod fastmath;
 pub mod rotation;
 
 pub use batch::{num_threads, set_num_threads};

@@ -9,9 +9,10 @@
 //! proper sequences, of ±π/2 for Tait–Bryan ones) the first and third angles are not separable:
 //! the third is set to zero and the first carries the whole rotation, as scipy does.
 
-use super::quaternion::{Quat, quat, row, unit};
+use super::quaternion::{Quat, quat, row};
 use crate::batch::{Input, map_rows, never_invalid};
 use crate::error::{Error, Result};
+use crate::fastmath::atan2;
 use nalgebra::Quaternion;
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -83,7 +84,7 @@ pub fn quat_from_euler(seq: &Sequence, a: &[f64; 3]) -> Quat {
     row(&q)
 }
 
-/// The Euler angles (rad) of one unit quaternion; the first and third in [−π, π), the middle in
+/// The Euler angles (rad) of one quaternion (any non-zero norm); the first and third in [−π, π), the middle in
 /// [0, π] (proper) or [−π/2, π/2] (Tait–Bryan).
 #[inline]
 pub fn euler_from_quat(seq: &Sequence, q: &Quat) -> [f64; 3] {
@@ -103,9 +104,9 @@ pub fn euler_from_quat(seq: &Sequence, q: &Quat) -> [f64; 3] {
     } else {
         (w - v[j], v[i] + v[k] * sign, v[j] + w, v[k] * sign - v[i])
     };
-    let mid = 2.0 * (c * c + d * d).sqrt().atan2((a * a + b * b).sqrt());
-    let half_sum = b.atan2(a);
-    let half_diff = d.atan2(c);
+    let mid = 2.0 * atan2((c * c + d * d).sqrt(), (a * a + b * b).sqrt());
+    let half_sum = atan2(b, a);
+    let half_diff = atan2(d, c);
     let near_zero = mid.abs() <= GIMBAL_TOL;
     let locked = near_zero || (mid - PI).abs() <= GIMBAL_TOL;
     // Slots of the extrinsic formulation's first and third angle in the user's order.
@@ -126,10 +127,16 @@ pub fn euler_from_quat(seq: &Sequence, q: &Quat) -> [f64; 3] {
     out.map(wrap)
 }
 
-/// Wraps to [−π, π).
+/// Wraps an angle in (−3π, 3π) to [−π, π) (a branch, not `fmod`, which is slow).
 #[inline]
 fn wrap(x: f64) -> f64 {
-    (x + PI).rem_euclid(2.0 * PI) - PI
+    if x < -PI {
+        x + 2.0 * PI
+    } else if x >= PI {
+        x - 2.0 * PI
+    } else {
+        x
+    }
 }
 
 /// Whether angles returned by [`euler_from_quat`] sit at gimbal lock.
@@ -148,14 +155,12 @@ pub fn from_euler(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>> {
     map_rows(&[Input::new("angles", angles)], |i| quat_from_euler(seq, &angles[i]), never_invalid)
 }
 
-/// Quaternions (normalised first) to Euler angles (rad), with the number of gimbal-locked rows.
+/// Quaternions to Euler angles (rad), with the number of gimbal-locked rows. The method only
+/// takes ratios of components, so any non-zero norm gives the angles of the normalised quaternion.
 pub fn to_euler(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
     let out = map_rows(
         &[Input::new("q", q)],
-        |i| {
-            let u = unit(&quat(&q[i]));
-            euler_from_quat(seq, &[u.w, u.i, u.j, u.k])
-        },
+        |i| if quat(&q[i]).norm_squared() > 0.0 { euler_from_quat(seq, &q[i]) } else { [f64::NAN; 3] },
         |row| Error::ZeroNorm { arg: "q", row },
     )?;
     let locked = out.iter().filter(|a| is_gimbal_locked(seq, a)).count();

@@ -66,20 +66,33 @@ pub fn rot2d(a: &[f64]) -> Result<Vec<[f64; 4]>> {
 /// The rotation matrix of a unit quaternion (columns are the sensor axes in the global frame).
 #[inline]
 pub fn matrix_of(q: &Quat) -> Mat3 {
+    matrix_scaled(q, 2.0)
+}
+
+/// The rotation matrix of `q / |q|` with one division instead of a normalisation; a zero
+/// quaternion gives non-finite entries.
+#[inline]
+fn matrix_of_any(q: &Quat) -> Mat3 {
+    matrix_scaled(q, 2.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]))
+}
+
+/// `I + s·(w[u]× + [u]×²)` written out, with `s = 2/|q|²`.
+#[inline]
+fn matrix_scaled(q: &Quat, s: f64) -> Mat3 {
     let [w, x, y, z] = *q;
     let (xx, yy, zz) = (x * x, y * y, z * z);
     let (xy, xz, yz) = (x * y, x * z, y * z);
     let (wx, wy, wz) = (w * x, w * y, w * z);
     [
-        1.0 - 2.0 * (yy + zz),
-        2.0 * (xy - wz),
-        2.0 * (xz + wy),
-        2.0 * (xy + wz),
-        1.0 - 2.0 * (xx + zz),
-        2.0 * (yz - wx),
-        2.0 * (xz - wy),
-        2.0 * (yz + wx),
-        1.0 - 2.0 * (xx + yy),
+        1.0 - s * (yy + zz),
+        s * (xy - wz),
+        s * (xz + wy),
+        s * (xy + wz),
+        1.0 - s * (xx + zz),
+        s * (yz - wx),
+        s * (xz - wy),
+        s * (yz + wx),
+        1.0 - s * (xx + yy),
     ]
 }
 
@@ -124,14 +137,7 @@ pub fn orthonormality_error(m: &Mat3) -> f64 {
 
 /// Quaternions to rotation matrices (inputs are normalised; zero norm is an error).
 pub fn to_matrix(q: &[Quat]) -> Result<Vec<Mat3>> {
-    map_rows(
-        &[Input::new("q", q)],
-        |i| {
-            let u = unit(&quat(&q[i]));
-            matrix_of(&[u.w, u.i, u.j, u.k])
-        },
-        |row| Error::ZeroNorm { arg: "q", row },
-    )
+    map_rows(&[Input::new("q", q)], |i| matrix_of_any(&q[i]), |row| Error::ZeroNorm { arg: "q", row })
 }
 
 /// Rotation matrices to unit quaternions (w ≥ 0). A matrix whose [`orthonormality_error`]

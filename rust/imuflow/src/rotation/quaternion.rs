@@ -40,6 +40,16 @@ pub fn rotate_vec(q: &Quaternion<f64>, v: &Vector3<f64>) -> Vector3<f64> {
     v + q.w * t + u.cross(&t)
 }
 
+/// Rotates `v` by `q / |q|` with one division instead of a normalisation (zero `q` gives
+/// non-finite values): `v + s·(w·(u×v) + u×(u×v))` with `s = 2/|q|²`.
+#[inline]
+fn rotate_vec_any(q: &Quaternion<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let u = q.imag();
+    let s = 2.0 / q.norm_squared();
+    let c = u.cross(v);
+    v + (c * q.w + u.cross(&c)) * s
+}
+
 /// The quaternion of a rotation by `angle` (rad) about the unit `axis`.
 #[inline]
 pub fn from_axis_angle_unit(axis: &Vector3<f64>, angle: f64) -> Quaternion<f64> {
@@ -122,12 +132,9 @@ pub fn rotate(q: &[Quat], v: &[Vec3], inverse: bool) -> Result<Vec<Vec3>> {
     map_rows(
         &inp,
         |i| {
-            let mut u = unit(&quat(&at(q, i)));
-            if inverse {
-                u = u.conjugate();
-            }
-            let w = rotate_vec(&u, &Vector3::from(at(v, i)));
-            [w.x, w.y, w.z]
+            let r = quat(&at(q, i));
+            let r = if inverse { r.conjugate() } else { r };
+            rotate_vec_any(&r, &Vector3::from(at(v, i))).into()
         },
         check_unit("q"),
     )

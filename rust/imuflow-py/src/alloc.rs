@@ -1,0 +1,54 @@
+//! The extension's allocator: the system allocator, plus a transparent-huge-page hint for large
+//! buffers, as NumPy gives its own large arrays.
+//!
+//! Batch results of 10⁶ rows are tens of MB that are written once; with 4 KiB pages the first
+//! write to each page faults, and those faults cost more than the rotation maths itself (measured
+//! with benches/bench_rotation.py). `madvise(MADV_HUGEPAGE)` lets the kernel back such buffers
+//! with 2 MiB pages, which cuts the faults by 512×. The hint is advisory: where huge pages are
+//! off, nothing changes.
+#![allow(unsafe_code)] // GlobalAlloc is an unsafe trait; every call forwards to `System`.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+
+/// Buffers at least this large get the hint (NumPy uses the same threshold).
+const HUGE: usize = 4 << 20;
+const PAGE: usize = 4096;
+
+pub struct HugePageHint;
+
+fn advise(p: *mut u8, size: usize) {
+    if size < HUGE || p.is_null() {
+        return;
+    }
+    let start = (p as usize).next_multiple_of(PAGE);
+    let end = (p as usize + size) & !(PAGE - 1);
+    if end > start {
+        // SAFETY: the range lies inside an allocation we own; madvise only changes paging policy.
+        unsafe { libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE) };
+    }
+}
+
+// SAFETY: all methods forward to `System`, which upholds the GlobalAlloc contract.
+unsafe impl GlobalAlloc for HugePageHint {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let p = unsafe { System.alloc(layout) };
+        advise(p, layout.size());
+        p
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        let p = unsafe { System.alloc_zeroed(layout) };
+        advise(p, layout.size());
+        p
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let p = unsafe { System.realloc(ptr, layout, new_size) };
+        advise(p, new_size);
+        p
+    }
+}
