@@ -4,14 +4,16 @@ A Rust core (nalgebra) behind a NumPy API. Modules:
 
 * :mod:`imuflow.rotation` — quaternions, rotation matrices, Euler angles (seed §III).
 * :mod:`imuflow.errors` — the exceptions, all :class:`ValueError` subclasses.
+* :mod:`imuflow.datasets` — benchmark trials (BROAD) as :class:`~imuflow.recording.Recording`.
+* :mod:`imuflow.metrics` — orientation error metrics (BROAD's total/heading/inclination RMSE).
 
 Quaternions are scalar first ``(w, x, y, z)``; an orientation maps sensor-frame vectors into the
 global frame (ENU by default). Inputs are SI units: rad/s, m/s², seconds.
 """
 
-from imuflow import errors, rotation
+from imuflow import datasets, errors, metrics, rotation
 from imuflow._core import num_threads, set_num_threads
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "errors", "num_threads", "rotation", "set_num_threads"]
+__all__ = ["__version__", "datasets", "errors", "metrics", "num_threads", "rotation", "set_num_threads"]
