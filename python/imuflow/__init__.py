@@ -6,6 +6,7 @@ A Rust core (nalgebra) behind a NumPy API. Modules:
 * :mod:`imuflow.errors` — the exceptions, all :class:`ValueError` subclasses.
 * :mod:`imuflow.datasets` — benchmark trials (BROAD) as :class:`~imuflow.recording.Recording`.
 * :mod:`imuflow.metrics` — orientation error metrics (BROAD's total/heading/inclination RMSE).
+* :mod:`imuflow.evaluate` — run filters on datasets, parameter search, peers (``imuflow evaluate``).
 
 Quaternions are scalar first ``(w, x, y, z)``; an orientation maps sensor-frame vectors into the
 global frame (ENU by default). Inputs are SI units: rad/s, m/s², seconds.

@@ -25,10 +25,16 @@ def _rotation_demo() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args[:1] == ["evaluate"]:  # benchmark filters on a dataset: see imuflow.evaluate
+        from imuflow.evaluate import main as evaluate_main
+
+        return evaluate_main(args[1:])
     parser = argparse.ArgumentParser(prog="imuflow", description=__doc__)
     sub = parser.add_subparsers(dest="command")
     sub.add_parser("demo", help="run the demonstration on built-in data (the default)")
-    parser.parse_args(argv)
+    sub.add_parser("evaluate", help="benchmark filters on a dataset (imuflow evaluate --help)")
+    parser.parse_args(args)
     _rotation_demo()
     return 0
 

@@ -64,22 +64,23 @@ def _pair(q_est: ArrayLike, q_ref: ArrayLike) -> tuple[F64, F64]:
 
 
 def _unit(q: F64) -> F64:
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n = np.linalg.norm(q, axis=1, keepdims=True)
-        return np.where(n > 0, q / n, np.nan)
+    n = np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
+    n[n == 0] = np.nan  # zero norm: no orientation
+    return np.asarray(q / n, dtype=np.float64)
 
 
 def error_quat(q_est: ArrayLike, q_ref: ArrayLike) -> F64:
     """The error in the earth frame, ``e = q_est ⊗ conj(q_ref)``, normalised, ``(N, 4)``.
 
-    Both inputs are normalised first; NaN (or zero-norm) rows give NaN rows. One quaternion
-    broadcasts against many.
+    The inputs need not be unit quaternions: the product is normalised, which is the same as
+    normalising both first (``|p ⊗ q| = |p|·|q|``). NaN (or zero-norm) rows give NaN rows. One
+    quaternion broadcasts against many.
 
     >>> error_quat([1, 0, 0, 0], rot.from_rotvec([0, 0, 0.2])).round(4) + 0.0
     array([[ 0.995 ,  0.    ,  0.    , -0.0998]])
     """
     a, b = _pair(q_est, q_ref)
-    return _unit(rot.multiply(_unit(a), rot.conjugate(_unit(b))))
+    return _unit(rot.multiply(a, rot.conjugate(b)).reshape(-1, 4))
 
 
 def _deg(x: F64, degrees: bool) -> F64:
