@@ -194,6 +194,9 @@ def test_errors_name_filter_parameters_and_trial() -> None:
         ev.evaluate({"short": lambda g, a, m, r: np.tile([1.0, 0, 0, 0], (3, 1))}, RECS, workers=1)
     with pytest.raises(ValueError, match="metrics"):
         ev.evaluate({"p": oracle()}, RECS, metrics=("speed",))
+    no_ref = Recording(gyr=RECS[0].gyr, acc=RECS[0].acc, rate=100.0, name="x")
+    with pytest.raises(ev.EvaluationError, match="no reference"):
+        ev.evaluate({"p": oracle()}, [no_ref])
     with pytest.raises(ValueError, match="Unknown filter"):
         ev.evaluate("no-such-filter", RECS)
 
@@ -250,7 +253,12 @@ def test_imuflow_filters_go_through_run_many(monkeypatch: pytest.MonkeyPatch) ->
 
     def run_many(f, recordings):
         calls.append(len(recordings))
-        return [types.SimpleNamespace(quat=rot.multiply(tilt(f.err), r.quat)) for r in recordings]
+        out: list[object] = [
+            types.SimpleNamespace(quat=rot.multiply(tilt(f.err), r.quat)) for r in recordings
+        ]
+        if f.err > 2.5:
+            out[1] = ValueError("bad trial")  # as imuflow's run_many: the exception in its place
+        return out
 
     mod = types.ModuleType("imuflow.filters")
     mod.run_many = run_many  # type: ignore[attr-defined]
@@ -258,6 +266,8 @@ def test_imuflow_filters_go_through_run_many(monkeypatch: pytest.MonkeyPatch) ->
     res = ev.evaluate((FakeFilter, {"err_deg": [1.0, 2.0]}), RECS, workers=2)
     assert calls == [3, 3]
     np.testing.assert_allclose(values(res, "FakeFilter", "total"), [[1.0] * 3, [2.0] * 3], atol=1e-9)
+    with pytest.raises(ev.EvaluationError, match=r"'02_trial'.*bad trial"):
+        ev.evaluate((FakeFilter, {"err_deg": [3.0]}), RECS, workers=2)
 
 
 def test_report_tables_and_files(tmp_path: Path) -> None:

@@ -472,6 +472,16 @@ class _Job:
     recordings: list[Recording]
     metrics: tuple[str, ...]
     heading_offset: bool | None
+    masks: list[Any] = field(default_factory=list)  # per recording: scored rows
+    refs: list[F64] = field(default_factory=list)  # per recording: the reference on those rows
+
+    def __post_init__(self) -> None:
+        for r in self.recordings:
+            if r.quat is None:
+                raise EvaluationError(f"Recording {r.name!r} has no reference orientation to score against.")
+            m = r.mask
+            self.masks.append(m)
+            self.refs.append(np.ascontiguousarray(r.quat[m]))
 
 
 _JOB: _Job | None = None  # the job a forked worker inherits
@@ -520,14 +530,10 @@ def _estimate(est: Any, rec: Recording, mag: bool) -> Any:
     raise EvaluationError(f"Expected a filter with .run or a callable, got {est!r}.")
 
 
-def _score(
-    q: F64, rec: Recording, mag: bool, metrics: tuple[str, ...], heading_offset: bool | None
-) -> tuple[dict[str, float], float | None]:
-    if rec.quat is None:
-        raise EvaluationError(f"Recording {rec.name!r} has no reference orientation to score against.")
+def _score(q: F64, job: _Job, ti: int, mag: bool) -> tuple[dict[str, float], float | None]:
+    metrics, heading_offset = job.metrics, job.heading_offset
     remove = (not mag) if heading_offset is None else heading_offset
-    mask = rec.mask
-    qm, ref = q[mask], rec.quat[mask]  # only the scored rows
+    qm, ref = q[job.masks[ti]], job.refs[ti]  # only the scored rows
     if not np.isfinite(qm).all():
         return dict.fromkeys(metrics, float("nan")), None
     off: float | None = None
@@ -587,7 +593,7 @@ def _unit(job: _Job, ci: int, ti: int) -> dict[str, Any]:
         res = _estimate(est, rec, c.mag)
         q = _quat_of(res, len(rec), f"{c.spec.name} {c.params or ''} on {rec.name}".replace("  ", " "))
         t1 = time.perf_counter()
-        vals, off = _score(q, rec, c.mag, job.metrics, job.heading_offset)
+        vals, off = _score(q, job, ti, c.mag)
         return {"ci": ci, "ti": ti, "values": vals, "offset": off, "seconds": t1 - t0, "error": None}
     except Exception as e:  # reported by the caller (raised or recorded)
         return {
@@ -639,8 +645,10 @@ def _run_many_candidate(job: _Job, ci: int, run_many: Callable[..., Any]) -> lis
     out = []
     for ti, (rec, res) in enumerate(zip(job.recordings, results, strict=True)):
         try:
+            if isinstance(res, BaseException):  # run_many reports a failed recording in its place
+                raise res
             q = _quat_of(res, len(rec), f"{c.spec.name} on {rec.name}")
-            vals, off = _score(q, rec, c.mag, job.metrics, job.heading_offset)
+            vals, off = _score(q, job, ti, c.mag)
             out.append({"ci": ci, "ti": ti, "values": vals, "offset": off, "seconds": per, "error": None})
         except Exception as e:
             out.append(
