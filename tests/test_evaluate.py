@@ -235,8 +235,22 @@ def test_optimiser_finds_known_minimum() -> None:
     assert out.params["err_deg"] == pytest.approx(0.5, abs=0.01)
     assert out.value == pytest.approx(0.0, abs=0.01)
     assert out.evaluations < 40
+    assert len(out.results.params) == out.evaluations  # every evaluated setting, numbered apart
+    v = out.results.values("error_factory", "total")
+    assert v.shape == (out.evaluations, len(RECS)) and np.isfinite(v).all()
+    assert out.results.best()["error_factory"].params["err_deg"] == pytest.approx(0.5, abs=0.01)
     with pytest.raises(ValueError, match="log"):
         ev.optimise(error_factory, RECS, {"err_deg": (0.0, 3.0)})
+
+
+def test_merge_joins_settings_by_parameters_and_trials() -> None:
+    a = ev.evaluate((error_factory, {"err_deg": [0.0]}), RECS[:2], workers=1)
+    b = ev.evaluate((error_factory, {"err_deg": [1.0, 0.0]}), RECS[2:], workers=1)
+    m = a.merge(b)
+    assert m.params == {("error_factory", 0): {"err_deg": 0.0}, ("error_factory", 1): {"err_deg": 1.0}}
+    v = m.values("error_factory", "total")
+    np.testing.assert_allclose(v[0], [0.5, 0.5, 0.5], atol=1e-9)
+    assert np.isnan(v[1, :2]).all() and v[1, 2] == pytest.approx(0.5)
 
 
 def test_imuflow_filters_go_through_run_many(monkeypatch: pytest.MonkeyPatch) -> None:

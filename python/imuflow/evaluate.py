@@ -918,11 +918,29 @@ class Results:
         return list(dict.fromkeys(r["metric"] for r in self.rows))
 
     def merge(self, other: Results) -> Results:
-        """The rows of both results (e.g. two evaluations), as one table."""
+        """Both tables as one: settings of a filter with equal parameters become one setting.
+
+        So evaluations of more parameter values, or of the same settings on more trials, can
+        be combined (a trial evaluated twice with one setting keeps both rows: avoid that).
+        """
+        params = dict(self.params)
+        remap: dict[tuple[str, int], int] = {}
+        for (f, k), p in other.params.items():
+            same = [s for (g, s), q in params.items() if g == f and q == p]
+            if same:
+                remap[(f, k)] = same[0]
+            else:
+                new = 1 + max((s for (g, s) in params if g == f), default=-1)
+                remap[(f, k)] = new
+                params[(f, new)] = dict(p)
+
+        def moved(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+            return [{**r, "setting": remap[(r["filter"], r["setting"])]} for r in rows]
+
         return Results(
-            self.rows + other.rows,
-            {**self.params, **other.params},
-            self.runs + other.runs,
+            self.rows + moved(other.rows),
+            params,
+            self.runs + moved(other.runs),
             {**self.trial_groups, **other.trial_groups},
             self.wall_seconds + other.wall_seconds,
         )
@@ -1277,8 +1295,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"done in {res.wall_seconds:.1f} s")
     from imuflow.report import markdown_report
 
-    print(markdown_report(res, group_order=ds.group_names))
-    if a.out is not None:
+    if a.out is not None:  # files first, so a closed stdout (| head) cannot lose them
         files = write_report(res, a.out, figures=not a.no_figures, group_order=ds.group_names)
         print("wrote", ", ".join(str(f) for f in files))
+    print(markdown_report(res, group_order=ds.group_names))
     return 0

@@ -160,6 +160,11 @@ def plot_parameter(
     groups = [g for g in results.group_order if g in main] or results.group_order[:1]
     for g in groups:
         ax.plot(xs, v[:, results._members(g)].mean(axis=1), marker=".", label=g)
+    top = "all_trials" if "all_trials" in results.group_order else results.group_order[0]
+    best = results.best(metric, top)[filter]
+    ax.axvline(
+        float(best.params[name]), color="0.5", linestyle=":", label=f"best {name}={best.params[name]:.3g}"
+    )
     if xs.min() > 0 and xs.max() / xs.min() > 20:
         ax.set_xscale("log")
     ax.set_xlabel(name)
