@@ -121,6 +121,39 @@ def test_estimator_is_given_no_magnetometer_in_6d() -> None:
     assert seen == [True] * 3 + [False] * 3
 
 
+def test_6d_is_detected_from_recording_and_estimator() -> None:
+    no_mag = [
+        Recording(gyr=r.gyr, acc=r.acc, rate=r.rate, quat=r.quat, valid=r.valid, name=r.name) for r in RECS
+    ]
+    est = oracle(heading(30.0))
+    np.testing.assert_allclose(
+        values(ev.evaluate({"f": est}, no_mag, workers=1), "f", "heading"), 0.0, atol=1e-6
+    )
+
+    class SixD(ConstantError):
+        uses_mag = False
+
+        def __init__(self) -> None:
+            super().__init__(0.0)
+            self.err_heading = 30.0
+
+        def run(self, gyr, acc, mag=None, *, rate=None):
+            assert mag is None
+            return types.SimpleNamespace(quat=est(gyr, acc, mag, rate))
+
+    np.testing.assert_allclose(
+        values(ev.evaluate({"f": SixD()}, RECS, workers=1), "f", "heading"), 0.0, atol=1e-6
+    )
+
+
+def test_global_grid_skips_fixed_filters() -> None:
+    res = ev.evaluate([ConstantError, oracle()], RECS, grid={"err_deg": [2.0, 3.0]}, workers=1)
+    assert res.filters == ["ConstantError", "estimate"]
+    assert len(res.values("ConstantError", "total")) == 2 and len(res.values("estimate", "total")) == 1
+    with pytest.raises(TypeError, match="no grid"):
+        ev.evaluate({"o": oracle()}, RECS, grid={"o": {"err_deg": [1.0]}}, workers=1)
+
+
 def error_factory(err_deg: float):
     """A factory (params → filter): a constant tilt error of ``|err_deg − 0.5|`` degrees."""
     return oracle(tilt(abs(err_deg - 0.5)))

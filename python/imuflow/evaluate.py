@@ -32,6 +32,7 @@ everything in the calling thread.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import multiprocessing as mp
@@ -309,12 +310,16 @@ class FilterSpec:
     mag : bool or None
         Pass the magnetometer (9D). ``False``: 6D, heading offset removed. ``None``: the
         ``mag`` argument of :func:`evaluate`.
+    fixed : bool
+        The factory returns one fixed object or function (no parameters); a grid given to
+        :func:`evaluate` for all filters skips it.
     """
 
     name: str
     factory: Callable[..., Any]
     grid: dict[str, list[Any]] = field(default_factory=dict)
     mag: bool | None = None
+    fixed: bool = False
 
     def settings(self) -> list[dict[str, Any]]:
         """All parameter combinations of the grid, in row-major order."""
@@ -410,7 +415,7 @@ def resolve(filters: Any, grid: Mapping[str, Any] | None = None) -> list[FilterS
     seen: dict[str, int] = {}
     for label, obj in items:
         if isinstance(obj, FilterSpec):
-            spec = FilterSpec(obj.name, obj.factory, dict(obj.grid), obj.mag)
+            spec = FilterSpec(obj.name, obj.factory, dict(obj.grid), obj.mag, obj.fixed)
         elif isinstance(obj, str):
             spec = _by_name(obj)
         elif _is_pair(obj):
@@ -423,7 +428,7 @@ def resolve(filters: Any, grid: Mapping[str, Any] | None = None) -> list[FilterS
         elif isinstance(obj, type):
             spec = FilterSpec(obj.__name__, obj)
         elif hasattr(obj, "run") or callable(obj):
-            spec = FilterSpec(_label(obj), _constant(obj))
+            spec = FilterSpec(_label(obj), _constant(obj), fixed=True)
         else:
             raise TypeError(
                 "Expected a filter (object with .run, callable, class, name or (factory, grid)), "
@@ -432,7 +437,10 @@ def resolve(filters: Any, grid: Mapping[str, Any] | None = None) -> list[FilterS
         if label is not None:
             spec.name = label
         if grid is not None and not isinstance(obj, FilterSpec):
-            g = grid.get(spec.name, None) if _grid_by_name(grid, items) else grid
+            by_name = _grid_by_name(grid, items)
+            g = grid.get(spec.name, None) if by_name else (None if spec.fixed else grid)
+            if g and spec.fixed:
+                raise TypeError(f"Filter {spec.name!r} is a fixed object or function: it takes no grid.")
             if g:
                 spec.grid = {**spec.grid, **{k: list(v) if np.ndim(v) else [v] for k, v in g.items()}}
         n = seen.get(spec.name, 0)
@@ -590,10 +598,11 @@ def _unit(job: _Job, ci: int, ti: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         est = c.spec.factory(**c.params)
-        res = _estimate(est, rec, c.mag)
+        mag = _uses_mag(est, c.mag, rec)
+        res = _estimate(est, rec, mag)
         q = _quat_of(res, len(rec), f"{c.spec.name} {c.params or ''} on {rec.name}".replace("  ", " "))
         t1 = time.perf_counter()
-        vals, off = _score(q, job, ti, c.mag)
+        vals, off = _score(q, job, ti, mag)
         return {"ci": ci, "ti": ti, "values": vals, "offset": off, "seconds": t1 - t0, "error": None}
     except Exception as e:  # reported by the caller (raised or recorded)
         return {
@@ -604,6 +613,11 @@ def _unit(job: _Job, ci: int, ti: int) -> dict[str, Any]:
             "seconds": time.perf_counter() - t0,
             "error": f"{type(e).__name__}: {e}",
         }
+
+
+def _uses_mag(est: Any, wanted: bool, rec: Recording) -> bool:
+    """9D only if asked for, the recording has a magnetometer and the estimator uses it."""
+    return bool(wanted and rec.mag is not None and getattr(est, "uses_mag", True))
 
 
 def _process_chunk(chunk: list[tuple[int, int]]) -> list[dict[str, Any]]:
@@ -648,7 +662,7 @@ def _run_many_candidate(job: _Job, ci: int, run_many: Callable[..., Any]) -> lis
             if isinstance(res, BaseException):  # run_many reports a failed recording in its place
                 raise res
             q = _quat_of(res, len(rec), f"{c.spec.name} on {rec.name}")
-            vals, off = _score(q, job, ti, c.mag)
+            vals, off = _score(q, job, ti, _uses_mag(est, c.mag, rec))
             out.append({"ci": ci, "ti": ti, "values": vals, "offset": off, "seconds": per, "error": None})
         except Exception as e:
             out.append(
@@ -680,9 +694,7 @@ def _recordings(dataset: Any) -> list[Recording]:
     names = [r.name or f"trial{i}" for i, r in enumerate(recs)]
     if len(set(names)) != len(names):
         raise ValueError("Expected the recordings of `dataset` to have distinct names.")
-    for r, n in zip(recs, names, strict=True):
-        r.name = n
-    return recs
+    return [r if r.name == n else dataclasses.replace(r, name=n) for r, n in zip(recs, names, strict=True)]
 
 
 def _mode(spec: FilterSpec, params: dict[str, Any], backend: str) -> str:
