@@ -130,12 +130,8 @@ def test_6d_is_detected_from_recording_and_estimator() -> None:
         values(ev.evaluate({"f": est}, no_mag, workers=1), "f", "heading"), 0.0, atol=1e-6
     )
 
-    class SixD(ConstantError):
-        uses_mag = False
-
-        def __init__(self) -> None:
-            super().__init__(0.0)
-            self.err_heading = 30.0
+    class SixD:
+        uses_mag = False  # a magnetometer-free filter: heading offset removed even in a 9D run
 
         def run(self, gyr, acc, mag=None, *, rate=None):
             assert mag is None
