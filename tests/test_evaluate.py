@@ -401,3 +401,10 @@ def test_cli_on_broad(broad_dir: Path, tmp_path: Path, capsys: pytest.CaptureFix
     with open(tmp_path / "results.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 * 2 * 3
+
+
+@pytest.mark.parametrize("module", [ev, report])
+def test_doc_examples_run(module) -> None:
+    import doctest
+
+    assert doctest.testmod(module).failed == 0

@@ -24,10 +24,12 @@ What can be evaluated (:func:`evaluate`'s ``filters``):
 Magnetometer-free (6D) runs (``mag=False``) get ``mag=None`` and have their constant heading
 offset removed per trial before scoring, as the benchmark prescribes.
 
-Parallelism: work units are (parameter setting × trial). Filters that release the GIL (imuflow's
-Rust filters) run on threads; Python callables and peers that hold the GIL run in forked worker
-processes that inherit the decoded recordings (no pickling of arrays); ``workers=1`` runs
-everything in the calling thread.
+Parallelism: work units are (parameter setting × trial). imuflow's Rust filters go through
+``imuflow.filters.run_many`` (one call per setting, parallel across trials on imuflow's thread
+pool, sized to ``workers`` for the call); other filters that declare ``releases_gil = True`` run
+on threads; Python callables and peers that hold the GIL run in forked worker processes that
+inherit the decoded recordings (no pickling of arrays); ``workers=1`` runs everything in the
+calling thread.
 """
 
 from __future__ import annotations
@@ -815,9 +817,18 @@ def evaluate(
         rm = _run_many()
         assert rm is not None
         cis = sorted({ci for ci, _ in units["run_many"]})
-        with ThreadPoolExecutor(max(1, min(nw, len(cis)))) as ex:
-            for part in ex.map(lambda ci: _run_many_candidate(job, ci, rm), cis):
-                outs += part
+        from imuflow import num_threads, set_num_threads
+
+        # run_many parallelises across trials on imuflow's Rust pool, sized by set_num_threads:
+        # give it the workers for this call; two candidates in flight let scoring overlap.
+        before = num_threads()
+        set_num_threads(nw)
+        try:
+            with ThreadPoolExecutor(max(1, min(2, len(cis)))) as ex:
+                for part in ex.map(lambda ci: _run_many_candidate(job, ci, rm), cis):
+                    outs += part
+        finally:
+            set_num_threads(before)
     wall = time.perf_counter() - t0
     if on_error == "raise":
         for o in sorted(outs, key=lambda o: (o["ci"], o["ti"])):
@@ -843,6 +854,21 @@ def _fmt(params: Mapping[str, Any]) -> str:
 # --------------------------------------------------------------------------------------------
 # results
 # --------------------------------------------------------------------------------------------
+
+
+def _demo_results() -> Results:
+    """A tiny evaluation for the doc examples: two trials, a constant tilt error of 1° or 2°."""
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (20, 1))
+    recs = [
+        Recording(gyr=np.zeros((20, 3)), acc=np.ones((20, 3)), rate=10.0, quat=q, name=n, meta={"groups": g})
+        for n, g in (("t1", ["all_trials", "a"]), ("t2", ["all_trials", "b"]))
+    ]
+
+    def tilted(err: float) -> Callable[..., F64]:
+        e = np.array([math.cos(math.radians(err) / 2), math.sin(math.radians(err) / 2), 0.0, 0.0])
+        return lambda g, a, m, r: np.tile(e, (len(g), 1))
+
+    return evaluate({"tilt": (tilted, {"err": [2.0, 1.0]})}, recs, workers=1)
 
 
 @dataclass(frozen=True)
@@ -921,12 +947,20 @@ class Results:
 
     @property
     def filters(self) -> list[str]:
-        """Filter labels in evaluation order."""
+        """Filter labels in evaluation order.
+
+        >>> _demo_results().filters
+        ['tilt']
+        """
         return list(dict.fromkeys(r["filter"] for r in self.rows))
 
     @property
     def metrics(self) -> list[str]:
-        """Metric names in evaluation order."""
+        """Metric names in evaluation order.
+
+        >>> _demo_results().metrics
+        ['total', 'heading', 'inclination']
+        """
         return list(dict.fromkeys(r["metric"] for r in self.rows))
 
     def merge(self, other: Results) -> Results:
@@ -934,6 +968,10 @@ class Results:
 
         So evaluations of more parameter values, or of the same settings on more trials, can
         be combined (a trial evaluated twice with one setting keeps both rows: avoid that).
+
+        >>> r = _demo_results()
+        >>> len(r.merge(r).params)  # the same two settings
+        2
         """
         params = dict(self.params)
         remap: dict[tuple[str, int], int] = {}
@@ -958,7 +996,12 @@ class Results:
         )
 
     def values(self, filter: str, metric: str = "total") -> F64:
-        """A ``(settings, trials)`` array of one filter's metric, trials in ``trials()`` order."""
+        """A ``(settings, trials)`` array of one filter's metric, trials in ``trials()`` order.
+
+        >>> _demo_results().values("tilt", "total").round(6)
+        array([[2., 2.],
+               [1., 1.]])
+        """
         trials = self.trials()
         ti = {t: i for i, t in enumerate(trials)}
         ns = 1 + max((s for (f, s) in self.params if f == filter), default=-1)
@@ -971,7 +1014,11 @@ class Results:
         return out
 
     def trials(self) -> list[str]:
-        """Trial names in evaluation order."""
+        """Trial names in evaluation order.
+
+        >>> _demo_results().trials()
+        ['t1', 't2']
+        """
         return list(self.trial_groups)
 
     def _members(self, group: str) -> list[int]:
@@ -987,6 +1034,10 @@ class Results:
         This is BROAD's "same parameters for all trials" rule (the TAGP when ``group`` is
         ``all_trials`` and the metric is the total RMSE). Settings with a NaN on any trial of
         the group lose.
+
+        >>> b = _demo_results().best()["tilt"]
+        >>> b.setting, b.params, round(b.value, 6)
+        (1, {'err': 1.0}, 1.0)
         """
         out = {}
         idx = self._members(group)
@@ -998,7 +1049,11 @@ class Results:
         return out
 
     def per_trial_best(self, metric: str = "total") -> list[dict[str, Any]]:
-        """Per filter and trial, the setting with the lowest ``metric`` (the per-trial optimum)."""
+        """Per filter and trial, the setting with the lowest ``metric`` (the per-trial optimum).
+
+        >>> [(r["trial"], r["params"]) for r in _demo_results().per_trial_best()]
+        [('t1', 'err=1'), ('t2', 'err=1')]
+        """
         rows = []
         for f in self.filters:
             v = self.values(f, metric)
@@ -1026,6 +1081,9 @@ class Results:
         trials, or the first metric when there is no total); ``"per_trial"`` averages each
         trial's own optimum (BROAD's "minimum value" rows); a dict filter → setting index
         picks explicitly.
+
+        >>> [(r["group"], round(r["value"], 6)) for r in _demo_results().group_means(["total"])]
+        [('all_trials', 1.0), ('a', 1.0), ('b', 1.0)]
         """
         mets = list(metrics) if metrics is not None else self.metrics
         key = "total" if "total" in self.metrics else self.metrics[0]
@@ -1058,7 +1116,11 @@ class Results:
         return rows
 
     def to_pandas(self, expand_params: bool = True) -> Any:
-        """The rows as a ``pandas.DataFrame`` (parameters as their own columns by default)."""
+        """The rows as a ``pandas.DataFrame`` (parameters as their own columns by default).
+
+        >>> _demo_results().to_pandas().shape  # doctest: +SKIP
+        (12, 7)
+        """
         try:
             import pandas as pd
         except ImportError:
@@ -1066,7 +1128,11 @@ class Results:
         return pd.DataFrame(self._records(expand_params))
 
     def to_polars(self, expand_params: bool = True) -> Any:
-        """The rows as a ``polars.DataFrame`` (parameters as their own columns by default)."""
+        """The rows as a ``polars.DataFrame`` (parameters as their own columns by default).
+
+        >>> _demo_results().to_polars().shape  # doctest: +SKIP
+        (12, 7)
+        """
         try:
             import polars as pl
         except ImportError:
@@ -1084,7 +1150,14 @@ class Results:
         return out
 
     def to_csv(self, path: str | os.PathLike[str], expand_params: bool = True) -> None:
-        """Writes the tidy rows as CSV (no pandas needed)."""
+        """Writes the tidy rows as CSV (no pandas needed).
+
+        >>> import tempfile, os
+        >>> p = os.path.join(tempfile.mkdtemp(), "r.csv")
+        >>> _demo_results().to_csv(p)
+        >>> open(p).readline().strip()
+        'filter,setting,params,trial,metric,value,param_err'
+        """
         import csv
 
         recs = self._records(expand_params)
