@@ -408,3 +408,18 @@ def test_doc_examples_run(module) -> None:
     import doctest
 
     assert doctest.testmod(module).failed == 0
+
+
+def test_cli_optimise_on_broad(broad_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("vqf")
+    from imuflow.__main__ import main as imuflow_main
+
+    argv = ["evaluate", "--dataset", "broad", str(broad_dir), "--filters", "vqf", "vqf-offline"]
+    argv += ["--trials", "02", "--optimise", "vqf.tauAcc=0.5:20", "--out", str(tmp_path), "--no-figures"]
+    assert imuflow_main(argv) == 0
+    out = capsys.readouterr().out
+    assert "optimised vqf: tauAcc=" in out and "vqf-offline" in out
+    with open(tmp_path / "group_means.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["filter"] for r in rows} == {"vqf", "vqf-offline"}
+    assert all(np.isfinite(float(r["value"])) for r in rows)  # heading/inclination too, not only total

@@ -1217,6 +1217,9 @@ def optimise(
     0.3
     """
     fixed = dict(fixed or {})
+    mets = tuple(kwargs.pop("metrics", (metric,)))
+    if metric not in mets:
+        mets = (metric, *mets)
     names = list(bounds)
     if not names:
         raise ValueError("Expected `bounds` to name at least one parameter.")
@@ -1250,7 +1253,7 @@ def optimise(
         key = tuple(round(p[k], 12) for k in names)
         if key not in cache:
             spec = FilterSpec(base.name, base.factory, {k: [v] for k, v in {**fixed, **p}.items()}, base.mag)
-            res = evaluate(spec, recs, metrics=(metric,), **kwargs)
+            res = evaluate(spec, recs, metrics=mets, **kwargs)
             collected.append(res)
             v = float(np.mean(res.values(base.name, metric)[0, res._members(group)]))
             cache[key] = v if np.isfinite(v) else math.inf
@@ -1342,6 +1345,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="[FILTER.]PARAM=VALUES",
         help="parameter values: 1,2,3 or log:LOW:HIGH:N or lin:LOW:HIGH:N (repeatable)",
     )
+    p.add_argument(
+        "--optimise",
+        action="append",
+        default=[],
+        metavar="FILTER.PARAM=LOW:HIGH",
+        help="search PARAM of FILTER in [LOW, HIGH] by golden section (log scale) instead of a grid",
+    )
     p.add_argument("--trials", nargs="+", help="trial names or numbers (default: all)")
     p.add_argument("--groups", nargs="+", help="keep trials of these groups")
     p.add_argument("--metrics", nargs="+", default=list(METRICS))
@@ -1373,11 +1383,33 @@ def main(argv: Sequence[str] | None = None) -> int:
             if f not in grids:
                 p.error(f"--grid names filter {f!r}, which is not in --filters")
             grids[f][param] = _parse_values(rhs)
-    specs = {f: (f, grids[f]) for f in a.filters}
-    n = sum(len(expand(g)) for g in grids.values())
-    print(f"evaluating {len(a.filters)} filter(s), {n} setting(s), {len(ds)} trial(s) ...", flush=True)
-    res = evaluate(specs, ds, metrics=a.metrics, mag=not a.no_mag, workers=a.workers)
-    print(f"done in {res.wall_seconds:.1f} s")
+    bounds: dict[str, dict[str, tuple[float, float]]] = {}
+    for o in a.optimise:
+        lhs, sep, rhs = o.partition("=")
+        target, dot, param = lhs.rpartition(".")
+        lo, colon, hi = rhs.partition(":")
+        if not (sep and dot and colon) or target not in grids:
+            p.error(f"--optimise expects FILTER.PARAM=LOW:HIGH with FILTER in --filters, got {o!r}")
+        bounds.setdefault(target, {})[param] = (float(lo), float(hi))
+    specs = {f: (f, grids[f]) for f in a.filters if f not in bounds}
+    n = sum(len(expand(grids[f])) for f in specs)
+    print(f"evaluating {len(a.filters)} filter(s), {n} grid setting(s), {len(ds)} trial(s) ...", flush=True)
+    recs = list(ds)
+    t0 = time.perf_counter()
+    parts = []
+    if specs:
+        parts.append(evaluate(specs, recs, metrics=a.metrics, mag=not a.no_mag, workers=a.workers))
+    for f, b in bounds.items():
+        fixed = {k: v[0] for k, v in grids[f].items() if k not in b}
+        found = optimise(f, recs, b, fixed=fixed, metrics=a.metrics, mag=not a.no_mag, workers=a.workers)
+        print(
+            f"optimised {f}: {_fmt(found.params)} -> mean total {found.value:.3f}° ({found.evaluations} runs)"
+        )
+        parts.append(found.results)
+    res = parts[0]
+    for r in parts[1:]:
+        res = res.merge(r)
+    print(f"done in {time.perf_counter() - t0:.1f} s")
     from imuflow.report import markdown_report
 
     if a.out is not None:  # files first, so a closed stdout (| head) cannot lose them
