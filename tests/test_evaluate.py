@@ -360,16 +360,18 @@ def test_other_peers_are_in_the_enu_frame(broad_dir: Path, name: str) -> None:
     from imuflow.datasets import load_broad_trial
 
     rec = load_broad_trial("02", broad_dir)
-    n = 12000  # a short segment keeps the pure-Python peers fast
+    seg = slice(9000, 15000)  # 10 s of rest, then movement: short, so the pure-Python peers are fast
+    assert rec.mag is not None and rec.quat is not None
     short = Recording(
-        gyr=rec.gyr[:n],
-        acc=rec.acc[:n],
-        mag=rec.mag[:n],
+        gyr=rec.gyr[seg],
+        acc=rec.acc[seg],
+        mag=rec.mag[seg],
         rate=rec.rate,
-        quat=rec.quat[:n],
-        valid=rec.valid[:n] if rec.valid is not None else None,
+        quat=rec.quat[seg],
+        valid=None if rec.valid is None else rec.valid[seg],
         name="02-short",
     )
+    assert short.mask.sum() > 1000
     res = ev.evaluate(name, [short], workers=1)
     # a wrong earth frame shows as a heading error near 90° or 180°
     assert values(res, name, "heading")[0, 0] < 10.0
