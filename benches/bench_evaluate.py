@@ -83,6 +83,17 @@ def main() -> int:
     ds = datasets.load_broad(folder)
     recs, t_cold, _ = timed(lambda: list(ds))
     _, t_warm, _ = timed(lambda: list(ds))
+    import tempfile
+
+    npz = tempfile.mkdtemp(prefix="imuflow-npz-")
+    datasets.clear_cache()
+    _, t_fill, _ = timed(lambda: list(datasets.load_broad(folder, cache_dir=npz)))
+    datasets.clear_cache()
+    _, t_npz, _ = timed(lambda: list(datasets.load_broad(folder, cache_dir=npz)))
+    print(
+        f"npz cache folder: first read {t_fill * 1e3:.0f} ms (writes it), "
+        f"a new process reads {t_npz * 1e3:.0f} ms"
+    )
     n_samples = sum(len(r) for r in recs)
     print(
         f"\n{len(recs)} trials, {n_samples} samples; "
