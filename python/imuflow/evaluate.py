@@ -747,8 +747,9 @@ def evaluate(
     workers
         Parallel workers (default: the CPUs available); 1 runs in the calling thread.
     backend
-        ``"auto"`` (threads for GIL-releasing imuflow filters, ``run_many`` when available,
-        forked processes otherwise), ``"threads"``, ``"processes"`` or ``"serial"``.
+        ``"auto"``: imuflow filters through ``run_many`` (threads if it is missing), filters
+        with ``releases_gil = True`` on threads, everything else in forked processes (serial
+        where ``fork`` is unavailable); or force ``"threads"``, ``"processes"`` or ``"serial"``.
     on_error
         ``"raise"`` (default) stops at the first failing run with a message naming filter,
         parameters and trial; ``"nan"`` records NaN values and the message in ``Results.runs``.
