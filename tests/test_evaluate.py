@@ -198,7 +198,10 @@ def test_run_objects_classes_and_names() -> None:
 def test_parallel_backends_match_serial(backend: str) -> None:
     spec = (error_factory, {"err_deg": [0.0, 1.0, 3.0]})
     serial = ev.evaluate(spec, RECS, workers=1)
-    par = ev.evaluate(spec, RECS, workers=2, backend=backend)
+    seen: list[tuple[int, int]] = []
+    par = ev.evaluate(spec, RECS, workers=2, backend=backend, progress=lambda d, t: seen.append((d, t)))
+    assert seen[-1] == (9, 9) and all(t == 9 for _, t in seen)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
     assert [(r["setting"], r["trial"], r["metric"]) for r in par.rows] == [
         (r["setting"], r["trial"], r["metric"]) for r in serial.rows
     ]

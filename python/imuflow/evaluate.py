@@ -39,6 +39,7 @@ import itertools
 import math
 import multiprocessing as mp
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -722,6 +723,7 @@ def evaluate(
     workers: int | None = None,
     backend: str = "auto",
     on_error: str = "raise",
+    progress: Callable[[int, int], None] | None = None,
 ) -> Results:
     """Runs every filter × parameter setting on every recording and scores it (BROAD metrics).
 
@@ -753,6 +755,8 @@ def evaluate(
     on_error
         ``"raise"`` (default) stops at the first failing run with a message naming filter,
         parameters and trial; ``"nan"`` records NaN values and the message in ``Results.runs``.
+    progress
+        Called as ``progress(done, total)`` (runs) in the calling thread as results arrive.
 
     Returns
     -------
@@ -792,13 +796,22 @@ def evaluate(
         mode: [(ci, ti) for ci, c in enumerate(cands) if c.mode == mode for ti in range(len(recs))]
         for mode in ("serial", "threads", "processes", "run_many")
     }
+    total = sum(len(u) for u in units.values())
+
     outs: list[dict[str, Any]] = []
+
+    def add(more: Iterable[dict[str, Any]]) -> None:
+        outs.extend(more)
+        if progress is not None:
+            progress(len(outs), total)
+
     t0 = time.perf_counter()
     if units["processes"]:
         work = units["processes"]
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
         if ctx is None or nw == 1 or len(work) == 1:
-            outs += [_unit(job, ci, ti) for ci, ti in work]
+            for ci, ti in work:
+                add([_unit(job, ci, ti)])
         else:
             size = max(1, len(work) // (nw * 4))
             chunks = [work[i : i + size] for i in range(0, len(work), size)]
@@ -806,14 +819,15 @@ def evaluate(
             try:
                 with ctx.Pool(min(nw, len(chunks)), initializer=_worker_init) as pool:
                     for part in pool.imap_unordered(_process_chunk, chunks):
-                        outs += part
+                        add(part)
             finally:
                 _JOB = None
-    if units["serial"]:
-        outs += [_unit(job, ci, ti) for ci, ti in units["serial"]]
+    for ci, ti in units["serial"]:
+        add([_unit(job, ci, ti)])
     if units["threads"]:
         with ThreadPoolExecutor(nw) as ex:
-            outs += list(ex.map(lambda u: _unit(job, *u), units["threads"]))
+            for o in ex.map(lambda u: _unit(job, *u), units["threads"]):
+                add([o])
     if units["run_many"]:
         rm = _run_many()
         assert rm is not None
@@ -827,7 +841,7 @@ def evaluate(
         try:
             with ThreadPoolExecutor(max(1, min(2, len(cis)))) as ex:
                 for part in ex.map(lambda ci: _run_many_candidate(job, ci, rm), cis):
-                    outs += part
+                    add(part)
         finally:
             set_num_threads(before)
     wall = time.perf_counter() - t0
@@ -1323,6 +1337,12 @@ def _parse_values(text: str) -> list[Any]:
     return out
 
 
+def _progress(done: int, total: int) -> None:
+    if sys.stderr.isatty():
+        sys.stderr.write(f"\r{done}/{total} runs" + ("\n" if done == total else ""))
+        sys.stderr.flush()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``imuflow evaluate``: evaluates filters on a dataset and writes a report.
 
@@ -1399,7 +1419,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     parts = []
     if specs:
-        parts.append(evaluate(specs, recs, metrics=a.metrics, mag=not a.no_mag, workers=a.workers))
+        parts.append(
+            evaluate(specs, recs, metrics=a.metrics, mag=not a.no_mag, workers=a.workers, progress=_progress)
+        )
     for f, b in bounds.items():
         fixed = {k: v[0] for k, v in grids[f].items() if k not in b}
         found = optimise(f, recs, b, fixed=fixed, metrics=a.metrics, mag=not a.no_mag, workers=a.workers)
