@@ -428,3 +428,26 @@ def test_cli_optimise_on_broad(broad_dir: Path, tmp_path: Path, capsys: pytest.C
         rows = list(csv.DictReader(f))
     assert {r["filter"] for r in rows} == {"vqf", "vqf-offline"}
     assert all(np.isfinite(float(r["value"])) for r in rows)  # heading/inclination too, not only total
+
+
+def test_irregular_recordings_pass_timestamps_or_a_median_rate() -> None:
+    r = RECS[0]
+    t = np.cumsum(np.full(len(r), 0.01))
+    t[::7] += 0.002  # slightly irregular
+    irregular = Recording(
+        gyr=r.gyr, acc=r.acc, mag=r.mag, timestamps=np.sort(t), quat=r.quat, valid=r.valid, name="irr"
+    )
+    rates: list[float] = []
+
+    def est(gyr, acc, mag, rate):
+        rates.append(rate)
+        return REF[float(gyr[0, 0])]
+
+    class TimedFilter:
+        def run(self, gyr, acc, mag=None, *, rate=None, timestamps=None):
+            assert rate is None and timestamps is not None and len(timestamps) == len(gyr)
+            return types.SimpleNamespace(quat=REF[float(gyr[0, 0])])
+
+    res = ev.evaluate({"e": est, "t": TimedFilter()}, [irregular], workers=1)
+    assert rates[0] == pytest.approx(1 / np.median(np.diff(irregular.time)))
+    np.testing.assert_allclose(values(res, "t", "total"), 0.0, atol=1e-6)
