@@ -105,7 +105,26 @@ def markdown_report(results: Results, group_order: Sequence[str] | None = None) 
             "",
             _md(group_table(results, key, "per_trial", group_order)),
         ]
+    parts += ["", _provenance(results)]
     return "\n".join(parts) + "\n"
+
+
+def _provenance(results: Results) -> str:
+    """Versions and timing, so a table can be reproduced."""
+    import platform
+    from importlib import metadata
+
+    vers = []
+    for pkg in ("imuflow", "numpy", "vqf", "imufusion", "ahrs"):
+        try:
+            vers.append(f"{pkg} {metadata.version(pkg)}")
+        except metadata.PackageNotFoundError:
+            continue
+    n_runs = len(results.runs)
+    return (
+        f"_{len(results.trials())} trials, {n_runs} runs in {results.wall_seconds:.1f} s; "
+        f"{', '.join(vers)}; Python {platform.python_version()}._"
+    )
 
 
 def _params(p: dict[str, Any]) -> str:
