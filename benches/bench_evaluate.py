@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from imuflow import datasets
 from imuflow import evaluate as ev
 from imuflow import metrics as me

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from imuflow import datasets as ds
 from imuflow.recording import Recording
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from imuflow import evaluate as ev
 from imuflow import metrics as me
 from imuflow import report

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from imuflow import metrics as me
 from imuflow import rotation as rot
 from imuflow.errors import ShapeError
