@@ -157,6 +157,15 @@ pub fn from_euler(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>> {
 
 /// Quaternions to Euler angles (rad), with the number of gimbal-locked rows. The method only
 /// takes ratios of components, so any non-zero norm gives the angles of the normalised quaternion.
+///
+/// ```
+/// use imuflow::rotation::{Sequence, from_euler, to_euler};
+/// let zyx = Sequence::parse("ZYX").unwrap();
+/// let q = from_euler(&zyx, &[[0.3, 0.2, 0.1], [0.3, std::f64::consts::FRAC_PI_2, 0.1]]).unwrap();
+/// let (angles, locked) = to_euler(&zyx, &q).unwrap();
+/// assert!((angles[0][0] - 0.3).abs() < 1e-12);
+/// assert_eq!(locked, 1); // the second row sits at pitch 90°
+/// ```
 pub fn to_euler(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
     let out = map_rows(
         &[Input::new("q", q)],

@@ -143,6 +143,13 @@ pub fn to_matrix(q: &[Quat]) -> Result<Vec<Mat3>> {
 /// Rotation matrices to unit quaternions (w ≥ 0). A matrix whose [`orthonormality_error`]
 /// exceeds `atol` is an error, so a scaled, sheared or reflecting matrix is never silently
 /// turned into some rotation.
+///
+/// ```
+/// use imuflow::rotation::{from_matrix, matrix::rz_one};
+/// let q = from_matrix(&[rz_one(std::f64::consts::PI)], 1e-9).unwrap();
+/// assert!((q[0][3] - 1.0).abs() < 1e-15); // 180° about z
+/// assert!(from_matrix(&[[2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]], 1e-9).is_err());
+/// ```
 pub fn from_matrix(m: &[Mat3], atol: f64) -> Result<Vec<Quat>> {
     map_rows(
         &[Input::new("matrix", m)],

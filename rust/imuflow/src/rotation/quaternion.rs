@@ -98,6 +98,12 @@ fn check_unit(arg: &'static str) -> impl Fn(usize) -> Error {
 }
 
 /// Hamilton product `p ⊗ q` row by row (one row broadcasts). Not normalised.
+///
+/// ```
+/// // i ⊗ j = k
+/// let k = imuflow::rotation::multiply(&[[0.0, 1.0, 0.0, 0.0]], &[[0.0, 0.0, 1.0, 0.0]]).unwrap();
+/// assert_eq!(k, vec![[0.0, 0.0, 0.0, 1.0]]);
+/// ```
 pub fn multiply(p: &[Quat], q: &[Quat]) -> Result<Vec<Quat>> {
     let inp = [Input::new("p", p), Input::new("q", q)];
     map_rows(&inp, |i| row(&(quat(&at(p, i)) * quat(&at(q, i)))), never_invalid)
@@ -127,6 +133,14 @@ pub fn normalize(q: &[Quat]) -> Result<Vec<Quat>> {
 
 /// Rotates vectors `v` by orientations `q` (normalised first): `q ⊗ v ⊗ q*`, or with
 /// `inverse` `q* ⊗ v ⊗ q` (global to sensor frame).
+///
+/// ```
+/// use imuflow::rotation::rotate;
+/// let half = std::f64::consts::FRAC_1_SQRT_2;
+/// let yaw90 = [half, 0.0, 0.0, half];
+/// let v = rotate(&[yaw90], &[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], false).unwrap();
+/// assert!((v[0][1] - 1.0).abs() < 1e-15 && (v[1][0] + 1.0).abs() < 1e-15);
+/// ```
 pub fn rotate(q: &[Quat], v: &[Vec3], inverse: bool) -> Result<Vec<Vec3>> {
     let inp = [Input::new("q", q), Input::new("v", v)];
     map_rows(
@@ -226,6 +240,11 @@ pub fn make_continuous(q: &[Quat]) -> Result<Vec<Quat>> {
 /// "Averaging Quaternions", J. Guid. Control Dyn. 30(4)): the principal eigenvector of
 /// `Σ wᵢ qᵢ qᵢᵀ` over normalised `qᵢ`. Sign-invariant; NaN rows (or NaN weights) are left out.
 /// Returns NaN when no row is left; negative or all-zero weights are an error.
+///
+/// ```
+/// let m = imuflow::rotation::mean(&[[1.0, 0.0, 0.0, 0.0], [-1.0, 0.0, 0.0, 0.0]], None).unwrap();
+/// assert_eq!(m, [1.0, 0.0, 0.0, 0.0]);
+/// ```
 pub fn mean(q: &[Quat], weights: Option<&[f64]>) -> Result<Quat> {
     if let Some(w) = weights {
         if w.len() != q.len() {
