@@ -7,6 +7,7 @@
 mod convert;
 mod errors;
 mod rotation;
+mod simulate;
 
 use pyo3::prelude::*;
 
@@ -26,6 +27,7 @@ fn num_threads() -> usize {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     rotation::register(m)?;
+    simulate::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     Ok(())

@@ -21,3 +21,4 @@ pub mod rotation;
 
 pub use batch::{num_threads, set_num_threads};
 pub use error::{Error, Result};
+pub mod simulate;
