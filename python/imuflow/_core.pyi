@@ -5,7 +5,6 @@ from numpy.typing import NDArray
 
 _F = NDArray[np.float64]
 
-
 class ImuflowError(ValueError): ...
 class ShapeError(ImuflowError): ...
 class NonFiniteError(ImuflowError): ...
@@ -41,3 +40,46 @@ def quat_from_rotvec(rotvec: _F) -> _F: ...
 def quat_to_rotvec(q: _F) -> _F: ...
 def quat_from_axis_angle(axis: _F, angle: _F) -> _F: ...
 def quat_to_axis_angle(q: _F) -> tuple[_F, _F]: ...
+
+# simulate
+_Motion = tuple[_F, _F, _F, _F]
+_Truth = tuple[_F, _F, _F, _F, _F]
+
+def sim_seed_fig8(
+    duration: float, rate: float, amplitude: float, period: float, rest: float, initial: _F
+) -> _Motion: ...
+def sim_stationary(duration: float, rate: float, quat: _F, pos: _F) -> _Motion: ...
+def sim_random_motion(
+    duration: float,
+    rate: float,
+    seed: int,
+    peak_rate: float,
+    peak_acc: float,
+    bandwidth: float,
+    components: int,
+    initial: _F | None = None,
+) -> _Motion: ...
+def sim_ideal(
+    quat: _F,
+    pos: _F,
+    acc: _F | None,
+    next_quat: _F | None,
+    rate: float,
+    ned: bool,
+    gravity: float,
+    field: tuple[float, float, float],
+) -> tuple[_F, _F, _F]: ...
+def sim_simulate(
+    quat: _F,
+    pos: _F,
+    acc: _F | None,
+    next_quat: _F | None,
+    rate: float,
+    ned: bool,
+    gravity: float,
+    field: tuple[float, float, float],
+    errors: _F,
+    disturbances: _F,
+    seed: int,
+) -> tuple[_F, _F, _F, _F | None, NDArray[np.bool_], list[_Truth], tuple[_F, _F, _F]]: ...
+def sim_integrate(q0: _F, gyr: _F, rate: float) -> _F: ...

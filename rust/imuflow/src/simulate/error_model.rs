@@ -174,10 +174,10 @@ impl SensorErrors {
         if self.bias_instability > 0.0 && !(self.bias_tau.is_finite() && self.bias_tau > 0.0) {
             return Err(bad("bias_tau", self.bias_tau));
         }
-        if !(self.range > 0.0) {
+        if self.range.is_nan() || self.range <= 0.0 {
             return Err(bad("range", self.range));
         }
-        if !(self.bandwidth > 0.0) {
+        if self.bandwidth.is_nan() || self.bandwidth <= 0.0 {
             return Err(bad("bandwidth", self.bandwidth));
         }
         if (0..3).any(|i| self.misalignment[4 * i] != 0.0) {
@@ -288,7 +288,10 @@ impl ImuErrors {
         self.acc.check("errors.acc")?;
         self.mag.check("errors.mag")?;
         if !self.hard_iron.iter().chain(&self.soft_iron).all(|x| x.is_finite()) {
-            return Err(Error::Value { arg: "errors", msg: "`hard_iron` and `soft_iron` must be finite.".into() });
+            return Err(Error::Value {
+                arg: "errors",
+                msg: "`hard_iron` and `soft_iron` must be finite.".into(),
+            });
         }
         if !(0.0..=1.0).contains(&self.drop_probability) {
             return Err(Error::Value {
@@ -297,7 +300,10 @@ impl ImuErrors {
             });
         }
         if !(self.jitter.is_finite() && self.jitter >= 0.0) {
-            return Err(Error::Value { arg: "errors", msg: format!("`jitter` must be ≥ 0, got {}.", self.jitter) });
+            return Err(Error::Value {
+                arg: "errors",
+                msg: format!("`jitter` must be ≥ 0, got {}.", self.jitter),
+            });
         }
         for d in &self.disturbances {
             if !(d.start.is_finite() && d.stop.is_finite() && d.field.iter().all(|x| x.is_finite())) {
@@ -396,7 +402,8 @@ pub fn corrupt(x: &mut [Vec3], e: &SensorErrors, rate: f64, seed: u64, sensor: u
         let u = *v;
         for i in 0..3 {
             // 2. gain, 3. bias, 4. noise
-            let mut y = m[3 * i] * u[0] + m[3 * i + 1] * u[1] + m[3 * i + 2] * u[2] + bias[i] + d[i] + sigma * n[i];
+            let mut y =
+                m[3 * i] * u[0] + m[3 * i + 1] * u[1] + m[3 * i + 2] * u[2] + bias[i] + d[i] + sigma * n[i];
             // 5. quantisation, then saturation (so a clipped value is exactly ±range)
             if quantise {
                 y = (y / e.resolution).round() * e.resolution;

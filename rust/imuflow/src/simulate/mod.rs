@@ -42,7 +42,10 @@ pub fn ideal(motion: &Motion, frame: Frame, gravity: f64, field: &MagneticField)
         return Err(Error::Value { arg: "gravity", msg: format!("expected m/s² ≥ 0, got {gravity}.") });
     }
     if !(field.strength.is_finite() && field.dip.is_finite() && field.declination.is_finite()) {
-        return Err(Error::Value { arg: "field", msg: "expected finite strength, dip and declination.".into() });
+        return Err(Error::Value {
+            arg: "field",
+            msg: "expected finite strength, dip and declination.".into(),
+        });
     }
     let fd;
     let acc_g = match &motion.acc {

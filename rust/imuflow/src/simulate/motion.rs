@@ -31,7 +31,10 @@ pub struct Motion {
 
 fn samples(duration: f64, rate: f64) -> Result<usize> {
     if !(rate.is_finite() && rate > 0.0) {
-        return Err(Error::Value { arg: "rate", msg: format!("expected a positive number of Hz, got {rate}.") });
+        return Err(Error::Value {
+            arg: "rate",
+            msg: format!("expected a positive number of Hz, got {rate}."),
+        });
     }
     if !(duration.is_finite() && duration > 0.0) {
         return Err(Error::Value {
@@ -40,7 +43,7 @@ fn samples(duration: f64, rate: f64) -> Result<usize> {
         });
     }
     let n = (duration * rate).round();
-    if n < 1.0 || n > 1e10 {
+    if !(1.0..=1e10).contains(&n) {
         return Err(Error::Value { arg: "duration", msg: format!("gives {n} samples at {rate} Hz.") });
     }
     Ok(n as usize)
@@ -75,12 +78,22 @@ fn unit_quat(arg: &'static str, q: Quat) -> Result<Quat> {
 /// y axis, `θ(τ) = A·sin(2πτ/period)·sin(πτ/T)` over the `T = duration − 2·rest` s of motion
 /// (zero angle and rate at both ends), then `rest` s at rest again; `q = initial ⊗ Ry(θ)`.
 /// `amplitude` in rad, times in s. The position stays at the origin.
-pub fn seed_fig8(duration: f64, rate: f64, amplitude: f64, period: f64, rest: f64, initial: Quat) -> Result<Motion> {
+pub fn seed_fig8(
+    duration: f64,
+    rate: f64,
+    amplitude: f64,
+    period: f64,
+    rest: f64,
+    initial: Quat,
+) -> Result<Motion> {
     let n = samples(duration, rate)?;
     let period = positive("period", period)?;
     let rest = non_negative("rest", rest)?;
     if !amplitude.is_finite() {
-        return Err(Error::Value { arg: "amplitude", msg: format!("expected a finite angle, got {amplitude}.") });
+        return Err(Error::Value {
+            arg: "amplitude",
+            msg: format!("expected a finite angle, got {amplitude}."),
+        });
     }
     let moving = duration - 2.0 * rest;
     if moving <= 0.0 {
@@ -153,6 +166,20 @@ impl Sines {
         }
         v
     }
+
+    /// `(Σ a·sin(·), Σ a/(2πf)²·sin(·))`: acceleration and position from the same sines.
+    fn eval_acc_pos(&self, t: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (mut a, mut p) = (Vector3::zeros(), Vector3::zeros());
+        for c in 0..self.f.len() {
+            for j in 0..3 {
+                let w = 2.0 * PI * self.f[c][j];
+                let s = self.amp[c][j] * (w * t + self.phase[c][j]).sin();
+                a[j] += s;
+                p[j] += s / (w * w);
+            }
+        }
+        (a, p)
+    }
 }
 
 /// A smooth random 3D motion, deterministic per `seed`.
@@ -211,14 +238,15 @@ pub fn random_motion(
     let next = [q.w, q.i, q.j, q.k];
 
     // Position amplitude a/(2πf)², so each component contributes acceleration amplitude a.
-    let omega2 = |f: f64| (2.0 * PI * f).powi(2);
-    let acc: Vec<Vector3<f64>> = (0..n).map(|k| -tra.eval(k as f64 * dt, |_| 1.0)).collect();
+    let (acc, pos): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) =
+        (0..n).map(|k| tra.eval_acc_pos(k as f64 * dt)).map(|(a, p)| (-a, p)).unzip();
     let top = acc.iter().map(|a| a.norm()).fold(0.0, f64::max);
     let s = if top > 0.0 { peak_acc / top } else { 0.0 };
-    let p0 = tra.eval(0.0, |f| 1.0 / omega2(f));
-    let pos = (0..n)
-        .map(|k| {
-            let p = (tra.eval(k as f64 * dt, |f| 1.0 / omega2(f)) - p0) * s;
+    let p0 = tra.eval_acc_pos(0.0).1;
+    let pos = pos
+        .iter()
+        .map(|p| {
+            let p = (p - p0) * s;
             [p.x, p.y, p.z]
         })
         .collect();

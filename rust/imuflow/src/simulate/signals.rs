@@ -65,20 +65,24 @@ pub fn body_rate(q: &[Quat], next: Option<Quat>, rate: f64) -> Vec<Vec3> {
     let n = q.len();
     let mut out = Vec::with_capacity(n);
     for k in 0..n {
-        let b = if k + 1 < n {
-            Some(q[k + 1])
-        } else {
-            next
-        };
+        let b = if k + 1 < n { Some(q[k + 1]) } else { next };
         match b {
             Some(b) => {
-                let w = log_rotvec(&(quat(&q[k]).conjugate() * quat(&b))) * rate;
+                let w = log_rotvec(&relative(&q[k], &b)) * rate;
                 out.push([w.x, w.y, w.z]);
             }
             None => out.push(if k > 0 { out[k - 1] } else { [0.0; 3] }),
         }
     }
     out
+}
+
+/// `p* ⊗ q`, written as `(p_w q_w + p_v·q_v, p_w q_v − q_w p_v − p_v × q_v)` so that equal
+/// inputs give exactly zero vector part (a sensor at rest reads exactly zero rate).
+#[inline]
+fn relative(p: &Quat, q: &Quat) -> nalgebra::Quaternion<f64> {
+    let (pv, qv) = (Vector3::new(p[1], p[2], p[3]), Vector3::new(q[1], q[2], q[3]));
+    nalgebra::Quaternion::from_parts(p[0] * q[0] + pv.dot(&qv), qv * p[0] - pv * q[0] - pv.cross(&qv))
 }
 
 /// Strapdown integration `q_{k+1} = q_k ⊗ exp(ω_k δt)` from `q0`: the inverse of [`body_rate`].
@@ -150,7 +154,10 @@ pub fn in_sensor_frame(q: &[Quat], v_g: Vec3) -> Vec<Vec3> {
 /// Checks a motion's orientation and position samples and returns unit quaternions.
 pub fn checked_motion(q: &[Quat], pos: &[Vec3], rate: f64) -> Result<Vec<Quat>> {
     if !(rate.is_finite() && rate > 0.0) {
-        return Err(Error::Value { arg: "rate", msg: format!("expected a positive number of Hz, got {rate}.") });
+        return Err(Error::Value {
+            arg: "rate",
+            msg: format!("expected a positive number of Hz, got {rate}."),
+        });
     }
     if q.len() != pos.len() {
         return Err(Error::Length { args: ("quat", "pos"), got: (q.len(), pos.len()) });
