@@ -4,15 +4,16 @@ A Rust core (nalgebra) behind a NumPy API. Modules:
 
 * :mod:`imuflow.rotation` — quaternions, rotation matrices, Euler angles (seed §III).
 * :mod:`imuflow.errors` — the exceptions, all :class:`ValueError` subclasses.
+* :mod:`imuflow.sensors` — Allan deviation, static calibration, sensor selection (seed §II).
 * :mod:`imuflow.simulate` — IMU simulator with a sensor-error model (ground truth for tests).
 
 Quaternions are scalar first ``(w, x, y, z)``; an orientation maps sensor-frame vectors into the
 global frame (ENU by default). Inputs are SI units: rad/s, m/s², seconds.
 """
 
-from imuflow import errors, rotation, simulate
+from imuflow import errors, rotation, sensors, simulate
 from imuflow._core import num_threads, set_num_threads
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "errors", "num_threads", "rotation", "set_num_threads", "simulate"]
+__all__ = ["__version__", "errors", "num_threads", "rotation", "sensors", "set_num_threads", "simulate"]

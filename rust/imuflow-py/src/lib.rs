@@ -7,6 +7,7 @@
 mod convert;
 mod errors;
 mod rotation;
+mod sensors;
 mod simulate;
 
 use pyo3::prelude::*;
@@ -28,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     rotation::register(m)?;
     simulate::register(m)?;
+    sensors::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     Ok(())

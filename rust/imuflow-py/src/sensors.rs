@@ -1,0 +1,78 @@
+//! Bindings of `imuflow::sensors`: Allan deviation and static calibration.
+
+use crate::convert::{flat, rows, run, to_array};
+use imuflow::sensors::{allan, calibration as cal};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+
+type In<'py> = PyReadonlyArrayDyn<'py, f64>;
+type Arr<'py> = Bound<'py, PyArray2<f64>>;
+
+#[pyfunction]
+fn sens_allan_m(n: usize, per_decade: usize) -> Vec<usize> {
+    allan::allan_m(n, per_decade)
+}
+
+/// `data` is (N, K); returns the deviations (T, K) and the number of terms (T,).
+#[pyfunction]
+fn sens_adev<'py>(
+    py: Python<'py>,
+    data: In<'py>,
+    rate: f64,
+    m: Vec<usize>,
+) -> PyResult<(Arr<'py>, Bound<'py, PyArray1<u64>>)> {
+    let width = if data.ndim() == 2 { data.shape()[1] } else { 1 };
+    let d = flat(&data, "data")?;
+    let (dev, terms) = run(py, || allan::overlapping_adev(d, width, rate, &m))?;
+    let t = m.len();
+    let dev = PyArray1::from_vec(py, dev).reshape([t, width])?;
+    Ok((dev, PyArray1::from_vec(py, terms.into_iter().map(|x| x as u64).collect())))
+}
+
+#[pyfunction]
+#[pyo3(signature = (gyr, acc, window, threshold, acc_threshold))]
+fn sens_gyro_bias<'py>(
+    py: Python<'py>,
+    gyr: In<'py>,
+    acc: Option<In<'py>>,
+    window: usize,
+    threshold: f64,
+    acc_threshold: f64,
+) -> PyResult<(Arr<'py>, Arr<'py>, f64, usize)> {
+    let g = rows::<3>(&gyr, "gyr")?;
+    let a = acc.as_ref().map(|a| rows::<3>(a, "acc")).transpose()?;
+    let r = run(py, || cal::gyro_bias(g, a, window, threshold, acc_threshold))?;
+    Ok((to_array(py, vec![r.bias])?, to_array(py, vec![r.std])?, r.departure, r.samples))
+}
+
+#[pyfunction]
+fn sens_acc_calibration<'py>(
+    py: Python<'py>,
+    means: In<'py>,
+    gravity: f64,
+) -> PyResult<(Arr<'py>, Arr<'py>, f64)> {
+    let m = rows::<3>(&means, "positions")?;
+    let r = run(py, || cal::accelerometer(m, gravity))?;
+    Ok((to_array(py, vec![r.bias])?, to_array(py, vec![r.scale])?, r.rms))
+}
+
+#[pyfunction]
+#[pyo3(signature = (mag, radius=None))]
+fn sens_mag_calibration<'py>(
+    py: Python<'py>,
+    mag: In<'py>,
+    radius: Option<f64>,
+) -> PyResult<(Arr<'py>, Arr<'py>, f64, f64)> {
+    let m = rows::<3>(&mag, "mag")?;
+    let r = run(py, || cal::magnetometer(m, radius))?;
+    Ok((to_array(py, vec![r.hard_iron])?, to_array(py, vec![r.correction])?, r.radius, r.rms))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(sens_allan_m, m)?)?;
+    m.add_function(wrap_pyfunction!(sens_adev, m)?)?;
+    m.add_function(wrap_pyfunction!(sens_gyro_bias, m)?)?;
+    m.add_function(wrap_pyfunction!(sens_acc_calibration, m)?)?;
+    m.add_function(wrap_pyfunction!(sens_mag_calibration, m)?)?;
+    Ok(())
+}
