@@ -179,3 +179,9 @@ def test_check_sensor_applies_the_seed_criteria():
     failed = {c.name for c in r.checks if c.ok is False}
     assert failed == {"acc_range", "acc_bandwidth"}
     assert {c.name for c in r.checks if c.ok is None} == {"gyr_range", "gyr_bandwidth"}
+
+
+def test_module_doctests_run():
+    import doctest
+
+    assert doctest.testmod(sensors).failed == 0

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from imuflow import _core, errors
 from imuflow import simulate as sim
 from scipy.signal import lfilter
@@ -289,3 +291,18 @@ def test_bad_input_names_the_argument():
         e = IDEAL()
         e.acc.misalignment = np.zeros(4)
         sim.simulate(m, e)
+
+
+def test_module_doctests_run():
+    import doctest
+
+    assert doctest.testmod(sim).failed == 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32), peak=st.floats(0.1, 20.0), rate=st.sampled_from([50.0, 100.0, 400.0]))
+def test_any_random_motion_integrates_back(seed, peak, rate):
+    m = sim.random_motion(2.0, rate, seed=seed, peak_rate=peak, bandwidth=min(5.0, rate / 4))
+    back = _core.sim_integrate(m.quat[0], sim.ideal(m).gyr, m.rate)
+    rel = _rot(back).inv() * _rot(m.quat)
+    assert np.abs(rel.as_rotvec()).max() < 1e-9
