@@ -160,8 +160,8 @@ def allan_deviation(
     ``signal``, ``"gyr"`` or ``"acc"``, at its ``rate``). ``taus``: ``"log"`` (about
     ``per_decade`` averaging times per decade), ``"octave"`` (``m = 2^k``), ``"all"`` (every
     ``m``), or an array of times in s (rounded to whole samples). NaN (a gap) raises an error:
-    the estimator needs a gap-free record. Runs in Rust without the GIL: about 0.12 s per
-    channel for 10⁶ samples, 1.2 s for 10⁷ (~11× allantools; ``benches/bench_allan.py``).
+    the estimator needs a gap-free record. Runs in Rust without the GIL: about 0.9 s per
+    channel for 10⁷ samples at ~64 averaging times (~15× allantools; ``benches/bench_allan.py``).
 
     >>> rng = np.random.default_rng(1)
     >>> a = allan_deviation(rng.normal(0, 1, 10_000), rate=1.0, taus=[1, 10])

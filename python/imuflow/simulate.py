@@ -27,6 +27,7 @@ it is not provided here.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -498,7 +499,7 @@ def simulate(
         "seed": seed,
         "gravity": float(gravity),
         "field": f,
-        "settings": errors,
+        "settings": copy.deepcopy(errors),
         "ideal": IdealSignals(*ide),
         "errors": terms,
     }

@@ -10,6 +10,9 @@
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
+/// Start indices per cache block (8192 values = 64 KiB).
+const BLOCK: usize = 1 << 13;
+
 /// Averaging factors `m` (τ = m·δt) spaced evenly in log over `1..=⌊(n−1)/2⌋`, about
 /// `per_decade` per decade, unique and increasing.
 pub fn allan_m(n: usize, per_decade: usize) -> Vec<usize> {
@@ -77,32 +80,52 @@ pub fn overlapping_adev(
         }
         phase[n] = acc;
         let x = &phase;
-        let one = |&m: &usize| -> f64 {
-            let terms = n + 1 - 2 * m;
-            let (a, b, c2) = (&x[..terms], &x[m..m + terms], &x[2 * m..2 * m + terms]);
-            // Four partial sums break the dependency chain (and vectorise).
-            let mut s = [0.0f64; 4];
-            let chunks = terms / 4;
-            for j in 0..chunks {
-                for l in 0..4 {
-                    let i = 4 * j + l;
-                    let d = c2[i] - 2.0 * b[i] + a[i];
-                    s[l] += d * d;
-                }
-            }
-            for i in 4 * chunks..terms {
-                let d = c2[i] - 2.0 * b[i] + a[i];
-                s[0] += d * d;
-            }
-            let tau = m as f64 * dt;
-            (((s[0] + s[1]) + (s[2] + s[3])) / (2.0 * tau * tau * terms as f64)).sqrt()
+        // Sums of squared second differences over start indices in [lo, hi), for every m.
+        // Blocking keeps x[lo..hi] in cache across all m: two memory streams per m, not three.
+        let block = |lo: usize, hi: usize| -> Vec<f64> {
+            m.iter()
+                .map(|&m| {
+                    let hi = hi.min(n + 1 - 2 * m);
+                    if lo >= hi {
+                        return 0.0;
+                    }
+                    let (a, b, c2) = (&x[lo..hi], &x[lo + m..hi + m], &x[lo + 2 * m..hi + 2 * m]);
+                    // Four partial sums break the dependency chain (and vectorise).
+                    let mut s = [0.0f64; 4];
+                    let len = hi - lo;
+                    let chunks = len / 4;
+                    for j in 0..chunks {
+                        for l in 0..4 {
+                            let i = 4 * j + l;
+                            let d = c2[i] - 2.0 * b[i] + a[i];
+                            s[l] += d * d;
+                        }
+                    }
+                    for i in 4 * chunks..len {
+                        let d = c2[i] - 2.0 * b[i] + a[i];
+                        s[0] += d * d;
+                    }
+                    (s[0] + s[1]) + (s[2] + s[3])
+                })
+                .collect()
         };
-        let dev: Vec<f64> = if crate::num_threads() > 1 && n * m.len() > 1 << 20 {
-            crate::batch::pool().install(|| m.par_iter().map(one).collect())
+        let add = |mut a: Vec<f64>, b: Vec<f64>| {
+            a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+            a
+        };
+        let starts: Vec<usize> = (0..n).step_by(BLOCK).collect();
+        let run = |&lo: &usize| block(lo, (lo + BLOCK).min(n));
+        let zero = || vec![0.0; m.len()];
+        let sums = if crate::num_threads() > 1 && n * m.len() > 1 << 20 {
+            crate::batch::pool().install(|| starts.par_iter().map(run).reduce(zero, add))
         } else {
-            m.iter().map(one).collect()
+            starts.iter().map(run).fold(zero(), add)
         };
-        for (i, d) in dev.into_iter().enumerate() {
+        let dev = m.iter().zip(&sums).map(|(&m, s)| {
+            let tau = m as f64 * dt;
+            (s / (2.0 * tau * tau * (n + 1 - 2 * m) as f64)).sqrt()
+        });
+        for (i, d) in dev.enumerate() {
             out[i * width + c] = d;
         }
     }

@@ -155,30 +155,38 @@ impl Sines {
         s
     }
 
-    /// `Σ a·w(f)·sin(2πft + φ)` per axis, with `w` a weight of the frequency.
-    fn eval(&self, t: f64, w: impl Fn(f64) -> f64) -> Vector3<f64> {
-        let mut v = Vector3::zeros();
-        for c in 0..self.f.len() {
-            for j in 0..3 {
-                let f = self.f[c][j];
-                v[j] += self.amp[c][j] * w(f) * (2.0 * PI * f * t + self.phase[c][j]).sin();
+    /// `(Σ a·sin(2πf t_k + φ), Σ a/(2πf)²·sin(2πf t_k + φ))` per axis on the grid
+    /// `t_k = t0 + k·dt`, `k < n`: the sum and its double integral (negated), from one set of
+    /// sines. The sines advance by a rotation recurrence, re-synchronised with exact `sin_cos`
+    /// every 512 samples so rounding cannot accumulate (error ≲ 1e-13).
+    fn grid(&self, n: usize, t0: f64, dt: f64) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let k = self.f.len() * 3;
+        let w: Vec<f64> = self.f.iter().flatten().map(|f| 2.0 * PI * f).collect();
+        let ph: Vec<f64> = self.phase.iter().flatten().copied().collect();
+        let amp: Vec<f64> = self.amp.iter().flatten().copied().collect();
+        let inv: Vec<f64> = amp.iter().zip(&w).map(|(a, w)| a / (w * w)).collect();
+        let (ds, dc): (Vec<f64>, Vec<f64>) = w.iter().map(|w| (w * dt).sin_cos()).unzip();
+        let (mut s, mut c) = (vec![0.0; k], vec![0.0; k]);
+        let (mut sum, mut int2) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for step in 0..n {
+            if step % 512 == 0 {
+                let t = t0 + step as f64 * dt;
+                for i in 0..k {
+                    (s[i], c[i]) = (w[i] * t + ph[i]).sin_cos();
+                }
             }
-        }
-        v
-    }
-
-    /// `(Σ a·sin(·), Σ a/(2πf)²·sin(·))`: acceleration and position from the same sines.
-    fn eval_acc_pos(&self, t: f64) -> (Vector3<f64>, Vector3<f64>) {
-        let (mut a, mut p) = (Vector3::zeros(), Vector3::zeros());
-        for c in 0..self.f.len() {
-            for j in 0..3 {
-                let w = 2.0 * PI * self.f[c][j];
-                let s = self.amp[c][j] * (w * t + self.phase[c][j]).sin();
-                a[j] += s;
-                p[j] += s / (w * w);
+            let (mut a, mut p) = ([0.0; 3], [0.0; 3]);
+            for i in 0..k {
+                a[i % 3] += amp[i] * s[i];
+                p[i % 3] += inv[i] * s[i];
+                let (si, ci) = (s[i], c[i]);
+                s[i] = si * dc[i] + ci * ds[i];
+                c[i] = ci * dc[i] - si * ds[i];
             }
+            sum.push(Vector3::from(a));
+            int2.push(Vector3::from(p));
         }
-        (a, p)
+        (sum, int2)
     }
 }
 
@@ -226,7 +234,7 @@ pub fn random_motion(
     let rot = Sines::draw(&mut rng, components, 0.1 * bandwidth, bandwidth);
     let tra = Sines::draw(&mut rng, components, 0.1 * bandwidth, bandwidth);
 
-    let mid: Vec<Vector3<f64>> = (0..n).map(|k| rot.eval((k as f64 + 0.5) * dt, |_| 1.0)).collect();
+    let (mid, _) = rot.grid(n, 0.5 * dt, dt);
     let top = mid.iter().map(|w| w.norm()).fold(0.0, f64::max);
     let ws = if top > 0.0 { peak_rate / top } else { 0.0 };
     let mut quats = Vec::with_capacity(n);
@@ -238,11 +246,11 @@ pub fn random_motion(
     let next = [q.w, q.i, q.j, q.k];
 
     // Position amplitude a/(2πf)², so each component contributes acceleration amplitude a.
-    let (acc, pos): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) =
-        (0..n).map(|k| tra.eval_acc_pos(k as f64 * dt)).map(|(a, p)| (-a, p)).unzip();
+    let (mut acc, pos) = tra.grid(n, 0.0, dt);
+    acc.iter_mut().for_each(|a| *a = -*a);
     let top = acc.iter().map(|a| a.norm()).fold(0.0, f64::max);
     let s = if top > 0.0 { peak_acc / top } else { 0.0 };
-    let p0 = tra.eval_acc_pos(0.0).1;
+    let p0 = pos[0];
     let pos = pos
         .iter()
         .map(|p| {
