@@ -185,3 +185,24 @@ def test_module_doctests_run():
     import doctest
 
     assert doctest.testmod(sensors).failed == 0
+
+
+def test_plot_is_ready_and_nan_rows_are_left_out_of_the_bias():
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    e = sim.ImuErrors()
+    e.drop_probability = 0.1
+    rec = sim.simulate(sim.stationary(20.0), e, seed=3)
+    assert np.isnan(rec.gyr).any()
+    cal = sensors.gyro_bias(rec)
+    assert cal.samples == int((~rec.meta["errors"]["dropped"]).sum())
+    assert np.isfinite(cal.bias).all()
+    still = sim.simulate(sim.stationary(200.0), sim.ImuErrors(), seed=3)
+    fig, ax = plt.subplots()
+    out = sensors.allan_deviation(still).plot(ax)
+    assert out is ax and len(ax.get_lines()) == 6  # three channels and their fits
+    plt.close(fig)
