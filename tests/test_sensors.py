@@ -173,6 +173,10 @@ def test_check_sensor_applies_the_seed_criteria():
     assert r.suitable
     assert r.drift_random_walk == pytest.approx(np.radians(0.01) * 60.0)
     assert r.drift_bias_instability == pytest.approx(np.radians(10.0))
+    coarse = sensors.Datasheet(
+        gyr_noise_density=np.radians(0.01), gyr_bandwidth=40.0, gyr_resolution=np.radians(1.0)
+    )
+    assert any("quantisation" in n for n in sensors.check_sensor(coarse).notes)
     bad = sensors.Datasheet(acc_range=2 * 9.81, acc_bandwidth=20.0)
     r = sensors.check_sensor(bad)
     assert not r.suitable

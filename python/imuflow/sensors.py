@@ -467,5 +467,15 @@ def check_sensor(
     b = (sheet.gyr_bias or 0.0) * t
     if sheet.gyr_noise_density is None:
         notes.append("gyr_noise_density not stated: its drift is left out.")
+    elif sheet.gyr_resolution is not None and sheet.gyr_bandwidth is not None:
+        sigma = sheet.gyr_noise_density * np.sqrt(2 * sheet.gyr_bandwidth)  # noise in the band
+        if sheet.gyr_resolution > sigma:
+            notes.append(
+                f"gyr_resolution {sheet.gyr_resolution:.3g} rad/s exceeds the in-band noise {sigma:.3g} rad/s:"
+                " quantisation, not noise, limits slow rotations."
+            )
+    if sheet.acc_resolution is not None:
+        tilt = np.degrees(sheet.acc_resolution / g)
+        notes.append(f"acc_resolution gives a tilt resolution of {tilt:.3g}° (seed eqs. 12–13).")
     suitable = all(c.ok is not False for c in checks)
     return SelectionReport(suitable, checks, t, arw, bi, b, float(np.sqrt(arw**2 + bi**2 + b**2)), notes)
