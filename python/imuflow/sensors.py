@@ -471,8 +471,8 @@ def check_sensor(
         sigma = sheet.gyr_noise_density * np.sqrt(2 * sheet.gyr_bandwidth)  # noise in the band
         if sheet.gyr_resolution > sigma:
             notes.append(
-                f"gyr_resolution {sheet.gyr_resolution:.3g} rad/s exceeds the in-band noise {sigma:.3g} rad/s:"
-                " quantisation, not noise, limits slow rotations."
+                f"gyr_resolution {sheet.gyr_resolution:.3g} rad/s exceeds the in-band noise"
+                f" {sigma:.3g} rad/s: quantisation, not noise, limits slow rotations."
             )
     if sheet.acc_resolution is not None:
         tilt = np.degrees(sheet.acc_resolution / g)
