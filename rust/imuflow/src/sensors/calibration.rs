@@ -266,6 +266,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn ellipsoid_fit_inverts_a_symmetric_distortion_and_gyro_bias_refuses_motion() {
+        let s = Matrix3::new(1.2, 0.1, 0.0, 0.1, 0.9, 0.05, 0.0, 0.05, 1.1);
+        let h = Vector3::new(3.0, -2.0, 5.0);
+        let mut r = crate::simulate::rng::Rng::stream(1, 1);
+        let m: Vec<Vec3> = (0..500)
+            .map(|_| {
+                let u = Vector3::from(r.normal3()).normalize() * 50.0;
+                let v = s * u + h;
+                [v.x, v.y, v.z]
+            })
+            .collect();
+        let c = magnetometer(&m, Some(50.0)).unwrap();
+        let w = Matrix3::from_row_slice(&c.correction);
+        assert!((w - s.try_inverse().unwrap()).abs().max() < 1e-9);
+        assert!((Vector3::from(c.hard_iron) - h).abs().max() < 1e-9);
+        let still: Vec<Vec3> = (0..200).map(|_| [0.01, 0.0, 0.0]).collect();
+        assert!((gyro_bias(&still, None, 10, 0.02, 0.2).unwrap().bias[0] - 0.01).abs() < 1e-15);
+        let turning: Vec<Vec3> = (0..200).map(|k| [if k > 100 { 0.5 } else { 0.0 }, 0.0, 0.0]).collect();
+        assert!(gyro_bias(&turning, None, 10, 0.02, 0.2).is_err());
+    }
+
+    #[test]
     fn six_position_routine_recovers_bias_and_scale() {
         let (b, s, g) = ([0.1, -0.2, 0.05], [0.01, -0.02, 0.005], 9.81);
         let mut means = vec![];

@@ -9,6 +9,16 @@
 //!   `ARW = σ·√δt`), scale factor, misalignment, saturation (seed §II.1's ±5 g), quantisation,
 //!   bandwidth, hard/soft iron, magnetic disturbances, dropped samples, timestamp jitter;
 //! * [`rng`]: the seeded random streams.
+//!
+//! ```
+//! use imuflow::simulate::{Frame, ImuErrors, MagneticField, seed_fig8, simulate};
+//! let motion = seed_fig8(10.0, 100.0, 1.0, 4.0, 2.0, [1.0, 0.0, 0.0, 0.0]).unwrap();
+//! let s = simulate(&motion, Frame::Enu, 9.81, &MagneticField::default(), &ImuErrors::mems(), 7).unwrap();
+//! assert_eq!(s.gyr.len(), 1000);
+//! // At rest at the start, the gyroscope reads its bias (plus noise and drift).
+//! let bias = s.truth[0].bias;
+//! assert!((s.gyr[0][1] - bias[1]).abs() < 0.01);
+//! ```
 
 pub mod error_model;
 pub mod motion;
