@@ -88,7 +88,9 @@ class SensorErrors:
     bias_sd : unit
         Standard deviation of a drawn turn-on bias.
     bias_instability : unit
-        Standard deviation of a first-order Gauss–Markov bias drift (0 = none).
+        Standard deviation ``q`` of a first-order Gauss–Markov bias drift (0 = none). Its Allan
+        deviation peaks at ``0.617 q`` near ``τ ≈ 1.89·bias_tau``, which reads as a datasheet
+        bias instability ``B = peak/0.664 ≈ 0.93 q``: set ``q`` to the datasheet's ``B``.
     bias_tau : s
         Correlation time of that drift.
     random_walk : unit/√s

@@ -31,7 +31,8 @@ pub struct SensorErrors {
     pub bias: Vec3,
     /// Standard deviation of a drawn turn-on bias per axis, unit (added to `bias`).
     pub bias_sd: f64,
-    /// Standard deviation of the Gauss–Markov bias drift, unit (0 = none).
+    /// Standard deviation `q` of the Gauss–Markov bias drift, unit (0 = none). Its Allan deviation
+    /// peaks at 0.617 q near τ ≈ 1.89 `bias_tau`, read as a bias instability B ≈ 0.93 q.
     pub bias_instability: f64,
     /// Correlation time of the Gauss–Markov drift, s.
     pub bias_tau: f64,
