@@ -210,3 +210,16 @@ def test_plot_is_ready_and_nan_rows_are_left_out_of_the_bias():
     out = sensors.allan_deviation(still).plot(ax)
     assert out is ax and len(ax.get_lines()) == 6  # three channels and their fits
     plt.close(fig)
+
+
+def test_full_mems_gyro_noise_density_in_gives_arw_out():
+    # The whole MEMS chain: the 16-bit LSB q adds white noise of variance q²/12 per sample
+    # (σ = 1.7e-3 rad/s > q = 1.07e-3 rad/s dithers it), i.e. a density q/√(12·rate).
+    rate = 100.0
+    rec = sim.simulate(sim.stationary(3000.0, rate), seed=8)
+    e = sim.ImuErrors().gyr
+    expected = np.sqrt(e.noise_density**2 + e.resolution**2 / (12 * rate))
+    n = sensors.allan_deviation(rec).noise()
+    # 3·10⁵ samples pin N to ~0.3 %; the drift terms hardly touch the short τ. Allow 3 %.
+    np.testing.assert_allclose(n.random_walk, expected, rtol=0.03)
+    assert not np.allclose(n.random_walk, e.noise_density, rtol=0.005)  # quantisation is seen
