@@ -21,6 +21,9 @@ Units: rad/s, m/s², any magnetic unit (µT in the defaults), seconds. The helpe
 (rad/s per °/s), :data:`G` (m/s² per g) and :data:`UG` (m/s² per µg) convert datasheet values,
 e.g. ``noise_density=0.01 * DPS`` for 0.01 °/s/√Hz.
 
+Missing data: a ground-truth motion has none (NaN in a motion is an error); the simulated
+recording marks dropped samples as NaN rows of gyr, acc and mag.
+
 The upper-limb reaching motion of the issue needs the kinematic chain, which does not exist yet;
 it is not provided here.
 """
@@ -536,6 +539,8 @@ def from_motion(
 
     Without ``acc`` (the global linear acceleration, m/s²), it comes from second finite
     differences of ``pos``, exact for positions cubic in time; give it when it is known.
+    The motion must be finite (a NaN or infinite row raises an error naming the argument);
+    quaternions are normalised, a zero one raises :class:`~imuflow.errors.ZeroNormError`.
 
     >>> q = np.tile([1.0, 0.0, 0.0, 0.0], (100, 1))
     >>> rec = from_motion(q, [0.0, 0.0, 0.0], 100.0, ImuErrors.ideal())
