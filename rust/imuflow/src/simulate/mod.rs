@@ -83,11 +83,15 @@ pub fn ideal(motion: &Motion, frame: Frame, gravity: f64, field: &MagneticField)
         }
         None => None,
     };
-    Ok(Ideal {
-        gyr: signals::body_rate(&q, next, motion.rate),
-        acc: signals::specific_force(&q, acc_g, signals::gravity_vector(frame, gravity)),
-        mag: signals::in_sensor_frame(&q, signals::field_vector(frame, field)),
-    })
+    let gyr = || signals::body_rate(&q, next, motion.rate);
+    let acc = || signals::specific_force(&q, acc_g, signals::gravity_vector(frame, gravity));
+    let mag = || signals::in_sensor_frame(&q, signals::field_vector(frame, field));
+    let (gyr, (acc, mag)) = if crate::num_threads() > 1 && q.len() > 1 << 15 {
+        crate::batch::pool().install(|| rayon::join(gyr, || rayon::join(acc, mag)))
+    } else {
+        (gyr(), (acc(), mag()))
+    };
+    Ok(Ideal { gyr, acc, mag })
 }
 
 /// A simulated recording with the truth of every error term.
