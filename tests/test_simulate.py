@@ -306,3 +306,17 @@ def test_any_random_motion_integrates_back(seed, peak, rate):
     back = _core.sim_integrate(m.quat[0], sim.ideal(m).gyr, m.rate)
     rel = _rot(back).inv() * _rot(m.quat)
     assert np.abs(rel.as_rotvec()).max() < 1e-9
+
+
+def test_threads_do_not_change_the_draws():
+    import imuflow
+
+    m = sim.random_motion(1000.0, seed=2)  # 10⁵ samples: above the threading threshold
+    a = sim.simulate(m, seed=1)
+    imuflow.set_num_threads(2)
+    try:
+        b = sim.simulate(m, seed=1)
+    finally:
+        imuflow.set_num_threads(1)
+    for x, y in ((a.gyr, b.gyr), (a.acc, b.acc), (a.mag, b.mag)):
+        np.testing.assert_array_equal(x, y)
