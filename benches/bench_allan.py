@@ -13,8 +13,9 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import imuflow
 import numpy as np
+
+import imuflow
 from imuflow import sensors
 
 

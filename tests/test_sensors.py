@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from imuflow import errors, sensors
 from imuflow import simulate as sim
 

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from imuflow import _core, errors
-from imuflow import simulate as sim
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
+
+from imuflow import _core, errors
+from imuflow import simulate as sim
 
 IDEAL = sim.ImuErrors.ideal
 
