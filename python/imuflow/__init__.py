@@ -4,6 +4,8 @@ A Rust core (nalgebra) behind a NumPy API. Modules:
 
 * :mod:`imuflow.rotation` — quaternions, rotation matrices, Euler angles (seed §III).
 * :mod:`imuflow.errors` — the exceptions, all :class:`ValueError` subclasses.
+* :mod:`imuflow.sensors` — Allan deviation, static calibration, sensor selection (seed §II).
+* :mod:`imuflow.simulate` — IMU simulator with a sensor-error model (ground truth for tests).
 * :mod:`imuflow.datasets` — benchmark trials (BROAD) as :class:`~imuflow.recording.Recording`.
 * :mod:`imuflow.metrics` — orientation error metrics (BROAD's total/heading/inclination RMSE).
 * :mod:`imuflow.evaluate` — run filters on datasets, parameter search, peers (``imuflow evaluate``).
@@ -12,9 +14,19 @@ Quaternions are scalar first ``(w, x, y, z)``; an orientation maps sensor-frame 
 global frame (ENU by default). Inputs are SI units: rad/s, m/s², seconds.
 """
 
-from imuflow import datasets, errors, metrics, rotation
+from imuflow import datasets, errors, metrics, rotation, sensors, simulate
 from imuflow._core import num_threads, set_num_threads
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "datasets", "errors", "metrics", "num_threads", "rotation", "set_num_threads"]
+__all__ = [
+    "__version__",
+    "datasets",
+    "errors",
+    "metrics",
+    "num_threads",
+    "rotation",
+    "sensors",
+    "set_num_threads",
+    "simulate",
+]

@@ -40,3 +40,55 @@ def quat_from_rotvec(rotvec: _F) -> _F: ...
 def quat_to_rotvec(q: _F) -> _F: ...
 def quat_from_axis_angle(axis: _F, angle: _F) -> _F: ...
 def quat_to_axis_angle(q: _F) -> tuple[_F, _F]: ...
+
+# simulate
+_Motion = tuple[_F, _F, _F, _F]
+_Truth = tuple[_F, _F, _F, _F, _F]
+
+def sim_seed_fig8(
+    duration: float, rate: float, amplitude: float, period: float, rest: float, initial: _F
+) -> _Motion: ...
+def sim_stationary(duration: float, rate: float, quat: _F, pos: _F) -> _Motion: ...
+def sim_random_motion(
+    duration: float,
+    rate: float,
+    seed: int,
+    peak_rate: float,
+    peak_acc: float,
+    bandwidth: float,
+    components: int,
+    initial: _F | None = None,
+) -> _Motion: ...
+def sim_ideal(
+    quat: _F,
+    pos: _F,
+    acc: _F | None,
+    next_quat: _F | None,
+    rate: float,
+    ned: bool,
+    gravity: float,
+    field: tuple[float, float, float],
+) -> tuple[_F, _F, _F]: ...
+def sim_simulate(
+    quat: _F,
+    pos: _F,
+    acc: _F | None,
+    next_quat: _F | None,
+    rate: float,
+    ned: bool,
+    gravity: float,
+    field: tuple[float, float, float],
+    errors: _F,
+    disturbances: _F,
+    seed: int,
+) -> tuple[_F, _F, _F, _F | None, NDArray[np.bool_], list[_Truth], tuple[_F, _F, _F]]: ...
+def sim_integrate(q0: _F, gyr: _F, rate: float) -> _F: ...
+
+# sensors
+def sens_allan_m(n: int, per_decade: int) -> list[int]: ...
+def sens_adev(data: _F, rate: float, m: list[int]) -> tuple[_F, NDArray[np.uint64]]: ...
+def sens_gyro_bias(
+    gyr: _F, acc: _F | None, window: int, threshold: float, acc_threshold: float
+) -> tuple[_F, _F, float, int]: ...
+def sens_acc_calibration(means: _F, gravity: float) -> tuple[_F, _F, float]: ...
+def sens_mag_calibration(mag: _F, radius: float | None = None) -> tuple[_F, _F, float, float]: ...

@@ -9,6 +9,8 @@ mod alloc;
 mod convert;
 mod errors;
 mod rotation;
+mod sensors;
+mod simulate;
 
 use pyo3::prelude::*;
 
@@ -32,6 +34,8 @@ fn num_threads() -> usize {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     rotation::register(m)?;
+    simulate::register(m)?;
+    sensors::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     Ok(())
