@@ -9,9 +9,26 @@ Quaternions are scalar first ``(w, x, y, z)``; an orientation maps sensor-frame 
 global frame (ENU by default). Inputs are SI units: rad/s, m/s², seconds.
 """
 
-from imuflow import errors, rotation
+# Orientation filters (issue 4).
+from imuflow import errors, filters, orientation, rotation
 from imuflow._core import num_threads, set_num_threads
+from imuflow.filters import (
+    ComplementaryFilter,
+    GyroIntegrator,
+    Madgwick,
+    Mahony,
+    run_many,
+)
 
 __version__ = "0.1.0"
 
 __all__ = ["__version__", "errors", "num_threads", "rotation", "set_num_threads"]
+__all__ += [
+    "ComplementaryFilter",
+    "GyroIntegrator",
+    "Madgwick",
+    "Mahony",
+    "filters",
+    "orientation",
+    "run_many",
+]

@@ -6,6 +6,8 @@
 
 mod convert;
 mod errors;
+mod filters;
+mod orientation;
 mod rotation;
 
 use pyo3::prelude::*;
@@ -26,6 +28,8 @@ fn num_threads() -> usize {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     rotation::register(m)?;
+    filters::register(m)?;
+    orientation::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     Ok(())

@@ -21,3 +21,5 @@ pub mod rotation;
 
 pub use batch::{num_threads, set_num_threads};
 pub use error::{Error, Result};
+pub mod filters;
+pub mod orientation;

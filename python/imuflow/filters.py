@@ -1,0 +1,557 @@
+"""Orientation filters: gyroscope, accelerometer and magnetometer to orientation (seed §IV.3).
+
+* :class:`GyroIntegrator` — strapdown integration, exact quaternion exponential per step.
+* :class:`ComplementaryFilter` — the seed's eq. 15 on quaternions, in the structure of VQF
+  (Laidig & Seel, Information Fusion 91, 2023): tilt from the accelerometer low-pass filtered in
+  an almost-inertial frame (time constant ``tau_acc``), heading from the magnetometer about the
+  vertical only (``tau_mag``), with rest detection, gyroscope-bias estimation, acceleration gating
+  and magnetic-disturbance rejection.
+* :class:`Madgwick` (gradient descent, ICORR 2011) and :class:`Mahony` (PI on SO(3), IEEE TAC 2008),
+  the field's baselines.
+* :func:`run_many` — many recordings in parallel (Rust threads, GIL released).
+
+Every filter runs its whole loop in Rust. Conventions: quaternions scalar first, sensor → global
+frame (``"ENU"`` default, ``"NED"``, ``"NWU"``); gyroscope rad/s, accelerometer m/s² (+g along
+up at rest), magnetometer any unit; time in seconds. Time constants are in seconds, so the
+behaviour does not depend on the sampling rate.
+
+Missing data: a NaN accelerometer or magnetometer row skips only that correction (flagged in
+``acc_rejected`` / ``mag_rejected``); a NaN gyroscope row holds the orientation (``gyr_missing``).
+The output is always a finite unit quaternion. Infinite values raise
+:class:`~imuflow.errors.NonFiniteError`; non-increasing timestamps raise
+:class:`~imuflow.errors.TimestampError`. Gaps longer than three nominal periods are integrated
+over (constant rate assumed) and flagged in ``gap``.
+
+Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state, and chunks fed
+to it give bit-identical output to one :meth:`~ComplementaryFilter.run` over the whole recording.
+The state can be read (``f.state``), saved (it pickles) and restored (``f.state = s``).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imuflow import _core
+from imuflow._arrays import F64, as_float, as_rows
+from imuflow.errors import ImuflowError, ShapeError
+from imuflow.recording import Recording, check_timestamps
+
+_B = NDArray[np.bool_]
+_DEG = np.pi / 180.0
+
+# Flag bits of the Rust core (rust/imuflow/src/filters/mod.rs).
+_REST, _ACC, _MAG, _GYR = 1, 2, 4, 8
+#: Gaps longer than this many nominal periods are flagged.
+GAP_FACTOR = 3.0
+
+
+@dataclass
+class FilterResult:
+    """The output of a filter run: orientation plus per-sample diagnostics.
+
+    Attributes
+    ----------
+    quat : (N, 4) float64
+        Orientation, unit quaternions (w, x, y, z), sensor → global frame.
+    bias : (N, 3) float64
+        Gyroscope-bias estimate, rad/s, sensor frame (zeros for filters without one).
+    rest : (N,) bool
+        Rest detected.
+    acc_rejected : (N,) bool
+        Accelerometer correction skipped (missing row or acceleration gate).
+    mag_rejected : (N,) bool
+        Magnetometer correction skipped (missing row, magnetic disturbance, or 6D mode).
+    gyr_missing : (N,) bool
+        NaN gyroscope row: the orientation was held.
+    gap : (N,) bool
+        The time since the previous sample exceeded ``GAP_FACTOR`` nominal periods.
+    frame : str
+        The global frame of ``quat``.
+    """
+
+    quat: F64
+    bias: F64
+    rest: _B
+    acc_rejected: _B
+    mag_rejected: _B
+    gyr_missing: _B
+    gap: _B
+    frame: str = "ENU"
+
+    def __len__(self) -> int:
+        return len(self.quat)
+
+    def euler(self, seq: str = "ZYX", degrees: bool = False) -> F64:
+        """Euler angles of ``quat`` (see :func:`imuflow.rotation.to_euler`); ``"ZYX"`` gives
+        ``(yaw, pitch, roll)``."""
+        from imuflow.rotation import to_euler
+
+        return to_euler(self.quat, seq, degrees=degrees, suppress_warnings=True)
+
+    def matrix(self) -> F64:
+        """Rotation matrices ``(N, 3, 3)`` of ``quat`` (sensor → global)."""
+        from imuflow.rotation import to_matrix
+
+        return to_matrix(self.quat)
+
+
+@dataclass
+class FilterState:
+    """A filter's complete state (settings excluded): restore it with ``f.state = s``."""
+
+    kind: str
+    values: F64
+    last_time: float | None = None
+    nominal_dt: float | None = None
+
+    def copy(self) -> FilterState:
+        return FilterState(self.kind, self.values.copy(), self.last_time, self.nominal_dt)
+
+
+@dataclass
+class _Prepared:
+    gyr: F64
+    acc: F64
+    mag: F64 | None
+    dt: F64
+    q0: F64 | None
+    nominal: float
+    last_time: float | None
+    gap: _B = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+def _series(x: ArrayLike, name: str) -> F64:
+    a, single = as_rows(x, name, (3,))
+    if single:
+        a = a.reshape(1, 3)
+    return a
+
+
+class _Filter:
+    """Shared machinery: argument checking, time base, state, results."""
+
+    _kind = ""
+
+    def __init__(self, frame: str = "ENU", **settings: float) -> None:
+        self.frame = str(frame).upper()
+        self._settings = {k: float(v) for k, v in settings.items()}
+        self._core = _core.FilterCore(self._kind, list(self._settings.items()), self.frame)
+        self._initial = self._core.copy()
+        self._last_time: float | None = None
+        self._nominal: float | None = None
+
+    # ----- settings and state -------------------------------------------------------------
+    @property
+    def settings(self) -> dict[str, float]:
+        """The settings given at construction (the rest are the documented defaults)."""
+        return dict(self._settings)
+
+    def __repr__(self) -> str:
+        args = ", ".join([f"frame={self.frame!r}"] + [f"{k}={v!r}" for k, v in self._settings.items()])
+        return f"{type(self).__name__}({args})"
+
+    @property
+    def state(self) -> FilterState:
+        """A copy of the current state (pickles; restore with ``f.state = s``)."""
+        return FilterState(self._kind, self._core.get_state(), self._last_time, self._nominal)
+
+    @state.setter
+    def state(self, s: FilterState) -> None:
+        if not isinstance(s, FilterState) or s.kind != self._kind:
+            raise ImuflowError(f"Expected a FilterState of a {type(self).__name__}, got {s!r}.")
+        self._core.set_state(np.ascontiguousarray(s.values, dtype=np.float64))
+        self._last_time, self._nominal = s.last_time, s.nominal_dt
+
+    def reset(self) -> None:
+        """Back to the initial state (the next sample initialises the orientation)."""
+        self._core = self._initial.copy()
+        self._last_time = None
+        self._nominal = None
+
+    def copy(self) -> _Filter:
+        """An independent copy with the same settings and state."""
+        c = copy.copy(self)
+        c._core = self._core.copy()
+        return c
+
+    # ----- running --------------------------------------------------------------------------
+    def run(
+        self,
+        gyr: ArrayLike | Recording,
+        acc: ArrayLike | None = None,
+        mag: ArrayLike | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | ArrayLike | None = None,
+        timestamps: ArrayLike | None = None,
+        q0: ArrayLike | None = None,
+    ) -> FilterResult:
+        """Processes a whole recording from a fresh state.
+
+        Parameters
+        ----------
+        gyr : (N, 3) array_like or Recording
+            Angular rate, rad/s; or a :class:`~imuflow.recording.Recording` (then ``acc``, ``mag``
+            and the time base come from it and must not be given).
+        acc : (N, 3) array_like
+            Specific force, m/s².
+        mag : (N, 3) array_like, optional
+            Magnetic field, any unit; ``None`` runs the 6D (magnetometer-free) mode.
+        rate : float, optional
+            Sampling rate, Hz.
+        dt : float or (N,) array_like, optional
+            Sampling period (s), or the time since the previous sample, per sample.
+        timestamps : (N,) array_like, optional
+            Sample times, s, strictly increasing (irregular sampling).
+        q0 : (4,) array_like, optional
+            Initial orientation (sensor → frame); default: from the first accelerometer and
+            magnetometer samples (:func:`imuflow.orientation.from_accel_mag`).
+
+        Give exactly one of ``rate``, ``dt`` and ``timestamps``.
+        """
+        self.reset()
+        return self.update(gyr, acc, mag, rate=rate, dt=dt, timestamps=timestamps, q0=q0)
+
+    def update(
+        self,
+        gyr: ArrayLike | Recording,
+        acc: ArrayLike | None = None,
+        mag: ArrayLike | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | ArrayLike | None = None,
+        timestamps: ArrayLike | None = None,
+        q0: ArrayLike | None = None,
+    ) -> FilterResult:
+        """Processes the next chunk of a recording, continuing from the current state.
+
+        Arguments as for :meth:`run`; chunks give bit-identical results to one :meth:`run`.
+        """
+        p = self._prepare(gyr, acc, mag, rate, dt, timestamps, q0)
+        quat, bias, flags = self._core.run(p.gyr, p.acc, p.mag, p.dt, p.q0)
+        self._nominal, self._last_time = p.nominal, p.last_time
+        return _result(quat, bias, flags, p.gap, self.frame)
+
+    def _prepare(
+        self,
+        gyr: ArrayLike | Recording,
+        acc: ArrayLike | None,
+        mag: ArrayLike | None,
+        rate: float | None,
+        dt: float | ArrayLike | None,
+        timestamps: ArrayLike | None,
+        q0: ArrayLike | None,
+    ) -> _Prepared:
+        if isinstance(gyr, Recording):
+            if (
+                acc is not None
+                or mag is not None
+                or rate is not None
+                or dt is not None
+                or timestamps is not None
+            ):
+                raise ValueError("Give either a Recording or arrays, not both.")
+            rec = gyr
+            gyr, acc, mag, rate, timestamps = rec.gyr, rec.acc, rec.mag, rec.rate, rec.timestamps
+        if acc is None:
+            raise ValueError("Expected `acc` (the accelerometer), got None.")
+        g = _series(gyr, "gyr")
+        a = _series(acc, "acc")
+        n = len(g)
+        if len(a) != n:
+            raise ShapeError(f"Expected `acc` to have {n} rows like `gyr`, got {len(a)}.")
+        m = None
+        if mag is not None:
+            m = _series(mag, "mag")
+            if len(m) != n:
+                raise ShapeError(f"Expected `mag` to have {n} rows like `gyr`, got {len(m)}.")
+        qq = None
+        if q0 is not None:
+            qq = as_float(q0, "q0")
+            if qq.shape != (4,):
+                raise ShapeError(f"Expected `q0` to have shape (4,), got {qq.shape}.")
+        given = sum(x is not None for x in (rate, dt, timestamps))
+        if given != 1:
+            raise ValueError("Give exactly one of `rate` (Hz), `dt` (s) and `timestamps` (s).")
+        last = self._last_time
+        if rate is not None or (dt is not None and np.ndim(dt) == 0):
+            period = 1.0 / float(rate) if rate is not None else float(dt)  # type: ignore[arg-type]
+            if not (np.isfinite(period) and period > 0):
+                what = (
+                    f"`rate` to be a positive number of Hz, got {rate!r}"
+                    if rate is not None
+                    else (f"`dt` to be a positive number of seconds, got {dt!r}")
+                )
+                raise ValueError(f"Expected {what}.")
+            d = np.array([period])
+            nominal = self._nominal or period
+            gap = np.full(n, period > GAP_FACTOR * nominal)
+            return _Prepared(g, a, m, d, qq, nominal, last, gap)
+        if timestamps is not None:
+            t = check_timestamps(timestamps, n)
+            d = np.empty(n)
+            d[1:] = np.diff(t)
+            if last is not None:
+                if n and t[0] <= last:
+                    from imuflow.errors import TimestampError
+
+                    raise TimestampError(
+                        "Expected `timestamps` to continue after the previous chunk's last time "
+                        f"{last}, got {t[0]} in row 0."
+                    )
+                d[:1] = t[:1] - last
+            else:
+                # The first sample initialises; its own interval is taken as the next one.
+                d[:1] = d[1:2] if n > 1 else 0.0
+            last = float(t[-1]) if n else last
+        else:
+            d = as_float(dt, "dt")  # type: ignore[arg-type]
+            if d.shape != (n,):
+                raise ShapeError(f"Expected `dt` to be a scalar or have shape ({n},), got {d.shape}.")
+            if not (np.isfinite(d).all() and (d >= 0).all()):
+                raise ValueError("Expected `dt` to be finite and non-negative seconds.")
+        nom = self._nominal
+        if nom is None:
+            pos = d[d > 0]
+            nom = float(np.median(pos)) if len(pos) else None
+        gap = d > GAP_FACTOR * nom if nom else np.zeros(n, dtype=bool)
+        return _Prepared(g, a, m, np.ascontiguousarray(d), qq, nom or 0.0, last, gap)
+
+
+def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str) -> FilterResult:
+    return FilterResult(
+        quat=quat,
+        bias=bias,
+        rest=(flags & _REST) != 0,
+        acc_rejected=(flags & _ACC) != 0,
+        mag_rejected=(flags & _MAG) != 0,
+        gyr_missing=(flags & _GYR) != 0,
+        gap=gap,
+        frame=frame,
+    )
+
+
+class GyroIntegrator(_Filter):
+    """Gyroscope-only strapdown integration: ``q_k = q_{k−1} ⊗ exp(ω_k·dt)``.
+
+    The exact quaternion exponential of each step (rotation rate constant over the step); the
+    orientation drifts with the gyroscope's bias and noise. Starts from the first accelerometer
+    (+ magnetometer) sample unless ``q0`` is given; the accelerometer and magnetometer are not
+    used after that.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> gyr = np.tile([0.0, 0.0, np.pi / 2], (100, 1))  # 90°/s about z for 1 s
+    >>> acc = np.tile([0.0, 0.0, 9.81], (100, 1))
+    >>> res = GyroIntegrator().run(gyr, acc, rate=100.0)
+    >>> round(float(res.euler("ZYX", degrees=True)[-1, 0]), 6)  # the first sample is the start
+    89.1
+    """
+
+    _kind = "gyro"
+
+    def __init__(self, frame: str = "ENU") -> None:
+        super().__init__(frame)
+
+
+class ComplementaryFilter(_Filter):
+    """Quaternion complementary filter with bias estimation and disturbance rejection.
+
+    The orientation is ``q = Rz(δ) ⊗ q_acc ⊗ q_gyr``: ``q_gyr`` integrates the bias-corrected
+    gyroscope; the accelerometer, rotated by ``q_gyr`` into an almost-inertial frame, is
+    low-pass filtered there (time constant ``tau_acc``) and ``q_acc`` makes it vertical; ``δ``
+    turns the horizontal magnetic field north with time constant ``tau_mag``, about the vertical
+    only, so the magnetometer never disturbs the tilt (design of VQF, Laidig & Seel 2023). The
+    seed's ~0.05 Hz crossover corresponds to ``tau = 1/(2π·0.05) ≈ 3.2 s``.
+
+    Parameters
+    ----------
+    tau_acc : float
+        Tilt time constant, s (default 3).
+    tau_mag : float
+        Heading time constant, s (default 9).
+    frame : {"ENU", "NED", "NWU"}
+        Global frame of the output (and of ``q0``).
+    rest_detection, bias_estimation, mag_rejection : bool
+        Robustness features, all on by default: rest detection (gyroscope within 2°/s and
+        accelerometer within 0.5 m/s² of their 0.5 s low-pass values for 1.5 s); gyroscope-bias
+        estimation at rest (2 s; in motion too with ``tau_bias_motion`` — off by default, as
+        linear accelerations leak into it and it raised the error on BROAD); rejection of
+        magnetometer readings whose norm (±10 %) or dip (±10°) departs from the learned field,
+        with a new field adopted after 20 s of consistent readings in motion.
+    acc_gate : float or None
+        Skip tilt corrections when ``| |a| − 9.81 |`` exceeds this (m/s²); default off, as the
+        low-pass filter in the inertial frame already averages linear accelerations out.
+    **advanced : float
+        Further settings of the Rust core (rad, rad/s, s): ``rest_th_gyr``, ``rest_th_acc``,
+        ``rest_min_t``, ``rest_tau``, ``tau_bias_rest``, ``tau_bias_motion``, ``bias_clip``,
+        ``gravity``, ``mag_norm_th``, ``mag_dip_th``, ``mag_current_tau``, ``mag_ref_tau``,
+        ``mag_new_time``, ``mag_new_min_gyr``, ``mag_min_undisturbed``, ``mag_max_rejection``,
+        ``mag_rejection_factor``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n = 1000
+    >>> gyr = np.tile([0.0, 0.0, 0.01], (n, 1))  # a bias of 0.01 rad/s, at rest
+    >>> acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    >>> mag = np.tile([0.0, 20.0, -40.0], (n, 1))
+    >>> res = ComplementaryFilter().run(gyr, acc, mag, rate=100.0)
+    >>> bool(res.rest[-1]), bool(np.allclose(res.bias[-1], [0.0, 0.0, 0.01], atol=2e-4))
+    (True, True)
+    >>> bool(np.degrees(abs(res.euler()[-1, 0])) < 0.5)  # the heading stays put
+    True
+    """
+
+    _kind = "complementary"
+
+    def __init__(
+        self,
+        tau_acc: float = 3.0,
+        tau_mag: float = 9.0,
+        frame: str = "ENU",
+        *,
+        rest_detection: bool = True,
+        bias_estimation: bool = True,
+        mag_rejection: bool = True,
+        acc_gate: float | None = None,
+        **advanced: float,
+    ) -> None:
+        s: dict[str, float] = {"tau_acc": tau_acc, "tau_mag": tau_mag}
+        if not rest_detection:
+            s["rest_detection"] = 0.0
+        if not bias_estimation:
+            s["bias_estimation"] = 0.0
+        if not mag_rejection:
+            s["mag_rejection"] = 0.0
+        if acc_gate is not None:
+            s["acc_gate"] = acc_gate
+        s.update(advanced)
+        super().__init__(frame, **s)
+
+
+class Madgwick(_Filter):
+    """Madgwick's gradient-descent filter (ICORR 2011), 6D or 9D.
+
+    ``q̇ = ½ q ⊗ ω − β ∇f/|∇f|``, with the magnetic reference taken from the measured field
+    rotated into the earth frame and turned north, ``b = (0, |h_xy|, h_z)`` in ENU.
+
+    Parameters
+    ----------
+    beta : float
+        Gradient gain, rad/s (default 0.1).
+    frame : {"ENU", "NED", "NWU"}
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> acc = np.tile([0.0, 0.0, 9.81], (200, 1))
+    >>> res = Madgwick(beta=0.1).run(np.zeros((200, 3)), acc, rate=100.0)
+    >>> np.round(res.quat[-1], 6)
+    array([1., 0., 0., 0.])
+    """
+
+    _kind = "madgwick"
+
+    def __init__(self, beta: float = 0.1, frame: str = "ENU") -> None:
+        super().__init__(frame, beta=beta)
+
+
+class Mahony(_Filter):
+    """Mahony's explicit complementary filter (IEEE TAC 2008): PI control on the direction errors.
+
+    ``ω_c = ω + k_p e + ∫ k_i e dt`` with ``e = â × v̂ + m̂ × ŵ``; the integral is minus the
+    gyroscope-bias estimate (reported in ``bias``).
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain, rad/s (default 1).
+    ki : float
+        Integral gain, rad/s² (default 0.3).
+    frame : {"ENU", "NED", "NWU"}
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> gyr = np.tile([0.02, 0.0, 0.0], (3000, 1))  # bias about x
+    >>> acc = np.tile([0.0, 0.0, 9.81], (3000, 1))
+    >>> res = Mahony().run(gyr, acc, rate=100.0)
+    >>> bool(np.allclose(res.bias[-1], [0.02, 0.0, 0.0], atol=1e-3))
+    True
+    """
+
+    _kind = "mahony"
+
+    def __init__(self, kp: float = 1.0, ki: float = 0.3, frame: str = "ENU") -> None:
+        super().__init__(frame, kp=kp, ki=ki)
+
+
+def run_many(
+    filter: _Filter, recordings: Iterable[Recording] | Sequence[Recording]
+) -> list[FilterResult | ImuflowError]:
+    """Runs ``filter`` (fresh, from its settings) over many recordings in parallel.
+
+    The loops run on imuflow's Rust thread pool with the GIL released (set the number of threads
+    with :func:`imuflow.set_num_threads`). Results come back in the order given; a recording
+    that cannot be processed gives its exception object in its place, without losing the others.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from imuflow.recording import Recording
+    >>> good = Recording(gyr=np.zeros((50, 3)), acc=np.tile([0, 0, 9.81], (50, 1)), rate=50.0)
+    >>> bad = Recording(gyr=np.full((50, 3), np.inf), acc=np.tile([0, 0, 9.81], (50, 1)), rate=50.0)
+    >>> out = run_many(ComplementaryFilter(), [good, bad, good])
+    >>> [type(r).__name__ for r in out]
+    ['FilterResult', 'NonFiniteError', 'FilterResult']
+    """
+    fresh = filter.copy()
+    fresh.reset()
+    jobs: list[tuple[F64, F64, F64 | None, F64, F64 | None]] = []
+    slots: list[int | ImuflowError] = []
+    gaps: list[_B] = []
+    for rec in recordings:
+        try:
+            p = fresh._prepare(rec, None, None, None, None, None, None)
+        except ImuflowError as e:
+            slots.append(e)
+            continue
+        except ValueError as e:
+            slots.append(ImuflowError(str(e)))
+            continue
+        slots.append(len(jobs))
+        jobs.append((p.gyr, p.acc, p.mag, p.dt, p.q0))
+        gaps.append(p.gap)
+    raw = _core.filt_run_many(fresh._core, jobs)
+    out: list[FilterResult | ImuflowError] = []
+    for s in slots:
+        if isinstance(s, int):
+            r: Any = raw[s]
+            if isinstance(r, ImuflowError):
+                out.append(r)
+            else:
+                quat, bias, flags = r
+                out.append(_result(quat, bias, flags, gaps[s], fresh.frame))
+        else:
+            out.append(s)
+    return out
+
+
+__all__ = [
+    "GAP_FACTOR",
+    "ComplementaryFilter",
+    "FilterResult",
+    "FilterState",
+    "GyroIntegrator",
+    "Madgwick",
+    "Mahony",
+    "run_many",
+]

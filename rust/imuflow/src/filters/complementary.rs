@@ -1,0 +1,532 @@
+//! The quaternion complementary filter: the seed's eq. 15 (low-pass the accelerometer's
+//! attitude, high-pass the gyroscope's) done on quaternions, in the structure of VQF
+//! (D. Laidig, T. Seel, "VQF: Highly accurate IMU orientation estimation with bias estimation
+//! and magnetic disturbance rejection", Information Fusion 91, 2023).
+//!
+//! The orientation is factored as `q = Rz(δ) ⊗ q_acc ⊗ q_gyr`:
+//! * `q_gyr` integrates the bias-corrected gyroscope (strapdown, exact exponential) into an
+//!   almost-inertial frame `I` that drifts only slowly;
+//! * the accelerometer, rotated into `I`, is low-pass filtered there with time constant
+//!   `tau_acc` (linear accelerations average out, the rotation is already removed), and
+//!   `q_acc` is the smallest rotation that makes the filtered specific force vertical — so the
+//!   tilt follows the accelerometer with the first-order time constant `tau_acc` at any rate;
+//! * `δ`, a rotation about the vertical only, follows the magnetometer's horizontal direction
+//!   with time constant `tau_mag`: the magnetometer never changes the tilt.
+//!
+//! Robustness (each switchable, reported per sample): rest detection (gyroscope and
+//! accelerometer close to their low-pass values for `rest_min_t`), gyroscope-bias estimation at
+//! rest (low-pass of the gyroscope) and, optionally, in motion (an integral term on the tilt
+//! correction, which a bias of the horizontal axes produces; off by default), acceleration gating (`| |a| − g | > acc_gate`),
+//! and magnetic-disturbance rejection (field norm or dip departing from a learned reference;
+//! a new homogeneous field is adopted after `mag_new_time` of consistent readings in motion).
+
+use super::{
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, exp_step, gain, initial, renorm,
+    state_len, unknown, wrap,
+};
+use crate::error::Result;
+use crate::orientation::tilt_quat;
+use crate::rotation::quaternion::rotate_vec;
+use nalgebra::{Quaternion, Vector3};
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// Settings of [`Complementary`]; every time constant is in seconds, so behaviour does not
+/// depend on the sampling rate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ComplementarySettings {
+    /// Tilt time constant (s), default 3. The seed's ~0.05 Hz crossover is `1/(2π·0.05)` ≈ 3.2 s.
+    pub tau_acc: f64,
+    /// Heading time constant (s), default 9.
+    pub tau_mag: f64,
+    /// Rest detection on (1) or off (0), default 1.
+    pub rest_detection: f64,
+    /// Gyroscope deviation from its low-pass value tolerated at rest (rad/s), default 2°/s.
+    pub rest_th_gyr: f64,
+    /// Accelerometer deviation from its low-pass value tolerated at rest (m/s²), default 0.5.
+    pub rest_th_acc: f64,
+    /// Time the thresholds must hold before rest is declared (s), default 1.5.
+    pub rest_min_t: f64,
+    /// Low-pass time constant of the rest detector (s), default 0.5.
+    pub rest_tau: f64,
+    /// Gyroscope-bias estimation on (1) or off (0), default 1.
+    pub bias_estimation: f64,
+    /// Time constant of the bias estimate at rest (s), default 2.
+    pub tau_bias_rest: f64,
+    /// Time constant of the bias estimate in motion (s, ≫ `tau_acc` for a damped loop), default ∞
+    /// (off): linear accelerations leak into it, and on the BROAD trials it raised the error.
+    pub tau_bias_motion: f64,
+    /// Largest bias estimated, per axis (rad/s), default 2°/s.
+    pub bias_clip: f64,
+    /// Skip the tilt correction when `| |a| − g |` exceeds this (m/s²), default ∞ (off): the
+    /// low-pass filter in the inertial frame already averages linear accelerations out.
+    pub acc_gate: f64,
+    /// Gravity (m/s²) for the gate, default 9.81.
+    pub gravity: f64,
+    /// Magnetic-disturbance rejection on (1) or off (0), default 1.
+    pub mag_rejection: f64,
+    /// Relative field-norm deviation that counts as a disturbance, default 0.1.
+    pub mag_norm_th: f64,
+    /// Dip-angle deviation that counts as a disturbance (rad), default 10°.
+    pub mag_dip_th: f64,
+    /// Low-pass time constant of the current field norm and dip (s), default 0.05.
+    pub mag_current_tau: f64,
+    /// Time constant with which the reference norm and dip are refined (s), default 20.
+    pub mag_ref_tau: f64,
+    /// Consistent disturbed readings in motion for this long become the new reference (s), default 20.
+    pub mag_new_time: f64,
+    /// Rotation rate that counts as motion for a new reference (rad/s), default 20°/s.
+    pub mag_new_min_gyr: f64,
+    /// Undisturbed time before the reference is refined (s), default 0.5.
+    pub mag_min_undisturbed: f64,
+    /// After this long (s) of rejection the field is used again with a slower gain, default 60.
+    pub mag_max_rejection: f64,
+    /// Factor by which `tau_mag` grows when the field is used despite a disturbance, default 2.
+    pub mag_rejection_factor: f64,
+}
+
+impl Default for ComplementarySettings {
+    fn default() -> Self {
+        ComplementarySettings {
+            tau_acc: 3.0,
+            tau_mag: 9.0,
+            rest_detection: 1.0,
+            rest_th_gyr: 2.0 * DEG,
+            rest_th_acc: 0.5,
+            rest_min_t: 1.5,
+            rest_tau: 0.5,
+            bias_estimation: 1.0,
+            tau_bias_rest: 2.0,
+            tau_bias_motion: f64::INFINITY,
+            bias_clip: 2.0 * DEG,
+            acc_gate: f64::INFINITY,
+            gravity: 9.81,
+            mag_rejection: 1.0,
+            mag_norm_th: 0.1,
+            mag_dip_th: 10.0 * DEG,
+            mag_current_tau: 0.05,
+            mag_ref_tau: 20.0,
+            mag_new_time: 20.0,
+            mag_new_min_gyr: 20.0 * DEG,
+            mag_min_undisturbed: 0.5,
+            mag_max_rejection: 60.0,
+            mag_rejection_factor: 2.0,
+        }
+    }
+}
+
+const NAMES: &[&str] = &[
+    "tau_acc",
+    "tau_mag",
+    "rest_detection",
+    "rest_th_gyr",
+    "rest_th_acc",
+    "rest_min_t",
+    "rest_tau",
+    "bias_estimation",
+    "tau_bias_rest",
+    "tau_bias_motion",
+    "bias_clip",
+    "acc_gate",
+    "gravity",
+    "mag_rejection",
+    "mag_norm_th",
+    "mag_dip_th",
+    "mag_current_tau",
+    "mag_ref_tau",
+    "mag_new_time",
+    "mag_new_min_gyr",
+    "mag_min_undisturbed",
+    "mag_max_rejection",
+    "mag_rejection_factor",
+];
+
+impl Settings for ComplementarySettings {
+    fn set(&mut self, name: &str, v: f64) -> Result<()> {
+        let slot = match name {
+            "tau_acc" => &mut self.tau_acc,
+            "tau_mag" => &mut self.tau_mag,
+            "rest_detection" => &mut self.rest_detection,
+            "rest_th_gyr" => &mut self.rest_th_gyr,
+            "rest_th_acc" => &mut self.rest_th_acc,
+            "rest_min_t" => &mut self.rest_min_t,
+            "rest_tau" => &mut self.rest_tau,
+            "bias_estimation" => &mut self.bias_estimation,
+            "tau_bias_rest" => &mut self.tau_bias_rest,
+            "tau_bias_motion" => &mut self.tau_bias_motion,
+            "bias_clip" => &mut self.bias_clip,
+            "acc_gate" => &mut self.acc_gate,
+            "gravity" => &mut self.gravity,
+            "mag_rejection" => &mut self.mag_rejection,
+            "mag_norm_th" => &mut self.mag_norm_th,
+            "mag_dip_th" => &mut self.mag_dip_th,
+            "mag_current_tau" => &mut self.mag_current_tau,
+            "mag_ref_tau" => &mut self.mag_ref_tau,
+            "mag_new_time" => &mut self.mag_new_time,
+            "mag_new_min_gyr" => &mut self.mag_new_min_gyr,
+            "mag_min_undisturbed" => &mut self.mag_min_undisturbed,
+            "mag_max_rejection" => &mut self.mag_max_rejection,
+            "mag_rejection_factor" => &mut self.mag_rejection_factor,
+            _ => return Err(unknown(name, NAMES)),
+        };
+        if v.is_nan() || v < 0.0 {
+            return Err(bad(name, v, "a non-negative number"));
+        }
+        if name == "mag_rejection_factor" && v < 1.0 {
+            return Err(bad(name, v, "at least 1"));
+        }
+        *slot = v;
+        Ok(())
+    }
+}
+
+/// Per-dt coefficients, recomputed only when the sample spacing changes.
+#[derive(Clone, Debug, Default)]
+struct Gains {
+    dt: f64,
+    acc: f64,
+    mag: f64,
+    rest: f64,
+    bias_rest: f64,
+    current: f64,
+    reference: f64,
+}
+
+/// The quaternion complementary filter (see the module docs).
+#[derive(Clone, Debug)]
+pub struct Complementary {
+    /// The settings.
+    pub settings: ComplementarySettings,
+    gains: Gains,
+    // --- state ---
+    q_gyr: Quaternion<f64>,
+    q_acc: Quaternion<f64>,
+    delta: f64,
+    acc_lp: Vector3<f64>,
+    acc_lp_init: bool,
+    bias: Vector3<f64>,
+    rest_gyr: Vector3<f64>,
+    rest_acc: Vector3<f64>,
+    rest_init: bool,
+    rest_t: f64,
+    k_mag_init: f64,
+    mag_ref: [f64; 2],
+    mag_cur: [f64; 2],
+    mag_cand: [f64; 2],
+    mag_cand_t: f64,
+    mag_undisturbed_t: f64,
+    mag_reject_t: f64,
+    initialised: bool,
+}
+
+const STATE_LEN: usize = 35;
+
+impl Complementary {
+    /// A filter with the given settings, to be initialised from the first samples.
+    pub fn new(settings: ComplementarySettings) -> Self {
+        Complementary {
+            settings,
+            gains: Gains { dt: f64::NAN, ..Gains::default() },
+            q_gyr: Quaternion::identity(),
+            q_acc: Quaternion::identity(),
+            delta: 0.0,
+            acc_lp: Vector3::zeros(),
+            acc_lp_init: false,
+            bias: Vector3::zeros(),
+            rest_gyr: Vector3::zeros(),
+            rest_acc: Vector3::zeros(),
+            rest_init: false,
+            rest_t: 0.0,
+            k_mag_init: 1.0,
+            mag_ref: [0.0; 2],
+            mag_cur: [0.0; 2],
+            mag_cand: [0.0; 2],
+            mag_cand_t: 0.0,
+            mag_undisturbed_t: 0.0,
+            mag_reject_t: 0.0,
+            initialised: false,
+        }
+    }
+
+    #[inline]
+    fn gains_for(&mut self, dt: f64) {
+        if self.gains.dt == dt {
+            return;
+        }
+        let s = &self.settings;
+        self.gains = Gains {
+            dt,
+            acc: gain(dt, s.tau_acc),
+            mag: gain(dt, s.tau_mag),
+            rest: gain(dt, s.rest_tau),
+            bias_rest: gain(dt, s.tau_bias_rest),
+            current: gain(dt, s.mag_current_tau),
+            reference: gain(dt, s.mag_ref_tau),
+        };
+    }
+
+    /// The orientation without the heading correction (`q_acc ⊗ q_gyr`).
+    #[inline]
+    fn q6(&self) -> Quaternion<f64> {
+        self.q_acc * self.q_gyr
+    }
+
+    fn rest_update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dt: f64) -> bool {
+        let s = &self.settings;
+        if !self.rest_init {
+            self.rest_gyr = *gyr;
+            self.rest_acc = *acc;
+            self.rest_init = true;
+        }
+        let k = self.gains.rest;
+        self.rest_gyr += (gyr - self.rest_gyr) * k;
+        self.rest_acc += (acc - self.rest_acc) * k;
+        let still = (gyr - self.rest_gyr).norm_squared() <= s.rest_th_gyr * s.rest_th_gyr
+            && (acc - self.rest_acc).norm_squared() <= s.rest_th_acc * s.rest_th_acc
+            && self.rest_gyr.amax() <= s.bias_clip;
+        self.rest_t = if still { self.rest_t + dt } else { 0.0 };
+        self.rest_t >= s.rest_min_t
+    }
+
+    /// Tilt correction; returns whether it was applied.
+    fn acc_update(&mut self, acc: &Vector3<f64>, rest: bool) -> bool {
+        let n2 = acc.norm_squared();
+        if n2.is_nan() || n2 <= 0.0 {
+            return false;
+        }
+        let s = &self.settings;
+        if s.acc_gate.is_finite() && (n2.sqrt() - s.gravity).abs() > s.acc_gate {
+            return false;
+        }
+        let a_i = rotate_vec(&self.q_gyr, acc);
+        let first = !self.acc_lp_init;
+        if first {
+            self.acc_lp = a_i;
+            self.acc_lp_init = true;
+        } else {
+            self.acc_lp += (a_i - self.acc_lp) * self.gains.acc;
+        }
+        let a_e = rotate_vec(&self.q_acc, &self.acc_lp);
+        let corr = tilt_quat(&a_e);
+        self.q_acc = renorm(corr * self.q_acc);
+        if s.bias_estimation != 0.0 && s.tau_bias_motion.is_finite() && !rest && !first {
+            // A bias error b̃ turns I at R·b̃; the correction undoes its horizontal part, so its
+            // rotation vector (2·imag for these small corrections), mapped back to the sensor
+            // frame, is −b̃·dt (horizontal part): integrate it with time constant tau_bias_motion.
+            let e = rotate_vec(&self.q6().conjugate(), &(corr.imag() * 2.0));
+            let clip = s.bias_clip;
+            self.bias -= e / s.tau_bias_motion.max(1e-9);
+            self.bias = self.bias.map(|b| b.clamp(-clip, clip));
+        }
+        true
+    }
+
+    /// Heading correction; returns whether it was applied.
+    fn mag_update(&mut self, gyr: &Vector3<f64>, mag: &Vector3<f64>, dt: f64) -> bool {
+        let m = rotate_vec(&self.q6(), mag);
+        let norm = m.norm();
+        if norm.is_nan() || norm <= 0.0 {
+            return false;
+        }
+        let s = self.settings.clone();
+        let mut k = self.gains.mag;
+        if s.mag_rejection != 0.0 {
+            let dip = (m.z / norm).clamp(-1.0, 1.0).asin();
+            let cur = [norm, dip];
+            if self.mag_ref[0] == 0.0 {
+                // The first field seen is the reference until refined or replaced.
+                self.mag_ref = cur;
+                self.mag_cur = cur;
+                self.mag_cand = cur;
+            }
+            let kc = self.gains.current;
+            self.mag_cur[0] += (cur[0] - self.mag_cur[0]) * kc;
+            self.mag_cur[1] += (cur[1] - self.mag_cur[1]) * kc;
+            let close = |a: [f64; 2], b: [f64; 2]| {
+                (a[0] - b[0]).abs() < s.mag_norm_th * b[0] && (a[1] - b[1]).abs() < s.mag_dip_th
+            };
+            let kr = self.gains.reference;
+            let mut undisturbed = close(self.mag_cur, self.mag_ref);
+            if undisturbed {
+                self.mag_undisturbed_t += dt;
+                self.mag_reject_t = (self.mag_reject_t - s.mag_rejection_factor * dt).max(0.0);
+                if self.mag_undisturbed_t >= s.mag_min_undisturbed {
+                    self.mag_ref[0] += (self.mag_cur[0] - self.mag_ref[0]) * kr;
+                    self.mag_ref[1] += (self.mag_cur[1] - self.mag_ref[1]) * kr;
+                }
+                self.mag_cand = self.mag_cur;
+                self.mag_cand_t = 0.0;
+            } else {
+                self.mag_undisturbed_t = 0.0;
+                self.mag_reject_t += dt;
+                if close(self.mag_cur, self.mag_cand) {
+                    self.mag_cand[0] += (self.mag_cur[0] - self.mag_cand[0]) * kr;
+                    self.mag_cand[1] += (self.mag_cur[1] - self.mag_cand[1]) * kr;
+                    if gyr.norm_squared() >= s.mag_new_min_gyr * s.mag_new_min_gyr {
+                        self.mag_cand_t += dt;
+                    }
+                } else {
+                    self.mag_cand = self.mag_cur;
+                    self.mag_cand_t = 0.0;
+                }
+                if self.mag_cand_t >= s.mag_new_time {
+                    // A new homogeneous field: adopt it.
+                    self.mag_ref = self.mag_cand;
+                    self.mag_reject_t = 0.0;
+                    undisturbed = true;
+                }
+            }
+            if !undisturbed {
+                if self.mag_reject_t <= s.mag_max_rejection {
+                    return false;
+                }
+                // Disturbed for too long: trust the gyroscope less than forever, but slowly.
+                k = gain(dt, s.tau_mag * s.mag_rejection_factor);
+            }
+        }
+        let target = m.x.atan2(m.y);
+        if self.k_mag_init > 0.0 {
+            // Averages the first heading readings, then hands over to tau_mag.
+            k = k.max(self.k_mag_init);
+            self.k_mag_init /= self.k_mag_init + 1.0;
+            if self.k_mag_init < self.gains.mag {
+                self.k_mag_init = 0.0;
+            }
+        }
+        self.delta = wrap(self.delta + k * wrap(target - self.delta));
+        true
+    }
+}
+
+impl Default for Complementary {
+    fn default() -> Self {
+        Complementary::new(ComplementarySettings::default())
+    }
+}
+
+impl Filter for Complementary {
+    fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
+        let gyr_ok = gyr.iter().all(|x| x.is_finite());
+        let acc_ok = acc.iter().all(|x| x.is_finite());
+        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()));
+        self.gains_for(dt);
+        if !self.initialised {
+            let Some((q, with_mag)) = initial(acc, mag) else {
+                // Nothing to start from yet: hold the identity (or q0).
+                return if gyr_ok {
+                    ACC_REJECTED | MAG_REJECTED
+                } else {
+                    GYR_MISSING | ACC_REJECTED | MAG_REJECTED
+                };
+            };
+            self.q_gyr = q;
+            self.q_acc = Quaternion::identity();
+            self.delta = 0.0;
+            self.acc_lp = rotate_vec(&q, acc);
+            self.acc_lp_init = true;
+            self.k_mag_init = if with_mag { 0.5 } else { 1.0 };
+            self.initialised = true;
+            if let Some(m) = mag {
+                let mr = rotate_vec(&q, m);
+                let dip = (mr.z / mr.norm()).clamp(-1.0, 1.0).asin();
+                self.mag_ref = [mr.norm(), dip];
+                self.mag_cur = self.mag_ref;
+                self.mag_cand = self.mag_ref;
+            }
+            return if mag.is_some() { 0 } else { MAG_REJECTED };
+        }
+        if !gyr_ok {
+            return GYR_MISSING;
+        }
+        let mut flags = 0;
+        let w = gyr - self.bias;
+        self.q_gyr = renorm(self.q_gyr * exp_step(&(w * dt)));
+        let rest = acc_ok && self.settings.rest_detection != 0.0 && self.rest_update(gyr, acc, dt);
+        if rest {
+            flags |= REST;
+            if self.settings.bias_estimation != 0.0 {
+                let clip = self.settings.bias_clip;
+                self.bias += (self.rest_gyr - self.bias) * self.gains.bias_rest;
+                self.bias = self.bias.map(|b| b.clamp(-clip, clip));
+            }
+        }
+        if !(acc_ok && self.acc_update(acc, rest)) {
+            flags |= ACC_REJECTED;
+        }
+        match mag {
+            Some(m) if self.mag_update(gyr, m, dt) => {}
+            _ => flags |= MAG_REJECTED,
+        }
+        flags
+    }
+
+    fn quat(&self) -> Quaternion<f64> {
+        let (s, c) = (0.5 * self.delta).sin_cos();
+        // Rz(δ) ⊗ q6 written out (a rotation about z only).
+        let q = self.q6();
+        Quaternion::new(c * q.w - s * q.k, c * q.i - s * q.j, c * q.j + s * q.i, c * q.k + s * q.w)
+    }
+
+    fn bias(&self) -> Vector3<f64> {
+        self.bias
+    }
+
+    fn set_orientation(&mut self, q: &Quaternion<f64>) {
+        self.q_gyr = *q;
+        self.q_acc = Quaternion::identity();
+        self.delta = 0.0;
+        // Trust q0: the filtered specific force starts vertical and the first readings only
+        // pull it with the filter's own time constants.
+        self.acc_lp = Vector3::new(0.0, 0.0, self.settings.gravity);
+        self.acc_lp_init = true;
+        self.k_mag_init = 0.0;
+        self.initialised = true;
+    }
+
+    fn state(&self) -> Vec<f64> {
+        let b = |x: bool| f64::from(u8::from(x));
+        let mut s = Vec::with_capacity(STATE_LEN);
+        s.extend_from_slice(&[self.q_gyr.w, self.q_gyr.i, self.q_gyr.j, self.q_gyr.k]);
+        s.extend_from_slice(&[self.q_acc.w, self.q_acc.i, self.q_acc.j, self.q_acc.k]);
+        s.push(self.delta);
+        s.extend_from_slice(self.acc_lp.as_slice());
+        s.push(b(self.acc_lp_init));
+        s.extend_from_slice(self.bias.as_slice());
+        s.extend_from_slice(self.rest_gyr.as_slice());
+        s.extend_from_slice(self.rest_acc.as_slice());
+        s.push(b(self.rest_init));
+        s.push(self.rest_t);
+        s.push(self.k_mag_init);
+        s.extend_from_slice(&self.mag_ref);
+        s.extend_from_slice(&self.mag_cur);
+        s.extend_from_slice(&self.mag_cand);
+        s.extend_from_slice(&[self.mag_cand_t, self.mag_undisturbed_t, self.mag_reject_t]);
+        s.push(b(self.initialised));
+        debug_assert_eq!(s.len(), STATE_LEN);
+        s
+    }
+
+    fn set_state(&mut self, s: &[f64]) -> Result<()> {
+        state_len(s, STATE_LEN)?;
+        let v3 = |i: usize| Vector3::new(s[i], s[i + 1], s[i + 2]);
+        self.q_gyr = Quaternion::new(s[0], s[1], s[2], s[3]);
+        self.q_acc = Quaternion::new(s[4], s[5], s[6], s[7]);
+        self.delta = s[8];
+        self.acc_lp = v3(9);
+        self.acc_lp_init = s[12] != 0.0;
+        self.bias = v3(13);
+        self.rest_gyr = v3(16);
+        self.rest_acc = v3(19);
+        self.rest_init = s[22] != 0.0;
+        self.rest_t = s[23];
+        self.k_mag_init = s[24];
+        self.mag_ref = [s[25], s[26]];
+        self.mag_cur = [s[27], s[28]];
+        self.mag_cand = [s[29], s[30]];
+        self.mag_cand_t = s[31];
+        self.mag_undisturbed_t = s[32];
+        self.mag_reject_t = s[33];
+        self.initialised = s[34] != 0.0;
+        Ok(())
+    }
+}

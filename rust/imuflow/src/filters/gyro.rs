@@ -1,0 +1,60 @@
+//! Strapdown gyroscope integration (seed §II.2): `q_k = q_{k−1} ⊗ exp(ω_k·dt)`, the exact
+//! quaternion exponential of each step's rotation vector (rotation rate constant over the step).
+//!
+//! Initialised from the first accelerometer (+ magnetometer) sample unless an initial
+//! orientation is set; before that sample the integration starts from the identity.
+
+use super::{Filter, GYR_MISSING, exp_step, initial, renorm, state_len};
+use crate::error::Result;
+use nalgebra::{Quaternion, Vector3};
+
+/// Gyroscope-only orientation: drifts with the gyroscope's bias and noise.
+#[derive(Clone, Debug)]
+pub struct GyroIntegrator {
+    q: Quaternion<f64>,
+    initialised: bool,
+}
+
+impl Default for GyroIntegrator {
+    fn default() -> Self {
+        GyroIntegrator { q: Quaternion::identity(), initialised: false }
+    }
+}
+
+impl Filter for GyroIntegrator {
+    fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
+        if !self.initialised
+            && let Some((q, _)) = initial(acc, mag.filter(|m| m.iter().all(|x| x.is_finite())))
+        {
+            // The first sample defines the orientation at its own time: nothing to integrate.
+            self.q = q;
+            self.initialised = true;
+            return 0;
+        }
+        if !gyr.iter().all(|x| x.is_finite()) {
+            return GYR_MISSING;
+        }
+        self.q = renorm(self.q * exp_step(&(gyr * dt)));
+        0
+    }
+
+    fn quat(&self) -> Quaternion<f64> {
+        self.q
+    }
+
+    fn set_orientation(&mut self, q: &Quaternion<f64>) {
+        self.q = *q;
+        self.initialised = true;
+    }
+
+    fn state(&self) -> Vec<f64> {
+        vec![self.q.w, self.q.i, self.q.j, self.q.k, f64::from(u8::from(self.initialised))]
+    }
+
+    fn set_state(&mut self, s: &[f64]) -> Result<()> {
+        state_len(s, 5)?;
+        self.q = Quaternion::new(s[0], s[1], s[2], s[3]);
+        self.initialised = s[4] != 0.0;
+        Ok(())
+    }
+}

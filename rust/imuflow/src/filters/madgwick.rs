@@ -1,0 +1,136 @@
+//! Madgwick's gradient-descent filter (S. Madgwick, A. Harrison, R. Vaidyanathan, "Estimation
+//! of IMU and MARG orientation using a gradient descent algorithm", ICORR 2011).
+//!
+//! `q̇ = ½ q ⊗ ω − β ∇f/|∇f|` with `f = [q* ⊗ ẑ ⊗ q − â ; q* ⊗ b ⊗ q − m̂]`. The magnetic
+//! reference `b` is the measured field rotated into the earth frame, `h = q ⊗ m̂ ⊗ q*`, with its
+//! horizontal part turned to north: `b = (0, |h_xy|, h_z)` in ENU. (Ports that build `b` from
+//! doubled intermediate terms without halving them mis-scale it by two.) The gradient of
+//! `½|q* ⊗ d ⊗ q − s|²` is `−2·d ⊗ q ⊗ e` for the residual `e`, used for both terms.
+
+use super::{
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, initial, renorm, state_len, unknown,
+};
+use crate::error::Result;
+use crate::rotation::quaternion::rotate_vec;
+use nalgebra::{Quaternion, Vector3};
+
+/// Madgwick's filter; `beta` (rad/s) is the gradient step, default 0.1.
+#[derive(Clone, Debug)]
+pub struct Madgwick {
+    /// Gradient-descent gain β (rad/s).
+    pub beta: f64,
+    q: Quaternion<f64>,
+    initialised: bool,
+}
+
+impl Default for Madgwick {
+    fn default() -> Self {
+        Madgwick { beta: 0.1, q: Quaternion::identity(), initialised: false }
+    }
+}
+
+impl Settings for Madgwick {
+    fn set(&mut self, name: &str, v: f64) -> Result<()> {
+        match name {
+            "beta" if v >= 0.0 && v.is_finite() => self.beta = v,
+            "beta" => return Err(bad(name, v, "a finite non-negative number")),
+            _ => return Err(unknown(name, &["beta"])),
+        }
+        Ok(())
+    }
+}
+
+fn pure(v: &Vector3<f64>) -> Quaternion<f64> {
+    Quaternion::from_parts(0.0, *v)
+}
+
+/// Gradient of `½|q* ⊗ d ⊗ q − s|²` with respect to the four components of `q`.
+#[inline]
+pub fn residual_gradient(q: &Quaternion<f64>, d: &Vector3<f64>, s: &Vector3<f64>) -> Quaternion<f64> {
+    let e = rotate_vec(&q.conjugate(), d) - s;
+    pure(d) * q * pure(&e) * -2.0
+}
+
+impl Filter for Madgwick {
+    fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
+        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
+        if !self.initialised
+            && let Some((q, _)) = initial(acc, mag)
+        {
+            self.q = q;
+            self.initialised = true;
+            return if mag.is_some() { 0 } else { MAG_REJECTED };
+        }
+        if !gyr.iter().all(|x| x.is_finite()) {
+            return GYR_MISSING;
+        }
+        let mut flags = 0;
+        let q = self.q;
+        let mut qdot = q * pure(gyr) * 0.5;
+        let an = acc.norm();
+        if an > 0.0 && an.is_finite() {
+            let a = acc / an;
+            let mut grad = residual_gradient(&q, &Vector3::z(), &a);
+            match mag {
+                Some(m) => {
+                    let m = m / m.norm();
+                    let h = rotate_vec(&q, &m);
+                    let b = Vector3::new(0.0, h.x.hypot(h.y), h.z);
+                    grad += residual_gradient(&q, &b, &m);
+                }
+                None => flags |= MAG_REJECTED,
+            }
+            let gn = grad.norm();
+            if gn > 0.0 {
+                qdot -= grad * (self.beta / gn);
+            }
+        } else {
+            flags |= ACC_REJECTED | MAG_REJECTED;
+        }
+        self.q = renorm(q + qdot * dt);
+        flags
+    }
+
+    fn quat(&self) -> Quaternion<f64> {
+        self.q
+    }
+
+    fn set_orientation(&mut self, q: &Quaternion<f64>) {
+        self.q = *q;
+        self.initialised = true;
+    }
+
+    fn state(&self) -> Vec<f64> {
+        vec![self.q.w, self.q.i, self.q.j, self.q.k, f64::from(u8::from(self.initialised))]
+    }
+
+    fn set_state(&mut self, s: &[f64]) -> Result<()> {
+        state_len(s, 5)?;
+        self.q = Quaternion::new(s[0], s[1], s[2], s[3]);
+        self.initialised = s[4] != 0.0;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let q = Quaternion::new(0.8, 0.3, -0.4, 0.2).normalize();
+        let d = Vector3::new(0.0, 0.6, -0.8);
+        let s = Vector3::new(0.1, 0.5, -0.7);
+        let cost = |q: &Quaternion<f64>| 0.5 * (rotate_vec(&q.conjugate(), &d) - s).norm_squared();
+        // rotate_vec assumes a unit quaternion; differentiate the quadratic form q*⊗d⊗q instead.
+        let cost_raw = |q: &Quaternion<f64>| 0.5 * ((q.conjugate() * pure(&d) * q).imag() - s).norm_squared();
+        assert!((cost(&q) - cost_raw(&q)).abs() < 1e-12);
+        let g = residual_gradient(&q, &d, &s);
+        for k in 0..4 {
+            let mut dq = Quaternion::new(0.0, 0.0, 0.0, 0.0);
+            dq.coords[k] = 1e-6;
+            let fd = (cost_raw(&(q + dq)) - cost_raw(&(q - dq))) / 2e-6;
+            assert!((fd - g.coords[k]).abs() < 1e-6, "{k}: {fd} vs {}", g.coords[k]);
+        }
+    }
+}

@@ -1,0 +1,111 @@
+//! Mahony's explicit complementary filter (R. Mahony, T. Hamel, J.-M. Pflimlin, "Nonlinear
+//! complementary filters on the special orthogonal group", IEEE TAC 53(5), 2008): a PI
+//! controller on the measurement error `e = â × v̂ + m̂ × ŵ`, where `v̂ = q* ⊗ ẑ ⊗ q` and
+//! `ŵ = q* ⊗ b ⊗ q` are the predicted directions of gravity and of the field (reference
+//! `b = (0, |h_xy|, h_z)` from `h = q ⊗ m̂ ⊗ q*`, north on y in ENU):
+//! `ω_c = ω + k_p e + ∫k_i e dt`, `q ← q ⊗ exp(ω_c dt)`. The integral is minus the bias estimate.
+
+use super::{
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, exp_step, initial, renorm, state_len,
+    unknown,
+};
+use crate::error::Result;
+use crate::rotation::quaternion::rotate_vec;
+use nalgebra::{Quaternion, Vector3};
+
+/// Mahony's filter: proportional gain `kp` (rad/s, default 1) and integral gain `ki`
+/// (rad/s², default 0.3).
+#[derive(Clone, Debug)]
+pub struct Mahony {
+    /// Proportional gain (rad/s per unit error).
+    pub kp: f64,
+    /// Integral gain (rad/s² per unit error).
+    pub ki: f64,
+    q: Quaternion<f64>,
+    integral: Vector3<f64>,
+    initialised: bool,
+}
+
+impl Default for Mahony {
+    fn default() -> Self {
+        Mahony { kp: 1.0, ki: 0.3, q: Quaternion::identity(), integral: Vector3::zeros(), initialised: false }
+    }
+}
+
+impl Settings for Mahony {
+    fn set(&mut self, name: &str, v: f64) -> Result<()> {
+        if !(v >= 0.0 && v.is_finite()) {
+            return Err(bad(name, v, "a finite non-negative number"));
+        }
+        match name {
+            "kp" => self.kp = v,
+            "ki" => self.ki = v,
+            _ => return Err(unknown(name, &["kp", "ki"])),
+        }
+        Ok(())
+    }
+}
+
+impl Filter for Mahony {
+    fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
+        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
+        if !self.initialised
+            && let Some((q, _)) = initial(acc, mag)
+        {
+            self.q = q;
+            self.initialised = true;
+            return if mag.is_some() { 0 } else { MAG_REJECTED };
+        }
+        if !gyr.iter().all(|x| x.is_finite()) {
+            return GYR_MISSING;
+        }
+        let mut flags = 0;
+        let mut e = Vector3::zeros();
+        let an = acc.norm();
+        if an > 0.0 && an.is_finite() {
+            let qc = self.q.conjugate();
+            e += (acc / an).cross(&rotate_vec(&qc, &Vector3::z()));
+            match mag {
+                Some(m) => {
+                    let m = m / m.norm();
+                    let h = rotate_vec(&self.q, &m);
+                    let b = Vector3::new(0.0, h.x.hypot(h.y), h.z);
+                    e += m.cross(&rotate_vec(&qc, &b));
+                }
+                None => flags |= MAG_REJECTED,
+            }
+            self.integral += e * (self.ki * dt);
+        } else {
+            flags |= ACC_REJECTED | MAG_REJECTED;
+        }
+        let w = gyr + e * self.kp + self.integral;
+        self.q = renorm(self.q * exp_step(&(w * dt)));
+        flags
+    }
+
+    fn quat(&self) -> Quaternion<f64> {
+        self.q
+    }
+
+    fn bias(&self) -> Vector3<f64> {
+        -self.integral
+    }
+
+    fn set_orientation(&mut self, q: &Quaternion<f64>) {
+        self.q = *q;
+        self.initialised = true;
+    }
+
+    fn state(&self) -> Vec<f64> {
+        let i = self.integral;
+        vec![self.q.w, self.q.i, self.q.j, self.q.k, i.x, i.y, i.z, f64::from(u8::from(self.initialised))]
+    }
+
+    fn set_state(&mut self, s: &[f64]) -> Result<()> {
+        state_len(s, 8)?;
+        self.q = Quaternion::new(s[0], s[1], s[2], s[3]);
+        self.integral = Vector3::new(s[4], s[5], s[6]);
+        self.initialised = s[7] != 0.0;
+        Ok(())
+    }
+}

@@ -1,0 +1,299 @@
+//! Orientation filters (seed §IV.3 and the field's standard filters), one file each, behind
+//! one trait and one driver loop.
+//!
+//! Every filter works internally in ENU (x east, y north, z up; the accelerometer reads `+g`
+//! along the axis pointing up at rest) and the driver converts the output to the requested
+//! [`Frame`]. Filters are plain structs of settings and state: the state can be read and
+//! restored ([`Filter::state`], [`Filter::set_state`]), so a recording processed in chunks gives
+//! bit-identical output to one call over the whole recording.
+//!
+//! NaN policy (per sample): a NaN gyroscope row holds the orientation and sets
+//! [`GYR_MISSING`]; a NaN accelerometer or magnetometer row skips only that correction.
+//! Infinite values are errors. Output quaternions are always finite and unit.
+
+pub mod complementary;
+pub mod gyro;
+pub mod madgwick;
+pub mod mahony;
+
+pub use complementary::{Complementary, ComplementarySettings};
+pub use gyro::GyroIntegrator;
+pub use madgwick::Madgwick;
+pub use mahony::Mahony;
+
+use crate::batch::pool;
+use crate::error::{Error, Result};
+use crate::orientation::Frame;
+use crate::rotation::quaternion::{Quat, Vec3, exp_rotvec, quat, row};
+use nalgebra::{Quaternion, Vector3};
+use rayon::prelude::*;
+
+/// Flag bit: the sample was detected as rest.
+pub const REST: u8 = 1;
+/// Flag bit: the accelerometer correction was skipped (missing or gated).
+pub const ACC_REJECTED: u8 = 2;
+/// Flag bit: the magnetometer correction was skipped (missing or magnetic disturbance).
+pub const MAG_REJECTED: u8 = 4;
+/// Flag bit: the gyroscope row was missing; the orientation was held.
+pub const GYR_MISSING: u8 = 8;
+
+/// An orientation filter processing one sample at a time (all vectors in the sensor frame,
+/// orientation sensor → ENU).
+pub trait Filter: Clone + Send + Sync {
+    /// Processes one sample: `gyr` rad/s, `acc` m/s², `mag` any unit (`None` in 6D mode),
+    /// `dt` seconds since the previous sample. Missing rows are NaN. Returns the flag bits.
+    fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8;
+    /// The current orientation, sensor → ENU, unit.
+    fn quat(&self) -> Quaternion<f64>;
+    /// The current gyroscope-bias estimate (rad/s, sensor frame).
+    fn bias(&self) -> Vector3<f64> {
+        Vector3::zeros()
+    }
+    /// Starts from orientation `q` (sensor → ENU, unit) instead of initialising from the first
+    /// accelerometer and magnetometer samples.
+    fn set_orientation(&mut self, q: &Quaternion<f64>);
+    /// The full state as numbers (settings excluded).
+    fn state(&self) -> Vec<f64>;
+    /// Restores a state read with [`Filter::state`].
+    fn set_state(&mut self, s: &[f64]) -> Result<()>;
+}
+
+/// Checks the length of a state vector.
+pub(crate) fn state_len(s: &[f64], n: usize) -> Result<()> {
+    if s.len() != n {
+        return Err(Error::Value { arg: "state", msg: format!("expected {n} values, got {}.", s.len()) });
+    }
+    if s.iter().any(|x| x.is_infinite()) {
+        return Err(Error::Value { arg: "state", msg: "expected finite values.".into() });
+    }
+    Ok(())
+}
+
+/// The exponential map `exp(v)` for the small rotation vectors of one gyroscope step.
+///
+/// Specialised: below 0.06 rad the Taylor series of `cos(θ/2)` and `sin(θ/2)/θ` in `θ²` is
+/// exact to rounding (the first omitted term is < 1e-22) and needs no square root or trig
+/// call, which makes the filters' inner loop measurably faster; larger steps use the general
+/// [`exp_rotvec`].
+#[inline]
+pub fn exp_step(v: &Vector3<f64>) -> Quaternion<f64> {
+    let t2 = v.norm_squared();
+    if t2 < 3.6e-3 {
+        let c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0 - t2 / 10321920.0)));
+        let s = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0 - t2 / 185794560.0)));
+        Quaternion::from_parts(c, v * s)
+    } else {
+        exp_rotvec(v)
+    }
+}
+
+/// `q / |q|` for a quaternion known to be near unit norm.
+#[inline]
+pub(crate) fn renorm(q: Quaternion<f64>) -> Quaternion<f64> {
+    q / q.norm()
+}
+
+/// `1 − exp(−dt/τ)`: the gain of a first-order low-pass step, rate independent
+/// (`τ = 0` gives 1, `τ = ∞` gives 0).
+#[inline]
+pub fn gain(dt: f64, tau: f64) -> f64 {
+    if tau <= 0.0 { 1.0 } else { -(-dt / tau).exp_m1() }
+}
+
+/// `a` wrapped into (−π, π].
+#[inline]
+pub fn wrap(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if a > PI {
+        a - TAU
+    } else if a <= -PI {
+        a + TAU
+    } else {
+        a
+    }
+}
+
+/// The sample spacing of a run.
+#[derive(Clone, Copy, Debug)]
+pub enum Dt<'a> {
+    /// One period for every sample (s).
+    Fixed(f64),
+    /// The time since the previous sample, per sample (s, ≥ 0).
+    PerSample(&'a [f64]),
+}
+
+/// One recording to process.
+#[derive(Clone, Copy, Debug)]
+pub struct Job<'a> {
+    /// Gyroscope, rad/s.
+    pub gyr: &'a [Vec3],
+    /// Accelerometer, m/s².
+    pub acc: &'a [Vec3],
+    /// Magnetometer (any unit), or `None` for 6D.
+    pub mag: Option<&'a [Vec3]>,
+    /// Sample spacing.
+    pub dt: Dt<'a>,
+    /// Initial orientation in the output frame, or `None` to initialise from the data.
+    pub q0: Option<Quat>,
+}
+
+/// The per-sample outputs of a run.
+#[derive(Clone, Debug, Default)]
+pub struct Output {
+    /// Orientation (sensor → output frame), unit.
+    pub quat: Vec<Quat>,
+    /// Gyroscope-bias estimate, rad/s.
+    pub bias: Vec<Vec3>,
+    /// Flag bits ([`REST`], [`ACC_REJECTED`], [`MAG_REJECTED`], [`GYR_MISSING`]).
+    pub flags: Vec<u8>,
+}
+
+fn check_rows(a: &[Vec3], name: &'static str, n: usize, first: &'static str) -> Result<()> {
+    if a.len() != n {
+        return Err(Error::Length { args: (first, name), got: (n, a.len()) });
+    }
+    if let Some(k) = a.as_flattened().iter().position(|x| x.is_infinite()) {
+        return Err(Error::NonFinite { arg: name, row: k / 3 });
+    }
+    Ok(())
+}
+
+fn check_job(job: &Job<'_>) -> Result<()> {
+    let n = job.gyr.len();
+    check_rows(job.gyr, "gyr", n, "gyr")?;
+    check_rows(job.acc, "acc", n, "gyr")?;
+    if let Some(m) = job.mag {
+        check_rows(m, "mag", n, "gyr")?;
+    }
+    match job.dt {
+        Dt::Fixed(dt) if !(dt.is_finite() && dt > 0.0) => Err(Error::Value {
+            arg: "dt",
+            msg: format!("expected a positive finite period in seconds, got {dt}."),
+        }),
+        Dt::PerSample(d) if d.len() != n => Err(Error::Length { args: ("gyr", "dt"), got: (n, d.len()) }),
+        Dt::PerSample(d) => match d.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+            Some(row) => Err(Error::Timestamps { arg: "timestamps", row }),
+            None => Ok(()),
+        },
+        _ => Ok(()),
+    }
+}
+
+/// Runs `f` over one recording from its current state, converting output to `frame`
+/// (`job.q0`, in `frame`, replaces the state's orientation first).
+pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> {
+    check_job(job)?;
+    if let Some(q0) = job.q0 {
+        let q = quat(&q0);
+        let n = q.norm();
+        if !(n.is_finite() && n > 0.0) {
+            return Err(Error::ZeroNorm { arg: "q0", row: 0 });
+        }
+        f.set_orientation(&frame.to_enu(&(q / n)));
+    }
+    let n = job.gyr.len();
+    let mut out =
+        Output { quat: Vec::with_capacity(n), bias: Vec::with_capacity(n), flags: Vec::with_capacity(n) };
+    for i in 0..n {
+        let dt = match job.dt {
+            Dt::Fixed(d) => d,
+            Dt::PerSample(d) => d[i],
+        };
+        let g = Vector3::from(job.gyr[i]);
+        let a = Vector3::from(job.acc[i]);
+        let flags = match job.mag {
+            Some(m) => f.update(&g, &a, Some(&Vector3::from(m[i])), dt),
+            None => f.update(&g, &a, None, dt),
+        };
+        out.quat.push(row(&frame.out(&f.quat())));
+        let b = f.bias();
+        out.bias.push([b.x, b.y, b.z]);
+        out.flags.push(flags);
+    }
+    Ok(out)
+}
+
+/// Runs a copy of `template` (in its current state) over each recording, in parallel on the
+/// shared pool; results come back in order, a bad recording as its own error.
+pub fn run_many<F: Filter>(template: &F, jobs: &[Job<'_>], frame: Frame) -> Vec<Result<Output>> {
+    let one = |job: &Job<'_>| {
+        let mut f = template.clone();
+        run(&mut f, job, frame)
+    };
+    if crate::batch::num_threads() <= 1 || jobs.len() <= 1 {
+        return jobs.iter().map(one).collect();
+    }
+    pool().install(|| jobs.par_iter().map(one).collect())
+}
+
+/// Settings given by name: every filter's settings parse themselves from `(name, value)` pairs
+/// so that the bindings need no per-filter code.
+pub trait Settings: Sized + Default {
+    /// Sets one named setting.
+    fn set(&mut self, name: &str, value: f64) -> Result<()>;
+    /// Default settings with the given overrides.
+    fn from_pairs(pairs: &[(String, f64)]) -> Result<Self> {
+        let mut s = Self::default();
+        for (k, v) in pairs {
+            if v.is_nan() || *v == f64::NEG_INFINITY {
+                return Err(Error::Value {
+                    arg: "settings",
+                    msg: format!("`{k}` must be a number, got {v}."),
+                });
+            }
+            s.set(k, *v)?;
+        }
+        Ok(s)
+    }
+}
+
+/// Error for a setting name a filter does not know.
+pub(crate) fn unknown(name: &str, known: &[&str]) -> Error {
+    Error::Value {
+        arg: "settings",
+        msg: format!("unknown setting `{name}`; expected one of {}.", known.join(", ")),
+    }
+}
+
+/// Error for a setting value out of range.
+pub(crate) fn bad(name: &str, value: f64, want: &str) -> Error {
+    Error::Value { arg: "settings", msg: format!("`{name}` must be {want}, got {value}.") }
+}
+
+/// The initial orientation from one accelerometer (+ magnetometer) sample:
+/// [`crate::orientation::from_accel_mag_enu`], or the tilt alone when the field is missing.
+/// `None` while the accelerometer is missing; the flag says whether the field was used.
+pub(crate) fn initial(acc: &Vector3<f64>, mag: Option<&Vector3<f64>>) -> Option<(Quaternion<f64>, bool)> {
+    let n = acc.norm();
+    if !(n.is_finite() && n > 0.0) {
+        return None;
+    }
+    if let Some(m) = mag {
+        let q = crate::orientation::from_accel_mag_enu(acc, m);
+        if q.w.is_finite() {
+            return Some((q, true));
+        }
+    }
+    Some((crate::orientation::tilt_quat(acc), false))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_step_matches_the_exact_exponential() {
+        for &t in &[0.0, 1e-9, 1e-4, 0.01, 0.059, 0.061, 0.5] {
+            let v = Vector3::new(0.3, -0.5, 0.8).normalize() * t;
+            let (a, b) = (exp_step(&v), exp_rotvec(&v));
+            assert!((a.coords - b.coords).norm() < 2e-16, "{t}");
+        }
+    }
+
+    #[test]
+    fn gain_is_rate_independent() {
+        // Ten steps of dt equal one step of 10 dt.
+        let (k1, k10) = (gain(0.01, 2.0), gain(0.1, 2.0));
+        assert!(((1.0 - k1).powi(10) - (1.0 - k10)).abs() < 1e-15);
+    }
+}
