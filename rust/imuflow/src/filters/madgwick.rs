@@ -65,8 +65,11 @@ impl Filter for Madgwick {
             return GYR_MISSING;
         }
         let mut flags = 0;
-        let q = self.q;
-        let mut qdot = q * pure(gyr) * 0.5;
+        // Gyroscope step first (Madgwick's first-order integration), then the gradient step
+        // evaluated at the prediction for this sample's time: evaluating it at the previous
+        // estimate, as the usual code does, lags by one sample (an error of ω·dt in rotation).
+        let q = renorm(self.q + self.q * pure(gyr) * (0.5 * dt));
+        let mut qdot = Quaternion::new(0.0, 0.0, 0.0, 0.0);
         let an = acc.norm();
         if an > 0.0 && an.is_finite() {
             let a = acc / an;

@@ -3,7 +3,9 @@
 //! controller on the measurement error `e = â × v̂ + m̂ × ŵ`, where `v̂ = q* ⊗ ẑ ⊗ q` and
 //! `ŵ = q* ⊗ b ⊗ q` are the predicted directions of gravity and of the field (reference
 //! `b = (0, |h_xy|, h_z)` from `h = q ⊗ m̂ ⊗ q*`, north on y in ENU):
-//! `ω_c = ω + k_p e + ∫k_i e dt`, `q ← q ⊗ exp(ω_c dt)`. The integral is minus the bias estimate.
+//! `ω_c = ω + k_p e + ∫k_i e dt`, discretised as a prediction `q⁻ = q ⊗ exp((ω + ∫k_i e) dt)`,
+//! the error `e` evaluated at `q⁻`, then `q = q⁻ ⊗ exp(k_p e dt)`. The integral is minus the
+//! bias estimate.
 
 use super::{
     ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, exp_step, initial, renorm, state_len,
@@ -62,13 +64,17 @@ impl Filter for Mahony {
         let mut flags = 0;
         let mut e = Vector3::zeros();
         let an = acc.norm();
+        // Predict to this sample's time first, so the measurement is compared with the
+        // orientation of the same instant (comparing with the previous estimate, as the usual
+        // code does, lags by one sample: an error of ω·dt under rotation).
+        let pred = renorm(self.q * exp_step(&((gyr + self.integral) * dt)));
         if an > 0.0 && an.is_finite() {
-            let qc = self.q.conjugate();
+            let qc = pred.conjugate();
             e += (acc / an).cross(&rotate_vec(&qc, &Vector3::z()));
             match mag {
                 Some(m) => {
                     let m = m / m.norm();
-                    let h = rotate_vec(&self.q, &m);
+                    let h = rotate_vec(&pred, &m);
                     let b = Vector3::new(0.0, h.x.hypot(h.y), h.z);
                     e += m.cross(&rotate_vec(&qc, &b));
                 }
@@ -78,8 +84,8 @@ impl Filter for Mahony {
         } else {
             flags |= ACC_REJECTED | MAG_REJECTED;
         }
-        let w = gyr + e * self.kp + self.integral;
-        self.q = renorm(self.q * exp_step(&(w * dt)));
+        // Integral first, then the proportional correction on top of the prediction.
+        self.q = renorm(pred * exp_step(&(e * (self.kp * dt))));
         flags
     }
 

@@ -1,0 +1,339 @@
+"""Orientation filters: NumPy references of the same equations, ideal signals, streaming, NaN policy.
+
+Ideal IMU signals come from a known orientation trajectory: the sensor-frame angular rate is
+given, the truth is its exact integration, specific force = q* ⊗ (a_G − g_G) ⊗ q with a_G = 0,
+and the field = q* ⊗ m_G ⊗ q.
+"""
+
+from __future__ import annotations
+
+import pickle
+
+import imuflow
+import numpy as np
+import pytest
+from imuflow import filters, orientation, rotation
+from imuflow.errors import NonFiniteError, TimestampError
+from imuflow.recording import Recording
+
+G = 9.81
+UP = np.array([0.0, 0.0, G])
+FIELD = np.array([0.0, 20.0, -40.0])  # ENU: north and down
+
+
+# ----- NumPy reference maths ---------------------------------------------------------------------
+def qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = p
+    w2, x2, y2, z2 = q
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def qexp(v: np.ndarray) -> np.ndarray:
+    t = np.linalg.norm(v)
+    if t == 0:
+        return np.array([1.0, 0, 0, 0])
+    return np.concatenate([[np.cos(t / 2)], np.sin(t / 2) * v / t])
+
+
+def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return qmul(qmul(q, np.concatenate([[0.0], v])), q * [1, -1, -1, -1])[1:]
+
+
+def qangle(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Rotation angle of conj(p) ⊗ q, accurate near zero (atan2 form, not arccos)."""
+    return rotation.angle_between(p, q)
+
+
+def trajectory(rate: float, seconds: float, seed: int = 0, amp: float = 1.0) -> tuple[np.ndarray, ...]:
+    """Smooth random angular rate (sensor frame), exact truth, ideal acc and mag."""
+    n = int(rate * seconds)
+    t = np.arange(n) / rate
+    rng = np.random.default_rng(seed)
+    f = rng.uniform(0.1, 0.6, (3, 3))
+    ph = rng.uniform(0, 2 * np.pi, (3, 3))
+    gyr = amp * np.stack(
+        [sum(np.sin(2 * np.pi * f[k, j] * t + ph[k, j]) for j in range(3)) for k in range(3)], 1
+    )
+    q = np.empty((n, 4))
+    q[0] = rotation.from_euler("ZYX", [0.3, -0.2, 0.1])
+    for i in range(1, n):
+        q[i] = qmul(q[i - 1], qexp(gyr[i] / rate))
+        q[i] /= np.linalg.norm(q[i])
+    acc = rotation.rotate(q, UP, inverse=True)
+    mag = rotation.rotate(q, FIELD, inverse=True)
+    return gyr, acc, mag, q
+
+
+def tilt_quat(a: np.ndarray) -> np.ndarray:
+    x, y, z = a / np.linalg.norm(a)
+    s = np.sqrt(2 * (1 + z))
+    return np.array([s / 2, y / s, -x / s, 0.0])
+
+
+def reference_complementary(gyr, acc, mag, dt, tau_acc, tau_mag):
+    """The complementary filter's equations (rest, bias and rejection off), written plainly."""
+    ka, km = 1 - np.exp(-dt / tau_acc), 1 - np.exp(-dt / tau_mag)
+    q_gyr = orientation.from_accel_mag(acc[0], mag[0])
+    q_acc = np.array([1.0, 0, 0, 0])
+    delta, k_init = 0.0, 0.5
+    lp = qrot(q_gyr, acc[0])
+    out = [q_gyr]
+    for i in range(1, len(gyr)):
+        q_gyr = qmul(q_gyr, qexp(gyr[i] * dt))
+        q_gyr /= np.linalg.norm(q_gyr)
+        lp = lp + ka * (qrot(q_gyr, acc[i]) - lp)
+        q_acc = qmul(tilt_quat(qrot(q_acc, lp)), q_acc)
+        q_acc /= np.linalg.norm(q_acc)
+        m = qrot(qmul(q_acc, q_gyr), mag[i])
+        k = km
+        if k_init > 0:
+            k = max(k, k_init)
+            k_init /= k_init + 1
+            k_init = 0.0 if k_init < km else k_init
+        delta += k * np.angle(np.exp(1j * (np.arctan2(m[0], m[1]) - delta)))
+        delta = np.angle(np.exp(1j * delta))
+        out.append(qmul([np.cos(delta / 2), 0, 0, np.sin(delta / 2)], qmul(q_acc, q_gyr)))
+    return np.array(out)
+
+
+PLAIN = dict(rest_detection=False, bias_estimation=False, mag_rejection=False)
+
+
+# ----- reference-first --------------------------------------------------------------------------
+def test_gyro_integrator_matches_exact_integration() -> None:
+    gyr, acc, mag, q = trajectory(200.0, 10.0)
+    res = filters.GyroIntegrator().run(gyr, acc, mag, rate=200.0)
+    # Same exact exponential per step: agreement to rounding over 2000 steps.
+    assert qangle(res.quat, q).max() < 1e-9
+
+
+def test_complementary_matches_numpy_reference() -> None:
+    gyr, acc, mag, _ = trajectory(100.0, 6.0, seed=4)
+    rng = np.random.default_rng(5)
+    acc = acc + rng.normal(0, 0.3, acc.shape)
+    mag = mag + rng.normal(0, 2.0, mag.shape)
+    gyr = gyr + 0.02
+    ref = reference_complementary(gyr, acc, mag, 0.01, 2.0, 5.0)
+    res = filters.ComplementaryFilter(tau_acc=2.0, tau_mag=5.0, **PLAIN).run(gyr, acc, mag, rate=100.0)
+    assert qangle(res.quat, ref).max() < 1e-9
+
+
+def test_ideal_signals_are_tracked_exactly_and_initialisation_is_from_accel_mag() -> None:
+    gyr, acc, mag, q = trajectory(100.0, 20.0, seed=1)
+    # Perfect data: only the filters' own discretisation separates them from the truth.
+    # Madgwick's normalised gradient step has a fixed length (β·dt every sample) and its
+    # first-order integration is not exact, so it chatters about the truth; the others are exact.
+    bounds = {"ComplementaryFilter": 1e-9, "Madgwick": 0.5, "Mahony": 1e-9}
+    for f in (filters.ComplementaryFilter(), filters.Madgwick(), filters.Mahony()):
+        res = f.run(gyr, acc, mag, rate=100.0)
+        np.testing.assert_allclose(res.quat[0], orientation.from_accel_mag(acc[0], mag[0]), atol=1e-12)
+        name = type(f).__name__
+        assert np.degrees(qangle(res.quat, q)).max() < bounds[name], name
+        np.testing.assert_allclose(np.linalg.norm(res.quat, axis=1), 1, atol=1e-12)
+
+
+@pytest.mark.parametrize("rate", [50.0, 1000.0])
+def test_tilt_time_constant_is_rate_independent(rate: float) -> None:
+    # Start 10° off in tilt, at rest: the tilt error decays as exp(−t/tau_acc) at any rate.
+    n = int(rate * 8)
+    acc = np.tile(UP, (n, 1))
+    q0 = rotation.from_euler("ZYX", [0.0, 0.0, np.radians(10)])
+    f = filters.ComplementaryFilter(tau_acc=2.0, **PLAIN)
+    res = f.run(np.zeros((n, 3)), acc, rate=rate, q0=q0)
+    t = np.arange(n) / rate
+    err = np.degrees(qangle(res.quat, np.array([1.0, 0, 0, 0])))
+    expected = 10 * np.exp(-(t + 1 / rate) / 2.0)
+    # Small-angle: the filtered direction moves along a chord, so the angle follows to ~1 %.
+    np.testing.assert_allclose(err, expected, rtol=0.01, atol=1e-3)
+
+
+def test_magnetometer_never_disturbs_tilt() -> None:
+    gyr, acc, mag, q = trajectory(100.0, 20.0, seed=2)
+    rng = np.random.default_rng(3)
+    bad_mag = mag + rng.normal(0, 30.0, mag.shape)  # a wildly disturbed field
+    f = filters.ComplementaryFilter(mag_rejection=False)
+    r9 = f.run(gyr, acc, bad_mag, rate=100.0)
+    r6 = f.run(gyr, acc, None, rate=100.0)
+    # The estimated vertical in the sensor frame is the tilt: identical with and without mag.
+    up9 = rotation.rotate(r9.quat, [0.0, 0.0, 1.0], inverse=True)
+    up6 = rotation.rotate(r6.quat, [0.0, 0.0, 1.0], inverse=True)
+    np.testing.assert_allclose(up9, up6, atol=1e-12)
+
+
+def test_rest_detection_and_bias_estimation() -> None:
+    n = 3000
+    bias = np.array([0.01, -0.02, 0.015])
+    rng = np.random.default_rng(7)
+    gyr = bias + rng.normal(0, 0.002, (n, 3))
+    acc = UP + rng.normal(0, 0.02, (n, 3))
+    res = filters.ComplementaryFilter().run(gyr, acc, np.tile(FIELD, (n, 1)), rate=100.0)
+    assert not res.rest[:100].any() and res.rest[-1000:].all()
+    np.testing.assert_allclose(res.bias[-1], bias, atol=1e-3)
+    # The heading would drift by 0.015 rad/s · 30 s = 26° without the bias estimate.
+    assert np.degrees(abs(res.euler()[-1, 0])) < 2.0
+
+
+def test_magnetic_disturbance_is_rejected_and_flagged() -> None:
+    gyr, acc, mag, q = trajectory(100.0, 30.0, seed=8, amp=0.3)
+    dist = mag.copy()
+    dist[1000:1500] += 25.0  # a magnet nearby for 5 s
+    res = filters.ComplementaryFilter().run(gyr, acc, dist, rate=100.0)
+    assert res.mag_rejected[1010:1490].all() and not res.mag_rejected[1600:].any()
+    off = filters.ComplementaryFilter(mag_rejection=False).run(gyr, acc, dist, rate=100.0)
+    assert (
+        qangle(res.quat[1000:1500], q[1000:1500]).max()
+        < 0.2 * qangle(off.quat[1000:1500], q[1000:1500]).max()
+    )
+
+
+# ----- streaming and state ----------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["cf", "madgwick", "mahony", "gyro"])
+def test_chunks_are_bit_identical_to_one_run(kind: str) -> None:
+    make = {
+        "cf": filters.ComplementaryFilter,
+        "madgwick": filters.Madgwick,
+        "mahony": filters.Mahony,
+        "gyro": filters.GyroIntegrator,
+    }[kind]
+    gyr, acc, mag, _ = trajectory(100.0, 10.0, seed=3)
+    rng = np.random.default_rng(11)
+    t = np.cumsum(rng.uniform(0.005, 0.015, len(gyr)))
+    for tb in ({"rate": 100.0}, {"timestamps": t}):
+        whole = make().run(gyr, acc, mag, **tb)
+        for _ in range(3):
+            cuts = np.sort(rng.choice(np.arange(1, len(gyr)), 4, replace=False))
+            f = make()
+            parts = []
+            for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(gyr)], strict=True):
+                kw = {"rate": 100.0} if "rate" in tb else {"timestamps": t[a:b]}
+                parts.append(f.update(gyr[a:b], acc[a:b], mag[a:b], **kw).quat)
+            assert np.array_equal(np.concatenate(parts), whole.quat)
+
+
+def test_state_save_and_restore() -> None:
+    gyr, acc, mag, _ = trajectory(100.0, 10.0, seed=5)
+    f = filters.ComplementaryFilter()
+    f.update(gyr[:400], acc[:400], mag[:400], rate=100.0)
+    saved = pickle.loads(pickle.dumps(f.state))
+    a = f.update(gyr[400:], acc[400:], mag[400:], rate=100.0).quat
+    g = filters.ComplementaryFilter()
+    g.state = saved
+    b = g.update(gyr[400:], acc[400:], mag[400:], rate=100.0).quat
+    assert np.array_equal(a, b)
+    with pytest.raises(imuflow.errors.ImuflowError):
+        filters.Madgwick().state = saved
+
+
+# ----- time base, NaN policy, errors ------------------------------------------------------------
+def test_irregular_timestamps_and_gaps() -> None:
+    rng = np.random.default_rng(9)
+    rate = 100.0
+    gyr_c, acc_c, mag_c, q_c = trajectory(1000.0, 10.0, seed=6, amp=0.5)
+    idx = np.sort(rng.choice(np.arange(1, len(gyr_c)), 1200, replace=False))
+    idx[0] = 0
+    t = idx / 1000.0
+    # The gyroscope reads the mean rate over each interval (what integrates exactly).
+    gyr = np.array(
+        [
+            rotation.to_rotvec(rotation.relative(q_c[a], q_c[b]))
+            for a, b in zip(idx[:-1], idx[1:], strict=True)
+        ]
+    )
+    gyr = np.vstack([gyr[:1], gyr]) / np.r_[np.diff(t)[:1], np.diff(t)][:, None]
+    res = filters.ComplementaryFilter().run(gyr, acc_c[idx], mag_c[idx], timestamps=t)
+    assert np.degrees(qangle(res.quat, q_c[idx])).max() < 0.5
+    assert res.gap.any() == (np.diff(t).max() > 3 * np.median(np.diff(t)))
+    del rate
+
+
+def test_nan_policy() -> None:
+    gyr, acc, mag, q = trajectory(100.0, 10.0, seed=10)
+    gyr, acc, mag = gyr.copy(), acc.copy(), mag.copy()
+    gyr[300:310] = np.nan
+    acc[400:450] = np.nan
+    mag[500:520, 1] = np.nan
+    res = filters.ComplementaryFilter().run(gyr, acc, mag, rate=100.0)
+    only_acc = acc.copy()
+    ok = filters.ComplementaryFilter().run(trajectory(100.0, 10.0, seed=10)[0], only_acc, mag, rate=100.0)
+    assert np.isfinite(res.quat).all()
+    np.testing.assert_allclose(np.linalg.norm(res.quat, axis=1), 1, atol=1e-12)
+    assert res.gyr_missing[300:310].all() and not res.gyr_missing[310:].any()
+    assert (res.quat[300:310] == res.quat[299]).all()  # held
+    assert res.acc_rejected[400:450].all() and not res.acc_rejected[450:].any()
+    assert res.mag_rejected[500:520].all()
+    # Missing accelerometer rows only skip corrections: the gyroscope carries on.
+    assert np.degrees(qangle(ok.quat[400:450], q[400:450])).max() < 0.5
+
+
+def test_bad_input_errors() -> None:
+    gyr, acc, mag, _ = trajectory(50.0, 2.0)
+    f = filters.ComplementaryFilter()
+    bad = gyr.copy()
+    bad[5, 1] = np.inf
+    with pytest.raises(NonFiniteError, match="gyr"):
+        f.run(bad, acc, mag, rate=50.0)
+    with pytest.raises(TimestampError):
+        f.run(gyr, acc, mag, timestamps=np.r_[0.0, 0.0, np.arange(2, len(gyr))])
+    with pytest.raises(imuflow.errors.ShapeError, match="acc"):
+        f.run(gyr, acc[:-1], rate=50.0)
+    with pytest.raises(ValueError, match="exactly one"):
+        f.run(gyr, acc, rate=50.0, dt=0.02)
+    with pytest.raises(ValueError, match="unknown setting"):
+        filters.ComplementaryFilter(tau_accel=1.0)
+
+
+def test_frames_are_consistent() -> None:
+    gyr, acc, mag, _ = trajectory(100.0, 5.0, seed=12)
+    enu = filters.ComplementaryFilter().run(gyr, acc, mag, rate=100.0).quat
+    h = np.sqrt(0.5)
+    for frame, c in (("NED", [0, h, h, 0]), ("NWU", [h, 0, 0, -h])):
+        other = filters.ComplementaryFilter(frame=frame).run(gyr, acc, mag, rate=100.0).quat
+        assert qangle(other, rotation.multiply(c, enu)).max() < 1e-9
+
+
+def test_recording_input_and_result_helpers() -> None:
+    gyr, acc, mag, q = trajectory(100.0, 5.0, seed=13)
+    rec = Recording(gyr=gyr, acc=acc, mag=mag, rate=100.0, quat=q)
+    res = filters.ComplementaryFilter().run(rec)
+    assert res.euler("ZYX").shape == (len(rec), 3) and res.matrix().shape == (len(rec), 3, 3)
+
+
+def test_run_many_keeps_order_and_reports_bad_recordings() -> None:
+    recs = []
+    for s in range(4):
+        gyr, acc, mag, _ = trajectory(100.0, 3.0, seed=20 + s)
+        recs.append(Recording(gyr=gyr, acc=acc, mag=mag, rate=100.0))
+    broken = Recording(gyr=np.full((10, 3), np.inf), acc=np.tile(UP, (10, 1)), rate=100.0)
+    f = filters.ComplementaryFilter()
+    imuflow.set_num_threads(2)
+    try:
+        out = filters.run_many(f, [recs[0], broken, *recs[1:]])
+    finally:
+        imuflow.set_num_threads(1)
+    assert isinstance(out[1], NonFiniteError)
+    for r, rec in zip([out[0], *out[2:]], recs, strict=True):
+        assert isinstance(r, filters.FilterResult)
+        assert np.array_equal(r.quat, f.run(rec).quat)
+
+
+def test_broad_default_complementary_filter_accuracy(broad_dir) -> None:
+    h5py = pytest.importorskip("h5py")
+    tot = []
+    for path in sorted(broad_dir.glob("*.hdf5")):
+        with h5py.File(path, "r") as f:
+            gyr, acc, mag, ref = (np.asarray(f[k]) for k in ("imu_gyr", "imu_acc", "imu_mag", "opt_quat"))
+            valid = np.asarray(f["movement"]).astype(bool) & np.isfinite(ref).all(axis=1)
+            rate = float(f.attrs["sampling_rate"])
+        qe = filters.ComplementaryFilter().run(gyr, acc, mag, rate=rate).quat
+        # BROAD's total error: angle of q_est ⊗ conj(q_ref), RMSE over the valid samples.
+        err = qangle(qe[valid], ref[valid])
+        tot.append(np.degrees(np.sqrt(np.mean(err**2))))
+    # The issue's target for the default 9D filter (mean total RMSE over the trials).
+    assert np.mean(tot) <= 4.0
