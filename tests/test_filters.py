@@ -7,6 +7,7 @@ and the field = q* ⊗ m_G ⊗ q.
 
 from __future__ import annotations
 
+import itertools
 import pickle
 
 import imuflow
@@ -155,7 +156,7 @@ def test_tilt_time_constant_is_rate_independent(rate: float) -> None:
 
 
 def test_magnetometer_never_disturbs_tilt() -> None:
-    gyr, acc, mag, q = trajectory(100.0, 20.0, seed=2)
+    gyr, acc, mag, _q = trajectory(100.0, 20.0, seed=2)
     rng = np.random.default_rng(3)
     bad_mag = mag + rng.normal(0, 30.0, mag.shape)  # a wildly disturbed field
     f = filters.ComplementaryFilter(mag_rejection=False)
@@ -241,10 +242,7 @@ def test_irregular_timestamps_and_gaps() -> None:
     t = idx / 1000.0
     # The gyroscope reads the mean rate over each interval (what integrates exactly).
     gyr = np.array(
-        [
-            rotation.to_rotvec(rotation.relative(q_c[a], q_c[b]))
-            for a, b in zip(idx[:-1], idx[1:], strict=True)
-        ]
+        [rotation.to_rotvec(rotation.relative(q_c[a], q_c[b])) for a, b in itertools.pairwise(idx)]
     )
     gyr = np.vstack([gyr[:1], gyr]) / np.r_[np.diff(t)[:1], np.diff(t)][:, None]
     res = filters.ComplementaryFilter().run(gyr, acc_c[idx], mag_c[idx], timestamps=t)
