@@ -22,7 +22,7 @@
 
 use super::{
     ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, exp_step, gain, initial, renorm,
-    state_len, unknown, wrap,
+    state_len, unknown,
 };
 use crate::error::Result;
 use crate::orientation::tilt_quat;
@@ -201,7 +201,9 @@ pub struct Complementary {
     // --- state ---
     q_gyr: Quaternion<f64>,
     q_acc: Quaternion<f64>,
-    delta: f64,
+    /// `(cos δ/2, sin δ/2)`: the heading correction kept as a half-angle unit vector, so no
+    /// trig call is needed to apply it (faster than storing δ; same maths).
+    heading: [f64; 2],
     acc_lp: Vector3<f64>,
     acc_lp_init: bool,
     bias: Vector3<f64>,
@@ -219,7 +221,7 @@ pub struct Complementary {
     initialised: bool,
 }
 
-const STATE_LEN: usize = 35;
+const STATE_LEN: usize = 36;
 
 impl Complementary {
     /// A filter with the given settings, to be initialised from the first samples.
@@ -229,7 +231,7 @@ impl Complementary {
             gains: Gains { dt: f64::NAN, ..Gains::default() },
             q_gyr: Quaternion::identity(),
             q_acc: Quaternion::identity(),
-            delta: 0.0,
+            heading: [1.0, 0.0],
             acc_lp: Vector3::zeros(),
             acc_lp_init: false,
             bias: Vector3::zeros(),
@@ -328,7 +330,11 @@ impl Complementary {
         if norm.is_nan() || norm <= 0.0 {
             return false;
         }
-        let s = self.settings.clone();
+        let s = &self.settings;
+        let (norm_th, dip_th, min_undisturbed, factor) =
+            (s.mag_norm_th, s.mag_dip_th, s.mag_min_undisturbed, s.mag_rejection_factor);
+        let (new_min_gyr, new_time, max_rejection, tau_mag) =
+            (s.mag_new_min_gyr, s.mag_new_time, s.mag_max_rejection, s.tau_mag);
         let mut k = self.gains.mag;
         if s.mag_rejection != 0.0 {
             let dip = (m.z / norm).clamp(-1.0, 1.0).asin();
@@ -343,14 +349,14 @@ impl Complementary {
             self.mag_cur[0] += (cur[0] - self.mag_cur[0]) * kc;
             self.mag_cur[1] += (cur[1] - self.mag_cur[1]) * kc;
             let close = |a: [f64; 2], b: [f64; 2]| {
-                (a[0] - b[0]).abs() < s.mag_norm_th * b[0] && (a[1] - b[1]).abs() < s.mag_dip_th
+                (a[0] - b[0]).abs() < norm_th * b[0] && (a[1] - b[1]).abs() < dip_th
             };
             let kr = self.gains.reference;
             let mut undisturbed = close(self.mag_cur, self.mag_ref);
             if undisturbed {
                 self.mag_undisturbed_t += dt;
-                self.mag_reject_t = (self.mag_reject_t - s.mag_rejection_factor * dt).max(0.0);
-                if self.mag_undisturbed_t >= s.mag_min_undisturbed {
+                self.mag_reject_t = (self.mag_reject_t - factor * dt).max(0.0);
+                if self.mag_undisturbed_t >= min_undisturbed {
                     self.mag_ref[0] += (self.mag_cur[0] - self.mag_ref[0]) * kr;
                     self.mag_ref[1] += (self.mag_cur[1] - self.mag_ref[1]) * kr;
                 }
@@ -362,14 +368,14 @@ impl Complementary {
                 if close(self.mag_cur, self.mag_cand) {
                     self.mag_cand[0] += (self.mag_cur[0] - self.mag_cand[0]) * kr;
                     self.mag_cand[1] += (self.mag_cur[1] - self.mag_cand[1]) * kr;
-                    if gyr.norm_squared() >= s.mag_new_min_gyr * s.mag_new_min_gyr {
+                    if gyr.norm_squared() >= new_min_gyr * new_min_gyr {
                         self.mag_cand_t += dt;
                     }
                 } else {
                     self.mag_cand = self.mag_cur;
                     self.mag_cand_t = 0.0;
                 }
-                if self.mag_cand_t >= s.mag_new_time {
+                if self.mag_cand_t >= new_time {
                     // A new homogeneous field: adopt it.
                     self.mag_ref = self.mag_cand;
                     self.mag_reject_t = 0.0;
@@ -377,14 +383,17 @@ impl Complementary {
                 }
             }
             if !undisturbed {
-                if self.mag_reject_t <= s.mag_max_rejection {
+                if self.mag_reject_t <= max_rejection {
                     return false;
                 }
                 // Disturbed for too long: trust the gyroscope less than forever, but slowly.
-                k = gain(dt, s.tau_mag * s.mag_rejection_factor);
+                k = gain(dt, tau_mag * factor);
             }
         }
-        let target = m.x.atan2(m.y);
+        // The field's angle from north after the current correction: the heading error.
+        let [hc, hs] = self.heading;
+        let (cd, sd) = (hc * hc - hs * hs, 2.0 * hc * hs);
+        let err = (cd * m.x - sd * m.y).atan2(sd * m.x + cd * m.y);
         if self.k_mag_init > 0.0 {
             // Averages the first heading readings, then hands over to tau_mag.
             k = k.max(self.k_mag_init);
@@ -393,7 +402,20 @@ impl Complementary {
                 self.k_mag_init = 0.0;
             }
         }
-        self.delta = wrap(self.delta + k * wrap(target - self.delta));
+        // δ += k·err: turn the half-angle vector by k·err/2.
+        let step = 0.5 * k * err;
+        let (ss, cs) = if step.abs() < 0.06 {
+            let t2 = step * step;
+            (
+                step * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0))),
+                1.0 - t2 / 2.0 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0))),
+            )
+        } else {
+            step.sin_cos()
+        };
+        let (nc, ns) = (hc * cs - hs * ss, hs * cs + hc * ss);
+        let n = nc.hypot(ns);
+        self.heading = [nc / n, ns / n];
         true
     }
 }
@@ -421,7 +443,7 @@ impl Filter for Complementary {
             };
             self.q_gyr = q;
             self.q_acc = Quaternion::identity();
-            self.delta = 0.0;
+            self.heading = [1.0, 0.0];
             self.acc_lp = rotate_vec(&q, acc);
             self.acc_lp_init = true;
             self.k_mag_init = if with_mag { 0.5 } else { 1.0 };
@@ -461,7 +483,7 @@ impl Filter for Complementary {
     }
 
     fn quat(&self) -> Quaternion<f64> {
-        let (s, c) = (0.5 * self.delta).sin_cos();
+        let [c, s] = self.heading;
         // Rz(δ) ⊗ q6 written out (a rotation about z only).
         let q = self.q6();
         Quaternion::new(c * q.w - s * q.k, c * q.i - s * q.j, c * q.j + s * q.i, c * q.k + s * q.w)
@@ -474,7 +496,7 @@ impl Filter for Complementary {
     fn set_orientation(&mut self, q: &Quaternion<f64>) {
         self.q_gyr = *q;
         self.q_acc = Quaternion::identity();
-        self.delta = 0.0;
+        self.heading = [1.0, 0.0];
         // Trust q0: the filtered specific force starts vertical and the first readings only
         // pull it with the filter's own time constants.
         self.acc_lp = Vector3::new(0.0, 0.0, self.settings.gravity);
@@ -488,7 +510,7 @@ impl Filter for Complementary {
         let mut s = Vec::with_capacity(STATE_LEN);
         s.extend_from_slice(&[self.q_gyr.w, self.q_gyr.i, self.q_gyr.j, self.q_gyr.k]);
         s.extend_from_slice(&[self.q_acc.w, self.q_acc.i, self.q_acc.j, self.q_acc.k]);
-        s.push(self.delta);
+        s.extend_from_slice(&self.heading);
         s.extend_from_slice(self.acc_lp.as_slice());
         s.push(b(self.acc_lp_init));
         s.extend_from_slice(self.bias.as_slice());
@@ -508,25 +530,50 @@ impl Filter for Complementary {
 
     fn set_state(&mut self, s: &[f64]) -> Result<()> {
         state_len(s, STATE_LEN)?;
-        let v3 = |i: usize| Vector3::new(s[i], s[i + 1], s[i + 2]);
-        self.q_gyr = Quaternion::new(s[0], s[1], s[2], s[3]);
-        self.q_acc = Quaternion::new(s[4], s[5], s[6], s[7]);
-        self.delta = s[8];
-        self.acc_lp = v3(9);
-        self.acc_lp_init = s[12] != 0.0;
-        self.bias = v3(13);
-        self.rest_gyr = v3(16);
-        self.rest_acc = v3(19);
-        self.rest_init = s[22] != 0.0;
-        self.rest_t = s[23];
-        self.k_mag_init = s[24];
-        self.mag_ref = [s[25], s[26]];
-        self.mag_cur = [s[27], s[28]];
-        self.mag_cand = [s[29], s[30]];
-        self.mag_cand_t = s[31];
-        self.mag_undisturbed_t = s[32];
-        self.mag_reject_t = s[33];
-        self.initialised = s[34] != 0.0;
+        // Same order as `state`.
+        let mut it = s.iter().copied();
+        let mut next = || it.next().unwrap_or(0.0);
+        let v3 = |next: &mut dyn FnMut() -> f64| Vector3::new(next(), next(), next());
+        self.q_gyr = Quaternion::new(next(), next(), next(), next());
+        self.q_acc = Quaternion::new(next(), next(), next(), next());
+        self.heading = [next(), next()];
+        self.acc_lp = v3(&mut next);
+        self.acc_lp_init = next() != 0.0;
+        self.bias = v3(&mut next);
+        self.rest_gyr = v3(&mut next);
+        self.rest_acc = v3(&mut next);
+        self.rest_init = next() != 0.0;
+        self.rest_t = next();
+        self.k_mag_init = next();
+        self.mag_ref = [next(), next()];
+        self.mag_cur = [next(), next()];
+        self.mag_cand = [next(), next()];
+        self.mag_cand_t = next();
+        self.mag_undisturbed_t = next();
+        self.mag_reject_t = next();
+        self.initialised = next() != 0.0;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn state_round_trips() {
+        let mut f = Complementary::default();
+        let (g, a, m) =
+            (Vector3::new(0.1, -0.2, 0.3), Vector3::new(0.5, 0.2, 9.7), Vector3::new(3.0, 20.0, -40.0));
+        for _ in 0..500 {
+            f.update(&g, &a, Some(&m), 0.01);
+        }
+        let s = f.state();
+        assert_eq!(s.len(), STATE_LEN);
+        let mut h = Complementary::default();
+        h.set_state(&s).unwrap();
+        assert_eq!(h.state(), s);
+        assert_eq!(f.update(&g, &a, Some(&m), 0.01), h.update(&g, &a, Some(&m), 0.01));
+        assert_eq!(f.quat(), h.quat());
     }
 }
