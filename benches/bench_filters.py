@@ -15,9 +15,8 @@ import argparse
 import time
 from collections.abc import Callable
 
-import numpy as np
-
 import imuflow
+import numpy as np
 from imuflow import filters
 from imuflow.recording import Recording
 
