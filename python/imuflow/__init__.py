@@ -14,6 +14,7 @@ from imuflow import errors, filters, orientation, rotation
 from imuflow._core import num_threads, set_num_threads
 from imuflow.filters import (
     ComplementaryFilter,
+    EulerComplementaryFilter,
     GyroIntegrator,
     Madgwick,
     Mahony,
@@ -25,6 +26,7 @@ __version__ = "0.1.0"
 __all__ = ["__version__", "errors", "num_threads", "rotation", "set_num_threads"]
 __all__ += [
     "ComplementaryFilter",
+    "EulerComplementaryFilter",
     "GyroIntegrator",
     "Madgwick",
     "Mahony",

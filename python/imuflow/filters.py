@@ -8,6 +8,8 @@
   and magnetic-disturbance rejection.
 * :class:`Madgwick` (gradient descent, ICORR 2011) and :class:`Mahony` (PI on SO(3), IEEE TAC 2008),
   the field's baselines.
+* :class:`EulerComplementaryFilter` — eq. 15 literally on roll, pitch and yaw (gimbal lock at
+  pitch ±90°), for reproducing the paper.
 * :func:`run_many` — many recordings in parallel (Rust threads, GIL released).
 
 Every filter runs its whole loop in Rust. Conventions: quaternions scalar first, sensor → global
@@ -494,6 +496,39 @@ class Mahony(_Filter):
         super().__init__(frame, kp=kp, ki=ki)
 
 
+class EulerComplementaryFilter(_Filter):
+    """The seed's eq. 15 literally, on roll, pitch and yaw: for reproducing the paper.
+
+    ``angle = (1 − α)·(angle + ω·dt) + α·angle_acc`` per angle, with ``α = dt/(τ + dt)``; roll
+    and pitch from the accelerometer (eqs. 12–13, atan2 form), yaw from the tilt-compensated
+    magnetometer (eq. 14; gyroscope only in 6D), ``ω`` the ZYX Euler-angle rates of the body rates.
+
+    Gimbal lock: the Euler rates divide by ``cos(pitch)``, and at pitch ±90° roll and yaw cannot
+    be told apart (seed §III.1), so this filter breaks down near vertical pitch. Use
+    :class:`ComplementaryFilter` for anything but reproducing the paper.
+
+    Parameters
+    ----------
+    tau : float
+        Time constant, s (default ``1/(2π·0.05)`` ≈ 3.18 s, the seed's ~0.05 Hz crossover).
+    frame : {"ENU", "NED", "NWU"}
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n = 500
+    >>> acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    >>> res = EulerComplementaryFilter().run(np.zeros((n, 3)), acc, rate=100.0)
+    >>> np.round(res.quat[-1], 6)
+    array([1., 0., 0., 0.])
+    """
+
+    _kind = "euler"
+
+    def __init__(self, tau: float = 1.0 / (2.0 * np.pi * 0.05), frame: str = "ENU") -> None:
+        super().__init__(frame, tau=tau)
+
+
 def run_many(
     filter: _Filter, recordings: Iterable[Recording] | Sequence[Recording]
 ) -> list[FilterResult | ImuflowError]:
@@ -548,6 +583,7 @@ def run_many(
 __all__ = [
     "GAP_FACTOR",
     "ComplementaryFilter",
+    "EulerComplementaryFilter",
     "FilterResult",
     "FilterState",
     "GyroIntegrator",

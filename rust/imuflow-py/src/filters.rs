@@ -18,6 +18,7 @@ enum Any {
     Complementary(fl::Complementary),
     Madgwick(fl::Madgwick),
     Mahony(fl::Mahony),
+    Euler(fl::EulerComplementary),
 }
 
 macro_rules! each {
@@ -27,6 +28,7 @@ macro_rules! each {
             Any::Complementary($f) => $body,
             Any::Madgwick($f) => $body,
             Any::Mahony($f) => $body,
+            Any::Euler($f) => $body,
         }
     };
 }
@@ -115,6 +117,7 @@ impl FilterCore {
             "complementary" => Any::Complementary(fl::Complementary::new(make(&settings)?)),
             "madgwick" => Any::Madgwick(make(&settings)?),
             "mahony" => Any::Mahony(make(&settings)?),
+            "euler" => Any::Euler(make(&settings)?),
             _ => {
                 return Err(to_py(imuflow::Error::Value {
                     arg: "kind",

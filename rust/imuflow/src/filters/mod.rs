@@ -12,11 +12,13 @@
 //! Infinite values are errors. Output quaternions are always finite and unit.
 
 pub mod complementary;
+pub mod euler;
 pub mod gyro;
 pub mod madgwick;
 pub mod mahony;
 
 pub use complementary::{Complementary, ComplementarySettings};
+pub use euler::EulerComplementary;
 pub use gyro::GyroIntegrator;
 pub use madgwick::Madgwick;
 pub use mahony::Mahony;
