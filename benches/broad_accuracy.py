@@ -79,9 +79,10 @@ def estimators(names: list[str], with_vqf: bool) -> dict[str, tuple[object, bool
     """name -> (callable(trial) -> quat, six_d)."""
     out: dict[str, tuple[object, bool]] = {}
 
-    def imu(f: filters._Filter, six: bool):
+    def imu(f: filters._Filter, six: bool, causal: bool = True):
         def go(d):
-            return f.run(d["imu_gyr"], d["imu_acc"], None if six else d["imu_mag"], rate=d["rate"]).quat
+            m = None if six else d["imu_mag"]
+            return f.run(d["imu_gyr"], d["imu_acc"], m, rate=d["rate"], causal=causal).quat
 
         return go
 
@@ -90,10 +91,14 @@ def estimators(names: list[str], with_vqf: bool) -> dict[str, tuple[object, bool
         "madgwick": lambda: filters.Madgwick(),
         "mahony": lambda: filters.Mahony(),
         "gyro": lambda: filters.GyroIntegrator(),
+        "euler": lambda: filters.EulerComplementaryFilter(),
     }
     for n in names:
         for six in (False, True):
             out[f"{n} {'6D' if six else '9D'}"] = (imu(table[n](), six), six)
+    if "cf" in names:
+        for six in (False, True):
+            out[f"cf offline {'6D' if six else '9D'}"] = (imu(table["cf"](), six, False), six)
     if with_vqf:
         from vqf import VQF, offlineVQF
 

@@ -194,6 +194,23 @@ def test_magnetic_disturbance_is_rejected_and_flagged() -> None:
     )
 
 
+def test_offline_mode_cancels_the_lag_of_a_bias() -> None:
+    gyr, acc, mag, q = trajectory(100.0, 30.0, seed=14, amp=0.5)
+    gyr = gyr + np.array([0.0, 0.0, 0.01])  # an unestimated heading-axis bias: causal lag b·tau_mag
+    f = filters.ComplementaryFilter(bias_estimation=False)
+    causal = f.run(gyr, acc, mag, rate=100.0)
+    offline = f.run(gyr, acc, mag, rate=100.0, causal=False)
+    e_c = qangle(causal.quat, q)[500:-500]
+    e_o = qangle(offline.quat, q)[500:-500]
+    # Forward lag +b·τ, backward lag −b·τ: the average cancels it to first order.
+    assert np.sqrt(np.mean(e_o**2)) < 0.25 * np.sqrt(np.mean(e_c**2))
+    np.testing.assert_allclose(np.linalg.norm(offline.quat, axis=1), 1, atol=1e-12)
+    # Exact on ideal data, with timestamps as with a rate.
+    gyr, acc, mag, q = trajectory(100.0, 10.0, seed=15)
+    t = np.arange(len(gyr)) / 100.0
+    assert qangle(f.run(gyr, acc, mag, timestamps=t, causal=False).quat, q).max() < 1e-9
+
+
 # ----- streaming and state ----------------------------------------------------------------------
 @pytest.mark.parametrize("kind", ["cf", "madgwick", "mahony", "gyro"])
 def test_chunks_are_bit_identical_to_one_run(kind: str) -> None:

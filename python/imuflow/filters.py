@@ -193,6 +193,7 @@ class _Filter:
         dt: float | ArrayLike | None = None,
         timestamps: ArrayLike | None = None,
         q0: ArrayLike | None = None,
+        causal: bool = True,
     ) -> FilterResult:
         """Processes a whole recording from a fresh state.
 
@@ -215,10 +216,35 @@ class _Filter:
             Initial orientation (sensor → frame); default: from the first accelerometer and
             magnetometer samples (:func:`imuflow.orientation.from_accel_mag`).
 
+        causal : bool
+            ``False`` for the offline (non-causal) estimate of a recording known as a whole: the
+            filter also runs backwards in time (gyroscope negated, each rate applied over its own
+            interval) from the end of the recording, and the two estimates are averaged
+            (normalised quaternion sum), which cancels the opposite lags of the two passes.
+            ``quat`` and ``bias`` are the averages; the flags are the forward pass's.
+
         Give exactly one of ``rate``, ``dt`` and ``timestamps``.
         """
         self.reset()
-        return self.update(gyr, acc, mag, rate=rate, dt=dt, timestamps=timestamps, q0=q0)
+        if causal:
+            return self.update(gyr, acc, mag, rate=rate, dt=dt, timestamps=timestamps, q0=q0)
+        p = self._prepare(gyr, acc, mag, rate, dt, timestamps, q0)
+        fwd = _result(*self._core.run(p.gyr, p.acc, p.mag, p.dt, p.q0), p.gap, self.frame)
+        self._nominal, self._last_time = p.nominal, p.last_time
+        back = self._initial.copy()
+        # Backward step j goes from forward sample N−j to N−1−j: the rate of interval N−j.
+        g = np.ascontiguousarray(-np.roll(p.gyr[::-1], 1, axis=0))
+        d = p.dt if len(p.dt) == 1 else np.ascontiguousarray(np.roll(p.dt[::-1], 1))
+        m = None if p.mag is None else np.ascontiguousarray(p.mag[::-1])
+        qb, bb, _ = back.run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)
+        qb, bb = qb[::-1], bb[::-1]
+        s = np.where(np.sum(fwd.quat * qb, axis=1) < 0, -1.0, 1.0)[:, None]
+        q = fwd.quat + s * qb
+        nq = np.linalg.norm(q, axis=1)[:, None]
+        # Two estimates half a turn apart have no mean: keep the forward one there.
+        fwd.quat = np.ascontiguousarray(np.where(nq > 1e-9, q / np.where(nq > 1e-9, nq, 1.0), fwd.quat))
+        fwd.bias = np.ascontiguousarray(0.5 * (fwd.bias - bb))
+        return fwd
 
     def update(
         self,
