@@ -92,6 +92,7 @@ def estimators(names: list[str], with_vqf: bool) -> dict[str, tuple[object, bool
         "mahony": lambda: filters.Mahony(),
         "gyro": lambda: filters.GyroIntegrator(),
         "euler": lambda: filters.EulerComplementaryFilter(),
+        "kalman": lambda: filters.KalmanFilter(),
     }
     for n in names:
         for six in (False, True):

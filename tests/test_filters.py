@@ -131,8 +131,8 @@ def test_ideal_signals_are_tracked_exactly_and_initialisation_is_from_accel_mag(
     # Perfect data: only the filters' own discretisation separates them from the truth.
     # Madgwick's normalised gradient step has a fixed length (β·dt every sample) and its
     # first-order integration is not exact, so it chatters about the truth; the others are exact.
-    bounds = {"ComplementaryFilter": 1e-9, "Madgwick": 0.5, "Mahony": 1e-9}
-    for f in (filters.ComplementaryFilter(), filters.Madgwick(), filters.Mahony()):
+    bounds = {"ComplementaryFilter": 1e-9, "Madgwick": 0.5, "Mahony": 1e-9, "KalmanFilter": 1e-9}
+    for f in (filters.ComplementaryFilter(), filters.Madgwick(), filters.Mahony(), filters.KalmanFilter()):
         res = f.run(gyr, acc, mag, rate=100.0)
         np.testing.assert_allclose(res.quat[0], orientation.from_accel_mag(acc[0], mag[0]), atol=1e-12)
         name = type(f).__name__
@@ -156,7 +156,7 @@ def test_tilt_time_constant_is_rate_independent(rate: float) -> None:
 
 
 def test_magnetometer_never_disturbs_tilt() -> None:
-    gyr, acc, mag, _q = trajectory(100.0, 20.0, seed=2)
+    gyr, acc, mag, q = trajectory(100.0, 20.0, seed=2)
     rng = np.random.default_rng(3)
     bad_mag = mag + rng.normal(0, 30.0, mag.shape)  # a wildly disturbed field
     f = filters.ComplementaryFilter(mag_rejection=False)
@@ -166,6 +166,16 @@ def test_magnetometer_never_disturbs_tilt() -> None:
     up9 = rotation.rotate(r9.quat, [0.0, 0.0, 1.0], inverse=True)
     up6 = rotation.rotate(r6.quat, [0.0, 0.0, 1.0], inverse=True)
     np.testing.assert_allclose(up9, up6, atol=1e-12)
+    # In the Kalman filter the heading gain is projected on the vertical: one update cannot
+    # tilt (the covariance still couples later updates, so only the first step is exact).
+    k = filters.KalmanFilter(mag_norm_th=np.inf, mag_dip_th=np.inf)
+    k9 = k.run(gyr[:2], acc[:2], bad_mag[:2], rate=100.0, q0=q[0])
+    k6 = k.run(gyr[:2], acc[:2], None, rate=100.0, q0=q[0])
+    np.testing.assert_allclose(
+        rotation.rotate(k9.quat, [0.0, 0.0, 1.0], inverse=True),
+        rotation.rotate(k6.quat, [0.0, 0.0, 1.0], inverse=True),
+        atol=1e-12,
+    )
 
 
 def test_rest_detection_and_bias_estimation() -> None:
@@ -212,13 +222,15 @@ def test_offline_mode_cancels_the_lag_of_a_bias() -> None:
 
 
 # ----- streaming and state ----------------------------------------------------------------------
-@pytest.mark.parametrize("kind", ["cf", "madgwick", "mahony", "gyro"])
+@pytest.mark.parametrize("kind", ["cf", "madgwick", "mahony", "gyro", "euler", "kalman"])
 def test_chunks_are_bit_identical_to_one_run(kind: str) -> None:
     make = {
         "cf": filters.ComplementaryFilter,
         "madgwick": filters.Madgwick,
         "mahony": filters.Mahony,
         "gyro": filters.GyroIntegrator,
+        "euler": filters.EulerComplementaryFilter,
+        "kalman": filters.KalmanFilter,
     }[kind]
     gyr, acc, mag, _ = trajectory(100.0, 10.0, seed=3)
     rng = np.random.default_rng(11)

@@ -52,6 +52,7 @@ def test_fig8_complementary_tracks_gyro_drifts_accel_is_noisy() -> None:
     euler = pitch_of(filters.EulerComplementaryFilter().run(gyr, acc, mag, rate=RATE).quat)
     cf = filters.ComplementaryFilter().run(gyr, acc, mag, rate=RATE)
     cf_pitch = pitch_of(cf.quat)
+    kf = filters.KalmanFilter().run(gyr, acc, mag, rate=RATE)
 
     # Gyroscope only: the y bias integrates to 0.01 rad/s · 60 s = 34° by the end.
     assert abs(deg(gyro[-1] - pitch[-1])) > 0.5 * deg(BIAS[1] * t[-1])
@@ -64,6 +65,10 @@ def test_fig8_complementary_tracks_gyro_drifts_accel_is_noisy() -> None:
     # Eq. 15 on Euler angles without bias estimation: steady error b·τ = 0.01 · 3.18 s = 1.8°
     # plus the same filtered acceleration: bound 3°, and worse than the quaternion filter.
     assert rms(euler - pitch) < 3.0
+    # Kalman filter: bias in its state; under motion its accelerometer noise is inflated by
+    # the arm's acceleration, so it leans on the gyroscope (τ ≈ 6 s at rest): same 2° bound.
+    assert rms(pitch_of(kf.quat) - pitch) < 2.0
+    assert np.abs(kf.bias[-1] - BIAS).max() < 0.002
     # Accelerometer only: unbiased but noisy under motion — its error changes sample to sample
     # (noise 0.1/9.81 rad ≈ 0.6° per sample plus the arm's acceleration), the filters' do not.
     assert rms(acc_only - pitch) > 2 * rms(cf_pitch - pitch)

@@ -10,6 +10,7 @@
   the field's baselines.
 * :class:`EulerComplementaryFilter` — eq. 15 literally on roll, pitch and yaw (gimbal lock at
   pitch ±90°), for reproducing the paper.
+* :class:`KalmanFilter` — multiplicative EKF with a gyroscope-bias state (Markley 2003).
 * :func:`run_many` — many recordings in parallel (Rust threads, GIL released).
 
 Every filter runs its whole loop in Rust. Conventions: quaternions scalar first, sensor → global
@@ -501,9 +502,10 @@ class Mahony(_Filter):
     Parameters
     ----------
     kp : float
-        Proportional gain, rad/s (default 1).
+        Proportional gain, rad/s (default 0.3).
     ki : float
-        Integral gain, rad/s² (default 0.3).
+        Integral gain, rad/s² (default 0.001: larger integral gains let linear accelerations and
+        magnetic disturbances wind the bias estimate up).
     frame : {"ENU", "NED", "NWU"}
 
     Examples
@@ -511,14 +513,14 @@ class Mahony(_Filter):
     >>> import numpy as np
     >>> gyr = np.tile([0.02, 0.0, 0.0], (3000, 1))  # bias about x
     >>> acc = np.tile([0.0, 0.0, 9.81], (3000, 1))
-    >>> res = Mahony().run(gyr, acc, rate=100.0)
+    >>> res = Mahony(kp=1.0, ki=0.3).run(gyr, acc, rate=100.0)
     >>> bool(np.allclose(res.bias[-1], [0.02, 0.0, 0.0], atol=1e-3))
     True
     """
 
     _kind = "mahony"
 
-    def __init__(self, kp: float = 1.0, ki: float = 0.3, frame: str = "ENU") -> None:
+    def __init__(self, kp: float = 0.3, ki: float = 0.001, frame: str = "ENU") -> None:
         super().__init__(frame, kp=kp, ki=ki)
 
 
@@ -553,6 +555,60 @@ class EulerComplementaryFilter(_Filter):
 
     def __init__(self, tau: float = 1.0 / (2.0 * np.pi * 0.05), frame: str = "ENU") -> None:
         super().__init__(frame, tau=tau)
+
+
+class KalmanFilter(_Filter):
+    """Multiplicative (error-state) extended Kalman filter with a gyroscope-bias state, 6D/9D.
+
+    Nominal orientation and bias; error state ``[δθ, δb]`` (sensor-frame attitude error,
+    Markley 2003). The accelerometer's direction corrects the tilt (noise inflated when ``|a|``
+    departs from g) and neither the heading nor the bias about the vertical, which gravity cannot
+    observe; the magnetometer corrects only the heading (its gain is projected on the vertical,
+    so it never changes the tilt), and fields whose norm (±10 %) or dip (±10°) depart
+    from the learned reference are rejected. Noise densities make it rate independent; the
+    steady-state tilt time constant is about ``acc_noise/gyr_noise`` s.
+
+    Parameters
+    ----------
+    gyr_noise : float
+        Gyroscope noise density, rad/s/√Hz (default 0.005).
+    acc_noise : float
+        Accelerometer direction noise density, 1/√Hz (default 0.03: tilt τ ≈ 6 s at rest; it
+        grows with ``| |a| − g |`` by ``acc_inflation``, default 1e4 on the variance).
+    mag_noise : float
+        Heading noise density, rad/√Hz (default 0.045: heading τ ≈ 9 s).
+    bias_noise : float
+        Bias random walk, rad/s/√s (default 2e-5).
+    frame : {"ENU", "NED", "NWU"}
+    **advanced : float
+        ``bias_init`` (rad/s), ``bias_clip`` (rad/s), ``gravity``, ``acc_inflation``,
+        ``mag_norm_th``, ``mag_dip_th`` (rad), ``mag_ref_tau`` (s).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n = 3000
+    >>> gyr = np.tile([0.01, -0.01, 0.0], (n, 1))  # bias, at rest
+    >>> acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    >>> res = KalmanFilter().run(gyr, acc, rate=100.0)
+    >>> bool(np.allclose(res.bias[-1, :2], [0.01, -0.01], atol=1e-3))
+    True
+    """
+
+    _kind = "kalman"
+
+    def __init__(
+        self,
+        gyr_noise: float = 0.005,
+        acc_noise: float = 0.03,
+        mag_noise: float = 0.045,
+        bias_noise: float = 2e-5,
+        frame: str = "ENU",
+        **advanced: float,
+    ) -> None:
+        s = {"gyr_noise": gyr_noise, "acc_noise": acc_noise, "mag_noise": mag_noise, "bias_noise": bias_noise}
+        s.update(advanced)
+        super().__init__(frame, **s)
 
 
 def run_many(
@@ -613,6 +669,7 @@ __all__ = [
     "FilterResult",
     "FilterState",
     "GyroIntegrator",
+    "KalmanFilter",
     "Madgwick",
     "Mahony",
     "run_many",

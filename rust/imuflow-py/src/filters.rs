@@ -19,6 +19,7 @@ enum Any {
     Madgwick(fl::Madgwick),
     Mahony(fl::Mahony),
     Euler(fl::EulerComplementary),
+    Kalman(fl::Kalman),
 }
 
 macro_rules! each {
@@ -29,6 +30,7 @@ macro_rules! each {
             Any::Madgwick($f) => $body,
             Any::Mahony($f) => $body,
             Any::Euler($f) => $body,
+            Any::Kalman($f) => $body,
         }
     };
 }
@@ -118,6 +120,7 @@ impl FilterCore {
             "madgwick" => Any::Madgwick(make(&settings)?),
             "mahony" => Any::Mahony(make(&settings)?),
             "euler" => Any::Euler(make(&settings)?),
+            "kalman" => Any::Kalman(fl::Kalman::new(make(&settings)?)),
             _ => {
                 return Err(to_py(imuflow::Error::Value {
                     arg: "kind",

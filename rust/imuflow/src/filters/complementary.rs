@@ -414,8 +414,9 @@ impl Complementary {
             step.sin_cos()
         };
         let (nc, ns) = (hc * cs - hs * ss, hs * cs + hc * ss);
-        let n = nc.hypot(ns);
-        self.heading = [nc / n, ns / n];
+        // Near-unit: sqrt(x² + y²) is safe here and much cheaper than hypot.
+        let n = 1.0 / (nc * nc + ns * ns).sqrt();
+        self.heading = [nc * n, ns * n];
         true
     }
 }

@@ -15,8 +15,9 @@ use crate::error::Result;
 use crate::rotation::quaternion::rotate_vec;
 use nalgebra::{Quaternion, Vector3};
 
-/// Mahony's filter: proportional gain `kp` (rad/s, default 1) and integral gain `ki`
-/// (rad/s², default 0.3).
+/// Mahony's filter: proportional gain `kp` (rad/s, default 0.3) and integral gain `ki`
+/// (rad/s², default 0.001; larger integral gains let linear accelerations and magnetic
+/// disturbances wind the bias estimate up — on BROAD ki = 0.1 tripled the error).
 #[derive(Clone, Debug)]
 pub struct Mahony {
     /// Proportional gain (rad/s per unit error).
@@ -30,7 +31,13 @@ pub struct Mahony {
 
 impl Default for Mahony {
     fn default() -> Self {
-        Mahony { kp: 1.0, ki: 0.3, q: Quaternion::identity(), integral: Vector3::zeros(), initialised: false }
+        Mahony {
+            kp: 0.3,
+            ki: 0.001,
+            q: Quaternion::identity(),
+            integral: Vector3::zeros(),
+            initialised: false,
+        }
     }
 }
 

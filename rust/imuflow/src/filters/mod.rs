@@ -14,12 +14,14 @@
 pub mod complementary;
 pub mod euler;
 pub mod gyro;
+pub mod kalman;
 pub mod madgwick;
 pub mod mahony;
 
 pub use complementary::{Complementary, ComplementarySettings};
 pub use euler::EulerComplementary;
 pub use gyro::GyroIntegrator;
+pub use kalman::{Kalman, KalmanSettings};
 pub use madgwick::Madgwick;
 pub use mahony::Mahony;
 
@@ -92,7 +94,8 @@ pub fn exp_step(v: &Vector3<f64>) -> Quaternion<f64> {
 /// `q / |q|` for a quaternion known to be near unit norm.
 #[inline]
 pub(crate) fn renorm(q: Quaternion<f64>) -> Quaternion<f64> {
-    q / q.norm()
+    // One division instead of four: this sits on the filters' dependency chain.
+    q * (1.0 / q.norm())
 }
 
 /// `1 − exp(−dt/τ)`: the gain of a first-order low-pass step, rate independent

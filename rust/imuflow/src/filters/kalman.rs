@@ -1,0 +1,333 @@
+//! A multiplicative (error-state) extended Kalman filter with a gyroscope-bias state
+//! (F. L. Markley, "Attitude error representations for Kalman filtering", J. Guid. Control Dyn.
+//! 26(2), 2003; the kind of filter in the seed's commercial reference sensor).
+//!
+//! Nominal state: orientation `q` (sensor → ENU) and bias `b`; error state `x = [δθ, δb]` with
+//! `q_true = q ⊗ exp(δθ)` (sensor-frame attitude error). Prediction `q ← q ⊗ exp((ω − b)·dt)`,
+//! `Φ = [[R_stepᵀ, −I·dt], [0, I]]`, process noise `σ_g²·dt` (attitude) and `σ_b²·dt` (bias).
+//! Updates:
+//! * accelerometer direction `â` against `v = q* ⊗ ẑ ⊗ q`: `H = [[v]×, 0]`, noise density
+//!   `σ_a` (per √Hz, so `R = σ_a²/dt`: rate independent), inflated by `(| |a| − g |/g)²`;
+//!   its gain on the bias about the vertical is removed (gravity cannot observe it);
+//! * magnetometer heading only: the angle `ψ` of the field's horizontal part from north in the
+//!   estimated frame, `H = [vᵀ, 0]` (a rotation about the vertical), with the attitude gain
+//!   projected on `v` so that the magnetometer never changes the tilt; Joseph-form covariance.
+//!   Fields whose norm or dip departs from the learned reference (±10 %, ±10°) are rejected.
+//!
+//! The steady-state tilt time constant is about `σ_a/σ_g` seconds and the heading one `σ_m/σ_g`.
+
+use super::{
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, exp_step, gain, initial, renorm,
+    state_len, unknown,
+};
+use crate::error::Result;
+use crate::rotation::quaternion::rotate_vec;
+use nalgebra::{Matrix3, Matrix6, Quaternion, SMatrix, Vector3, Vector6};
+
+/// Settings of [`Kalman`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct KalmanSettings {
+    /// Gyroscope noise density (rad/s/√Hz), default 0.005.
+    pub gyr_noise: f64,
+    /// Gyroscope-bias random walk (rad/s/√s), default 2e-5.
+    pub bias_noise: f64,
+    /// Accelerometer direction noise density (1/√Hz), default 0.03 (tilt τ ≈ 6 s at rest).
+    pub acc_noise: f64,
+    /// Magnetometer heading noise density (rad/√Hz), default 0.045 (heading τ ≈ 9 s).
+    pub mag_noise: f64,
+    /// Initial bias standard deviation (rad/s), default 0.01.
+    pub bias_init: f64,
+    /// Gravity (m/s²), default 9.81.
+    pub gravity: f64,
+    /// Accelerometer noise variance grows by `1 + acc_inflation·((|a| − g)/g)²`, default 1e4
+    /// (10× the noise at 1 m/s² of linear acceleration: it is not white, the filter must not follow it).
+    pub acc_inflation: f64,
+    /// Largest bias estimated, per axis (rad/s), default 2°/s.
+    pub bias_clip: f64,
+    /// Relative field-norm deviation rejected, default 0.1.
+    pub mag_norm_th: f64,
+    /// Dip deviation rejected (rad), default 10°.
+    pub mag_dip_th: f64,
+    /// Time constant of the learned field reference (s), default 20.
+    pub mag_ref_tau: f64,
+}
+
+impl Default for KalmanSettings {
+    fn default() -> Self {
+        KalmanSettings {
+            gyr_noise: 0.005,
+            bias_noise: 2e-5,
+            acc_noise: 0.03,
+            mag_noise: 0.045,
+            bias_init: 0.01,
+            gravity: 9.81,
+            acc_inflation: 1e4,
+            bias_clip: 2f64.to_radians(),
+            mag_norm_th: 0.1,
+            mag_dip_th: 10f64.to_radians(),
+            mag_ref_tau: 20.0,
+        }
+    }
+}
+
+const NAMES: &[&str] = &[
+    "gyr_noise",
+    "bias_noise",
+    "acc_noise",
+    "mag_noise",
+    "bias_init",
+    "gravity",
+    "acc_inflation",
+    "bias_clip",
+    "mag_norm_th",
+    "mag_dip_th",
+    "mag_ref_tau",
+];
+
+impl Settings for KalmanSettings {
+    fn set(&mut self, name: &str, v: f64) -> Result<()> {
+        let slot = match name {
+            "gyr_noise" => &mut self.gyr_noise,
+            "bias_noise" => &mut self.bias_noise,
+            "acc_noise" => &mut self.acc_noise,
+            "mag_noise" => &mut self.mag_noise,
+            "bias_init" => &mut self.bias_init,
+            "gravity" => &mut self.gravity,
+            "acc_inflation" => &mut self.acc_inflation,
+            "bias_clip" => &mut self.bias_clip,
+            "mag_norm_th" => &mut self.mag_norm_th,
+            "mag_dip_th" => &mut self.mag_dip_th,
+            "mag_ref_tau" => &mut self.mag_ref_tau,
+            _ => return Err(unknown(name, NAMES)),
+        };
+        let positive = matches!(name, "gyr_noise" | "acc_noise" | "mag_noise" | "gravity");
+        if !(v.is_finite() || (v.is_infinite() && v > 0.0)) || v < 0.0 || (positive && v == 0.0) {
+            return Err(bad(name, v, if positive { "a positive number" } else { "a non-negative number" }));
+        }
+        *slot = v;
+        Ok(())
+    }
+}
+
+/// The multiplicative EKF (see the module docs).
+#[derive(Clone, Debug)]
+pub struct Kalman {
+    /// The settings.
+    pub settings: KalmanSettings,
+    q: Quaternion<f64>,
+    bias: Vector3<f64>,
+    p: Matrix6<f64>,
+    mag_ref: [f64; 2],
+    initialised: bool,
+}
+
+const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1;
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+impl Kalman {
+    /// A filter with the given settings, initialised from the first samples.
+    pub fn new(settings: KalmanSettings) -> Self {
+        let mut k = Kalman {
+            settings,
+            q: Quaternion::identity(),
+            bias: Vector3::zeros(),
+            p: Matrix6::zeros(),
+            mag_ref: [0.0; 2],
+            initialised: false,
+        };
+        k.reset_covariance(0.05);
+        k
+    }
+
+    fn reset_covariance(&mut self, attitude_std: f64) {
+        let b = self.settings.bias_init;
+        self.p = Matrix6::from_diagonal(&Vector6::new(
+            attitude_std * attitude_std,
+            attitude_std * attitude_std,
+            attitude_std * attitude_std,
+            b * b,
+            b * b,
+            b * b,
+        ));
+    }
+
+    fn apply(&mut self, dx: &Vector6<f64>) {
+        let dth = Vector3::new(dx[0], dx[1], dx[2]);
+        self.q = renorm(self.q * exp_step(&dth));
+        let clip = self.settings.bias_clip;
+        self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
+    }
+
+    fn acc_update(&mut self, acc: &Vector3<f64>, dt: f64) -> bool {
+        let n = acc.norm();
+        if n.is_nan() || n <= 0.0 {
+            return false;
+        }
+        let s = &self.settings;
+        let dev = (n - s.gravity) / s.gravity;
+        let r = s.acc_noise * s.acc_noise / dt.max(1e-9) * (1.0 + s.acc_inflation * dev * dev);
+        let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
+        let y = acc / n - v;
+        let vx = skew(&v);
+        let mut h = SMatrix::<f64, 3, 6>::zeros();
+        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&vx);
+        let pht = self.p * h.transpose();
+        let sm = h * pht + Matrix3::identity() * r;
+        let Some(si) = sm.try_inverse() else { return false };
+        let mut k = pht * si;
+        // Gravity says nothing about the bias about the vertical: drop that part of the gain
+        // (else linear accelerations walk it, through correlations, and the heading drifts).
+        let kb = k.fixed_view::<3, 3>(3, 0).into_owned();
+        k.fixed_view_mut::<3, 3>(3, 0).copy_from(&(kb - v * (v.transpose() * kb)));
+        // Nor about the heading: the accelerometer only tilts (as the magnetometer only turns).
+        let ka = k.fixed_view::<3, 3>(0, 0).into_owned();
+        k.fixed_view_mut::<3, 3>(0, 0).copy_from(&(ka - v * (v.transpose() * ka)));
+        let dx = k * y;
+        let ikh = Matrix6::identity() - k * h;
+        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * r;
+        self.apply(&dx);
+        true
+    }
+
+    fn mag_update(&mut self, mag: &Vector3<f64>, dt: f64) -> bool {
+        let m = rotate_vec(&self.q, mag);
+        let norm = m.norm();
+        if norm.is_nan() || norm <= 0.0 {
+            return false;
+        }
+        let s = self.settings.clone();
+        let dip = (m.z / norm).clamp(-1.0, 1.0).asin();
+        if self.mag_ref[0] == 0.0 {
+            self.mag_ref = [norm, dip];
+        }
+        if (norm - self.mag_ref[0]).abs() > s.mag_norm_th * self.mag_ref[0]
+            || (dip - self.mag_ref[1]).abs() > s.mag_dip_th
+        {
+            return false;
+        }
+        let kr = gain(dt, s.mag_ref_tau);
+        self.mag_ref[0] += (norm - self.mag_ref[0]) * kr;
+        self.mag_ref[1] += (dip - self.mag_ref[1]) * kr;
+        if m.x * m.x + m.y * m.y < 1e-12 * norm * norm {
+            return false;
+        }
+        // Heading error: rotating the estimate by ψ about the vertical turns the field north.
+        let psi = m.x.atan2(m.y);
+        let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
+        let mut h = SMatrix::<f64, 1, 6>::zeros();
+        h.fixed_view_mut::<1, 3>(0, 0).copy_from(&v.transpose());
+        let r = s.mag_noise * s.mag_noise / dt.max(1e-9);
+        let pht = self.p * h.transpose();
+        let sv = (h * pht)[0] + r;
+        let mut k = pht / sv;
+        // The magnetometer may only turn the estimate about the vertical.
+        let ka = Vector3::new(k[0], k[1], k[2]);
+        let ka = v * v.dot(&ka);
+        k[0] = ka.x;
+        k[1] = ka.y;
+        k[2] = ka.z;
+        let ikh = Matrix6::identity() - k * h;
+        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * r;
+        self.apply(&(k * psi));
+        true
+    }
+}
+
+impl Default for Kalman {
+    fn default() -> Self {
+        Kalman::new(KalmanSettings::default())
+    }
+}
+
+impl Filter for Kalman {
+    fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
+        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
+        let acc_ok = acc.iter().all(|x| x.is_finite());
+        if !self.initialised
+            && let Some((q, with_mag)) = initial(acc, mag)
+        {
+            self.q = q;
+            self.initialised = true;
+            // Heading unknown without the field: a large heading variance lets the first
+            // readings set it.
+            self.reset_covariance(0.05);
+            if !with_mag {
+                self.p[(2, 2)] = 1.0;
+            }
+            if let Some(m) = mag {
+                let mr = rotate_vec(&q, m);
+                self.mag_ref = [mr.norm(), (mr.z / mr.norm()).clamp(-1.0, 1.0).asin()];
+            }
+            return if mag.is_some() { 0 } else { MAG_REJECTED };
+        }
+        if !gyr.iter().all(|x| x.is_finite()) {
+            return GYR_MISSING;
+        }
+        let s = &self.settings;
+        let w = gyr - self.bias;
+        let step = exp_step(&(w * dt));
+        self.q = renorm(self.q * step);
+        // Φ = [[A, −I dt], [0, I]] with A = R_stepᵀ, applied blockwise.
+        let a = crate::rotation::matrix::matrix_of(&[step.w, step.i, step.j, step.k]);
+        let a = Matrix3::from_row_slice(&a).transpose();
+        let p11 = self.p.fixed_view::<3, 3>(0, 0).into_owned();
+        let p12 = self.p.fixed_view::<3, 3>(0, 3).into_owned();
+        let p22 = self.p.fixed_view::<3, 3>(3, 3).into_owned();
+        let ap12 = a * p12;
+        let n11 = a * p11 * a.transpose() - (ap12 + ap12.transpose()) * dt
+            + p22 * (dt * dt)
+            + Matrix3::identity() * (s.gyr_noise * s.gyr_noise * dt);
+        let n12 = ap12 - p22 * dt;
+        let n22 = p22 + Matrix3::identity() * (s.bias_noise * s.bias_noise * dt);
+        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&n11);
+        self.p.fixed_view_mut::<3, 3>(0, 3).copy_from(&n12);
+        self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n12.transpose());
+        self.p.fixed_view_mut::<3, 3>(3, 3).copy_from(&n22);
+        let mut flags = 0;
+        if !(acc_ok && self.acc_update(acc, dt)) {
+            flags |= ACC_REJECTED;
+        }
+        match mag {
+            Some(m) if self.mag_update(m, dt) => {}
+            _ => flags |= MAG_REJECTED,
+        }
+        flags
+    }
+
+    fn quat(&self) -> Quaternion<f64> {
+        self.q
+    }
+
+    fn bias(&self) -> Vector3<f64> {
+        self.bias
+    }
+
+    fn set_orientation(&mut self, q: &Quaternion<f64>) {
+        self.q = *q;
+        self.initialised = true;
+        self.reset_covariance(0.01);
+    }
+
+    fn state(&self) -> Vec<f64> {
+        let mut s = Vec::with_capacity(STATE_LEN);
+        s.extend_from_slice(&[self.q.w, self.q.i, self.q.j, self.q.k]);
+        s.extend_from_slice(self.bias.as_slice());
+        s.extend_from_slice(self.p.as_slice());
+        s.extend_from_slice(&self.mag_ref);
+        s.push(f64::from(u8::from(self.initialised)));
+        s
+    }
+
+    fn set_state(&mut self, s: &[f64]) -> Result<()> {
+        state_len(s, STATE_LEN)?;
+        self.q = Quaternion::new(s[0], s[1], s[2], s[3]);
+        self.bias = Vector3::new(s[4], s[5], s[6]);
+        self.p = Matrix6::from_column_slice(&s[7..43]);
+        self.mag_ref = [s[43], s[44]];
+        self.initialised = s[45] != 0.0;
+        Ok(())
+    }
+}
