@@ -414,8 +414,9 @@ impl Complementary {
             step.sin_cos()
         };
         let (nc, ns) = (hc * cs - hs * ss, hs * cs + hc * ss);
-        // Near-unit: sqrt(x² + y²) is safe here and much cheaper than hypot.
-        let n = 1.0 / (nc * nc + ns * ns).sqrt();
+        // Near-unit (a rotation of a unit vector): one Newton step of 1/√n² (see `renorm`).
+        let n2 = nc * nc + ns * ns;
+        let n = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
         self.heading = [nc * n, ns * n];
         true
     }
