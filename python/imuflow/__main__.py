@@ -30,6 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("demo", help="run the demonstration on built-in data (the default)")
     parser.parse_args(argv)
     _rotation_demo()
+    from imuflow.filters import demo as _filters_demo  # issue 4: filters on simulated data
+
+    print()
+    print(_filters_demo())
     return 0
 
 
