@@ -13,6 +13,8 @@ import pickle
 import imuflow
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from imuflow import filters, orientation, rotation
 from imuflow.errors import NonFiniteError, TimestampError
 from imuflow.recording import Recording
@@ -364,3 +366,32 @@ def test_broad_default_complementary_filter_accuracy(broad_dir) -> None:
         tot.append(np.degrees(np.sqrt(np.mean(err**2))))
     # The target for the default 9D filter (mean total RMSE over the trials).
     assert np.mean(tot) <= 4.0
+
+
+def test_gap_is_flagged_and_integrated_over() -> None:
+    n = 400
+    t = np.arange(n) * 0.01
+    t[200:] += 0.1  # one gap of 11 periods before sample 200
+    w = np.array([0.0, 0.0, 0.5])  # constant rate: the gap is integrated exactly
+    gyr = np.tile(w, (n, 1))
+    q = rotation.from_rotvec(t[:, None] * w)
+    acc = rotation.rotate(q, UP, inverse=True)
+    mag = rotation.rotate(q, FIELD, inverse=True)
+    res = filters.ComplementaryFilter().run(gyr, acc, mag, timestamps=t)
+    assert np.flatnonzero(res.gap).tolist() == [200]
+    assert qangle(res.quat, q).max() < 1e-9
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.integers(1, 299), min_size=1, max_size=6, unique=True), st.sampled_from(["ENU", "NED"]))
+def test_streaming_at_any_split_points(cuts: list[int], frame: str) -> None:
+    gyr, acc, mag, _ = _SPLIT_DATA
+    f = filters.ComplementaryFilter(frame=frame)
+    whole = f.run(gyr, acc, mag, rate=100.0).quat
+    f.reset()
+    edges = [0, *sorted(cuts), len(gyr)]
+    parts = [f.update(gyr[a:b], acc[a:b], mag[a:b], rate=100.0).quat for a, b in itertools.pairwise(edges)]
+    assert np.array_equal(np.concatenate(parts), whole)
+
+
+_SPLIT_DATA = trajectory(100.0, 3.0, seed=30)

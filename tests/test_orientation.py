@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from imuflow import orientation as ori
 from imuflow import rotation as rot
 from imuflow.errors import ShapeError, ZeroNormError
@@ -98,3 +100,17 @@ def test_nan_rows_and_errors() -> None:
         ori.from_accel_mag([0, 0, G], [0, 1, 0], frame="XYZ")
     with pytest.raises(ValueError, match="mag"):
         ori.from_accel_mag([0, 0, G], [0, 0, 5.0])
+
+
+@given(
+    st.floats(-np.pi, np.pi),
+    st.floats(-np.pi / 2, np.pi / 2),
+    st.floats(-np.pi, np.pi),
+    st.floats(0.1, 100.0),
+    st.sampled_from(["ENU", "NED", "NWU"]),
+)
+def test_from_accel_mag_inverts_the_measurement_model(yaw, pitch, roll, scale, frame) -> None:
+    q = rot.from_euler("ZYX", [yaw, pitch, roll])
+    acc, mag = sensor_readings(q, frame)
+    # Any units: only directions matter.
+    assert qangle(ori.from_accel_mag(acc * scale, mag / scale, frame), q) < 1e-7
