@@ -78,7 +78,7 @@ impl Filter for Madgwick {
                 Some(m) => {
                     let m = m / m.norm();
                     let h = rotate_vec(&q, &m);
-                    let b = Vector3::new(0.0, h.x.hypot(h.y), h.z);
+                    let b = Vector3::new(0.0, (h.x * h.x + h.y * h.y).sqrt(), h.z); // no overflow risk: unit h
                     grad += residual_gradient(&q, &b, &m);
                 }
                 None => flags |= MAG_REJECTED,

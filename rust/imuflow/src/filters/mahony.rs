@@ -82,7 +82,7 @@ impl Filter for Mahony {
                 Some(m) => {
                     let m = m / m.norm();
                     let h = rotate_vec(&pred, &m);
-                    let b = Vector3::new(0.0, h.x.hypot(h.y), h.z);
+                    let b = Vector3::new(0.0, (h.x * h.x + h.y * h.y).sqrt(), h.z); // no overflow risk: unit h
                     e += m.cross(&rotate_vec(&qc, &b));
                 }
                 None => flags |= MAG_REJECTED,

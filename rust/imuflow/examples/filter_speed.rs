@@ -1,0 +1,44 @@
+//! Per-sample cost of the filters' core loops, without Python or output allocation:
+//! `cargo run --release -p imuflow --example filter_speed`.
+
+use imuflow::filters::{Complementary, Filter, GyroIntegrator, Kalman, Madgwick, Mahony};
+use nalgebra::Vector3;
+use std::hint::black_box;
+use std::time::Instant;
+
+fn data(n: usize) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / 285.714;
+            let g = Vector3::new((0.7 * t).sin(), (0.7 * t + 1.0).sin(), (0.7 * t + 2.0).sin());
+            let a = Vector3::new(0.1 * (3.0 * t).sin(), 0.1 * (2.0 * t).cos(), 9.81);
+            let m = Vector3::new(1.0 * (t).sin(), 20.0, -40.0);
+            (g, a, m)
+        })
+        .collect()
+}
+
+fn time<F: Filter>(name: &str, mut f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)], mag: bool) {
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let mut g = f.clone();
+        let t0 = Instant::now();
+        for (w, a, m) in d {
+            black_box(g.update(w, a, if mag { Some(m) } else { None }, 0.0035));
+            black_box(g.quat());
+        }
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    f.update(&d[0].0, &d[0].1, None, 0.0035);
+    println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
+}
+
+fn main() {
+    let d = data(1_000_000);
+    time("GyroIntegrator", GyroIntegrator::default(), &d, false);
+    time("Complementary 9D", Complementary::default(), &d, true);
+    time("Complementary 6D", Complementary::default(), &d, false);
+    time("Madgwick 9D", Madgwick::default(), &d, true);
+    time("Mahony 9D", Mahony::default(), &d, true);
+    time("Kalman 9D", Kalman::default(), &d, true);
+}
