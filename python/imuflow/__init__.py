@@ -3,29 +3,49 @@
 A Rust core (nalgebra) behind a NumPy API. Modules:
 
 * :mod:`imuflow.rotation` — quaternions, rotation matrices, Euler angles (seed §III).
-* :mod:`imuflow.errors` — the exceptions, all :class:`ValueError` subclasses.
-* :mod:`imuflow.sensors` — Allan deviation, static calibration, sensor selection (seed §II).
+* :mod:`imuflow.orientation` — tilt and heading from accelerometer and magnetometer (seed §IV.1–2).
+* :mod:`imuflow.filters` — gyro integration, complementary filters, Madgwick, Mahony, Kalman (§IV.3).
 * :mod:`imuflow.simulate` — IMU simulator with a sensor-error model (ground truth for tests).
+* :mod:`imuflow.sensors` — Allan deviation, static calibration, sensor selection (seed §II).
 * :mod:`imuflow.datasets` — benchmark trials (BROAD) as :class:`~imuflow.recording.Recording`.
 * :mod:`imuflow.metrics` — orientation error metrics (BROAD's total/heading/inclination RMSE).
 * :mod:`imuflow.evaluate` — run filters on datasets, parameter search, peers (``imuflow evaluate``).
+* :mod:`imuflow.errors` — the exceptions, all :class:`ValueError` subclasses.
 
 Quaternions are scalar first ``(w, x, y, z)``; an orientation maps sensor-frame vectors into the
 global frame (ENU by default). Inputs are SI units: rad/s, m/s², seconds.
 """
 
-from imuflow import datasets, errors, metrics, rotation, sensors, simulate
+from imuflow import datasets, errors, filters, metrics, orientation, rotation, sensors, simulate
 from imuflow._core import num_threads, set_num_threads
+from imuflow.filters import (
+    ComplementaryFilter,
+    EulerComplementaryFilter,
+    GyroIntegrator,
+    KalmanFilter,
+    Madgwick,
+    Mahony,
+    run_many,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ComplementaryFilter",
+    "EulerComplementaryFilter",
+    "GyroIntegrator",
+    "KalmanFilter",
+    "Madgwick",
+    "Mahony",
     "__version__",
     "datasets",
     "errors",
+    "filters",
     "metrics",
     "num_threads",
+    "orientation",
     "rotation",
+    "run_many",
     "sensors",
     "set_num_threads",
     "simulate",

@@ -36,6 +36,10 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("evaluate", help="benchmark filters on a dataset (imuflow evaluate --help)")
     parser.parse_args(args)
     _rotation_demo()
+    from imuflow.filters import demo as _filters_demo  # issue 4: filters on simulated data
+
+    print()
+    print(_filters_demo())
     return 0
 
 

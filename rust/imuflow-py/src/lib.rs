@@ -8,6 +8,8 @@
 mod alloc;
 mod convert;
 mod errors;
+mod filters;
+mod orientation;
 mod rotation;
 mod sensors;
 mod simulate;
@@ -36,6 +38,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     rotation::register(m)?;
     simulate::register(m)?;
     sensors::register(m)?;
+    filters::register(m)?;
+    orientation::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     Ok(())

@@ -18,9 +18,11 @@
 pub mod batch;
 pub mod error;
 pub mod fastmath;
+pub mod filters;
+pub mod orientation;
 pub mod rotation;
+pub mod sensors;
+pub mod simulate;
 
 pub use batch::{num_threads, set_num_threads};
 pub use error::{Error, Result};
-pub mod sensors;
-pub mod simulate;
