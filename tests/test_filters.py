@@ -81,17 +81,19 @@ def tilt_quat(a: np.ndarray) -> np.ndarray:
 
 
 def reference_complementary(gyr, acc, mag, dt, tau_acc, tau_mag):
-    """The complementary filter's equations (rest, bias and rejection off), written plainly."""
-    ka, km = 1 - np.exp(-dt / tau_acc), 1 - np.exp(-dt / tau_mag)
+    """The complementary filter's equations (rest, bias and rejection off), written plainly:
+    the accelerometer in the inertial frame through two first-order stages of tau_acc/2."""
+    ka, km = 1 - np.exp(-dt / (tau_acc / 2)), 1 - np.exp(-dt / tau_mag)
     q_gyr = orientation.from_accel_mag(acc[0], mag[0])
     q_acc = np.array([1.0, 0, 0, 0])
     delta, k_init = 0.0, 0.5
-    lp = qrot(q_gyr, acc[0])
+    lp = lp1 = qrot(q_gyr, acc[0])
     out = [q_gyr]
     for i in range(1, len(gyr)):
         q_gyr = qmul(q_gyr, qexp(gyr[i] * dt))
         q_gyr /= np.linalg.norm(q_gyr)
-        lp = lp + ka * (qrot(q_gyr, acc[i]) - lp)
+        lp1 = lp1 + ka * (qrot(q_gyr, acc[i]) - lp1)
+        lp = lp + ka * (lp1 - lp)
         q_acc = qmul(tilt_quat(qrot(q_acc, lp)), q_acc)
         q_acc /= np.linalg.norm(q_acc)
         m = qrot(qmul(q_acc, q_gyr), mag[i])
@@ -143,18 +145,22 @@ def test_ideal_signals_are_tracked_exactly_and_initialisation_is_from_accel_mag(
 
 
 @pytest.mark.parametrize("rate", [50.0, 1000.0])
-def test_tilt_time_constant_is_rate_independent(rate: float) -> None:
-    # Start 10° off in tilt, at rest: the tilt error decays as exp(−t/tau_acc) at any rate.
+@pytest.mark.parametrize("order", [1, 2])
+def test_tilt_time_constant_is_rate_independent(rate: float, order: int) -> None:
+    # Start 10° off in tilt, at rest: the tilt error decays as exp(−t/τ) (first order) or
+    # (1 + t/τ₁)·exp(−t/τ₁) with τ₁ = τ/2 (two stages), at any rate.
     n = int(rate * 8)
     acc = np.tile(UP, (n, 1))
     q0 = rotation.from_euler("ZYX", [0.0, 0.0, np.radians(10)])
-    f = filters.ComplementaryFilter(tau_acc=2.0, **PLAIN)
+    f = filters.ComplementaryFilter(tau_acc=2.0, acc_lp_order=order, **PLAIN)
     res = f.run(np.zeros((n, 3)), acc, rate=rate, q0=q0)
-    t = np.arange(n) / rate
+    t = np.arange(n) / rate + 1 / rate
     err = np.degrees(qangle(res.quat, np.array([1.0, 0, 0, 0])))
-    expected = 10 * np.exp(-(t + 1 / rate) / 2.0)
-    # Small-angle: the filtered direction moves along a chord, so the angle follows to ~1 %.
-    np.testing.assert_allclose(err, expected, rtol=0.01, atol=1e-3)
+    expected = 10 * (np.exp(-t / 2.0) if order == 1 else (1 + t) * np.exp(-t))
+    # Small angles: the filtered direction moves along a chord (~1 %). Two discrete stages
+    # respond as (1 + n·k)·aⁿ, n·k = t·(1 − e^(−dt/τ₁))/dt: slower by dt/(2τ₁) relative.
+    rtol = 0.01 + (0.0 if order == 1 else (1 / rate) / 1.0)
+    np.testing.assert_allclose(err, expected, rtol=rtol, atol=1e-3)
 
 
 def test_magnetometer_never_disturbs_tilt() -> None:

@@ -399,7 +399,9 @@ class ComplementaryFilter(_Filter):
 
     The orientation is ``q = Rz(δ) ⊗ q_acc ⊗ q_gyr``: ``q_gyr`` integrates the bias-corrected
     gyroscope; the accelerometer, rotated by ``q_gyr`` into an almost-inertial frame, is
-    low-pass filtered there (time constant ``tau_acc``) and ``q_acc`` makes it vertical; ``δ``
+    low-pass filtered there (two first-order stages of ``tau_acc/2``: mean delay ``tau_acc``,
+    −40 dB/decade against linear accelerations, as VQF's second-order filter) and ``q_acc`` makes
+    it vertical; ``δ``
     turns the horizontal magnetic field north with time constant ``tau_mag``, about the vertical
     only, so the magnetometer never disturbs the tilt (design of VQF, Laidig & Seel 2023). The
     seed's ~0.05 Hz crossover corresponds to ``tau = 1/(2π·0.05) ≈ 3.2 s``.
@@ -423,7 +425,8 @@ class ComplementaryFilter(_Filter):
         Skip tilt corrections when ``| |a| − 9.81 |`` exceeds this (m/s²); default off, as the
         low-pass filter in the inertial frame already averages linear accelerations out.
     **advanced : float
-        Further settings of the Rust core (rad, rad/s, s): ``rest_th_gyr``, ``rest_th_acc``,
+        Further settings of the Rust core (rad, rad/s, s): ``acc_lp_order`` (1 or 2, default 2),
+        ``rest_th_gyr``, ``rest_th_acc``,
         ``rest_min_t``, ``rest_tau``, ``tau_bias_rest``, ``tau_bias_motion``, ``bias_clip``,
         ``gravity``, ``mag_norm_th``, ``mag_dip_th``, ``mag_current_tau``, ``mag_ref_tau``,
         ``mag_new_time``, ``mag_new_min_gyr``, ``mag_min_undisturbed``, ``mag_max_rejection``,

@@ -6,10 +6,10 @@
 //! The orientation is factored as `q = Rz(δ) ⊗ q_acc ⊗ q_gyr`:
 //! * `q_gyr` integrates the bias-corrected gyroscope (strapdown, exact exponential) into an
 //!   almost-inertial frame `I` that drifts only slowly;
-//! * the accelerometer, rotated into `I`, is low-pass filtered there with time constant
-//!   `tau_acc` (linear accelerations average out, the rotation is already removed), and
-//!   `q_acc` is the smallest rotation that makes the filtered specific force vertical — so the
-//!   tilt follows the accelerometer with the first-order time constant `tau_acc` at any rate;
+//! * the accelerometer, rotated into `I`, is low-pass filtered there (two first-order stages of
+//!   `tau_acc/2` by default: linear accelerations average out, the rotation is already
+//!   removed), and `q_acc` is the smallest rotation that makes the filtered specific force
+//!   vertical — so the tilt follows the accelerometer with mean delay `tau_acc` at any rate;
 //! * `δ`, a rotation about the vertical only, follows the magnetometer's horizontal direction
 //!   with time constant `tau_mag`: the magnetometer never changes the tilt.
 //!
@@ -39,6 +39,10 @@ pub struct ComplementarySettings {
     pub tau_acc: f64,
     /// Heading time constant (s), default 9.
     pub tau_mag: f64,
+    /// Order of the accelerometer low-pass in the inertial frame: 1, or 2 (two first-order
+    /// stages of `tau_acc/2`, the same mean delay `tau_acc` but −40 dB/decade against linear
+    /// accelerations). Default 2.
+    pub acc_lp_order: f64,
     /// Rest detection on (1) or off (0), default 1.
     pub rest_detection: f64,
     /// Gyroscope deviation from its low-pass value tolerated at rest (rad/s), default 2°/s.
@@ -90,6 +94,7 @@ impl Default for ComplementarySettings {
         ComplementarySettings {
             tau_acc: 3.0,
             tau_mag: 9.0,
+            acc_lp_order: 2.0,
             rest_detection: 1.0,
             rest_th_gyr: 2.0 * DEG,
             rest_th_acc: 0.5,
@@ -118,6 +123,7 @@ impl Default for ComplementarySettings {
 const NAMES: &[&str] = &[
     "tau_acc",
     "tau_mag",
+    "acc_lp_order",
     "rest_detection",
     "rest_th_gyr",
     "rest_th_acc",
@@ -146,6 +152,7 @@ impl Settings for ComplementarySettings {
         let slot = match name {
             "tau_acc" => &mut self.tau_acc,
             "tau_mag" => &mut self.tau_mag,
+            "acc_lp_order" => &mut self.acc_lp_order,
             "rest_detection" => &mut self.rest_detection,
             "rest_th_gyr" => &mut self.rest_th_gyr,
             "rest_th_acc" => &mut self.rest_th_acc,
@@ -171,6 +178,9 @@ impl Settings for ComplementarySettings {
         };
         if v.is_nan() || v < 0.0 {
             return Err(bad(name, v, "a non-negative number"));
+        }
+        if name == "acc_lp_order" && v != 1.0 && v != 2.0 {
+            return Err(bad(name, v, "1 or 2"));
         }
         if name == "mag_rejection_factor" && v < 1.0 {
             return Err(bad(name, v, "at least 1"));
@@ -205,6 +215,8 @@ pub struct Complementary {
     /// trig call is needed to apply it (faster than storing δ; same maths).
     heading: [f64; 2],
     acc_lp: Vector3<f64>,
+    /// First stage of the second-order low-pass.
+    acc_lp1: Vector3<f64>,
     acc_lp_init: bool,
     bias: Vector3<f64>,
     rest_gyr: Vector3<f64>,
@@ -221,7 +233,7 @@ pub struct Complementary {
     initialised: bool,
 }
 
-const STATE_LEN: usize = 36;
+const STATE_LEN: usize = 39;
 
 impl Complementary {
     /// A filter with the given settings, to be initialised from the first samples.
@@ -233,6 +245,7 @@ impl Complementary {
             q_acc: Quaternion::identity(),
             heading: [1.0, 0.0],
             acc_lp: Vector3::zeros(),
+            acc_lp1: Vector3::zeros(),
             acc_lp_init: false,
             bias: Vector3::zeros(),
             rest_gyr: Vector3::zeros(),
@@ -258,7 +271,7 @@ impl Complementary {
         let s = &self.settings;
         self.gains = Gains {
             dt,
-            acc: gain(dt, s.tau_acc),
+            acc: gain(dt, if s.acc_lp_order == 2.0 { 0.5 * s.tau_acc } else { s.tau_acc }),
             mag: gain(dt, s.tau_mag),
             rest: gain(dt, s.rest_tau),
             bias_rest: gain(dt, s.tau_bias_rest),
@@ -304,7 +317,12 @@ impl Complementary {
         let first = !self.acc_lp_init;
         if first {
             self.acc_lp = a_i;
+            self.acc_lp1 = a_i;
             self.acc_lp_init = true;
+        } else if s.acc_lp_order == 2.0 {
+            let k = self.gains.acc;
+            self.acc_lp1 += (a_i - self.acc_lp1) * k;
+            self.acc_lp += (self.acc_lp1 - self.acc_lp) * k;
         } else {
             self.acc_lp += (a_i - self.acc_lp) * self.gains.acc;
         }
@@ -447,6 +465,7 @@ impl Filter for Complementary {
             self.q_acc = Quaternion::identity();
             self.heading = [1.0, 0.0];
             self.acc_lp = rotate_vec(&q, acc);
+            self.acc_lp1 = self.acc_lp;
             self.acc_lp_init = true;
             self.k_mag_init = if with_mag { 0.5 } else { 1.0 };
             self.initialised = true;
@@ -502,6 +521,7 @@ impl Filter for Complementary {
         // Trust q0: the filtered specific force starts vertical and the first readings only
         // pull it with the filter's own time constants.
         self.acc_lp = Vector3::new(0.0, 0.0, self.settings.gravity);
+        self.acc_lp1 = self.acc_lp;
         self.acc_lp_init = true;
         self.k_mag_init = 0.0;
         self.initialised = true;
@@ -526,6 +546,7 @@ impl Filter for Complementary {
         s.extend_from_slice(&self.mag_cand);
         s.extend_from_slice(&[self.mag_cand_t, self.mag_undisturbed_t, self.mag_reject_t]);
         s.push(b(self.initialised));
+        s.extend_from_slice(self.acc_lp1.as_slice());
         debug_assert_eq!(s.len(), STATE_LEN);
         s
     }
@@ -554,6 +575,7 @@ impl Filter for Complementary {
         self.mag_undisturbed_t = next();
         self.mag_reject_t = next();
         self.initialised = next() != 0.0;
+        self.acc_lp1 = v3(&mut next);
         Ok(())
     }
 }
