@@ -4,6 +4,13 @@ Prints ns/sample on the same 9D data (a smooth random rotation at 285.7 Hz with 
 ratio of each peer to imuflow's ComplementaryFilter. Slow peers run on a shorter slice (their
 per-sample cost does not depend on the length). Never part of the tests; asserts nothing.
 
+Where the time goes (``perf`` on ``cargo run --release -p imuflow --example filter_speed``,
+which times the core loops alone): the complementary filter's update is one dependency chain
+of about five square roots/divisions (tilt correction, renormalisations) plus ``asin`` (field
+dip) and ``atan2`` (heading error) per sample; from Python, allocating and first touching the
+output arrays (page faults) adds tens of ns per sample. The Kalman filter's 6×6 covariance
+products dominate its update.
+
 Usage::
 
     python benches/bench_filters.py [--n 1000000] [--repeat 3]
@@ -60,6 +67,8 @@ def main(argv: list[str] | None = None) -> None:
         ("imuflow GyroIntegrator", filters.GyroIntegrator()),
         ("imuflow Madgwick 9D", filters.Madgwick()),
         ("imuflow Mahony 9D", filters.Mahony()),
+        ("imuflow KalmanFilter 9D", filters.KalmanFilter()),
+        ("imuflow EulerComplementaryFilter 9D", filters.EulerComplementaryFilter()),
     ]:
         add(name, lambda f=f: f.run(gyr, acc, mag, rate=RATE), n)
     cf = filters.ComplementaryFilter()
