@@ -154,7 +154,7 @@ def test_tilt_time_constant_is_rate_independent(rate: float, order: int) -> None
     q0 = rotation.from_euler("ZYX", [0.0, 0.0, np.radians(10)])
     f = filters.ComplementaryFilter(tau_acc=2.0, acc_lp_order=order, **PLAIN)
     res = f.run(np.zeros((n, 3)), acc, rate=rate, q0=q0)
-    t = np.arange(n) / rate + 1 / rate
+    t = np.arange(n) / rate  # sample 0 is q0 itself
     err = np.degrees(qangle(res.quat, np.array([1.0, 0, 0, 0])))
     expected = 10 * (np.exp(-t / 2.0) if order == 1 else (1 + t) * np.exp(-t))
     # Small angles: the filtered direction moves along a chord (~1 %). Two discrete stages
@@ -324,13 +324,28 @@ def test_bad_input_errors() -> None:
         filters.ComplementaryFilter(tau_accel=1.0)
 
 
-def test_frames_are_consistent() -> None:
+@pytest.mark.parametrize(
+    "make",
+    [
+        filters.ComplementaryFilter,
+        filters.KalmanFilter,
+        filters.Madgwick,
+        filters.Mahony,
+        filters.EulerComplementaryFilter,
+        filters.GyroIntegrator,
+    ],
+)
+def test_frames_are_consistent(make) -> None:
     gyr, acc, mag, _ = trajectory(100.0, 5.0, seed=12)
-    enu = filters.ComplementaryFilter().run(gyr, acc, mag, rate=100.0).quat
+    enu = make().run(gyr, acc, mag, rate=100.0).quat
     h = np.sqrt(0.5)
     for frame, c in (("NED", [0, h, h, 0]), ("NWU", [h, 0, 0, -h])):
-        other = filters.ComplementaryFilter(frame=frame).run(gyr, acc, mag, rate=100.0).quat
+        other = make(frame=frame).run(gyr, acc, mag, rate=100.0).quat
         assert qangle(other, rotation.multiply(c, enu)).max() < 1e-9
+        # q0 is given in the output frame.
+        q0 = rotation.multiply(c, enu[0])
+        again = make(frame=frame).run(gyr, acc, mag, rate=100.0, q0=q0).quat
+        assert qangle(again[0], q0) < 1e-12
 
 
 def test_recording_input_and_result_helpers() -> None:

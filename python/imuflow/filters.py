@@ -214,8 +214,9 @@ class _Filter:
         timestamps : (N,) array_like, optional
             Sample times, s, strictly increasing (irregular sampling).
         q0 : (4,) array_like, optional
-            Initial orientation (sensor → frame); default: from the first accelerometer and
-            magnetometer samples (:func:`imuflow.orientation.from_accel_mag`).
+            Orientation at the first sample (sensor → frame), returned as the first output;
+            default: from the first accelerometer and magnetometer samples
+            (:func:`imuflow.orientation.from_accel_mag`).
 
         causal : bool
             ``False`` for the offline (non-causal) estimate of a recording known as a whole: the

@@ -191,18 +191,27 @@ fn check_job(job: &Job<'_>) -> Result<()> {
 /// (`job.q0`, in `frame`, replaces the state's orientation first).
 pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> {
     check_job(job)?;
-    if let Some(q0) = job.q0 {
-        let q = quat(&q0);
-        let n = q.norm();
-        if !(n.is_finite() && n > 0.0) {
-            return Err(Error::ZeroNorm { arg: "q0", row: 0 });
-        }
-        f.set_orientation(&frame.to_enu(&(q / n)));
-    }
     let n = job.gyr.len();
     let mut out =
         Output { quat: Vec::with_capacity(n), bias: Vec::with_capacity(n), flags: Vec::with_capacity(n) };
-    for i in 0..n {
+    let mut start = 0;
+    if let Some(q0) = job.q0 {
+        let q = quat(&q0);
+        let norm = q.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return Err(Error::ZeroNorm { arg: "q0", row: 0 });
+        }
+        f.set_orientation(&frame.to_enu(&(q / norm)));
+        // q0 is the orientation at the first sample: nothing to integrate or correct there.
+        if n > 0 {
+            out.quat.push(row(&frame.out(&f.quat())));
+            let b = f.bias();
+            out.bias.push([b.x, b.y, b.z]);
+            out.flags.push(0);
+            start = 1;
+        }
+    }
+    for i in start..n {
         let dt = match job.dt {
             Dt::Fixed(d) => d,
             Dt::PerSample(d) => d[i],
