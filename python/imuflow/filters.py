@@ -25,6 +25,11 @@ The output is always a finite unit quaternion. Infinite values raise
 :class:`~imuflow.errors.TimestampError`. Gaps longer than three nominal periods are integrated
 over (constant rate assumed) and flagged in ``gap``.
 
+Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
+``python benches/broad_accuracy.py``; vqf 2.1.2 run in the same script): ComplementaryFilter
+9D 2.02° (VQF 2.46°), 6D 1.64° (VQF 1.64°), offline (``causal=False``) 9D 2.00° / 6D 1.61°
+(offlineVQF 1.94° / 1.60°); KalmanFilter 9D 3.73°, Madgwick 5.25°, Mahony 10.1°.
+
 Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state, and chunks fed
 to it give bit-identical output to one :meth:`~ComplementaryFilter.run` over the whole recording.
 The state can be read (``f.state``), saved (it pickles) and restored (``f.state = s``).
