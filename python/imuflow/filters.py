@@ -25,6 +25,11 @@ The output is always a finite unit quaternion. Infinite values raise
 :class:`~imuflow.errors.TimestampError`. Gaps longer than three nominal periods are integrated
 over (constant rate assumed) and flagged in ``gap``.
 
+Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
+``python benches/broad_accuracy.py``; vqf 2.1.2 run in the same script): ComplementaryFilter
+9D 2.02° (VQF 2.46°), 6D 1.64° (VQF 1.64°), offline (``causal=False``) 9D 2.00° / 6D 1.61°
+(offlineVQF 1.94° / 1.60°); KalmanFilter 9D 3.73°, Madgwick 5.25°, Mahony 10.1°.
+
 Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state, and chunks fed
 to it give bit-identical output to one :meth:`~ComplementaryFilter.run` over the whole recording.
 The state can be read (``f.state``), saved (it pickles) and restored (``f.state = s``).
@@ -214,8 +219,9 @@ class _Filter:
         timestamps : (N,) array_like, optional
             Sample times, s, strictly increasing (irregular sampling).
         q0 : (4,) array_like, optional
-            Initial orientation (sensor → frame); default: from the first accelerometer and
-            magnetometer samples (:func:`imuflow.orientation.from_accel_mag`).
+            Orientation at the first sample (sensor → frame), returned as the first output;
+            default: from the first accelerometer and magnetometer samples
+            (:func:`imuflow.orientation.from_accel_mag`).
 
         causal : bool
             ``False`` for the offline (non-causal) estimate of a recording known as a whole: the
@@ -399,7 +405,9 @@ class ComplementaryFilter(_Filter):
 
     The orientation is ``q = Rz(δ) ⊗ q_acc ⊗ q_gyr``: ``q_gyr`` integrates the bias-corrected
     gyroscope; the accelerometer, rotated by ``q_gyr`` into an almost-inertial frame, is
-    low-pass filtered there (time constant ``tau_acc``) and ``q_acc`` makes it vertical; ``δ``
+    low-pass filtered there (two first-order stages of ``tau_acc/2``: mean delay ``tau_acc``,
+    −40 dB/decade against linear accelerations, as VQF's second-order filter) and ``q_acc`` makes
+    it vertical; ``δ``
     turns the horizontal magnetic field north with time constant ``tau_mag``, about the vertical
     only, so the magnetometer never disturbs the tilt (design of VQF, Laidig & Seel 2023). The
     seed's ~0.05 Hz crossover corresponds to ``tau = 1/(2π·0.05) ≈ 3.2 s``.
@@ -423,7 +431,8 @@ class ComplementaryFilter(_Filter):
         Skip tilt corrections when ``| |a| − 9.81 |`` exceeds this (m/s²); default off, as the
         low-pass filter in the inertial frame already averages linear accelerations out.
     **advanced : float
-        Further settings of the Rust core (rad, rad/s, s): ``rest_th_gyr``, ``rest_th_acc``,
+        Further settings of the Rust core (rad, rad/s, s): ``acc_lp_order`` (1 or 2, default 2),
+        ``rest_th_gyr``, ``rest_th_acc``,
         ``rest_min_t``, ``rest_tau``, ``tau_bias_rest``, ``tau_bias_motion``, ``bias_clip``,
         ``gravity``, ``mag_norm_th``, ``mag_dip_th``, ``mag_current_tau``, ``mag_ref_tau``,
         ``mag_new_time``, ``mag_new_min_gyr``, ``mag_min_undisturbed``, ``mag_max_rejection``,
