@@ -68,7 +68,11 @@ def test_flicker_noise_gives_the_bias_instability():
     # ≥ 1000 averages: relative std ≤ 1/√2000 ≈ 2.2 %, so 10 % is 4.5 of them.
     mid = (a.tau >= 0.1) & (a.tau <= 10)
     np.testing.assert_allclose(a.adev[mid], b * np.sqrt(2 * np.log(2) / np.pi), rtol=0.1)
-    np.testing.assert_allclose(sensors.allan_deviation(y, fs).noise().bias_instability, b, rtol=0.1)
+    np.testing.assert_allclose(a.noise().bias_instability, b, rtol=0.1)
+    # The read-out takes the minimum over τ with ≥ 20 averages, where each point scatters by up
+    # to 1/√(2·20) ≈ 16 %; the minimum of such points sits about one of those low. Allow 20 %.
+    np.testing.assert_allclose(a.bias_instability(), b, rtol=0.2)
+    assert np.all(a.bias_instability() <= a.adev[mid].min(axis=0) / np.sqrt(2 * np.log(2) / np.pi))
 
 
 def test_gauss_markov_follows_its_closed_form():
@@ -80,6 +84,11 @@ def test_gauss_markov_follows_its_closed_form():
     var = 2 * q**2 * tc / t * (1 - tc / (2 * t) * (3 - 4 * np.exp(-t / tc) + np.exp(-2 * t / tc)))
     # About 2e5 s / max(τ, T) ≥ 2000 independent averages: relative std ≤ 2 %; allow 10 %.
     np.testing.assert_allclose(a.adev, np.sqrt(var)[:, None] * np.ones(3), rtol=0.1)
+    # Read the datasheet way, its peak 0.617 q (τ ≈ 1.89 T) gives B ≈ 0.93 q: checked on the
+    # closed form, since a curve of 5 points is only an upper bound of the minimum.
+    x = np.linspace(0.05, 20, 4000)
+    peak = np.sqrt((2 / x * (1 - 1 / (2 * x) * (3 - 4 * np.exp(-x) + np.exp(-2 * x)))).max())
+    assert peak == pytest.approx(0.617, abs=1e-3)
 
 
 def test_allan_input_checks():

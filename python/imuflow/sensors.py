@@ -114,6 +114,24 @@ class AllanDeviation:
             out[:, c] = np.sqrt(_nnls(a, w[ok]))
         return NoiseTerms(out[0], out[1], out[2])
 
+    def bias_instability(self, min_averages: float = 20.0) -> F64:
+        """The datasheet read-out of the bias instability per channel: the curve's minimum over
+        ``√(2 ln2/π) ≈ 0.664`` (IEEE 952), in the signal's unit, taken over the averaging times
+        with at least ``min_averages`` independent averages (``terms/m``; fewer make the
+        minimum noisy and biased low). Unlike the fitted ``B`` of :meth:`noise` it needs no
+        model of the flat part (a Gauss–Markov drift of std ``q`` reads ≈ 0.93 q), but where
+        white noise and rate random walk leave no flat part it is only an upper bound.
+
+        >>> rng = np.random.default_rng(2)
+        >>> a = allan_deviation(rng.normal(0, 1, (10_000, 2)), rate=1.0)
+        >>> a.bias_instability().shape
+        (2,)
+        """
+        ok = self.terms / np.round(self.tau * self.rate) >= min_averages
+        if not ok.any():
+            raise ValueError(f"No averaging time has {min_averages} independent averages; record longer.")
+        return self.adev[ok].min(axis=0) / np.sqrt(_FLICKER)
+
     def plot(self, ax: Any = None, *, fit: bool = True, labels: tuple[str, ...] = ("x", "y", "z")) -> Any:
         """Log-log plot of the deviation (and the fit) on ``ax`` (matplotlib, imported lazily)."""
         import matplotlib.pyplot as plt
