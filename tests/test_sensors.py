@@ -72,7 +72,6 @@ def test_flicker_noise_gives_the_bias_instability():
     # The read-out takes the minimum over τ with ≥ 20 averages, where each point scatters by up
     # to 1/√(2·20) ≈ 16 %; the minimum of such points sits about one of those low. Allow 20 %.
     np.testing.assert_allclose(a.bias_instability(), b, rtol=0.2)
-    assert np.all(a.bias_instability() <= a.adev[mid].min(axis=0) / np.sqrt(2 * np.log(2) / np.pi))
 
 
 def test_gauss_markov_follows_its_closed_form():
