@@ -321,3 +321,21 @@ def test_threads_do_not_change_the_draws():
         imuflow.set_num_threads(1)
     for x, y in ((a.gyr, b.gyr), (a.acc, b.acc), (a.mag, b.mag)):
         np.testing.assert_array_equal(x, y)
+
+
+def test_concatenated_motions_keep_body_rates_and_continue():
+    parts = [sim.stationary(1.0), sim.random_motion(3.0, seed=1), sim.seed_fig8(5.0, rest=1.0)]
+    m = sim.concatenate(*parts)
+    assert len(m) == sum(len(p) for p in parts)
+    g = sim.ideal(m).gyr
+    np.testing.assert_allclose(g, np.vstack([sim.ideal(p).gyr for p in parts]), atol=1e-9)
+    back = _core.sim_integrate(m.quat[0], g, m.rate)
+    assert np.abs((_rot(back).inv() * _rot(m.quat)).as_rotvec()).max() < 1e-9
+    # Positions continue (one sample apart) and accelerations keep their norms.
+    j = len(parts[0]) + len(parts[1])
+    np.testing.assert_allclose(m.pos[j], m.pos[j - 1], atol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.norm(m.acc[len(parts[0]) : j], axis=1), np.linalg.norm(parts[1].acc, axis=1), atol=1e-12
+    )
+    with pytest.raises(ValueError, match="rate"):
+        sim.concatenate(sim.stationary(1.0, 100.0), sim.stationary(1.0, 50.0))

@@ -52,6 +52,7 @@ __all__ = [
     "MagneticField",
     "Motion",
     "SensorErrors",
+    "concatenate",
     "from_motion",
     "ideal",
     "random_motion",
@@ -404,6 +405,56 @@ def stationary(
     """
     q, p = as_float(quat, "quat"), as_float(pos, "pos")
     return _motion(_core.sim_stationary(duration, rate, q, p), rate, "stationary")
+
+
+def concatenate(*motions: Motion, name: str = "") -> Motion:
+    """One motion made of several at the same rate, each continuing where the one before ends.
+
+    Motion ``i + 1`` is turned by the global rotation
+    ``R = next_quat_i ⊗ quat_{i+1}[0]*`` and shifted so that it starts at the previous motion's
+    orientation (one sample after its end) and last position, so body-frame rates are kept.
+    Linear acceleration turns with it; velocity is not matched, so join motions that start and
+    end at rest (:func:`seed_fig8`, :func:`stationary`) for a physically consistent record.
+    Finite-difference motions (``acc=None``) get their accelerations computed first.
+
+    >>> m = concatenate(stationary(2.0), seed_fig8(10.0), stationary(2.0))
+    >>> len(m), bool(np.abs(ideal(m).gyr[:200]).max() == 0.0)
+    (1400, True)
+    """
+    from imuflow import rotation
+
+    if not motions:
+        raise ValueError("Give at least one motion.")
+    rate = motions[0].rate
+    if any(m.rate != rate for m in motions):
+        raise ValueError(f"Expected motions of one rate, got {[m.rate for m in motions]} Hz.")
+    qs, ps, accs = [], [], []
+    nxt: F64 | None = None
+    end_pos: F64 | None = None
+    for m in motions:
+        q = rotation.normalize(m.quat)
+        acc = m.acc if m.acc is not None else _fd_acc(m)
+        pos = m.pos
+        mn = m.next_quat if m.next_quat is not None else None
+        if nxt is not None and end_pos is not None:
+            r = rotation.multiply(nxt, rotation.conjugate(q[0]))
+            q = rotation.multiply(r, q)
+            pos = rotation.rotate(r, pos - pos[0]) + end_pos
+            acc = rotation.rotate(r, acc)
+            mn = None if mn is None else rotation.multiply(r, mn)
+        qs.append(q)
+        ps.append(pos)
+        accs.append(acc)
+        nxt = mn if mn is not None else q[-1]
+        end_pos = pos[-1]
+    return Motion(np.vstack(qs), np.vstack(ps), rate, acc=np.vstack(accs), next_quat=nxt, name=name)
+
+
+def _fd_acc(m: Motion) -> F64:
+    s = ideal(m, gravity=0.0)  # the specific force without gravity, back in the global frame
+    from imuflow import rotation
+
+    return rotation.rotate(m.quat, s.acc)
 
 
 @dataclass
