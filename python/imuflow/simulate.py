@@ -24,8 +24,15 @@ e.g. ``noise_density=0.01 * DPS`` for 0.01 °/s/√Hz.
 Missing data: a ground-truth motion has none (NaN in a motion is an error); the simulated
 recording marks dropped samples as NaN rows of gyr, acc and mag.
 
-The upper-limb reaching motion of the issue needs the kinematic chain, which does not exist yet;
-it is not provided here.
+Motions: :func:`seed_fig8` (the seed's Fig. 8 pitch test at 100 Hz), :func:`random_motion`,
+:func:`stationary`, any sampled motion through :class:`Motion` or :func:`from_motion`, joined by
+:func:`concatenate`. The upper-limb reaching motion of the issue needs the kinematic chain, which
+does not exist yet; it is not provided here.
+
+>>> from imuflow import simulate as sim
+>>> rec = sim.simulate(sim.seed_fig8(), sim.ImuErrors(), seed=0)  # 30 s of MEMS data at 100 Hz
+>>> rec.gyr.shape, rec.rate, rec.meta["frame"]
+((3000, 3), 100.0, 'ENU')
 """
 
 from __future__ import annotations
