@@ -73,17 +73,17 @@ fn sim_random_motion<'py>(
     )
 }
 
-fn motion_in(
-    quat: &In<'_>,
-    pos: &In<'_>,
-    acc: &Option<In<'_>>,
+fn motion_in<'a>(
+    quat: &'a In<'_>,
+    pos: &'a In<'_>,
+    acc: &'a Option<In<'_>>,
     next_quat: &Option<In<'_>>,
     rate: f64,
-) -> PyResult<sim::Motion> {
-    Ok(sim::Motion {
-        quat: rows::<4>(quat, "quat")?.to_vec(),
-        pos: rows::<3>(pos, "pos")?.to_vec(),
-        acc: acc.as_ref().map(|a| rows::<3>(a, "acc").map(|r| r.to_vec())).transpose()?,
+) -> PyResult<sim::MotionView<'a>> {
+    Ok(sim::MotionView {
+        quat: rows::<4>(quat, "quat")?,
+        pos: rows::<3>(pos, "pos")?,
+        acc: acc.as_ref().map(|a| rows::<3>(a, "acc")).transpose()?,
         next_quat: next_quat.as_ref().map(|q| one::<4>(q, "next_quat")).transpose()?,
         rate,
     })
@@ -108,7 +108,7 @@ fn sim_ideal<'py>(
 ) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>)> {
     let m = motion_in(&quat, &pos, &acc, &next_quat, rate)?;
     let f = sim::MagneticField { strength: field.0, dip: field.1, declination: field.2 };
-    let i = run(py, || sim::ideal(&m, frame(ned), gravity, &f))?;
+    let i = run(py, || sim::ideal(m, frame(ned), gravity, &f))?;
     Ok((to_array(py, i.gyr)?, to_array(py, i.acc)?, to_array(py, i.mag)?))
 }
 
@@ -144,7 +144,7 @@ fn sim_simulate<'py>(
     let (e, d) = (flat(&errors, "errors")?, rows::<5>(&disturbances, "disturbances")?);
     let s = run(py, || {
         let e = sim::ImuErrors::from_flat(e, d)?;
-        sim::simulate(&m, frame(ned), gravity, &f, &e, seed)
+        sim::simulate(m, frame(ned), gravity, &f, &e, seed)
     })?;
     let truth = s
         .truth

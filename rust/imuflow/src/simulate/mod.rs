@@ -26,7 +26,7 @@ pub mod rng;
 pub mod signals;
 
 pub use error_model::{Disturbance, ImuErrors, SensorErrors, SensorTruth};
-pub use motion::{Motion, random_motion, seed_fig8, stationary};
+pub use motion::{Motion, MotionView, random_motion, seed_fig8, stationary};
 pub use signals::{Frame, MagneticField};
 
 use crate::error::{Error, Result};
@@ -46,8 +46,14 @@ pub struct Ideal {
 }
 
 /// The ideal signals of `motion` (see [`signals`]); `gravity` in m/s².
-pub fn ideal(motion: &Motion, frame: Frame, gravity: f64, field: &MagneticField) -> Result<Ideal> {
-    let q = signals::checked_motion(&motion.quat, &motion.pos, motion.rate)?;
+pub fn ideal<'a>(
+    motion: impl Into<MotionView<'a>>,
+    frame: Frame,
+    gravity: f64,
+    field: &MagneticField,
+) -> Result<Ideal> {
+    let motion: MotionView<'a> = motion.into();
+    let q = signals::checked_motion(motion.quat, motion.pos, motion.rate)?;
     if !(gravity.is_finite() && gravity >= 0.0) {
         return Err(Error::Value { arg: "gravity", msg: format!("expected m/s² ≥ 0, got {gravity}.") });
     }
@@ -58,7 +64,7 @@ pub fn ideal(motion: &Motion, frame: Frame, gravity: f64, field: &MagneticField)
         });
     }
     let fd;
-    let acc_g = match &motion.acc {
+    let acc_g = match motion.acc {
         Some(a) => {
             if a.len() != q.len() {
                 return Err(Error::Length { args: ("quat", "acc"), got: (q.len(), a.len()) });
@@ -69,7 +75,7 @@ pub fn ideal(motion: &Motion, frame: Frame, gravity: f64, field: &MagneticField)
             a
         }
         None => {
-            fd = signals::acceleration_of(&motion.pos, motion.rate);
+            fd = signals::acceleration_of(motion.pos, motion.rate);
             &fd
         }
     };
@@ -117,8 +123,8 @@ const DROP: u64 = 0x100;
 const JITTER: u64 = 0x101;
 
 /// Simulates a 9-axis IMU moving along `motion` with the errors `errors` (deterministic per `seed`).
-pub fn simulate(
-    motion: &Motion,
+pub fn simulate<'a>(
+    motion: impl Into<MotionView<'a>>,
     frame: Frame,
     gravity: f64,
     field: &MagneticField,
@@ -126,6 +132,7 @@ pub fn simulate(
     seed: u64,
 ) -> Result<Simulated> {
     errors.check()?;
+    let motion: MotionView<'a> = motion.into();
     let ideal = ideal(motion, frame, gravity, field)?;
     let rate = motion.rate;
     let n = ideal.gyr.len();

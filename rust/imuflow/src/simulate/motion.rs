@@ -29,6 +29,27 @@ pub struct Motion {
     pub rate: f64,
 }
 
+/// A borrowed [`Motion`] (for callers that already hold the samples, e.g. in NumPy arrays).
+#[derive(Clone, Copy, Debug)]
+pub struct MotionView<'a> {
+    /// Quaternions `(w, x, y, z)`, one per sample (normalised when used).
+    pub quat: &'a [Quat],
+    /// Positions in metres, global frame.
+    pub pos: &'a [Vec3],
+    /// Linear acceleration in m/s², global frame; `None`: finite differences of `pos`.
+    pub acc: Option<&'a [Vec3]>,
+    /// The orientation at `t_N`; `None`: the last rate is repeated.
+    pub next_quat: Option<Quat>,
+    /// Sampling rate in Hz.
+    pub rate: f64,
+}
+
+impl<'a> From<&'a Motion> for MotionView<'a> {
+    fn from(m: &'a Motion) -> Self {
+        MotionView { quat: &m.quat, pos: &m.pos, acc: m.acc.as_deref(), next_quat: m.next_quat, rate: m.rate }
+    }
+}
+
 fn samples(duration: f64, rate: f64) -> Result<usize> {
     if !(rate.is_finite() && rate > 0.0) {
         return Err(Error::Value {
