@@ -339,3 +339,19 @@ def test_concatenated_motions_keep_body_rates_and_continue():
     )
     with pytest.raises(ValueError, match="rate"):
         sim.concatenate(sim.stationary(1.0, 100.0), sim.stationary(1.0, 50.0))
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    bias=st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3),
+    scale=st.lists(st.floats(-0.05, 0.05), min_size=3, max_size=3),
+    mis=st.floats(0.0, 0.01),
+    seed=st.integers(0, 2**63),
+)
+def test_gain_and_bias_identity_holds_for_any_setting(bias, scale, mis, seed):
+    e = IDEAL()
+    e.acc.bias, e.acc.scale, e.acc.misalignment_sd = bias, scale, mis
+    rec = sim.simulate(sim.random_motion(1.0, seed=3), e, seed=seed, frame="NED")
+    t = rec.meta["errors"]["acc"]
+    np.testing.assert_allclose(rec.acc, rec.meta["ideal"].acc @ t["matrix"].T + t["bias"], atol=1e-12)
+    np.testing.assert_allclose(t["bias"], bias, atol=0)  # no drawn part: bias_sd = 0
