@@ -675,66 +675,6 @@ def run_many(
     return out
 
 
-def demo() -> str:
-    """A table of every filter's error on a built-in simulated recording (no downloads).
-
-    60 s at 100 Hz of smooth 3D rotation with a 0.3 m lever arm (linear accelerations), gyroscope
-    noise and bias, accelerometer and magnetometer noise, and a magnetic disturbance from 30 to
-    35 s. Returns the table (``python -m imuflow demo`` prints it).
-
-    Examples
-    --------
-    >>> print(demo().splitlines()[0])
-    imuflow filters on a simulated recording (60 s at 100 Hz, gyro bias 0.5°/s, magnet at 30–35 s)
-    """
-    from imuflow import rotation
-
-    rate, n = 100.0, 6000
-    t = np.arange(n) / rate
-    rng = np.random.default_rng(0)
-    w = np.stack([0.8 * np.sin(2 * np.pi * f * t + p) for f, p in ((0.13, 0), (0.21, 1), (0.17, 2))], axis=1)
-    w[t < 5] = 0.0
-    q = np.empty((n, 4))
-    q[0] = [1.0, 0.0, 0.0, 0.0]
-    steps = rotation.from_rotvec(w / rate)
-    for i in range(1, n):
-        q[i] = rotation.multiply(q[i - 1], steps[i])
-    q = rotation.normalize(q)
-    p = rotation.rotate(q, [0.3, 0.0, 0.0])
-    a_g = np.gradient(np.gradient(p, 1 / rate, axis=0), 1 / rate, axis=0)
-    bias = np.radians([0.3, -0.5, 0.4])
-    gyr = w + bias + rng.normal(0, 0.005, (n, 3))
-    acc = rotation.rotate(q, a_g + np.array([0.0, 0.0, 9.81]), inverse=True) + rng.normal(0, 0.05, (n, 3))
-    field = np.tile([0.0, 20.0, -40.0], (n, 1))
-    field[(t > 30) & (t < 35)] += [15.0, -10.0, 5.0]
-    mag = rotation.rotate(q, field, inverse=True) + rng.normal(0, 0.3, (n, 3))
-    rows = [
-        ("GyroIntegrator", GyroIntegrator(), True),
-        ("EulerComplementaryFilter", EulerComplementaryFilter(), True),
-        ("Madgwick", Madgwick(), True),
-        ("Mahony", Mahony(), True),
-        ("KalmanFilter", KalmanFilter(), True),
-        ("ComplementaryFilter", ComplementaryFilter(), True),
-        ("ComplementaryFilter offline", ComplementaryFilter(), False),
-    ]
-    lines = [
-        "imuflow filters on a simulated recording (60 s at 100 Hz, gyro bias 0.5°/s, magnet at 30–35 s)",
-        f"{'filter':<30}{'RMSE 9D °':>10}{'max 9D °':>10}{'RMSE 6D °':>10}",
-    ]
-    for name, f, causal in rows:
-        e9 = np.degrees(rotation.angle_between(f.run(gyr, acc, mag, rate=rate, causal=causal).quat, q))
-        r6 = f.run(gyr, acc, rate=rate, causal=causal).quat
-        # 6D: heading is arbitrary; remove the mean heading offset before scoring.
-        e = rotation.multiply(r6, rotation.conjugate(q))
-        psi = 2 * np.arctan2(e[:, 3], e[:, 0])
-        off = np.arctan2(np.mean(np.sin(psi)), np.mean(np.cos(psi)))
-        r6 = rotation.multiply([np.cos(off / 2), 0.0, 0.0, -np.sin(off / 2)], r6)
-        e6 = np.degrees(rotation.angle_between(r6, q))
-        rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
-        lines.append(f"{name:<30}{rms(e9):10.2f}{e9.max():10.2f}{rms(e6):10.2f}")
-    return "\n".join(lines)
-
-
 __all__ = [
     "GAP_FACTOR",
     "ComplementaryFilter",
@@ -745,6 +685,5 @@ __all__ = [
     "KalmanFilter",
     "Madgwick",
     "Mahony",
-    "demo",
     "run_many",
 ]
