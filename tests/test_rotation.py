@@ -199,7 +199,7 @@ def test_rotvec_matches_scipy(v):
     v = v / 1e3 * 3.0  # angles up to ~5 rad, across the π boundary
     assert_same_rotation(rot.from_rotvec(v), rot.from_scipy(R.from_rotvec(v)))
     q = rot.from_rotvec(v)
-    np.testing.assert_allclose(rot.to_rotvec(q), scipy_of(q).as_rotvec(), atol=1e-11)
+    np.testing.assert_allclose(rot.to_rotvec(q), scipy_of(q).as_rotvec(), atol=TOL)
 
 
 @given(quats())
@@ -208,7 +208,7 @@ def test_axis_angle_round_trip(q):
     np.testing.assert_allclose(np.linalg.norm(axis, axis=1), 1.0, atol=TOL)
     assert ((angle >= 0) & (angle <= np.pi)).all()
     assert_same_rotation(rot.from_axis_angle(axis, angle), q)
-    np.testing.assert_allclose(angle, scipy_of(q).magnitude(), atol=1e-11)
+    np.testing.assert_allclose(angle, scipy_of(q).magnitude(), atol=TOL)
 
 
 @given(quats(), quats())
@@ -218,7 +218,7 @@ def test_relative_and_angle_between(p, q):
     r = rot.relative(p, q)
     assert_same_rotation(r, rot.from_scipy(scipy_of(p).inv() * scipy_of(q)))
     np.testing.assert_allclose(
-        rot.angle_between(p, q), (scipy_of(p).inv() * scipy_of(q)).magnitude(), atol=1e-11
+        rot.angle_between(p, q), (scipy_of(p).inv() * scipy_of(q)).magnitude(), atol=TOL
     )
     np.testing.assert_allclose(rot.angle_between(p, -q), rot.angle_between(p, q), atol=0)
 
@@ -231,7 +231,7 @@ def test_slerp_matches_scipy(p, q, t):
     for i in range(n):
         assume(rot.angle_between(p[i], q[i]) < np.pi - 1e-6)  # antipodal: no unique shorter arc
         s = Slerp([0, 1], scipy_of(np.stack([p[i], q[i]])))
-        assert_same_rotation(rot.slerp(p[i], q[i], t), rot.from_scipy(s(t)), tol=1e-11)
+        assert_same_rotation(rot.slerp(p[i], q[i], t), rot.from_scipy(s(t)), tol=TOL)
 
 
 @given(quats())
