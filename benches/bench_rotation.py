@@ -1,6 +1,6 @@
 """Rotation maths: imuflow vs scipy's Rotation (as a user calls it) and numpy-quaternion.
 
-Run: ``python benches/bench_rotation.py [N]`` (default N = 10**6). Prints ns per rotation, the
+Run: ``python benches/bench_rotation.py [N] [--markdown]`` (default N = 10**6). Prints ns per rotation, the
 speed-up over each peer, and a memory-bandwidth floor for each operation (the time NumPy needs
 just to read the inputs and write the outputs), which shows where arithmetic stops mattering.
 Never run by the test suite; nothing here asserts a time.
@@ -42,7 +42,7 @@ def bandwidth_floor(n: int, in_doubles: int, out_doubles: int) -> Callable[[], o
     return run
 
 
-def main(n: int = 1_000_000) -> None:
+def main(n: int = 1_000_000, markdown: bool = False) -> None:
     from scipy.spatial.transform import Rotation as R
 
     try:
@@ -89,13 +89,22 @@ def main(n: int = 1_000_000) -> None:
     print(f"N = {n:,} rotations, single thread (imuflow.num_threads() = {imuflow.num_threads()})")
     cols = ("imuflow", "scipy", "np-quat", "vs scipy", "vs np-q", "mem floor")
     head = f"{'operation':<20}" + "".join(f"{c:>10}" for c in cols)
-    print(head + "\n" + "-" * len(head))
+    if markdown:
+        print(
+            "| ns per rotation | imuflow | scipy | numpy-quaternion | vs scipy | vs np-quat | memory floor |"
+        )
+        print("|---|---|---|---|---|---|---|")
+    else:
+        print(head + "\n" + "-" * len(head))
     for name, ours, scipy_fn, npq_fn, (din, dout) in cases:
         t = best_ns(ours, n)
         ts = best_ns(scipy_fn, n, repeat=3)
         tq = best_ns(npq_fn, n) if npq_fn else float("nan")
         floor = best_ns(bandwidth_floor(n, din, dout), n)
-        print(f"{name:<20}{t:>9.1f}n{ts:>9.1f}n{tq:>9.1f}n{ts / t:>9.1f}x{tq / t:>9.1f}x{floor:>9.1f}n")
+        if markdown:
+            print(f"| {name} | {t:.1f} | {ts:.1f} | {tq:.1f} | {ts / t:.1f}× | {tq / t:.1f}× | {floor:.1f} |")
+        else:
+            print(f"{name:<20}{t:>9.1f}n{ts:>9.1f}n{tq:>9.1f}n{ts / t:>9.1f}x{tq / t:>9.1f}x{floor:>9.1f}n")
 
     print("\nMulti-threaded path (imuflow.set_num_threads), same N:")
     for name, ours, *_ in cases:
@@ -107,4 +116,5 @@ def main(n: int = 1_000_000) -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    main(int(args[0]) if args else 1_000_000, markdown="--markdown" in sys.argv)
