@@ -25,6 +25,7 @@ use super::{
     state_len, unknown,
 };
 use crate::error::Result;
+use crate::fastmath;
 use crate::orientation::tilt_quat;
 use crate::rotation::quaternion::rotate_vec;
 use nalgebra::{Quaternion, Vector3};
@@ -327,9 +328,25 @@ impl Complementary {
             self.acc_lp += (a_i - self.acc_lp) * self.gains.acc;
         }
         let a_e = rotate_vec(&self.q_acc, &self.acc_lp);
-        let corr = tilt_quat(&a_e);
-        self.q_acc = renorm(corr * self.q_acc);
+        let na = a_e.norm();
+        let w = na + a_e.z;
+        if w > 1e-12 * na {
+            // `tilt_quat(a_e)` is `(|a| + a_z, a_y, −a_x, 0)` normalised; normalising the product
+            // with `q_acc` instead needs one square root and one division on this dependency
+            // chain instead of two of each (measurably faster; equal to rounding).
+            let (c, q) = ((w, a_e.y, -a_e.x), self.q_acc);
+            let p = Quaternion::new(
+                c.0 * q.w - c.1 * q.i - c.2 * q.j,
+                c.0 * q.i + c.1 * q.w - c.2 * q.k,
+                c.0 * q.j + c.1 * q.k + c.2 * q.w,
+                c.0 * q.k - c.1 * q.j + c.2 * q.i,
+            );
+            self.q_acc = p * (1.0 / p.norm());
+        } else {
+            self.q_acc = renorm(tilt_quat(&a_e) * self.q_acc);
+        }
         if s.bias_estimation != 0.0 && s.tau_bias_motion.is_finite() && !rest && !first {
+            let corr = tilt_quat(&a_e);
             // A bias error b̃ turns I at R·b̃; the correction undoes its horizontal part, so its
             // rotation vector (2·imag for these small corrections), mapped back to the sensor
             // frame, is −b̃·dt (horizontal part): integrate it with time constant tau_bias_motion.
@@ -355,8 +372,7 @@ impl Complementary {
             (s.mag_new_min_gyr, s.mag_new_time, s.mag_max_rejection, s.tau_mag);
         let mut k = self.gains.mag;
         if s.mag_rejection != 0.0 {
-            let dip = (m.z / norm).clamp(-1.0, 1.0).asin();
-            let cur = [norm, dip];
+            let cur = [norm, dip(&m)];
             if self.mag_ref[0] == 0.0 {
                 // The first field seen is the reference until refined or replaced.
                 self.mag_ref = cur;
@@ -411,7 +427,7 @@ impl Complementary {
         // The field's angle from north after the current correction: the heading error.
         let [hc, hs] = self.heading;
         let (cd, sd) = (hc * hc - hs * hs, 2.0 * hc * hs);
-        let err = (cd * m.x - sd * m.y).atan2(sd * m.x + cd * m.y);
+        let err = fastmath::atan2(cd * m.x - sd * m.y, sd * m.x + cd * m.y);
         if self.k_mag_init > 0.0 {
             // Averages the first heading readings, then hands over to tau_mag.
             k = k.max(self.k_mag_init);
@@ -438,6 +454,13 @@ impl Complementary {
         self.heading = [nc * n, ns * n];
         true
     }
+}
+
+/// The dip angle of a field vector (rad, positive up): `atan2(z, |(x, y)|)`, equal to
+/// `asin(z/|m|)` to a few ulp and, with [`fastmath::atan2`], much cheaper than libm's `asin`.
+#[inline]
+fn dip(m: &Vector3<f64>) -> f64 {
+    fastmath::atan2(m.z, (m.x * m.x + m.y * m.y).sqrt())
 }
 
 impl Default for Complementary {
@@ -471,8 +494,7 @@ impl Filter for Complementary {
             self.initialised = true;
             if let Some(m) = mag {
                 let mr = rotate_vec(&q, m);
-                let dip = (mr.z / mr.norm()).clamp(-1.0, 1.0).asin();
-                self.mag_ref = [mr.norm(), dip];
+                self.mag_ref = [mr.norm(), dip(&mr)];
                 self.mag_cur = self.mag_ref;
                 self.mag_cand = self.mag_ref;
             }

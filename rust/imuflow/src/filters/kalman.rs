@@ -21,8 +21,9 @@ use super::{
     state_len, unknown,
 };
 use crate::error::Result;
+use crate::fastmath;
 use crate::rotation::quaternion::rotate_vec;
-use nalgebra::{Matrix3, Matrix6, Quaternion, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix1, Matrix3, Matrix6, Quaternion, SMatrix, Vector3, Vector6};
 
 /// Settings of [`Kalman`].
 #[derive(Clone, Debug, PartialEq)]
@@ -154,6 +155,21 @@ impl Kalman {
         ));
     }
 
+    /// The Joseph-form covariance update `(I − KH)P(I − KH)ᵀ + K R Kᵀ` for any gain `K`,
+    /// expanded with `PHᵀ` and `S = HPHᵀ + R` as `P − K(PHᵀ)ᵀ − (PHᵀ)Kᵀ + K S Kᵀ` (6×m products
+    /// only, `m` = 3 or 1, instead of two dense 6×6 ones), then symmetrised.
+    fn joseph<const M: usize>(
+        &mut self,
+        k: &SMatrix<f64, 6, M>,
+        pht: &SMatrix<f64, 6, M>,
+        sm: &SMatrix<f64, M, M>,
+    ) {
+        let a = k * pht.transpose();
+        let b = (k * sm) * k.transpose();
+        let p = self.p - a - a.transpose() + b;
+        self.p = (p + p.transpose()) * 0.5;
+    }
+
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
         self.q = renorm(self.q * exp_step(&dth));
@@ -172,10 +188,10 @@ impl Kalman {
         let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
         let y = acc / n - v;
         let vx = skew(&v);
-        let mut h = SMatrix::<f64, 3, 6>::zeros();
-        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&vx);
-        let pht = self.p * h.transpose();
-        let sm = h * pht + Matrix3::identity() * r;
+        // H = [[v]×, 0] is zero in its bias half: PHᵀ = P[:, :3]·[v]×ᵀ and S = [v]×·(PHᵀ)[:3] + r·I
+        // need only 6×3 and 3×3 products (the dense 6×6 forms cost most of the update).
+        let pht: SMatrix<f64, 6, 3> = -(self.p.fixed_view::<6, 3>(0, 0) * vx);
+        let sm = vx * pht.fixed_view::<3, 3>(0, 0) + Matrix3::identity() * r;
         let Some(si) = sm.try_inverse() else { return false };
         let mut k = pht * si;
         // Gravity says nothing about the bias about the vertical: drop that part of the gain
@@ -186,8 +202,7 @@ impl Kalman {
         let ka = k.fixed_view::<3, 3>(0, 0).into_owned();
         k.fixed_view_mut::<3, 3>(0, 0).copy_from(&(ka - v * (v.transpose() * ka)));
         let dx = k * y;
-        let ikh = Matrix6::identity() - k * h;
-        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * r;
+        self.joseph(&k, &pht, &sm);
         self.apply(&dx);
         true
     }
@@ -199,7 +214,7 @@ impl Kalman {
             return false;
         }
         let s = self.settings.clone();
-        let dip = (m.z / norm).clamp(-1.0, 1.0).asin();
+        let dip = dip(&m);
         if self.mag_ref[0] == 0.0 {
             self.mag_ref = [norm, dip];
         }
@@ -215,13 +230,12 @@ impl Kalman {
             return false;
         }
         // Heading error: rotating the estimate by ψ about the vertical turns the field north.
-        let psi = m.x.atan2(m.y);
+        let psi = fastmath::atan2(m.x, m.y);
         let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
-        let mut h = SMatrix::<f64, 1, 6>::zeros();
-        h.fixed_view_mut::<1, 3>(0, 0).copy_from(&v.transpose());
         let r = s.mag_noise * s.mag_noise / dt.max(1e-9);
-        let pht = self.p * h.transpose();
-        let sv = (h * pht)[0] + r;
+        // H = [vᵀ, 0]: PHᵀ = P[:, :3]·v.
+        let pht: Vector6<f64> = self.p.fixed_view::<6, 3>(0, 0) * v;
+        let sv = v.dot(&pht.fixed_rows::<3>(0)) + r;
         let mut k = pht / sv;
         // The magnetometer may only turn the estimate about the vertical.
         let ka = Vector3::new(k[0], k[1], k[2]);
@@ -229,11 +243,16 @@ impl Kalman {
         k[0] = ka.x;
         k[1] = ka.y;
         k[2] = ka.z;
-        let ikh = Matrix6::identity() - k * h;
-        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * r;
+        self.joseph(&k, &pht, &Matrix1::new(sv));
         self.apply(&(k * psi));
         true
     }
+}
+
+/// The dip angle of a field vector (rad): `asin(z/|m|)` as a cheaper `atan2` (a few ulp).
+#[inline]
+fn dip(m: &Vector3<f64>) -> f64 {
+    fastmath::atan2(m.z, (m.x * m.x + m.y * m.y).sqrt())
 }
 
 impl Default for Kalman {
@@ -259,7 +278,7 @@ impl Filter for Kalman {
             }
             if let Some(m) = mag {
                 let mr = rotate_vec(&q, m);
-                self.mag_ref = [mr.norm(), (mr.z / mr.norm()).clamp(-1.0, 1.0).asin()];
+                self.mag_ref = [mr.norm(), dip(&mr)];
             }
             return if mag.is_some() { 0 } else { MAG_REJECTED };
         }
