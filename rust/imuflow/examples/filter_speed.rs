@@ -1,7 +1,8 @@
 //! Per-sample cost of the filters' core loops, without Python or output allocation:
-//! `cargo run --release -p imuflow --example filter_speed`.
+//! `cargo run --release -p imuflow --example filter_speed [NAME]`.
 
-use imuflow::filters::{Complementary, Filter, GyroIntegrator, Kalman, Madgwick, Mahony};
+use imuflow::filters::{Complementary, Dt, Filter, GyroIntegrator, Job, Kalman, Madgwick, Mahony, run};
+use imuflow::orientation::Frame;
 use nalgebra::Vector3;
 use std::hint::black_box;
 use std::time::Instant;
@@ -34,8 +35,14 @@ fn data(n: usize) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
 }
 
 fn time<F: Filter>(name: &str, mut f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)], mag: bool) {
+    // An optional argument selects the filters whose name contains it (for `perf record`).
+    if let Some(only) = std::env::args().nth(1)
+        && !name.contains(&only)
+    {
+        return;
+    }
     let mut best = f64::INFINITY;
-    for _ in 0..5 {
+    for _ in 0..9 {
         let mut g = f.clone();
         let t0 = Instant::now();
         for (w, a, m) in d {
@@ -48,6 +55,28 @@ fn time<F: Filter>(name: &str, mut f: F, d: &[(Vector3<f64>, Vector3<f64>, Vecto
     println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
 }
 
+/// The whole driver (`filters::run`: input checks, frame conversion, output vectors), as the
+/// Python binding calls it.
+fn time_run<F: Filter>(name: &str, f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)]) {
+    if let Some(only) = std::env::args().nth(1)
+        && !name.contains(&only)
+    {
+        return;
+    }
+    let gyr: Vec<[f64; 3]> = d.iter().map(|x| x.0.into()).collect();
+    let acc: Vec<[f64; 3]> = d.iter().map(|x| x.1.into()).collect();
+    let mag: Vec<[f64; 3]> = d.iter().map(|x| x.2.into()).collect();
+    let job = Job { gyr: &gyr, acc: &acc, mag: Some(&mag), dt: Dt::Fixed(0.0035), q0: None };
+    let mut best = f64::INFINITY;
+    for _ in 0..9 {
+        let mut g = f.clone();
+        let t0 = Instant::now();
+        black_box(run(&mut g, &job, Frame::Enu).map(|o| o.quat.len()).ok());
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
+}
+
 fn main() {
     let d = data(1_000_000);
     time("GyroIntegrator", GyroIntegrator::default(), &d, false);
@@ -56,4 +85,7 @@ fn main() {
     time("Madgwick 9D", Madgwick::default(), &d, true);
     time("Mahony 9D", Mahony::default(), &d, true);
     time("Kalman 9D", Kalman::default(), &d, true);
+    time_run("run: Complementary 9D", Complementary::default(), &d);
+    time_run("run: Mahony 9D", Mahony::default(), &d);
+    time_run("run: Kalman 9D", Kalman::default(), &d);
 }

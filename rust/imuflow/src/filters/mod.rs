@@ -156,9 +156,12 @@ pub struct Output {
     pub flags: Vec<u8>,
 }
 
-fn check_rows(a: &[Vec3], name: &'static str, n: usize, first: &'static str) -> Result<()> {
+fn check_rows(a: &[Vec3], name: &'static str, n: usize, first: &'static str, scan: bool) -> Result<()> {
     if a.len() != n {
         return Err(Error::Length { args: (first, name), got: (n, a.len()) });
+    }
+    if !scan {
+        return Ok(());
     }
     if let Some(k) = a.as_flattened().iter().position(|x| x.is_infinite()) {
         return Err(Error::NonFinite { arg: name, row: k / 3 });
@@ -166,12 +169,22 @@ fn check_rows(a: &[Vec3], name: &'static str, n: usize, first: &'static str) -> 
     Ok(())
 }
 
-fn check_job(job: &Job<'_>) -> Result<()> {
+/// Checks lengths, values and sample spacing; with `scan = false` the search for infinite
+/// values is left to the caller (see [`run`]) unless another check fails, so that errors keep
+/// their order.
+fn check_job(job: &Job<'_>, scan: bool) -> Result<()> {
     let n = job.gyr.len();
-    check_rows(job.gyr, "gyr", n, "gyr")?;
-    check_rows(job.acc, "acc", n, "gyr")?;
+    check_rows(job.gyr, "gyr", n, "gyr", false)?;
+    check_rows(job.acc, "acc", n, "gyr", false)?;
     if let Some(m) = job.mag {
-        check_rows(m, "mag", n, "gyr")?;
+        check_rows(m, "mag", n, "gyr", false)?;
+    }
+    if scan {
+        check_rows(job.gyr, "gyr", n, "gyr", true)?;
+        check_rows(job.acc, "acc", n, "gyr", true)?;
+        if let Some(m) = job.mag {
+            check_rows(m, "mag", n, "gyr", true)?;
+        }
     }
     match job.dt {
         Dt::Fixed(dt) if !(dt.is_finite() && dt > 0.0) => Err(Error::Value {
@@ -190,7 +203,15 @@ fn check_job(job: &Job<'_>) -> Result<()> {
 /// Runs `f` over one recording from its current state, converting output to `frame`
 /// (`job.q0`, in `frame`, replaces the state's orientation first).
 pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> {
-    check_job(job)?;
+    // Infinite inputs are searched for in the loop itself, where the rows are in registers
+    // anyway (a separate pass over the inputs cost ~5 % of a run, memory-bound); if one is seen,
+    // the state is restored and the full checks report the first offending row.
+    if let Err(e) = check_job(job, false) {
+        return Err(check_job(job, true).err().unwrap_or(e));
+    }
+    let saved = f.clone();
+    let mut inf = false;
+    let big = |v: &Vec3| v[0].abs().max(v[1].abs()).max(v[2].abs()) == f64::INFINITY;
     let n = job.gyr.len();
     let mut out =
         Output { quat: Vec::with_capacity(n), bias: Vec::with_capacity(n), flags: Vec::with_capacity(n) };
@@ -204,6 +225,7 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
         f.set_orientation(&frame.to_enu(&(q / norm)));
         // q0 is the orientation at the first sample: nothing to integrate or correct there.
         if n > 0 {
+            inf |= big(&job.gyr[0]) | big(&job.acc[0]) | job.mag.is_some_and(|m| big(&m[0]));
             out.quat.push(row(&frame.out(&f.quat())));
             let b = f.bias();
             out.bias.push([b.x, b.y, b.z]);
@@ -216,16 +238,24 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
             Dt::Fixed(d) => d,
             Dt::PerSample(d) => d[i],
         };
+        inf |= big(&job.gyr[i]) | big(&job.acc[i]);
         let g = Vector3::from(job.gyr[i]);
         let a = Vector3::from(job.acc[i]);
         let flags = match job.mag {
-            Some(m) => f.update(&g, &a, Some(&Vector3::from(m[i])), dt),
+            Some(m) => {
+                inf |= big(&m[i]);
+                f.update(&g, &a, Some(&Vector3::from(m[i])), dt)
+            }
             None => f.update(&g, &a, None, dt),
         };
         out.quat.push(row(&frame.out(&f.quat())));
         let b = f.bias();
         out.bias.push([b.x, b.y, b.z]);
         out.flags.push(flags);
+    }
+    if inf {
+        *f = saved;
+        check_job(job, true)?;
     }
     Ok(out)
 }
