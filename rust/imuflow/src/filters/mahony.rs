@@ -69,30 +69,35 @@ impl Filter for Mahony {
             return GYR_MISSING;
         }
         let mut flags = 0;
-        let mut e = Vector3::zeros();
         let an = acc.norm();
         // Predict to this sample's time first, so the measurement is compared with the
         // orientation of the same instant (comparing with the previous estimate, as the usual
-        // code does, lags by one sample: an error of ω·dt under rotation).
-        let pred = renorm(self.q * exp_step(&((gyr + self.integral) * dt)));
+        // code does, lags by one sample: an error of ω·dt under rotation). A product of unit
+        // quaternions is unit to rounding: the one renormalisation below covers both steps.
+        let pred = self.q * exp_step(&((gyr + self.integral) * dt));
         if an > 0.0 && an.is_finite() {
-            let qc = pred.conjugate();
-            e += (acc / an).cross(&rotate_vec(&qc, &Vector3::z()));
+            // The error is formed in the reference frame, `R e = R â × ẑ + R m̂ × b`
+            // (cross products commute with rotations), and the correction applied there,
+            // `q⁻ ⊗ exp(k_p e dt) = exp(k_p R e dt) ⊗ q⁻`: one rotation fewer on the update's
+            // dependency chain than rotating ẑ and b into the sensor frame (measurably faster).
+            let a_e = rotate_vec(&pred, &(acc / an));
+            let mut e_n = Vector3::new(a_e.y, -a_e.x, 0.0);
             match mag {
                 Some(m) => {
-                    let m = m / m.norm();
-                    let h = rotate_vec(&pred, &m);
+                    let h = rotate_vec(&pred, &(m / m.norm()));
                     let b = Vector3::new(0.0, (h.x * h.x + h.y * h.y).sqrt(), h.z); // no overflow risk: unit h
-                    e += m.cross(&rotate_vec(&qc, &b));
+                    e_n += h.cross(&b);
                 }
                 None => flags |= MAG_REJECTED,
             }
+            let e = rotate_vec(&pred.conjugate(), &e_n);
             self.integral += e * (self.ki * dt);
+            // Integral first, then the proportional correction on top of the prediction.
+            self.q = renorm(exp_step(&(e_n * (self.kp * dt))) * pred);
         } else {
             flags |= ACC_REJECTED | MAG_REJECTED;
+            self.q = renorm(pred);
         }
-        // Integral first, then the proportional correction on top of the prediction.
-        self.q = renorm(pred * exp_step(&(e * (self.kp * dt))));
         flags
     }
 
