@@ -4,16 +4,23 @@ Prints ns/sample on the same 9D data (a smooth random rotation at 285.7 Hz with 
 ratio of each peer to imuflow's ComplementaryFilter. Slow peers run on a shorter slice (their
 per-sample cost does not depend on the length). Never part of the tests; asserts nothing.
 
-Where the time goes (``perf`` on ``cargo run --release -p imuflow --example filter_speed``,
-which times the core loops alone): the complementary filter's update is one dependency chain
-of about five square roots/divisions (tilt correction, renormalisations) plus ``asin`` (field
-dip) and ``atan2`` (heading error) per sample; from Python, allocating and first touching the
-output arrays (page faults) adds tens of ns per sample. The Kalman filter's 6×6 covariance
-products dominate its update.
+Where the time goes (``perf`` on ``cargo run --release -p imuflow --example filter_speed [NAME]``,
+which times the core loops alone on the same kind of noisy data, and its ``run:`` lines, the whole
+Rust driver): each update is one long dependency chain (latency-bound, not throughput-bound;
+the portable x86-64 build has no FMA). ComplementaryFilter: the tilt step (rotate the
+filtered specific force, one square root, a quaternion product, one normalisation) is the
+longest chain; 6D costs ~58 ns/sample in the core loop, the heading step adds ~55 and the
+magnetic-disturbance bookkeeping ~23 (field norm and dip per sample); the driver (checks,
+output vectors) adds ~45 for this filter. No libm call remains in its loop (``asin``/``atan2``
+were replaced by ``fastmath::atan2``). The Kalman filter's covariance products dominate its
+update (the measurement updates use the zero bias half of H: 6×3 products). Mahony: two
+quaternion products and one rotation on the chain. From Python, preparing the inputs and
+wrapping the outputs adds a few ns per sample; ``run_many`` scales ~1.9× on 2 free cores (much
+less when another process shares them).
 
 Usage::
 
-    python benches/bench_filters.py [--n 1000000] [--repeat 3]
+    python benches/bench_filters.py [--n 1000000] [--repeat 5]
 """
 
 from __future__ import annotations
@@ -54,7 +61,7 @@ def best(fn: Callable[[], object], repeat: int) -> float:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=1_000_000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
     n, rep = args.n, args.repeat
     gyr, acc, mag = data(n)

@@ -77,6 +77,34 @@ fn time_run<F: Filter>(name: &str, f: F, d: &[(Vector3<f64>, Vector3<f64>, Vecto
     println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
 }
 
+/// The update loop writing the three outputs in place (what the driver adds on top of it is
+/// its checks and per-sample dispatch).
+fn time_out<F: Filter>(name: &str, f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)]) {
+    if let Some(only) = std::env::args().nth(1)
+        && !name.contains(&only)
+    {
+        return;
+    }
+    let mut best = f64::INFINITY;
+    for _ in 0..9 {
+        let mut g = f.clone();
+        let t0 = Instant::now();
+        let mut q = vec![[0.0; 4]; d.len()];
+        let mut b = vec![[0.0; 3]; d.len()];
+        let mut fl = vec![0u8; d.len()];
+        for (((w, a, m), (q, b)), fl) in d.iter().zip(q.iter_mut().zip(&mut b)).zip(&mut fl) {
+            *fl = g.update(w, a, Some(m), 0.0035);
+            let x = g.quat();
+            *q = [x.w, x.i, x.j, x.k];
+            let y = g.bias();
+            *b = [y.x, y.y, y.z];
+        }
+        black_box((&q, &b, &fl));
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
+}
+
 fn main() {
     let d = data(1_000_000);
     time("GyroIntegrator", GyroIntegrator::default(), &d, false);
@@ -86,6 +114,8 @@ fn main() {
     time("Mahony 9D", Mahony::default(), &d, true);
     time("Kalman 9D", Kalman::default(), &d, true);
     time_run("run: Complementary 9D", Complementary::default(), &d);
+    time_out("out: Complementary 9D", Complementary::default(), &d);
+    time_out("out: Mahony 9D", Mahony::default(), &d);
     time_run("run: Mahony 9D", Mahony::default(), &d);
     time_run("run: Kalman 9D", Kalman::default(), &d);
 }
