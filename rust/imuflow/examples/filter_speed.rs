@@ -1,26 +1,48 @@
 //! Per-sample cost of the filters' core loops, without Python or output allocation:
-//! `cargo run --release -p imuflow --example filter_speed`.
+//! `cargo run --release -p imuflow --example filter_speed [NAME]`.
 
-use imuflow::filters::{Complementary, Filter, GyroIntegrator, Kalman, Madgwick, Mahony};
+use imuflow::filters::{Complementary, Dt, Filter, GyroIntegrator, Job, Kalman, Madgwick, Mahony, run};
+use imuflow::orientation::Frame;
 use nalgebra::Vector3;
 use std::hint::black_box;
 use std::time::Instant;
 
 fn data(n: usize) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+    // As benches/bench_filters.py: a smooth rotation plus noise (noise matters: the rejection
+    // and rest logic branch on it).
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut noise = move |s: f64| {
+        // Sum of four uniforms (xorshift): roughly normal, standard deviation `s`.
+        let mut u = 0.0;
+        for _ in 0..4 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            u += (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+        }
+        u * s * 3f64.sqrt()
+    };
     (0..n)
         .map(|i| {
             let t = i as f64 / 285.714;
-            let g = Vector3::new((0.7 * t).sin(), (0.7 * t + 1.0).sin(), (0.7 * t + 2.0).sin());
-            let a = Vector3::new(0.1 * (3.0 * t).sin(), 0.1 * (2.0 * t).cos(), 9.81);
-            let m = Vector3::new(1.0 * (t).sin(), 20.0, -40.0);
+            let w = |k: f64| (0.7 * t + k).sin() + 0.3 * (2.3 * t + 2.0 * k).sin() + 0.005;
+            let g = Vector3::new(w(0.0) + noise(0.01), w(1.0) + noise(0.01), w(2.0) + noise(0.01));
+            let a = Vector3::new(noise(0.3), noise(0.3), 9.81 + noise(0.3));
+            let m = Vector3::new(noise(1.0), 20.0 + noise(1.0), -40.0 + noise(1.0));
             (g, a, m)
         })
         .collect()
 }
 
 fn time<F: Filter>(name: &str, mut f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)], mag: bool) {
+    // An optional argument selects the filters whose name contains it (for `perf record`).
+    if let Some(only) = std::env::args().nth(1)
+        && !name.contains(&only)
+    {
+        return;
+    }
     let mut best = f64::INFINITY;
-    for _ in 0..5 {
+    for _ in 0..9 {
         let mut g = f.clone();
         let t0 = Instant::now();
         for (w, a, m) in d {
@@ -33,6 +55,56 @@ fn time<F: Filter>(name: &str, mut f: F, d: &[(Vector3<f64>, Vector3<f64>, Vecto
     println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
 }
 
+/// The whole driver (`filters::run`: input checks, frame conversion, output vectors), as the
+/// Python binding calls it.
+fn time_run<F: Filter>(name: &str, f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)]) {
+    if let Some(only) = std::env::args().nth(1)
+        && !name.contains(&only)
+    {
+        return;
+    }
+    let gyr: Vec<[f64; 3]> = d.iter().map(|x| x.0.into()).collect();
+    let acc: Vec<[f64; 3]> = d.iter().map(|x| x.1.into()).collect();
+    let mag: Vec<[f64; 3]> = d.iter().map(|x| x.2.into()).collect();
+    let job = Job { gyr: &gyr, acc: &acc, mag: Some(&mag), dt: Dt::Fixed(0.0035), q0: None };
+    let mut best = f64::INFINITY;
+    for _ in 0..9 {
+        let mut g = f.clone();
+        let t0 = Instant::now();
+        black_box(run(&mut g, &job, Frame::Enu).map(|o| o.quat.len()).ok());
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
+}
+
+/// The update loop writing the three outputs in place (what the driver adds on top of it is
+/// its checks and per-sample dispatch).
+fn time_out<F: Filter>(name: &str, f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)]) {
+    if let Some(only) = std::env::args().nth(1)
+        && !name.contains(&only)
+    {
+        return;
+    }
+    let mut best = f64::INFINITY;
+    for _ in 0..9 {
+        let mut g = f.clone();
+        let t0 = Instant::now();
+        let mut q = vec![[0.0; 4]; d.len()];
+        let mut b = vec![[0.0; 3]; d.len()];
+        let mut fl = vec![0u8; d.len()];
+        for (((w, a, m), (q, b)), fl) in d.iter().zip(q.iter_mut().zip(&mut b)).zip(&mut fl) {
+            *fl = g.update(w, a, Some(m), 0.0035);
+            let x = g.quat();
+            *q = [x.w, x.i, x.j, x.k];
+            let y = g.bias();
+            *b = [y.x, y.y, y.z];
+        }
+        black_box((&q, &b, &fl));
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
+}
+
 fn main() {
     let d = data(1_000_000);
     time("GyroIntegrator", GyroIntegrator::default(), &d, false);
@@ -41,4 +113,9 @@ fn main() {
     time("Madgwick 9D", Madgwick::default(), &d, true);
     time("Mahony 9D", Mahony::default(), &d, true);
     time("Kalman 9D", Kalman::default(), &d, true);
+    time_run("run: Complementary 9D", Complementary::default(), &d);
+    time_out("out: Complementary 9D", Complementary::default(), &d);
+    time_out("out: Mahony 9D", Mahony::default(), &d);
+    time_run("run: Mahony 9D", Mahony::default(), &d);
+    time_run("run: Kalman 9D", Kalman::default(), &d);
 }
