@@ -27,7 +27,7 @@ over (constant rate assumed) and flagged in ``gap``.
 
 Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
 ``python benches/broad_accuracy.py``; vqf 2.1.2 run in the same script): ComplementaryFilter
-9D 2.02° (VQF 2.46°), 6D 1.64° (VQF 1.64°), offline (``causal=False``) 9D 2.00° / 6D 1.61°
+9D 2.02° (VQF 2.46°), 6D 1.64° (VQF 1.64°), offline (``causal=False``) 9D 1.61° / 6D 1.59°
 (offlineVQF 1.94° / 1.60°); KalmanFilter 9D 3.73°, Madgwick 5.25°, Mahony 10.1°.
 
 Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state, and chunks fed
@@ -153,6 +153,8 @@ class _Filter:
         self._initial = self._core.copy()
         self._last_time: float | None = None
         self._nominal: float | None = None
+        #: Settings of the offline estimate (``run(..., causal=False)``).
+        self.offline = OfflineSettings()
 
     # ----- settings and state -------------------------------------------------------------
     @property
@@ -224,12 +226,18 @@ class _Filter:
             (:func:`imuflow.orientation.from_accel_mag`).
 
         causal : bool
-            ``False`` for the offline (non-causal) estimate of a recording known as a whole: the
-            filter also runs backwards in time (gyroscope negated, each rate applied over its own
-            interval, less the forward pass's final bias estimate) from the end of the
-            recording, and the two estimates are averaged
-            (normalised quaternion sum), which cancels the opposite lags of the two passes.
-            ``quat`` and ``bias`` are the averages; the flags are the forward pass's.
+            ``False`` for the offline (non-causal) estimate of a recording known as a whole
+            (settings in ``f.offline``, an :class:`OfflineSettings`): the filter runs forwards
+            and backwards in time to detect rest and magnetic disturbances (a sample counts as
+            rest when either pass says so, as disturbed when either pass says so); the gyroscope
+            bias is the mean reading of each rest phase, interpolated linearly in time between
+            them (held before the first and after the last; the passes' own estimate without
+            rest); the bias-corrected gyroscope is integrated into an almost-inertial frame, the
+            specific force there smoothed with a zero-phase kernel and made vertical (tilt), and
+            the magnetometer's horizontal direction smoothed the same way, with disturbed
+            readings left out and outliers down-weighted (heading). ``bias``, ``rest`` and
+            ``mag_rejected`` are the offline ones, the other flags the forward pass's. In 6D the
+            heading starts at ``q0``'s when it is given.
 
         Give exactly one of ``rate``, ``dt`` and ``timestamps``.
         """
@@ -237,25 +245,9 @@ class _Filter:
         if causal:
             return self.update(gyr, acc, mag, rate=rate, dt=dt, timestamps=timestamps, q0=q0)
         p = self._prepare(gyr, acc, mag, rate, dt, timestamps, q0)
-        fwd = _result(*self._core.run(p.gyr, p.acc, p.mag, p.dt, p.q0), p.gap, self.frame)
+        res = _offline(self, p, self.offline)
         self._nominal, self._last_time = p.nominal, p.last_time
-        back = self._initial.copy()
-        # Backward step j goes from forward sample N−j to N−1−j: the rate of interval N−j,
-        # corrected by the forward pass's final bias estimate (the backward pass starts where
-        # the forward one knows most).
-        b_end = fwd.bias[-1] if len(fwd.bias) else np.zeros(3)
-        g = np.ascontiguousarray(-np.roll((p.gyr - b_end)[::-1], 1, axis=0))
-        d = p.dt if len(p.dt) == 1 else np.ascontiguousarray(np.roll(p.dt[::-1], 1))
-        m = None if p.mag is None else np.ascontiguousarray(p.mag[::-1])
-        qb, bb, _ = back.run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)
-        qb, bb = qb[::-1], bb[::-1]
-        s = np.where(np.sum(fwd.quat * qb, axis=1) < 0, -1.0, 1.0)[:, None]
-        q = fwd.quat + s * qb
-        nq = np.linalg.norm(q, axis=1)[:, None]
-        # Two estimates half a turn apart have no mean: keep the forward one there.
-        fwd.quat = np.ascontiguousarray(np.where(nq > 1e-9, q / np.where(nq > 1e-9, nq, 1.0), fwd.quat))
-        fwd.bias = np.ascontiguousarray(0.5 * (fwd.bias + b_end - bb))
-        return fwd
+        return res
 
     def update(
         self,
@@ -374,6 +366,252 @@ def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str)
         gap=gap,
         frame=frame,
     )
+
+
+# ----- the offline (non-causal) pipeline --------------------------------------------------------
+#: Filters with their own rest and magnetic-disturbance detectors.
+_DETECTORS = ("complementary",)
+#: Largest span, in time constants, of one block of the exponential sums (e^500 stays finite).
+_BLOCK_TAUS = 500.0
+
+
+def _causal_exp_sum(x: F64, t: F64, tau: float) -> F64:
+    """``F_n = Σ_{k≤n} exp(−(t_n − t_k)/τ)·x_k`` along axis 0, exact for any sample times.
+
+    Blockwise cumulative sums (each block spans at most ``_BLOCK_TAUS`` time constants, so the
+    scaled terms stay finite), with each block's last value carried into the next."""
+    out = np.empty_like(x)
+    n = len(x)
+    start = 0
+    carry: F64 | None = None
+    t_prev = 0.0
+    while start < n:
+        end = max(int(np.searchsorted(t, t[start] + _BLOCK_TAUS * tau, side="right")), start + 1)
+        e = np.exp((t[start:end] - t[start]) / tau).reshape((-1,) + (1,) * (x.ndim - 1))
+        c = np.cumsum(x[start:end] * e, axis=0) / e
+        if carry is not None:
+            c += carry * np.exp(-(t[start:end] - t_prev) / tau).reshape(e.shape)
+        out[start:end] = c
+        carry, t_prev, start = c[-1], float(t[end - 1]), end
+    return out
+
+
+def _two_sided_exp_sum(x: F64, t: F64, tau: float) -> F64:
+    """``Σ_k exp(−|t_n − t_k|/τ)·x_k``: the forward and the backward sums (the sample itself once)."""
+    back = _causal_exp_sum(x[::-1], -t[::-1], tau)[::-1]
+    return _causal_exp_sum(x, t, tau) + back - x
+
+
+def _smooth(x: F64, w: F64, t: F64, tau: float, order: int = 2, degree: int = 1) -> F64:
+    """Zero-phase weighted local regression with the kernel ``K``: the two-sided exponential of
+    time constant ``tau`` applied ``order`` times.
+
+    ``degree=0`` is the normalised convolution ``K(w·x)/K(w)``; ``degree=1`` fits a straight
+    line about each sample (local linear regression), which follows a linear trend (a residual
+    gyroscope bias) without lag at the ends of the recording and across gaps. Samples of weight
+    0 (missing, disturbed) do not count; near the ends and around gaps the fit uses what is
+    there, with no transient. NaN where no sample has weight.
+    """
+    n = len(x)
+    xs = np.where(w.reshape((-1,) + (1,) * (x.ndim - 1)) > 0, x, 0.0).reshape(n, -1)
+    tc = (t - 0.5 * (t[0] + t[-1])) / tau  # centred, in time constants: moments stay well scaled
+    cols = [w[:, None], w[:, None] * xs]
+    if degree:
+        cols += [(w * tc)[:, None], (w * tc * tc)[:, None], (w * tc)[:, None] * xs]
+    m = np.concatenate(cols, axis=1)
+    for _ in range(order):
+        m = _two_sided_exp_sum(m, t, tau)
+    k = xs.shape[1]
+    s0, t0 = m[:, :1], m[:, 1 : 1 + k]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if not degree:
+            out = np.where(s0 > 0, t0 / np.where(s0 > 0, s0, 1.0), np.nan)
+        else:
+            # Moments about each sample's own time: Σ K w (t_k − t_n)^j.
+            c = tc[:, None]
+            s1 = m[:, 1 + k : 2 + k] - c * s0
+            s2 = m[:, 2 + k : 3 + k] - 2.0 * c * m[:, 1 + k : 2 + k] + c * c * s0
+            t1 = m[:, 3 + k :] - c * t0
+            det = s0 * s2 - s1 * s1
+            ok = det > 1e-9 * s0 * s0 * np.maximum(s2 / np.where(s0 > 0, s0, 1.0), 1e-300)
+            line = (s2 * t0 - s1 * t1) / np.where(ok, det, 1.0)
+            mean = t0 / np.where(s0 > 0, s0, 1.0)
+            # Too little spread in time for a slope (a lone sample): the weighted mean.
+            out = np.where(ok, line, np.where(s0 > 0, mean, np.nan))
+    return np.asarray(out.reshape(x.shape), np.float64)
+
+
+def _runs(mask: _B) -> list[tuple[int, int]]:
+    """``[start, end)`` index pairs of the runs of True in ``mask``."""
+    m = np.concatenate([[False], mask, [False]])
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+def _tilt_to_vertical(v: F64) -> F64:
+    """The smallest rotations turning the directions ``v`` (N, 3) to +z (ENU up)."""
+    n = np.linalg.norm(v, axis=1)
+    u = v / np.where(n > 0, n, 1.0)[:, None]
+    q = np.stack([1.0 + u[:, 2], u[:, 1], -u[:, 0], np.zeros(len(u))], axis=1)
+    qn = np.linalg.norm(q, axis=1)
+    flip = ~(qn > 1e-9)
+    q[flip] = [0.0, 1.0, 0.0, 0.0]
+    qn[flip] = 1.0
+    return q / qn[:, None]
+
+
+def _rz(angle: F64) -> F64:
+    z = np.zeros_like(angle)
+    return np.stack([np.cos(angle / 2), z, z, np.sin(angle / 2)], axis=1)
+
+
+@dataclass
+class OfflineSettings:
+    """Settings of the offline (``causal=False``) estimate; times in seconds.
+
+    Attributes
+    ----------
+    tau_acc : float
+        Time constant of each of the ``order`` two-sided exponential smoothers of the
+        accelerometer in the almost-inertial frame (default 1.5).
+    tau_mag : float
+        The same for the heading disagreement angle (default 9: with the bias known from the
+        rest phases, the integrated gyroscope holds the heading well over tens of seconds).
+    order : int
+        Passes of the two-sided exponential kernel (default 2: a smooth bell-shaped kernel).
+    rest_margin : float
+        Time trimmed from both ends of each rest phase before its mean gyroscope reading is taken
+        as the bias (default 0.3).
+    rest_min : float
+        Shortest rest phase (after trimming) used for the bias (default 0.5).
+    disturbed_weight : float
+        Weight, relative to an undisturbed reading, of a magnetometer reading that both passes
+        flagged as disturbed (default 1e-4: such readings count only when there is nothing else
+        within many time constants).
+    robust_iter : int
+        Reweighting iterations of the heading (default 4; 0 trusts the flags alone).
+    robust_sigma : float
+        Scale of the Cauchy weights ``1/(1 + (r/σ)²)`` on each reading's disagreement ``r`` with
+        the smoothed heading, rad (default 0.03 ≈ 1.7°).
+    """
+
+    tau_acc: float = 1.5
+    tau_mag: float = 9.0
+    order: int = 2
+    degree: int = 1
+    rest_margin: float = 0.3
+    rest_min: float = 0.5
+    disturbed_weight: float = 1e-4
+    robust_iter: int = 4
+    robust_sigma: float = 0.03
+
+
+def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
+    """The offline estimate of a whole recording (see :meth:`_Filter.run`, ``causal=False``)."""
+    from imuflow.rotation import multiply, rotate
+
+    n = len(p.gyr)
+    fwd = _result(*f._core.run(p.gyr, p.acc, p.mag, p.dt, p.q0), p.gap, f.frame)
+    if n < 3:
+        return fwd
+    # The passes that detect rest and disturbances: the filter's own, or for a filter without
+    # those detectors the ComplementaryFilter's with default settings.
+    if f._kind in _DETECTORS:
+        detectors = f._initial
+    else:
+        detectors = _core.FilterCore("complementary", [], f.frame)
+        flags_f = detectors.copy().run(p.gyr, p.acc, p.mag, p.dt, p.q0)[2]
+        fwd.rest, fwd.mag_rejected = (flags_f & _REST) != 0, (flags_f & _MAG) != 0
+    # Backward pass: step j goes from forward sample N−j to N−1−j, with the rate of interval N−j.
+    back = detectors.copy()
+    g = np.ascontiguousarray(-np.roll(p.gyr[::-1], 1, axis=0))
+    d = p.dt if len(p.dt) == 1 else np.ascontiguousarray(np.roll(p.dt[::-1], 1))
+    m = None if p.mag is None else np.ascontiguousarray(p.mag[::-1])
+    _, bb, flags_b = back.run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)
+    bb, flags_b = -bb[::-1], flags_b[::-1]
+    rest = fwd.rest | ((flags_b & _REST) != 0)
+    # Sample times (s) from the first sample.
+    t = np.asarray(np.arange(n) * float(p.dt[0]) if len(p.dt) == 1 else np.cumsum(p.dt) - p.dt[0], np.float64)
+    # Gyroscope bias: the mean reading of every rest phase, interpolated linearly over time.
+    centres, means = [], []
+    for s, e in _runs(rest):
+        keep = (t[s:e] >= t[s] + o.rest_margin) & (t[s:e] <= t[e - 1] - o.rest_margin)
+        seg = p.gyr[s:e][keep]
+        seg = seg[np.isfinite(seg).all(axis=1)]
+        if len(seg) and t[s:e][keep][-1] - t[s:e][keep][0] >= o.rest_min:
+            centres.append(float(np.mean(t[s:e][keep])))
+            means.append(np.mean(seg, axis=0))
+    if centres:
+        mu = np.array(means)
+        bias = np.stack([np.interp(t, centres, mu[:, k]) for k in range(3)], axis=1)
+    else:
+        bias = 0.5 * (fwd.bias + bb)
+    # Strapdown integration with that bias, into an almost-inertial frame.
+    q0 = np.array([1.0, 0.0, 0.0, 0.0])
+    gyro = _core.FilterCore("gyro", [], "ENU")
+    q3, _, _ = gyro.run(np.ascontiguousarray(p.gyr - bias), p.acc, None, p.dt, q0)
+    # Tilt: the specific force in that frame, smoothed (zero phase), made vertical.
+    acc_ok = np.isfinite(p.acc).all(axis=1) & (np.linalg.norm(np.nan_to_num(p.acc), axis=1) > 0)
+    acc_i = rotate(q3, np.where(acc_ok[:, None], p.acc, 0.0))
+    acc_s = _smooth(acc_i, acc_ok.astype(float), t, o.tau_acc, o.order, o.degree)
+    bad = ~np.isfinite(acc_s).all(axis=1)
+    acc_s[bad] = [0.0, 0.0, 1.0]
+    q6 = multiply(_tilt_to_vertical(acc_s), q3)
+    q = q6
+    mag_rej = np.ones(n, dtype=bool)
+    if p.mag is not None:
+        mag_ok: _B = np.asarray(np.isfinite(p.mag).all(axis=1))
+        m_e = rotate(q6, np.where(mag_ok[:, None], p.mag, 0.0))
+        horiz = np.hypot(m_e[:, 0], m_e[:, 1])
+        mag_ok &= horiz > 1e-9 * np.maximum(np.linalg.norm(m_e, axis=1), 1e-300)
+        if mag_ok.any():
+            # The disagreement angle δ (field's horizontal direction from north), averaged as a
+            # unit vector (no unwrapping, so no 2π slips where the field is disturbed).
+            u = m_e[:, :2] / np.where(mag_ok, horiz, 1.0)[:, None]
+            # Disturbed where either pass rejected the field (each detects the disturbance only
+            # some time after its onset in its own direction of time).
+            disturbed = fwd.mag_rejected | ((flags_b & _MAG) != 0)
+            w = np.where(mag_ok, np.where(disturbed, o.disturbed_weight, 1.0), 0.0)
+            u_s = _smooth(u, w, t, o.tau_mag, o.order, o.degree)
+            # Iteratively reweighted (Cauchy weights on the residual angle): readings that disagree
+            # with the smoothed heading, as near a magnet the flags missed, lose their weight.
+            for _ in range(o.robust_iter):
+                r = np.arctan2(u[:, 0] * u_s[:, 1] - u[:, 1] * u_s[:, 0], np.sum(u * u_s, axis=1))
+                w2 = w / (1.0 + (np.nan_to_num(r) / o.robust_sigma) ** 2)
+                u_s = _smooth(u, w2, t, o.tau_mag, o.order, o.degree)
+            ok = np.isfinite(u_s).all(axis=1) & (np.hypot(u_s[:, 0], u_s[:, 1]) > 0)
+            delta = np.arctan2(u_s[:, 0], u_s[:, 1])
+            delta = np.interp(np.arange(n), np.flatnonzero(ok), np.unwrap(delta[ok]))
+            q = multiply(_rz(delta), q6)
+            mag_rej = ~mag_ok | disturbed
+    elif p.q0 is not None:
+        # 6D: the heading is free; start at q0's (q0 is in the output frame).
+        c = _enu_to(f.frame)
+        q0e = multiply(c * np.array([1.0, -1.0, -1.0, -1.0]), p.q0 / np.linalg.norm(p.q0))
+        rel = multiply(q0e, q[0] * np.array([1.0, -1.0, -1.0, -1.0]))
+        q = multiply(_rz(np.full(n, 2.0 * np.arctan2(rel[3], rel[0]))), q)
+    q = q / np.linalg.norm(q, axis=1)[:, None]
+    fwd.quat = np.ascontiguousarray(_from_enu(q, f.frame))
+    fwd.bias = np.ascontiguousarray(bias)
+    fwd.rest = rest
+    fwd.mag_rejected = mag_rej
+    return fwd
+
+
+def _enu_to(frame: str) -> F64:
+    """The rotation from ENU to ``frame`` as the Rust core applies it: a level sensor's orientation."""
+    level = _core.FilterCore("gyro", [], frame)
+    c, _, _ = level.run(np.zeros((1, 3)), np.array([[0.0, 0.0, 9.81]]), None, np.array([1.0]), None)
+    return np.asarray(c[0])
+
+
+def _from_enu(q: F64, frame: str) -> F64:
+    """Quaternions sensor → ENU expressed sensor → ``frame``."""
+    if frame == "ENU":
+        return q
+    from imuflow.rotation import multiply
+
+    return multiply(_enu_to(frame), q)
 
 
 class GyroIntegrator(_Filter):

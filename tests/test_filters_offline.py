@@ -1,0 +1,163 @@
+"""The offline (``causal=False``) estimate: better than the causal one where the whole recording
+is known, bias from the rest phases, NaN policy, frames, time bases.
+
+Recordings are simulated (``imuflow.simulate``) with a known gyroscope bias: rest, random 3D
+motion with linear accelerations, rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imuflow import filters, rotation, simulate
+from imuflow.recording import Recording
+
+BIAS = np.array([0.02, -0.015, 0.012])  # rad/s: about 1°/s, a poor MEMS gyroscope
+
+
+def recording(seed: int = 0, bias: np.ndarray = BIAS, **errors: object) -> Recording:
+    motion = simulate.concatenate(
+        simulate.stationary(6.0),
+        simulate.random_motion(50.0, seed=seed, peak_rate=2.0, peak_acc=3.0),
+        simulate.stationary(6.0),
+    )
+    gyr = simulate.SensorErrors.mems_gyroscope()
+    gyr.bias = bias
+    gyr.bias_sd = 0.0
+    # No accelerometer turn-on bias: its constant tilt error (≈1° at 0.02 g) is beyond what any
+    # of the estimates can see and would hide the difference under test.
+    acc = simulate.SensorErrors.mems_accelerometer()
+    acc.bias_sd = 0.0
+    imu = simulate.ImuErrors(gyr=gyr, acc=acc, **errors)  # type: ignore[arg-type]
+    return simulate.simulate(motion, imu, seed=seed)
+
+
+def rmse_deg(q: np.ndarray, truth: np.ndarray, six_d: bool) -> float:
+    """Total-error RMSE; 6D with the best constant heading offset removed."""
+    e = rotation.multiply(q, rotation.conjugate(truth))
+    if six_d:
+        psi = 2.0 * np.arctan2(e[:, 3], e[:, 0])
+        off = np.arctan2(np.mean(np.sin(psi)), np.mean(np.cos(psi)))
+        e = rotation.multiply([np.cos(off / 2), 0.0, 0.0, -np.sin(off / 2)], e)
+    ang = 2.0 * np.arccos(np.clip(np.abs(e[:, 0]), 0.0, 1.0))
+    return float(np.degrees(np.sqrt(np.mean(ang**2))))
+
+
+def unit_and_finite(q: np.ndarray) -> bool:
+    return bool(np.isfinite(q).all() and np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("six_d", [False, True])
+def test_offline_beats_causal_with_a_known_bias(seed: int, six_d: bool) -> None:
+    rec = recording(seed)
+    mag = None if six_d else rec.mag
+    f = filters.ComplementaryFilter()
+    causal = f.run(rec.gyr, rec.acc, mag, rate=rec.rate)
+    offline = f.run(rec.gyr, rec.acc, mag, rate=rec.rate, causal=False)
+    e_c, e_o = (rmse_deg(r.quat, rec.quat, six_d) for r in (causal, offline))
+    assert unit_and_finite(offline.quat)
+    assert e_o < 0.8 * e_c, (e_o, e_c)
+    assert e_o < 2.0
+
+
+def test_bias_comes_from_the_rest_phases() -> None:
+    rec = recording(3)
+    res = filters.ComplementaryFilter().run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+    # Known from the start, not only after the first rest phase was detected.
+    assert np.allclose(res.bias, BIAS, atol=1.5e-3)
+    assert res.rest[: int(5 * rec.rate)].all() and res.rest[-int(5 * rec.rate) :].all()
+
+
+def test_a_drifting_bias_is_interpolated_between_rest_phases() -> None:
+    rate = 100.0
+    still = simulate.stationary(8.0, rate)
+    motion = simulate.concatenate(still, simulate.random_motion(30.0, rate, seed=4), still)
+    rec = simulate.simulate(motion, seed=4)
+    drift = np.linspace(0.0, 1.0, len(rec))[:, None] * np.array([0.0, 0.0, 0.02])
+    res = filters.ComplementaryFilter().run(rec.gyr + drift, rec.acc, rate=rate, causal=False)
+    true_bias = rec.meta["errors"]["gyr"]["bias"] + drift
+    middle = slice(len(rec) // 3, 2 * len(rec) // 3)
+    assert np.abs(res.bias[middle] - true_bias[middle]).max() < 2e-3
+
+
+@pytest.mark.parametrize("six_d", [False, True])
+def test_nan_policy(six_d: bool) -> None:
+    rec = recording(5)
+    gyr, acc, mag = rec.gyr.copy(), rec.acc.copy(), rec.mag.copy()
+    rng = np.random.default_rng(0)
+    for a in (gyr, acc, mag):
+        a[rng.choice(len(a), 200, replace=False)] = np.nan
+    acc[1000:1600] = np.nan  # a long gap of the accelerometer
+    mag[2000:4000] = np.nan
+    f = filters.ComplementaryFilter()
+    res = f.run(gyr, acc, None if six_d else mag, rate=rec.rate, causal=False)
+    assert unit_and_finite(res.quat)
+    assert np.isfinite(res.bias).all()
+    assert rmse_deg(res.quat, rec.quat, six_d) < 3.0
+    if not six_d:
+        assert res.mag_rejected[2000:4000].all()
+
+
+def test_everything_missing_but_the_gyroscope() -> None:
+    n = 300
+    gyr = np.zeros((n, 3))
+    acc = np.full((n, 3), np.nan)
+    acc[0] = [0.0, 0.0, 9.81]
+    res = filters.ComplementaryFilter().run(gyr, acc, np.full((n, 3), np.nan), rate=100.0, causal=False)
+    assert unit_and_finite(res.quat)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 3, 10])
+def test_short_recordings(n: int) -> None:
+    gyr = np.zeros((n, 3))
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    mag = np.tile([0.0, 20.0, -40.0], (n, 1))
+    res = filters.ComplementaryFilter().run(gyr, acc, mag, rate=100.0, causal=False)
+    assert res.quat.shape == (n, 4)
+    if n:
+        assert np.allclose(res.quat, [1.0, 0.0, 0.0, 0.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("frame", ["NED", "NWU"])
+def test_frames_agree(frame: str) -> None:
+    rec = recording(6)
+    enu = filters.ComplementaryFilter().run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+    f = filters.ComplementaryFilter(frame=frame)
+    other = f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+    # The same orientation seen from the other frame: a constant rotation apart.
+    rel = rotation.multiply(other.quat, rotation.conjugate(enu.quat))
+    assert np.allclose(np.abs(rel @ rel[0]), 1.0, atol=1e-12)
+
+
+def test_q0_sets_the_6d_heading() -> None:
+    rec = recording(7)
+    q0 = rec.quat[0]
+    res = filters.ComplementaryFilter().run(rec.gyr, rec.acc, rate=rec.rate, q0=q0, causal=False)
+    assert np.degrees(rotation.angle_between(res.quat[0], q0)) < 1.0
+    assert rmse_deg(res.quat, rec.quat, False) < 3.0
+
+
+def test_timestamps_and_rate_agree() -> None:
+    rec = recording(8)
+    f = filters.ComplementaryFilter()
+    a = f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+    b = f.run(rec.gyr, rec.acc, rec.mag, timestamps=np.arange(len(rec)) / rec.rate, causal=False)
+    assert np.allclose(a.quat, b.quat, atol=1e-9)
+
+
+def test_jittered_timestamps() -> None:
+    rec = recording(9, jitter=1e-3)
+    assert rec.timestamps is not None
+    res = filters.ComplementaryFilter().run(rec, causal=False)
+    assert unit_and_finite(res.quat)
+    assert rmse_deg(res.quat, rec.quat, False) < 2.0
+
+
+@pytest.mark.parametrize("cls", [filters.KalmanFilter, filters.Madgwick, filters.Mahony])
+def test_other_filters_offline(cls: type) -> None:
+    rec = recording(10)
+    res = cls().run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+    assert unit_and_finite(res.quat)
+    assert rmse_deg(res.quat, rec.quat, False) < 3.0
