@@ -28,7 +28,7 @@ over (constant rate assumed) and flagged in ``gap``.
 Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
 ``python benches/broad_accuracy.py``; vqf 2.1.2 run in the same script): ComplementaryFilter
 9D 2.02° (VQF 2.46°), 6D 1.64° (VQF 1.64°), offline (``causal=False``) 9D 1.61° / 6D 1.59°
-(offlineVQF 1.94° / 1.60°); KalmanFilter 9D 3.73°, Madgwick 5.25°, Mahony 10.1°.
+(offlineVQF 1.94° / 1.60°); KalmanFilter 9D 2.77° / 6D 2.54°, Madgwick 5.25°, Mahony 10.1°.
 
 Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state, and chunks fed
 to it give bit-identical output to one :meth:`~ComplementaryFilter.run` over the whole recording.
@@ -813,37 +813,50 @@ class KalmanFilter(_Filter):
 
     Nominal orientation and bias; error state ``[δθ, δb]`` (sensor-frame attitude error,
     Markley 2003). The accelerometer's direction corrects the tilt (noise inflated when ``|a|``
-    departs from g) and neither the heading nor the bias about the vertical, which gravity cannot
-    observe; the magnetometer corrects only the heading (its gain is projected on the vertical,
-    so it never changes the tilt), and fields whose norm (±10 %) or dip (±10°) depart
-    from the learned reference are rejected. Noise densities make it rate independent; the
-    steady-state tilt time constant is about ``acc_noise/gyr_noise`` s.
+    departs from g, optionally gated) and neither the heading nor the bias about the vertical,
+    which gravity cannot observe; the magnetometer corrects only the heading (its gain is
+    projected on the vertical, so it never changes the tilt), and fields whose norm (±10 %) or
+    dip (±10°) depart from the learned reference are rejected. At rest (detected as in
+    :class:`ComplementaryFilter`) a zero-rate update — the gyroscope reads the bias — estimates
+    the bias about all three axes, the vertical one included. Noise densities make it rate
+    independent; the steady-state tilt time constant is about ``acc_noise/gyr_noise`` s.
 
     Parameters
     ----------
     gyr_noise : float
-        Gyroscope noise density, rad/s/√Hz (default 0.005).
+        Gyroscope noise density of the prediction, rad/s/√Hz (default 0.005).
     acc_noise : float
-        Accelerometer direction noise density, 1/√Hz (default 0.03: tilt τ ≈ 6 s at rest; it
-        grows with ``| |a| − g |`` by ``acc_inflation``, default 1e4 on the variance).
+        Accelerometer direction noise density, 1/√Hz (default 0.04: tilt τ ≈ 8 s; it grows
+        with ``| |a| − g |`` by ``acc_inflation``, default 1e5 on the variance).
     mag_noise : float
-        Heading noise density, rad/√Hz (default 0.045: heading τ ≈ 9 s).
+        Heading noise density, rad/√Hz (default 0.1: heading τ ≈ 20 s).
     bias_noise : float
         Bias random walk, rad/s/√s (default 2e-5).
     frame : {"ENU", "NED", "NWU"}
+    rest_detection : bool
+        Rest detection and the zero-rate update (default on).
+    acc_gate : float or None
+        Skip the accelerometer update when ``| |a| − 9.81 |`` exceeds this (m/s²); default off
+        (the inflation already discounts such samples).
     **advanced : float
+        ``rest_gyr_noise`` (rad/s/√Hz, default 0.001: the gyroscope's white noise at rest),
+        ``rest_th_gyr`` (rad/s), ``rest_th_acc`` (m/s²), ``rest_min_t``, ``rest_tau`` (s),
         ``bias_init`` (rad/s), ``bias_clip`` (rad/s), ``gravity``, ``acc_inflation``,
         ``mag_norm_th``, ``mag_dip_th`` (rad), ``mag_ref_tau`` (s).
+
+    Accuracy on the 11 BROAD trials (mean total RMSE, ``python benches/broad_accuracy.py
+    --filters kalman``): 9D 2.77°, 6D 2.54° (before rest detection and these defaults: 3.73° /
+    7.14°).
 
     Examples
     --------
     >>> import numpy as np
     >>> n = 3000
-    >>> gyr = np.tile([0.01, -0.01, 0.0], (n, 1))  # bias, at rest
+    >>> gyr = np.tile([0.01, -0.01, 0.005], (n, 1))  # bias, at rest
     >>> acc = np.tile([0.0, 0.0, 9.81], (n, 1))
     >>> res = KalmanFilter().run(gyr, acc, rate=100.0)
-    >>> bool(np.allclose(res.bias[-1, :2], [0.01, -0.01], atol=1e-3))
-    True
+    >>> bool(res.rest[-1]), bool(np.allclose(res.bias[-1], [0.01, -0.01, 0.005], atol=1e-3))
+    (True, True)
     """
 
     _kind = "kalman"
@@ -851,13 +864,20 @@ class KalmanFilter(_Filter):
     def __init__(
         self,
         gyr_noise: float = 0.005,
-        acc_noise: float = 0.03,
-        mag_noise: float = 0.045,
+        acc_noise: float = 0.04,
+        mag_noise: float = 0.1,
         bias_noise: float = 2e-5,
         frame: str = "ENU",
+        *,
+        rest_detection: bool = True,
+        acc_gate: float | None = None,
         **advanced: float,
     ) -> None:
         s = {"gyr_noise": gyr_noise, "acc_noise": acc_noise, "mag_noise": mag_noise, "bias_noise": bias_noise}
+        if not rest_detection:
+            s["rest_detection"] = 0.0
+        if acc_gate is not None:
+            s["acc_gate"] = acc_gate
         s.update(advanced)
         super().__init__(frame, **s)
 

@@ -12,12 +12,18 @@
 //! * magnetometer heading only: the angle `ψ` of the field's horizontal part from north in the
 //!   estimated frame, `H = [vᵀ, 0]` (a rotation about the vertical), with the attitude gain
 //!   projected on `v` so that the magnetometer never changes the tilt; Joseph-form covariance.
-//!   Fields whose norm or dip departs from the learned reference (±10 %, ±10°) are rejected.
+//!   Fields whose norm or dip departs from the learned reference (±10 %, ±10°) are rejected;
+//! * at rest (gyroscope and accelerometer within thresholds of their 0.5 s low-pass values for
+//!   1.5 s, as in the complementary filter), a zero-rate update: the gyroscope reads the bias,
+//!   `z = ω = b + n`, `H = [0, I]`, `R = σ_r²/dt`. It observes the bias about all three axes,
+//!   the vertical one included, which nothing else does in 6D;
+//! * optionally, acceleration gating: no accelerometer update when `| |a| − g |` exceeds
+//!   `acc_gate`.
 //!
 //! The steady-state tilt time constant is about `σ_a/σ_g` seconds and the heading one `σ_m/σ_g`.
 
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, exp_step, gain, initial, renorm,
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, exp_step, gain, initial, renorm,
     state_len, unknown,
 };
 use crate::error::Result;
@@ -31,16 +37,16 @@ pub struct KalmanSettings {
     pub gyr_noise: f64,
     /// Gyroscope-bias random walk (rad/s/√s), default 2e-5.
     pub bias_noise: f64,
-    /// Accelerometer direction noise density (1/√Hz), default 0.03 (tilt τ ≈ 6 s at rest).
+    /// Accelerometer direction noise density (1/√Hz), default 0.04 (tilt τ ≈ 8 s).
     pub acc_noise: f64,
-    /// Magnetometer heading noise density (rad/√Hz), default 0.045 (heading τ ≈ 9 s).
+    /// Magnetometer heading noise density (rad/√Hz), default 0.1 (heading τ ≈ 20 s).
     pub mag_noise: f64,
     /// Initial bias standard deviation (rad/s), default 0.01.
     pub bias_init: f64,
     /// Gravity (m/s²), default 9.81.
     pub gravity: f64,
-    /// Accelerometer noise variance grows by `1 + acc_inflation·((|a| − g)/g)²`, default 1e4
-    /// (10× the noise at 1 m/s² of linear acceleration: it is not white, the filter must not follow it).
+    /// Accelerometer noise variance grows by `1 + acc_inflation·((|a| − g)/g)²`, default 1e5
+    /// (30× the noise at 1 m/s² of linear acceleration: it is not white, the filter must not follow it).
     pub acc_inflation: f64,
     /// Largest bias estimated, per axis (rad/s), default 2°/s.
     pub bias_clip: f64,
@@ -50,6 +56,21 @@ pub struct KalmanSettings {
     pub mag_dip_th: f64,
     /// Time constant of the learned field reference (s), default 20.
     pub mag_ref_tau: f64,
+    /// Skip the accelerometer update when `| |a| − g |` exceeds this (m/s²), default ∞ (off).
+    pub acc_gate: f64,
+    /// Rest detection on (1) or off (0), default 1.
+    pub rest_detection: f64,
+    /// Gyroscope deviation from its low-pass value tolerated at rest (rad/s), default 2°/s.
+    pub rest_th_gyr: f64,
+    /// Accelerometer deviation from its low-pass value tolerated at rest (m/s²), default 0.5.
+    pub rest_th_acc: f64,
+    /// Time the thresholds must hold before rest is declared (s), default 1.5.
+    pub rest_min_t: f64,
+    /// Low-pass time constant of the rest detector (s), default 0.5.
+    pub rest_tau: f64,
+    /// White-noise density of the gyroscope in the zero-rate update at rest (rad/s/√Hz),
+    /// default 0.001: at rest the reading is the bias plus this noise.
+    pub rest_gyr_noise: f64,
 }
 
 impl Default for KalmanSettings {
@@ -57,15 +78,22 @@ impl Default for KalmanSettings {
         KalmanSettings {
             gyr_noise: 0.005,
             bias_noise: 2e-5,
-            acc_noise: 0.03,
-            mag_noise: 0.045,
+            acc_noise: 0.04,
+            mag_noise: 0.1,
             bias_init: 0.01,
             gravity: 9.81,
-            acc_inflation: 1e4,
+            acc_inflation: 1e5,
             bias_clip: 2f64.to_radians(),
             mag_norm_th: 0.1,
             mag_dip_th: 10f64.to_radians(),
             mag_ref_tau: 20.0,
+            acc_gate: f64::INFINITY,
+            rest_detection: 1.0,
+            rest_th_gyr: 2f64.to_radians(),
+            rest_th_acc: 0.5,
+            rest_min_t: 1.5,
+            rest_tau: 0.5,
+            rest_gyr_noise: 0.001,
         }
     }
 }
@@ -82,6 +110,13 @@ const NAMES: &[&str] = &[
     "mag_norm_th",
     "mag_dip_th",
     "mag_ref_tau",
+    "acc_gate",
+    "rest_detection",
+    "rest_th_gyr",
+    "rest_th_acc",
+    "rest_min_t",
+    "rest_tau",
+    "rest_gyr_noise",
 ];
 
 impl Settings for KalmanSettings {
@@ -98,9 +133,16 @@ impl Settings for KalmanSettings {
             "mag_norm_th" => &mut self.mag_norm_th,
             "mag_dip_th" => &mut self.mag_dip_th,
             "mag_ref_tau" => &mut self.mag_ref_tau,
+            "acc_gate" => &mut self.acc_gate,
+            "rest_detection" => &mut self.rest_detection,
+            "rest_th_gyr" => &mut self.rest_th_gyr,
+            "rest_th_acc" => &mut self.rest_th_acc,
+            "rest_min_t" => &mut self.rest_min_t,
+            "rest_tau" => &mut self.rest_tau,
+            "rest_gyr_noise" => &mut self.rest_gyr_noise,
             _ => return Err(unknown(name, NAMES)),
         };
-        let positive = matches!(name, "gyr_noise" | "acc_noise" | "mag_noise" | "gravity");
+        let positive = matches!(name, "gyr_noise" | "acc_noise" | "mag_noise" | "gravity" | "rest_gyr_noise");
         if !(v.is_finite() || (v.is_infinite() && v > 0.0)) || v < 0.0 || (positive && v == 0.0) {
             return Err(bad(name, v, if positive { "a positive number" } else { "a non-negative number" }));
         }
@@ -119,9 +161,13 @@ pub struct Kalman {
     p: Matrix6<f64>,
     mag_ref: [f64; 2],
     initialised: bool,
+    rest_gyr: Vector3<f64>,
+    rest_acc: Vector3<f64>,
+    rest_init: bool,
+    rest_t: f64,
 }
 
-const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1;
+const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1 + 3 + 3 + 1 + 1;
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
@@ -137,6 +183,10 @@ impl Kalman {
             p: Matrix6::zeros(),
             mag_ref: [0.0; 2],
             initialised: false,
+            rest_gyr: Vector3::zeros(),
+            rest_acc: Vector3::zeros(),
+            rest_init: false,
+            rest_t: 0.0,
         };
         k.reset_covariance(0.05);
         k
@@ -161,12 +211,52 @@ impl Kalman {
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
     }
 
+    /// Rest: gyroscope and accelerometer within their thresholds of their low-pass values (and
+    /// the gyroscope's low-pass value a plausible bias) for `rest_min_t`.
+    fn rest_detect(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dt: f64) -> bool {
+        let s = &self.settings;
+        if s.rest_detection == 0.0 {
+            return false;
+        }
+        if !self.rest_init {
+            self.rest_gyr = *gyr;
+            self.rest_acc = *acc;
+            self.rest_init = true;
+        }
+        let k = gain(dt, s.rest_tau);
+        self.rest_gyr += (gyr - self.rest_gyr) * k;
+        self.rest_acc += (acc - self.rest_acc) * k;
+        let still = (gyr - self.rest_gyr).norm_squared() <= s.rest_th_gyr * s.rest_th_gyr
+            && (acc - self.rest_acc).norm_squared() <= s.rest_th_acc * s.rest_th_acc
+            && self.rest_gyr.amax() <= s.bias_clip;
+        self.rest_t = if still { self.rest_t + dt } else { 0.0 };
+        self.rest_t >= s.rest_min_t
+    }
+
+    /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`.
+    fn rest_update(&mut self, gyr: &Vector3<f64>, dt: f64) {
+        let r = self.settings.rest_gyr_noise.powi(2) / dt.max(1e-9);
+        let y = gyr - self.bias;
+        let sm = self.p.fixed_view::<3, 3>(3, 3).into_owned() + Matrix3::identity() * r;
+        let Some(si) = sm.try_inverse() else { return };
+        let pht = self.p.fixed_view::<6, 3>(0, 3).into_owned();
+        let k = pht * si;
+        let mut h = SMatrix::<f64, 3, 6>::zeros();
+        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+        let ikh = Matrix6::identity() - k * h;
+        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * r;
+        self.apply(&(k * y));
+    }
+
     fn acc_update(&mut self, acc: &Vector3<f64>, dt: f64) -> bool {
         let n = acc.norm();
         if n.is_nan() || n <= 0.0 {
             return false;
         }
         let s = &self.settings;
+        if s.acc_gate.is_finite() && (n - s.gravity).abs() > s.acc_gate {
+            return false;
+        }
         let dev = (n - s.gravity) / s.gravity;
         let r = s.acc_noise * s.acc_noise / dt.max(1e-9) * (1.0 + s.acc_inflation * dev * dev);
         let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
@@ -287,6 +377,10 @@ impl Filter for Kalman {
         self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n12.transpose());
         self.p.fixed_view_mut::<3, 3>(3, 3).copy_from(&n22);
         let mut flags = 0;
+        if acc_ok && self.rest_detect(gyr, acc, dt) {
+            self.rest_update(gyr, dt);
+            flags |= REST;
+        }
         if !(acc_ok && self.acc_update(acc, dt)) {
             flags |= ACC_REJECTED;
         }
@@ -318,6 +412,10 @@ impl Filter for Kalman {
         s.extend_from_slice(self.p.as_slice());
         s.extend_from_slice(&self.mag_ref);
         s.push(f64::from(u8::from(self.initialised)));
+        s.extend_from_slice(self.rest_gyr.as_slice());
+        s.extend_from_slice(self.rest_acc.as_slice());
+        s.push(f64::from(u8::from(self.rest_init)));
+        s.push(self.rest_t);
         s
     }
 
@@ -328,6 +426,47 @@ impl Filter for Kalman {
         self.p = Matrix6::from_column_slice(&s[7..43]);
         self.mag_ref = [s[43], s[44]];
         self.initialised = s[45] != 0.0;
+        self.rest_gyr = Vector3::new(s[46], s[47], s[48]);
+        self.rest_acc = Vector3::new(s[49], s[50], s[51]);
+        self.rest_init = s[52] != 0.0;
+        self.rest_t = s[53];
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zero_rate_update_estimates_the_vertical_bias_at_rest() {
+        let b = Vector3::new(0.01, -0.02, 0.015);
+        let acc = Vector3::new(0.0, 0.0, 9.81);
+        let mut k = Kalman::default();
+        let mut rest = 0;
+        for _ in 0..1000 {
+            rest = k.update(&b, &acc, None, 0.01) & REST;
+        }
+        assert_eq!(rest, REST);
+        assert!((k.bias() - b).amax() < 1e-4, "{:?}", k.bias());
+        // Without rest detection gravity cannot see the bias about the vertical.
+        let s = KalmanSettings { rest_detection: 0.0, ..KalmanSettings::default() };
+        let mut k = Kalman::new(s);
+        for _ in 0..1000 {
+            assert_eq!(k.update(&b, &acc, None, 0.01) & REST, 0);
+        }
+        assert!((k.bias().z - b.z).abs() > 0.01, "{:?}", k.bias());
+    }
+
+    #[test]
+    fn acceleration_gate_skips_the_update() {
+        let s = KalmanSettings { acc_gate: 1.0, ..KalmanSettings::default() };
+        let mut k = Kalman::new(s);
+        let z = Vector3::zeros();
+        k.update(&z, &Vector3::new(0.0, 0.0, 9.81), None, 0.01);
+        let f = k.update(&z, &Vector3::new(0.0, 0.0, 12.0), None, 0.01);
+        assert_eq!(f & ACC_REJECTED, ACC_REJECTED);
+        let f = k.update(&z, &Vector3::new(0.3, 0.0, 9.81), None, 0.01);
+        assert_eq!(f & ACC_REJECTED, 0);
     }
 }
