@@ -8,7 +8,8 @@ estimates one constant heading offset per trial is removed first.
 
 Usage::
 
-    python benches/broad_accuracy.py [BROAD_DIR] [--filters cf,madgwick,...] [--no-vqf]
+    python benches/broad_accuracy.py [BROAD_DIR] [--filters cf,madgwick,...] [--offline cf,kalman]
+                                     [--no-vqf] [--per-trial]
 
 BROAD_DIR defaults to ``$IMUFLOW_BROAD_DIR`` or ``../shared/data/broad``.
 """
@@ -76,8 +77,10 @@ def errors(
     return rms(total), rms(heading), rms(incl)
 
 
-def estimators(names: list[str], with_vqf: bool) -> dict[str, tuple[object, bool]]:
-    """name -> (callable(trial) -> quat, six_d)."""
+def estimators(
+    names: list[str], with_vqf: bool, offline: tuple[str, ...] = ("cf",)
+) -> dict[str, tuple[object, bool]]:
+    """name -> (callable(trial) -> quat, six_d); the filters in ``offline`` also with ``causal=False``."""
     out: dict[str, tuple[object, bool]] = {}
 
     def imu(f: filters._Filter, six: bool, causal: bool = True):
@@ -98,9 +101,10 @@ def estimators(names: list[str], with_vqf: bool) -> dict[str, tuple[object, bool
     for n in names:
         for six in (False, True):
             out[f"{n} {'6D' if six else '9D'}"] = (imu(table[n](), six), six)
-    if "cf" in names:
-        for six in (False, True):
-            out[f"cf offline {'6D' if six else '9D'}"] = (imu(table["cf"](), six, False), six)
+    for n in names:
+        if n in offline:
+            for six in (False, True):
+                out[f"{n} offline {'6D' if six else '9D'}"] = (imu(table[n](), six, False), six)
     if with_vqf:
         from vqf import VQF, offlineVQF
 
@@ -127,6 +131,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("broad_dir", nargs="?", default=None)
     ap.add_argument("--filters", default="cf,madgwick,mahony")
     ap.add_argument("--no-vqf", action="store_true")
+    ap.add_argument("--offline", default="cf", help="filters also run with causal=False (default cf)")
     ap.add_argument("--per-trial", action="store_true")
     args = ap.parse_args(argv)
     root = Path(
@@ -137,7 +142,11 @@ def main(argv: list[str] | None = None) -> None:
     files = sorted(root.glob("*.hdf5"))
     if not files:
         sys.exit(f"no BROAD trials in {root}")
-    est = estimators([s for s in args.filters.split(",") if s], not args.no_vqf)
+    est = estimators(
+        [s for s in args.filters.split(",") if s],
+        not args.no_vqf,
+        tuple(s for s in args.offline.split(",") if s),
+    )
     res: dict[str, dict[str, tuple[float, float, float]]] = {k: {} for k in est}
     times: dict[str, float] = dict.fromkeys(est, 0.0)
     for path in files:

@@ -161,3 +161,28 @@ def test_other_filters_offline(cls: type) -> None:
     res = cls().run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
     assert unit_and_finite(res.quat)
     assert rmse_deg(res.quat, rec.quat, False) < 3.0
+
+
+def test_exponential_sums_are_exact_across_blocks() -> None:
+    # Irregular times spanning many blocks of `_BLOCK_TAUS` time constants.
+    rng = np.random.default_rng(1)
+    t = np.cumsum(rng.uniform(0.0, 0.2, 3000))
+    x = rng.normal(size=(3000, 2))
+    tau = 0.5 * t[-1] / filters._BLOCK_TAUS / 4  # about 8 blocks
+    ref = np.empty_like(x)
+    acc = np.zeros(2)
+    for i in range(len(t)):
+        acc = acc * np.exp(-(t[i] - t[i - 1]) / tau) + x[i] if i else x[0]
+        ref[i] = acc
+    np.testing.assert_allclose(filters._causal_exp_sum(x, t, tau), ref, rtol=1e-10, atol=1e-12)
+
+
+def test_local_linear_smoothing_follows_a_trend_to_the_ends() -> None:
+    t = np.arange(2000) * 0.01
+    x = (0.3 + 0.05 * t)[:, None]
+    w = np.ones(len(t))
+    w[500:900] = 0.0  # a gap: interpolated along the line
+    out = filters._smooth(x, w, t, 2.0, 2, 1)
+    np.testing.assert_allclose(out, x, atol=1e-9)
+    mean = filters._smooth(x, w, t, 2.0, 2, 0)
+    assert abs(mean[0, 0] - x[0, 0]) > 0.1  # the plain average lags at the ends

@@ -370,7 +370,7 @@ def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str)
 
 # ----- the offline (non-causal) pipeline --------------------------------------------------------
 #: Filters with their own rest and magnetic-disturbance detectors.
-_DETECTORS = ("complementary",)
+_DETECTORS = ("complementary", "kalman")
 #: Largest span, in time constants, of one block of the exponential sums (e^500 stays finite).
 _BLOCK_TAUS = 500.0
 
