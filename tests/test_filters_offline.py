@@ -186,3 +186,19 @@ def test_local_linear_smoothing_follows_a_trend_to_the_ends() -> None:
     np.testing.assert_allclose(out, x, atol=1e-9)
     mean = filters._smooth(x, w, t, 2.0, 2, 0)
     assert abs(mean[0, 0] - x[0, 0]) > 0.1  # the plain average lags at the ends
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_without_rest_phases_the_bias_comes_from_motion(seed: int) -> None:
+    motion = simulate.random_motion(60.0, seed=seed, peak_rate=2.0, peak_acc=3.0)
+    gyr = simulate.SensorErrors.mems_gyroscope()
+    gyr.bias, gyr.bias_sd = BIAS, 0.0
+    acc = simulate.SensorErrors.mems_accelerometer()
+    acc.bias_sd = 0.0
+    rec = simulate.simulate(motion, simulate.ImuErrors(gyr=gyr, acc=acc), seed=seed)
+    f = filters.ComplementaryFilter()
+    causal = f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate)
+    offline = f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+    assert not offline.rest.any()
+    assert unit_and_finite(offline.quat)
+    assert rmse_deg(offline.quat, rec.quat, False) < 0.5 * rmse_deg(causal.quat, rec.quat, False)

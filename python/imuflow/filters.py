@@ -227,17 +227,18 @@ class _Filter:
 
         causal : bool
             ``False`` for the offline (non-causal) estimate of a recording known as a whole
-            (settings in ``f.offline``, an :class:`OfflineSettings`): the filter runs forwards
+            (settings in ``f.offline``, an :class:`OfflineSettings`). The filter runs forwards
             and backwards in time to detect rest and magnetic disturbances (a sample counts as
-            rest when either pass says so, as disturbed when either pass says so); the gyroscope
-            bias is the mean reading of each rest phase, interpolated linearly in time between
-            them (held before the first and after the last; the passes' own estimate without
-            rest); the bias-corrected gyroscope is integrated into an almost-inertial frame, the
-            specific force there smoothed with a zero-phase kernel and made vertical (tilt), and
-            the magnetometer's horizontal direction smoothed the same way, with disturbed
-            readings left out and outliers down-weighted (heading). ``bias``, ``rest`` and
-            ``mag_rejected`` are the offline ones, the other flags the forward pass's. In 6D the
-            heading starts at ``q0``'s when it is given.
+            rest, or as disturbed, when either pass says so). The gyroscope bias is the mean
+            reading of each rest phase, interpolated linearly in time between them and held
+            before the first and after the last (without any rest phase: the average of
+            forward and backward :class:`KalmanFilter` estimates). The bias-corrected gyroscope
+            is integrated into an almost-inertial frame; the specific force there is smoothed
+            with a zero-phase local-linear kernel and made vertical (tilt), and the
+            magnetometer's horizontal direction is smoothed the same way, disturbed readings
+            left out and outliers down-weighted (heading). ``bias``, ``rest`` and
+            ``mag_rejected`` are the offline ones, the other flags the forward pass's. In 6D
+            the heading starts at ``q0``'s when it is given.
 
         Give exactly one of ``rate``, ``dt`` and ``timestamps``.
         """
@@ -544,8 +545,15 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     if centres:
         mu = np.array(means)
         bias = np.stack([np.interp(t, centres, mu[:, k]) for k in range(3)], axis=1)
-    else:
+    elif f._kind == "kalman":
         bias = 0.5 * (fwd.bias + bb)
+    else:
+        # No rest phase: the bias as the KalmanFilter estimates it in motion (gravity observes
+        # the horizontal axes, the field the vertical one), averaged over both directions.
+        kf = _core.FilterCore("kalman", [], "ENU")
+        b_f = kf.copy().run(p.gyr, p.acc, p.mag, p.dt, None)[1]
+        b_b = kf.copy().run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)[1]
+        bias = 0.5 * (b_f - b_b[::-1])
     # Strapdown integration with that bias, into an almost-inertial frame.
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
     gyro = _core.FilterCore("gyro", [], "ENU")
