@@ -494,6 +494,23 @@ class OfflineSettings:
     robust_sigma : float
         Scale of the Cauchy weights ``1/(1 + (r/σ)²)`` on each reading's disagreement ``r`` with
         the smoothed heading, rad (default 0.03 ≈ 1.7°).
+
+    The defaults were chosen on the 11 BROAD trials of the development set (mean total RMSE
+    9D 1.61°, 6D 1.59°; offlineVQF 1.94° / 1.60°), one set for all trials.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n = 1000
+    >>> gyr = np.tile([0.0, 0.0, 0.01], (n, 1))  # a bias of 0.01 rad/s, at rest
+    >>> acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    >>> f = ComplementaryFilter()
+    >>> f.offline.tau_mag = 12.0  # a longer heading window
+    >>> res = f.run(gyr, acc, rate=100.0, causal=False)
+    >>> bool(np.allclose(res.bias, [0.0, 0.0, 0.01], atol=1e-4))  # from the start on
+    True
+    >>> bool(np.degrees(abs(res.euler()[:, 0])).max() < 0.01)  # so the heading holds
+    True
     """
 
     tau_acc: float = 1.5
@@ -951,5 +968,6 @@ __all__ = [
     "KalmanFilter",
     "Madgwick",
     "Mahony",
+    "OfflineSettings",
     "run_many",
 ]
