@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from imuflow import filters, rotation, simulate
 from imuflow.recording import Recording
@@ -131,12 +133,16 @@ def test_frames_agree(frame: str) -> None:
     assert np.allclose(np.abs(rel @ rel[0]), 1.0, atol=1e-12)
 
 
-def test_q0_sets_the_6d_heading() -> None:
+@pytest.mark.parametrize("frame", ["ENU", "NED", "NWU"])
+def test_q0_sets_the_6d_heading(frame: str) -> None:
     rec = recording(7)
-    q0 = rec.quat[0]
-    res = filters.ComplementaryFilter().run(rec.gyr, rec.acc, rate=rec.rate, q0=q0, causal=False)
+    to_frame = filters._enu_to(frame)
+    q0 = rotation.multiply(to_frame, rec.quat[0])
+    f = filters.ComplementaryFilter(frame=frame)
+    res = f.run(rec.gyr, rec.acc, rate=rec.rate, q0=q0, causal=False)
     assert np.degrees(rotation.angle_between(res.quat[0], q0)) < 1.0
-    assert rmse_deg(res.quat, rec.quat, False) < 3.0
+    truth = rotation.multiply(to_frame, rec.quat)
+    assert rmse_deg(res.quat, truth, False) < 3.0
 
 
 def test_timestamps_and_rate_agree() -> None:
@@ -202,3 +208,24 @@ def test_without_rest_phases_the_bias_comes_from_motion(seed: int) -> None:
     assert not offline.rest.any()
     assert unit_and_finite(offline.quat)
     assert rmse_deg(offline.quat, rec.quat, False) < 0.5 * rmse_deg(causal.quat, rec.quat, False)
+
+
+@settings(max_examples=25)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.floats(0.0, 0.5),
+    st.sampled_from(["complementary", "kalman", "madgwick"]),
+    st.booleans(),
+)
+def test_any_missing_rows_give_finite_unit_quaternions(seed: int, p: float, kind: str, six_d: bool) -> None:
+    rng = np.random.default_rng(seed)
+    n = 400
+    gyr = rng.normal(0.0, 0.5, (n, 3))
+    acc = np.array([0.0, 0.0, 9.81]) + rng.normal(0.0, 1.0, (n, 3))
+    mag = np.array([0.0, 20.0, -40.0]) + rng.normal(0.0, 5.0, (n, 3))
+    for a in (gyr, acc, mag):
+        a[rng.random(n) < p] = np.nan
+    classes = {"complementary": filters.ComplementaryFilter, "kalman": filters.KalmanFilter}
+    res = classes.get(kind, filters.Madgwick)().run(gyr, acc, None if six_d else mag, rate=50.0, causal=False)
+    assert unit_and_finite(res.quat)
+    assert np.isfinite(res.bias).all()
