@@ -180,7 +180,7 @@ def test_exponential_sums_are_exact_across_blocks() -> None:
     for i in range(len(t)):
         acc = acc * np.exp(-(t[i] - t[i - 1]) / tau) + x[i] if i else x[0]
         ref[i] = acc
-    np.testing.assert_allclose(filters._causal_exp_sum(x, t, tau), ref, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(filters._causal_exp_sum(x.T.copy(), t, tau).T, ref, rtol=1e-10, atol=1e-12)
 
 
 def test_local_linear_smoothing_follows_a_trend_to_the_ends() -> None:
