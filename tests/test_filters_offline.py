@@ -229,3 +229,18 @@ def test_any_missing_rows_give_finite_unit_quaternions(seed: int, p: float, kind
     res = classes.get(kind, filters.Madgwick)().run(gyr, acc, None if six_d else mag, rate=50.0, causal=False)
     assert unit_and_finite(res.quat)
     assert np.isfinite(res.bias).all()
+
+
+@pytest.mark.parametrize("field", [[15.0, 0.0, 0.0], [0.0, 0.0, 20.0]])
+def test_magnetic_disturbances_are_left_out(field: list[float]) -> None:
+    # 15 s near a magnet. The horizontal one changes the field's norm and dip too little to be
+    # flagged, but turns its direction by 37°: the robust reweighting leaves it out. The
+    # vertical one is flagged.
+    rec = recording(11, disturbances=[simulate.Disturbance(20.0, 35.0, field)])
+    f = filters.ComplementaryFilter()
+    causal = f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate)
+    offline = f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+    e_c, e_o = rmse_deg(causal.quat, rec.quat, False), rmse_deg(offline.quat, rec.quat, False)
+    assert e_o < 1.0 and e_o < 0.7 * e_c, (e_o, e_c)
+    if field[2]:
+        assert offline.mag_rejected[2100:3400].all()
