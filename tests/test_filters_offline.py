@@ -244,3 +244,14 @@ def test_magnetic_disturbances_are_left_out(field: list[float]) -> None:
     assert e_o < 1.0 and e_o < 0.7 * e_c, (e_o, e_c)
     if field[2]:
         assert offline.mag_rejected[2100:3400].all()
+
+
+@pytest.mark.parametrize(
+    ("name", "value"), [("tau_acc", 0.0), ("tau_mag", np.nan), ("order", 0), ("degree", 2)]
+)
+def test_bad_offline_settings_are_errors(name: str, value: float) -> None:
+    rec = recording(12)
+    f = filters.ComplementaryFilter()
+    setattr(f.offline, name, value)
+    with pytest.raises(ValueError, match=f"offline.{name}"):
+        f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)

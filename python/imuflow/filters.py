@@ -486,7 +486,11 @@ class OfflineSettings:
         The same for the heading disagreement angle (default 9: with the bias known from the
         rest phases, the integrated gyroscope holds the heading well over tens of seconds).
     order : int
-        Passes of the two-sided exponential kernel (default 2: a smooth bell-shaped kernel).
+        Passes of the two-sided exponential kernel, 1 to 3 (default 2: a smooth bell-shaped
+        kernel).
+    degree : int
+        1 (default): local linear regression, which follows a trend (a residual bias) to the
+        ends of the recording and across gaps; 0: the weighted mean.
     rest_margin : float
         Time trimmed from both ends of each rest phase before its mean gyroscope reading is taken
         as the bias (default 0.3).
@@ -535,6 +539,15 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     """The offline estimate of a whole recording (see :meth:`_Filter.run`, ``causal=False``)."""
     from imuflow.rotation import multiply, rotate
 
+    for name in ("tau_acc", "tau_mag", "robust_sigma"):
+        v = getattr(o, name)
+        if not (np.isfinite(v) and v > 0):
+            raise ImuflowError(f"Expected `offline.{name}` to be a positive number, got {v!r}.")
+    if o.order not in (1, 2, 3) or o.degree not in (0, 1) or o.robust_iter < 0:
+        raise ImuflowError(
+            f"Expected `offline.order` in 1..3, `offline.degree` 0 or 1 and `offline.robust_iter` ≥ 0, "
+            f"got {o.order!r}, {o.degree!r}, {o.robust_iter!r}."
+        )
     n = len(p.gyr)
     fwd = _result(*f._core.run(p.gyr, p.acc, p.mag, p.dt, p.q0), p.gap, f.frame)
     if n < 3:
