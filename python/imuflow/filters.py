@@ -574,11 +574,12 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     centres, means = [], []
     for s, e in _runs(rest):
         keep = (t[s:e] >= t[s] + o.rest_margin) & (t[s:e] <= t[e - 1] - o.rest_margin)
-        seg = p.gyr[s:e][keep]
-        seg = seg[np.isfinite(seg).all(axis=1)]
-        if len(seg) and t[s:e][keep][-1] - t[s:e][keep][0] >= o.rest_min:
-            centres.append(float(np.mean(t[s:e][keep])))
-            means.append(np.mean(seg, axis=0))
+        keep &= np.isfinite(p.gyr[s:e]).all(axis=1)
+        ts, seg = t[s:e][keep], p.gyr[s:e][keep]
+        if not len(ts) or ts[-1] - ts[0] < o.rest_min:
+            continue
+        centres.append(float(np.mean(ts)))
+        means.append(np.mean(seg, axis=0))
     if centres:
         mu = np.array(means)
         bias = np.stack([np.interp(t, centres, mu[:, k]) for k in range(3)], axis=1)
