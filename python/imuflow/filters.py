@@ -27,8 +27,8 @@ over (constant rate assumed) and flagged in ``gap``.
 
 Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
 ``python benches/broad_accuracy.py``; vqf 2.1.2 run in the same script): ComplementaryFilter
-9D 2.02° (VQF 2.46°), 6D 1.64° (VQF 1.64°), offline (``causal=False``) 9D 2.00° / 6D 1.61°
-(offlineVQF 1.94° / 1.60°); KalmanFilter 9D 3.73°, Madgwick 5.25°, Mahony 10.1°.
+9D 2.02° (VQF 2.46°), 6D 1.64° (VQF 1.64°), offline (``causal=False``) 9D 1.61° / 6D 1.59°
+(offlineVQF 1.94° / 1.60°); KalmanFilter 9D 2.77° / 6D 2.54°, Madgwick 5.25°, Mahony 10.1°.
 
 Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state, and chunks fed
 to it give bit-identical output to one :meth:`~ComplementaryFilter.run` over the whole recording.
@@ -153,6 +153,8 @@ class _Filter:
         self._initial = self._core.copy()
         self._last_time: float | None = None
         self._nominal: float | None = None
+        #: Settings of the offline estimate (``run(..., causal=False)``).
+        self.offline = OfflineSettings()
 
     # ----- settings and state -------------------------------------------------------------
     @property
@@ -224,12 +226,19 @@ class _Filter:
             (:func:`imuflow.orientation.from_accel_mag`).
 
         causal : bool
-            ``False`` for the offline (non-causal) estimate of a recording known as a whole: the
-            filter also runs backwards in time (gyroscope negated, each rate applied over its own
-            interval, less the forward pass's final bias estimate) from the end of the
-            recording, and the two estimates are averaged
-            (normalised quaternion sum), which cancels the opposite lags of the two passes.
-            ``quat`` and ``bias`` are the averages; the flags are the forward pass's.
+            ``False`` for the offline (non-causal) estimate of a recording known as a whole
+            (settings in ``f.offline``, an :class:`OfflineSettings`). The filter runs forwards
+            and backwards in time to detect rest and magnetic disturbances (a sample counts as
+            rest, or as disturbed, when either pass says so). The gyroscope bias is the mean
+            reading of each rest phase, interpolated linearly in time between them and held
+            before the first and after the last (without any rest phase: the average of
+            forward and backward :class:`KalmanFilter` estimates). The bias-corrected gyroscope
+            is integrated into an almost-inertial frame; the specific force there is smoothed
+            with a zero-phase local-linear kernel and made vertical (tilt), and the
+            magnetometer's horizontal direction is smoothed the same way, disturbed readings
+            left out and outliers down-weighted (heading). ``bias``, ``rest`` and
+            ``mag_rejected`` are the offline ones, the other flags the forward pass's. In 6D
+            the heading starts at ``q0``'s when it is given.
 
         Give exactly one of ``rate``, ``dt`` and ``timestamps``.
         """
@@ -237,25 +246,9 @@ class _Filter:
         if causal:
             return self.update(gyr, acc, mag, rate=rate, dt=dt, timestamps=timestamps, q0=q0)
         p = self._prepare(gyr, acc, mag, rate, dt, timestamps, q0)
-        fwd = _result(*self._core.run(p.gyr, p.acc, p.mag, p.dt, p.q0), p.gap, self.frame)
+        res = _offline(self, p, self.offline)
         self._nominal, self._last_time = p.nominal, p.last_time
-        back = self._initial.copy()
-        # Backward step j goes from forward sample N−j to N−1−j: the rate of interval N−j,
-        # corrected by the forward pass's final bias estimate (the backward pass starts where
-        # the forward one knows most).
-        b_end = fwd.bias[-1] if len(fwd.bias) else np.zeros(3)
-        g = np.ascontiguousarray(-np.roll((p.gyr - b_end)[::-1], 1, axis=0))
-        d = p.dt if len(p.dt) == 1 else np.ascontiguousarray(np.roll(p.dt[::-1], 1))
-        m = None if p.mag is None else np.ascontiguousarray(p.mag[::-1])
-        qb, bb, _ = back.run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)
-        qb, bb = qb[::-1], bb[::-1]
-        s = np.where(np.sum(fwd.quat * qb, axis=1) < 0, -1.0, 1.0)[:, None]
-        q = fwd.quat + s * qb
-        nq = np.linalg.norm(q, axis=1)[:, None]
-        # Two estimates half a turn apart have no mean: keep the forward one there.
-        fwd.quat = np.ascontiguousarray(np.where(nq > 1e-9, q / np.where(nq > 1e-9, nq, 1.0), fwd.quat))
-        fwd.bias = np.ascontiguousarray(0.5 * (fwd.bias + b_end - bb))
-        return fwd
+        return res
 
     def update(
         self,
@@ -374,6 +367,297 @@ def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str)
         gap=gap,
         frame=frame,
     )
+
+
+# ----- the offline (non-causal) pipeline --------------------------------------------------------
+#: Filters with their own rest and magnetic-disturbance detectors.
+_DETECTORS = ("complementary", "kalman")
+#: Largest span, in time constants, of one block of the exponential sums (e^500 stays finite).
+_BLOCK_TAUS = 500.0
+
+
+def _causal_exp_sum(x: F64, t: F64, tau: float) -> F64:
+    """``F_n = Σ_{k≤n} exp(−(t_n − t_k)/τ)·x_k`` along the last axis, exact for any sample times.
+
+    Blockwise cumulative sums (each block spans at most ``_BLOCK_TAUS`` time constants, so the
+    scaled terms stay finite), with each block's last value carried into the next. Rows of a
+    C-contiguous ``(k, N)`` array are summed at memory speed."""
+    out = np.empty_like(x)
+    n = x.shape[-1]
+    start = 0
+    carry: F64 | None = None
+    t_prev = 0.0
+    while start < n:
+        end = max(int(np.searchsorted(t, t[start] + _BLOCK_TAUS * tau, side="right")), start + 1)
+        e = np.exp((t[start:end] - t[start]) / tau)
+        c = np.cumsum(x[..., start:end] * e, axis=-1)
+        c /= e
+        if carry is not None:
+            c += carry[..., None] * np.exp(-(t[start:end] - t_prev) / tau)
+        out[..., start:end] = c
+        carry, t_prev, start = c[..., -1], float(t[end - 1]), end
+    return out
+
+
+def _two_sided_exp_sum(x: F64, t: F64, tau: float) -> F64:
+    """``Σ_k exp(−|t_n − t_k|/τ)·x_k`` along the last axis: the forward and the backward sums
+    (the sample itself once)."""
+    back = _causal_exp_sum(np.ascontiguousarray(x[..., ::-1]), -t[::-1], tau)[..., ::-1]
+    out = _causal_exp_sum(x, t, tau)
+    out += back
+    out -= x
+    return out
+
+
+def _smooth(x: F64, w: F64, t: F64, tau: float, order: int = 2, degree: int = 1) -> F64:
+    """Zero-phase weighted local regression of ``x`` (N, ...) with the kernel ``K``: the
+    two-sided exponential of time constant ``tau`` applied ``order`` times.
+
+    ``degree=0`` is the normalised convolution ``K(w·x)/K(w)``; ``degree=1`` fits a straight
+    line about each sample (local linear regression), which follows a linear trend (a residual
+    gyroscope bias) without lag at the ends of the recording and across gaps. Samples of weight
+    0 (missing, disturbed) do not count; near the ends and around gaps the fit uses what is
+    there, with no transient. NaN where no sample has weight.
+    """
+    n = len(x)
+    xs = np.where(w.reshape((-1,) + (1,) * (x.ndim - 1)) > 0, x, 0.0).reshape(n, -1).T  # (k, N)
+    k = xs.shape[0]
+    tc = (t - 0.5 * (t[0] + t[-1])) / tau  # centred, in time constants: moments stay well scaled
+    rows = [w[None, :], w * xs]
+    if degree:
+        wt = w * tc
+        rows += [wt[None, :], (wt * tc)[None, :], wt * xs]
+    m = np.ascontiguousarray(np.concatenate(rows, axis=0))
+    for _ in range(order):
+        m = _two_sided_exp_sum(m, t, tau)
+    s0, t0 = m[:1], m[1 : 1 + k]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        safe0 = np.where(s0 > 0, s0, 1.0)
+        mean = np.where(s0 > 0, t0 / safe0, np.nan)
+        if not degree:
+            out = mean
+        else:
+            # Moments about each sample's own time: Σ K w (t_k − t_n)^j.
+            s1 = m[1 + k : 2 + k] - tc * s0
+            s2 = m[2 + k : 3 + k] - 2.0 * tc * m[1 + k : 2 + k] + tc * tc * s0
+            t1 = m[3 + k :] - tc * t0
+            det = s0 * s2 - s1 * s1
+            ok = det > 1e-9 * s0 * np.maximum(s2, 1e-300 * s0)
+            line = (s2 * t0 - s1 * t1) / np.where(ok, det, 1.0)
+            # Too little spread in time for a slope (a lone sample): the weighted mean.
+            out = np.where(ok, line, mean)
+    return np.asarray(out.T.reshape(x.shape), np.float64)
+
+
+def _runs(mask: _B) -> list[tuple[int, int]]:
+    """``[start, end)`` index pairs of the runs of True in ``mask``."""
+    m = np.concatenate([[False], mask, [False]])
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+def _tilt_to_vertical(v: F64) -> F64:
+    """The smallest rotations turning the directions ``v`` (N, 3) to +z (ENU up)."""
+    n = np.linalg.norm(v, axis=1)
+    u = v / np.where(n > 0, n, 1.0)[:, None]
+    q = np.stack([1.0 + u[:, 2], u[:, 1], -u[:, 0], np.zeros(len(u))], axis=1)
+    qn = np.linalg.norm(q, axis=1)
+    flip = ~(qn > 1e-9)
+    q[flip] = [0.0, 1.0, 0.0, 0.0]
+    qn[flip] = 1.0
+    return q / qn[:, None]
+
+
+def _rz(angle: F64) -> F64:
+    z = np.zeros_like(angle)
+    return np.stack([np.cos(angle / 2), z, z, np.sin(angle / 2)], axis=1)
+
+
+@dataclass
+class OfflineSettings:
+    """Settings of the offline (``causal=False``) estimate; times in seconds.
+
+    Attributes
+    ----------
+    tau_acc : float
+        Time constant of each of the ``order`` two-sided exponential smoothers of the
+        accelerometer in the almost-inertial frame (default 1.5).
+    tau_mag : float
+        The same for the heading disagreement angle (default 9: with the bias known from the
+        rest phases, the integrated gyroscope holds the heading well over tens of seconds).
+    order : int
+        Passes of the two-sided exponential kernel, 1 to 3 (default 2: a smooth bell-shaped
+        kernel).
+    degree : int
+        1 (default): local linear regression, which follows a trend (a residual bias) to the
+        ends of the recording and across gaps; 0: the weighted mean.
+    rest_margin : float
+        Time trimmed from both ends of each rest phase before its mean gyroscope reading is taken
+        as the bias (default 0.3).
+    rest_min : float
+        Shortest rest phase (after trimming) used for the bias (default 0.5).
+    disturbed_weight : float
+        Weight, relative to an undisturbed reading, of a magnetometer reading that both passes
+        flagged as disturbed (default 1e-4: such readings count only when there is nothing else
+        within many time constants).
+    robust_iter : int
+        Reweighting iterations of the heading (default 4; 0 trusts the flags alone).
+    robust_sigma : float
+        Scale of the Cauchy weights ``1/(1 + (r/σ)²)`` on each reading's disagreement ``r`` with
+        the smoothed heading, rad (default 0.03 ≈ 1.7°).
+
+    The defaults were chosen on the 11 BROAD trials of the development set (mean total RMSE
+    9D 1.61°, 6D 1.59°; offlineVQF 1.94° / 1.60°), one set for all trials.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n = 1000
+    >>> gyr = np.tile([0.0, 0.0, 0.01], (n, 1))  # a bias of 0.01 rad/s, at rest
+    >>> acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    >>> f = ComplementaryFilter()
+    >>> f.offline.tau_mag = 12.0  # a longer heading window
+    >>> res = f.run(gyr, acc, rate=100.0, causal=False)
+    >>> bool(np.allclose(res.bias, [0.0, 0.0, 0.01], atol=1e-4))  # from the start on
+    True
+    >>> bool(np.degrees(abs(res.euler()[:, 0])).max() < 0.01)  # so the heading holds
+    True
+    """
+
+    tau_acc: float = 1.5
+    tau_mag: float = 9.0
+    order: int = 2
+    degree: int = 1
+    rest_margin: float = 0.3
+    rest_min: float = 0.5
+    disturbed_weight: float = 1e-4
+    robust_iter: int = 4
+    robust_sigma: float = 0.03
+
+
+def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
+    """The offline estimate of a whole recording (see :meth:`_Filter.run`, ``causal=False``)."""
+    from imuflow.rotation import multiply, rotate
+
+    for name in ("tau_acc", "tau_mag", "robust_sigma"):
+        v = getattr(o, name)
+        if not (np.isfinite(v) and v > 0):
+            raise ImuflowError(f"Expected `offline.{name}` to be a positive number, got {v!r}.")
+    if o.order not in (1, 2, 3) or o.degree not in (0, 1) or o.robust_iter < 0:
+        raise ImuflowError(
+            f"Expected `offline.order` in 1..3, `offline.degree` 0 or 1 and `offline.robust_iter` ≥ 0, "
+            f"got {o.order!r}, {o.degree!r}, {o.robust_iter!r}."
+        )
+    n = len(p.gyr)
+    fwd = _result(*f._core.run(p.gyr, p.acc, p.mag, p.dt, p.q0), p.gap, f.frame)
+    if n < 3:
+        return fwd
+    # The passes that detect rest and disturbances: the filter's own, or for a filter without
+    # those detectors the ComplementaryFilter's with default settings.
+    if f._kind in _DETECTORS:
+        detectors = f._initial
+    else:
+        detectors = _core.FilterCore("complementary", [], f.frame)
+        flags_f = detectors.copy().run(p.gyr, p.acc, p.mag, p.dt, p.q0)[2]
+        fwd.rest, fwd.mag_rejected = (flags_f & _REST) != 0, (flags_f & _MAG) != 0
+    # Backward pass: step j goes from forward sample N−j to N−1−j, with the rate of interval N−j.
+    back = detectors.copy()
+    g = np.ascontiguousarray(-np.roll(p.gyr[::-1], 1, axis=0))
+    d = p.dt if len(p.dt) == 1 else np.ascontiguousarray(np.roll(p.dt[::-1], 1))
+    m = None if p.mag is None else np.ascontiguousarray(p.mag[::-1])
+    _, bb, flags_b = back.run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)
+    bb, flags_b = -bb[::-1], flags_b[::-1]
+    rest = fwd.rest | ((flags_b & _REST) != 0)
+    # Sample times (s) from the first sample.
+    t = np.asarray(np.arange(n) * float(p.dt[0]) if len(p.dt) == 1 else np.cumsum(p.dt) - p.dt[0], np.float64)
+    # Gyroscope bias: the mean reading of every rest phase, interpolated linearly over time.
+    centres, means = [], []
+    for s, e in _runs(rest):
+        keep = (t[s:e] >= t[s] + o.rest_margin) & (t[s:e] <= t[e - 1] - o.rest_margin)
+        keep &= np.isfinite(p.gyr[s:e]).all(axis=1)
+        ts, seg = t[s:e][keep], p.gyr[s:e][keep]
+        if not len(ts) or ts[-1] - ts[0] < o.rest_min:
+            continue
+        centres.append(float(np.mean(ts)))
+        means.append(np.mean(seg, axis=0))
+    if centres:
+        mu = np.array(means)
+        bias = np.stack([np.interp(t, centres, mu[:, k]) for k in range(3)], axis=1)
+    elif f._kind == "kalman":
+        bias = 0.5 * (fwd.bias + bb)
+    else:
+        # No rest phase: the bias as the KalmanFilter estimates it in motion (gravity observes
+        # the horizontal axes, the field the vertical one), averaged over both directions.
+        kf = _core.FilterCore("kalman", [], "ENU")
+        b_f = kf.copy().run(p.gyr, p.acc, p.mag, p.dt, None)[1]
+        b_b = kf.copy().run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)[1]
+        bias = 0.5 * (b_f - b_b[::-1])
+    # Strapdown integration with that bias, into an almost-inertial frame.
+    q0 = np.array([1.0, 0.0, 0.0, 0.0])
+    gyro = _core.FilterCore("gyro", [], "ENU")
+    q3, _, _ = gyro.run(np.ascontiguousarray(p.gyr - bias), p.acc, None, p.dt, q0)
+    # Tilt: the specific force in that frame, smoothed (zero phase), made vertical.
+    acc_ok = np.isfinite(p.acc).all(axis=1) & (np.linalg.norm(np.nan_to_num(p.acc), axis=1) > 0)
+    acc_i = rotate(q3, np.where(acc_ok[:, None], p.acc, 0.0))
+    acc_s = _smooth(acc_i, acc_ok.astype(float), t, o.tau_acc, o.order, o.degree)
+    bad = ~np.isfinite(acc_s).all(axis=1)
+    acc_s[bad] = [0.0, 0.0, 1.0]
+    q6 = multiply(_tilt_to_vertical(acc_s), q3)
+    q = q6
+    mag_rej = np.ones(n, dtype=bool)
+    if p.mag is not None:
+        mag_ok: _B = np.asarray(np.isfinite(p.mag).all(axis=1))
+        m_e = rotate(q6, np.where(mag_ok[:, None], p.mag, 0.0))
+        horiz = np.hypot(m_e[:, 0], m_e[:, 1])
+        mag_ok &= horiz > 1e-9 * np.maximum(np.linalg.norm(m_e, axis=1), 1e-300)
+        if mag_ok.any():
+            # The disagreement angle δ (field's horizontal direction from north), averaged as a
+            # unit vector (no unwrapping, so no 2π slips where the field is disturbed).
+            u = m_e[:, :2] / np.where(mag_ok, horiz, 1.0)[:, None]
+            # Disturbed where either pass rejected the field (each detects the disturbance only
+            # some time after its onset in its own direction of time).
+            disturbed = fwd.mag_rejected | ((flags_b & _MAG) != 0)
+            w = np.where(mag_ok, np.where(disturbed, o.disturbed_weight, 1.0), 0.0)
+            u_s = _smooth(u, w, t, o.tau_mag, o.order, o.degree)
+            # Iteratively reweighted (Cauchy weights on the residual angle): readings that disagree
+            # with the smoothed heading, as near a magnet the flags missed, lose their weight.
+            for _ in range(o.robust_iter):
+                r = np.arctan2(u[:, 0] * u_s[:, 1] - u[:, 1] * u_s[:, 0], np.sum(u * u_s, axis=1))
+                w2 = w / (1.0 + (np.nan_to_num(r) / o.robust_sigma) ** 2)
+                u_s = _smooth(u, w2, t, o.tau_mag, o.order, o.degree)
+            ok = np.isfinite(u_s).all(axis=1) & (np.hypot(u_s[:, 0], u_s[:, 1]) > 0)
+            delta = np.arctan2(u_s[:, 0], u_s[:, 1])
+            delta = np.interp(np.arange(n), np.flatnonzero(ok), np.unwrap(delta[ok]))
+            q = multiply(_rz(delta), q6)
+            mag_rej = ~mag_ok | disturbed
+    elif p.q0 is not None:
+        # 6D: the heading is free; start at q0's (q0 is in the output frame).
+        c = _enu_to(f.frame)
+        q0e = multiply(c * np.array([1.0, -1.0, -1.0, -1.0]), p.q0 / np.linalg.norm(p.q0))
+        rel = multiply(q0e, q[0] * np.array([1.0, -1.0, -1.0, -1.0]))
+        q = multiply(_rz(np.full(n, 2.0 * np.arctan2(rel[3], rel[0]))), q)
+    q = q / np.linalg.norm(q, axis=1)[:, None]
+    fwd.quat = np.ascontiguousarray(_from_enu(q, f.frame))
+    fwd.bias = np.ascontiguousarray(bias)
+    fwd.rest = rest
+    fwd.mag_rejected = mag_rej
+    return fwd
+
+
+def _enu_to(frame: str) -> F64:
+    """The rotation from ENU to ``frame`` as the Rust core applies it: a level sensor's orientation."""
+    level = _core.FilterCore("gyro", [], frame)
+    c, _, _ = level.run(np.zeros((1, 3)), np.array([[0.0, 0.0, 9.81]]), None, np.array([1.0]), None)
+    return np.asarray(c[0])
+
+
+def _from_enu(q: F64, frame: str) -> F64:
+    """Quaternions sensor → ENU expressed sensor → ``frame``."""
+    if frame == "ENU":
+        return q
+    from imuflow.rotation import multiply
+
+    return multiply(_enu_to(frame), q)
 
 
 class GyroIntegrator(_Filter):
@@ -575,37 +859,50 @@ class KalmanFilter(_Filter):
 
     Nominal orientation and bias; error state ``[δθ, δb]`` (sensor-frame attitude error,
     Markley 2003). The accelerometer's direction corrects the tilt (noise inflated when ``|a|``
-    departs from g) and neither the heading nor the bias about the vertical, which gravity cannot
-    observe; the magnetometer corrects only the heading (its gain is projected on the vertical,
-    so it never changes the tilt), and fields whose norm (±10 %) or dip (±10°) depart
-    from the learned reference are rejected. Noise densities make it rate independent; the
-    steady-state tilt time constant is about ``acc_noise/gyr_noise`` s.
+    departs from g, optionally gated) and neither the heading nor the bias about the vertical,
+    which gravity cannot observe; the magnetometer corrects only the heading (its gain is
+    projected on the vertical, so it never changes the tilt), and fields whose norm (±10 %) or
+    dip (±10°) depart from the learned reference are rejected. At rest (detected as in
+    :class:`ComplementaryFilter`) a zero-rate update — the gyroscope reads the bias — estimates
+    the bias about all three axes, the vertical one included. Noise densities make it rate
+    independent; the steady-state tilt time constant is about ``acc_noise/gyr_noise`` s.
 
     Parameters
     ----------
     gyr_noise : float
-        Gyroscope noise density, rad/s/√Hz (default 0.005).
+        Gyroscope noise density of the prediction, rad/s/√Hz (default 0.005).
     acc_noise : float
-        Accelerometer direction noise density, 1/√Hz (default 0.03: tilt τ ≈ 6 s at rest; it
-        grows with ``| |a| − g |`` by ``acc_inflation``, default 1e4 on the variance).
+        Accelerometer direction noise density, 1/√Hz (default 0.04: tilt τ ≈ 8 s; it grows
+        with ``| |a| − g |`` by ``acc_inflation``, default 1e5 on the variance).
     mag_noise : float
-        Heading noise density, rad/√Hz (default 0.045: heading τ ≈ 9 s).
+        Heading noise density, rad/√Hz (default 0.1: heading τ ≈ 20 s).
     bias_noise : float
         Bias random walk, rad/s/√s (default 2e-5).
     frame : {"ENU", "NED", "NWU"}
+    rest_detection : bool
+        Rest detection and the zero-rate update (default on).
+    acc_gate : float or None
+        Skip the accelerometer update when ``| |a| − 9.81 |`` exceeds this (m/s²); default off
+        (the inflation already discounts such samples).
     **advanced : float
+        ``rest_gyr_noise`` (rad/s/√Hz, default 0.001: the gyroscope's white noise at rest),
+        ``rest_th_gyr`` (rad/s), ``rest_th_acc`` (m/s²), ``rest_min_t``, ``rest_tau`` (s),
         ``bias_init`` (rad/s), ``bias_clip`` (rad/s), ``gravity``, ``acc_inflation``,
         ``mag_norm_th``, ``mag_dip_th`` (rad), ``mag_ref_tau`` (s).
+
+    Accuracy on the 11 BROAD trials (mean total RMSE, ``python benches/broad_accuracy.py
+    --filters kalman``): 9D 2.77°, 6D 2.54° (before rest detection and these defaults: 3.73° /
+    7.14°).
 
     Examples
     --------
     >>> import numpy as np
     >>> n = 3000
-    >>> gyr = np.tile([0.01, -0.01, 0.0], (n, 1))  # bias, at rest
+    >>> gyr = np.tile([0.01, -0.01, 0.005], (n, 1))  # bias, at rest
     >>> acc = np.tile([0.0, 0.0, 9.81], (n, 1))
     >>> res = KalmanFilter().run(gyr, acc, rate=100.0)
-    >>> bool(np.allclose(res.bias[-1, :2], [0.01, -0.01], atol=1e-3))
-    True
+    >>> bool(res.rest[-1]), bool(np.allclose(res.bias[-1], [0.01, -0.01, 0.005], atol=1e-3))
+    (True, True)
     """
 
     _kind = "kalman"
@@ -613,13 +910,20 @@ class KalmanFilter(_Filter):
     def __init__(
         self,
         gyr_noise: float = 0.005,
-        acc_noise: float = 0.03,
-        mag_noise: float = 0.045,
+        acc_noise: float = 0.04,
+        mag_noise: float = 0.1,
         bias_noise: float = 2e-5,
         frame: str = "ENU",
+        *,
+        rest_detection: bool = True,
+        acc_gate: float | None = None,
         **advanced: float,
     ) -> None:
         s = {"gyr_noise": gyr_noise, "acc_noise": acc_noise, "mag_noise": mag_noise, "bias_noise": bias_noise}
+        if not rest_detection:
+            s["rest_detection"] = 0.0
+        if acc_gate is not None:
+            s["acc_gate"] = acc_gate
         s.update(advanced)
         super().__init__(frame, **s)
 
@@ -685,5 +989,6 @@ __all__ = [
     "KalmanFilter",
     "Madgwick",
     "Mahony",
+    "OfflineSettings",
     "run_many",
 ]
