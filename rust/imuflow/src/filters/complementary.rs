@@ -470,6 +470,8 @@ impl Default for Complementary {
 }
 
 impl Filter for Complementary {
+    const BLOCK_INPUTS: bool = true;
+
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
         let gyr_ok = gyr.iter().all(|x| x.is_finite());
         let acc_ok = acc.iter().all(|x| x.is_finite());

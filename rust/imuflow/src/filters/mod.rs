@@ -44,6 +44,10 @@ pub const GYR_MISSING: u8 = 8;
 /// An orientation filter processing one sample at a time (all vectors in the sensor frame,
 /// orientation sensor → ENU).
 pub trait Filter: Clone + Send + Sync {
+    /// Whether [`run`] should convert the input rows a block at a time before the updates
+    /// (a performance choice, measured per filter with the filter_speed example; results are
+    /// identical either way).
+    const BLOCK_INPUTS: bool = false;
     /// Processes one sample: `gyr` rad/s, `acc` m/s², `mag` any unit (`None` in 6D mode),
     /// `dt` seconds since the previous sample. Missing rows are NaN. Returns the flag bits.
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8;
@@ -211,7 +215,6 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
     }
     let saved = f.clone();
     let mut inf = false;
-    let big = |v: &Vec3| v[0].abs().max(v[1].abs()).max(v[2].abs()) == f64::INFINITY;
     let n = job.gyr.len();
     let mut out =
         Output { quat: Vec::with_capacity(n), bias: Vec::with_capacity(n), flags: Vec::with_capacity(n) };
@@ -233,31 +236,90 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
             start = 1;
         }
     }
-    for i in start..n {
-        let dt = match job.dt {
-            Dt::Fixed(d) => d,
-            Dt::PerSample(d) => d[i],
-        };
-        inf |= big(&job.gyr[i]) | big(&job.acc[i]);
-        let g = Vector3::from(job.gyr[i]);
-        let a = Vector3::from(job.acc[i]);
-        let flags = match job.mag {
-            Some(m) => {
-                inf |= big(&m[i]);
-                f.update(&g, &a, Some(&Vector3::from(m[i])), dt)
-            }
-            None => f.update(&g, &a, None, dt),
-        };
-        out.quat.push(row(&frame.out(&f.quat())));
-        let b = f.bias();
-        out.bias.push([b.x, b.y, b.z]);
-        out.flags.push(flags);
+    if F::BLOCK_INPUTS {
+        // Rows are converted to `Vector3`s a block at a time, well before the filter reads
+        // them: for the complementary filter, a copy made just before each call (for the
+        // `&Vector3` arguments) is read back while its stores are still in flight, which cost
+        // ~30 ns/sample (filter_speed example); for the smaller filters the per-row copy is cheaper.
+        run_blocked(f, job, frame, &mut out, start, &mut inf);
+    } else {
+        for i in start..n {
+            let dt = match job.dt {
+                Dt::Fixed(d) => d,
+                Dt::PerSample(d) => d[i],
+            };
+            inf |= big(&job.gyr[i]) | big(&job.acc[i]);
+            let g = Vector3::from(job.gyr[i]);
+            let a = Vector3::from(job.acc[i]);
+            let flags = match job.mag {
+                Some(m) => {
+                    inf |= big(&m[i]);
+                    f.update(&g, &a, Some(&Vector3::from(m[i])), dt)
+                }
+                None => f.update(&g, &a, None, dt),
+            };
+            push(f, frame, &mut out, flags);
+        }
     }
     if inf {
         *f = saved;
         check_job(job, true)?;
     }
     Ok(out)
+}
+
+#[inline(always)]
+fn big(v: &Vec3) -> bool {
+    v[0].abs().max(v[1].abs()).max(v[2].abs()) == f64::INFINITY
+}
+
+#[inline(always)]
+fn push<F: Filter>(f: &F, frame: Frame, out: &mut Output, flags: u8) {
+    out.quat.push(row(&frame.out(&f.quat())));
+    let b = f.bias();
+    out.bias.push([b.x, b.y, b.z]);
+    out.flags.push(flags);
+}
+
+/// The loop of [`run`] from sample `start`, with the rows converted a block at a time.
+fn run_blocked<F: Filter>(
+    f: &mut F,
+    job: &Job<'_>,
+    frame: Frame,
+    out: &mut Output,
+    start: usize,
+    inf: &mut bool,
+) {
+    let n = job.gyr.len();
+    const BLOCK: usize = 64;
+    let mut gb = [Vector3::zeros(); BLOCK];
+    let mut ab = [Vector3::zeros(); BLOCK];
+    let mut mb = [Vector3::zeros(); BLOCK];
+    let mut base = start;
+    while base < n {
+        let end = (base + BLOCK).min(n);
+        for (k, i) in (base..end).enumerate() {
+            *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
+            gb[k] = Vector3::from(job.gyr[i]);
+            ab[k] = Vector3::from(job.acc[i]);
+        }
+        if let Some(m) = job.mag {
+            for (k, i) in (base..end).enumerate() {
+                *inf |= big(&m[i]);
+                mb[k] = Vector3::from(m[i]);
+            }
+        }
+        for (k, i) in (base..end).enumerate() {
+            let dt = match job.dt {
+                Dt::Fixed(d) => d,
+                Dt::PerSample(d) => d[i],
+            };
+            let mag = if job.mag.is_some() { Some(&mb[k]) } else { None };
+            let flags = f.update(&gb[k], &ab[k], mag, dt);
+            push(f, frame, out, flags);
+        }
+        base = end;
+    }
 }
 
 /// Runs a copy of `template` (in its current state) over each recording, in parallel on the
@@ -343,6 +405,32 @@ mod tests {
         assert!((renorm(q).norm() - 1.0).abs() < 4e-16);
         let far = Quaternion::new(2.0, 0.0, 0.0, 0.0);
         assert!((renorm(far).norm() - 1.0).abs() < 4e-16);
+    }
+
+    #[test]
+    fn blocked_driver_is_bit_identical_in_any_chunking() {
+        // Block boundaries (64 rows) must not matter: one run equals runs of 1 and of 100 rows.
+        let n = 300;
+        let gyr: Vec<Vec3> = (0..n).map(|i| [(i as f64 * 0.1).sin(), 0.3, -0.2]).collect();
+        let acc: Vec<Vec3> = (0..n).map(|i| [0.1 * (i as f64).cos(), 0.2, 9.8]).collect();
+        let mag: Vec<Vec3> = (0..n).map(|i| [0.5 * (i as f64 * 0.3).sin(), 20.0, -40.0]).collect();
+        let job = |a: usize, b: usize| Job {
+            gyr: &gyr[a..b],
+            acc: &acc[a..b],
+            mag: Some(&mag[a..b]),
+            dt: Dt::Fixed(0.01),
+            q0: None,
+        };
+        let mut f = Complementary::default();
+        let whole = run(&mut f, &job(0, n), Frame::Enu).unwrap();
+        for chunk in [1, 100] {
+            let mut g = Complementary::default();
+            let mut quat = Vec::new();
+            for a in (0..n).step_by(chunk) {
+                quat.extend(run(&mut g, &job(a, (a + chunk).min(n)), Frame::Enu).unwrap().quat);
+            }
+            assert_eq!(quat, whole.quat, "chunks of {chunk}");
+        }
     }
 
     #[test]
