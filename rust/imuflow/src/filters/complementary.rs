@@ -334,12 +334,13 @@ impl Complementary {
             // `tilt_quat(a_e)` is `(|a| + a_z, a_y, −a_x, 0)` normalised; normalising the product
             // with `q_acc` instead needs one square root and one division on this dependency
             // chain instead of two of each (measurably faster; equal to rounding).
+            // c ⊗ q_acc with c = (w, a_y, −a_x, 0), written out (c has no z part).
             let (c, q) = ((w, a_e.y, -a_e.x), self.q_acc);
             let p = Quaternion::new(
                 c.0 * q.w - c.1 * q.i - c.2 * q.j,
-                c.0 * q.i + c.1 * q.w - c.2 * q.k,
-                c.0 * q.j + c.1 * q.k + c.2 * q.w,
-                c.0 * q.k - c.1 * q.j + c.2 * q.i,
+                c.0 * q.i + c.1 * q.w + c.2 * q.k,
+                c.0 * q.j - c.1 * q.k + c.2 * q.w,
+                c.0 * q.k + c.1 * q.j - c.2 * q.i,
             );
             self.q_acc = p * (1.0 / p.norm());
         } else {
