@@ -7,16 +7,16 @@ per-sample cost does not depend on the length). Never part of the tests; asserts
 Where the time goes (``perf`` on ``cargo run --release -p imuflow --example filter_speed [NAME]``,
 which times the core loops alone on the same kind of noisy data, and its ``run:`` lines, the whole
 Rust driver): each update is one long dependency chain (latency-bound, not throughput-bound;
-the portable x86-64 build has no FMA). ComplementaryFilter: the tilt step (rotate the
-filtered specific force, one square root, a quaternion product, one normalisation) is the
-longest chain; 6D costs ~58 ns/sample in the core loop, the heading step adds ~55 and the
-magnetic-disturbance bookkeeping ~23 (field norm and dip per sample); the driver (checks,
-output vectors) adds ~45 for this filter. No libm call remains in its loop (``asin``/``atan2``
-were replaced by ``fastmath::atan2``). The Kalman filter's covariance products dominate its
-update (the measurement updates use the zero bias half of H: 6×3 products). Mahony: two
-quaternion products and one rotation on the chain. From Python, preparing the inputs and
-wrapping the outputs adds a few ns per sample; ``run_many`` scales ~1.9× on 2 free cores (much
-less when another process shares them).
+the portable x86-64 build has no FMA). ComplementaryFilter: the tilt step (rotate the filtered
+specific force, one square root, a quaternion product, one normalisation) is the longest chain;
+6D costs ~58 ns/sample in the core loop, the heading step adds ~55 and the magnetic-disturbance
+bookkeeping ~23 (field norm and dip per sample); the driver (checks, output vectors) adds ~15-20
+(~45 before the input rows were converted in blocks). No libm call remains in its loop
+(``asin``/``atan2`` were replaced by ``fastmath::atan2``). The Kalman filter's covariance
+products dominate its update (the measurement updates use the zero bias half of H: 6×3
+products). Mahony: two quaternion products and one rotation on the chain. From Python,
+preparing the inputs and wrapping the outputs adds a few ns per sample; ``run_many`` scales
+~1.9× on 2 free cores (much less when another process shares them).
 
 Usage::
 
