@@ -20,9 +20,10 @@
 //! and magnetic-disturbance rejection (field norm or dip departing from a learned reference;
 //! a new homogeneous field is adopted after `mag_new_time` of consistent readings in motion).
 
+use super::rest::{RestDetector, RestThresholds};
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, exp_step, gain, initial, renorm,
-    state_len, unknown,
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_step, gain, initial,
+    renorm, state_len, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
@@ -220,10 +221,7 @@ pub struct Complementary {
     acc_lp1: Vector3<f64>,
     acc_lp_init: bool,
     bias: Vector3<f64>,
-    rest_gyr: Vector3<f64>,
-    rest_acc: Vector3<f64>,
-    rest_init: bool,
-    rest_t: f64,
+    rest: RestDetector,
     k_mag_init: f64,
     mag_ref: [f64; 2],
     mag_cur: [f64; 2],
@@ -249,10 +247,7 @@ impl Complementary {
             acc_lp1: Vector3::zeros(),
             acc_lp_init: false,
             bias: Vector3::zeros(),
-            rest_gyr: Vector3::zeros(),
-            rest_acc: Vector3::zeros(),
-            rest_init: false,
-            rest_t: 0.0,
+            rest: RestDetector::default(),
             k_mag_init: 1.0,
             mag_ref: [0.0; 2],
             mag_cur: [0.0; 2],
@@ -289,19 +284,13 @@ impl Complementary {
 
     fn rest_update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dt: f64) -> bool {
         let s = &self.settings;
-        if !self.rest_init {
-            self.rest_gyr = *gyr;
-            self.rest_acc = *acc;
-            self.rest_init = true;
-        }
-        let k = self.gains.rest;
-        self.rest_gyr += (gyr - self.rest_gyr) * k;
-        self.rest_acc += (acc - self.rest_acc) * k;
-        let still = (gyr - self.rest_gyr).norm_squared() <= s.rest_th_gyr * s.rest_th_gyr
-            && (acc - self.rest_acc).norm_squared() <= s.rest_th_acc * s.rest_th_acc
-            && self.rest_gyr.amax() <= s.bias_clip;
-        self.rest_t = if still { self.rest_t + dt } else { 0.0 };
-        self.rest_t >= s.rest_min_t
+        let th = RestThresholds {
+            gyr: s.rest_th_gyr,
+            acc: s.rest_th_acc,
+            bias_clip: s.bias_clip,
+            min_t: s.rest_min_t,
+        };
+        self.rest.update(gyr, acc, dt, self.gains.rest, &th)
     }
 
     /// Tilt correction; returns whether it was applied.
@@ -457,13 +446,6 @@ impl Complementary {
     }
 }
 
-/// The dip angle of a field vector (rad, positive up): `atan2(z, |(x, y)|)`, equal to
-/// `asin(z/|m|)` to a few ulp and, with [`fastmath::atan2`], much cheaper than libm's `asin`.
-#[inline]
-fn dip(m: &Vector3<f64>) -> f64 {
-    fastmath::atan2(m.z, (m.x * m.x + m.y * m.y).sqrt())
-}
-
 impl Default for Complementary {
     fn default() -> Self {
         Complementary::new(ComplementarySettings::default())
@@ -514,7 +496,7 @@ impl Filter for Complementary {
             flags |= REST;
             if self.settings.bias_estimation != 0.0 {
                 let clip = self.settings.bias_clip;
-                self.bias += (self.rest_gyr - self.bias) * self.gains.bias_rest;
+                self.bias += (self.rest.gyr_lp - self.bias) * self.gains.bias_rest;
                 self.bias = self.bias.map(|b| b.clamp(-clip, clip));
             }
         }
@@ -561,10 +543,10 @@ impl Filter for Complementary {
         s.extend_from_slice(self.acc_lp.as_slice());
         s.push(b(self.acc_lp_init));
         s.extend_from_slice(self.bias.as_slice());
-        s.extend_from_slice(self.rest_gyr.as_slice());
-        s.extend_from_slice(self.rest_acc.as_slice());
-        s.push(b(self.rest_init));
-        s.push(self.rest_t);
+        s.extend_from_slice(self.rest.gyr_lp.as_slice());
+        s.extend_from_slice(self.rest.acc_lp.as_slice());
+        s.push(b(self.rest.init));
+        s.push(self.rest.t);
         s.push(self.k_mag_init);
         s.extend_from_slice(&self.mag_ref);
         s.extend_from_slice(&self.mag_cur);
@@ -588,10 +570,10 @@ impl Filter for Complementary {
         self.acc_lp = v3(&mut next);
         self.acc_lp_init = next() != 0.0;
         self.bias = v3(&mut next);
-        self.rest_gyr = v3(&mut next);
-        self.rest_acc = v3(&mut next);
-        self.rest_init = next() != 0.0;
-        self.rest_t = next();
+        self.rest.gyr_lp = v3(&mut next);
+        self.rest.acc_lp = v3(&mut next);
+        self.rest.init = next() != 0.0;
+        self.rest.t = next();
         self.k_mag_init = next();
         self.mag_ref = [next(), next()];
         self.mag_cur = [next(), next()];

@@ -22,9 +22,10 @@
 //!
 //! The steady-state tilt time constant is about `σ_a/σ_g` seconds and the heading one `σ_m/σ_g`.
 
+use super::rest::{RestDetector, RestThresholds};
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, exp_step, gain, initial, renorm,
-    state_len, unknown,
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_step, gain, initial,
+    renorm, state_len, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
@@ -162,10 +163,7 @@ pub struct Kalman {
     p: Matrix6<f64>,
     mag_ref: [f64; 2],
     initialised: bool,
-    rest_gyr: Vector3<f64>,
-    rest_acc: Vector3<f64>,
-    rest_init: bool,
-    rest_t: f64,
+    rest: RestDetector,
 }
 
 const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1 + 3 + 3 + 1 + 1;
@@ -184,10 +182,7 @@ impl Kalman {
             p: Matrix6::zeros(),
             mag_ref: [0.0; 2],
             initialised: false,
-            rest_gyr: Vector3::zeros(),
-            rest_acc: Vector3::zeros(),
-            rest_init: false,
-            rest_t: 0.0,
+            rest: RestDetector::default(),
         };
         k.reset_covariance(0.05);
         k
@@ -234,19 +229,13 @@ impl Kalman {
         if s.rest_detection == 0.0 {
             return false;
         }
-        if !self.rest_init {
-            self.rest_gyr = *gyr;
-            self.rest_acc = *acc;
-            self.rest_init = true;
-        }
-        let k = gain(dt, s.rest_tau);
-        self.rest_gyr += (gyr - self.rest_gyr) * k;
-        self.rest_acc += (acc - self.rest_acc) * k;
-        let still = (gyr - self.rest_gyr).norm_squared() <= s.rest_th_gyr * s.rest_th_gyr
-            && (acc - self.rest_acc).norm_squared() <= s.rest_th_acc * s.rest_th_acc
-            && self.rest_gyr.amax() <= s.bias_clip;
-        self.rest_t = if still { self.rest_t + dt } else { 0.0 };
-        self.rest_t >= s.rest_min_t
+        let th = RestThresholds {
+            gyr: s.rest_th_gyr,
+            acc: s.rest_th_acc,
+            bias_clip: s.bias_clip,
+            min_t: s.rest_min_t,
+        };
+        self.rest.update(gyr, acc, dt, gain(dt, s.rest_tau), &th)
     }
 
     /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`.
@@ -339,12 +328,6 @@ impl Kalman {
     }
 }
 
-/// The dip angle of a field vector (rad): `asin(z/|m|)` as a cheaper `atan2` (a few ulp).
-#[inline]
-fn dip(m: &Vector3<f64>) -> f64 {
-    fastmath::atan2(m.z, (m.x * m.x + m.y * m.y).sqrt())
-}
-
 impl Default for Kalman {
     fn default() -> Self {
         Kalman::new(KalmanSettings::default())
@@ -431,10 +414,10 @@ impl Filter for Kalman {
         s.extend_from_slice(self.p.as_slice());
         s.extend_from_slice(&self.mag_ref);
         s.push(f64::from(u8::from(self.initialised)));
-        s.extend_from_slice(self.rest_gyr.as_slice());
-        s.extend_from_slice(self.rest_acc.as_slice());
-        s.push(f64::from(u8::from(self.rest_init)));
-        s.push(self.rest_t);
+        s.extend_from_slice(self.rest.gyr_lp.as_slice());
+        s.extend_from_slice(self.rest.acc_lp.as_slice());
+        s.push(f64::from(u8::from(self.rest.init)));
+        s.push(self.rest.t);
         s
     }
 
@@ -445,10 +428,10 @@ impl Filter for Kalman {
         self.p = Matrix6::from_column_slice(&s[7..43]);
         self.mag_ref = [s[43], s[44]];
         self.initialised = s[45] != 0.0;
-        self.rest_gyr = Vector3::new(s[46], s[47], s[48]);
-        self.rest_acc = Vector3::new(s[49], s[50], s[51]);
-        self.rest_init = s[52] != 0.0;
-        self.rest_t = s[53];
+        self.rest.gyr_lp = Vector3::new(s[46], s[47], s[48]);
+        self.rest.acc_lp = Vector3::new(s[49], s[50], s[51]);
+        self.rest.init = s[52] != 0.0;
+        self.rest.t = s[53];
         Ok(())
     }
 }

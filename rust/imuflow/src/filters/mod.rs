@@ -17,6 +17,7 @@ pub mod gyro;
 pub mod kalman;
 pub mod madgwick;
 pub mod mahony;
+pub mod rest;
 
 pub use complementary::{Complementary, ComplementarySettings};
 pub use euler::EulerComplementary;
@@ -103,6 +104,13 @@ pub(crate) fn renorm(q: Quaternion<f64>) -> Quaternion<f64> {
     // needs no square root or division (measurably faster); otherwise normalise fully.
     let n2 = q.norm_squared();
     if (n2 - 1.0).abs() < 1e-6 { q * (1.5 - 0.5 * n2) } else { q * (1.0 / n2.sqrt()) }
+}
+
+/// The dip angle of a field vector (rad, positive up): `atan2(z, |(x, y)|)`, equal to
+/// `asin(z/|m|)` to a few ulp and, with [`crate::fastmath::atan2`], much cheaper than libm's `asin`.
+#[inline]
+pub(crate) fn dip(m: &Vector3<f64>) -> f64 {
+    crate::fastmath::atan2(m.z, (m.x * m.x + m.y * m.y).sqrt())
 }
 
 /// `1 − exp(−dt/τ)`: the gain of a first-order low-pass step, rate independent
