@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference import qexp, qmul, qrot
 
 import imuflow
 from imuflow import filters, orientation, rotation
@@ -25,31 +26,7 @@ UP = np.array([0.0, 0.0, G])
 FIELD = np.array([0.0, 20.0, -40.0])  # ENU: north and down
 
 
-# ----- NumPy reference maths ---------------------------------------------------------------------
-def qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = p
-    w2, x2, y2, z2 = q
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
-
-
-def qexp(v: np.ndarray) -> np.ndarray:
-    t = np.linalg.norm(v)
-    if t == 0:
-        return np.array([1.0, 0, 0, 0])
-    return np.concatenate([[np.cos(t / 2)], np.sin(t / 2) * v / t])
-
-
-def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return qmul(qmul(q, np.concatenate([[0.0], v])), q * [1, -1, -1, -1])[1:]
-
-
+# ----- NumPy reference maths (tests/reference.py) ----------------------------------------------
 def qangle(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Rotation angle of conj(p) ⊗ q, accurate near zero (atan2 form, not arccos)."""
     return rotation.angle_between(p, q)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference import strapdown
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
@@ -20,32 +21,6 @@ def _rot(q: np.ndarray) -> Rotation:
     return Rotation.from_quat(q[:, [1, 2, 3, 0]])
 
 
-def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = p
-    w2, x2, y2, z2 = q
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
-
-
-def _strapdown(q0: np.ndarray, gyr: np.ndarray, rate: float) -> np.ndarray:
-    """Reference: q_{k+1} = q_k ⊗ exp(ω_k δt), in plain NumPy."""
-    out = np.empty((len(gyr), 4))
-    q = q0.copy()
-    for k, w in enumerate(gyr):
-        out[k] = q
-        v = w / rate
-        a = np.linalg.norm(v)
-        e = np.array([np.cos(a / 2), *(np.sin(a / 2) * v / a)]) if a > 0 else np.array([1.0, 0, 0, 0])
-        q = _qmul(q, e)
-    return out
-
-
 def _angle(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return 2 * np.arccos(np.clip(np.abs(np.sum(p * q, axis=1)), 0, 1))
 
@@ -53,12 +28,12 @@ def _angle(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 def test_ideal_gyro_integrates_back_to_the_truth():
     m = sim.random_motion(20.0, 100.0, seed=3, peak_rate=4.0)
     g = sim.ideal(m).gyr
-    for back in (_strapdown(m.quat[0], g, m.rate), _core.sim_integrate(m.quat[0], g, m.rate)):
+    for back in (strapdown(m.quat[0], g, m.rate), _core.sim_integrate(m.quat[0], g, m.rate)):
         # arccos loses precision near 1; compare with the relative rotation's vector part instead.
         rel = _rot(back).inv() * _rot(m.quat)
         assert np.abs(rel.as_rotvec()).max() < 1e-9
     # The last row uses the motion's next orientation: exact too.
-    after = _strapdown(m.quat[-1], np.vstack([g[-1:], g[-1:]]), m.rate)[1]
+    after = strapdown(m.quat[-1], np.vstack([g[-1:], g[-1:]]), m.rate)[1]
     rel = _rot(after[None]).inv() * _rot(m.next_quat[None])
     assert np.abs(rel.as_rotvec()).max() < 1e-9
 
