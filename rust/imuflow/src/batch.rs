@@ -98,7 +98,10 @@ where
         let mut bad = false;
         for s in (0..n).step_by(BLOCK) {
             let e = (s + BLOCK).min(n);
-            out.extend((s..e).map(&kernel));
+            // The closure is not redundant: through `map(&kernel)` the kernel was called, not
+            // inlined, per row (perf: 40 % of `multiply`); a push loop was no better.
+            #[allow(clippy::redundant_closure)]
+            out.extend((s..e).map(|i| kernel(i)));
             bad |= block_bad(s, &out[s..e]);
         }
         bad

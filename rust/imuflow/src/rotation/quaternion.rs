@@ -142,12 +142,14 @@ pub fn normalize(q: &[Quat]) -> Result<Vec<Quat>> {
 /// assert!((v[0][1] - 1.0).abs() < 1e-15 && (v[1][0] + 1.0).abs() < 1e-15);
 /// ```
 pub fn rotate(q: &[Quat], v: &[Vec3], inverse: bool) -> Result<Vec<Vec3>> {
+    let s = if inverse { -1.0 } else { 1.0 };
     let inp = [Input::new("q", q), Input::new("v", v)];
     map_rows(
         &inp,
         |i| {
-            let r = quat(&at(q, i));
-            let r = if inverse { r.conjugate() } else { r };
+            // The inverse rotation by the conjugate, as a sign rather than a branch in the loop.
+            let [w, x, y, z] = at(q, i);
+            let r = Quaternion::new(w, s * x, s * y, s * z);
             rotate_vec_any(&r, &Vector3::from(at(v, i))).into()
         },
         check_unit("q"),
