@@ -535,9 +535,7 @@ def _estimate(est: Any, rec: Recording, mag: bool) -> Any:
             return est.run(rec.gyr, rec.acc, m, timestamps=rec.timestamps)
         return est.run(rec.gyr, rec.acc, m, rate=rate)
     if callable(est):
-        if rate is None:
-            rate = 1.0 / float(np.median(np.diff(rec.time)))
-        return est(rec.gyr, rec.acc, m, rate)
+        return est(rec.gyr, rec.acc, m, rec.nominal_rate)
     raise EvaluationError(f"Expected a filter with .run or a callable, got {est!r}.")
 
 

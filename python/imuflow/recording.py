@@ -94,6 +94,13 @@ class Recording:
         return np.arange(len(self)) / self.rate
 
     @property
+    def nominal_rate(self) -> float:
+        """``rate``, or for timestamped samples the rate of the median interval (Hz)."""
+        if self.rate is not None:
+            return self.rate
+        return 1.0 / float(np.median(np.diff(self.time)))
+
+    @property
     def mask(self) -> NDArray[np.bool_]:
         """Samples to score: ``valid`` and a finite reference orientation."""
         ok = np.ones(len(self), dtype=bool) if self.valid is None else self.valid.copy()

@@ -275,7 +275,7 @@ def gyro_bias(
     if isinstance(gyr, Recording):
         if acc is None:
             acc = gyr.acc
-        rate = rate or gyr.rate or 1.0 / float(np.median(np.diff(gyr.time)))
+        rate = rate or gyr.nominal_rate
         gyr = gyr.gyr
     if rate is None:
         raise ValueError("Give `rate` (Hz) with an array.")
