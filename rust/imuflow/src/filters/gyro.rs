@@ -4,7 +4,7 @@
 //! Initialised from the first accelerometer (+ magnetometer) sample unless an initial
 //! orientation is set; before that sample the integration starts from the identity.
 
-use super::{Filter, GYR_MISSING, exp_step, initial, renorm, state_len};
+use super::{Filter, GYR_MISSING, exp_step, initial, mul_renorm, state_len};
 use crate::error::Result;
 use nalgebra::{Quaternion, Vector3};
 
@@ -34,7 +34,7 @@ impl Filter for GyroIntegrator {
         if !gyr.iter().all(|x| x.is_finite()) {
             return GYR_MISSING;
         }
-        self.q = renorm(self.q * exp_step(&(gyr * dt)));
+        self.q = mul_renorm(self.q, exp_step(&(gyr * dt)));
         0
     }
 

@@ -106,6 +106,18 @@ pub(crate) fn renorm(q: Quaternion<f64>) -> Quaternion<f64> {
     if (n2 - 1.0).abs() < 1e-6 { q * (1.5 - 0.5 * n2) } else { q * (1.0 / n2.sqrt()) }
 }
 
+/// `q ⊗ e / |q|` for a near-unit `q` and a unit `e`: one integration step kept at unit norm.
+///
+/// The Newton factor of [`renorm`] is taken from `q` itself, so it is computed alongside the
+/// product instead of after it and the normalisation leaves the filters' dependency chain
+/// (measurably faster); the product's own rounding (~1e-16) is corrected one step later.
+#[inline]
+pub(crate) fn mul_renorm(q: Quaternion<f64>, e: Quaternion<f64>) -> Quaternion<f64> {
+    let n2 = q.norm_squared();
+    let s = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
+    (q * e) * s
+}
+
 /// The dip angle of a field vector (rad, positive up): `atan2(z, |(x, y)|)`, equal to
 /// `asin(z/|m|)` to a few ulp and, with [`crate::fastmath::atan2`], much cheaper than libm's `asin`.
 #[inline]
