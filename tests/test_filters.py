@@ -60,11 +60,12 @@ def tilt_quat(a: np.ndarray) -> np.ndarray:
 
 def reference_complementary(gyr, acc, mag, dt, tau_acc, tau_mag):
     """The complementary filter's equations (rest, bias and rejection off), written plainly:
-    the accelerometer in the inertial frame through two first-order stages of tau_acc/2."""
+    the accelerometer in the inertial frame through two first-order stages of tau_acc/2, the
+    tilt as the smallest rotation making it vertical, and the field's horizontal direction
+    low-pass filtered as a unit vector (the heading turns it to north)."""
     ka, km = 1 - np.exp(-dt / (tau_acc / 2)), 1 - np.exp(-dt / tau_mag)
     q_gyr = orientation.from_accel_mag(acc[0], mag[0])
-    q_acc = np.array([1.0, 0, 0, 0])
-    delta, k_init = 0.0, 0.5
+    v, k_init = np.array([0.0, 1.0]), 0.5
     lp = lp1 = qrot(q_gyr, acc[0])
     out = [q_gyr]
     for i in range(1, len(gyr)):
@@ -72,17 +73,17 @@ def reference_complementary(gyr, acc, mag, dt, tau_acc, tau_mag):
         q_gyr /= np.linalg.norm(q_gyr)
         lp1 = lp1 + ka * (qrot(q_gyr, acc[i]) - lp1)
         lp = lp + ka * (lp1 - lp)
-        q_acc = qmul(tilt_quat(qrot(q_acc, lp)), q_acc)
-        q_acc /= np.linalg.norm(q_acc)
-        m = qrot(qmul(q_acc, q_gyr), mag[i])
+        q6 = qmul(tilt_quat(lp), q_gyr)
+        m = qrot(q6, mag[i])
         k = km
         if k_init > 0:
             k = max(k, k_init)
             k_init /= k_init + 1
             k_init = 0.0 if k_init < km else k_init
-        delta += k * np.angle(np.exp(1j * (np.arctan2(m[0], m[1]) - delta)))
-        delta = np.angle(np.exp(1j * delta))
-        out.append(qmul([np.cos(delta / 2), 0, 0, np.sin(delta / 2)], qmul(q_acc, q_gyr)))
+        v = v + k * (m[:2] / np.linalg.norm(m[:2]) - v)
+        v /= np.linalg.norm(v)
+        delta = np.arctan2(v[0], v[1])
+        out.append(qmul([np.cos(delta / 2), 0, 0, np.sin(delta / 2)], q6))
     return np.array(out)
 
 

@@ -23,7 +23,7 @@
 use super::rest::{RestDetector, RestThresholds};
 use super::{
     ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_step, gain, initial,
-    renorm, state_len, unknown,
+    mul_renorm, state_len, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
@@ -226,13 +226,17 @@ pub struct Complementary {
     mag_ref: [f64; 2],
     mag_cur: [f64; 2],
     mag_cand: [f64; 2],
+    /// The field's horizontal direction (unit) in the frame of `q_acc ⊗ q_gyr`, low-pass filtered.
+    mag_lp: [f64; 2],
     mag_cand_t: f64,
     mag_undisturbed_t: f64,
     mag_reject_t: f64,
     initialised: bool,
+    /// The output, `Rz(δ) ⊗ q_acc ⊗ q_gyr`, composed once per update (derived, not state).
+    q: Quaternion<f64>,
 }
 
-const STATE_LEN: usize = 39;
+const STATE_LEN: usize = 41;
 
 impl Complementary {
     /// A filter with the given settings, to be initialised from the first samples.
@@ -252,10 +256,12 @@ impl Complementary {
             mag_ref: [0.0; 2],
             mag_cur: [0.0; 2],
             mag_cand: [0.0; 2],
+            mag_lp: [0.0, 1.0],
             mag_cand_t: 0.0,
             mag_undisturbed_t: 0.0,
             mag_reject_t: 0.0,
             initialised: false,
+            q: Quaternion::identity(),
         }
     }
 
@@ -280,6 +286,13 @@ impl Complementary {
     #[inline]
     fn q6(&self) -> Quaternion<f64> {
         self.q_acc * self.q_gyr
+    }
+
+    /// `Rz(δ) ⊗ q6`, written out (a rotation about z only).
+    #[inline]
+    fn with_heading(&self, q: &Quaternion<f64>) -> Quaternion<f64> {
+        let [c, s] = self.heading;
+        Quaternion::new(c * q.w - s * q.k, c * q.i - s * q.j, c * q.j + s * q.i, c * q.k + s * q.w)
     }
 
     fn rest_update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dt: f64) -> bool {
@@ -316,30 +329,17 @@ impl Complementary {
         } else {
             self.acc_lp += (a_i - self.acc_lp) * self.gains.acc;
         }
-        let a_e = rotate_vec(&self.q_acc, &self.acc_lp);
-        let na = a_e.norm();
-        let w = na + a_e.z;
-        if w > 1e-12 * na {
-            // `tilt_quat(a_e)` is `(|a| + a_z, a_y, −a_x, 0)` normalised; normalising the product
-            // with `q_acc` instead needs one square root and one division on this dependency
-            // chain instead of two of each (measurably faster; equal to rounding).
-            // c ⊗ q_acc with c = (w, a_y, −a_x, 0), written out (c has no z part).
-            let (c, q) = ((w, a_e.y, -a_e.x), self.q_acc);
-            let p = Quaternion::new(
-                c.0 * q.w - c.1 * q.i - c.2 * q.j,
-                c.0 * q.i + c.1 * q.w + c.2 * q.k,
-                c.0 * q.j - c.1 * q.k + c.2 * q.w,
-                c.0 * q.k + c.1 * q.j - c.2 * q.i,
-            );
-            self.q_acc = p * (1.0 / p.norm());
-        } else {
-            self.q_acc = renorm(tilt_quat(&a_e) * self.q_acc);
-        }
+        // q_acc is the smallest rotation making the filtered specific force vertical, computed
+        // afresh from it (no recursion on q_acc: the filter's only long dependency chain is the
+        // gyroscope integration; an incremental correction differs only about the vertical).
+        let old = self.q_acc;
+        self.q_acc = tilt_quat(&self.acc_lp);
         if s.bias_estimation != 0.0 && s.tau_bias_motion.is_finite() && !rest && !first {
-            let corr = tilt_quat(&a_e);
             // A bias error b̃ turns I at R·b̃; the correction undoes its horizontal part, so its
             // rotation vector (2·imag for these small corrections), mapped back to the sensor
             // frame, is −b̃·dt (horizontal part): integrate it with time constant tau_bias_motion.
+            let corr = self.q_acc * old.conjugate();
+            let corr = if corr.w < 0.0 { -corr } else { corr };
             let e = rotate_vec(&self.q6().conjugate(), &(corr.imag() * 2.0));
             let clip = s.bias_clip;
             self.bias -= e / s.tau_bias_motion.max(1e-9);
@@ -349,10 +349,12 @@ impl Complementary {
     }
 
     /// Heading correction; returns whether it was applied.
-    fn mag_update(&mut self, gyr: &Vector3<f64>, mag: &Vector3<f64>, dt: f64) -> bool {
-        let m = rotate_vec(&self.q6(), mag);
-        let norm = m.norm();
-        if norm.is_nan() || norm <= 0.0 {
+    fn mag_update(&mut self, q6: &Quaternion<f64>, gyr: &Vector3<f64>, mag: &Vector3<f64>, dt: f64) -> bool {
+        let m = rotate_vec(q6, mag);
+        let h = (m.x * m.x + m.y * m.y).sqrt();
+        let norm = (h * h + m.z * m.z).sqrt();
+        if h.is_nan() || h <= 0.0 {
+            // No horizontal part: no heading information.
             return false;
         }
         let s = &self.settings;
@@ -362,7 +364,7 @@ impl Complementary {
             (s.mag_new_min_gyr, s.mag_new_time, s.mag_max_rejection, s.tau_mag);
         let mut k = self.gains.mag;
         if s.mag_rejection != 0.0 {
-            let cur = [norm, dip(&m)];
+            let cur = [norm, fastmath::atan2(m.z, h)];
             if self.mag_ref[0] == 0.0 {
                 // The first field seen is the reference until refined or replaced.
                 self.mag_ref = cur;
@@ -414,10 +416,6 @@ impl Complementary {
                 k = gain(dt, tau_mag * factor);
             }
         }
-        // The field's angle from north after the current correction: the heading error.
-        let [hc, hs] = self.heading;
-        let (cd, sd) = (hc * hc - hs * hs, 2.0 * hc * hs);
-        let err = fastmath::atan2(cd * m.x - sd * m.y, sd * m.x + cd * m.y);
         if self.k_mag_init > 0.0 {
             // Averages the first heading readings, then hands over to tau_mag.
             k = k.max(self.k_mag_init);
@@ -426,22 +424,24 @@ impl Complementary {
                 self.k_mag_init = 0.0;
             }
         }
-        // δ += k·err: turn the half-angle vector by k·err/2.
-        let step = 0.5 * k * err;
-        let (ss, cs) = if step.abs() < 0.06 {
-            let t2 = step * step;
-            (
-                step * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0))),
-                1.0 - t2 / 2.0 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0))),
-            )
-        } else {
-            step.sin_cos()
-        };
-        let (nc, ns) = (hc * cs - hs * ss, hs * cs + hc * ss);
-        // Near-unit (a rotation of a unit vector): one Newton step of 1/√n² (see `renorm`).
-        let n2 = nc * nc + ns * ns;
-        let n = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
-        self.heading = [nc * n, ns * n];
+        // The field's horizontal direction is low-pass filtered as a unit vector in the frame of
+        // q6, and δ turns it to north: to first order the same as δ += k·(angle error), but with
+        // no trig on the recursion (renormalised as in `renorm`: one Newton step near unit).
+        let (ux, uy) = (m.x / h, m.y / h);
+        let v = [self.mag_lp[0] + (ux - self.mag_lp[0]) * k, self.mag_lp[1] + (uy - self.mag_lp[1]) * k];
+        let n2 = v[0] * v[0] + v[1] * v[1];
+        let sc = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
+        let v = [v[0] * sc, v[1] * sc];
+        self.mag_lp = v;
+        // δ = atan2(v_x, v_y); its half-angle vector (cos δ/2, sin δ/2) ∝ (|v| + v_y, v_x).
+        let r = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        let c = r + v[1];
+        if c > 1e-12 * r {
+            let n = 1.0 / (c * c + v[0] * v[0]).sqrt();
+            self.heading = [c * n, v[0] * n];
+        } else if r > 0.0 {
+            self.heading = [0.0, 1.0];
+        }
         true
     }
 }
@@ -472,11 +472,13 @@ impl Filter for Complementary {
             self.q_gyr = q;
             self.q_acc = Quaternion::identity();
             self.heading = [1.0, 0.0];
+            self.mag_lp = [0.0, 1.0];
             self.acc_lp = rotate_vec(&q, acc);
             self.acc_lp1 = self.acc_lp;
             self.acc_lp_init = true;
             self.k_mag_init = if with_mag { 0.5 } else { 1.0 };
             self.initialised = true;
+            self.q = q;
             if let Some(m) = mag {
                 let mr = rotate_vec(&q, m);
                 self.mag_ref = [mr.norm(), dip(&mr)];
@@ -490,7 +492,7 @@ impl Filter for Complementary {
         }
         let mut flags = 0;
         let w = gyr - self.bias;
-        self.q_gyr = renorm(self.q_gyr * exp_step(&(w * dt)));
+        self.q_gyr = mul_renorm(self.q_gyr, exp_step(&(w * dt)));
         let rest = acc_ok && self.settings.rest_detection != 0.0 && self.rest_update(gyr, acc, dt);
         if rest {
             flags |= REST;
@@ -503,18 +505,17 @@ impl Filter for Complementary {
         if !(acc_ok && self.acc_update(acc, rest)) {
             flags |= ACC_REJECTED;
         }
+        let q6 = self.q6();
         match mag {
-            Some(m) if self.mag_update(gyr, m, dt) => {}
+            Some(m) if self.mag_update(&q6, gyr, m, dt) => {}
             _ => flags |= MAG_REJECTED,
         }
+        self.q = self.with_heading(&q6);
         flags
     }
 
     fn quat(&self) -> Quaternion<f64> {
-        let [c, s] = self.heading;
-        // Rz(δ) ⊗ q6 written out (a rotation about z only).
-        let q = self.q6();
-        Quaternion::new(c * q.w - s * q.k, c * q.i - s * q.j, c * q.j + s * q.i, c * q.k + s * q.w)
+        self.q
     }
 
     fn bias(&self) -> Vector3<f64> {
@@ -525,6 +526,7 @@ impl Filter for Complementary {
         self.q_gyr = *q;
         self.q_acc = Quaternion::identity();
         self.heading = [1.0, 0.0];
+        self.mag_lp = [0.0, 1.0];
         // Trust q0: the filtered specific force starts vertical and the first readings only
         // pull it with the filter's own time constants.
         self.acc_lp = Vector3::new(0.0, 0.0, self.settings.gravity);
@@ -532,6 +534,7 @@ impl Filter for Complementary {
         self.acc_lp_init = true;
         self.k_mag_init = 0.0;
         self.initialised = true;
+        self.q = *q;
     }
 
     fn state(&self) -> Vec<f64> {
@@ -554,6 +557,7 @@ impl Filter for Complementary {
         s.extend_from_slice(&[self.mag_cand_t, self.mag_undisturbed_t, self.mag_reject_t]);
         s.push(b(self.initialised));
         s.extend_from_slice(self.acc_lp1.as_slice());
+        s.extend_from_slice(&self.mag_lp);
         debug_assert_eq!(s.len(), STATE_LEN);
         s
     }
@@ -583,6 +587,8 @@ impl Filter for Complementary {
         self.mag_reject_t = next();
         self.initialised = next() != 0.0;
         self.acc_lp1 = v3(&mut next);
+        self.mag_lp = [next(), next()];
+        self.q = self.with_heading(&self.q6());
         Ok(())
     }
 }
