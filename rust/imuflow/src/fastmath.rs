@@ -69,6 +69,13 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     (if x > 0.0 { a } else { PI - a }).copysign(y)
 }
 
+/// `atan2(y, x)` for `x > 0` (finite or NaN in; NaN out for NaN): branch-free, so that loops
+/// over many values vectorise.
+#[inline(always)]
+pub fn atan2_pos_x(y: f64, x: f64) -> f64 {
+    atan_pos((y / x).abs()).copysign(y)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

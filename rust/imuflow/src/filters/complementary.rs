@@ -11,7 +11,12 @@
 //!   removed), and `q_acc` is the smallest rotation that makes the filtered specific force
 //!   vertical — so the tilt follows the accelerometer with mean delay `tau_acc` at any rate;
 //! * `δ`, a rotation about the vertical only, follows the magnetometer's horizontal direction
-//!   with time constant `tau_mag`: the magnetometer never changes the tilt.
+//!   (low-pass filtered as a unit vector in the frame of `q_acc ⊗ q_gyr`) with time constant
+//!   `tau_mag`: the magnetometer never changes the tilt.
+//!
+//! Only the gyroscope integration and the low-pass filters are recursions; `q_acc` and `δ` are
+//! computed afresh from the filtered values each sample, so a recording is processed in blocks
+//! whose per-sample rotations run as independent work between the recursions.
 //!
 //! Robustness (each switchable, reported per sample): rest detection (gyroscope and
 //! accelerometer close to their low-pass values for `rest_min_t`), gyroscope-bias estimation at
@@ -22,13 +27,13 @@
 
 use super::rest::{RestDetector, RestThresholds};
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_step, gain, initial,
-    mul_renorm, state_len, unknown,
+    ACC_REJECTED, EXP_SMALL, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST, Settings, bad, big, dip,
+    exp_small, gain, initial, mul_renorm, push, state_len, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
-use crate::orientation::tilt_quat;
-use crate::rotation::quaternion::rotate_vec;
+use crate::orientation::{Frame, tilt_quat};
+use crate::rotation::quaternion::{exp_rotvec, rotate_vec, row};
 use nalgebra::{Quaternion, Vector3};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -198,6 +203,8 @@ struct Gains {
     dt: f64,
     acc: f64,
     mag: f64,
+    /// Heading gain while a long disturbance is used anyway (`tau_mag · mag_rejection_factor`).
+    mag_slow: f64,
     rest: f64,
     bias_rest: f64,
     current: f64,
@@ -205,6 +212,9 @@ struct Gains {
 }
 
 /// The quaternion complementary filter (see the module docs).
+///
+/// `q_acc` and `δ` are not state of their own: they are functions of the filtered specific
+/// force and field direction ([`tilt_quat`], [`half_heading`]).
 #[derive(Clone, Debug)]
 pub struct Complementary {
     /// The settings.
@@ -212,31 +222,134 @@ pub struct Complementary {
     gains: Gains,
     // --- state ---
     q_gyr: Quaternion<f64>,
-    q_acc: Quaternion<f64>,
-    /// `(cos δ/2, sin δ/2)`: the heading correction kept as a half-angle unit vector, so no
-    /// trig call is needed to apply it (faster than storing δ; same maths).
-    heading: [f64; 2],
+    /// The specific force in the frame I, low-pass filtered (second stage).
     acc_lp: Vector3<f64>,
     /// First stage of the second-order low-pass.
     acc_lp1: Vector3<f64>,
-    acc_lp_init: bool,
     bias: Vector3<f64>,
     rest: RestDetector,
     k_mag_init: f64,
     mag_ref: [f64; 2],
     mag_cur: [f64; 2],
     mag_cand: [f64; 2],
-    /// The field's horizontal direction (unit) in the frame of `q_acc ⊗ q_gyr`, low-pass filtered.
-    mag_lp: [f64; 2],
     mag_cand_t: f64,
     mag_undisturbed_t: f64,
     mag_reject_t: f64,
+    /// The field's horizontal direction (unit) in the frame of `q_acc ⊗ q_gyr`, low-pass filtered.
+    mag_lp: [f64; 2],
     initialised: bool,
-    /// The output, `Rz(δ) ⊗ q_acc ⊗ q_gyr`, composed once per update (derived, not state).
+    /// The output after the last update (derived from the state, kept for [`Filter::quat`]).
     q: Quaternion<f64>,
 }
 
-const STATE_LEN: usize = 41;
+const STATE_LEN: usize = 34;
+
+/// `(cos δ/2, sin δ/2)` of the heading correction `δ = atan2(v_x, v_y)` that turns the field
+/// direction `v` to north: the half-angle vector is `∝ (|v| + v_y, v_x)` (no trig call).
+#[inline(always)]
+fn half_heading(v: [f64; 2]) -> [f64; 2] {
+    let r = (v[0] * v[0] + v[1] * v[1]).sqrt();
+    let c = r + v[1];
+    let n = 1.0 / (c * c + v[0] * v[0]).sqrt();
+    if c > 1e-12 * r { [c * n, v[0] * n] } else { [0.0, 1.0] }
+}
+
+/// `Rz(δ) ⊗ q` for the half-angle vector `h` of `δ`, written out (a rotation about z only).
+#[inline(always)]
+fn with_heading(h: [f64; 2], q: &Quaternion<f64>) -> Quaternion<f64> {
+    let [c, s] = h;
+    Quaternion::new(c * q.w - s * q.k, c * q.i - s * q.j, c * q.j + s * q.i, c * q.k + s * q.w)
+}
+
+/// Samples per block in [`Complementary::run_rows`]: enough for the per-sample work that does
+/// not depend on the previous sample to vectorise, few enough to stay in L1.
+const BLOCK: usize = 32;
+
+/// Input finiteness bits of a sample in a [`Block`].
+const GYR_OK: u8 = 1;
+const ACC_OK: u8 = 2;
+const MAG_OK: u8 = 4;
+
+/// One block of `B` samples, structure of arrays (component-major, so that loops over the
+/// samples vectorise), with the intermediate results of each pass.
+struct Block<const B: usize> {
+    gyr: [[f64; B]; 3],
+    acc: [[f64; B]; 3],
+    mag: [[f64; B]; 3],
+    dt: [f64; B],
+    ok: [u8; B],
+    flags: [u8; B],
+    /// Rotation vector of each gyroscope step, and its quaternion.
+    rotvec: [[f64; B]; 3],
+    step: [[f64; B]; 4],
+    bias: [[f64; B]; 3],
+    q_gyr: [[f64; B]; 4],
+    /// The specific force in I, then its low-pass value.
+    acc_i: [[f64; B]; 3],
+    q6: [[f64; B]; 4],
+    /// Field: horizontal unit direction (x, y), horizontal norm, norm, dip.
+    field: [[f64; B]; 5],
+    mag_lp: [[f64; B]; 2],
+}
+
+impl<const B: usize> Block<B> {
+    fn new() -> Self {
+        Block {
+            gyr: [[0.0; B]; 3],
+            acc: [[0.0; B]; 3],
+            mag: [[0.0; B]; 3],
+            dt: [0.0; B],
+            ok: [0; B],
+            flags: [0; B],
+            rotvec: [[0.0; B]; 3],
+            step: [[0.0; B]; 4],
+            bias: [[0.0; B]; 3],
+            q_gyr: [[0.0; B]; 4],
+            acc_i: [[0.0; B]; 3],
+            q6: [[0.0; B]; 4],
+            field: [[0.0; B]; 5],
+            mag_lp: [[0.0; B]; 2],
+        }
+    }
+
+    #[inline(always)]
+    fn set(&mut self, k: usize, gyr: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>, dt: f64) {
+        let fin = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+        let mut ok = (u8::from(fin(gyr)) * GYR_OK) | (u8::from(fin(acc)) * ACC_OK);
+        for c in 0..3 {
+            self.gyr[c][k] = gyr[c];
+            self.acc[c][k] = acc[c];
+        }
+        if let Some(m) = mag {
+            ok |= u8::from(fin(m)) * MAG_OK;
+            for c in 0..3 {
+                self.mag[c][k] = m[c];
+            }
+        }
+        self.ok[k] = ok;
+        self.dt[k] = dt;
+    }
+}
+
+#[inline(always)]
+fn v3<const B: usize>(a: &[[f64; B]; 3], k: usize) -> Vector3<f64> {
+    Vector3::new(a[0][k], a[1][k], a[2][k])
+}
+
+#[inline(always)]
+fn put3<const B: usize>(a: &mut [[f64; B]; 3], k: usize, v: &Vector3<f64>) {
+    (a[0][k], a[1][k], a[2][k]) = (v.x, v.y, v.z);
+}
+
+#[inline(always)]
+fn q4<const B: usize>(a: &[[f64; B]; 4], k: usize) -> Quaternion<f64> {
+    Quaternion::new(a[0][k], a[1][k], a[2][k], a[3][k])
+}
+
+#[inline(always)]
+fn put4<const B: usize>(a: &mut [[f64; B]; 4], k: usize, q: &Quaternion<f64>) {
+    (a[0][k], a[1][k], a[2][k], a[3][k]) = (q.w, q.i, q.j, q.k);
+}
 
 impl Complementary {
     /// A filter with the given settings, to be initialised from the first samples.
@@ -245,21 +358,18 @@ impl Complementary {
             settings,
             gains: Gains { dt: f64::NAN, ..Gains::default() },
             q_gyr: Quaternion::identity(),
-            q_acc: Quaternion::identity(),
-            heading: [1.0, 0.0],
             acc_lp: Vector3::zeros(),
             acc_lp1: Vector3::zeros(),
-            acc_lp_init: false,
             bias: Vector3::zeros(),
             rest: RestDetector::default(),
             k_mag_init: 1.0,
             mag_ref: [0.0; 2],
             mag_cur: [0.0; 2],
             mag_cand: [0.0; 2],
-            mag_lp: [0.0, 1.0],
             mag_cand_t: 0.0,
             mag_undisturbed_t: 0.0,
             mag_reject_t: 0.0,
+            mag_lp: [0.0, 1.0],
             initialised: false,
             q: Quaternion::identity(),
         }
@@ -275,6 +385,7 @@ impl Complementary {
             dt,
             acc: gain(dt, if s.acc_lp_order == 2.0 { 0.5 * s.tau_acc } else { s.tau_acc }),
             mag: gain(dt, s.tau_mag),
+            mag_slow: gain(dt, s.tau_mag * s.mag_rejection_factor),
             rest: gain(dt, s.rest_tau),
             bias_rest: gain(dt, s.tau_bias_rest),
             current: gain(dt, s.mag_current_tau),
@@ -282,89 +393,53 @@ impl Complementary {
         };
     }
 
-    /// The orientation without the heading correction (`q_acc ⊗ q_gyr`).
-    #[inline]
-    fn q6(&self) -> Quaternion<f64> {
-        self.q_acc * self.q_gyr
+    /// The orientation from the state: `Rz(δ) ⊗ q_acc ⊗ q_gyr`.
+    fn compose(&self) -> Quaternion<f64> {
+        with_heading(half_heading(self.mag_lp), &(tilt_quat(&self.acc_lp) * self.q_gyr))
     }
 
-    /// `Rz(δ) ⊗ q6`, written out (a rotation about z only).
-    #[inline]
-    fn with_heading(&self, q: &Quaternion<f64>) -> Quaternion<f64> {
-        let [c, s] = self.heading;
-        Quaternion::new(c * q.w - s * q.k, c * q.i - s * q.j, c * q.j + s * q.i, c * q.k + s * q.w)
+    /// Whether the gyroscope bias is corrected from the tilt in motion: then each sample needs
+    /// the previous one's correction and blocks are one sample long.
+    fn bias_in_motion(&self) -> bool {
+        self.settings.bias_estimation != 0.0 && self.settings.tau_bias_motion.is_finite()
     }
 
-    fn rest_update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dt: f64) -> bool {
-        let s = &self.settings;
-        let th = RestThresholds {
-            gyr: s.rest_th_gyr,
-            acc: s.rest_th_acc,
-            bias_clip: s.bias_clip,
-            min_t: s.rest_min_t,
+    /// The first usable sample: the orientation from the accelerometer (and magnetometer).
+    fn start(&mut self, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, gyr_ok: bool) -> u8 {
+        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()));
+        let Some((q, with_mag)) = initial(acc, mag) else {
+            // Nothing to start from yet: hold the identity (or q0).
+            return if gyr_ok {
+                ACC_REJECTED | MAG_REJECTED
+            } else {
+                GYR_MISSING | ACC_REJECTED | MAG_REJECTED
+            };
         };
-        self.rest.update(gyr, acc, dt, self.gains.rest, &th)
+        self.q_gyr = q;
+        self.acc_lp = rotate_vec(&q, acc);
+        self.acc_lp1 = self.acc_lp;
+        self.mag_lp = [0.0, 1.0];
+        self.k_mag_init = if with_mag { 0.5 } else { 1.0 };
+        self.initialised = true;
+        if let Some(m) = mag {
+            let mr = rotate_vec(&q, m);
+            self.mag_ref = [mr.norm(), dip(&mr)];
+            self.mag_cur = self.mag_ref;
+            self.mag_cand = self.mag_ref;
+        }
+        self.q = self.compose();
+        if mag.is_some() { 0 } else { MAG_REJECTED }
     }
 
-    /// Tilt correction; returns whether it was applied.
-    fn acc_update(&mut self, acc: &Vector3<f64>, rest: bool) -> bool {
-        let n2 = acc.norm_squared();
-        if n2.is_nan() || n2 <= 0.0 {
-            return false;
-        }
-        let s = &self.settings;
-        if s.acc_gate.is_finite() && (n2.sqrt() - s.gravity).abs() > s.acc_gate {
-            return false;
-        }
-        let a_i = rotate_vec(&self.q_gyr, acc);
-        let first = !self.acc_lp_init;
-        if first {
-            self.acc_lp = a_i;
-            self.acc_lp1 = a_i;
-            self.acc_lp_init = true;
-        } else if s.acc_lp_order == 2.0 {
-            let k = self.gains.acc;
-            self.acc_lp1 += (a_i - self.acc_lp1) * k;
-            self.acc_lp += (self.acc_lp1 - self.acc_lp) * k;
-        } else {
-            self.acc_lp += (a_i - self.acc_lp) * self.gains.acc;
-        }
-        // q_acc is the smallest rotation making the filtered specific force vertical, computed
-        // afresh from it (no recursion on q_acc: the filter's only long dependency chain is the
-        // gyroscope integration; an incremental correction differs only about the vertical).
-        let old = self.q_acc;
-        self.q_acc = tilt_quat(&self.acc_lp);
-        if s.bias_estimation != 0.0 && s.tau_bias_motion.is_finite() && !rest && !first {
-            // A bias error b̃ turns I at R·b̃; the correction undoes its horizontal part, so its
-            // rotation vector (2·imag for these small corrections), mapped back to the sensor
-            // frame, is −b̃·dt (horizontal part): integrate it with time constant tau_bias_motion.
-            let corr = self.q_acc * old.conjugate();
-            let corr = if corr.w < 0.0 { -corr } else { corr };
-            let e = rotate_vec(&self.q6().conjugate(), &(corr.imag() * 2.0));
-            let clip = s.bias_clip;
-            self.bias -= e / s.tau_bias_motion.max(1e-9);
-            self.bias = self.bias.map(|b| b.clamp(-clip, clip));
-        }
-        true
-    }
-
-    /// Heading correction; returns whether it was applied.
-    fn mag_update(&mut self, q6: &Quaternion<f64>, gyr: &Vector3<f64>, mag: &Vector3<f64>, dt: f64) -> bool {
-        let m = rotate_vec(q6, mag);
-        let h = (m.x * m.x + m.y * m.y).sqrt();
-        let norm = (h * h + m.z * m.z).sqrt();
-        if h.is_nan() || h <= 0.0 {
-            // No horizontal part: no heading information.
-            return false;
-        }
+    /// The magnetic-disturbance logic for one field reading (`cur` = norm and dip in the frame
+    /// of q6): the heading gain to use, or `None` to reject the reading.
+    fn mag_gain(&mut self, cur: [f64; 2], gyr2: f64, dt: f64) -> Option<f64> {
         let s = &self.settings;
         let (norm_th, dip_th, min_undisturbed, factor) =
             (s.mag_norm_th, s.mag_dip_th, s.mag_min_undisturbed, s.mag_rejection_factor);
-        let (new_min_gyr, new_time, max_rejection, tau_mag) =
-            (s.mag_new_min_gyr, s.mag_new_time, s.mag_max_rejection, s.tau_mag);
+        let (new_min_gyr, new_time, max_rejection) = (s.mag_new_min_gyr, s.mag_new_time, s.mag_max_rejection);
         let mut k = self.gains.mag;
         if s.mag_rejection != 0.0 {
-            let cur = [norm, fastmath::atan2(m.z, h)];
             if self.mag_ref[0] == 0.0 {
                 // The first field seen is the reference until refined or replaced.
                 self.mag_ref = cur;
@@ -394,7 +469,7 @@ impl Complementary {
                 if close(self.mag_cur, self.mag_cand) {
                     self.mag_cand[0] += (self.mag_cur[0] - self.mag_cand[0]) * kr;
                     self.mag_cand[1] += (self.mag_cur[1] - self.mag_cand[1]) * kr;
-                    if gyr.norm_squared() >= new_min_gyr * new_min_gyr {
+                    if gyr2 >= new_min_gyr * new_min_gyr {
                         self.mag_cand_t += dt;
                     }
                 } else {
@@ -410,10 +485,10 @@ impl Complementary {
             }
             if !undisturbed {
                 if self.mag_reject_t <= max_rejection {
-                    return false;
+                    return None;
                 }
                 // Disturbed for too long: trust the gyroscope less than forever, but slowly.
-                k = gain(dt, tau_mag * factor);
+                k = self.gains.mag_slow;
             }
         }
         if self.k_mag_init > 0.0 {
@@ -424,25 +499,191 @@ impl Complementary {
                 self.k_mag_init = 0.0;
             }
         }
-        // The field's horizontal direction is low-pass filtered as a unit vector in the frame of
-        // q6, and δ turns it to north: to first order the same as δ += k·(angle error), but with
-        // no trig on the recursion (renormalised as in `renorm`: one Newton step near unit).
-        let (ux, uy) = (m.x / h, m.y / h);
-        let v = [self.mag_lp[0] + (ux - self.mag_lp[0]) * k, self.mag_lp[1] + (uy - self.mag_lp[1]) * k];
-        let n2 = v[0] * v[0] + v[1] * v[1];
-        let sc = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
-        let v = [v[0] * sc, v[1] * sc];
-        self.mag_lp = v;
-        // δ = atan2(v_x, v_y); its half-angle vector (cos δ/2, sin δ/2) ∝ (|v| + v_y, v_x).
-        let r = (v[0] * v[0] + v[1] * v[1]).sqrt();
-        let c = r + v[1];
-        if c > 1e-12 * r {
-            let n = 1.0 / (c * c + v[0] * v[0]).sqrt();
-            self.heading = [c * n, v[0] * n];
-        } else if r > 0.0 {
-            self.heading = [0.0, 1.0];
+        Some(k)
+    }
+
+    /// Updates an initialised filter with the first `n` samples of `b`, in passes: the
+    /// recursions (rest and bias, gyroscope integration, the two low-pass filters, the
+    /// magnetic logic) run sample after sample, and between them the work that only needs
+    /// their results (rotations, tilt, field direction, output) runs over the whole block,
+    /// where it vectorises. Each sample's arithmetic is the same as one sample at a time.
+    #[inline(always)]
+    fn process<const B: usize>(&mut self, b: &mut Block<B>, n: usize, with_mag: bool) {
+        let s = self.settings.clone();
+        // 1. Rest detection and the bias at rest (they depend on the inputs only).
+        for k in 0..n {
+            let (g, a, dt) = (v3(&b.gyr, k), v3(&b.acc, k), b.dt[k]);
+            let mut w = Vector3::zeros();
+            b.flags[k] = if b.ok[k] & GYR_OK == 0 {
+                GYR_MISSING
+            } else {
+                self.gains_for(dt);
+                let th = RestThresholds {
+                    gyr: s.rest_th_gyr,
+                    acc: s.rest_th_acc,
+                    bias_clip: s.bias_clip,
+                    min_t: s.rest_min_t,
+                };
+                let rest = b.ok[k] & ACC_OK != 0
+                    && s.rest_detection != 0.0
+                    && self.rest.update(&g, &a, dt, self.gains.rest, &th);
+                if rest && s.bias_estimation != 0.0 {
+                    let clip = s.bias_clip;
+                    self.bias += (self.rest.gyr_lp - self.bias) * self.gains.bias_rest;
+                    self.bias = self.bias.map(|x| x.clamp(-clip, clip));
+                }
+                w = (g - self.bias) * dt;
+                if rest { REST } else { 0 }
+            };
+            put3(&mut b.bias, k, &self.bias);
+            put3(&mut b.rotvec, k, &w);
         }
-        true
+        // 2. The step quaternions: the series everywhere, the rare large steps exactly.
+        for k in 0..B {
+            put4(&mut b.step, k, &exp_small(&v3(&b.rotvec, k)));
+        }
+        for k in 0..n {
+            let w = v3(&b.rotvec, k);
+            if w.norm_squared() >= EXP_SMALL {
+                put4(&mut b.step, k, &exp_rotvec(&w));
+            }
+        }
+        // 3. The gyroscope integration.
+        let mut q = self.q_gyr;
+        for k in 0..n {
+            if b.flags[k] & GYR_MISSING == 0 {
+                q = mul_renorm(q, q4(&b.step, k));
+            }
+            put4(&mut b.q_gyr, k, &q);
+        }
+        self.q_gyr = q;
+        // 4. The specific force in I.
+        for k in 0..B {
+            let a = rotate_vec(&q4(&b.q_gyr, k), &v3(&b.acc, k));
+            put3(&mut b.acc_i, k, &a);
+        }
+        // 5. Its low-pass filter (skipped for missing or gated readings).
+        let prev_lp = self.acc_lp;
+        for k in 0..n {
+            if b.flags[k] & GYR_MISSING == 0 {
+                let a = v3(&b.acc, k);
+                let n2 = a.norm_squared();
+                let gated = s.acc_gate.is_finite() && (n2.sqrt() - s.gravity).abs() > s.acc_gate;
+                if b.ok[k] & ACC_OK != 0 && n2 > 0.0 && !gated {
+                    self.gains_for(b.dt[k]);
+                    let (ai, kg) = (v3(&b.acc_i, k), self.gains.acc);
+                    if s.acc_lp_order == 2.0 {
+                        self.acc_lp1 += (ai - self.acc_lp1) * kg;
+                        self.acc_lp += (self.acc_lp1 - self.acc_lp) * kg;
+                    } else {
+                        self.acc_lp += (ai - self.acc_lp) * kg;
+                    }
+                } else {
+                    b.flags[k] |= ACC_REJECTED;
+                }
+            }
+            put3(&mut b.acc_i, k, &self.acc_lp);
+        }
+        // 6. The tilt, q6 = q_acc ⊗ q_gyr, and the field in the frame of q6.
+        for k in 0..B {
+            let q6 = tilt_quat(&v3(&b.acc_i, k)) * q4(&b.q_gyr, k);
+            put4(&mut b.q6, k, &q6);
+            if with_mag {
+                let m = rotate_vec(&q6, &v3(&b.mag, k));
+                let h = (m.x * m.x + m.y * m.y).sqrt();
+                b.field[0][k] = m.x / h;
+                b.field[1][k] = m.y / h;
+                b.field[2][k] = h;
+                b.field[3][k] = (h * h + m.z * m.z).sqrt();
+                b.field[4][k] = fastmath::atan2_pos_x(m.z, h);
+            }
+        }
+        if self.bias_in_motion() {
+            // B = 1 here (see `bias_in_motion`): the correction feeds the next sample's step.
+            let old = tilt_quat(&prev_lp);
+            for k in 0..n {
+                if b.flags[k] & (GYR_MISSING | ACC_REJECTED | REST) == 0 {
+                    // A bias error b̃ turns I at R·b̃; the correction undoes its horizontal part,
+                    // so its rotation vector (2·imag for these small corrections), mapped back
+                    // to the sensor frame, is −b̃·dt (horizontal part): integrate it with time
+                    // constant tau_bias_motion.
+                    let corr = tilt_quat(&v3(&b.acc_i, k)) * old.conjugate();
+                    let corr = if corr.w < 0.0 { -corr } else { corr };
+                    let e = rotate_vec(&q4(&b.q6, k).conjugate(), &(corr.imag() * 2.0));
+                    let clip = s.bias_clip;
+                    self.bias -= e / s.tau_bias_motion.max(1e-9);
+                    self.bias = self.bias.map(|x| x.clamp(-clip, clip));
+                    put3(&mut b.bias, k, &self.bias);
+                }
+            }
+        }
+        // 7. The magnetic logic and the field direction's low-pass filter.
+        for k in 0..n {
+            if b.flags[k] & GYR_MISSING == 0 {
+                let h = b.field[2][k];
+                let usable = with_mag && b.ok[k] & MAG_OK != 0 && h > 0.0;
+                self.gains_for(b.dt[k]);
+                let kg = if usable {
+                    let g = v3(&b.gyr, k);
+                    self.mag_gain([b.field[3][k], b.field[4][k]], g.norm_squared(), b.dt[k])
+                } else {
+                    None
+                };
+                match kg {
+                    Some(kg) => {
+                        // To first order the same as δ += k·(angle error), with no trig on the
+                        // recursion; renormalised as in `renorm` (one Newton step near unit).
+                        let v = self.mag_lp;
+                        let v = [v[0] + (b.field[0][k] - v[0]) * kg, v[1] + (b.field[1][k] - v[1]) * kg];
+                        let n2 = v[0] * v[0] + v[1] * v[1];
+                        if n2 > 1e-30 {
+                            let sc = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
+                            self.mag_lp = [v[0] * sc, v[1] * sc];
+                        }
+                    }
+                    None => b.flags[k] |= MAG_REJECTED,
+                }
+            }
+            (b.mag_lp[0][k], b.mag_lp[1][k]) = (self.mag_lp[0], self.mag_lp[1]);
+        }
+        // 8. The output, Rz(δ) ⊗ q6 (into `q6`).
+        for k in 0..B {
+            let q = with_heading(half_heading([b.mag_lp[0][k], b.mag_lp[1][k]]), &q4(&b.q6, k));
+            put4(&mut b.q6, k, &q);
+        }
+        if n > 0 {
+            self.q = q4(&b.q6, n - 1);
+        }
+    }
+
+    /// [`Filter::run_rows`] with blocks of `B` samples.
+    fn rows<const B: usize>(
+        &mut self,
+        job: &Job<'_>,
+        frame: Frame,
+        out: &mut Output,
+        start: usize,
+        inf: &mut bool,
+    ) {
+        let mut b = Block::<B>::new();
+        let total = job.gyr.len();
+        let mut i = start;
+        while i < total {
+            let n = (total - i).min(B);
+            for k in 0..n {
+                let r = i + k;
+                let mag = job.mag.map(|m| &m[r]);
+                *inf |= big(&job.gyr[r]) | big(&job.acc[r]) | mag.is_some_and(big);
+                b.set(k, &job.gyr[r], &job.acc[r], mag, job.dt.at(r));
+            }
+            self.process(&mut b, n, job.mag.is_some());
+            for k in 0..n {
+                out.quat.push(row(&frame.out(&q4(&b.q6, k))));
+                out.bias.push([b.bias[0][k], b.bias[1][k], b.bias[2][k]]);
+                out.flags.push(b.flags[k]);
+            }
+            i += n;
+        }
     }
 }
 
@@ -453,65 +694,33 @@ impl Default for Complementary {
 }
 
 impl Filter for Complementary {
-    const BLOCK_INPUTS: bool = true;
-
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
-        let gyr_ok = gyr.iter().all(|x| x.is_finite());
-        let acc_ok = acc.iter().all(|x| x.is_finite());
-        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()));
         self.gains_for(dt);
         if !self.initialised {
-            let Some((q, with_mag)) = initial(acc, mag) else {
-                // Nothing to start from yet: hold the identity (or q0).
-                return if gyr_ok {
-                    ACC_REJECTED | MAG_REJECTED
-                } else {
-                    GYR_MISSING | ACC_REJECTED | MAG_REJECTED
-                };
-            };
-            self.q_gyr = q;
-            self.q_acc = Quaternion::identity();
-            self.heading = [1.0, 0.0];
-            self.mag_lp = [0.0, 1.0];
-            self.acc_lp = rotate_vec(&q, acc);
-            self.acc_lp1 = self.acc_lp;
-            self.acc_lp_init = true;
-            self.k_mag_init = if with_mag { 0.5 } else { 1.0 };
-            self.initialised = true;
-            self.q = q;
-            if let Some(m) = mag {
-                let mr = rotate_vec(&q, m);
-                self.mag_ref = [mr.norm(), dip(&mr)];
-                self.mag_cur = self.mag_ref;
-                self.mag_cand = self.mag_ref;
-            }
-            return if mag.is_some() { 0 } else { MAG_REJECTED };
+            return self.start(acc, mag, gyr.iter().all(|x| x.is_finite()));
         }
-        if !gyr_ok {
-            return GYR_MISSING;
+        let mut b = Block::<1>::new();
+        b.set(0, &(*gyr).into(), &(*acc).into(), mag.map(|m| (*m).into()).as_ref(), dt);
+        self.process(&mut b, 1, mag.is_some());
+        b.flags[0]
+    }
+
+    fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
+        let mut i = start;
+        while i < job.gyr.len() && !self.initialised {
+            // Samples before (and of) the initialisation, one at a time.
+            *inf |= big(&job.gyr[i]) | big(&job.acc[i]) | job.mag.is_some_and(|m| big(&m[i]));
+            let g = Vector3::from(job.gyr[i]);
+            let flags =
+                self.update(&g, &job.acc[i].into(), job.mag.map(|m| m[i].into()).as_ref(), job.dt.at(i));
+            push(self, frame, out, flags);
+            i += 1;
         }
-        let mut flags = 0;
-        let w = gyr - self.bias;
-        self.q_gyr = mul_renorm(self.q_gyr, exp_step(&(w * dt)));
-        let rest = acc_ok && self.settings.rest_detection != 0.0 && self.rest_update(gyr, acc, dt);
-        if rest {
-            flags |= REST;
-            if self.settings.bias_estimation != 0.0 {
-                let clip = self.settings.bias_clip;
-                self.bias += (self.rest.gyr_lp - self.bias) * self.gains.bias_rest;
-                self.bias = self.bias.map(|b| b.clamp(-clip, clip));
-            }
+        if self.bias_in_motion() {
+            self.rows::<1>(job, frame, out, i, inf);
+        } else {
+            self.rows::<BLOCK>(job, frame, out, i, inf);
         }
-        if !(acc_ok && self.acc_update(acc, rest)) {
-            flags |= ACC_REJECTED;
-        }
-        let q6 = self.q6();
-        match mag {
-            Some(m) if self.mag_update(&q6, gyr, m, dt) => {}
-            _ => flags |= MAG_REJECTED,
-        }
-        self.q = self.with_heading(&q6);
-        flags
     }
 
     fn quat(&self) -> Quaternion<f64> {
@@ -524,27 +733,22 @@ impl Filter for Complementary {
 
     fn set_orientation(&mut self, q: &Quaternion<f64>) {
         self.q_gyr = *q;
-        self.q_acc = Quaternion::identity();
-        self.heading = [1.0, 0.0];
-        self.mag_lp = [0.0, 1.0];
         // Trust q0: the filtered specific force starts vertical and the first readings only
-        // pull it with the filter's own time constants.
+        // pull it with the filter's own time constants (q_acc and δ start at the identity).
         self.acc_lp = Vector3::new(0.0, 0.0, self.settings.gravity);
         self.acc_lp1 = self.acc_lp;
-        self.acc_lp_init = true;
+        self.mag_lp = [0.0, 1.0];
         self.k_mag_init = 0.0;
         self.initialised = true;
-        self.q = *q;
+        self.q = self.compose();
     }
 
     fn state(&self) -> Vec<f64> {
         let b = |x: bool| f64::from(u8::from(x));
         let mut s = Vec::with_capacity(STATE_LEN);
         s.extend_from_slice(&[self.q_gyr.w, self.q_gyr.i, self.q_gyr.j, self.q_gyr.k]);
-        s.extend_from_slice(&[self.q_acc.w, self.q_acc.i, self.q_acc.j, self.q_acc.k]);
-        s.extend_from_slice(&self.heading);
         s.extend_from_slice(self.acc_lp.as_slice());
-        s.push(b(self.acc_lp_init));
+        s.extend_from_slice(self.acc_lp1.as_slice());
         s.extend_from_slice(self.bias.as_slice());
         s.extend_from_slice(self.rest.gyr_lp.as_slice());
         s.extend_from_slice(self.rest.acc_lp.as_slice());
@@ -555,9 +759,8 @@ impl Filter for Complementary {
         s.extend_from_slice(&self.mag_cur);
         s.extend_from_slice(&self.mag_cand);
         s.extend_from_slice(&[self.mag_cand_t, self.mag_undisturbed_t, self.mag_reject_t]);
-        s.push(b(self.initialised));
-        s.extend_from_slice(self.acc_lp1.as_slice());
         s.extend_from_slice(&self.mag_lp);
+        s.push(b(self.initialised));
         debug_assert_eq!(s.len(), STATE_LEN);
         s
     }
@@ -569,10 +772,8 @@ impl Filter for Complementary {
         let mut next = || it.next().unwrap_or(0.0);
         let v3 = |next: &mut dyn FnMut() -> f64| Vector3::new(next(), next(), next());
         self.q_gyr = Quaternion::new(next(), next(), next(), next());
-        self.q_acc = Quaternion::new(next(), next(), next(), next());
-        self.heading = [next(), next()];
         self.acc_lp = v3(&mut next);
-        self.acc_lp_init = next() != 0.0;
+        self.acc_lp1 = v3(&mut next);
         self.bias = v3(&mut next);
         self.rest.gyr_lp = v3(&mut next);
         self.rest.acc_lp = v3(&mut next);
@@ -585,10 +786,9 @@ impl Filter for Complementary {
         self.mag_cand_t = next();
         self.mag_undisturbed_t = next();
         self.mag_reject_t = next();
-        self.initialised = next() != 0.0;
-        self.acc_lp1 = v3(&mut next);
         self.mag_lp = [next(), next()];
-        self.q = self.with_heading(&self.q6());
+        self.initialised = next() != 0.0;
+        self.q = if self.initialised { self.compose() } else { Quaternion::identity() };
         Ok(())
     }
 }

@@ -45,10 +45,6 @@ pub const GYR_MISSING: u8 = 8;
 /// An orientation filter processing one sample at a time (all vectors in the sensor frame,
 /// orientation sensor → ENU).
 pub trait Filter: Clone + Send + Sync {
-    /// Whether [`run`] should convert the input rows a block at a time before the updates
-    /// (a performance choice, measured per filter with the filter_speed example; results are
-    /// identical either way).
-    const BLOCK_INPUTS: bool = false;
     /// Processes one sample: `gyr` rad/s, `acc` m/s², `mag` any unit (`None` in 6D mode),
     /// `dt` seconds since the previous sample. Missing rows are NaN. Returns the flag bits.
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8;
@@ -65,6 +61,25 @@ pub trait Filter: Clone + Send + Sync {
     fn state(&self) -> Vec<f64>;
     /// Restores a state read with [`Filter::state`].
     fn set_state(&mut self, s: &[f64]) -> Result<()>;
+    /// Processes rows `start..` of `job`, appending to `out` (orientation in `frame`) and
+    /// setting `inf` if an input is infinite. The default calls [`Filter::update`] per row; a
+    /// filter may override it with a faster arrangement that gives the same numbers.
+    fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
+        for i in start..job.gyr.len() {
+            let dt = job.dt.at(i);
+            *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
+            let g = Vector3::from(job.gyr[i]);
+            let a = Vector3::from(job.acc[i]);
+            let flags = match job.mag {
+                Some(m) => {
+                    *inf |= big(&m[i]);
+                    self.update(&g, &a, Some(&Vector3::from(m[i])), dt)
+                }
+                None => self.update(&g, &a, None, dt),
+            };
+            push(self, frame, out, flags);
+        }
+    }
 }
 
 /// Checks the length of a state vector.
@@ -86,14 +101,19 @@ pub(crate) fn state_len(s: &[f64], n: usize) -> Result<()> {
 /// [`exp_rotvec`].
 #[inline]
 pub fn exp_step(v: &Vector3<f64>) -> Quaternion<f64> {
+    if v.norm_squared() < EXP_SMALL { exp_small(v) } else { exp_rotvec(v) }
+}
+
+/// Squared rotation angle below which [`exp_small`] is exact to rounding.
+pub(crate) const EXP_SMALL: f64 = 3.6e-3;
+
+/// The series branch of [`exp_step`] (branch-free, so that blocks of steps vectorise).
+#[inline(always)]
+pub(crate) fn exp_small(v: &Vector3<f64>) -> Quaternion<f64> {
     let t2 = v.norm_squared();
-    if t2 < 3.6e-3 {
-        let c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0 - t2 / 10321920.0)));
-        let s = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0 - t2 / 185794560.0)));
-        Quaternion::from_parts(c, v * s)
-    } else {
-        exp_rotvec(v)
-    }
+    let c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0 - t2 / 10321920.0)));
+    let s = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0 - t2 / 185794560.0)));
+    Quaternion::from_parts(c, v * s)
 }
 
 /// `q / |q|` for a quaternion known to be near unit norm.
@@ -152,6 +172,17 @@ pub enum Dt<'a> {
     Fixed(f64),
     /// The time since the previous sample, per sample (s, ≥ 0).
     PerSample(&'a [f64]),
+}
+
+impl Dt<'_> {
+    /// The spacing before sample `i`.
+    #[inline(always)]
+    pub fn at(&self, i: usize) -> f64 {
+        match self {
+            Dt::Fixed(d) => *d,
+            Dt::PerSample(d) => d[i],
+        }
+    }
 }
 
 /// One recording to process.
@@ -256,31 +287,7 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
             start = 1;
         }
     }
-    if F::BLOCK_INPUTS {
-        // Rows are converted to `Vector3`s a block at a time, well before the filter reads
-        // them: for the complementary filter, a copy made just before each call (for the
-        // `&Vector3` arguments) is read back while its stores are still in flight, which cost
-        // ~30 ns/sample (filter_speed example); for the smaller filters the per-row copy is cheaper.
-        run_blocked(f, job, frame, &mut out, start, &mut inf);
-    } else {
-        for i in start..n {
-            let dt = match job.dt {
-                Dt::Fixed(d) => d,
-                Dt::PerSample(d) => d[i],
-            };
-            inf |= big(&job.gyr[i]) | big(&job.acc[i]);
-            let g = Vector3::from(job.gyr[i]);
-            let a = Vector3::from(job.acc[i]);
-            let flags = match job.mag {
-                Some(m) => {
-                    inf |= big(&m[i]);
-                    f.update(&g, &a, Some(&Vector3::from(m[i])), dt)
-                }
-                None => f.update(&g, &a, None, dt),
-            };
-            push(f, frame, &mut out, flags);
-        }
-    }
+    f.run_rows(job, frame, &mut out, start, &mut inf);
     if inf {
         *f = saved;
         check_job(job, true)?;
@@ -288,58 +295,18 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
     Ok(out)
 }
 
+/// Whether a row holds an infinite value.
 #[inline(always)]
-fn big(v: &Vec3) -> bool {
+pub(crate) fn big(v: &Vec3) -> bool {
     v[0].abs().max(v[1].abs()).max(v[2].abs()) == f64::INFINITY
 }
 
 #[inline(always)]
-fn push<F: Filter>(f: &F, frame: Frame, out: &mut Output, flags: u8) {
+pub(crate) fn push<F: Filter>(f: &F, frame: Frame, out: &mut Output, flags: u8) {
     out.quat.push(row(&frame.out(&f.quat())));
     let b = f.bias();
     out.bias.push([b.x, b.y, b.z]);
     out.flags.push(flags);
-}
-
-/// The loop of [`run`] from sample `start`, with the rows converted a block at a time.
-fn run_blocked<F: Filter>(
-    f: &mut F,
-    job: &Job<'_>,
-    frame: Frame,
-    out: &mut Output,
-    start: usize,
-    inf: &mut bool,
-) {
-    let n = job.gyr.len();
-    const BLOCK: usize = 64;
-    let mut gb = [Vector3::zeros(); BLOCK];
-    let mut ab = [Vector3::zeros(); BLOCK];
-    let mut mb = [Vector3::zeros(); BLOCK];
-    let mut base = start;
-    while base < n {
-        let end = (base + BLOCK).min(n);
-        for (k, i) in (base..end).enumerate() {
-            *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
-            gb[k] = Vector3::from(job.gyr[i]);
-            ab[k] = Vector3::from(job.acc[i]);
-        }
-        if let Some(m) = job.mag {
-            for (k, i) in (base..end).enumerate() {
-                *inf |= big(&m[i]);
-                mb[k] = Vector3::from(m[i]);
-            }
-        }
-        for (k, i) in (base..end).enumerate() {
-            let dt = match job.dt {
-                Dt::Fixed(d) => d,
-                Dt::PerSample(d) => d[i],
-            };
-            let mag = if job.mag.is_some() { Some(&mb[k]) } else { None };
-            let flags = f.update(&gb[k], &ab[k], mag, dt);
-            push(f, frame, out, flags);
-        }
-        base = end;
-    }
 }
 
 /// Runs a copy of `template` (in its current state) over each recording, in parallel on the
