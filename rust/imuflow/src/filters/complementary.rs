@@ -657,6 +657,7 @@ impl Complementary {
     }
 
     /// [`Filter::run_rows`] with blocks of `B` samples.
+    #[inline(always)]
     fn rows<const B: usize>(
         &mut self,
         job: &Job<'_>,
@@ -705,6 +706,7 @@ impl Filter for Complementary {
         b.flags[0]
     }
 
+    #[inline(always)]
     fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
         let mut i = start;
         while i < job.gyr.len() && !self.initialised {
