@@ -62,7 +62,7 @@ def reference_complementary(gyr, acc, mag, dt, tau_acc, tau_mag):
     """The complementary filter's equations (rest, bias and rejection off), written plainly:
     the accelerometer in the inertial frame through two first-order stages of tau_acc/2, the
     tilt as the smallest rotation making it vertical, and the field's horizontal direction
-    low-pass filtered as a unit vector (the heading turns it to north)."""
+    low-pass filtered as a vector (the heading turns its direction to north)."""
     ka, km = 1 - np.exp(-dt / (tau_acc / 2)), 1 - np.exp(-dt / tau_mag)
     q_gyr = orientation.from_accel_mag(acc[0], mag[0])
     v, k_init = np.array([0.0, 1.0]), 0.5
@@ -81,7 +81,6 @@ def reference_complementary(gyr, acc, mag, dt, tau_acc, tau_mag):
             k_init /= k_init + 1
             k_init = 0.0 if k_init < km else k_init
         v = v + k * (m[:2] / np.linalg.norm(m[:2]) - v)
-        v /= np.linalg.norm(v)
         delta = np.arctan2(v[0], v[1])
         out.append(qmul([np.cos(delta / 2), 0, 0, np.sin(delta / 2)], q6))
     return np.array(out)

@@ -121,14 +121,13 @@ pub fn heading_one(m: &Vec3, roll: f64, pitch: f64, frame: Frame) -> f64 {
 /// For `a` pointing straight down, a half turn about x.
 #[inline]
 pub fn tilt_quat(a: &Vector3<f64>) -> Quaternion<f64> {
-    let n = 1.0 / a.norm();
-    let (x, y, z) = (a.x * n, a.y * n, a.z * n);
-    // q = (1 + z, y, −x, 0) normalised: half-angle form of the axis a × ẑ.
-    let w = 1.0 + z;
-    if w > 1e-12 {
-        let s = (2.0 * w).sqrt();
-        let r = 1.0 / s;
-        Quaternion::new(0.5 * s, y * r, -x * r, 0.0)
+    // q ∝ (|a| + a_z, a_y, −a_x, 0), the half-angle form of the axis a × ẑ; its squared norm is
+    // 2|a|(|a| + a_z): two square roots and one division (this sits in the filters' hot loop).
+    let r = a.norm();
+    let w = r + a.z;
+    let s = 1.0 / (2.0 * r * w).sqrt();
+    if w > 1e-12 * r {
+        Quaternion::new(w * s, a.y * s, -a.x * s, 0.0)
     } else {
         Quaternion::new(0.0, 1.0, 0.0, 0.0)
     }

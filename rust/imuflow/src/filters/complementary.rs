@@ -433,6 +433,7 @@ impl Complementary {
 
     /// The magnetic-disturbance logic for one field reading (`cur` = norm and dip in the frame
     /// of q6): the heading gain to use, or `None` to reject the reading.
+    #[inline(always)]
     fn mag_gain(&mut self, cur: [f64; 2], gyr2: f64, dt: f64) -> Option<f64> {
         let s = &self.settings;
         let (norm_th, dip_th, min_undisturbed, factor) =
@@ -591,8 +592,9 @@ impl Complementary {
             if with_mag {
                 let m = rotate_vec(&q6, &v3(&b.mag, k));
                 let h = (m.x * m.x + m.y * m.y).sqrt();
-                b.field[0][k] = m.x / h;
-                b.field[1][k] = m.y / h;
+                let inv = 1.0 / h;
+                b.field[0][k] = m.x * inv;
+                b.field[1][k] = m.y * inv;
                 b.field[2][k] = h;
                 b.field[3][k] = (h * h + m.z * m.z).sqrt();
                 b.field[4][k] = fastmath::atan2_pos_x(m.z, h);
@@ -631,15 +633,12 @@ impl Complementary {
                 };
                 match kg {
                     Some(kg) => {
-                        // To first order the same as δ += k·(angle error), with no trig on the
-                        // recursion; renormalised as in `renorm` (one Newton step near unit).
+                        // A plain low-pass filter of unit vectors: to first order the same as
+                        // δ += k·(angle error), with no trig or normalisation on the recursion
+                        // (only the direction is used; see `half_heading`).
                         let v = self.mag_lp;
-                        let v = [v[0] + (b.field[0][k] - v[0]) * kg, v[1] + (b.field[1][k] - v[1]) * kg];
-                        let n2 = v[0] * v[0] + v[1] * v[1];
-                        if n2 > 1e-30 {
-                            let sc = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
-                            self.mag_lp = [v[0] * sc, v[1] * sc];
-                        }
+                        self.mag_lp =
+                            [v[0] + (b.field[0][k] - v[0]) * kg, v[1] + (b.field[1][k] - v[1]) * kg];
                     }
                     None => b.flags[k] |= MAG_REJECTED,
                 }
