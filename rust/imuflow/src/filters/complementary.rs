@@ -28,12 +28,12 @@
 use super::rest::{RestDetector, RestThresholds};
 use super::{
     ACC_REJECTED, EXP_SMALL, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST, Settings, bad, big, dip,
-    exp_small, gain, initial, mul_renorm, push, state_len, unknown,
+    exp_small, gain, initial, low_pass, mul_renorm, push, state_len, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
 use crate::orientation::{Frame, tilt_quat};
-use crate::rotation::quaternion::{exp_rotvec, rotate_vec, row};
+use crate::rotation::quaternion::{Vec3, exp_rotvec, rotate_vec, row};
 use nalgebra::{Quaternion, Vector3};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -331,6 +331,21 @@ impl<const B: usize> Block<B> {
     }
 }
 
+/// Copies rows into a block's columns, setting `bit` in `ok` for the finite ones; returns
+/// whether a row holds an infinite value.
+#[inline(always)]
+fn load<const B: usize>(rows: &[Vec3], cols: &mut [[f64; B]; 3], ok: &mut [u8; B], bit: u8) -> bool {
+    let mut inf = false;
+    for (k, r) in rows.iter().enumerate() {
+        inf |= big(r);
+        ok[k] |= u8::from(r.iter().all(|x| x.is_finite())) * bit;
+        for c in 0..3 {
+            cols[c][k] = r[c];
+        }
+    }
+    inf
+}
+
 #[inline(always)]
 fn v3<const B: usize>(a: &[[f64; B]; 3], k: usize) -> Vector3<f64> {
     Vector3::new(a[0][k], a[1][k], a[2][k])
@@ -448,8 +463,8 @@ impl Complementary {
                 self.mag_cand = cur;
             }
             let kc = self.gains.current;
-            self.mag_cur[0] += (cur[0] - self.mag_cur[0]) * kc;
-            self.mag_cur[1] += (cur[1] - self.mag_cur[1]) * kc;
+            self.mag_cur[0] = low_pass(self.mag_cur[0], cur[0], kc);
+            self.mag_cur[1] = low_pass(self.mag_cur[1], cur[1], kc);
             let close = |a: [f64; 2], b: [f64; 2]| {
                 (a[0] - b[0]).abs() < norm_th * b[0] && (a[1] - b[1]).abs() < dip_th
             };
@@ -459,8 +474,8 @@ impl Complementary {
                 self.mag_undisturbed_t += dt;
                 self.mag_reject_t = (self.mag_reject_t - factor * dt).max(0.0);
                 if self.mag_undisturbed_t >= min_undisturbed {
-                    self.mag_ref[0] += (self.mag_cur[0] - self.mag_ref[0]) * kr;
-                    self.mag_ref[1] += (self.mag_cur[1] - self.mag_ref[1]) * kr;
+                    self.mag_ref[0] = low_pass(self.mag_ref[0], self.mag_cur[0], kr);
+                    self.mag_ref[1] = low_pass(self.mag_ref[1], self.mag_cur[1], kr);
                 }
                 self.mag_cand = self.mag_cur;
                 self.mag_cand_t = 0.0;
@@ -468,8 +483,8 @@ impl Complementary {
                 self.mag_undisturbed_t = 0.0;
                 self.mag_reject_t += dt;
                 if close(self.mag_cur, self.mag_cand) {
-                    self.mag_cand[0] += (self.mag_cur[0] - self.mag_cand[0]) * kr;
-                    self.mag_cand[1] += (self.mag_cur[1] - self.mag_cand[1]) * kr;
+                    self.mag_cand[0] = low_pass(self.mag_cand[0], self.mag_cur[0], kr);
+                    self.mag_cand[1] = low_pass(self.mag_cand[1], self.mag_cur[1], kr);
                     if gyr2 >= new_min_gyr * new_min_gyr {
                         self.mag_cand_t += dt;
                     }
@@ -530,7 +545,7 @@ impl Complementary {
                     && self.rest.update(&g, &a, dt, self.gains.rest, &th);
                 if rest && s.bias_estimation != 0.0 {
                     let clip = s.bias_clip;
-                    self.bias += (self.rest.gyr_lp - self.bias) * self.gains.bias_rest;
+                    self.bias = low_pass(self.bias, self.rest.gyr_lp, self.gains.bias_rest);
                     self.bias = self.bias.map(|x| x.clamp(-clip, clip));
                 }
                 w = (g - self.bias) * dt;
@@ -574,10 +589,10 @@ impl Complementary {
                     self.gains_for(b.dt[k]);
                     let (ai, kg) = (v3(&b.acc_i, k), self.gains.acc);
                     if s.acc_lp_order == 2.0 {
-                        self.acc_lp1 += (ai - self.acc_lp1) * kg;
-                        self.acc_lp += (self.acc_lp1 - self.acc_lp) * kg;
+                        self.acc_lp1 = low_pass(self.acc_lp1, ai, kg);
+                        self.acc_lp = low_pass(self.acc_lp, self.acc_lp1, kg);
                     } else {
-                        self.acc_lp += (ai - self.acc_lp) * kg;
+                        self.acc_lp = low_pass(self.acc_lp, ai, kg);
                     }
                 } else {
                     b.flags[k] |= ACC_REJECTED;
@@ -637,8 +652,7 @@ impl Complementary {
                         // δ += k·(angle error), with no trig or normalisation on the recursion
                         // (only the direction is used; see `half_heading`).
                         let v = self.mag_lp;
-                        self.mag_lp =
-                            [v[0] + (b.field[0][k] - v[0]) * kg, v[1] + (b.field[1][k] - v[1]) * kg];
+                        self.mag_lp = [low_pass(v[0], b.field[0][k], kg), low_pass(v[1], b.field[1][k], kg)];
                     }
                     None => b.flags[k] |= MAG_REJECTED,
                 }
@@ -670,18 +684,20 @@ impl Complementary {
         let mut i = start;
         while i < total {
             let n = (total - i).min(B);
-            for k in 0..n {
-                let r = i + k;
-                let mag = job.mag.map(|m| &m[r]);
-                *inf |= big(&job.gyr[r]) | big(&job.acc[r]) | mag.is_some_and(big);
-                b.set(k, &job.gyr[r], &job.acc[r], mag, job.dt.at(r));
+            let rows = i..i + n;
+            b.ok[..n].fill(0);
+            *inf |= load(&job.gyr[rows.clone()], &mut b.gyr, &mut b.ok, GYR_OK);
+            *inf |= load(&job.acc[rows.clone()], &mut b.acc, &mut b.ok, ACC_OK);
+            if let Some(m) = job.mag {
+                *inf |= load(&m[rows.clone()], &mut b.mag, &mut b.ok, MAG_OK);
+            }
+            for (k, r) in rows.enumerate() {
+                b.dt[k] = job.dt.at(r);
             }
             self.process(&mut b, n, job.mag.is_some());
-            for k in 0..n {
-                out.quat.push(row(&frame.out(&q4(&b.q6, k))));
-                out.bias.push([b.bias[0][k], b.bias[1][k], b.bias[2][k]]);
-                out.flags.push(b.flags[k]);
-            }
+            out.quat.extend((0..n).map(|k| row(&frame.out(&q4(&b.q6, k)))));
+            out.bias.extend((0..n).map(|k| [b.bias[0][k], b.bias[1][k], b.bias[2][k]]));
+            out.flags.extend_from_slice(&b.flags[..n]);
             i += n;
         }
     }

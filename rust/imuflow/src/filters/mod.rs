@@ -145,6 +145,16 @@ pub(crate) fn dip(m: &Vector3<f64>) -> f64 {
     crate::fastmath::atan2(m.z, (m.x * m.x + m.y * m.y).sqrt())
 }
 
+/// One first-order low-pass step `x + k·(u − x)`, written `x·(1 − k) + u·k`: one operation
+/// fewer on the dependency chain through `x` (the filters' recursions are latency-bound).
+#[inline(always)]
+pub(crate) fn low_pass<T>(x: T, u: T, k: f64) -> T
+where
+    T: std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
+{
+    x * (1.0 - k) + u * k
+}
+
 /// `1 − exp(−dt/τ)`: the gain of a first-order low-pass step, rate independent
 /// (`τ = 0` gives 1, `τ = ∞` gives 0).
 #[inline]

@@ -5,6 +5,7 @@
 //! The sensor is at rest when the gyroscope and the accelerometer stay within thresholds of their
 //! own low-pass values, and the gyroscope's low-pass value is a plausible bias, for a minimum time.
 
+use super::low_pass;
 use nalgebra::Vector3;
 
 /// Thresholds of [`RestDetector::update`], in the units of the filters' settings.
@@ -49,8 +50,8 @@ impl RestDetector {
             self.acc_lp = *acc;
             self.init = true;
         }
-        self.gyr_lp += (gyr - self.gyr_lp) * k;
-        self.acc_lp += (acc - self.acc_lp) * k;
+        self.gyr_lp = low_pass(self.gyr_lp, *gyr, k);
+        self.acc_lp = low_pass(self.acc_lp, *acc, k);
         let still = (gyr - self.gyr_lp).norm_squared() <= th.gyr * th.gyr
             && (acc - self.acc_lp).norm_squared() <= th.acc * th.acc
             && self.gyr_lp.amax() <= th.bias_clip;
