@@ -69,11 +69,10 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     (if x > 0.0 { a } else { PI - a }).copysign(y)
 }
 
-/// `atan2(y, x)` for `x > 0` (finite or NaN in; NaN out for NaN): branch-free, so that loops
-/// over many values vectorise.
+/// `atan(x)` (NaN in, NaN out): branch-free, so that loops over many values vectorise.
 #[inline(always)]
-pub fn atan2_pos_x(y: f64, x: f64) -> f64 {
-    atan_pos((y / x).abs()).copysign(y)
+pub fn atan(x: f64) -> f64 {
+    atan_pos(x.abs()).copysign(x)
 }
 
 #[cfg(test)]
@@ -98,6 +97,11 @@ mod tests {
             worst = worst.max((ours - std).abs() / std.abs().max(f64::MIN_POSITIVE));
         }
         assert!(worst < 4.0 * f64::EPSILON, "worst relative error {worst:e}");
+        for x in [-1e9, -3.0, -1.0, -0.7, -0.1, 0.0, 1e-300, 0.3, 0.66, 0.67, 2.4, 2.5, 1e20] {
+            let (ours, std) = (atan(x), x.atan());
+            assert!((ours - std).abs() <= 4.0 * f64::EPSILON * std.abs(), "{x}");
+        }
+        assert!(atan(f64::NAN).is_nan());
     }
 
     #[test]

@@ -612,7 +612,7 @@ impl Complementary {
                 b.field[1][k] = m.y * inv;
                 b.field[2][k] = h;
                 b.field[3][k] = (h * h + m.z * m.z).sqrt();
-                b.field[4][k] = fastmath::atan2_pos_x(m.z, h);
+                b.field[4][k] = fastmath::atan(m.z * inv); // the dip
             }
         }
         if self.bias_in_motion() {
