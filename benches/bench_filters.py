@@ -86,6 +86,18 @@ def main(argv: list[str] | None = None) -> None:
     for threads in (1, 2):
         imuflow.set_num_threads(threads)
         add(f"imuflow run_many CF 9D, {threads} thread(s)", lambda: filters.run_many(cf, recs), 8 * (n // 8))
+    # Many short recordings (windows of one array): per-recording overhead, not the loops.
+    short = [
+        Recording(gyr=gyr[i : i + 100], acc=acc[i : i + 100], mag=mag[i : i + 100], rate=RATE)
+        for i in range(0, n, 100)
+    ]
+    for threads in (1, 2):
+        imuflow.set_num_threads(threads)
+        add(
+            f"imuflow run_many CF 9D, {len(short)} x 100, {threads} thr.",
+            lambda: filters.run_many(cf, short),
+            n,
+        )
     imuflow.set_num_threads(1)
 
     try:

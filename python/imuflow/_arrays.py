@@ -6,6 +6,7 @@ integers, float32 and strided views are accepted.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -34,7 +35,7 @@ def as_rows(x: ArrayLike, name: str, shape: tuple[int, ...]) -> tuple[F64, bool]
     """
     a = as_float(x, name)
     k = len(shape)
-    width = int(np.prod(shape))
+    width = math.prod(shape)
     if a.shape == shape:
         return a.reshape(1, width), True
     if a.ndim == k + 1 and a.shape[1:] == shape:

@@ -169,30 +169,44 @@ impl FilterCore {
 
 type JobArgs<'py> = (In<'py>, In<'py>, Option<In<'py>>, In<'py>, Option<In<'py>>);
 
+/// Recordings whose arrays are borrowed at a time in [`filt_run_many`]: rust-numpy checks each
+/// new borrow against every live one of the same base array, so borrowing all recordings at
+/// once was quadratic in their number (10⁴ windows of one array: 0.74 s instead of 0.05 s).
+/// A batch still gives the thread pool plenty of work.
+const BATCH: usize = 256;
+
 /// Runs copies of `core` (in its current state) over many recordings in parallel with the GIL
 /// released. Returns, in order, a `(quat, bias, flags)` tuple or the exception of each recording.
 #[pyfunction]
 fn filt_run_many<'py>(
     py: Python<'py>,
     core: &FilterCore,
-    jobs: Vec<JobArgs<'py>>,
+    jobs: Vec<Bound<'py, PyAny>>,
 ) -> PyResult<Vec<Py<PyAny>>> {
-    let views: Vec<PyResult<Views<'_>>> =
-        jobs.iter().map(|(g, a, m, d, q)| Views::new(g, a, m.as_ref(), d, q.as_ref())).collect();
-    let ok: Vec<Job<'_>> = views.iter().filter_map(|v| v.as_ref().ok().map(|v| v.job())).collect();
-    let (f, frame) = (&core.f, core.frame);
-    let mut results = run(py, move || Ok(each!(f, x => fl::run_many(x, &ok, frame))))?.into_iter();
-    let mut out = Vec::with_capacity(views.len());
-    for v in views {
-        let item: PyResult<Py<PyAny>> = match v {
-            Err(e) => Ok(e.into_value(py).into_any()),
-            Ok(_) => match results.next() {
-                Some(Ok(o)) => Ok(arrays(py, o)?.into_pyobject(py)?.into_any().unbind()),
-                Some(Err(e)) => Ok(to_py(e).into_value(py).into_any()),
-                None => unreachable!("one result per valid job"),
-            },
-        };
-        out.push(item?);
+    let mut out = Vec::with_capacity(jobs.len());
+    for batch in jobs.chunks(BATCH) {
+        let args: Vec<PyResult<JobArgs<'py>>> = batch.iter().map(|j| j.extract()).collect();
+        let views: Vec<PyResult<Views<'_>>> = args
+            .iter()
+            .map(|a| match a {
+                Ok((g, a, m, d, q)) => Views::new(g, a, m.as_ref(), d, q.as_ref()),
+                Err(e) => Err(e.clone_ref(py)),
+            })
+            .collect();
+        let ok: Vec<Job<'_>> = views.iter().filter_map(|v| v.as_ref().ok().map(|v| v.job())).collect();
+        let (f, frame) = (&core.f, core.frame);
+        let mut results = run(py, move || Ok(each!(f, x => fl::run_many(x, &ok, frame))))?.into_iter();
+        for v in views {
+            let item: PyResult<Py<PyAny>> = match v {
+                Err(e) => Ok(e.into_value(py).into_any()),
+                Ok(_) => match results.next() {
+                    Some(Ok(o)) => Ok(arrays(py, o)?.into_pyobject(py)?.into_any().unbind()),
+                    Some(Err(e)) => Ok(to_py(e).into_value(py).into_any()),
+                    None => unreachable!("one result per valid job"),
+                },
+            };
+            out.push(item?);
+        }
     }
     Ok(out)
 }
