@@ -351,6 +351,27 @@ def test_run_many_keeps_order_and_reports_bad_recordings() -> None:
         assert np.array_equal(r.quat, f.run(rec).quat)
 
 
+def test_run_many_over_many_windows_of_one_array() -> None:
+    # More recordings than the binding borrows at once (256), all views of one array, with bad
+    # ones on both sides of a batch boundary: every result in its place.
+    gyr, acc, mag, _ = trajectory(100.0, 7.0, seed=30)
+    windows = [
+        Recording(gyr=gyr[i : i + 20], acc=acc[i : i + 20], mag=mag[i : i + 20], rate=100.0)
+        for i in range(0, 680, 2)
+    ]
+    broken = Recording(gyr=np.full((10, 3), np.inf), acc=np.tile(UP, (10, 1)), rate=100.0)
+    recs = windows[:100] + [broken] + windows[100:300] + [broken] + windows[300:]
+    f = filters.ComplementaryFilter()
+    out = filters.run_many(f, recs)
+    assert len(out) == len(recs)
+    for r, rec in zip(out, recs, strict=True):
+        if rec is broken:
+            assert isinstance(r, NonFiniteError)
+        else:
+            assert isinstance(r, filters.FilterResult)
+            assert np.array_equal(r.quat, f.run(rec).quat)
+
+
 def test_broad_default_complementary_filter_accuracy(broad_dir) -> None:
     h5py = pytest.importorskip("h5py")
     tot = []
