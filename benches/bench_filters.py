@@ -5,18 +5,20 @@ ratio of each peer to imuflow's ComplementaryFilter. Slow peers run on a shorter
 per-sample cost does not depend on the length). Never part of the tests; asserts nothing.
 
 Where the time goes (``perf`` on ``cargo run --release -p imuflow --example filter_speed [NAME]``,
-which times the core loops alone on the same kind of noisy data, and its ``run:`` lines, the whole
-Rust driver): each update is one long dependency chain (latency-bound, not throughput-bound;
-the portable x86-64 build has no FMA). ComplementaryFilter: the tilt step (rotate the filtered
-specific force, one square root, a quaternion product, one normalisation) is the longest chain;
-6D costs ~58 ns/sample in the core loop, the heading step adds ~55 and the magnetic-disturbance
-bookkeeping ~23 (field norm and dip per sample); the driver (checks, output vectors) adds ~15-20
-(~45 before the input rows were converted in blocks). No libm call remains in its loop
-(``asin``/``atan2`` were replaced by ``fastmath::atan2``). The Kalman filter's covariance
-products dominate its update (the measurement updates use the zero bias half of H: 6×3
-products). Mahony: two quaternion products and one rotation on the chain. From Python,
-preparing the inputs and wrapping the outputs adds a few ns per sample; ``run_many`` scales
-~1.9× on 2 free cores (much less when another process shares them).
+which times the core loops on the same kind of noisy data; its ``run:`` lines are the whole Rust
+driver). ComplementaryFilter: a recording is processed in blocks of 32 samples, in passes: the
+recursions (rest detection and bias, the gyroscope integration, the two low-pass filters, the
+magnetic-disturbance logic) run sample after sample, each a short dependency chain, and between
+them the work that needs only their results (step quaternions, the specific force in the
+inertial frame, the tilt, the field in the frame of q6 with its norm and dip, the output) runs over
+the block and vectorises; the driver is compiled a second time for AVX2 and picked at run time
+(bit-identical). Roughly, per sample: the recursions ~25 ns (the quaternion integration alone
+~7, latency-bound), the vectorised passes ~19 (square roots and divisions: tilt, field norm,
+horizontal direction, dip), writing the outputs ~7. The Kalman filter's covariance products
+dominate its update. Mahony: two quaternion products and one rotation on the chain. From
+Python, preparing the inputs and wrapping the outputs adds a few ns per sample; for many short
+recordings (``run_many``) the per-recording cost (~10-30 us: argument checks, six output arrays)
+dominates below ~1000 samples.
 
 Usage::
 
