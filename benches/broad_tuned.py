@@ -1,0 +1,77 @@
+"""Default against tuned settings on the BROAD trials (Laidig et al., Data 6(7):72, 2021).
+
+For each filter, 9D and 6D: the mean total RMSE with default settings, and with the single best
+setting of a grid for all trials (BROAD's "same parameters for all trials" rule, not a per-trial
+optimum), next to vqf's ``VQF`` tuned the same way over ``tauAcc`` × ``tauMag``. Tuning on the
+eleven shared trials flatters every filter equally; the defaults are what a user gets.
+
+Usage::
+
+    python benches/broad_tuned.py [BROAD_DIR] [--workers 2]
+
+BROAD_DIR defaults to ``$IMUFLOW_BROAD_DIR`` or ``../shared/data/broad``. Asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from imuflow import datasets
+from imuflow import evaluate as ev
+
+LOG = np.geomspace
+#: Per filter: the evaluate name and the grid searched.
+SPECS: dict[str, tuple[str, dict[str, list[float]]]] = {
+    "ComplementaryFilter": (
+        "complementary",
+        {"tau_acc": [1.0, 1.5, 2.0, 3.0, 4.5, 6.0], "tau_mag": [3.0, 6.0, 9.0, 14.0, 20.0, 30.0]},
+    ),
+    "KalmanFilter": (
+        "kalman",
+        {"acc_noise": list(LOG(0.01, 0.16, 5)), "mag_noise": list(LOG(0.025, 0.4, 5))},
+    ),
+    "Madgwick": ("madgwick", {"beta": list(LOG(0.002, 0.2, 11))}),
+    "Mahony": ("mahony", {"kp": list(LOG(0.01, 2.0, 7)), "ki": [0.0, 1e-4, 1e-3, 1e-2]}),
+    "vqf VQF": ("vqf", {"tauAcc": [1.0, 2.0, 3.0, 4.5, 6.0], "tauMag": [3.0, 6.0, 9.0, 14.0, 20.0]}),
+}
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("broad_dir", nargs="?", default=None)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    folder = (
+        args.broad_dir
+        or os.environ.get(datasets.ENV_DIR)
+        or Path(__file__).resolve().parents[2] / "shared/data/broad"
+    )
+    ds = datasets.load_broad(folder)
+    print(f"BROAD: {len(ds)} trials; mean total RMSE (degrees) over all trials")
+    print(f"{'filter':<22}{'mode':>5}{'default':>9}{'tuned':>8}  best setting (grid points, time)")
+    for label, (name, grid) in SPECS.items():
+        for mode in ("9D", "6D"):
+            spec = name if mode == "9D" else f"{name}:6d"
+            t0 = time.perf_counter()
+            try:
+                d = ev.evaluate({label: spec}, ds, workers=args.workers).best()[label].value
+                res = ev.evaluate({label: spec}, ds, grid={label: grid}, workers=args.workers)
+            except ev.EvaluationError as e:  # a peer that is not installed
+                print(f"{label:<22}{mode:>5}  skipped: {e}")
+                break
+            b = res.best()[label]
+            pts = int(np.prod([len(v) for v in grid.values()]))
+            params = ", ".join(f"{k}={v:.4g}" for k, v in b.params.items())
+            print(
+                f"{label:<22}{mode:>5}{d:9.2f}{b.value:8.2f}  {params} "
+                f"({pts}, {time.perf_counter() - t0:.0f} s)"
+            )
+
+
+if __name__ == "__main__":
+    main()
