@@ -23,6 +23,7 @@ pub mod orientation;
 pub mod rotation;
 pub mod sensors;
 pub mod simulate;
+pub mod smooth;
 
 pub use batch::{num_threads, set_num_threads};
 pub use error::{Error, Result};

@@ -1,0 +1,337 @@
+//! Zero-phase weighted smoothing of irregularly sampled signals: the Nadaraya–Watson estimator
+//! (`degree = 0`, the normalised convolution `K(w·x)/K(w)`) and local linear regression
+//! (`degree = 1`, a weighted straight line fitted about each sample), with the kernel `K` the
+//! two-sided exponential `exp(−|t_n − t_k|/τ)` applied `order` times.
+//!
+//! Each application of the kernel is one forward and one backward first-order recursion,
+//! `F_n = exp(−(t_n − t_{n−1})/τ)·F_{n−1} + x_n` and its mirror image, summed with the sample
+//! itself counted once. That is exact for any sample times, in O(N), with no blocks or scaling.
+//!
+//! The local line needs the moments `Σ K w (t_k − t_n)^j` (j = 0..2, times in units of τ) and
+//! `Σ K w (t_k − t_n)·x_k`. The recursions carry them about the current sample's own time: each
+//! step shifts the carried sums binomially to the new time before adding the sample, e.g.
+//! `S1_n = a_n·(S1_{n−1} − d_n·S0_{n−1})` with `d_n = (t_n − t_{n−1})/τ`. This is exact and, as
+//! the shift composes, holds for the repeated kernel too. Moments about one fixed origin (the
+//! centre of the recording) would be simpler but lose digits far from it, in `S2 − 2c·S1 + c²·S0`.
+
+use crate::error::{Error, Result};
+
+/// Smooths `x` (N rows of `cols` values, row-major) with weights `w` (N, ≥ 0) at the times `t`
+/// (N, non-decreasing, s) and returns the smoothed rows in the same layout.
+///
+/// Samples of weight 0 do not count (their values may be NaN); near the ends and around gaps the
+/// fit uses what is there. A row is NaN where no sample has weight; where the weighted times
+/// have too little spread for a slope (a lone sample), `degree = 1` gives the weighted mean.
+pub fn smooth(
+    x: &[f64],
+    cols: usize,
+    w: &[f64],
+    t: &[f64],
+    tau: f64,
+    order: usize,
+    degree: usize,
+) -> Result<Vec<f64>> {
+    let n = w.len();
+    if cols == 0 {
+        return Err(Error::Value { arg: "x", msg: "expected at least one column.".into() });
+    }
+    if !x.len().is_multiple_of(cols) || x.len() / cols != n {
+        return Err(Error::Length { args: ("x", "w"), got: (x.len() / cols, n) });
+    }
+    if t.len() != n {
+        return Err(Error::Length { args: ("t", "w"), got: (t.len(), n) });
+    }
+    if !(tau > 0.0 && tau.is_finite()) {
+        return Err(Error::Value { arg: "tau", msg: format!("expected a finite value > 0, got {tau}.") });
+    }
+    if !(1..=3).contains(&order) {
+        return Err(Error::Value { arg: "order", msg: format!("expected 1, 2 or 3, got {order}.") });
+    }
+    if degree > 1 {
+        return Err(Error::Value { arg: "degree", msg: format!("expected 0 or 1, got {degree}.") });
+    }
+    if let Some(row) = w.iter().position(|&v| !(v >= 0.0 && v.is_finite())) {
+        return Err(Error::Value {
+            arg: "w",
+            msg: format!("expected finite values ≥ 0, got {} in row {row}.", w[row]),
+        });
+    }
+    if let Some(row) = t.iter().position(|v| !v.is_finite()) {
+        return Err(Error::NonFinite { arg: "t", row });
+    }
+    if let Some(i) = t.windows(2).position(|p| p[1] < p[0]) {
+        return Err(Error::Value {
+            arg: "t",
+            msg: format!("expected non-decreasing times, row {} is earlier.", i + 1),
+        });
+    }
+    if let Some(i) = (0..n * cols).find(|&i| w[i / cols] > 0.0 && !x[i].is_finite()) {
+        return Err(Error::NonFinite { arg: "x", row: i / cols });
+    }
+    if n == 0 {
+        return Ok(vec![]);
+    }
+
+    // Channels per sample, about its own time: [S0, T0 (cols)] and for a line [S1, S2, T1 (cols)];
+    // a sample alone has S1 = S2 = T1 = 0.
+    let k = cols;
+    let m = if degree == 1 { 2 * k + 3 } else { k + 1 };
+    let mut mom = vec![0.0; n * m];
+    for (i, row) in mom.chunks_exact_mut(m).enumerate() {
+        let wi = w[i];
+        if wi > 0.0 {
+            row[0] = wi;
+            for j in 0..k {
+                row[1 + j] = wi * x[i * k + j];
+            }
+        }
+    }
+
+    // Each interval's decay and length in units of τ, shared by all passes: index i links
+    // samples i − 1 and i.
+    let d: Vec<f64> = (0..n).map(|i| if i == 0 { 0.0 } else { (t[i] - t[i - 1]) / tau }).collect();
+    let decay: Vec<f64> = d.iter().map(|v| (-v).exp()).collect();
+    let mut fwd = vec![0.0; n * m];
+    let mut after = vec![0.0; m];
+    for _ in 0..order {
+        two_sided(&mut mom, &mut fwd, &mut after, &decay, &d, k, degree == 1);
+    }
+
+    let mut out = vec![0.0; n * k];
+    for (row, o) in mom.chunks_exact(m).zip(out.chunks_exact_mut(k)) {
+        let s0 = row[0];
+        let t0 = &row[1..1 + k];
+        if s0 <= 0.0 {
+            o.fill(f64::NAN);
+            continue;
+        }
+        if degree == 0 {
+            for j in 0..k {
+                o[j] = t0[j] / s0;
+            }
+            continue;
+        }
+        let (s1, s2, t1) = (row[1 + k], row[2 + k], &row[3 + k..]);
+        let det = s0 * s2 - s1 * s1;
+        let ok = det > 1e-9 * s0 * s2.max(1e-300 * s0);
+        for j in 0..k {
+            // Too little spread in time for a slope (a lone sample): the weighted mean.
+            o[j] = if ok { (s2 * t0[j] - s1 * t1[j]) / det } else { t0[j] / s0 };
+        }
+    }
+    Ok(out)
+}
+
+/// Moves the origin of the moments in `row` (layout as in [`smooth`]) later by `d` (units of τ).
+#[inline]
+fn shift(row: &mut [f64], k: usize, d: f64) {
+    let (s0, s1) = (row[0], row[1 + k]);
+    row[2 + k] += d * (d * s0 - 2.0 * s1);
+    row[1 + k] = s1 - d * s0;
+    for j in 0..k {
+        row[3 + k + j] -= d * row[1 + j];
+    }
+}
+
+/// `Σ_k exp(−|t_n − t_k|/τ)·v_k` in place for the rows of `v` (N × m), each moved to the time of
+/// sample n when `lines`: the forward recursion into `fwd`, then the backward one, which adds
+/// the terms after each sample (so the sample counts once).
+fn two_sided(
+    v: &mut [f64],
+    fwd: &mut [f64],
+    after: &mut [f64],
+    decay: &[f64],
+    d: &[f64],
+    k: usize,
+    lines: bool,
+) {
+    let n = decay.len();
+    let m = after.len();
+    fwd[..m].copy_from_slice(&v[..m]);
+    for i in 1..n {
+        let (prev, cur) = fwd[(i - 1) * m..(i + 1) * m].split_at_mut(m);
+        cur.copy_from_slice(prev);
+        if lines {
+            shift(cur, k, d[i]);
+        }
+        let a = decay[i];
+        for (c, x) in cur.iter_mut().zip(&v[i * m..(i + 1) * m]) {
+            *c = a * *c + x;
+        }
+    }
+    // `after` holds the sum over the samples after i, about t_i, as the loop reaches i.
+    after.fill(0.0);
+    for i in (0..n).rev() {
+        let row = &mut v[i * m..(i + 1) * m];
+        let f = &fwd[i * m..(i + 1) * m];
+        for j in 0..m {
+            let later = after[j];
+            after[j] = later + row[j];
+            row[j] = f[j] + later;
+        }
+        if lines {
+            shift(after, k, -d[i]);
+        }
+        let a = decay[i];
+        after.iter_mut().for_each(|v| *v *= a);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Irregular times from a simple deterministic generator (no dependencies).
+    fn irregular_times(n: usize) -> Vec<f64> {
+        let mut t = 0.0;
+        let mut s: u64 = 12345;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                t += 0.002 + 0.03 * ((s >> 11) as f64 / (1u64 << 53) as f64);
+                t
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_constant_is_kept() {
+        let t = irregular_times(300);
+        let x: Vec<f64> = t.iter().flat_map(|_| [2.5, -1.0]).collect();
+        let w = vec![1.0; t.len()];
+        for order in 1..=3 {
+            for degree in 0..=1 {
+                let y = smooth(&x, 2, &w, &t, 0.2, order, degree).unwrap();
+                for (a, b) in y.iter().zip(&x) {
+                    assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_line_is_reproduced_to_the_ends_and_across_a_gap() {
+        let t = irregular_times(1000);
+        let x: Vec<f64> = t.iter().map(|&v| 0.3 + 0.05 * v).collect();
+        let mut w = vec![1.0; t.len()];
+        w[300..500].fill(0.0);
+        for order in 1..=3 {
+            let y = smooth(&x, 1, &w, &t, 0.5, order, 1).unwrap();
+            for (a, b) in y.iter().zip(&x) {
+                assert!((a - b).abs() < 1e-10, "{a} vs {b}");
+            }
+        }
+        // The plain weighted mean lags at the ends.
+        let y = smooth(&x, 1, &w, &t, 0.5, 2, 0).unwrap();
+        assert!((y[0] - x[0]).abs() > 0.01);
+    }
+
+    #[test]
+    fn samples_of_zero_weight_do_not_count() {
+        let t = irregular_times(200);
+        let mut x: Vec<f64> = t.iter().map(|v| v.sin()).collect();
+        let mut w: Vec<f64> = (0..t.len()).map(|i| 0.5 + (i % 3) as f64).collect();
+        // Their values do not matter, NaN included.
+        w[50..60].fill(0.0);
+        x[50..60].fill(1e6);
+        for order in 1..=3 {
+            let a = smooth(&x, 1, &w, &t, 0.3, order, 1).unwrap();
+            let mut x2 = x.clone();
+            x2[50..60].fill(f64::NAN);
+            assert_eq!(a, smooth(&x2, 1, &w, &t, 0.3, order, 1).unwrap());
+        }
+        // With one pass of the kernel, an extra sample of weight 0 changes nothing elsewhere
+        // (with more passes it is a node of the composite kernel's sum, as in its definition).
+        let before = smooth(&x, 1, &w, &t, 0.3, 1, 1).unwrap();
+        let mut t2 = t.clone();
+        t2.insert(100, 0.5 * (t[99] + t[100]));
+        x.insert(100, f64::NAN);
+        w.insert(100, 0.0);
+        let mut after = smooth(&x, 1, &w, &t2, 0.3, 1, 1).unwrap();
+        after.remove(100);
+        for (a, b) in before.iter().zip(&after) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn no_weight_at_all_gives_nan() {
+        let t = irregular_times(10);
+        let y = smooth(&[1.0; 10], 1, &[0.0; 10], &t, 1.0, 2, 1).unwrap();
+        assert!(y.iter().all(|v| v.is_nan()));
+    }
+
+    /// The kernel applied `order` times and the regression, written out in O(N²) per pass.
+    fn naive(x: &[f64], w: &[f64], t: &[f64], tau: f64, order: usize, degree: usize) -> Vec<f64> {
+        let n = t.len();
+        let kernel = |v: &[f64]| -> Vec<f64> {
+            (0..n).map(|i| (0..n).map(|k| (-(t[i] - t[k]).abs() / tau).exp() * v[k]).sum()).collect()
+        };
+        // The composite kernel's weights for each output sample: apply it to unit impulses.
+        let mut kk = vec![vec![0.0; n]; n];
+        for k in 0..n {
+            let mut e = vec![0.0; n];
+            e[k] = 1.0;
+            for _ in 0..order {
+                e = kernel(&e);
+            }
+            for i in 0..n {
+                kk[i][k] = e[i];
+            }
+        }
+        (0..n)
+            .map(|i| {
+                let (mut s0, mut s1, mut s2, mut t0, mut t1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+                for k in 0..n {
+                    let c = kk[i][k] * w[k];
+                    let d = t[k] - t[i];
+                    s0 += c;
+                    s1 += c * d;
+                    s2 += c * d * d;
+                    t0 += c * x[k];
+                    t1 += c * d * x[k];
+                }
+                if degree == 0 { t0 / s0 } else { (s2 * t0 - s1 * t1) / (s0 * s2 - s1 * s1) }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn matches_the_kernel_sums_written_out() {
+        let t = irregular_times(60);
+        let x: Vec<f64> = t.iter().map(|&v| (3.0 * v).sin() + v * v).collect();
+        let w: Vec<f64> = (0..t.len()).map(|i| if i % 7 == 3 { 0.0 } else { 1.0 + (i % 4) as f64 }).collect();
+        for order in 1..=3 {
+            for degree in 0..=1 {
+                let y = smooth(&x, 1, &w, &t, 0.1, order, degree).unwrap();
+                let r = naive(&x, &w, &t, 0.1, order, degree);
+                for (a, b) in y.iter().zip(&r) {
+                    assert!(
+                        (a - b).abs() < 1e-10 * (1.0 + b.abs()),
+                        "order {order} degree {degree}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_arguments_are_errors() {
+        let t = [0.0, 0.1, 0.2];
+        let (x, w) = ([1.0; 3], [1.0; 3]);
+        assert!(matches!(smooth(&x, 1, &w[..2], &t, 1.0, 2, 1), Err(Error::Length { .. })));
+        assert!(matches!(smooth(&x, 1, &w, &t[..2], 1.0, 2, 1), Err(Error::Length { .. })));
+        assert!(matches!(smooth(&x, 2, &w, &t, 1.0, 2, 1), Err(Error::Length { .. })));
+        assert!(matches!(smooth(&x, 1, &w, &t, 0.0, 2, 1), Err(Error::Value { arg: "tau", .. })));
+        assert!(matches!(smooth(&x, 1, &w, &t, 1.0, 0, 1), Err(Error::Value { arg: "order", .. })));
+        assert!(matches!(smooth(&x, 1, &w, &t, 1.0, 4, 1), Err(Error::Value { arg: "order", .. })));
+        assert!(matches!(smooth(&x, 1, &w, &t, 1.0, 2, 2), Err(Error::Value { arg: "degree", .. })));
+        assert!(matches!(
+            smooth(&x, 1, &[1.0, -1.0, 1.0], &t, 1.0, 2, 1),
+            Err(Error::Value { arg: "w", .. })
+        ));
+        assert!(matches!(smooth(&x, 1, &w, &[0.0, 0.2, 0.1], 1.0, 2, 1), Err(Error::Value { arg: "t", .. })));
+        assert!(matches!(smooth(&[1.0, f64::NAN, 1.0], 1, &w, &t, 1.0, 2, 1), Err(Error::NonFinite { .. })));
+        assert_eq!(smooth(&[], 3, &[], &[], 1.0, 2, 1).unwrap(), Vec::<f64>::new());
+    }
+}
