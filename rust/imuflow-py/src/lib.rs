@@ -13,6 +13,7 @@ mod orientation;
 mod rotation;
 mod sensors;
 mod simulate;
+mod smooth;
 
 use pyo3::prelude::*;
 
@@ -40,6 +41,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sensors::register(m)?;
     filters::register(m)?;
     orientation::register(m)?;
+    smooth::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     Ok(())
