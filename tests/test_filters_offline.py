@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference import BLOCK_TAUS, causal_exp_sum
+from reference import smooth as smooth_reference
 
 from imuflow import filters, rotation, simulate
 from imuflow.recording import Recording
@@ -169,18 +171,46 @@ def test_other_filters_offline(cls: type) -> None:
     assert rmse_deg(res.quat, rec.quat, False) < 3.0
 
 
-def test_exponential_sums_are_exact_across_blocks() -> None:
-    # Irregular times spanning many blocks of `_BLOCK_TAUS` time constants.
+def test_reference_exponential_sums_are_exact_across_blocks() -> None:
+    # The NumPy reference of the smoother: irregular times spanning many blocks of `BLOCK_TAUS`
+    # time constants.
     rng = np.random.default_rng(1)
     t = np.cumsum(rng.uniform(0.0, 0.2, 3000))
     x = rng.normal(size=(3000, 2))
-    tau = 0.5 * t[-1] / filters._BLOCK_TAUS / 4  # about 8 blocks
+    tau = 0.5 * t[-1] / BLOCK_TAUS / 4  # about 8 blocks
     ref = np.empty_like(x)
     acc = np.zeros(2)
     for i in range(len(t)):
         acc = acc * np.exp(-(t[i] - t[i - 1]) / tau) + x[i] if i else x[0]
         ref[i] = acc
-    np.testing.assert_allclose(filters._causal_exp_sum(x.T.copy(), t, tau).T, ref, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(causal_exp_sum(x.T.copy(), t, tau).T, ref, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("degree", [0, 1])
+def test_rust_smoother_matches_the_numpy_reference(order: int, degree: int) -> None:
+    # Irregular times over many blocks of the reference, uneven weights, and gaps of weight 0
+    # where the values are NaN (missing samples).
+    rng = np.random.default_rng(order + 10 * degree)
+    n = 20000
+    t = np.cumsum(rng.uniform(0.001, 0.02, n))
+    x = np.cumsum(rng.normal(size=(n, 3)), axis=0) * 0.01 + np.sin(t)[:, None]
+    w = rng.uniform(0.0, 2.0, n)
+    w[rng.random(n) < 0.05] = 0.0
+    for s in rng.integers(0, n - 150, 6):
+        w[s : s + rng.integers(1, 150)] = 0.0
+    w[:30] = 0.0  # from the start
+    x[w == 0] = np.nan
+    tau = 0.5 * t[-1] / BLOCK_TAUS / 3
+    out = filters._smooth(x, w, t, tau, order, degree)
+    ref = smooth_reference(x, w, t, tau, order, degree)
+    np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-9 * np.nanmax(np.abs(ref)))
+    # A single column, and no weight anywhere.
+    out = filters._smooth(x[:, 0], w, t, 2.0, order, degree)
+    ref = smooth_reference(x[:, 0], w, t, 2.0, order, degree)
+    assert out.shape == (n,)
+    np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-9 * np.nanmax(np.abs(ref)))
+    assert np.isnan(filters._smooth(x[:50], np.zeros(50), t[:50], 1.0, order, degree)).all()
 
 
 def test_local_linear_smoothing_follows_a_trend_to_the_ends() -> None:

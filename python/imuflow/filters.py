@@ -372,41 +372,6 @@ def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str)
 # ----- the offline (non-causal) pipeline --------------------------------------------------------
 #: Filters with their own rest and magnetic-disturbance detectors.
 _DETECTORS = ("complementary", "kalman")
-#: Largest span, in time constants, of one block of the exponential sums (e^500 stays finite).
-_BLOCK_TAUS = 500.0
-
-
-def _causal_exp_sum(x: F64, t: F64, tau: float) -> F64:
-    """``F_n = Σ_{k≤n} exp(−(t_n − t_k)/τ)·x_k`` along the last axis, exact for any sample times.
-
-    Blockwise cumulative sums (each block spans at most ``_BLOCK_TAUS`` time constants, so the
-    scaled terms stay finite), with each block's last value carried into the next. Rows of a
-    C-contiguous ``(k, N)`` array are summed at memory speed."""
-    out = np.empty_like(x)
-    n = x.shape[-1]
-    start = 0
-    carry: F64 | None = None
-    t_prev = 0.0
-    while start < n:
-        end = max(int(np.searchsorted(t, t[start] + _BLOCK_TAUS * tau, side="right")), start + 1)
-        e = np.exp((t[start:end] - t[start]) / tau)
-        c = np.cumsum(x[..., start:end] * e, axis=-1)
-        c /= e
-        if carry is not None:
-            c += carry[..., None] * np.exp(-(t[start:end] - t_prev) / tau)
-        out[..., start:end] = c
-        carry, t_prev, start = c[..., -1], float(t[end - 1]), end
-    return out
-
-
-def _two_sided_exp_sum(x: F64, t: F64, tau: float) -> F64:
-    """``Σ_k exp(−|t_n − t_k|/τ)·x_k`` along the last axis: the forward and the backward sums
-    (the sample itself once)."""
-    back = _causal_exp_sum(np.ascontiguousarray(x[..., ::-1]), -t[::-1], tau)[..., ::-1]
-    out = _causal_exp_sum(x, t, tau)
-    out += back
-    out -= x
-    return out
 
 
 def _smooth(x: F64, w: F64, t: F64, tau: float, order: int = 2, degree: int = 1) -> F64:
@@ -420,33 +385,10 @@ def _smooth(x: F64, w: F64, t: F64, tau: float, order: int = 2, degree: int = 1)
     there, with no transient. NaN where no sample has weight.
     """
     n = len(x)
-    xs = np.where(w.reshape((-1,) + (1,) * (x.ndim - 1)) > 0, x, 0.0).reshape(n, -1).T  # (k, N)
-    k = xs.shape[0]
-    tc = (t - 0.5 * (t[0] + t[-1])) / tau  # centred, in time constants: moments stay well scaled
-    rows = [w[None, :], w * xs]
-    if degree:
-        wt = w * tc
-        rows += [wt[None, :], (wt * tc)[None, :], wt * xs]
-    m = np.ascontiguousarray(np.concatenate(rows, axis=0))
-    for _ in range(order):
-        m = _two_sided_exp_sum(m, t, tau)
-    s0, t0 = m[:1], m[1 : 1 + k]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        safe0 = np.where(s0 > 0, s0, 1.0)
-        mean = np.where(s0 > 0, t0 / safe0, np.nan)
-        if not degree:
-            out = mean
-        else:
-            # Moments about each sample's own time: Σ K w (t_k − t_n)^j.
-            s1 = m[1 + k : 2 + k] - tc * s0
-            s2 = m[2 + k : 3 + k] - 2.0 * tc * m[1 + k : 2 + k] + tc * tc * s0
-            t1 = m[3 + k :] - tc * t0
-            det = s0 * s2 - s1 * s1
-            ok = det > 1e-9 * s0 * np.maximum(s2, 1e-300 * s0)
-            line = (s2 * t0 - s1 * t1) / np.where(ok, det, 1.0)
-            # Too little spread in time for a slope (a lone sample): the weighted mean.
-            out = np.where(ok, line, mean)
-    return np.asarray(out.T.reshape(x.shape), np.float64)
+    xs = np.ascontiguousarray(x.reshape(n, -1), np.float64)
+    w = np.ascontiguousarray(w, np.float64)
+    t = np.ascontiguousarray(t, np.float64)
+    return np.asarray(_core.smooth(xs, w, t, tau, order, degree).reshape(x.shape), np.float64)
 
 
 def _runs(mask: _B) -> list[tuple[int, int]]:
