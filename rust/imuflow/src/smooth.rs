@@ -65,8 +65,10 @@ pub fn smooth(
             msg: format!("expected non-decreasing times, row {} is earlier.", i + 1),
         });
     }
-    if let Some(i) = (0..n * cols).find(|&i| w[i / cols] > 0.0 && !x[i].is_finite()) {
-        return Err(Error::NonFinite { arg: "x", row: i / cols });
+    if let Some(row) =
+        x.chunks_exact(cols).zip(w).position(|(r, &wi)| wi > 0.0 && !r.iter().all(|v| v.is_finite()))
+    {
+        return Err(Error::NonFinite { arg: "x", row });
     }
     if n == 0 {
         return Ok(vec![]);
@@ -93,8 +95,19 @@ pub fn smooth(
     let decay: Vec<f64> = d.iter().map(|v| (-v).exp()).collect();
     let mut fwd = vec![0.0; n * m];
     let mut after = vec![0.0; m];
+    // The usual widths compiled with constant channel counts (the loops unroll); 0 = any width.
+    let pass = match (k, degree == 1) {
+        (1, false) => two_sided::<1, false>,
+        (2, false) => two_sided::<2, false>,
+        (3, false) => two_sided::<3, false>,
+        (_, false) => two_sided::<0, false>,
+        (1, true) => two_sided::<1, true>,
+        (2, true) => two_sided::<2, true>,
+        (3, true) => two_sided::<3, true>,
+        (_, true) => two_sided::<0, true>,
+    };
     for _ in 0..order {
-        two_sided(&mut mom, &mut fwd, &mut after, &decay, &d, k, degree == 1);
+        pass(&mut mom, &mut fwd, &mut after, &decay, &d, k);
     }
 
     let mut out = vec![0.0; n * k];
@@ -134,24 +147,26 @@ fn shift(row: &mut [f64], k: usize, d: f64) {
 }
 
 /// `Σ_k exp(−|t_n − t_k|/τ)·v_k` in place for the rows of `v` (N × m), each moved to the time of
-/// sample n when `lines`: the forward recursion into `fwd`, then the backward one, which adds
-/// the terms after each sample (so the sample counts once).
-fn two_sided(
+/// sample n when `LINES`: the forward recursion into `fwd`, then the backward one, which adds
+/// the terms after each sample (so the sample counts once). `K` is the number of columns, or 0
+/// to take it from `k`.
+fn two_sided<const K: usize, const LINES: bool>(
     v: &mut [f64],
     fwd: &mut [f64],
     after: &mut [f64],
     decay: &[f64],
     d: &[f64],
     k: usize,
-    lines: bool,
 ) {
+    let k = if K == 0 { k } else { K };
+    let m = if LINES { 2 * k + 3 } else { k + 1 };
     let n = decay.len();
-    let m = after.len();
+    let after = &mut after[..m];
     fwd[..m].copy_from_slice(&v[..m]);
     for i in 1..n {
         let (prev, cur) = fwd[(i - 1) * m..(i + 1) * m].split_at_mut(m);
         cur.copy_from_slice(prev);
-        if lines {
+        if LINES {
             shift(cur, k, d[i]);
         }
         let a = decay[i];
@@ -169,7 +184,7 @@ fn two_sided(
             after[j] = later + row[j];
             row[j] = f[j] + later;
         }
-        if lines {
+        if LINES {
             shift(after, k, -d[i]);
         }
         let a = decay[i];
