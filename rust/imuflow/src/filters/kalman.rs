@@ -25,12 +25,13 @@
 use super::rest::{RestDetector, RestThresholds};
 use super::{
     ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_step, gain, initial,
-    renorm, state_len, unknown,
+    mul_renorm, state_len, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
+use crate::rotation::matrix::matrix_of;
 use crate::rotation::quaternion::rotate_vec;
-use nalgebra::{Matrix1, Matrix3, Matrix6, Quaternion, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Quaternion, SMatrix, Vector3, Vector6};
 
 /// Settings of [`Kalman`].
 #[derive(Clone, Debug, PartialEq)]
@@ -164,12 +165,38 @@ pub struct Kalman {
     mag_ref: [f64; 2],
     initialised: bool,
     rest: RestDetector,
+    gains: Gains,
+}
+
+/// The low-pass gains of the rest detector and of the field reference, recomputed only when the
+/// sample spacing or their time constants change (`exp_m1` per sample was ~5 % of the update).
+#[derive(Clone, Debug)]
+struct Gains {
+    /// `[dt, rest_tau, mag_ref_tau]` they were computed for.
+    key: [f64; 3],
+    rest: f64,
+    mag_ref: f64,
 }
 
 const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1 + 3 + 3 + 1 + 1;
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// `q* ⊗ ẑ ⊗ q`, the vertical in the sensor frame: the last row of the rotation matrix of `q`.
+fn up(q: &Quaternion<f64>) -> Vector3<f64> {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    Vector3::new(2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+}
+
+/// Copies the lower triangle of `p` onto the upper one.
+fn mirror(p: &mut Matrix6<f64>) {
+    for j in 0..6 {
+        for i in j + 1..6 {
+            p[(j, i)] = p[(i, j)];
+        }
+    }
 }
 
 impl Kalman {
@@ -183,6 +210,7 @@ impl Kalman {
             mag_ref: [0.0; 2],
             initialised: false,
             rest: RestDetector::default(),
+            gains: Gains { key: [f64::NAN; 3], rest: 0.0, mag_ref: 0.0 },
         };
         k.reset_covariance(0.05);
         k
@@ -200,26 +228,39 @@ impl Kalman {
         ));
     }
 
-    /// The Joseph-form covariance update `(I − KH)P(I − KH)ᵀ + K R Kᵀ` for any gain `K`,
-    /// expanded with `PHᵀ` and `S = HPHᵀ + R` as `P − K(PHᵀ)ᵀ − (PHᵀ)Kᵀ + K S Kᵀ` (6×m products
-    /// only, `m` = 3 or 1, instead of two dense 6×6 ones), then symmetrised.
-    fn joseph<const M: usize>(
+    /// The covariance update of a gain `K = Π K₀`: the Kalman gain `K₀ = C S⁻¹` (`C = PHᵀ`,
+    /// `S = HPHᵀ + R`) with rows projected out, `Π = I − V`. Its Joseph form
+    /// `P − KCᵀ − CKᵀ + KSKᵀ` equals `P − K₀Cᵀ + V K₀Cᵀ Vᵀ` exactly (it needs only `K₀S = C`,
+    /// so it holds for the projected gains too); `w(i, j)` supplies the last term. Only the
+    /// lower triangle is computed, then mirrored: `P` stays exactly symmetric at half the cost.
+    fn downdate<const M: usize>(
         &mut self,
-        k: &SMatrix<f64, 6, M>,
-        pht: &SMatrix<f64, 6, M>,
-        sm: &SMatrix<f64, M, M>,
+        k0: &SMatrix<f64, 6, M>,
+        c: &SMatrix<f64, 6, M>,
+        w: impl Fn(usize, usize) -> f64,
     ) {
-        let a = k * pht.transpose();
-        let b = (k * sm) * k.transpose();
-        let p = self.p - a - a.transpose() + b;
-        self.p = (p + p.transpose()) * 0.5;
+        for j in 0..6 {
+            for i in j..6 {
+                let kc: f64 = (0..M).map(|m| k0[(i, m)] * c[(j, m)]).sum();
+                self.p[(i, j)] += w(i, j) - kc;
+            }
+        }
+        mirror(&mut self.p);
     }
 
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
-        self.q = renorm(self.q * exp_step(&dth));
+        self.q = mul_renorm(self.q, exp_step(&dth));
         let clip = self.settings.bias_clip;
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
+    }
+
+    fn update_gains(&mut self, dt: f64) {
+        let s = &self.settings;
+        let key = [dt, s.rest_tau, s.mag_ref_tau];
+        if self.gains.key != key {
+            self.gains = Gains { key, rest: gain(dt, s.rest_tau), mag_ref: gain(dt, s.mag_ref_tau) };
+        }
     }
 
     /// Rest: gyroscope and accelerometer within their thresholds of their low-pass values (and
@@ -235,7 +276,7 @@ impl Kalman {
             bias_clip: s.bias_clip,
             min_t: s.rest_min_t,
         };
-        self.rest.update(gyr, acc, dt, gain(dt, s.rest_tau), &th)
+        self.rest.update(gyr, acc, dt, self.gains.rest, &th)
     }
 
     /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`.
@@ -244,12 +285,9 @@ impl Kalman {
         let y = gyr - self.bias;
         let sm = self.p.fixed_view::<3, 3>(3, 3).into_owned() + Matrix3::identity() * r;
         let Some(si) = sm.try_inverse() else { return };
-        let pht = self.p.fixed_view::<6, 3>(0, 3).into_owned();
-        let k = pht * si;
-        let mut h = SMatrix::<f64, 3, 6>::zeros();
-        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
-        let ikh = Matrix6::identity() - k * h;
-        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * r;
+        let c: SMatrix<f64, 6, 3> = self.p.fixed_view::<6, 3>(0, 3).into_owned();
+        let k = c * si;
+        self.downdate(&k, &c, |_, _| 0.0);
         self.apply(&(k * y));
     }
 
@@ -264,24 +302,30 @@ impl Kalman {
         }
         let dev = (n - s.gravity) / s.gravity;
         let r = s.acc_noise * s.acc_noise / dt.max(1e-9) * (1.0 + s.acc_inflation * dev * dev);
-        let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
+        let v = up(&self.q);
         let y = acc / n - v;
-        let vx = skew(&v);
-        // H = [[v]×, 0] is zero in its bias half: PHᵀ = P[:, :3]·[v]×ᵀ and S = [v]×·(PHᵀ)[:3] + r·I
-        // need only 6×3 and 3×3 products (the dense 6×6 forms cost most of the update).
-        let pht: SMatrix<f64, 6, 3> = -(self.p.fixed_view::<6, 3>(0, 0) * vx);
-        let sm = vx * pht.fixed_view::<3, 3>(0, 0) + Matrix3::identity() * r;
+        // H = [[v]×, 0] is zero in its bias half: C = PHᵀ = −P[:, :3]·[v]×, row i = v × P[i, :3].
+        let c = SMatrix::<f64, 6, 3>::from_fn(|i, j| {
+            let (a, b) = ((j + 1) % 3, (j + 2) % 3);
+            v[a] * self.p[(i, b)] - v[b] * self.p[(i, a)]
+        });
+        let sm = skew(&v) * c.fixed_rows::<3>(0) + Matrix3::identity() * r;
         let Some(si) = sm.try_inverse() else { return false };
-        let mut k = pht * si;
-        // Gravity says nothing about the bias about the vertical: drop that part of the gain
-        // (else linear accelerations walk it, through correlations, and the heading drifts).
-        let kb = k.fixed_view::<3, 3>(3, 0).into_owned();
-        k.fixed_view_mut::<3, 3>(3, 0).copy_from(&(kb - v * (v.transpose() * kb)));
-        // Nor about the heading: the accelerometer only tilts (as the magnetometer only turns).
-        let ka = k.fixed_view::<3, 3>(0, 0).into_owned();
-        k.fixed_view_mut::<3, 3>(0, 0).copy_from(&(ka - v * (v.transpose() * ka)));
-        let dx = k * y;
-        self.joseph(&k, &pht, &sm);
+        let k0 = c * si;
+        // Gravity says nothing about the bias about the vertical, nor about the heading: the gain
+        // is projected off `v` in both halves, `Π = I − V`, `V = diag(vvᵀ, vvᵀ)` (else linear
+        // accelerations walk the vertical bias, through correlations, and the heading drifts;
+        // the accelerometer only tilts, as the magnetometer only turns).
+        let kd = k0 * y;
+        let (da, db) = (kd.fixed_rows::<3>(0), kd.fixed_rows::<3>(3));
+        let mut dx = kd;
+        dx.fixed_rows_mut::<3>(0).copy_from(&(da - v * v.dot(&da)));
+        dx.fixed_rows_mut::<3>(3).copy_from(&(db - v * v.dot(&db)));
+        // V K₀Cᵀ Vᵀ = V C S⁻¹ (V C)ᵀ, with V C = [v·(vᵀC_a); v·(vᵀC_b)]: blocks of α vvᵀ.
+        let (ra, rb) = (c.fixed_rows::<3>(0).tr_mul(&v), c.fixed_rows::<3>(3).tr_mul(&v));
+        let (ta, tb) = (si * ra, si * rb);
+        let alpha = [ra.dot(&ta), rb.dot(&ta), rb.dot(&tb)];
+        self.downdate(&k0, &c, |i, j| alpha[i / 3 + j / 3] * v[i % 3] * v[j % 3]);
         self.apply(&dx);
         true
     }
@@ -292,7 +336,7 @@ impl Kalman {
         if norm.is_nan() || norm <= 0.0 {
             return false;
         }
-        let s = self.settings.clone();
+        let s = &self.settings;
         let dip = dip(&m);
         if self.mag_ref[0] == 0.0 {
             self.mag_ref = [norm, dip];
@@ -302,7 +346,7 @@ impl Kalman {
         {
             return false;
         }
-        let kr = gain(dt, s.mag_ref_tau);
+        let kr = self.gains.mag_ref;
         self.mag_ref[0] += (norm - self.mag_ref[0]) * kr;
         self.mag_ref[1] += (dip - self.mag_ref[1]) * kr;
         if m.x * m.x + m.y * m.y < 1e-12 * norm * norm {
@@ -310,20 +354,21 @@ impl Kalman {
         }
         // Heading error: rotating the estimate by ψ about the vertical turns the field north.
         let psi = fastmath::atan2(m.x, m.y);
-        let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
-        let r = s.mag_noise * s.mag_noise / dt.max(1e-9);
-        // H = [vᵀ, 0]: PHᵀ = P[:, :3]·v.
-        let pht: Vector6<f64> = self.p.fixed_view::<6, 3>(0, 0) * v;
-        let sv = v.dot(&pht.fixed_rows::<3>(0)) + r;
-        let mut k = pht / sv;
-        // The magnetometer may only turn the estimate about the vertical.
-        let ka = Vector3::new(k[0], k[1], k[2]);
-        let ka = v * v.dot(&ka);
-        k[0] = ka.x;
-        k[1] = ka.y;
-        k[2] = ka.z;
-        self.joseph(&k, &pht, &Matrix1::new(sv));
-        self.apply(&(k * psi));
+        let v = up(&self.q);
+        let r = self.settings.mag_noise * self.settings.mag_noise / dt.max(1e-9);
+        // H = [vᵀ, 0]: C = PHᵀ = P[:, :3]·v.
+        let c: Vector6<f64> = self.p.fixed_view::<6, 3>(0, 0) * v;
+        let sv = v.dot(&c.fixed_rows::<3>(0)) + r;
+        let k0 = c / sv;
+        // The magnetometer may only turn the estimate about the vertical: the attitude gain is
+        // projected on `v`, `V = diag(I − vvᵀ, 0)`, and V K₀Cᵀ Vᵀ = u uᵀ/S with u = V C.
+        let kd = k0 * psi;
+        let mut dx = kd;
+        dx.fixed_rows_mut::<3>(0).copy_from(&(v * v.dot(&kd.fixed_rows::<3>(0))));
+        let ua = c.fixed_rows::<3>(0) - v * v.dot(&c.fixed_rows::<3>(0));
+        let ku = ua / sv;
+        self.downdate(&k0, &c, |i, j| if i < 3 { ku[i] * ua[j] } else { 0.0 });
+        self.apply(&dx);
         true
     }
 }
@@ -358,13 +403,16 @@ impl Filter for Kalman {
         if !gyr.iter().all(|x| x.is_finite()) {
             return GYR_MISSING;
         }
+        self.update_gains(dt);
         let s = &self.settings;
         let w = gyr - self.bias;
         let step = exp_step(&(w * dt));
-        self.q = renorm(self.q * step);
-        // Φ = [[A, −I dt], [0, I]] with A = R_stepᵀ, applied blockwise.
-        let a = crate::rotation::matrix::matrix_of(&[step.w, step.i, step.j, step.k]);
-        let a = Matrix3::from_row_slice(&a).transpose();
+        self.q = mul_renorm(self.q, step);
+        // Φ = [[A, −I dt], [0, I]] with A = R_stepᵀ, applied blockwise (3×3 products only):
+        // P11 ← A P11 Aᵀ − (A P12 + (A P12)ᵀ) dt + P22 dt² + Q_g, P12 ← A P12 − P22 dt,
+        // P22 ← P22 + Q_b; the lower triangle is mirrored.
+        // (`matrix_of` is row-major: read column-major it is the transpose.)
+        let a = Matrix3::from_column_slice(&matrix_of(&[step.w, step.i, step.j, step.k]));
         let p11 = self.p.fixed_view::<3, 3>(0, 0).into_owned();
         let p12 = self.p.fixed_view::<3, 3>(0, 3).into_owned();
         let p22 = self.p.fixed_view::<3, 3>(3, 3).into_owned();
@@ -373,11 +421,13 @@ impl Filter for Kalman {
             + p22 * (dt * dt)
             + Matrix3::identity() * (s.gyr_noise * s.gyr_noise * dt);
         let n12 = ap12 - p22 * dt;
-        let n22 = p22 + Matrix3::identity() * (s.bias_noise * s.bias_noise * dt);
         self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&n11);
-        self.p.fixed_view_mut::<3, 3>(0, 3).copy_from(&n12);
         self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n12.transpose());
-        self.p.fixed_view_mut::<3, 3>(3, 3).copy_from(&n22);
+        let qb = s.bias_noise * s.bias_noise * dt;
+        for i in 3..6 {
+            self.p[(i, i)] += qb;
+        }
+        mirror(&mut self.p);
         let mut flags = 0;
         if acc_ok && self.rest_detect(gyr, acc, dt) {
             self.rest_update(gyr, dt);
