@@ -168,26 +168,40 @@ pub struct Kalman {
     gains: Gains,
 }
 
-/// The low-pass gains of the rest detector and of the field reference, recomputed only when the
-/// sample spacing or their time constants change (`exp_m1` per sample was ~5 % of the update).
+/// Per-dt constants: `1/dt` and the low-pass gains of the rest detector and of the field
+/// reference, recomputed only when the sample spacing or their time constants change (`exp_m1`
+/// per sample was ~5 % of the update, and divisions are slow).
 #[derive(Clone, Debug)]
 struct Gains {
     /// `[dt, rest_tau, mag_ref_tau]` they were computed for.
     key: [f64; 3],
+    /// `1/dt` (the measurement noise variances are densities over `dt`).
+    inv_dt: f64,
     rest: f64,
     mag_ref: f64,
 }
 
 const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1 + 3 + 3 + 1 + 1;
 
-fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
-}
-
 /// `q* ⊗ ẑ ⊗ q`, the vertical in the sensor frame: the last row of the rotation matrix of `q`.
 fn up(q: &Quaternion<f64>) -> Vector3<f64> {
     let (w, x, y, z) = (q.w, q.i, q.j, q.k);
     Vector3::new(2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+}
+
+/// The inverse of a symmetric 3×3 matrix (its lower triangle is read) by cofactors, with one
+/// division (nalgebra's general inverse divides each entry); `None` if singular.
+fn sym_inverse(s: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a, b, c, d, e, f) = (s[(0, 0)], s[(1, 0)], s[(2, 0)], s[(1, 1)], s[(2, 1)], s[(2, 2)]);
+    let (c00, c10, c20) = (d * f - e * e, c * e - b * f, b * e - c * d);
+    let det = a * c00 + b * c10 + c * c20;
+    if det == 0.0 {
+        return None;
+    }
+    let k = 1.0 / det;
+    let (c00, c10, c20) = (c00 * k, c10 * k, c20 * k);
+    let (c11, c21, c22) = ((a * f - c * c) * k, (b * c - a * e) * k, (a * d - b * b) * k);
+    Some(Matrix3::new(c00, c10, c20, c10, c11, c21, c20, c21, c22))
 }
 
 /// Copies the lower triangle of `p` onto the upper one.
@@ -210,7 +224,7 @@ impl Kalman {
             mag_ref: [0.0; 2],
             initialised: false,
             rest: RestDetector::default(),
-            gains: Gains { key: [f64::NAN; 3], rest: 0.0, mag_ref: 0.0 },
+            gains: Gains { key: [f64::NAN; 3], inv_dt: 0.0, rest: 0.0, mag_ref: 0.0 },
         };
         k.reset_covariance(0.05);
         k
@@ -231,19 +245,19 @@ impl Kalman {
     /// The covariance update of a gain `K = Π K₀`: the Kalman gain `K₀ = C S⁻¹` (`C = PHᵀ`,
     /// `S = HPHᵀ + R`) with rows projected out, `Π = I − V`. Its Joseph form
     /// `P − KCᵀ − CKᵀ + KSKᵀ` equals `P − K₀Cᵀ + V K₀Cᵀ Vᵀ` exactly (it needs only `K₀S = C`,
-    /// so it holds for the projected gains too); `w(i, j)` supplies the last term. Only the
-    /// lower triangle is computed, then mirrored: `P` stays exactly symmetric at half the cost.
+    /// so it holds for the projected gains too); `w(j)` supplies column `j` of the last term.
+    /// Whole columns are updated (they vectorise), then the lower triangle is mirrored so that
+    /// `P` stays exactly symmetric.
     fn downdate<const M: usize>(
         &mut self,
         k0: &SMatrix<f64, 6, M>,
         c: &SMatrix<f64, 6, M>,
-        w: impl Fn(usize, usize) -> f64,
+        w: impl Fn(usize) -> Vector6<f64>,
     ) {
         for j in 0..6 {
-            for i in j..6 {
-                let kc: f64 = (0..M).map(|m| k0[(i, m)] * c[(j, m)]).sum();
-                self.p[(i, j)] += w(i, j) - kc;
-            }
+            let kc = (1..M).fold(k0.column(0) * c[(j, 0)], |kc, m| kc + k0.column(m) * c[(j, m)]);
+            let col = self.p.column(j) + (w(j) - kc);
+            self.p.set_column(j, &col);
         }
         mirror(&mut self.p);
     }
@@ -259,7 +273,12 @@ impl Kalman {
         let s = &self.settings;
         let key = [dt, s.rest_tau, s.mag_ref_tau];
         if self.gains.key != key {
-            self.gains = Gains { key, rest: gain(dt, s.rest_tau), mag_ref: gain(dt, s.mag_ref_tau) };
+            self.gains = Gains {
+                key,
+                inv_dt: 1.0 / dt.max(1e-9),
+                rest: gain(dt, s.rest_tau),
+                mag_ref: gain(dt, s.mag_ref_tau),
+            };
         }
     }
 
@@ -280,18 +299,18 @@ impl Kalman {
     }
 
     /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`.
-    fn rest_update(&mut self, gyr: &Vector3<f64>, dt: f64) {
-        let r = self.settings.rest_gyr_noise.powi(2) / dt.max(1e-9);
+    fn rest_update(&mut self, gyr: &Vector3<f64>) {
+        let r = self.settings.rest_gyr_noise.powi(2) * self.gains.inv_dt;
         let y = gyr - self.bias;
         let sm = self.p.fixed_view::<3, 3>(3, 3).into_owned() + Matrix3::identity() * r;
-        let Some(si) = sm.try_inverse() else { return };
+        let Some(si) = sym_inverse(&sm) else { return };
         let c: SMatrix<f64, 6, 3> = self.p.fixed_view::<6, 3>(0, 3).into_owned();
         let k = c * si;
-        self.downdate(&k, &c, |_, _| 0.0);
+        self.downdate(&k, &c, |_| Vector6::zeros());
         self.apply(&(k * y));
     }
 
-    fn acc_update(&mut self, acc: &Vector3<f64>, dt: f64) -> bool {
+    fn acc_update(&mut self, acc: &Vector3<f64>) -> bool {
         let n = acc.norm();
         if n.is_nan() || n <= 0.0 {
             return false;
@@ -301,16 +320,22 @@ impl Kalman {
             return false;
         }
         let dev = (n - s.gravity) / s.gravity;
-        let r = s.acc_noise * s.acc_noise / dt.max(1e-9) * (1.0 + s.acc_inflation * dev * dev);
+        let r = s.acc_noise * s.acc_noise * self.gains.inv_dt * (1.0 + s.acc_inflation * dev * dev);
         let v = up(&self.q);
-        let y = acc / n - v;
+        let y = acc * (1.0 / n) - v;
         // H = [[v]×, 0] is zero in its bias half: C = PHᵀ = −P[:, :3]·[v]×, row i = v × P[i, :3].
-        let c = SMatrix::<f64, 6, 3>::from_fn(|i, j| {
+        let (p0, p1, p2) = (self.p.column(0), self.p.column(1), self.p.column(2));
+        let c = SMatrix::<f64, 6, 3>::from_columns(&[
+            p2 * v.y - p1 * v.z,
+            p0 * v.z - p2 * v.x,
+            p1 * v.x - p0 * v.y,
+        ]);
+        // S = [v]× C[:3] + r I, symmetric: column k is v × C[:3, k]; the lower triangle suffices.
+        let sm = Matrix3::from_fn(|j, k| {
             let (a, b) = ((j + 1) % 3, (j + 2) % 3);
-            v[a] * self.p[(i, b)] - v[b] * self.p[(i, a)]
+            v[a] * c[(b, k)] - v[b] * c[(a, k)] + if j == k { r } else { 0.0 }
         });
-        let sm = skew(&v) * c.fixed_rows::<3>(0) + Matrix3::identity() * r;
-        let Some(si) = sm.try_inverse() else { return false };
+        let Some(si) = sym_inverse(&sm) else { return false };
         let k0 = c * si;
         // Gravity says nothing about the bias about the vertical, nor about the heading: the gain
         // is projected off `v` in both halves, `Π = I − V`, `V = diag(vvᵀ, vvᵀ)` (else linear
@@ -324,13 +349,17 @@ impl Kalman {
         // V K₀Cᵀ Vᵀ = V C S⁻¹ (V C)ᵀ, with V C = [v·(vᵀC_a); v·(vᵀC_b)]: blocks of α vvᵀ.
         let (ra, rb) = (c.fixed_rows::<3>(0).tr_mul(&v), c.fixed_rows::<3>(3).tr_mul(&v));
         let (ta, tb) = (si * ra, si * rb);
-        let alpha = [ra.dot(&ta), rb.dot(&ta), rb.dot(&tb)];
-        self.downdate(&k0, &c, |i, j| alpha[i / 3 + j / 3] * v[i % 3] * v[j % 3]);
+        let (aa, ab, bb) = (ra.dot(&ta), rb.dot(&ta), rb.dot(&tb));
+        let u = [
+            Vector6::new(aa * v.x, aa * v.y, aa * v.z, ab * v.x, ab * v.y, ab * v.z),
+            Vector6::new(ab * v.x, ab * v.y, ab * v.z, bb * v.x, bb * v.y, bb * v.z),
+        ];
+        self.downdate(&k0, &c, |j| u[j / 3] * v[j % 3]);
         self.apply(&dx);
         true
     }
 
-    fn mag_update(&mut self, mag: &Vector3<f64>, dt: f64) -> bool {
+    fn mag_update(&mut self, mag: &Vector3<f64>) -> bool {
         let m = rotate_vec(&self.q, mag);
         let norm = m.norm();
         if norm.is_nan() || norm <= 0.0 {
@@ -355,19 +384,20 @@ impl Kalman {
         // Heading error: rotating the estimate by ψ about the vertical turns the field north.
         let psi = fastmath::atan2(m.x, m.y);
         let v = up(&self.q);
-        let r = self.settings.mag_noise * self.settings.mag_noise / dt.max(1e-9);
+        let r = self.settings.mag_noise * self.settings.mag_noise * self.gains.inv_dt;
         // H = [vᵀ, 0]: C = PHᵀ = P[:, :3]·v.
         let c: Vector6<f64> = self.p.fixed_view::<6, 3>(0, 0) * v;
         let sv = v.dot(&c.fixed_rows::<3>(0)) + r;
-        let k0 = c / sv;
+        let k0 = c * (1.0 / sv);
         // The magnetometer may only turn the estimate about the vertical: the attitude gain is
         // projected on `v`, `V = diag(I − vvᵀ, 0)`, and V K₀Cᵀ Vᵀ = u uᵀ/S with u = V C.
         let kd = k0 * psi;
         let mut dx = kd;
         dx.fixed_rows_mut::<3>(0).copy_from(&(v * v.dot(&kd.fixed_rows::<3>(0))));
         let ua = c.fixed_rows::<3>(0) - v * v.dot(&c.fixed_rows::<3>(0));
-        let ku = ua / sv;
-        self.downdate(&k0, &c, |i, j| if i < 3 { ku[i] * ua[j] } else { 0.0 });
+        let ku = ua * (1.0 / sv);
+        let ku = Vector6::new(ku.x, ku.y, ku.z, 0.0, 0.0, 0.0);
+        self.downdate(&k0, &c, |j| if j < 3 { ku * ua[j] } else { Vector6::zeros() });
         self.apply(&dx);
         true
     }
@@ -430,14 +460,14 @@ impl Filter for Kalman {
         mirror(&mut self.p);
         let mut flags = 0;
         if acc_ok && self.rest_detect(gyr, acc, dt) {
-            self.rest_update(gyr, dt);
+            self.rest_update(gyr);
             flags |= REST;
         }
-        if !(acc_ok && self.acc_update(acc, dt)) {
+        if !(acc_ok && self.acc_update(acc)) {
             flags |= ACC_REJECTED;
         }
         match mag {
-            Some(m) if self.mag_update(m, dt) => {}
+            Some(m) if self.mag_update(m) => {}
             _ => flags |= MAG_REJECTED,
         }
         flags
