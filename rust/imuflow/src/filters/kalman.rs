@@ -31,7 +31,7 @@ use crate::error::Result;
 use crate::fastmath;
 use crate::rotation::matrix::matrix_of;
 use crate::rotation::quaternion::rotate_vec;
-use nalgebra::{Matrix3, Matrix6, Quaternion, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
 /// Settings of [`Kalman`].
 #[derive(Clone, Debug, PartialEq)]
@@ -204,6 +204,19 @@ fn sym_inverse(s: &Matrix3<f64>) -> Option<Matrix3<f64>> {
     Some(Matrix3::new(c00, c10, c20, c10, c11, c21, c20, c21, c22))
 }
 
+/// A right-handed orthonormal basis `(e₁, e₂)` of the plane ⊥ the unit `n` (`e₁ × e₂ = n`),
+/// branch-free and without a square root (T. Duff et al., "Building an orthonormal basis,
+/// revisited", JCGT 6(1), 2017).
+fn basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let sign = 1f64.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (
+        Vector3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
+        Vector3::new(b, sign + n.y * n.y * a, -n.y),
+    )
+}
+
 /// Copies the lower triangle of `p` onto the upper one.
 fn mirror(p: &mut Matrix6<f64>) {
     for j in 0..6 {
@@ -323,25 +336,28 @@ impl Kalman {
         let r = s.acc_noise * s.acc_noise * self.gains.inv_dt * (1.0 + s.acc_inflation * dev * dev);
         let v = up(&self.q);
         let y = acc * (1.0 / n) - v;
-        // H = [[v]×, 0] is zero in its bias half: C = PHᵀ = −P[:, :3]·[v]×, row i = v × P[i, :3].
-        let (p0, p1, p2) = (self.p.column(0), self.p.column(1), self.p.column(2));
-        let c = SMatrix::<f64, 6, 3>::from_columns(&[
-            p2 * v.y - p1 * v.z,
-            p0 * v.z - p2 * v.x,
-            p1 * v.x - p0 * v.y,
-        ]);
-        // S = [v]× C[:3] + r I, symmetric: column k is v × C[:3, k]; the lower triangle suffices.
-        let sm = Matrix3::from_fn(|j, k| {
-            let (a, b) = ((j + 1) % 3, (j + 2) % 3);
-            v[a] * c[(b, k)] - v[b] * c[(a, k)] + if j == k { r } else { 0.0 }
-        });
-        let Some(si) = sym_inverse(&sm) else { return false };
+        // H = [[v]×, 0] never sees the residual along v ([v]×ᵀv = 0, and S v = r v): the update
+        // is the 2-dimensional one in an orthonormal basis (e₁, e₂) of the plane ⊥ v, with
+        // z = (e₁·y, e₂·y), H = [Gᵀ, 0], G = [v]×ᵀ[e₁ e₂] = [−e₂, e₁] (as v × e₁ = e₂), noise r I₂
+        // (2×2 S, a rank-2 covariance update instead of rank 3).
+        let (e1, e2) = basis(&v);
+        let z = Vector2::new(e1.dot(&y), e2.dot(&y));
+        let pa = self.p.fixed_columns::<3>(0);
+        let c = SMatrix::<f64, 6, 2>::from_columns(&[-(pa * e2), pa * e1]);
+        let (ca0, ca1) = (c.fixed_view::<3, 1>(0, 0), c.fixed_view::<3, 1>(0, 1));
+        let (s00, s10, s11) = (r - e2.dot(&ca0), -e2.dot(&ca1), r + e1.dot(&ca1));
+        let det = s00 * s11 - s10 * s10;
+        if det == 0.0 {
+            return false;
+        }
+        let k = 1.0 / det;
+        let si = Matrix2::new(s11 * k, -s10 * k, -s10 * k, s00 * k);
         let k0 = c * si;
         // Gravity says nothing about the bias about the vertical, nor about the heading: the gain
         // is projected off `v` in both halves, `Π = I − V`, `V = diag(vvᵀ, vvᵀ)` (else linear
         // accelerations walk the vertical bias, through correlations, and the heading drifts;
         // the accelerometer only tilts, as the magnetometer only turns).
-        let kd = k0 * y;
+        let kd = k0 * z;
         let (da, db) = (kd.fixed_rows::<3>(0), kd.fixed_rows::<3>(3));
         let mut dx = kd;
         dx.fixed_rows_mut::<3>(0).copy_from(&(da - v * v.dot(&da)));
