@@ -8,12 +8,27 @@
 //! bias estimate.
 
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, exp_step, initial, renorm, state_len,
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, exp_step, initial, mul_renorm, state_len,
     unknown,
 };
 use crate::error::Result;
-use crate::rotation::quaternion::rotate_vec;
+use crate::rotation::matrix::matrix_of;
 use nalgebra::{Quaternion, Vector3};
+
+/// [`exp_step`] for the proportional correction, which is small (`|k_p e dt| ≤ 2 k_p dt`): below
+/// `θ² = 1e-5` two terms of each series are exact to rounding (the first omitted one is < 1e-19),
+/// which halves the exponential's latency on the update's dependency chain.
+#[inline]
+fn exp_small(v: &Vector3<f64>) -> Quaternion<f64> {
+    let t2 = v.norm_squared();
+    if t2 < 1e-5 {
+        let c = 1.0 - t2 * (1.0 / 8.0 - t2 / 384.0);
+        let s = 0.5 - t2 * (1.0 / 48.0 - t2 / 3840.0);
+        Quaternion::from_parts(c, v * s)
+    } else {
+        exp_step(v)
+    }
+}
 
 /// Mahony's filter: proportional gain `kp` (rad/s, default 0.3) and integral gain `ki`
 /// (rad/s², default 0.001; larger integral gains let linear accelerations and magnetic
@@ -73,30 +88,37 @@ impl Filter for Mahony {
         // Predict to this sample's time first, so the measurement is compared with the
         // orientation of the same instant (comparing with the previous estimate, as the usual
         // code does, lags by one sample: an error of ω·dt under rotation). A product of unit
-        // quaternions is unit to rounding: the one renormalisation below covers both steps.
-        let pred = self.q * exp_step(&((gyr + self.integral) * dt));
+        // quaternions is unit to rounding: one renormalisation, by the Newton factor of the
+        // previous estimate (`mul_renorm`: off the dependency chain), covers both steps.
+        let pred = mul_renorm(self.q, exp_step(&((gyr + self.integral) * dt)));
         if an > 0.0 && an.is_finite() {
-            // The error is formed in the reference frame, `R e = R â × ẑ + R m̂ × b`
-            // (cross products commute with rotations), and the correction applied there,
-            // `q⁻ ⊗ exp(k_p e dt) = exp(k_p R e dt) ⊗ q⁻`: one rotation fewer on the update's
-            // dependency chain than rotating ẑ and b into the sensor frame (measurably faster).
-            let a_e = rotate_vec(&pred, &(acc / an));
-            let mut e_n = Vector3::new(a_e.y, -a_e.x, 0.0);
+            // The rows of R(q⁻) are the reference axes seen from the sensor: v̂ is the last,
+            // h = R m̂ is three dot products, and ŵ = Rᵀb = |h_xy| n̂ + h_z v̂ (n̂ the middle row),
+            // so m̂ × ŵ is formed from m̂ × n̂ and m̂ × v̂ before the square root is known: no
+            // rotation on the update's dependency chain (measurably faster than rotating into
+            // either frame).
+            let r = matrix_of(&[pred.w, pred.i, pred.j, pred.k]);
+            let (east, north, up) = (
+                Vector3::new(r[0], r[1], r[2]),
+                Vector3::new(r[3], r[4], r[5]),
+                Vector3::new(r[6], r[7], r[8]),
+            );
+            let mut e = (acc / an).cross(&up);
             match mag {
                 Some(m) => {
-                    let h = rotate_vec(&pred, &(m / m.norm()));
-                    let b = Vector3::new(0.0, (h.x * h.x + h.y * h.y).sqrt(), h.z); // no overflow risk: unit h
-                    e_n += h.cross(&b);
+                    let m = m / m.norm();
+                    let (hx, hy, hz) = (east.dot(&m), north.dot(&m), up.dot(&m));
+                    let h_xy = (hx * hx + hy * hy).sqrt(); // no overflow risk: unit h
+                    e += m.cross(&north) * h_xy + m.cross(&up) * hz;
                 }
                 None => flags |= MAG_REJECTED,
             }
-            let e = rotate_vec(&pred.conjugate(), &e_n);
             self.integral += e * (self.ki * dt);
             // Integral first, then the proportional correction on top of the prediction.
-            self.q = renorm(exp_step(&(e_n * (self.kp * dt))) * pred);
+            self.q = pred * exp_small(&(e * (self.kp * dt)));
         } else {
             flags |= ACC_REJECTED | MAG_REJECTED;
-            self.q = renorm(pred);
+            self.q = pred;
         }
         flags
     }
