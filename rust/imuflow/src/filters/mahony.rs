@@ -71,6 +71,10 @@ impl Settings for Mahony {
 }
 
 impl Filter for Mahony {
+    // The update loads the input rows with wide loads that stall on the driver's per-row copies
+    // still in flight (filter_speed `run:` ~64 → ~61 ns/sample with blocked inputs).
+    const BLOCK_INPUTS: bool = true;
+
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
         let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
         if !self.initialised
