@@ -11,7 +11,7 @@
 //!   its gain on the bias about the vertical is removed (gravity cannot observe it);
 //! * magnetometer heading only: the angle `ψ` of the field's horizontal part from north in the
 //!   estimated frame, `H = [vᵀ, 0]` (a rotation about the vertical), with the attitude gain
-//!   projected on `v` so that the magnetometer never changes the tilt; Joseph-form covariance.
+//!   projected on `v` so that the magnetometer never changes the tilt.
 //!   Fields whose norm or dip departs from the learned reference (±10 %, ±10°) are rejected;
 //! * at rest (gyroscope and accelerometer within thresholds of their 0.5 s low-pass values for
 //!   1.5 s, as in the complementary filter), a zero-rate update: the gyroscope reads the bias,
@@ -19,6 +19,10 @@
 //!   the vertical one included, which nothing else does in 6D;
 //! * optionally, acceleration gating: no accelerometer update when `| |a| − g |` exceeds
 //!   `acc_gate`.
+//!
+//! The covariance updates are the Joseph form of these projected gains, in an equivalent form
+//! that needs only rank-2 (accelerometer, in a basis of the plane ⊥ `v`) or rank-1 products and
+//! keeps `P` exactly symmetric (see `Kalman::downdate`).
 //!
 //! The steady-state tilt time constant is about `σ_a/σ_g` seconds and the heading one `σ_m/σ_g`.
 
