@@ -221,6 +221,21 @@ fn basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     )
 }
 
+/// The last `R` rows of column `j` of `P − K₀Cᵀ + W` (`w` the column of `W`).
+#[inline(always)]
+fn update_column<const R: usize, const M: usize>(
+    p: &mut Matrix6<f64>,
+    j: usize,
+    k0: &SMatrix<f64, 6, M>,
+    c: &SMatrix<f64, 6, M>,
+    w: &Vector6<f64>,
+) {
+    let k = |m: usize| k0.fixed_view::<R, 1>(6 - R, m) * c[(j, m)];
+    let kc = (1..M).fold(k(0), |kc, m| kc + k(m));
+    let col = p.fixed_view::<R, 1>(6 - R, j) + (w.fixed_rows::<R>(6 - R) - kc);
+    p.fixed_view_mut::<R, 1>(6 - R, j).copy_from(&col);
+}
+
 /// Copies the lower triangle of `p` onto the upper one.
 fn mirror(p: &mut Matrix6<f64>) {
     for j in 0..6 {
@@ -263,18 +278,22 @@ impl Kalman {
     /// `S = HPHᵀ + R`) with rows projected out, `Π = I − V`. Its Joseph form
     /// `P − KCᵀ − CKᵀ + KSKᵀ` equals `P − K₀Cᵀ + V K₀Cᵀ Vᵀ` exactly (it needs only `K₀S = C`,
     /// so it holds for the projected gains too); `w(j)` supplies column `j` of the last term.
-    /// Whole columns are updated (they vectorise), then the lower triangle is mirrored so that
-    /// `P` stays exactly symmetric.
+    /// Column `j` is updated from row `j` rounded down to even (whole pairs vectorise), then the
+    /// lower triangle is mirrored so that `P` stays exactly symmetric.
     fn downdate<const M: usize>(
         &mut self,
         k0: &SMatrix<f64, 6, M>,
         c: &SMatrix<f64, 6, M>,
         w: impl Fn(usize) -> Vector6<f64>,
     ) {
-        for j in 0..6 {
-            let kc = (1..M).fold(k0.column(0) * c[(j, 0)], |kc, m| kc + k0.column(m) * c[(j, m)]);
-            let col = self.p.column(j) + (w(j) - kc);
-            self.p.set_column(j, &col);
+        for j in 0..2 {
+            update_column::<6, M>(&mut self.p, j, k0, c, &w(j));
+        }
+        for j in 2..4 {
+            update_column::<4, M>(&mut self.p, j, k0, c, &w(j));
+        }
+        for j in 4..6 {
+            update_column::<2, M>(&mut self.p, j, k0, c, &w(j));
         }
         mirror(&mut self.p);
     }
