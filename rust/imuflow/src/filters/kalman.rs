@@ -11,7 +11,7 @@
 //!   its gain on the bias about the vertical is removed (gravity cannot observe it);
 //! * magnetometer heading only: the angle `ψ` of the field's horizontal part from north in the
 //!   estimated frame, `H = [vᵀ, 0]` (a rotation about the vertical), with the attitude gain
-//!   projected on `v` so that the magnetometer never changes the tilt; Joseph-form covariance.
+//!   projected on `v` so that the magnetometer never changes the tilt.
 //!   Fields whose norm or dip departs from the learned reference (±10 %, ±10°) are rejected;
 //! * at rest (gyroscope and accelerometer within thresholds of their 0.5 s low-pass values for
 //!   1.5 s, as in the complementary filter), a zero-rate update: the gyroscope reads the bias,
@@ -20,17 +20,22 @@
 //! * optionally, acceleration gating: no accelerometer update when `| |a| − g |` exceeds
 //!   `acc_gate`.
 //!
+//! The covariance updates are the Joseph form of these projected gains, in an equivalent form
+//! that needs only rank-2 (accelerometer, in a basis of the plane ⊥ `v`) or rank-1 products and
+//! keeps `P` exactly symmetric (see `Kalman::downdate`).
+//!
 //! The steady-state tilt time constant is about `σ_a/σ_g` seconds and the heading one `σ_m/σ_g`.
 
 use super::rest::{RestDetector, RestThresholds};
 use super::{
     ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_step, gain, initial,
-    renorm, state_len, unknown,
+    mul_renorm, state_len, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
+use crate::rotation::matrix::matrix_of;
 use crate::rotation::quaternion::rotate_vec;
-use nalgebra::{Matrix1, Matrix3, Matrix6, Quaternion, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
 /// Settings of [`Kalman`].
 #[derive(Clone, Debug, PartialEq)]
@@ -164,12 +169,80 @@ pub struct Kalman {
     mag_ref: [f64; 2],
     initialised: bool,
     rest: RestDetector,
+    gains: Gains,
+}
+
+/// Per-dt constants: `1/dt` and the low-pass gains of the rest detector and of the field
+/// reference, recomputed only when the sample spacing or their time constants change (`exp_m1`
+/// per sample was ~5 % of the update, and divisions are slow).
+#[derive(Clone, Debug)]
+struct Gains {
+    /// `[dt, rest_tau, mag_ref_tau]` they were computed for.
+    key: [f64; 3],
+    /// `1/dt` (the measurement noise variances are densities over `dt`).
+    inv_dt: f64,
+    rest: f64,
+    mag_ref: f64,
 }
 
 const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1 + 3 + 3 + 1 + 1;
 
-fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+/// `q* ⊗ ẑ ⊗ q`, the vertical in the sensor frame: the last row of the rotation matrix of `q`.
+fn up(q: &Quaternion<f64>) -> Vector3<f64> {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    Vector3::new(2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+}
+
+/// The inverse of a symmetric 3×3 matrix (its lower triangle is read) by cofactors, with one
+/// division (nalgebra's general inverse divides each entry); `None` if singular.
+fn sym_inverse(s: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a, b, c, d, e, f) = (s[(0, 0)], s[(1, 0)], s[(2, 0)], s[(1, 1)], s[(2, 1)], s[(2, 2)]);
+    let (c00, c10, c20) = (d * f - e * e, c * e - b * f, b * e - c * d);
+    let det = a * c00 + b * c10 + c * c20;
+    if det == 0.0 {
+        return None;
+    }
+    let k = 1.0 / det;
+    let (c00, c10, c20) = (c00 * k, c10 * k, c20 * k);
+    let (c11, c21, c22) = ((a * f - c * c) * k, (b * c - a * e) * k, (a * d - b * b) * k);
+    Some(Matrix3::new(c00, c10, c20, c10, c11, c21, c20, c21, c22))
+}
+
+/// A right-handed orthonormal basis `(e₁, e₂)` of the plane ⊥ the unit `n` (`e₁ × e₂ = n`),
+/// branch-free and without a square root (T. Duff et al., "Building an orthonormal basis,
+/// revisited", JCGT 6(1), 2017).
+fn basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let sign = 1f64.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (
+        Vector3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
+        Vector3::new(b, sign + n.y * n.y * a, -n.y),
+    )
+}
+
+/// The last `R` rows of column `j` of `P − K₀Cᵀ + W` (`w` the column of `W`).
+#[inline(always)]
+fn update_column<const R: usize, const M: usize>(
+    p: &mut Matrix6<f64>,
+    j: usize,
+    k0: &SMatrix<f64, 6, M>,
+    c: &SMatrix<f64, 6, M>,
+    w: &Vector6<f64>,
+) {
+    let k = |m: usize| k0.fixed_view::<R, 1>(6 - R, m) * c[(j, m)];
+    let kc = (1..M).fold(k(0), |kc, m| kc + k(m));
+    let col = p.fixed_view::<R, 1>(6 - R, j) + (w.fixed_rows::<R>(6 - R) - kc);
+    p.fixed_view_mut::<R, 1>(6 - R, j).copy_from(&col);
+}
+
+/// Copies the lower triangle of `p` onto the upper one.
+fn mirror(p: &mut Matrix6<f64>) {
+    for j in 0..6 {
+        for i in j + 1..6 {
+            p[(j, i)] = p[(i, j)];
+        }
+    }
 }
 
 impl Kalman {
@@ -183,6 +256,7 @@ impl Kalman {
             mag_ref: [0.0; 2],
             initialised: false,
             rest: RestDetector::default(),
+            gains: Gains { key: [f64::NAN; 3], inv_dt: 0.0, rest: 0.0, mag_ref: 0.0 },
         };
         k.reset_covariance(0.05);
         k
@@ -200,26 +274,48 @@ impl Kalman {
         ));
     }
 
-    /// The Joseph-form covariance update `(I − KH)P(I − KH)ᵀ + K R Kᵀ` for any gain `K`,
-    /// expanded with `PHᵀ` and `S = HPHᵀ + R` as `P − K(PHᵀ)ᵀ − (PHᵀ)Kᵀ + K S Kᵀ` (6×m products
-    /// only, `m` = 3 or 1, instead of two dense 6×6 ones), then symmetrised.
-    fn joseph<const M: usize>(
+    /// The covariance update of a gain `K = Π K₀`: the Kalman gain `K₀ = C S⁻¹` (`C = PHᵀ`,
+    /// `S = HPHᵀ + R`) with rows projected out, `Π = I − V`. Its Joseph form
+    /// `P − KCᵀ − CKᵀ + KSKᵀ` equals `P − K₀Cᵀ + V K₀Cᵀ Vᵀ` exactly (it needs only `K₀S = C`,
+    /// so it holds for the projected gains too); `w(j)` supplies column `j` of the last term.
+    /// Column `j` is updated from row `j` rounded down to even (whole pairs vectorise), then the
+    /// lower triangle is mirrored so that `P` stays exactly symmetric.
+    fn downdate<const M: usize>(
         &mut self,
-        k: &SMatrix<f64, 6, M>,
-        pht: &SMatrix<f64, 6, M>,
-        sm: &SMatrix<f64, M, M>,
+        k0: &SMatrix<f64, 6, M>,
+        c: &SMatrix<f64, 6, M>,
+        w: impl Fn(usize) -> Vector6<f64>,
     ) {
-        let a = k * pht.transpose();
-        let b = (k * sm) * k.transpose();
-        let p = self.p - a - a.transpose() + b;
-        self.p = (p + p.transpose()) * 0.5;
+        for j in 0..2 {
+            update_column::<6, M>(&mut self.p, j, k0, c, &w(j));
+        }
+        for j in 2..4 {
+            update_column::<4, M>(&mut self.p, j, k0, c, &w(j));
+        }
+        for j in 4..6 {
+            update_column::<2, M>(&mut self.p, j, k0, c, &w(j));
+        }
+        mirror(&mut self.p);
     }
 
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
-        self.q = renorm(self.q * exp_step(&dth));
+        self.q = mul_renorm(self.q, exp_step(&dth));
         let clip = self.settings.bias_clip;
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
+    }
+
+    fn update_gains(&mut self, dt: f64) {
+        let s = &self.settings;
+        let key = [dt, s.rest_tau, s.mag_ref_tau];
+        if self.gains.key != key {
+            self.gains = Gains {
+                key,
+                inv_dt: 1.0 / dt.max(1e-9),
+                rest: gain(dt, s.rest_tau),
+                mag_ref: gain(dt, s.mag_ref_tau),
+            };
+        }
     }
 
     /// Rest: gyroscope and accelerometer within their thresholds of their low-pass values (and
@@ -235,25 +331,22 @@ impl Kalman {
             bias_clip: s.bias_clip,
             min_t: s.rest_min_t,
         };
-        self.rest.update(gyr, acc, dt, gain(dt, s.rest_tau), &th)
+        self.rest.update(gyr, acc, dt, self.gains.rest, &th)
     }
 
     /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`.
-    fn rest_update(&mut self, gyr: &Vector3<f64>, dt: f64) {
-        let r = self.settings.rest_gyr_noise.powi(2) / dt.max(1e-9);
+    fn rest_update(&mut self, gyr: &Vector3<f64>) {
+        let r = self.settings.rest_gyr_noise.powi(2) * self.gains.inv_dt;
         let y = gyr - self.bias;
         let sm = self.p.fixed_view::<3, 3>(3, 3).into_owned() + Matrix3::identity() * r;
-        let Some(si) = sm.try_inverse() else { return };
-        let pht = self.p.fixed_view::<6, 3>(0, 3).into_owned();
-        let k = pht * si;
-        let mut h = SMatrix::<f64, 3, 6>::zeros();
-        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
-        let ikh = Matrix6::identity() - k * h;
-        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * r;
+        let Some(si) = sym_inverse(&sm) else { return };
+        let c: SMatrix<f64, 6, 3> = self.p.fixed_view::<6, 3>(0, 3).into_owned();
+        let k = c * si;
+        self.downdate(&k, &c, |_| Vector6::zeros());
         self.apply(&(k * y));
     }
 
-    fn acc_update(&mut self, acc: &Vector3<f64>, dt: f64) -> bool {
+    fn acc_update(&mut self, acc: &Vector3<f64>) -> bool {
         let n = acc.norm();
         if n.is_nan() || n <= 0.0 {
             return false;
@@ -263,36 +356,55 @@ impl Kalman {
             return false;
         }
         let dev = (n - s.gravity) / s.gravity;
-        let r = s.acc_noise * s.acc_noise / dt.max(1e-9) * (1.0 + s.acc_inflation * dev * dev);
-        let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
-        let y = acc / n - v;
-        let vx = skew(&v);
-        // H = [[v]×, 0] is zero in its bias half: PHᵀ = P[:, :3]·[v]×ᵀ and S = [v]×·(PHᵀ)[:3] + r·I
-        // need only 6×3 and 3×3 products (the dense 6×6 forms cost most of the update).
-        let pht: SMatrix<f64, 6, 3> = -(self.p.fixed_view::<6, 3>(0, 0) * vx);
-        let sm = vx * pht.fixed_view::<3, 3>(0, 0) + Matrix3::identity() * r;
-        let Some(si) = sm.try_inverse() else { return false };
-        let mut k = pht * si;
-        // Gravity says nothing about the bias about the vertical: drop that part of the gain
-        // (else linear accelerations walk it, through correlations, and the heading drifts).
-        let kb = k.fixed_view::<3, 3>(3, 0).into_owned();
-        k.fixed_view_mut::<3, 3>(3, 0).copy_from(&(kb - v * (v.transpose() * kb)));
-        // Nor about the heading: the accelerometer only tilts (as the magnetometer only turns).
-        let ka = k.fixed_view::<3, 3>(0, 0).into_owned();
-        k.fixed_view_mut::<3, 3>(0, 0).copy_from(&(ka - v * (v.transpose() * ka)));
-        let dx = k * y;
-        self.joseph(&k, &pht, &sm);
+        let r = s.acc_noise * s.acc_noise * self.gains.inv_dt * (1.0 + s.acc_inflation * dev * dev);
+        let v = up(&self.q);
+        let y = acc * (1.0 / n) - v;
+        // H = [[v]×, 0] never sees the residual along v ([v]×ᵀv = 0, and S v = r v): the update
+        // is the 2-dimensional one in an orthonormal basis (e₁, e₂) of the plane ⊥ v, with
+        // z = (e₁·y, e₂·y), H = [Gᵀ, 0], G = [v]×ᵀ[e₁ e₂] = [−e₂, e₁] (as v × e₁ = e₂), noise r I₂
+        // (2×2 S, a rank-2 covariance update instead of rank 3).
+        let (e1, e2) = basis(&v);
+        let z = Vector2::new(e1.dot(&y), e2.dot(&y));
+        let pa = self.p.fixed_columns::<3>(0);
+        let c = SMatrix::<f64, 6, 2>::from_columns(&[-(pa * e2), pa * e1]);
+        let (ca0, ca1) = (c.fixed_view::<3, 1>(0, 0), c.fixed_view::<3, 1>(0, 1));
+        let (s00, s10, s11) = (r - e2.dot(&ca0), -e2.dot(&ca1), r + e1.dot(&ca1));
+        let det = s00 * s11 - s10 * s10;
+        if det == 0.0 {
+            return false;
+        }
+        let k = 1.0 / det;
+        let si = Matrix2::new(s11 * k, -s10 * k, -s10 * k, s00 * k);
+        let k0 = c * si;
+        // Gravity says nothing about the bias about the vertical, nor about the heading: the gain
+        // is projected off `v` in both halves, `Π = I − V`, `V = diag(vvᵀ, vvᵀ)` (else linear
+        // accelerations walk the vertical bias, through correlations, and the heading drifts;
+        // the accelerometer only tilts, as the magnetometer only turns).
+        let kd = k0 * z;
+        let (da, db) = (kd.fixed_rows::<3>(0), kd.fixed_rows::<3>(3));
+        let mut dx = kd;
+        dx.fixed_rows_mut::<3>(0).copy_from(&(da - v * v.dot(&da)));
+        dx.fixed_rows_mut::<3>(3).copy_from(&(db - v * v.dot(&db)));
+        // V K₀Cᵀ Vᵀ = V C S⁻¹ (V C)ᵀ, with V C = [v·(vᵀC_a); v·(vᵀC_b)]: blocks of α vvᵀ.
+        let (ra, rb) = (c.fixed_rows::<3>(0).tr_mul(&v), c.fixed_rows::<3>(3).tr_mul(&v));
+        let (ta, tb) = (si * ra, si * rb);
+        let (aa, ab, bb) = (ra.dot(&ta), rb.dot(&ta), rb.dot(&tb));
+        let u = [
+            Vector6::new(aa * v.x, aa * v.y, aa * v.z, ab * v.x, ab * v.y, ab * v.z),
+            Vector6::new(ab * v.x, ab * v.y, ab * v.z, bb * v.x, bb * v.y, bb * v.z),
+        ];
+        self.downdate(&k0, &c, |j| u[j / 3] * v[j % 3]);
         self.apply(&dx);
         true
     }
 
-    fn mag_update(&mut self, mag: &Vector3<f64>, dt: f64) -> bool {
+    fn mag_update(&mut self, mag: &Vector3<f64>) -> bool {
         let m = rotate_vec(&self.q, mag);
         let norm = m.norm();
         if norm.is_nan() || norm <= 0.0 {
             return false;
         }
-        let s = self.settings.clone();
+        let s = &self.settings;
         let dip = dip(&m);
         if self.mag_ref[0] == 0.0 {
             self.mag_ref = [norm, dip];
@@ -302,7 +414,7 @@ impl Kalman {
         {
             return false;
         }
-        let kr = gain(dt, s.mag_ref_tau);
+        let kr = self.gains.mag_ref;
         self.mag_ref[0] += (norm - self.mag_ref[0]) * kr;
         self.mag_ref[1] += (dip - self.mag_ref[1]) * kr;
         if m.x * m.x + m.y * m.y < 1e-12 * norm * norm {
@@ -310,20 +422,22 @@ impl Kalman {
         }
         // Heading error: rotating the estimate by ψ about the vertical turns the field north.
         let psi = fastmath::atan2(m.x, m.y);
-        let v = rotate_vec(&self.q.conjugate(), &Vector3::z());
-        let r = s.mag_noise * s.mag_noise / dt.max(1e-9);
-        // H = [vᵀ, 0]: PHᵀ = P[:, :3]·v.
-        let pht: Vector6<f64> = self.p.fixed_view::<6, 3>(0, 0) * v;
-        let sv = v.dot(&pht.fixed_rows::<3>(0)) + r;
-        let mut k = pht / sv;
-        // The magnetometer may only turn the estimate about the vertical.
-        let ka = Vector3::new(k[0], k[1], k[2]);
-        let ka = v * v.dot(&ka);
-        k[0] = ka.x;
-        k[1] = ka.y;
-        k[2] = ka.z;
-        self.joseph(&k, &pht, &Matrix1::new(sv));
-        self.apply(&(k * psi));
+        let v = up(&self.q);
+        let r = self.settings.mag_noise * self.settings.mag_noise * self.gains.inv_dt;
+        // H = [vᵀ, 0]: C = PHᵀ = P[:, :3]·v.
+        let c: Vector6<f64> = self.p.fixed_view::<6, 3>(0, 0) * v;
+        let sv = v.dot(&c.fixed_rows::<3>(0)) + r;
+        let k0 = c * (1.0 / sv);
+        // The magnetometer may only turn the estimate about the vertical: the attitude gain is
+        // projected on `v`, `V = diag(I − vvᵀ, 0)`, and V K₀Cᵀ Vᵀ = u uᵀ/S with u = V C.
+        let kd = k0 * psi;
+        let mut dx = kd;
+        dx.fixed_rows_mut::<3>(0).copy_from(&(v * v.dot(&kd.fixed_rows::<3>(0))));
+        let ua = c.fixed_rows::<3>(0) - v * v.dot(&c.fixed_rows::<3>(0));
+        let ku = ua * (1.0 / sv);
+        let ku = Vector6::new(ku.x, ku.y, ku.z, 0.0, 0.0, 0.0);
+        self.downdate(&k0, &c, |j| if j < 3 { ku * ua[j] } else { Vector6::zeros() });
+        self.apply(&dx);
         true
     }
 }
@@ -358,13 +472,16 @@ impl Filter for Kalman {
         if !gyr.iter().all(|x| x.is_finite()) {
             return GYR_MISSING;
         }
+        self.update_gains(dt);
         let s = &self.settings;
         let w = gyr - self.bias;
         let step = exp_step(&(w * dt));
-        self.q = renorm(self.q * step);
-        // Φ = [[A, −I dt], [0, I]] with A = R_stepᵀ, applied blockwise.
-        let a = crate::rotation::matrix::matrix_of(&[step.w, step.i, step.j, step.k]);
-        let a = Matrix3::from_row_slice(&a).transpose();
+        self.q = mul_renorm(self.q, step);
+        // Φ = [[A, −I dt], [0, I]] with A = R_stepᵀ, applied blockwise (3×3 products only):
+        // P11 ← A P11 Aᵀ − (A P12 + (A P12)ᵀ) dt + P22 dt² + Q_g, P12 ← A P12 − P22 dt,
+        // P22 ← P22 + Q_b; the lower triangle is mirrored.
+        // (`matrix_of` is row-major: read column-major it is the transpose.)
+        let a = Matrix3::from_column_slice(&matrix_of(&[step.w, step.i, step.j, step.k]));
         let p11 = self.p.fixed_view::<3, 3>(0, 0).into_owned();
         let p12 = self.p.fixed_view::<3, 3>(0, 3).into_owned();
         let p22 = self.p.fixed_view::<3, 3>(3, 3).into_owned();
@@ -373,21 +490,23 @@ impl Filter for Kalman {
             + p22 * (dt * dt)
             + Matrix3::identity() * (s.gyr_noise * s.gyr_noise * dt);
         let n12 = ap12 - p22 * dt;
-        let n22 = p22 + Matrix3::identity() * (s.bias_noise * s.bias_noise * dt);
         self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&n11);
-        self.p.fixed_view_mut::<3, 3>(0, 3).copy_from(&n12);
         self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n12.transpose());
-        self.p.fixed_view_mut::<3, 3>(3, 3).copy_from(&n22);
+        let qb = s.bias_noise * s.bias_noise * dt;
+        for i in 3..6 {
+            self.p[(i, i)] += qb;
+        }
+        mirror(&mut self.p);
         let mut flags = 0;
         if acc_ok && self.rest_detect(gyr, acc, dt) {
-            self.rest_update(gyr, dt);
+            self.rest_update(gyr);
             flags |= REST;
         }
-        if !(acc_ok && self.acc_update(acc, dt)) {
+        if !(acc_ok && self.acc_update(acc)) {
             flags |= ACC_REJECTED;
         }
         match mag {
-            Some(m) if self.mag_update(m, dt) => {}
+            Some(m) if self.mag_update(m) => {}
             _ => flags |= MAG_REJECTED,
         }
         flags
