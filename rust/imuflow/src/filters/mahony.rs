@@ -8,10 +8,11 @@
 //! bias estimate.
 
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, exp_step, initial, mul_renorm, state_len,
-    unknown,
+    ACC_REJECTED, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, Settings, bad, exp_step, initial,
+    mul_renorm, run_rows_blocked, state_len, unknown,
 };
 use crate::error::Result;
+use crate::orientation::Frame;
 use crate::rotation::matrix::matrix_of;
 use nalgebra::{Quaternion, Vector3};
 
@@ -19,7 +20,7 @@ use nalgebra::{Quaternion, Vector3};
 /// `θ² = 1e-5` two terms of each series are exact to rounding (the first omitted one is < 1e-19),
 /// which halves the exponential's latency on the update's dependency chain.
 #[inline]
-fn exp_small(v: &Vector3<f64>) -> Quaternion<f64> {
+fn exp_tiny(v: &Vector3<f64>) -> Quaternion<f64> {
     let t2 = v.norm_squared();
     if t2 < 1e-5 {
         let c = 1.0 - t2 * (1.0 / 8.0 - t2 / 384.0);
@@ -73,7 +74,9 @@ impl Settings for Mahony {
 impl Filter for Mahony {
     // The update loads the input rows with wide loads that stall on the driver's per-row copies
     // still in flight (filter_speed `run:` ~64 → ~61 ns/sample with blocked inputs).
-    const BLOCK_INPUTS: bool = true;
+    fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
+        run_rows_blocked(self, job, frame, out, start, inf);
+    }
 
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
         let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
@@ -119,7 +122,7 @@ impl Filter for Mahony {
             }
             self.integral += e * (self.ki * dt);
             // Integral first, then the proportional correction on top of the prediction.
-            self.q = pred * exp_small(&(e * (self.kp * dt)));
+            self.q = pred * exp_tiny(&(e * (self.kp * dt)));
         } else {
             flags |= ACC_REJECTED | MAG_REJECTED;
             self.q = pred;

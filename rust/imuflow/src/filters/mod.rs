@@ -82,6 +82,46 @@ pub trait Filter: Clone + Send + Sync {
     }
 }
 
+/// [`Filter::run_rows`] with the rows converted to `Vector3`s a block at a time, well before
+/// `update` reads them: for a filter whose update reads its inputs with wide loads, a copy made
+/// just before each call is read back while its stores are still in flight (measured per filter
+/// with the filter_speed example; the numbers are the same either way).
+pub(crate) fn run_rows_blocked<F: Filter>(
+    f: &mut F,
+    job: &Job<'_>,
+    frame: Frame,
+    out: &mut Output,
+    start: usize,
+    inf: &mut bool,
+) {
+    const BLOCK: usize = 64;
+    let mut gb = [Vector3::zeros(); BLOCK];
+    let mut ab = [Vector3::zeros(); BLOCK];
+    let mut mb = [Vector3::zeros(); BLOCK];
+    let n = job.gyr.len();
+    let mut base = start;
+    while base < n {
+        let end = (base + BLOCK).min(n);
+        for (k, i) in (base..end).enumerate() {
+            *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
+            gb[k] = Vector3::from(job.gyr[i]);
+            ab[k] = Vector3::from(job.acc[i]);
+        }
+        if let Some(m) = job.mag {
+            for (k, i) in (base..end).enumerate() {
+                *inf |= big(&m[i]);
+                mb[k] = Vector3::from(m[i]);
+            }
+        }
+        for (k, i) in (base..end).enumerate() {
+            let mag = if job.mag.is_some() { Some(&mb[k]) } else { None };
+            let flags = f.update(&gb[k], &ab[k], mag, job.dt.at(i));
+            push(f, frame, out, flags);
+        }
+        base = end;
+    }
+}
+
 /// Checks the length of a state vector.
 pub(crate) fn state_len(s: &[f64], n: usize) -> Result<()> {
     if s.len() != n {
