@@ -27,7 +27,7 @@ over (constant rate assumed) and flagged in ``gap``.
 
 Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
 ``python benches/broad_accuracy.py``; vqf 2.1.2 run in the same script): ComplementaryFilter
-9D 2.02° (VQF 2.46°), 6D 1.64° (VQF 1.64°), offline (``causal=False``) 9D 1.61° / 6D 1.59°
+9D 2.03° (VQF 2.46°), 6D 1.65° (VQF 1.64°), offline (``causal=False``) 9D 1.61° / 6D 1.59°
 (offlineVQF 1.94° / 1.60°); KalmanFilter 9D 2.77° / 6D 2.54°, Madgwick 5.25°, Mahony 10.1°.
 
 Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state, and chunks fed
