@@ -89,17 +89,7 @@ def smooth(
     x: np.ndarray, w: np.ndarray, t: np.ndarray, tau: float, order: int = 2, degree: int = 1
 ) -> np.ndarray:
     """The NumPy implementation that ``imuflow.filters._smooth`` had before it moved to the Rust
-    core (``imuflow::smooth``), kept as the reference for it.
-
-    Zero-phase weighted local regression of ``x`` (N, ...) with the kernel ``K``: the
-    two-sided exponential of time constant ``tau`` applied ``order`` times.
-
-    ``degree=0`` is the normalised convolution ``K(w·x)/K(w)``; ``degree=1`` fits a straight
-    line about each sample (local linear regression), which follows a linear trend (a residual
-    gyroscope bias) without lag at the ends of the recording and across gaps. Samples of weight
-    0 (missing, disturbed) do not count; near the ends and around gaps the fit uses what is
-    there, with no transient. NaN where no sample has weight.
-    """
+    core (``imuflow::smooth``), kept as the reference for it (same arguments and result)."""
     n = len(x)
     xs = np.where(w.reshape((-1,) + (1,) * (x.ndim - 1)) > 0, x, 0.0).reshape(n, -1).T  # (k, N)
     k = xs.shape[0]
