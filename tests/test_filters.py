@@ -360,7 +360,7 @@ def test_run_many_over_many_windows_of_one_array() -> None:
         for i in range(0, 680, 2)
     ]
     broken = Recording(gyr=np.full((10, 3), np.inf), acc=np.tile(UP, (10, 1)), rate=100.0)
-    recs = windows[:100] + [broken] + windows[100:300] + [broken] + windows[300:]
+    recs = [*windows[:100], broken, *windows[100:300], broken, *windows[300:]]
     f = filters.ComplementaryFilter()
     out = filters.run_many(f, recs)
     assert len(out) == len(recs)
