@@ -311,24 +311,6 @@ impl<const B: usize> Block<B> {
             mag_lp: [[0.0; B]; 2],
         }
     }
-
-    #[inline(always)]
-    fn set(&mut self, k: usize, gyr: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>, dt: f64) {
-        let fin = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
-        let mut ok = (u8::from(fin(gyr)) * GYR_OK) | (u8::from(fin(acc)) * ACC_OK);
-        for c in 0..3 {
-            self.gyr[c][k] = gyr[c];
-            self.acc[c][k] = acc[c];
-        }
-        if let Some(m) = mag {
-            ok |= u8::from(fin(m)) * MAG_OK;
-            for c in 0..3 {
-                self.mag[c][k] = m[c];
-            }
-        }
-        self.ok[k] = ok;
-        self.dt[k] = dt;
-    }
 }
 
 /// Copies rows into a block's columns, setting `bit` in `ok` for the finite ones; returns
@@ -716,7 +698,12 @@ impl Filter for Complementary {
             return self.start(acc, mag, gyr.iter().all(|x| x.is_finite()));
         }
         let mut b = Block::<1>::new();
-        b.set(0, &(*gyr).into(), &(*acc).into(), mag.map(|m| (*m).into()).as_ref(), dt);
+        load(&[(*gyr).into()], &mut b.gyr, &mut b.ok, GYR_OK);
+        load(&[(*acc).into()], &mut b.acc, &mut b.ok, ACC_OK);
+        if let Some(m) = mag {
+            load(&[(*m).into()], &mut b.mag, &mut b.ok, MAG_OK);
+        }
+        b.dt[0] = dt;
         self.process(&mut b, 1, mag.is_some());
         b.flags[0]
     }
@@ -813,6 +800,33 @@ impl Filter for Complementary {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::filters::{Dt, run};
+
+    #[test]
+    fn update_per_sample_equals_blocked_run() {
+        // `update` is a block of one sample: the same numbers as the blocked driver, also with
+        // missing rows and with the bias corrected in motion (which runs blocks of one).
+        let n = 500;
+        let nan = f64::NAN;
+        let gyr: Vec<Vec3> =
+            (0..n).map(|i| if i == 77 { [nan; 3] } else { [(i as f64 * 0.05).sin(), 0.3, -0.2] }).collect();
+        let acc: Vec<Vec3> =
+            (0..n).map(|i| if i == 90 { [nan; 3] } else { [0.3 * (i as f64).cos(), 0.2, 9.8] }).collect();
+        let mag: Vec<Vec3> = (0..n).map(|i| [0.5 * (i as f64 * 0.3).sin(), 20.0, -40.0]).collect();
+        let job = Job { gyr: &gyr, acc: &acc, mag: Some(&mag), dt: Dt::Fixed(0.01), q0: None };
+        for motion in [f64::INFINITY, 30.0] {
+            let settings = ComplementarySettings { tau_bias_motion: motion, ..Default::default() };
+            let whole = run(&mut Complementary::new(settings.clone()), &job, Frame::Enu).unwrap();
+            let mut f = Complementary::new(settings);
+            for i in 0..n {
+                let v = |r: &Vec3| Vector3::from(*r);
+                let flags = f.update(&v(&gyr[i]), &v(&acc[i]), Some(&v(&mag[i])), 0.01);
+                assert_eq!(flags, whole.flags[i], "row {i}");
+                assert_eq!(row(&f.quat()), whole.quat[i], "row {i}");
+                assert_eq!(f.bias(), Vector3::from(whole.bias[i]), "row {i}");
+            }
+        }
+    }
 
     #[test]
     fn state_round_trips() {
