@@ -28,7 +28,7 @@
 use super::rest::{RestDetector, RestThresholds};
 use super::{
     ACC_REJECTED, EXP_SMALL, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST, Settings, bad, big, dip,
-    exp_small, gain, initial, low_pass, mul_renorm, push, state_len, unknown,
+    exp_small, gain, initial, low_pass, push, renorm, state_len, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
@@ -222,6 +222,8 @@ pub struct Complementary {
     gains: Gains,
     // --- state ---
     q_gyr: Quaternion<f64>,
+    /// Steps since `q_gyr` was last renormalised.
+    steps: f64,
     /// The specific force in the frame I, low-pass filtered (second stage).
     acc_lp: Vector3<f64>,
     /// First stage of the second-order low-pass.
@@ -242,7 +244,7 @@ pub struct Complementary {
     q: Quaternion<f64>,
 }
 
-const STATE_LEN: usize = 34;
+const STATE_LEN: usize = 35;
 
 /// `(cos δ/2, sin δ/2)` of the heading correction `δ = atan2(v_x, v_y)` that turns the field
 /// direction `v` to north: the half-angle vector is `∝ (|v| + v_y, v_x)` (no trig call).
@@ -355,6 +357,7 @@ impl Complementary {
             settings,
             gains: Gains { dt: f64::NAN, ..Gains::default() },
             q_gyr: Quaternion::identity(),
+            steps: 0.0,
             acc_lp: Vector3::zeros(),
             acc_lp1: Vector3::zeros(),
             bias: Vector3::zeros(),
@@ -550,7 +553,14 @@ impl Complementary {
         let mut q = self.q_gyr;
         for k in 0..n {
             if b.flags[k] & GYR_MISSING == 0 {
-                q = mul_renorm(q, q4(&b.step, k));
+                // A product of unit quaternions is unit to rounding: renormalising every 32 steps
+                // (|q| stays within ~1e-15 of 1) keeps the normalisation off this recursion.
+                q *= q4(&b.step, k);
+                self.steps += 1.0;
+                if self.steps >= 32.0 {
+                    q = renorm(q);
+                    self.steps = 0.0;
+                }
             }
             put4(&mut b.q_gyr, k, &q);
         }
@@ -765,6 +775,7 @@ impl Filter for Complementary {
         s.extend_from_slice(&[self.mag_cand_t, self.mag_undisturbed_t, self.mag_reject_t]);
         s.extend_from_slice(&self.mag_lp);
         s.push(b(self.initialised));
+        s.push(self.steps);
         debug_assert_eq!(s.len(), STATE_LEN);
         s
     }
@@ -776,6 +787,10 @@ impl Filter for Complementary {
         let mut next = || it.next().unwrap_or(0.0);
         let v3 = |next: &mut dyn FnMut() -> f64| Vector3::new(next(), next(), next());
         self.q_gyr = Quaternion::new(next(), next(), next(), next());
+        if (self.q_gyr.norm_squared() - 1.0).abs() > 1e-12 {
+            // Not a state this filter wrote (those are unit to rounding): outputs must be unit.
+            self.q_gyr = renorm(self.q_gyr);
+        }
         self.acc_lp = v3(&mut next);
         self.acc_lp1 = v3(&mut next);
         self.bias = v3(&mut next);
@@ -792,6 +807,7 @@ impl Filter for Complementary {
         self.mag_reject_t = next();
         self.mag_lp = [next(), next()];
         self.initialised = next() != 0.0;
+        self.steps = next();
         self.q = if self.initialised { self.compose() } else { Quaternion::identity() };
         Ok(())
     }
