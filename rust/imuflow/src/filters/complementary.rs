@@ -27,11 +27,10 @@
 
 use super::rest::{RestDetector, RestThresholds};
 use super::{
-    ACC_REJECTED, EXP_SMALL, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST, Settings, bad, big, dip,
+    ACC_REJECTED, EXP_SMALL, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST, Settings, bad, big,
     exp_small, gain, initial, low_pass, push, renorm, state_len, unknown,
 };
 use crate::error::Result;
-use crate::fastmath;
 use crate::orientation::{Frame, tilt_quat};
 use crate::rotation::quaternion::{Vec3, exp_rotvec, rotate_vec, row};
 use nalgebra::{Quaternion, Vector3};
@@ -289,8 +288,8 @@ struct Block<const B: usize> {
     /// The specific force in I, then its low-pass value.
     acc_i: [[f64; B]; 3],
     q6: [[f64; B]; 4],
-    /// Field: horizontal unit direction (x, y), horizontal norm, norm, dip.
-    field: [[f64; B]; 5],
+    /// Field: horizontal unit direction (x, y), horizontal and vertical parts.
+    field: [[f64; B]; 4],
     mag_lp: [[f64; B]; 2],
 }
 
@@ -309,7 +308,7 @@ impl<const B: usize> Block<B> {
             q_gyr: [[0.0; B]; 4],
             acc_i: [[0.0; B]; 3],
             q6: [[0.0; B]; 4],
-            field: [[0.0; B]; 5],
+            field: [[0.0; B]; 4],
             mag_lp: [[0.0; B]; 2],
         }
     }
@@ -423,7 +422,7 @@ impl Complementary {
         self.initialised = true;
         if let Some(m) = mag {
             let mr = rotate_vec(&q, m);
-            self.mag_ref = [mr.norm(), dip(&mr)];
+            self.mag_ref = [mr.x.hypot(mr.y), mr.z];
             self.mag_cur = self.mag_ref;
             self.mag_cand = self.mag_ref;
         }
@@ -431,8 +430,8 @@ impl Complementary {
         if mag.is_some() { 0 } else { MAG_REJECTED }
     }
 
-    /// The magnetic-disturbance logic for one field reading (`cur` = norm and dip in the frame
-    /// of q6): the heading gain to use, or `None` to reject the reading.
+    /// The magnetic-disturbance logic for one field reading (`cur` = its horizontal and vertical
+    /// parts in the frame of q6): the heading gain to use, or `None` to reject the reading.
     #[inline(always)]
     fn mag_gain(&mut self, cur: [f64; 2], gyr2: f64, dt: f64) -> Option<f64> {
         let s = &self.settings;
@@ -441,7 +440,7 @@ impl Complementary {
         let (new_min_gyr, new_time, max_rejection) = (s.mag_new_min_gyr, s.mag_new_time, s.mag_max_rejection);
         let mut k = self.gains.mag;
         if s.mag_rejection != 0.0 {
-            if self.mag_ref[0] == 0.0 {
+            if self.mag_ref == [0.0, 0.0] {
                 // The first field seen is the reference until refined or replaced.
                 self.mag_ref = cur;
                 self.mag_cur = cur;
@@ -450,8 +449,19 @@ impl Complementary {
             let kc = self.gains.current;
             self.mag_cur[0] = low_pass(self.mag_cur[0], cur[0], kc);
             self.mag_cur[1] = low_pass(self.mag_cur[1], cur[1], kc);
+            // Fields as (horizontal, vertical) vectors: the norms within norm_th of each other
+            // and the dip angles within dip_th, compared without a square root or arctangent.
+            let (lo, hi, c) = ((1.0 - norm_th).max(0.0), 1.0 + norm_th, dip_th.cos());
             let close = |a: [f64; 2], b: [f64; 2]| {
-                (a[0] - b[0]).abs() < norm_th * b[0] && (a[1] - b[1]).abs() < dip_th
+                let (a2, b2, dot) =
+                    (a[0] * a[0] + a[1] * a[1], b[0] * b[0] + b[1] * b[1], a[0] * b[0] + a[1] * b[1]);
+                let norm = lo * lo * b2 < a2 && a2 < hi * hi * b2;
+                let dip = if c >= 0.0 {
+                    dot > 0.0 && dot * dot > c * c * a2 * b2
+                } else {
+                    dot > c * (a2 * b2).sqrt()
+                };
+                norm && dip
             };
             let kr = self.gains.reference;
             let mut undisturbed = close(self.mag_cur, self.mag_ref);
@@ -603,8 +613,7 @@ impl Complementary {
                 b.field[0][k] = m.x * inv;
                 b.field[1][k] = m.y * inv;
                 b.field[2][k] = h;
-                b.field[3][k] = (h * h + m.z * m.z).sqrt();
-                b.field[4][k] = fastmath::atan(m.z * inv); // the dip
+                b.field[3][k] = m.z;
             }
         }
         if self.bias_in_motion() {
@@ -634,7 +643,7 @@ impl Complementary {
                 self.gains_for(b.dt[k]);
                 let kg = if usable {
                     let g = v3(&b.gyr, k);
-                    self.mag_gain([b.field[3][k], b.field[4][k]], g.norm_squared(), b.dt[k])
+                    self.mag_gain([h, b.field[3][k]], g.norm_squared(), b.dt[k])
                 } else {
                     None
                 };
@@ -817,6 +826,35 @@ impl Filter for Complementary {
 mod tests {
     use super::*;
     use crate::filters::{Dt, run};
+
+    #[test]
+    fn field_norm_and_dip_thresholds() {
+        // At rest, level, north along +y: a field whose norm or dip moves past the thresholds
+        // (10 %, 10°) is rejected once the current estimate has followed it (0.05 s), one within
+        // them is used.
+        let (g, a) = (Vector3::zeros(), Vector3::new(0.0, 0.0, 9.81));
+        let field = |norm: f64, dip_deg: f64| {
+            let d = dip_deg.to_radians();
+            Vector3::new(0.0, norm * d.cos(), -norm * d.sin())
+        };
+        for (norm, dip, rejected) in [
+            (50.0, 60.0, false),
+            (54.0, 60.0, false),
+            (56.0, 60.0, true),
+            (44.0, 60.0, true),
+            (50.0, 68.0, false),
+            (50.0, 72.0, true),
+            (50.0, 48.0, true),
+        ] {
+            let mut f = Complementary::default();
+            f.update(&g, &a, Some(&field(50.0, 60.0)), 0.01);
+            let mut flags = 0;
+            for _ in 0..100 {
+                flags = f.update(&g, &a, Some(&field(norm, dip)), 0.01);
+            }
+            assert_eq!(flags & MAG_REJECTED != 0, rejected, "norm {norm}, dip {dip}");
+        }
+    }
 
     #[test]
     fn update_per_sample_equals_blocked_run() {
