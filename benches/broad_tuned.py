@@ -52,25 +52,37 @@ def main(argv: list[str] | None = None) -> None:
         or Path(__file__).resolve().parents[2] / "shared/data/broad"
     )
     ds = datasets.load_broad(folder)
-    print(f"BROAD: {len(ds)} trials; mean total RMSE (degrees) over all trials")
-    print(f"{'filter':<22}{'mode':>5}{'default':>9}{'tuned':>8}  best setting (grid points, time)")
+    print(
+        f"BROAD: {len(ds)} trials; mean RMSE (degrees): total (undisturbed / disturbed), heading, inclination"
+    )
+    head = ("total", "undist", "dist", "head", "incl")
+    print(f"{'filter':<20}{'mode':>5}{'setting':>9}" + "".join(f"{h:>7}" for h in head) + "  params")
     for label, (name, grid) in SPECS.items():
         for mode in ("9D", "6D"):
             spec = name if mode == "9D" else f"{name}:6d"
             t0 = time.perf_counter()
             try:
-                d = ev.evaluate({label: spec}, ds, workers=args.workers).best()[label].value
-                res = ev.evaluate({label: spec}, ds, grid={label: grid}, workers=args.workers)
+                runs = {
+                    "default": ev.evaluate({label: spec}, ds, workers=args.workers),
+                    "tuned": ev.evaluate({label: spec}, ds, grid={label: grid}, workers=args.workers),
+                }
             except ev.EvaluationError as e:  # a peer that is not installed
-                print(f"{label:<22}{mode:>5}  skipped: {e}")
+                print(f"{label:<20}{mode:>5}  skipped: {e}")
                 break
-            b = res.best()[label]
+            for setting, res in runs.items():
+                m = {
+                    (r["group"], r["metric"]): r["value"]
+                    for r in res.group_means(["total", "heading", "inclination"])
+                }
+                b = res.best()[label]
+                params = ", ".join(f"{k}={v:.4g}" for k, v in b.params.items()) if setting == "tuned" else ""
+                cells = [m[("all_trials", "total")], m[("undisturbed", "total")], m[("disturbed", "total")]]
+                cells += [m[("all_trials", "heading")], m[("all_trials", "inclination")]]
+                print(
+                    f"{label:<20}{mode:>5}{setting:>9}" + "".join(f"{c:7.2f}" for c in cells) + f"  {params}"
+                )
             pts = int(np.prod([len(v) for v in grid.values()]))
-            params = ", ".join(f"{k}={v:.4g}" for k, v in b.params.items())
-            print(
-                f"{label:<22}{mode:>5}{d:9.2f}{b.value:8.2f}  {params} "
-                f"({pts}, {time.perf_counter() - t0:.0f} s)"
-            )
+            print(f"{'':<34}({pts} grid points, {time.perf_counter() - t0:.0f} s)")
 
 
 if __name__ == "__main__":
