@@ -197,7 +197,7 @@ impl Settings for ComplementarySettings {
 }
 
 /// Per-dt coefficients, recomputed only when the sample spacing changes.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default)]
 struct Gains {
     dt: f64,
     acc: f64,
@@ -278,6 +278,7 @@ struct Block<const B: usize> {
     acc: [[f64; B]; 3],
     mag: [[f64; B]; 3],
     dt: [f64; B],
+    gains: [Gains; B],
     ok: [u8; B],
     flags: [u8; B],
     /// Rotation vector of each gyroscope step, and its quaternion.
@@ -300,6 +301,7 @@ impl<const B: usize> Block<B> {
             acc: [[0.0; B]; 3],
             mag: [[0.0; B]; 3],
             dt: [0.0; B],
+            gains: [Gains::default(); B],
             ok: [0; B],
             flags: [0; B],
             rotvec: [[0.0; B]; 3],
@@ -433,12 +435,12 @@ impl Complementary {
     /// The magnetic-disturbance logic for one field reading (`cur` = its horizontal and vertical
     /// parts in the frame of q6): the heading gain to use, or `None` to reject the reading.
     #[inline(always)]
-    fn mag_gain(&mut self, cur: [f64; 2], gyr2: f64, dt: f64) -> Option<f64> {
+    fn mag_gain(&mut self, g: &Gains, cur: [f64; 2], gyr2: f64, dt: f64) -> Option<f64> {
         let s = &self.settings;
         let (norm_th, dip_th, min_undisturbed, factor) =
             (s.mag_norm_th, s.mag_dip_th, s.mag_min_undisturbed, s.mag_rejection_factor);
         let (new_min_gyr, new_time, max_rejection) = (s.mag_new_min_gyr, s.mag_new_time, s.mag_max_rejection);
-        let mut k = self.gains.mag;
+        let mut k = g.mag;
         if s.mag_rejection != 0.0 {
             if self.mag_ref == [0.0, 0.0] {
                 // The first field seen is the reference until refined or replaced.
@@ -446,7 +448,7 @@ impl Complementary {
                 self.mag_cur = cur;
                 self.mag_cand = cur;
             }
-            let kc = self.gains.current;
+            let kc = g.current;
             self.mag_cur[0] = low_pass(self.mag_cur[0], cur[0], kc);
             self.mag_cur[1] = low_pass(self.mag_cur[1], cur[1], kc);
             // Fields as (horizontal, vertical) vectors: the norms within norm_th of each other
@@ -463,7 +465,7 @@ impl Complementary {
                 };
                 norm && dip
             };
-            let kr = self.gains.reference;
+            let kr = g.reference;
             let mut undisturbed = close(self.mag_cur, self.mag_ref);
             if undisturbed {
                 self.mag_undisturbed_t += dt;
@@ -499,14 +501,14 @@ impl Complementary {
                     return None;
                 }
                 // Disturbed for too long: trust the gyroscope less than forever, but slowly.
-                k = self.gains.mag_slow;
+                k = g.mag_slow;
             }
         }
         if self.k_mag_init > 0.0 {
             // Averages the first heading readings, then hands over to tau_mag.
             k = k.max(self.k_mag_init);
             self.k_mag_init /= self.k_mag_init + 1.0;
-            if self.k_mag_init < self.gains.mag {
+            if self.k_mag_init < g.mag {
                 self.k_mag_init = 0.0;
             }
         }
@@ -525,10 +527,13 @@ impl Complementary {
         for k in 0..n {
             let (g, a, dt) = (v3(&b.gyr, k), v3(&b.acc, k), b.dt[k]);
             let mut w = Vector3::zeros();
+            // The gains of this sample's spacing, once (with jittered timestamps each is a few
+            // exponentials), kept for the later passes.
+            self.gains_for(dt);
+            b.gains[k] = self.gains;
             b.flags[k] = if b.ok[k] & GYR_OK == 0 {
                 GYR_MISSING
             } else {
-                self.gains_for(dt);
                 let th = RestThresholds {
                     gyr: s.rest_th_gyr,
                     acc: s.rest_th_acc,
@@ -588,8 +593,7 @@ impl Complementary {
                 let n2 = a.norm_squared();
                 let gated = s.acc_gate.is_finite() && (n2.sqrt() - s.gravity).abs() > s.acc_gate;
                 if b.ok[k] & ACC_OK != 0 && n2 > 0.0 && !gated {
-                    self.gains_for(b.dt[k]);
-                    let (ai, kg) = (v3(&b.acc_i, k), self.gains.acc);
+                    let (ai, kg) = (v3(&b.acc_i, k), b.gains[k].acc);
                     if s.acc_lp_order == 2.0 {
                         self.acc_lp1 = low_pass(self.acc_lp1, ai, kg);
                         self.acc_lp = low_pass(self.acc_lp, self.acc_lp1, kg);
@@ -640,10 +644,9 @@ impl Complementary {
             if b.flags[k] & GYR_MISSING == 0 {
                 let h = b.field[2][k];
                 let usable = with_mag && b.ok[k] & MAG_OK != 0 && h > 0.0;
-                self.gains_for(b.dt[k]);
                 let kg = if usable {
                     let g = v3(&b.gyr, k);
-                    self.mag_gain([h, b.field[3][k]], g.norm_squared(), b.dt[k])
+                    self.mag_gain(&b.gains[k], [h, b.field[3][k]], g.norm_squared(), b.dt[k])
                 } else {
                     None
                 };
