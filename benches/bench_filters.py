@@ -83,6 +83,9 @@ def main(argv: list[str] | None = None) -> None:
         add(name, lambda f=f: f.run(gyr, acc, mag, rate=RATE), n)
     cf = filters.ComplementaryFilter()
     add("imuflow ComplementaryFilter 6D", lambda: cf.run(gyr, acc, rate=RATE), n)
+    # Per-sample timestamps with jitter: the gains are recomputed every sample.
+    ts = np.sort(np.arange(n) / RATE + np.random.default_rng(1).uniform(0, 0.2 / RATE, n))
+    add("imuflow ComplementaryFilter 9D, jittered t", lambda: cf.run(gyr, acc, mag, timestamps=ts), n)
     # run_many: 8 recordings of n/8 samples, 1 thread vs 2.
     recs = [Recording(gyr=g, acc=a, mag=m, rate=RATE) for g, a, m in (data(n // 8, s) for s in range(8))]
     for threads in (1, 2):
