@@ -539,7 +539,7 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     gyro = _core.FilterCore("gyro", [], "ENU")
     q3, _, _ = gyro.run(np.ascontiguousarray(p.gyr - bias), p.acc, None, p.dt, q0)
     # Tilt: the specific force in that frame, smoothed (zero phase), made vertical.
-    acc_ok = np.isfinite(p.acc).all(axis=1) & (np.linalg.norm(np.nan_to_num(p.acc), axis=1) > 0)
+    acc_ok = np.isfinite(p.acc).all(axis=1) & (p.acc != 0).any(axis=1)
     acc_i = rotate(q3, np.where(acc_ok[:, None], p.acc, 0.0))
     acc_s = _smooth(acc_i, acc_ok.astype(float), t, o.tau_acc, o.order, o.degree)
     bad = ~np.isfinite(acc_s).all(axis=1)
@@ -551,7 +551,7 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
         mag_ok: _B = np.asarray(np.isfinite(p.mag).all(axis=1))
         m_e = rotate(q6, np.where(mag_ok[:, None], p.mag, 0.0))
         horiz = np.hypot(m_e[:, 0], m_e[:, 1])
-        mag_ok &= horiz > 1e-9 * np.maximum(np.linalg.norm(m_e, axis=1), 1e-300)
+        mag_ok &= horiz > 1e-9 * np.maximum(np.sqrt(np.einsum("ij,ij->i", m_e, m_e)), 1e-300)
         if mag_ok.any():
             # The disagreement angle δ (field's horizontal direction from north), averaged as a
             # unit vector (no unwrapping, so no 2π slips where the field is disturbed).
@@ -578,7 +578,7 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
         q0e = multiply(c * np.array([1.0, -1.0, -1.0, -1.0]), p.q0 / np.linalg.norm(p.q0))
         rel = multiply(q0e, q[0] * np.array([1.0, -1.0, -1.0, -1.0]))
         q = multiply(_rz(np.full(n, 2.0 * np.arctan2(rel[3], rel[0]))), q)
-    q = q / np.linalg.norm(q, axis=1)[:, None]
+    q = q / np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
     fwd.quat = np.ascontiguousarray(_from_enu(q, f.frame))
     fwd.bias = np.ascontiguousarray(bias)
     fwd.rest = rest
