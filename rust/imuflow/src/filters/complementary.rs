@@ -280,6 +280,8 @@ struct Block<const B: usize> {
     dt: [f64; B],
     gains: [Gains; B],
     ok: [u8; B],
+    /// Whether the accelerometer reading is used (see pass 4 of `process`).
+    use_acc: [bool; B],
     flags: [u8; B],
     /// Rotation vector of each gyroscope step, and its quaternion.
     rotvec: [[f64; B]; 3],
@@ -303,6 +305,7 @@ impl<const B: usize> Block<B> {
             dt: [0.0; B],
             gains: [Gains::default(); B],
             ok: [0; B],
+            use_acc: [false; B],
             flags: [0; B],
             rotvec: [[0.0; B]; 3],
             step: [[0.0; B]; 4],
@@ -580,19 +583,20 @@ impl Complementary {
             put4(&mut b.q_gyr, k, &q);
         }
         self.q_gyr = q;
-        // 4. The specific force in I.
+        // 4. The specific force in I, and whether the reading is used (present, non-zero and,
+        // with a gate, close enough to g).
         for k in 0..B {
-            let a = rotate_vec(&q4(&b.q_gyr, k), &v3(&b.acc, k));
-            put3(&mut b.acc_i, k, &a);
+            let a = v3(&b.acc, k);
+            let n2 = a.norm_squared();
+            let gated = s.acc_gate.is_finite() && (n2.sqrt() - s.gravity).abs() > s.acc_gate;
+            b.use_acc[k] = b.ok[k] & ACC_OK != 0 && n2 > 0.0 && !gated;
+            put3(&mut b.acc_i, k, &rotate_vec(&q4(&b.q_gyr, k), &a));
         }
-        // 5. Its low-pass filter (skipped for missing or gated readings).
+        // 5. Its low-pass filter.
         let prev_lp = self.acc_lp;
         for k in 0..n {
             if b.flags[k] & GYR_MISSING == 0 {
-                let a = v3(&b.acc, k);
-                let n2 = a.norm_squared();
-                let gated = s.acc_gate.is_finite() && (n2.sqrt() - s.gravity).abs() > s.acc_gate;
-                if b.ok[k] & ACC_OK != 0 && n2 > 0.0 && !gated {
+                if b.use_acc[k] {
                     let (ai, kg) = (v3(&b.acc_i, k), b.gains[k].acc);
                     if s.acc_lp_order == 2.0 {
                         self.acc_lp1 = low_pass(self.acc_lp1, ai, kg);
