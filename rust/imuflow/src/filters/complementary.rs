@@ -239,8 +239,6 @@ pub struct Complementary {
     /// The field's horizontal direction (unit) in the frame of `q_acc ⊗ q_gyr`, low-pass filtered.
     mag_lp: [f64; 2],
     initialised: bool,
-    /// The output after the last update (derived from the state, kept for [`Filter::quat`]).
-    q: Quaternion<f64>,
 }
 
 const STATE_LEN: usize = 35;
@@ -375,7 +373,6 @@ impl Complementary {
             mag_reject_t: 0.0,
             mag_lp: [0.0, 1.0],
             initialised: false,
-            q: Quaternion::identity(),
         }
     }
 
@@ -431,7 +428,6 @@ impl Complementary {
             self.mag_cur = self.mag_ref;
             self.mag_cand = self.mag_ref;
         }
-        self.q = self.compose();
         if mag.is_some() { 0 } else { MAG_REJECTED }
     }
 
@@ -672,9 +668,6 @@ impl Complementary {
             let q = with_heading(half_heading([b.mag_lp[0][k], b.mag_lp[1][k]]), &q4(&b.q6, k));
             put4(&mut b.q6, k, &q);
         }
-        if n > 0 {
-            self.q = q4(&b.q6, n - 1);
-        }
     }
 
     /// [`Filter::run_rows`] with blocks of `B` samples.
@@ -754,7 +747,7 @@ impl Filter for Complementary {
     }
 
     fn quat(&self) -> Quaternion<f64> {
-        self.q
+        if self.initialised { self.compose() } else { Quaternion::identity() }
     }
 
     fn bias(&self) -> Vector3<f64> {
@@ -770,7 +763,6 @@ impl Filter for Complementary {
         self.mag_lp = [0.0, 1.0];
         self.k_mag_init = 0.0;
         self.initialised = true;
-        self.q = self.compose();
     }
 
     fn state(&self) -> Vec<f64> {
@@ -824,7 +816,6 @@ impl Filter for Complementary {
         self.mag_lp = [next(), next()];
         self.initialised = next() != 0.0;
         self.steps = next();
-        self.q = if self.initialised { self.compose() } else { Quaternion::identity() };
         Ok(())
     }
 }
