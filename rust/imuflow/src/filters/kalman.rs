@@ -1,17 +1,23 @@
 //! A multiplicative (error-state) extended Kalman filter with a gyroscope-bias state
 //! (F. L. Markley, "Attitude error representations for Kalman filtering", J. Guid. Control Dyn.
-//! 26(2), 2003; the kind of filter in the seed's commercial reference sensor).
+//! 26(2), 2003; the kind of filter in the seed's commercial reference sensor), with the attitude
+//! error in the reference frame (the "global" error of J. Solà, "Quaternion kinematics for the
+//! error-state Kalman filter", arXiv:1711.02508, 2017, §7).
 //!
 //! Nominal state: orientation `q` (sensor → ENU) and bias `b`; error state `x = [δθ, δb]` with
-//! `q_true = q ⊗ exp(δθ)` (sensor-frame attitude error). Prediction `q ← q ⊗ exp((ω − b)·dt)`,
-//! `Φ = [[R_stepᵀ, −I·dt], [0, I]]`, process noise `σ_g²·dt` (attitude) and `σ_b²·dt` (bias).
+//! `q_true = exp(δθ) ⊗ q` (δθ in the ENU frame) and `b_true = b + δb` (sensor frame).
+//! Prediction `q ← q ⊗ exp((ω − b)·dt)`; δθ is constant over the step but for the bias error,
+//! `Φ = [[I, −R dt], [0, I]]` (`R` the rotation matrix of `q`), process noise `σ_g²·dt`
+//! (attitude, isotropic so frame-free) and `σ_b²·dt` (bias). The reset after an update is
+//! `q ← exp(δθ) ⊗ q`.
 //! Updates:
-//! * accelerometer direction `â` against `v = q* ⊗ ẑ ⊗ q`: `H = [[v]×, 0]`, noise density
-//!   `σ_a` (per √Hz, so `R = σ_a²/dt`: rate independent), inflated by `(| |a| − g |/g)²`;
-//!   its gain on the bias about the vertical is removed (gravity cannot observe it);
+//! * accelerometer direction: `q ⊗ â ⊗ q* ≈ ẑ + ẑ × δθ` observes the two tilt errors directly,
+//!   `H = [I₂, 0₂ₓ₄]`, noise density `σ_a` (per √Hz, so `R = σ_a²/dt`: rate independent),
+//!   inflated by `(| |a| − g |/g)²`; its gain on the heading error and on the bias about the
+//!   sensor's vertical `v = q* ⊗ ẑ ⊗ q` is removed (gravity cannot observe them);
 //! * magnetometer heading only: the angle `ψ` of the field's horizontal part from north in the
-//!   estimated frame, `H = [vᵀ, 0]` (a rotation about the vertical), with the attitude gain
-//!   projected on `v` so that the magnetometer never changes the tilt.
+//!   estimated frame, `H = [ẑᵀ, 0]` (a rotation about the vertical), with the attitude gain
+//!   projected on `ẑ` so that the magnetometer never changes the tilt.
 //!   Fields whose norm or dip departs from the learned reference (±10 %, ±10°) are rejected;
 //! * at rest (gyroscope and accelerometer within thresholds of their 0.5 s low-pass values for
 //!   1.5 s, as in the complementary filter), a zero-rate update: the gyroscope reads the bias,
@@ -21,8 +27,9 @@
 //!   `acc_gate`.
 //!
 //! The covariance updates are the Joseph form of these projected gains, in an equivalent form
-//! that needs only rank-2 (accelerometer, in a basis of the plane ⊥ `v`) or rank-1 products and
-//! keeps `P` exactly symmetric (see `Kalman::downdate`).
+//! that needs only rank-2 (accelerometer) or rank-1 (magnetometer) products and keeps `P`
+//! exactly symmetric (see `Kalman::downdate`). The Jacobians are constant, so `PHᵀ` is read off
+//! `P`. `state()` holds `P` in this error representation.
 //!
 //! The steady-state tilt time constant is about `σ_a/σ_g` seconds and the heading one `σ_m/σ_g`.
 
@@ -208,19 +215,6 @@ fn sym_inverse(s: &Matrix3<f64>) -> Option<Matrix3<f64>> {
     Some(Matrix3::new(c00, c10, c20, c10, c11, c21, c20, c21, c22))
 }
 
-/// A right-handed orthonormal basis `(e₁, e₂)` of the plane ⊥ the unit `n` (`e₁ × e₂ = n`),
-/// branch-free and without a square root (T. Duff et al., "Building an orthonormal basis,
-/// revisited", JCGT 6(1), 2017).
-fn basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let sign = 1f64.copysign(n.z);
-    let a = -1.0 / (sign + n.z);
-    let b = n.x * n.y * a;
-    (
-        Vector3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
-        Vector3::new(b, sign + n.y * n.y * a, -n.y),
-    )
-}
-
 /// The last `R` rows of column `j` of `P − K₀Cᵀ + W` (`w` the column of `W`).
 #[inline(always)]
 fn update_column<const R: usize, const M: usize>(
@@ -234,6 +228,15 @@ fn update_column<const R: usize, const M: usize>(
     let kc = (1..M).fold(k(0), |kc, m| kc + k(m));
     let col = p.fixed_view::<R, 1>(6 - R, j) + (w.fixed_rows::<R>(6 - R) - kc);
     p.fixed_view_mut::<R, 1>(6 - R, j).copy_from(&col);
+}
+
+/// `e ⊗ q / |q|` for a near-unit `q` and a unit `e`: a reference-frame correction applied with
+/// the Newton factor of `q` computed alongside the product, off the dependency chain (the
+/// left-hand counterpart of `filters::mul_renorm`).
+fn left_mul_renorm(e: Quaternion<f64>, q: Quaternion<f64>) -> Quaternion<f64> {
+    let n2 = q.norm_squared();
+    let s = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
+    (e * q) * s
 }
 
 /// Copies the lower triangle of `p` onto the upper one.
@@ -298,9 +301,10 @@ impl Kalman {
         mirror(&mut self.p);
     }
 
+    /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped).
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
-        self.q = mul_renorm(self.q, exp_step(&dth));
+        self.q = left_mul_renorm(exp_step(&dth), self.q);
         let clip = self.settings.bias_clip;
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
     }
@@ -357,18 +361,13 @@ impl Kalman {
         }
         let dev = (n - s.gravity) / s.gravity;
         let r = s.acc_noise * s.acc_noise * self.gains.inv_dt * (1.0 + s.acc_inflation * dev * dev);
-        let v = up(&self.q);
-        let y = acc * (1.0 / n) - v;
-        // H = [[v]×, 0] never sees the residual along v ([v]×ᵀv = 0, and S v = r v): the update
-        // is the 2-dimensional one in an orthonormal basis (e₁, e₂) of the plane ⊥ v, with
-        // z = (e₁·y, e₂·y), H = [Gᵀ, 0], G = [v]×ᵀ[e₁ e₂] = [−e₂, e₁] (as v × e₁ = e₂), noise r I₂
-        // (2×2 S, a rank-2 covariance update instead of rank 3).
-        let (e1, e2) = basis(&v);
-        let z = Vector2::new(e1.dot(&y), e2.dot(&y));
-        let pa = self.p.fixed_columns::<3>(0);
-        let c = SMatrix::<f64, 6, 2>::from_columns(&[-(pa * e2), pa * e1]);
-        let (ca0, ca1) = (c.fixed_view::<3, 1>(0, 0), c.fixed_view::<3, 1>(0, 1));
-        let (s00, s10, s11) = (r - e2.dot(&ca0), -e2.dot(&ca1), r + e1.dot(&ca1));
+        // In the reference frame `q ⊗ â ⊗ q* − ẑ ≈ ẑ × δθ = (−δθ_y, δθ_x, 0)`: the measured
+        // direction observes the two tilt errors directly, `z = (a_y, −a_x)`, `H = [I₂, 0]`,
+        // noise `r I₂` (isotropic noise stays isotropic when rotated), so `C = P[:, :2]`.
+        let a = rotate_vec(&self.q, &(acc * (1.0 / n)));
+        let z = Vector2::new(a.y, -a.x);
+        let c: SMatrix<f64, 6, 2> = self.p.fixed_view::<6, 2>(0, 0).into_owned();
+        let (s00, s10, s11) = (c[(0, 0)] + r, c[(1, 0)], c[(1, 1)] + r);
         let det = s00 * s11 - s10 * s10;
         if det == 0.0 {
             return false;
@@ -376,24 +375,27 @@ impl Kalman {
         let k = 1.0 / det;
         let si = Matrix2::new(s11 * k, -s10 * k, -s10 * k, s00 * k);
         let k0 = c * si;
-        // Gravity says nothing about the bias about the vertical, nor about the heading: the gain
-        // is projected off `v` in both halves, `Π = I − V`, `V = diag(vvᵀ, vvᵀ)` (else linear
-        // accelerations walk the vertical bias, through correlations, and the heading drifts;
-        // the accelerometer only tilts, as the magnetometer only turns).
+        // Gravity says nothing about the heading (the accelerometer only tilts, as the
+        // magnetometer only turns) nor about the bias about the vertical `v` (else linear
+        // accelerations walk it, through correlations, and the heading drifts): the gain is
+        // projected, `Π = I − V`, `V = diag(ẑẑᵀ, vvᵀ)` (the bias is in the sensor frame).
+        let v = up(&self.q);
         let kd = k0 * z;
-        let (da, db) = (kd.fixed_rows::<3>(0), kd.fixed_rows::<3>(3));
-        let mut dx = kd;
-        dx.fixed_rows_mut::<3>(0).copy_from(&(da - v * v.dot(&da)));
-        dx.fixed_rows_mut::<3>(3).copy_from(&(db - v * v.dot(&db)));
-        // V K₀Cᵀ Vᵀ = V C S⁻¹ (V C)ᵀ, with V C = [v·(vᵀC_a); v·(vᵀC_b)]: blocks of α vvᵀ.
-        let (ra, rb) = (c.fixed_rows::<3>(0).tr_mul(&v), c.fixed_rows::<3>(3).tr_mul(&v));
-        let (ta, tb) = (si * ra, si * rb);
-        let (aa, ab, bb) = (ra.dot(&ta), rb.dot(&ta), rb.dot(&tb));
-        let u = [
-            Vector6::new(aa * v.x, aa * v.y, aa * v.z, ab * v.x, ab * v.y, ab * v.z),
-            Vector6::new(ab * v.x, ab * v.y, ab * v.z, bb * v.x, bb * v.y, bb * v.z),
-        ];
-        self.downdate(&k0, &c, |j| u[j / 3] * v[j % 3]);
+        let db = kd.fixed_rows::<3>(3).into_owned();
+        let db = db - v * v.dot(&db);
+        let dx = Vector6::new(kd[0], kd[1], 0.0, db.x, db.y, db.z);
+        // V K₀Cᵀ Vᵀ = U S⁻¹ Uᵀ with U = V C: row 2 of C, and v·(vᵀC_b) in the bias rows.
+        let e2 = c.row(2).transpose();
+        let rb = c.fixed_rows::<3>(3).tr_mul(&v);
+        let (t2, tb) = (si * e2, si * rb);
+        let (a22, ab2, abb) = (e2.dot(&t2), rb.dot(&t2), rb.dot(&tb));
+        let u2 = Vector6::new(0.0, 0.0, a22, ab2 * v.x, ab2 * v.y, ab2 * v.z);
+        let ub = Vector6::new(0.0, 0.0, ab2, abb * v.x, abb * v.y, abb * v.z);
+        self.downdate(&k0, &c, |j| match j {
+            0 | 1 => Vector6::zeros(),
+            2 => u2,
+            _ => ub * v[j - 3],
+        });
         self.apply(&dx);
         true
     }
@@ -420,23 +422,19 @@ impl Kalman {
         if m.x * m.x + m.y * m.y < 1e-12 * norm * norm {
             return false;
         }
-        // Heading error: rotating the estimate by ψ about the vertical turns the field north.
+        // Heading error: rotating the estimate by ψ about the vertical turns the field north;
+        // it observes the reference-frame error about the vertical, `H = [ẑᵀ, 0]`, `C = P[:, 2]`.
         let psi = fastmath::atan2(m.x, m.y);
-        let v = up(&self.q);
         let r = self.settings.mag_noise * self.settings.mag_noise * self.gains.inv_dt;
-        // H = [vᵀ, 0]: C = PHᵀ = P[:, :3]·v.
-        let c: Vector6<f64> = self.p.fixed_view::<6, 3>(0, 0) * v;
-        let sv = v.dot(&c.fixed_rows::<3>(0)) + r;
-        let k0 = c * (1.0 / sv);
+        let c: Vector6<f64> = self.p.column(2).into_owned();
+        let k = 1.0 / (c[2] + r);
+        let k0 = c * k;
         // The magnetometer may only turn the estimate about the vertical: the attitude gain is
-        // projected on `v`, `V = diag(I − vvᵀ, 0)`, and V K₀Cᵀ Vᵀ = u uᵀ/S with u = V C.
-        let kd = k0 * psi;
-        let mut dx = kd;
-        dx.fixed_rows_mut::<3>(0).copy_from(&(v * v.dot(&kd.fixed_rows::<3>(0))));
-        let ua = c.fixed_rows::<3>(0) - v * v.dot(&c.fixed_rows::<3>(0));
-        let ku = ua * (1.0 / sv);
-        let ku = Vector6::new(ku.x, ku.y, ku.z, 0.0, 0.0, 0.0);
-        self.downdate(&k0, &c, |j| if j < 3 { ku * ua[j] } else { Vector6::zeros() });
+        // projected on ẑ, `V = diag(I − ẑẑᵀ, 0)`, and V K₀Cᵀ Vᵀ = u uᵀ/S with u = V C.
+        let dx = Vector6::new(0.0, 0.0, k0[2], k0[3], k0[4], k0[5]) * psi;
+        let u = Vector6::new(c[0], c[1], 0.0, 0.0, 0.0, 0.0);
+        let ku = u * k;
+        self.downdate(&k0, &c, |j| if j < 2 { ku * u[j] } else { Vector6::zeros() });
         self.apply(&dx);
         true
     }
@@ -461,7 +459,11 @@ impl Filter for Kalman {
             // readings set it.
             self.reset_covariance(0.05);
             if !with_mag {
-                self.p[(2, 2)] = 1.0;
+                // Variance 1 about the sensor's z axis, written in the reference frame.
+                let z = rotate_vec(&q, &Vector3::z());
+                let s2 = 0.05 * 0.05;
+                let p11 = Matrix3::identity() * s2 + z * z.transpose() * (1.0 - s2);
+                self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p11);
             }
             if let Some(m) = mag {
                 let mr = rotate_vec(&q, m);
@@ -475,21 +477,18 @@ impl Filter for Kalman {
         self.update_gains(dt);
         let s = &self.settings;
         let w = gyr - self.bias;
-        let step = exp_step(&(w * dt));
-        self.q = mul_renorm(self.q, step);
-        // Φ = [[A, −I dt], [0, I]] with A = R_stepᵀ, applied blockwise (3×3 products only):
-        // P11 ← A P11 Aᵀ − (A P12 + (A P12)ᵀ) dt + P22 dt² + Q_g, P12 ← A P12 − P22 dt,
-        // P22 ← P22 + Q_b; the lower triangle is mirrored.
-        // (`matrix_of` is row-major: read column-major it is the transpose.)
-        let a = Matrix3::from_column_slice(&matrix_of(&[step.w, step.i, step.j, step.k]));
+        self.q = mul_renorm(self.q, exp_step(&(w * dt)));
+        // The reference-frame error is constant over the step but for the bias error:
+        // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise:
+        // P12 ← P12 − B P22, P11 ← P11 − P12 Bᵀ − B P12ᵀ(new) + Q_g, P22 ← P22 + Q_b.
+        let q = self.q;
+        let b = Matrix3::from_row_slice(&matrix_of(&[q.w, q.i, q.j, q.k])) * dt;
         let p11 = self.p.fixed_view::<3, 3>(0, 0).into_owned();
         let p12 = self.p.fixed_view::<3, 3>(0, 3).into_owned();
         let p22 = self.p.fixed_view::<3, 3>(3, 3).into_owned();
-        let ap12 = a * p12;
-        let n11 = a * p11 * a.transpose() - (ap12 + ap12.transpose()) * dt
-            + p22 * (dt * dt)
+        let n12 = p12 - b * p22;
+        let n11 = p11 - p12 * b.transpose() - b * n12.transpose()
             + Matrix3::identity() * (s.gyr_noise * s.gyr_noise * dt);
-        let n12 = ap12 - p22 * dt;
         self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&n11);
         self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n12.transpose());
         let qb = s.bias_noise * s.bias_noise * dt;
