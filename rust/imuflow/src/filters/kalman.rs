@@ -194,12 +194,6 @@ struct Gains {
 
 const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1 + 3 + 3 + 1 + 1;
 
-/// `q* ⊗ ẑ ⊗ q`, the vertical in the sensor frame: the last row of the rotation matrix of `q`.
-fn up(q: &Quaternion<f64>) -> Vector3<f64> {
-    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
-    Vector3::new(2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
-}
-
 /// The inverse of a symmetric 3×3 matrix (its lower triangle is read) by cofactors, with one
 /// division (nalgebra's general inverse divides each entry); `None` if singular.
 fn sym_inverse(s: &Matrix3<f64>) -> Option<Matrix3<f64>> {
@@ -281,8 +275,9 @@ impl Kalman {
     /// `S = HPHᵀ + R`) with rows projected out, `Π = I − V`. Its Joseph form
     /// `P − KCᵀ − CKᵀ + KSKᵀ` equals `P − K₀Cᵀ + V K₀Cᵀ Vᵀ` exactly (it needs only `K₀S = C`,
     /// so it holds for the projected gains too); `w(j)` supplies column `j` of the last term.
-    /// Column `j` is updated from row `j` rounded down to even (whole pairs vectorise), then the
-    /// lower triangle is mirrored so that `P` stays exactly symmetric.
+    /// Only the lower triangle is kept up to date (column `j` is updated from row `j` rounded
+    /// down to even: whole pairs vectorise); `Filter::update` mirrors it once at its end, so
+    /// that `P` stays exactly symmetric.
     fn downdate<const M: usize>(
         &mut self,
         k0: &SMatrix<f64, 6, M>,
@@ -298,7 +293,6 @@ impl Kalman {
         for j in 4..6 {
             update_column::<2, M>(&mut self.p, j, k0, c, &w(j));
         }
-        mirror(&mut self.p);
     }
 
     /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped).
@@ -338,8 +332,11 @@ impl Kalman {
         self.rest.update(gyr, acc, dt, self.gains.rest, &th)
     }
 
-    /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`.
-    fn rest_update(&mut self, gyr: &Vector3<f64>) {
+    /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`; the
+    /// first update of a step, so the correction `dx` is still zero and is set.
+    fn rest_update(&mut self, gyr: &Vector3<f64>, dx: &mut Vector6<f64>) {
+        // Rare (only at rest): the whole P12 column block is read, so mirror first.
+        mirror(&mut self.p);
         let r = self.settings.rest_gyr_noise.powi(2) * self.gains.inv_dt;
         let y = gyr - self.bias;
         let sm = self.p.fixed_view::<3, 3>(3, 3).into_owned() + Matrix3::identity() * r;
@@ -347,10 +344,12 @@ impl Kalman {
         let c: SMatrix<f64, 6, 3> = self.p.fixed_view::<6, 3>(0, 3).into_owned();
         let k = c * si;
         self.downdate(&k, &c, |_| Vector6::zeros());
-        self.apply(&(k * y));
+        *dx = k * y;
     }
 
-    fn acc_update(&mut self, acc: &Vector3<f64>) -> bool {
+    /// The accelerometer update, `rot` the rotation matrix of `q` before the correction `dx`
+    /// of this step so far (to which its own is added).
+    fn acc_update(&mut self, acc: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
         let n = acc.norm();
         if n.is_nan() || n <= 0.0 {
             return false;
@@ -364,9 +363,11 @@ impl Kalman {
         // In the reference frame `q ⊗ â ⊗ q* − ẑ ≈ ẑ × δθ = (−δθ_y, δθ_x, 0)`: the measured
         // direction observes the two tilt errors directly, `z = (a_y, −a_x)`, `H = [I₂, 0]`,
         // noise `r I₂` (isotropic noise stays isotropic when rotated), so `C = P[:, :2]`.
-        let a = rotate_vec(&self.q, &(acc * (1.0 / n)));
+        let a = rot * (acc * (1.0 / n));
+        let a = a + dx.fixed_rows::<3>(0).cross(&a);
         let z = Vector2::new(a.y, -a.x);
-        let c: SMatrix<f64, 6, 2> = self.p.fixed_view::<6, 2>(0, 0).into_owned();
+        let mut c: SMatrix<f64, 6, 2> = self.p.fixed_view::<6, 2>(0, 0).into_owned();
+        c[(0, 1)] = c[(1, 0)]; // (only the lower triangle is up to date)
         let (s00, s10, s11) = (c[(0, 0)] + r, c[(1, 0)], c[(1, 1)] + r);
         let det = s00 * s11 - s10 * s10;
         if det == 0.0 {
@@ -379,11 +380,11 @@ impl Kalman {
         // magnetometer only turns) nor about the bias about the vertical `v` (else linear
         // accelerations walk it, through correlations, and the heading drifts): the gain is
         // projected, `Π = I − V`, `V = diag(ẑẑᵀ, vvᵀ)` (the bias is in the sensor frame).
-        let v = up(&self.q);
+        let v = rot.row(2).transpose();
         let kd = k0 * z;
         let db = kd.fixed_rows::<3>(3).into_owned();
         let db = db - v * v.dot(&db);
-        let dx = Vector6::new(kd[0], kd[1], 0.0, db.x, db.y, db.z);
+        *dx += Vector6::new(kd[0], kd[1], 0.0, db.x, db.y, db.z);
         // V K₀Cᵀ Vᵀ = U S⁻¹ Uᵀ with U = V C: row 2 of C, and v·(vᵀC_b) in the bias rows.
         let e2 = c.row(2).transpose();
         let rb = c.fixed_rows::<3>(3).tr_mul(&v);
@@ -396,12 +397,14 @@ impl Kalman {
             2 => u2,
             _ => ub * v[j - 3],
         });
-        self.apply(&dx);
         true
     }
 
-    fn mag_update(&mut self, mag: &Vector3<f64>) -> bool {
-        let m = rotate_vec(&self.q, mag);
+    /// The magnetometer update, `rot` and `dx` as in [`Kalman::acc_update`].
+    fn mag_update(&mut self, mag: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
+        // The field in the corrected frame, to first order in the correction so far.
+        let m = rot * mag;
+        let m = m + dx.fixed_rows::<3>(0).cross(&m);
         let norm = m.norm();
         if norm.is_nan() || norm <= 0.0 {
             return false;
@@ -426,16 +429,16 @@ impl Kalman {
         // it observes the reference-frame error about the vertical, `H = [ẑᵀ, 0]`, `C = P[:, 2]`.
         let psi = fastmath::atan2(m.x, m.y);
         let r = self.settings.mag_noise * self.settings.mag_noise * self.gains.inv_dt;
-        let c: Vector6<f64> = self.p.column(2).into_owned();
+        let mut c: Vector6<f64> = self.p.column(2).into_owned();
+        (c[0], c[1]) = (self.p[(2, 0)], self.p[(2, 1)]); // (only the lower triangle is up to date)
         let k = 1.0 / (c[2] + r);
         let k0 = c * k;
         // The magnetometer may only turn the estimate about the vertical: the attitude gain is
         // projected on ẑ, `V = diag(I − ẑẑᵀ, 0)`, and V K₀Cᵀ Vᵀ = u uᵀ/S with u = V C.
-        let dx = Vector6::new(0.0, 0.0, k0[2], k0[3], k0[4], k0[5]) * psi;
+        *dx += Vector6::new(0.0, 0.0, k0[2], k0[3], k0[4], k0[5]) * psi;
         let u = Vector6::new(c[0], c[1], 0.0, 0.0, 0.0, 0.0);
         let ku = u * k;
         self.downdate(&k0, &c, |j| if j < 2 { ku * u[j] } else { Vector6::zeros() });
-        self.apply(&dx);
         true
     }
 }
@@ -479,35 +482,47 @@ impl Filter for Kalman {
         let w = gyr - self.bias;
         self.q = mul_renorm(self.q, exp_step(&(w * dt)));
         // The reference-frame error is constant over the step but for the bias error:
-        // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise:
-        // P12 ← P12 − B P22, P11 ← P11 − P12 Bᵀ − B P12ᵀ(new) + Q_g, P22 ← P22 + Q_b.
+        // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise on the lower
+        // triangle (P is symmetric here; P21 = P12ᵀ is the block stored below the diagonal):
+        // P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g, P22 ← P22 + Q_b.
         let q = self.q;
-        let b = Matrix3::from_row_slice(&matrix_of(&[q.w, q.i, q.j, q.k])) * dt;
-        let p11 = self.p.fixed_view::<3, 3>(0, 0).into_owned();
-        let p12 = self.p.fixed_view::<3, 3>(0, 3).into_owned();
+        let rot = Matrix3::from_row_slice(&matrix_of(&[q.w, q.i, q.j, q.k]));
+        let bt = rot.transpose() * dt;
+        let p21 = self.p.fixed_view::<3, 3>(3, 0).into_owned();
         let p22 = self.p.fixed_view::<3, 3>(3, 3).into_owned();
-        let n12 = p12 - b * p22;
-        let n11 = p11 - p12 * b.transpose() - b * n12.transpose()
-            + Matrix3::identity() * (s.gyr_noise * s.gyr_noise * dt);
-        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&n11);
-        self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n12.transpose());
+        let n21 = p21 - p22 * bt;
+        let qg = s.gyr_noise * s.gyr_noise * dt;
+        for j in 0..3 {
+            for i in j..3 {
+                let d = p21.column(i).dot(&bt.column(j)) + bt.column(i).dot(&n21.column(j));
+                self.p[(i, j)] += if i == j { qg - d } else { -d };
+            }
+        }
+        self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n21);
         let qb = s.bias_noise * s.bias_noise * dt;
         for i in 3..6 {
             self.p[(i, i)] += qb;
         }
-        mirror(&mut self.p);
+        // Sequential updates, all linearised about the predicted state: each adds its
+        // correction to `dx`, with its residual corrected to first order by the previous ones
+        // (as if the state had been reset in between), and the sum is applied once.
+        let mut dx = Vector6::zeros();
         let mut flags = 0;
         if acc_ok && self.rest_detect(gyr, acc, dt) {
-            self.rest_update(gyr);
+            self.rest_update(gyr, &mut dx);
             flags |= REST;
         }
-        if !(acc_ok && self.acc_update(acc)) {
+        if !(acc_ok && self.acc_update(acc, &rot, &mut dx)) {
             flags |= ACC_REJECTED;
         }
         match mag {
-            Some(m) if self.mag_update(m) => {}
+            Some(m) if self.mag_update(m, &rot, &mut dx) => {}
             _ => flags |= MAG_REJECTED,
         }
+        if flags & (REST | ACC_REJECTED | MAG_REJECTED) != ACC_REJECTED | MAG_REJECTED {
+            self.apply(&dx);
+        }
+        mirror(&mut self.p);
         flags
     }
 
