@@ -40,7 +40,6 @@ use super::{
 };
 use crate::error::Result;
 use crate::fastmath;
-use crate::rotation::matrix::matrix_of;
 use crate::rotation::quaternion::rotate_vec;
 use nalgebra::{Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
@@ -172,6 +171,9 @@ pub struct Kalman {
     pub settings: KalmanSettings,
     q: Quaternion<f64>,
     bias: Vector3<f64>,
+    /// The error covariance: only its lower triangle is kept (the upper one is scratch;
+    /// `state` writes the mirrored matrix). Mirroring each step cost ~10 % of the update:
+    /// scalar stores read back as pairs stall store forwarding.
     p: Matrix6<f64>,
     mag_ref: [f64; 2],
     initialised: bool,
@@ -193,6 +195,21 @@ struct Gains {
 }
 
 const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1 + 3 + 3 + 1 + 1;
+
+/// The rotation matrix of the unit `q` (`matrix_of`, built in place).
+fn rotation(q: &Quaternion<f64>) -> Matrix3<f64> {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let (xx, yy, zz) = (x * x, y * y, z * z);
+    let (xy, xz, yz) = (x * y, x * z, y * z);
+    let (wx, wy, wz) = (w * x, w * y, w * z);
+    #[rustfmt::skip]
+    let r = Matrix3::new(
+        1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
+        2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
+        2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy),
+    );
+    r
+}
 
 /// The inverse of a symmetric 3×3 matrix (its lower triangle is read) by cofactors, with one
 /// division (nalgebra's general inverse divides each entry); `None` if singular.
@@ -276,8 +293,7 @@ impl Kalman {
     /// `P − KCᵀ − CKᵀ + KSKᵀ` equals `P − K₀Cᵀ + V K₀Cᵀ Vᵀ` exactly (it needs only `K₀S = C`,
     /// so it holds for the projected gains too); `w(j)` supplies column `j` of the last term.
     /// Only the lower triangle is kept up to date (column `j` is updated from row `j` rounded
-    /// down to even: whole pairs vectorise); `Filter::update` mirrors it once at its end, so
-    /// that `P` stays exactly symmetric.
+    /// down to even: whole pairs vectorise), which keeps `P` exactly symmetric.
     fn downdate<const M: usize>(
         &mut self,
         k0: &SMatrix<f64, 6, M>,
@@ -374,14 +390,18 @@ impl Kalman {
             return false;
         }
         let k = 1.0 / det;
-        let si = Matrix2::new(s11 * k, -s10 * k, -s10 * k, s00 * k);
-        let k0 = c * si;
+        let (i00, i10, i11) = (s11 * k, -s10 * k, s00 * k);
+        let si = Matrix2::new(i00, i10, i10, i11);
+        // K₀ = C S⁻¹ column by column (S⁻¹ symmetric; nalgebra's product is ~2× the instructions).
+        let (c0, c1) = (c.column(0), c.column(1));
+        let k0 = SMatrix::<f64, 6, 2>::from_columns(&[c0 * i00 + c1 * i10, c0 * i10 + c1 * i11]);
         // Gravity says nothing about the heading (the accelerometer only tilts, as the
         // magnetometer only turns) nor about the bias about the vertical `v` (else linear
         // accelerations walk it, through correlations, and the heading drifts): the gain is
         // projected, `Π = I − V`, `V = diag(ẑẑᵀ, vvᵀ)` (the bias is in the sensor frame).
         let v = rot.row(2).transpose();
-        let kd = k0 * z;
+        let t = si * z;
+        let kd = c0 * t.x + c1 * t.y;
         let db = kd.fixed_rows::<3>(3).into_owned();
         let db = db - v * v.dot(&db);
         *dx += Vector6::new(kd[0], kd[1], 0.0, db.x, db.y, db.z);
@@ -485,11 +505,12 @@ impl Filter for Kalman {
         // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise on the lower
         // triangle (P is symmetric here; P21 = P12ᵀ is the block stored below the diagonal):
         // P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g, P22 ← P22 + Q_b.
-        let q = self.q;
-        let rot = Matrix3::from_row_slice(&matrix_of(&[q.w, q.i, q.j, q.k]));
+        let rot = rotation(&self.q);
         let bt = rot.transpose() * dt;
         let p21 = self.p.fixed_view::<3, 3>(3, 0).into_owned();
-        let p22 = self.p.fixed_view::<3, 3>(3, 3).into_owned();
+        let l = |i, j| self.p[(i, j)];
+        let p22 =
+            Matrix3::new(l(3, 3), l(4, 3), l(5, 3), l(4, 3), l(4, 4), l(5, 4), l(5, 3), l(5, 4), l(5, 5));
         let n21 = p21 - p22 * bt;
         let qg = s.gyr_noise * s.gyr_noise * dt;
         for j in 0..3 {
@@ -522,7 +543,6 @@ impl Filter for Kalman {
         if flags & (REST | ACC_REJECTED | MAG_REJECTED) != ACC_REJECTED | MAG_REJECTED {
             self.apply(&dx);
         }
-        mirror(&mut self.p);
         flags
     }
 
@@ -544,7 +564,9 @@ impl Filter for Kalman {
         let mut s = Vec::with_capacity(STATE_LEN);
         s.extend_from_slice(&[self.q.w, self.q.i, self.q.j, self.q.k]);
         s.extend_from_slice(self.bias.as_slice());
-        s.extend_from_slice(self.p.as_slice());
+        let mut p = self.p;
+        mirror(&mut p);
+        s.extend_from_slice(p.as_slice());
         s.extend_from_slice(&self.mag_ref);
         s.push(f64::from(u8::from(self.initialised)));
         s.extend_from_slice(self.rest.gyr_lp.as_slice());
