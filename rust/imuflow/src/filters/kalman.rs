@@ -211,6 +211,20 @@ fn rotation(q: &Quaternion<f64>) -> Matrix3<f64> {
     r
 }
 
+/// [`exp_step`] with a shorter series for the usual gyroscope steps: below 0.01 rad the
+/// dropped terms (`θ⁶/46080`, `θ⁶/645120`) are under 2.2e-17, below rounding.
+#[inline(always)]
+fn exp_tiny(v: &Vector3<f64>) -> Quaternion<f64> {
+    let t2 = v.norm_squared();
+    if t2 < 1e-4 {
+        let c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0));
+        let s = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0));
+        Quaternion::from_parts(c, v * s)
+    } else {
+        exp_step(v)
+    }
+}
+
 /// The inverse of a symmetric 3×3 matrix (its lower triangle is read) by cofactors, with one
 /// division (nalgebra's general inverse divides each entry); `None` if singular.
 fn sym_inverse(s: &Matrix3<f64>) -> Option<Matrix3<f64>> {
@@ -314,7 +328,7 @@ impl Kalman {
     /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped).
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
-        self.q = left_mul_renorm(exp_step(&dth), self.q);
+        self.q = left_mul_renorm(exp_tiny(&dth), self.q);
         let clip = self.settings.bias_clip;
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
     }
@@ -500,7 +514,7 @@ impl Filter for Kalman {
         self.update_gains(dt);
         let s = &self.settings;
         let w = gyr - self.bias;
-        self.q = mul_renorm(self.q, exp_step(&(w * dt)));
+        self.q = mul_renorm(self.q, exp_tiny(&(w * dt)));
         // The reference-frame error is constant over the step but for the bias error:
         // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise on the lower
         // triangle (P is symmetric here; P21 = P12ᵀ is the block stored below the diagonal):
