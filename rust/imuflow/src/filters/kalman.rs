@@ -8,8 +8,10 @@
 //! `q_true = exp(δθ) ⊗ q` (δθ in the ENU frame) and `b_true = b + δb` (sensor frame).
 //! Prediction `q ← q ⊗ exp((ω − b)·dt)`; δθ is constant over the step but for the bias error,
 //! `Φ = [[I, −R dt], [0, I]]` (`R` the rotation matrix of `q`), process noise `σ_g²·dt`
-//! (attitude, isotropic so frame-free) and `σ_b²·dt` (bias). The reset after an update is
-//! `q ← exp(δθ) ⊗ q`.
+//! (attitude, isotropic so frame-free) and `σ_b²·dt` (bias). The updates of a step are
+//! sequential, all about the predicted state (each residual corrected to first order by the
+//! corrections before it); their summed correction is applied once, `q ← exp(δθ) ⊗ q`,
+//! `b ← b + δb` (clipped to `bias_clip`).
 //! Updates:
 //! * accelerometer direction: `q ⊗ â ⊗ q* ≈ ẑ + ẑ × δθ` observes the two tilt errors directly,
 //!   `H = [I₂, 0₂ₓ₄]`, noise density `σ_a` (per √Hz, so `R = σ_a²/dt`: rate independent),
