@@ -37,8 +37,8 @@
 
 use super::rest::{RestDetector, RestThresholds};
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_step, gain, initial,
-    mul_renorm, state_len, unknown,
+    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_tiny, gain, initial,
+    mul_renorm, state_len, unit_factor, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
@@ -213,20 +213,6 @@ fn rotation(q: &Quaternion<f64>) -> Matrix3<f64> {
     r
 }
 
-/// [`exp_step`] with a shorter series for the usual gyroscope steps: below 0.01 rad the
-/// dropped terms (`θ⁶/46080`, `θ⁶/645120`) are under 2.2e-17, below rounding.
-#[inline(always)]
-fn exp_tiny(v: &Vector3<f64>) -> Quaternion<f64> {
-    let t2 = v.norm_squared();
-    if t2 < 1e-4 {
-        let c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0));
-        let s = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0));
-        Quaternion::from_parts(c, v * s)
-    } else {
-        exp_step(v)
-    }
-}
-
 /// The inverse of a symmetric 3×3 matrix (its lower triangle is read) by cofactors, with one
 /// division (nalgebra's general inverse divides each entry); `None` if singular.
 fn sym_inverse(s: &Matrix3<f64>) -> Option<Matrix3<f64>> {
@@ -255,15 +241,6 @@ fn update_column<const R: usize, const M: usize>(
     let kc = (1..M).fold(k(0), |kc, m| kc + k(m));
     let col = p.fixed_view::<R, 1>(6 - R, j) + (w.fixed_rows::<R>(6 - R) - kc);
     p.fixed_view_mut::<R, 1>(6 - R, j).copy_from(&col);
-}
-
-/// `e ⊗ q / |q|` for a near-unit `q` and a unit `e`: a reference-frame correction applied with
-/// the Newton factor of `q` computed alongside the product, off the dependency chain (the
-/// left-hand counterpart of `filters::mul_renorm`).
-fn left_mul_renorm(e: Quaternion<f64>, q: Quaternion<f64>) -> Quaternion<f64> {
-    let n2 = q.norm_squared();
-    let s = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
-    (e * q) * s
 }
 
 /// Copies the lower triangle of `p` onto the upper one.
@@ -330,7 +307,8 @@ impl Kalman {
     /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped).
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
-        self.q = left_mul_renorm(exp_tiny(&dth), self.q);
+        // A reference-frame correction, e ⊗ q, normalised by q's own factor (off the chain).
+        self.q = (exp_tiny(&dth) * self.q) * unit_factor(&self.q);
         let clip = self.settings.bias_clip;
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
     }

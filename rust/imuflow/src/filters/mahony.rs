@@ -8,28 +8,13 @@
 //! bias estimate.
 
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, Settings, bad, exp_step, initial,
+    ACC_REJECTED, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, Settings, bad, exp_step, exp_tiny, initial,
     mul_renorm, run_rows_blocked, state_len, unknown,
 };
 use crate::error::Result;
 use crate::orientation::Frame;
 use crate::rotation::matrix::matrix_of;
 use nalgebra::{Quaternion, Vector3};
-
-/// [`exp_step`] for the proportional correction, which is small (`|k_p e dt| ≤ 2 k_p dt`): below
-/// `θ² = 1e-5` two terms of each series are exact to rounding (the first omitted one is < 1e-19),
-/// which halves the exponential's latency on the update's dependency chain.
-#[inline]
-fn exp_tiny(v: &Vector3<f64>) -> Quaternion<f64> {
-    let t2 = v.norm_squared();
-    if t2 < 1e-5 {
-        let c = 1.0 - t2 * (1.0 / 8.0 - t2 / 384.0);
-        let s = 0.5 - t2 * (1.0 / 48.0 - t2 / 3840.0);
-        Quaternion::from_parts(c, v * s)
-    } else {
-        exp_step(v)
-    }
-}
 
 /// Mahony's filter: proportional gain `kp` (rad/s, default 0.3) and integral gain `ki`
 /// (rad/s², default 0.001; larger integral gains let linear accelerations and magnetic

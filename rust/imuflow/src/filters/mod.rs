@@ -156,26 +156,46 @@ pub(crate) fn exp_small(v: &Vector3<f64>) -> Quaternion<f64> {
     Quaternion::from_parts(c, v * s)
 }
 
+/// [`exp_step`] with a shorter series for the small rotations of one gyroscope step or one
+/// correction: below `θ² = 1e-4` two terms of each series are exact to rounding (the dropped
+/// ones, `θ⁶/46080` and `θ⁶/645120`, are < 2.2e-17), which shortens the filters' chains.
+#[inline(always)]
+pub(crate) fn exp_tiny(v: &Vector3<f64>) -> Quaternion<f64> {
+    let t2 = v.norm_squared();
+    if t2 < 1e-4 {
+        let c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0));
+        let s = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0));
+        Quaternion::from_parts(c, v * s)
+    } else {
+        exp_step(v)
+    }
+}
+
+/// `1 / |q|` for a quaternion known to be near unit norm.
+///
+/// This sits on the filters' dependency chains. A product of unit quaternions is unit to
+/// within rounding, where one Newton step of 1/√n², `(3 − n²)/2`, is exact to rounding and
+/// needs no square root or division (measurably faster); otherwise normalise fully.
+#[inline(always)]
+pub(crate) fn unit_factor(q: &Quaternion<f64>) -> f64 {
+    let n2 = q.norm_squared();
+    if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() }
+}
+
 /// `q / |q|` for a quaternion known to be near unit norm.
 #[inline]
 pub(crate) fn renorm(q: Quaternion<f64>) -> Quaternion<f64> {
-    // This sits on the filters' dependency chain. A product of unit quaternions is unit to
-    // within rounding, where one Newton step of 1/√n², `(3 − n²)/2`, is exact to rounding and
-    // needs no square root or division (measurably faster); otherwise normalise fully.
-    let n2 = q.norm_squared();
-    if (n2 - 1.0).abs() < 1e-6 { q * (1.5 - 0.5 * n2) } else { q * (1.0 / n2.sqrt()) }
+    q * unit_factor(&q)
 }
 
 /// `q ⊗ e / |q|` for a near-unit `q` and a unit `e`: one integration step kept at unit norm.
 ///
-/// The Newton factor of [`renorm`] is taken from `q` itself, so it is computed alongside the
+/// The factor of [`unit_factor`] is taken from `q` itself, so it is computed alongside the
 /// product instead of after it and the normalisation leaves the filters' dependency chain
 /// (measurably faster); the product's own rounding (~1e-16) is corrected one step later.
 #[inline]
 pub(crate) fn mul_renorm(q: Quaternion<f64>, e: Quaternion<f64>) -> Quaternion<f64> {
-    let n2 = q.norm_squared();
-    let s = if (n2 - 1.0).abs() < 1e-6 { 1.5 - 0.5 * n2 } else { 1.0 / n2.sqrt() };
-    (q * e) * s
+    (q * e) * unit_factor(&q)
 }
 
 /// The dip angle of a field vector (rad, positive up): `atan2(z, |(x, y)|)`, equal to
@@ -459,6 +479,15 @@ mod tests {
         for &t in &[0.0, 1e-9, 1e-4, 0.01, 0.059, 0.061, 0.5] {
             let v = Vector3::new(0.3, -0.5, 0.8).normalize() * t;
             let (a, b) = (exp_step(&v), exp_rotvec(&v));
+            assert!((a.coords - b.coords).norm() < 2e-16, "{t}");
+        }
+    }
+
+    #[test]
+    fn exp_tiny_matches_the_exact_exponential() {
+        for &t in &[0.0, 1e-9, 1e-4, 0.005, 0.0099, 0.0101, 0.3] {
+            let v = Vector3::new(0.3, -0.5, 0.8).normalize() * t;
+            let (a, b) = (exp_tiny(&v), exp_rotvec(&v));
             assert!((a.coords - b.coords).norm() < 2e-16, "{t}");
         }
     }
