@@ -27,8 +27,8 @@
 
 use super::rest::{RestDetector, RestThresholds};
 use super::{
-    ACC_REJECTED, EXP_SMALL, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST, Settings, bad, big,
-    exp_small, gain, initial, low_pass, push, renorm, state_len, unknown,
+    ACC_REJECTED, EXP_SMALL, FieldTolerance, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST, Settings,
+    bad, big, exp_small, field_parts, gain, initial, low_pass, push, renorm, state_len, unknown,
 };
 use crate::error::Result;
 use crate::orientation::{Frame, tilt_quat};
@@ -424,7 +424,7 @@ impl Complementary {
         self.initialised = true;
         if let Some(m) = mag {
             let mr = rotate_vec(&q, m);
-            self.mag_ref = [mr.x.hypot(mr.y), mr.z];
+            self.mag_ref = field_parts(&mr);
             self.mag_cur = self.mag_ref;
             self.mag_cand = self.mag_ref;
         }
@@ -434,10 +434,16 @@ impl Complementary {
     /// The magnetic-disturbance logic for one field reading (`cur` = its horizontal and vertical
     /// parts in the frame of q6): the heading gain to use, or `None` to reject the reading.
     #[inline(always)]
-    fn mag_gain(&mut self, g: &Gains, cur: [f64; 2], gyr2: f64, dt: f64) -> Option<f64> {
+    fn mag_gain(
+        &mut self,
+        g: &Gains,
+        tol: &FieldTolerance,
+        cur: [f64; 2],
+        gyr2: f64,
+        dt: f64,
+    ) -> Option<f64> {
         let s = &self.settings;
-        let (norm_th, dip_th, min_undisturbed, factor) =
-            (s.mag_norm_th, s.mag_dip_th, s.mag_min_undisturbed, s.mag_rejection_factor);
+        let (min_undisturbed, factor) = (s.mag_min_undisturbed, s.mag_rejection_factor);
         let (new_min_gyr, new_time, max_rejection) = (s.mag_new_min_gyr, s.mag_new_time, s.mag_max_rejection);
         let mut k = g.mag;
         if s.mag_rejection != 0.0 {
@@ -450,22 +456,8 @@ impl Complementary {
             let kc = g.current;
             self.mag_cur[0] = low_pass(self.mag_cur[0], cur[0], kc);
             self.mag_cur[1] = low_pass(self.mag_cur[1], cur[1], kc);
-            // Fields as (horizontal, vertical) vectors: the norms within norm_th of each other
-            // and the dip angles within dip_th, compared without a square root or arctangent.
-            let (lo, hi, c) = ((1.0 - norm_th).max(0.0), 1.0 + norm_th, dip_th.cos());
-            let close = |a: [f64; 2], b: [f64; 2]| {
-                let (a2, b2, dot) =
-                    (a[0] * a[0] + a[1] * a[1], b[0] * b[0] + b[1] * b[1], a[0] * b[0] + a[1] * b[1]);
-                let norm = lo * lo * b2 < a2 && a2 < hi * hi * b2;
-                let dip = if c >= 0.0 {
-                    dot > 0.0 && dot * dot > c * c * a2 * b2
-                } else {
-                    dot > c * (a2 * b2).sqrt()
-                };
-                norm && dip
-            };
             let kr = g.reference;
-            let mut undisturbed = close(self.mag_cur, self.mag_ref);
+            let mut undisturbed = tol.close(self.mag_cur, self.mag_ref);
             if undisturbed {
                 self.mag_undisturbed_t += dt;
                 self.mag_reject_t = (self.mag_reject_t - factor * dt).max(0.0);
@@ -478,7 +470,7 @@ impl Complementary {
             } else {
                 self.mag_undisturbed_t = 0.0;
                 self.mag_reject_t += dt;
-                if close(self.mag_cur, self.mag_cand) {
+                if tol.close(self.mag_cur, self.mag_cand) {
                     self.mag_cand[0] = low_pass(self.mag_cand[0], self.mag_cur[0], kr);
                     self.mag_cand[1] = low_pass(self.mag_cand[1], self.mag_cur[1], kr);
                     if gyr2 >= new_min_gyr * new_min_gyr {
@@ -640,13 +632,14 @@ impl Complementary {
             }
         }
         // 7. The magnetic logic and the field direction's low-pass filter.
+        let tol = FieldTolerance::new(s.mag_norm_th, s.mag_dip_th);
         for k in 0..n {
             if b.flags[k] & GYR_MISSING == 0 {
                 let h = b.field[2][k];
                 let usable = with_mag && b.ok[k] & MAG_OK != 0 && h > 0.0;
                 let kg = if usable {
                     let g = v3(&b.gyr, k);
-                    self.mag_gain(&b.gains[k], [h, b.field[3][k]], g.norm_squared(), b.dt[k])
+                    self.mag_gain(&b.gains[k], &tol, [h, b.field[3][k]], g.norm_squared(), b.dt[k])
                 } else {
                     None
                 };

@@ -37,8 +37,8 @@
 
 use super::rest::{RestDetector, RestThresholds};
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, dip, exp_tiny, gain, initial,
-    mul_renorm, state_len, unit_factor, unknown,
+    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, MAG_REJECTED, REST, Settings, bad, exp_tiny,
+    field_parts, gain, initial, low_pass, mul_renorm, state_len, unit_factor, unknown,
 };
 use crate::error::Result;
 use crate::fastmath;
@@ -188,12 +188,13 @@ pub struct Kalman {
 /// per sample was ~5 % of the update, and divisions are slow).
 #[derive(Clone, Debug)]
 struct Gains {
-    /// `[dt, rest_tau, mag_ref_tau]` they were computed for.
-    key: [f64; 3],
+    /// `[dt, rest_tau, mag_ref_tau, mag_norm_th, mag_dip_th]` they were computed for.
+    key: [f64; 5],
     /// `1/dt` (the measurement noise variances are densities over `dt`).
     inv_dt: f64,
     rest: f64,
     mag_ref: f64,
+    field: FieldTolerance,
 }
 
 const STATE_LEN: usize = 4 + 3 + 36 + 2 + 1 + 3 + 3 + 1 + 1;
@@ -263,7 +264,13 @@ impl Kalman {
             mag_ref: [0.0; 2],
             initialised: false,
             rest: RestDetector::default(),
-            gains: Gains { key: [f64::NAN; 3], inv_dt: 0.0, rest: 0.0, mag_ref: 0.0 },
+            gains: Gains {
+                key: [f64::NAN; 5],
+                inv_dt: 0.0,
+                rest: 0.0,
+                mag_ref: 0.0,
+                field: FieldTolerance::new(0.0, 0.0),
+            },
         };
         k.reset_covariance(0.05);
         k
@@ -315,13 +322,14 @@ impl Kalman {
 
     fn update_gains(&mut self, dt: f64) {
         let s = &self.settings;
-        let key = [dt, s.rest_tau, s.mag_ref_tau];
+        let key = [dt, s.rest_tau, s.mag_ref_tau, s.mag_norm_th, s.mag_dip_th];
         if self.gains.key != key {
             self.gains = Gains {
                 key,
                 inv_dt: 1.0 / dt.max(1e-9),
                 rest: gain(dt, s.rest_tau),
                 mag_ref: gain(dt, s.mag_ref_tau),
+                field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
             };
         }
     }
@@ -419,24 +427,20 @@ impl Kalman {
         // The field in the corrected frame, to first order in the correction so far.
         let m = rot * mag;
         let m = m + dx.fixed_rows::<3>(0).cross(&m);
-        let norm = m.norm();
-        if norm.is_nan() || norm <= 0.0 {
+        let cur = field_parts(&m);
+        let n2 = cur[0] * cur[0] + cur[1] * cur[1];
+        if n2.is_nan() || n2 <= 0.0 {
             return false;
         }
-        let s = &self.settings;
-        let dip = dip(&m);
-        if self.mag_ref[0] == 0.0 {
-            self.mag_ref = [norm, dip];
+        if self.mag_ref == [0.0, 0.0] {
+            self.mag_ref = cur;
         }
-        if (norm - self.mag_ref[0]).abs() > s.mag_norm_th * self.mag_ref[0]
-            || (dip - self.mag_ref[1]).abs() > s.mag_dip_th
-        {
+        if !self.gains.field.close(cur, self.mag_ref) {
             return false;
         }
         let kr = self.gains.mag_ref;
-        self.mag_ref[0] += (norm - self.mag_ref[0]) * kr;
-        self.mag_ref[1] += (dip - self.mag_ref[1]) * kr;
-        if m.x * m.x + m.y * m.y < 1e-12 * norm * norm {
+        self.mag_ref = [low_pass(self.mag_ref[0], cur[0], kr), low_pass(self.mag_ref[1], cur[1], kr)];
+        if cur[0] * cur[0] < 1e-12 * n2 {
             return false;
         }
         // Heading error: rotating the estimate by ψ about the vertical turns the field north;
@@ -484,7 +488,7 @@ impl Filter for Kalman {
             }
             if let Some(m) = mag {
                 let mr = rotate_vec(&q, m);
-                self.mag_ref = [mr.norm(), dip(&mr)];
+                self.mag_ref = field_parts(&mr);
             }
             return if mag.is_some() { 0 } else { MAG_REJECTED };
         }

@@ -198,11 +198,39 @@ pub(crate) fn mul_renorm(q: Quaternion<f64>, e: Quaternion<f64>) -> Quaternion<f
     (q * e) * unit_factor(&q)
 }
 
-/// The dip angle of a field vector (rad, positive up): `atan2(z, |(x, y)|)`, equal to
-/// `asin(z/|m|)` to a few ulp and, with [`crate::fastmath::atan2`], much cheaper than libm's `asin`.
-#[inline]
-pub(crate) fn dip(m: &Vector3<f64>) -> f64 {
-    crate::fastmath::atan2(m.z, (m.x * m.x + m.y * m.y).sqrt())
+/// How far a magnetic field may depart from a reference and still count as the same field:
+/// its norm within the relative `norm_th` and its dip within `dip_th` (rad). Fields are given
+/// as (horizontal, vertical) parts, and are compared by squared norms and a dot product, with
+/// no square root or arctangent per reading.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct FieldTolerance {
+    lo2: f64,
+    hi2: f64,
+    cos_dip: f64,
+}
+
+impl FieldTolerance {
+    pub(crate) fn new(norm_th: f64, dip_th: f64) -> Self {
+        let (lo, hi) = ((1.0 - norm_th).max(0.0), 1.0 + norm_th);
+        FieldTolerance { lo2: lo * lo, hi2: hi * hi, cos_dip: dip_th.cos() }
+    }
+
+    /// Whether field `a` is within the tolerance of field `b`.
+    #[inline(always)]
+    pub(crate) fn close(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let (a2, b2, dot) = (a[0] * a[0] + a[1] * a[1], b[0] * b[0] + b[1] * b[1], a[0] * b[0] + a[1] * b[1]);
+        let c = self.cos_dip;
+        // The angle between them below dip_th: cos > cos(dip_th), squared when both are positive.
+        let dip =
+            if c >= 0.0 { dot > 0.0 && dot * dot > c * c * a2 * b2 } else { dot > c * (a2 * b2).sqrt() };
+        self.lo2 * b2 < a2 && a2 < self.hi2 * b2 && dip
+    }
+}
+
+/// The (horizontal, vertical) parts of a field vector in a z-up frame.
+#[inline(always)]
+pub(crate) fn field_parts(m: &Vector3<f64>) -> [f64; 2] {
+    [(m.x * m.x + m.y * m.y).sqrt(), m.z]
 }
 
 /// One first-order low-pass step `x + k·(u − x)`, written `x·(1 − k) + u·k`: one operation
@@ -547,6 +575,34 @@ mod tests {
         let bits = |o: &Output| o.quat.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&oa), bits(&ob));
         assert_eq!(a.state(), b.state());
+    }
+
+    #[test]
+    fn field_tolerance_is_the_norm_and_dip_rule() {
+        let field = |norm: f64, dip_deg: f64| {
+            let d = dip_deg.to_radians();
+            [norm * d.cos(), norm * d.sin()]
+        };
+        let reference = field(50.0, -60.0);
+        let tol = FieldTolerance::new(0.1, 10f64.to_radians());
+        for (norm, dip, close) in [
+            (50.0, -60.0, true),
+            (54.9, -60.0, true),
+            (55.1, -60.0, false),
+            (45.1, -60.0, true),
+            (44.9, -60.0, false),
+            (50.0, -50.1, true),
+            (50.0, -49.9, false),
+            (50.0, -69.9, true),
+            (50.0, -70.1, false),
+            (50.0, 60.0, false),
+        ] {
+            assert_eq!(tol.close(field(norm, dip), reference), close, "{norm} {dip}");
+        }
+        // A dip tolerance beyond 90°: the square-root branch.
+        let wide = FieldTolerance::new(0.1, 120f64.to_radians());
+        assert!(wide.close(field(50.0, 55.0), reference));
+        assert!(!wide.close(field(50.0, 65.0), reference));
     }
 
     #[test]
