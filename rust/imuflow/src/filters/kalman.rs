@@ -188,10 +188,12 @@ pub struct Kalman {
 /// per sample was ~5 % of the update, and divisions are slow).
 #[derive(Clone, Debug)]
 struct Gains {
-    /// `[dt, rest_tau, mag_ref_tau, mag_norm_th, mag_dip_th]` they were computed for.
-    key: [f64; 5],
+    /// `[dt, rest_tau, mag_ref_tau, mag_norm_th, mag_dip_th, gravity]` they were computed for.
+    key: [f64; 6],
     /// `1/dt` (the measurement noise variances are densities over `dt`).
     inv_dt: f64,
+    /// `1/g`.
+    inv_g: f64,
     rest: f64,
     mag_ref: f64,
     field: FieldTolerance,
@@ -265,8 +267,9 @@ impl Kalman {
             initialised: false,
             rest: RestDetector::default(),
             gains: Gains {
-                key: [f64::NAN; 5],
+                key: [f64::NAN; 6],
                 inv_dt: 0.0,
+                inv_g: 0.0,
                 rest: 0.0,
                 mag_ref: 0.0,
                 field: FieldTolerance::new(0.0, 0.0),
@@ -322,11 +325,12 @@ impl Kalman {
 
     fn update_gains(&mut self, dt: f64) {
         let s = &self.settings;
-        let key = [dt, s.rest_tau, s.mag_ref_tau, s.mag_norm_th, s.mag_dip_th];
+        let key = [dt, s.rest_tau, s.mag_ref_tau, s.mag_norm_th, s.mag_dip_th, s.gravity];
         if self.gains.key != key {
             self.gains = Gains {
                 key,
                 inv_dt: 1.0 / dt.max(1e-9),
+                inv_g: 1.0 / s.gravity,
                 rest: gain(dt, s.rest_tau),
                 mag_ref: gain(dt, s.mag_ref_tau),
                 field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
@@ -376,7 +380,7 @@ impl Kalman {
         if s.acc_gate.is_finite() && (n - s.gravity).abs() > s.acc_gate {
             return false;
         }
-        let dev = (n - s.gravity) / s.gravity;
+        let dev = n * self.gains.inv_g - 1.0; // (|a| − g)/g, one division fewer per sample
         let r = s.acc_noise * s.acc_noise * self.gains.inv_dt * (1.0 + s.acc_inflation * dev * dev);
         // In the reference frame `q ⊗ â ⊗ q* − ẑ ≈ ẑ × δθ = (−δθ_y, δθ_x, 0)`: the measured
         // direction observes the two tilt errors directly, `z = (a_y, −a_x)`, `H = [I₂, 0]`,
@@ -428,7 +432,7 @@ impl Kalman {
         let m = rot * mag;
         let m = m + dx.fixed_rows::<3>(0).cross(&m);
         let cur = field_parts(&m);
-        let n2 = cur[0] * cur[0] + cur[1] * cur[1];
+        let n2 = m.norm_squared(); // (from m, not from the square root in `cur`)
         if n2.is_nan() || n2 <= 0.0 {
             return false;
         }
