@@ -14,8 +14,11 @@ inertial frame, the tilt, the field in the frame of q6 with its norm and dip, th
 the block and vectorises; the driver is compiled a second time for AVX2 and picked at run time
 (bit-identical). Roughly, per sample: the recursions ~25 ns (the quaternion integration alone
 ~7, latency-bound), the vectorised passes ~19 (square roots and divisions: tilt, field norm,
-horizontal direction, dip), writing the outputs ~7. The Kalman filter's covariance products
-dominate its update. Mahony: two quaternion products and one rotation on the chain. From
+horizontal direction), writing the outputs ~7. KalmanFilter (~1300 instructions/sample by
+callgrind, throughput-bound): the covariance prediction (~210), the quaternion step (~105), the
+two covariance downdates (~150), the rest detector (~60); the attitude error is kept in the
+reference frame so the measurement Jacobians are constant. Mahony: the error is formed from the
+rows of R(q) (no rotation on the chain); two quaternion products per update. From
 Python, preparing the inputs and wrapping the outputs adds a few ns per sample; for many short
 recordings (``run_many``) the per-recording cost (~10-30 us: argument checks, six output arrays)
 dominates below ~1000 samples.

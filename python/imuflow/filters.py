@@ -28,7 +28,7 @@ over (constant rate assumed) and flagged in ``gap``.
 Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
 ``python benches/broad_accuracy.py``; vqf 2.1.2 run in the same script): ComplementaryFilter
 9D 2.03° (VQF 2.46°), 6D 1.65° (VQF 1.64°), offline (``causal=False``) 9D 1.61° / 6D 1.59°
-(offlineVQF 1.94° / 1.60°); KalmanFilter 9D 2.77° / 6D 2.54°, Madgwick 5.25°, Mahony 10.1°.
+(offlineVQF 1.94° / 1.60°); KalmanFilter 9D 2.77° / 6D 2.51°, Madgwick 5.25°, Mahony 10.1°.
 
 Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state, and chunks fed
 to it give bit-identical output to one :meth:`~ComplementaryFilter.run` over the whole recording.
@@ -833,7 +833,7 @@ class KalmanFilter(_Filter):
         ``mag_norm_th``, ``mag_dip_th`` (rad), ``mag_ref_tau`` (s).
 
     Accuracy on the 11 BROAD trials (mean total RMSE, ``python benches/broad_accuracy.py
-    --filters kalman``): 9D 2.77°, 6D 2.54° (before rest detection and these defaults: 3.73° /
+    --filters kalman``): 9D 2.77°, 6D 2.51° (before rest detection and these defaults: 3.73° /
     7.14°).
 
     Examples
