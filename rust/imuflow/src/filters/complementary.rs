@@ -79,9 +79,10 @@ pub struct ComplementarySettings {
     pub mag_norm_th: f64,
     /// Dip-angle deviation that counts as a disturbance (rad), default 10°.
     pub mag_dip_th: f64,
-    /// Low-pass time constant of the current field norm and dip (s), default 0.05.
+    /// Low-pass time constant of the current field (its horizontal and vertical parts, whose
+    /// norm and dip are compared with the reference) (s), default 0.05.
     pub mag_current_tau: f64,
-    /// Time constant with which the reference norm and dip are refined (s), default 20.
+    /// Time constant with which the reference field is refined (s), default 20.
     pub mag_ref_tau: f64,
     /// Consistent disturbed readings in motion for this long become the new reference (s), default 20.
     pub mag_new_time: f64,
