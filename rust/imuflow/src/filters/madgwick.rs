@@ -7,9 +7,7 @@
 //! doubled intermediate terms without halving them mis-scale it by two.) The gradient of
 //! `½|q* ⊗ d ⊗ q − s|²` is `−2·d ⊗ q ⊗ e` for the residual `e`, used for both terms.
 
-use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, MAG_REJECTED, Settings, bad, initial, renorm, state_len, unknown,
-};
+use super::{ACC_REJECTED, Filter, MAG_REJECTED, Settings, bad, begin, renorm, state_len, unknown};
 use crate::error::Result;
 use crate::rotation::quaternion::rotate_vec;
 use nalgebra::{Quaternion, Vector3};
@@ -53,17 +51,10 @@ pub fn residual_gradient(q: &Quaternion<f64>, d: &Vector3<f64>, s: &Vector3<f64>
 
 impl Filter for Madgwick {
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
-        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
-        if !self.initialised
-            && let Some((q, _)) = initial(acc, mag)
-        {
-            self.q = q;
-            self.initialised = true;
-            return if mag.is_some() { 0 } else { MAG_REJECTED };
-        }
-        if !gyr.iter().all(|x| x.is_finite()) {
-            return GYR_MISSING;
-        }
+        let mag = match begin(&mut self.q, &mut self.initialised, gyr, acc, mag) {
+            Ok(mag) => mag,
+            Err(flags) => return flags,
+        };
         let mut flags = 0;
         // Gyroscope step first (Madgwick's first-order integration), then the gradient step
         // evaluated at the prediction for this sample's time: evaluating it at the previous

@@ -8,8 +8,8 @@
 //! bias estimate.
 
 use super::{
-    ACC_REJECTED, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, Settings, bad, exp_step, exp_tiny, initial,
-    mul_renorm, run_rows_blocked, state_len, unknown,
+    ACC_REJECTED, Filter, Job, MAG_REJECTED, Output, Settings, bad, begin, exp_step, exp_tiny, mul_renorm,
+    run_rows_blocked, state_len, unknown,
 };
 use crate::error::Result;
 use crate::orientation::Frame;
@@ -64,17 +64,10 @@ impl Filter for Mahony {
     }
 
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
-        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
-        if !self.initialised
-            && let Some((q, _)) = initial(acc, mag)
-        {
-            self.q = q;
-            self.initialised = true;
-            return if mag.is_some() { 0 } else { MAG_REJECTED };
-        }
-        if !gyr.iter().all(|x| x.is_finite()) {
-            return GYR_MISSING;
-        }
+        let mag = match begin(&mut self.q, &mut self.initialised, gyr, acc, mag) {
+            Ok(mag) => mag,
+            Err(flags) => return flags,
+        };
         let mut flags = 0;
         let an = acc.norm();
         // Predict to this sample's time first, so the measurement is compared with the

@@ -498,6 +498,29 @@ pub(crate) fn initial(acc: &Vector3<f64>, mag: Option<&Vector3<f64>>) -> Option<
     Some((crate::orientation::tilt_quat(acc), false))
 }
 
+/// The start of an update shared by the filters that hold one quaternion (Madgwick, Mahony):
+/// the field if usable (finite, non-zero); the first accelerometer (+ field) sample sets the
+/// orientation, and a missing gyroscope row holds it. `Err(flags)` ends the update there.
+#[inline(always)]
+pub(crate) fn begin<'m>(
+    q: &mut Quaternion<f64>,
+    initialised: &mut bool,
+    gyr: &Vector3<f64>,
+    acc: &Vector3<f64>,
+    mag: Option<&'m Vector3<f64>>,
+) -> std::result::Result<Option<&'m Vector3<f64>>, u8> {
+    let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
+    if !*initialised && let Some((q0, _)) = initial(acc, mag) {
+        *q = q0;
+        *initialised = true;
+        return Err(if mag.is_some() { 0 } else { MAG_REJECTED });
+    }
+    if !gyr.iter().all(|x| x.is_finite()) {
+        return Err(GYR_MISSING);
+    }
+    Ok(mag)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
