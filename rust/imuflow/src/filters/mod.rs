@@ -526,20 +526,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn exp_step_matches_the_exact_exponential() {
-        for &t in &[0.0, 1e-9, 1e-4, 0.01, 0.059, 0.061, 0.5] {
+    fn exp_step_and_exp_tiny_match_the_exact_exponential() {
+        // Both sides of each series' threshold (exp_step 0.06 rad, exp_tiny 0.01 rad).
+        for &t in &[0.0, 1e-9, 1e-4, 0.005, 0.0099, 0.0101, 0.059, 0.061, 0.3, 0.5] {
             let v = Vector3::new(0.3, -0.5, 0.8).normalize() * t;
-            let (a, b) = (exp_step(&v), exp_rotvec(&v));
-            assert!((a.coords - b.coords).norm() < 2e-16, "{t}");
-        }
-    }
-
-    #[test]
-    fn exp_tiny_matches_the_exact_exponential() {
-        for &t in &[0.0, 1e-9, 1e-4, 0.005, 0.0099, 0.0101, 0.3] {
-            let v = Vector3::new(0.3, -0.5, 0.8).normalize() * t;
-            let (a, b) = (exp_tiny(&v), exp_rotvec(&v));
-            assert!((a.coords - b.coords).norm() < 2e-16, "{t}");
+            for (name, exp) in [("exp_step", exp_step(&v)), ("exp_tiny", exp_tiny(&v))] {
+                assert!((exp.coords - exp_rotvec(&v).coords).norm() < 2e-16, "{name} {t}");
+            }
         }
     }
 
