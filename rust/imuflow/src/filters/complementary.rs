@@ -237,7 +237,8 @@ pub struct Complementary {
     mag_cand_t: f64,
     mag_undisturbed_t: f64,
     mag_reject_t: f64,
-    /// The field's horizontal direction (unit) in the frame of `q_acc ⊗ q_gyr`, low-pass filtered.
+    /// The field's horizontal unit direction in the frame of `q_acc ⊗ q_gyr`, low-pass filtered
+    /// (its length drops below 1 where directions vary; only its direction is used).
     mag_lp: [f64; 2],
     initialised: bool,
 }
@@ -289,6 +290,7 @@ struct Block<const B: usize> {
     q_gyr: [[f64; B]; 4],
     /// The specific force in I, then its low-pass value.
     acc_i: [[f64; B]; 3],
+    /// `q_acc ⊗ q_gyr`, then the output.
     q6: [[f64; B]; 4],
     /// Field: horizontal unit direction (x, y), horizontal and vertical parts.
     field: [[f64; B]; 4],
