@@ -4,7 +4,7 @@
 //! Initialised from the first accelerometer (+ magnetometer) sample unless an initial
 //! orientation is set; before that sample the integration starts from the identity.
 
-use super::{Filter, GYR_MISSING, exp_step, initial, mul_renorm, state_len};
+use super::{Filter, GYR_MISSING, exp_step, initial, mul_renorm, quat_state, read_quat_state};
 use crate::error::Result;
 use nalgebra::{Quaternion, Vector3};
 
@@ -48,13 +48,11 @@ impl Filter for GyroIntegrator {
     }
 
     fn state(&self) -> Vec<f64> {
-        vec![self.q.w, self.q.i, self.q.j, self.q.k, f64::from(u8::from(self.initialised))]
+        quat_state(&self.q, &[], self.initialised)
     }
 
     fn set_state(&mut self, s: &[f64]) -> Result<()> {
-        state_len(s, 5)?;
-        self.q = Quaternion::new(s[0], s[1], s[2], s[3]);
-        self.initialised = s[4] != 0.0;
+        (self.q, _, self.initialised) = read_quat_state(s, 0)?;
         Ok(())
     }
 }

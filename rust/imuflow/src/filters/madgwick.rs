@@ -7,7 +7,9 @@
 //! doubled intermediate terms without halving them mis-scale it by two.) The gradient of
 //! `½|q* ⊗ d ⊗ q − s|²` is `−2·d ⊗ q ⊗ e` for the residual `e`, used for both terms.
 
-use super::{ACC_REJECTED, Filter, MAG_REJECTED, Settings, bad, begin, renorm, state_len, unknown};
+use super::{
+    ACC_REJECTED, Filter, MAG_REJECTED, Settings, bad, begin, quat_state, read_quat_state, renorm, unknown,
+};
 use crate::error::Result;
 use crate::rotation::quaternion::rotate_vec;
 use nalgebra::{Quaternion, Vector3};
@@ -95,13 +97,11 @@ impl Filter for Madgwick {
     }
 
     fn state(&self) -> Vec<f64> {
-        vec![self.q.w, self.q.i, self.q.j, self.q.k, f64::from(u8::from(self.initialised))]
+        quat_state(&self.q, &[], self.initialised)
     }
 
     fn set_state(&mut self, s: &[f64]) -> Result<()> {
-        state_len(s, 5)?;
-        self.q = Quaternion::new(s[0], s[1], s[2], s[3]);
-        self.initialised = s[4] != 0.0;
+        (self.q, _, self.initialised) = read_quat_state(s, 0)?;
         Ok(())
     }
 }

@@ -9,7 +9,7 @@
 
 use super::{
     ACC_REJECTED, Filter, Job, MAG_REJECTED, Output, Settings, bad, begin, exp_step, exp_tiny, mul_renorm,
-    run_rows_blocked, state_len, unknown,
+    quat_state, read_quat_state, run_rows_blocked, unknown,
 };
 use crate::error::Result;
 use crate::orientation::Frame;
@@ -122,15 +122,12 @@ impl Filter for Mahony {
     }
 
     fn state(&self) -> Vec<f64> {
-        let i = self.integral;
-        vec![self.q.w, self.q.i, self.q.j, self.q.k, i.x, i.y, i.z, f64::from(u8::from(self.initialised))]
+        quat_state(&self.q, self.integral.as_slice(), self.initialised)
     }
 
     fn set_state(&mut self, s: &[f64]) -> Result<()> {
-        state_len(s, 8)?;
-        self.q = Quaternion::new(s[0], s[1], s[2], s[3]);
-        self.integral = Vector3::new(s[4], s[5], s[6]);
-        self.initialised = s[7] != 0.0;
+        let (q, integral, initialised) = read_quat_state(s, 3)?;
+        (self.q, self.integral, self.initialised) = (q, Vector3::from_column_slice(integral), initialised);
         Ok(())
     }
 }

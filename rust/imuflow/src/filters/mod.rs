@@ -122,6 +122,21 @@ pub(crate) fn run_rows_blocked<F: Filter>(
     }
 }
 
+/// The state of a filter that holds one quaternion: `q`, then `extra` values, then whether it
+/// is initialised.
+pub(crate) fn quat_state(q: &Quaternion<f64>, extra: &[f64], initialised: bool) -> Vec<f64> {
+    let mut s = vec![q.w, q.i, q.j, q.k];
+    s.extend_from_slice(extra);
+    s.push(f64::from(u8::from(initialised)));
+    s
+}
+
+/// Reads a state written by [`quat_state`] with `extra` values: `(q, extra, initialised)`.
+pub(crate) fn read_quat_state(s: &[f64], extra: usize) -> Result<(Quaternion<f64>, &[f64], bool)> {
+    state_len(s, 5 + extra)?;
+    Ok((Quaternion::new(s[0], s[1], s[2], s[3]), &s[4..4 + extra], s[4 + extra] != 0.0))
+}
+
 /// Checks the length of a state vector.
 pub(crate) fn state_len(s: &[f64], n: usize) -> Result<()> {
     if s.len() != n {
