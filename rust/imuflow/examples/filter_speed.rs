@@ -34,61 +34,62 @@ fn data(n: usize) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
         .collect()
 }
 
-fn time<F: Filter>(name: &str, mut f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)], mag: bool) {
-    // An optional argument selects the filters whose name contains it (for `perf record`).
-    if let Some(only) = std::env::args().nth(1)
-        && !name.contains(&only)
-    {
-        return;
-    }
+/// Whether the optional command-line argument selects `name` (for `perf record`).
+fn selected(name: &str) -> bool {
+    std::env::args().nth(1).is_none_or(|only| name.contains(&only))
+}
+
+/// Prints the best of nine runs of `body` over `n` samples, in ns/sample.
+fn report(name: &str, n: usize, mut body: impl FnMut()) {
     let mut best = f64::INFINITY;
     for _ in 0..9 {
-        let mut g = f.clone();
         let t0 = Instant::now();
+        body();
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    println!("{name:<28}{:8.1} ns/sample", best / n as f64 * 1e9);
+}
+
+type Data = [(Vector3<f64>, Vector3<f64>, Vector3<f64>)];
+
+/// The update loop alone, one sample at a time.
+fn time<F: Filter>(name: &str, f: F, d: &Data, mag: bool) {
+    if !selected(name) {
+        return;
+    }
+    report(name, d.len(), || {
+        let mut g = f.clone();
         for (w, a, m) in d {
             black_box(g.update(w, a, if mag { Some(m) } else { None }, 0.0035));
             black_box(g.quat());
         }
-        best = best.min(t0.elapsed().as_secs_f64());
-    }
-    f.update(&d[0].0, &d[0].1, None, 0.0035);
-    println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
+    });
 }
 
 /// The whole driver (`filters::run`: input checks, frame conversion, output vectors), as the
 /// Python binding calls it.
-fn time_run<F: Filter>(name: &str, f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)]) {
-    if let Some(only) = std::env::args().nth(1)
-        && !name.contains(&only)
-    {
+fn time_run<F: Filter>(name: &str, f: F, d: &Data) {
+    if !selected(name) {
         return;
     }
     let gyr: Vec<[f64; 3]> = d.iter().map(|x| x.0.into()).collect();
     let acc: Vec<[f64; 3]> = d.iter().map(|x| x.1.into()).collect();
     let mag: Vec<[f64; 3]> = d.iter().map(|x| x.2.into()).collect();
     let job = Job { gyr: &gyr, acc: &acc, mag: Some(&mag), dt: Dt::Fixed(0.0035), q0: None };
-    let mut best = f64::INFINITY;
-    for _ in 0..9 {
+    report(name, d.len(), || {
         let mut g = f.clone();
-        let t0 = Instant::now();
         black_box(run(&mut g, &job, Frame::Enu).map(|o| o.quat.len()).ok());
-        best = best.min(t0.elapsed().as_secs_f64());
-    }
-    println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
+    });
 }
 
 /// The update loop writing the three outputs in place (what the driver adds on top of it is
 /// its checks and per-sample dispatch).
-fn time_out<F: Filter>(name: &str, f: F, d: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)]) {
-    if let Some(only) = std::env::args().nth(1)
-        && !name.contains(&only)
-    {
+fn time_out<F: Filter>(name: &str, f: F, d: &Data) {
+    if !selected(name) {
         return;
     }
-    let mut best = f64::INFINITY;
-    for _ in 0..9 {
+    report(name, d.len(), || {
         let mut g = f.clone();
-        let t0 = Instant::now();
         let mut q = vec![[0.0; 4]; d.len()];
         let mut b = vec![[0.0; 3]; d.len()];
         let mut fl = vec![0u8; d.len()];
@@ -100,9 +101,7 @@ fn time_out<F: Filter>(name: &str, f: F, d: &[(Vector3<f64>, Vector3<f64>, Vecto
             *b = [y.x, y.y, y.z];
         }
         black_box((&q, &b, &fl));
-        best = best.min(t0.elapsed().as_secs_f64());
-    }
-    println!("{name:<28}{:8.1} ns/sample", best / d.len() as f64 * 1e9);
+    });
 }
 
 fn main() {
