@@ -27,12 +27,12 @@
 
 use super::rest::{RestDetector, RestThresholds};
 use super::{
-    ACC_REJECTED, EXP_SMALL, FieldTolerance, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST, Settings,
-    bad, big, exp_small, field_parts, gain, initial, low_pass, push, renorm, state_len, unknown,
+    ACC_REJECTED, Dt, EXP_SMALL, FieldTolerance, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST,
+    Settings, bad, big, exp_small, field_parts, gain, initial, low_pass, push, renorm, state_len, unknown,
 };
 use crate::error::Result;
 use crate::orientation::{Frame, tilt_quat};
-use crate::rotation::quaternion::{Vec3, exp_rotvec, rotate_vec, row};
+use crate::rotation::quaternion::{Quat, Vec3, exp_rotvec, rotate_vec, row};
 use nalgebra::{Quaternion, Vector3};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -286,7 +286,8 @@ struct Block<const B: usize> {
     /// Rotation vector of each gyroscope step, and its quaternion.
     rotvec: [[f64; B]; 3],
     step: [[f64; B]; 4],
-    bias: [[f64; B]; 3],
+    /// The bias estimate, as output rows.
+    bias: [Vec3; B],
     q_gyr: [[f64; B]; 4],
     /// The specific force in I, then its low-pass value.
     acc_i: [[f64; B]; 3],
@@ -295,6 +296,8 @@ struct Block<const B: usize> {
     /// Field: horizontal unit direction (x, y), horizontal and vertical parts.
     field: [[f64; B]; 4],
     mag_lp: [[f64; B]; 2],
+    /// The output rows.
+    quat: [Quat; B],
 }
 
 impl<const B: usize> Block<B> {
@@ -310,29 +313,35 @@ impl<const B: usize> Block<B> {
             flags: [0; B],
             rotvec: [[0.0; B]; 3],
             step: [[0.0; B]; 4],
-            bias: [[0.0; B]; 3],
+            bias: [[0.0; 3]; B],
             q_gyr: [[0.0; B]; 4],
             acc_i: [[0.0; B]; 3],
             q6: [[0.0; B]; 4],
             field: [[0.0; B]; 4],
             mag_lp: [[0.0; B]; 2],
+            quat: [[0.0; 4]; B],
         }
     }
 }
 
-/// Copies rows into a block's columns, setting `bit` in `ok` for the finite ones; returns
-/// whether a row holds an infinite value.
+/// Copies rows into a block's columns and sets `bit` in `ok` for the rows whose values are all
+/// finite (past the rows, for whatever the columns hold: those samples are not used); returns
+/// whether a row holds an infinite value. The check runs over the columns, where it vectorises;
+/// only a block with a non-finite value is searched for infinities.
 #[inline(always)]
 fn load<const B: usize>(rows: &[Vec3], cols: &mut [[f64; B]; 3], ok: &mut [u8; B], bit: u8) -> bool {
-    let mut inf = false;
     for (k, r) in rows.iter().enumerate() {
-        inf |= big(r);
-        ok[k] |= u8::from(r.iter().all(|x| x.is_finite())) * bit;
         for c in 0..3 {
             cols[c][k] = r[c];
         }
     }
-    inf
+    let mut all = true;
+    for k in 0..B {
+        let finite = cols[0][k].is_finite() & cols[1][k].is_finite() & cols[2][k].is_finite();
+        ok[k] |= u8::from(finite) * bit;
+        all &= finite;
+    }
+    !all && rows.iter().any(big)
 }
 
 #[inline(always)]
@@ -515,16 +524,28 @@ impl Complementary {
     /// their results (rotations, tilt, field direction, output) runs over the whole block,
     /// where it vectorises. Each sample's arithmetic is the same as one sample at a time.
     #[inline(always)]
-    fn process<const B: usize>(&mut self, b: &mut Block<B>, n: usize, with_mag: bool) {
+    fn process<const B: usize, const FIXED: bool>(
+        &mut self,
+        b: &mut Block<B>,
+        n: usize,
+        with_mag: bool,
+        frame: Frame,
+    ) {
         let s = self.settings.clone();
         // 1. Rest detection and the bias at rest (they depend on the inputs only).
+        // The detector and the bias as locals, which stay in registers across the loop.
+        let (mut detector, mut bias) = (self.rest.clone(), self.bias);
         for k in 0..n {
-            let (g, a, dt) = (v3(&b.gyr, k), v3(&b.acc, k), b.dt[k]);
+            let (g, a) = (v3(&b.gyr, k), v3(&b.acc, k));
             let mut w = Vector3::zeros();
-            // The gains of this sample's spacing, once (with jittered timestamps each is a few
-            // exponentials), kept for the later passes.
-            self.gains_for(dt);
-            b.gains[k] = self.gains;
+            // With a fixed period the gains are `self.gains`; otherwise those of this sample's
+            // spacing, computed once (with jittered timestamps each is a few exponentials) and
+            // kept for the later passes.
+            let dt = if FIXED { self.gains.dt } else { b.dt[k] };
+            if !FIXED {
+                self.gains_for(dt);
+                b.gains[k] = self.gains;
+            }
             b.flags[k] = if b.ok[k] & GYR_OK == 0 {
                 GYR_MISSING
             } else {
@@ -536,18 +557,19 @@ impl Complementary {
                 };
                 let rest = b.ok[k] & ACC_OK != 0
                     && s.rest_detection != 0.0
-                    && self.rest.update(&g, &a, dt, self.gains.rest, &th);
+                    && detector.update(&g, &a, dt, self.gains.rest, &th);
                 if rest && s.bias_estimation != 0.0 {
                     let clip = s.bias_clip;
-                    self.bias = low_pass(self.bias, self.rest.gyr_lp, self.gains.bias_rest);
-                    self.bias = self.bias.map(|x| x.clamp(-clip, clip));
+                    bias = low_pass(bias, detector.gyr_lp, self.gains.bias_rest);
+                    bias = bias.map(|x| x.clamp(-clip, clip));
                 }
-                w = (g - self.bias) * dt;
+                w = (g - bias) * dt;
                 if rest { REST } else { 0 }
             };
-            put3(&mut b.bias, k, &self.bias);
+            b.bias[k] = bias.into();
             put3(&mut b.rotvec, k, &w);
         }
+        (self.rest, self.bias) = (detector, bias);
         // 2. The step quaternions: the series everywhere, the rare large steps exactly.
         for k in 0..B {
             put4(&mut b.step, k, &exp_small(&v3(&b.rotvec, k)));
@@ -585,22 +607,24 @@ impl Complementary {
         }
         // 5. Its low-pass filter.
         let prev_lp = self.acc_lp;
+        let (mut lp1, mut lp, ka) = (self.acc_lp1, self.acc_lp, self.gains.acc);
         for k in 0..n {
             if b.flags[k] & GYR_MISSING == 0 {
                 if b.use_acc[k] {
-                    let (ai, kg) = (v3(&b.acc_i, k), b.gains[k].acc);
+                    let (ai, kg) = (v3(&b.acc_i, k), if FIXED { ka } else { b.gains[k].acc });
                     if s.acc_lp_order == 2.0 {
-                        self.acc_lp1 = low_pass(self.acc_lp1, ai, kg);
-                        self.acc_lp = low_pass(self.acc_lp, self.acc_lp1, kg);
+                        lp1 = low_pass(lp1, ai, kg);
+                        lp = low_pass(lp, lp1, kg);
                     } else {
-                        self.acc_lp = low_pass(self.acc_lp, ai, kg);
+                        lp = low_pass(lp, ai, kg);
                     }
                 } else {
                     b.flags[k] |= ACC_REJECTED;
                 }
             }
-            put3(&mut b.acc_i, k, &self.acc_lp);
+            put3(&mut b.acc_i, k, &lp);
         }
+        (self.acc_lp1, self.acc_lp) = (lp1, lp);
         // 6. The tilt, q6 = q_acc ⊗ q_gyr, and the field in the frame of q6.
         for k in 0..B {
             let q6 = tilt_quat(&v3(&b.acc_i, k)) * q4(&b.q_gyr, k);
@@ -630,19 +654,21 @@ impl Complementary {
                     let clip = s.bias_clip;
                     self.bias -= e / s.tau_bias_motion.max(1e-9);
                     self.bias = self.bias.map(|x| x.clamp(-clip, clip));
-                    put3(&mut b.bias, k, &self.bias);
+                    b.bias[k] = self.bias.into();
                 }
             }
         }
         // 7. The magnetic logic and the field direction's low-pass filter.
         let tol = FieldTolerance::new(s.mag_norm_th, s.mag_dip_th);
+        let fixed = self.gains;
         for k in 0..n {
             if b.flags[k] & GYR_MISSING == 0 {
                 let h = b.field[2][k];
                 let usable = with_mag && b.ok[k] & MAG_OK != 0 && h > 0.0;
                 let kg = if usable {
                     let g = v3(&b.gyr, k);
-                    self.mag_gain(&b.gains[k], &tol, [h, b.field[3][k]], g.norm_squared(), b.dt[k])
+                    let (gains, dt) = if FIXED { (&fixed, fixed.dt) } else { (&b.gains[k], b.dt[k]) };
+                    self.mag_gain(gains, &tol, [h, b.field[3][k]], g.norm_squared(), dt)
                 } else {
                     None
                 };
@@ -659,16 +685,23 @@ impl Complementary {
             }
             (b.mag_lp[0][k], b.mag_lp[1][k]) = (self.mag_lp[0], self.mag_lp[1]);
         }
-        // 8. The output, Rz(δ) ⊗ q6 (into `q6`).
-        for k in 0..B {
-            let q = with_heading(half_heading([b.mag_lp[0][k], b.mag_lp[1][k]]), &q4(&b.q6, k));
-            put4(&mut b.q6, k, &q);
+        // 8. The output, Rz(δ) ⊗ q6, as rows in `frame`.
+        let q = |k: usize| with_heading(half_heading([b.mag_lp[0][k], b.mag_lp[1][k]]), &q4(&b.q6, k));
+        if frame == Frame::Enu {
+            for k in 0..B {
+                b.quat[k] = row(&q(k));
+            }
+        } else {
+            let to = frame.from_enu();
+            for k in 0..B {
+                b.quat[k] = row(&(to * q(k)));
+            }
         }
     }
 
     /// [`Filter::run_rows`] with blocks of `B` samples.
     #[inline(always)]
-    fn rows<const B: usize>(
+    fn rows<const B: usize, const FIXED: bool>(
         &mut self,
         job: &Job<'_>,
         frame: Frame,
@@ -682,18 +715,20 @@ impl Complementary {
         while i < total {
             let n = (total - i).min(B);
             let rows = i..i + n;
-            b.ok[..n].fill(0);
+            b.ok.fill(0);
             *inf |= load(&job.gyr[rows.clone()], &mut b.gyr, &mut b.ok, GYR_OK);
             *inf |= load(&job.acc[rows.clone()], &mut b.acc, &mut b.ok, ACC_OK);
             if let Some(m) = job.mag {
                 *inf |= load(&m[rows.clone()], &mut b.mag, &mut b.ok, MAG_OK);
             }
-            for (k, r) in rows.enumerate() {
-                b.dt[k] = job.dt.at(r);
+            if !FIXED {
+                for (k, r) in rows.enumerate() {
+                    b.dt[k] = job.dt.at(r);
+                }
             }
-            self.process(&mut b, n, job.mag.is_some());
-            out.quat.extend((0..n).map(|k| row(&frame.out(&q4(&b.q6, k)))));
-            out.bias.extend((0..n).map(|k| [b.bias[0][k], b.bias[1][k], b.bias[2][k]]));
+            self.process::<B, FIXED>(&mut b, n, job.mag.is_some(), frame);
+            out.quat.extend_from_slice(&b.quat[..n]);
+            out.bias.extend_from_slice(&b.bias[..n]);
             out.flags.extend_from_slice(&b.flags[..n]);
             i += n;
         }
@@ -719,7 +754,7 @@ impl Filter for Complementary {
             load(&[(*m).into()], &mut b.mag, &mut b.ok, MAG_OK);
         }
         b.dt[0] = dt;
-        self.process(&mut b, 1, mag.is_some());
+        self.process::<1, true>(&mut b, 1, mag.is_some(), Frame::Enu);
         b.flags[0]
     }
 
@@ -735,10 +770,14 @@ impl Filter for Complementary {
             push(self, frame, out, flags);
             i += 1;
         }
-        if self.bias_in_motion() {
-            self.rows::<1>(job, frame, out, i, inf);
-        } else {
-            self.rows::<BLOCK>(job, frame, out, i, inf);
+        if let Dt::Fixed(dt) = job.dt {
+            self.gains_for(dt);
+        }
+        match (self.bias_in_motion(), job.dt) {
+            (true, Dt::Fixed(_)) => self.rows::<1, true>(job, frame, out, i, inf),
+            (true, Dt::PerSample(_)) => self.rows::<1, false>(job, frame, out, i, inf),
+            (false, Dt::Fixed(_)) => self.rows::<BLOCK, true>(job, frame, out, i, inf),
+            (false, Dt::PerSample(_)) => self.rows::<BLOCK, false>(job, frame, out, i, inf),
         }
     }
 

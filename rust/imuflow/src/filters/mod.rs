@@ -221,24 +221,26 @@ pub(crate) fn mul_renorm(q: Quaternion<f64>, e: Quaternion<f64>) -> Quaternion<f
 pub(crate) struct FieldTolerance {
     lo2: f64,
     hi2: f64,
-    cos_dip: f64,
+    /// `c·|c|` for `c = cos(dip_th)`.
+    cos_dip2: f64,
 }
 
 impl FieldTolerance {
     pub(crate) fn new(norm_th: f64, dip_th: f64) -> Self {
         let (lo, hi) = ((1.0 - norm_th).max(0.0), 1.0 + norm_th);
-        FieldTolerance { lo2: lo * lo, hi2: hi * hi, cos_dip: dip_th.cos() }
+        let c = dip_th.cos();
+        FieldTolerance { lo2: lo * lo, hi2: hi * hi, cos_dip2: c * c.abs() }
     }
 
     /// Whether field `a` is within the tolerance of field `b`.
     #[inline(always)]
     pub(crate) fn close(&self, a: [f64; 2], b: [f64; 2]) -> bool {
         let (a2, b2, dot) = (a[0] * a[0] + a[1] * a[1], b[0] * b[0] + b[1] * b[1], a[0] * b[0] + a[1] * b[1]);
-        let c = self.cos_dip;
-        // The angle between them below dip_th: cos > cos(dip_th), squared when both are positive.
-        let dip =
-            if c >= 0.0 { dot > 0.0 && dot * dot > c * c * a2 * b2 } else { dot > c * (a2 * b2).sqrt() };
-        self.lo2 * b2 < a2 && a2 < self.hi2 * b2 && dip
+        // The angle between them below dip_th, cos > c: squared with signs kept,
+        // dot·|dot| > c·|c|·|a|²·|b|², which holds for either sign of c (no square root).
+        let dip = dot * dot.abs() > self.cos_dip2 * a2 * b2;
+        // `&`, not `&&`: no branches (this runs once or twice per sample).
+        (self.lo2 * b2 < a2) & (a2 < self.hi2 * b2) & dip
     }
 }
 
@@ -539,6 +541,35 @@ pub(crate) fn begin<'m>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn field_tolerance_matches_its_definition() {
+        // Norm ratio within 1 ± th and angle below dip_th, for thresholds on both sides of 90°
+        // (the squared comparison must hold for either sign of cos(dip_th)).
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
+        };
+        for dip_th in [0.1f64, 0.5, 1.5, 2.0, 3.0] {
+            let tol = FieldTolerance::new(0.1, dip_th);
+            for _ in 0..5000 {
+                // b: a turned by up to ±π and scaled by 0.8–1.2, so both outcomes are common.
+                let a = [uniform(), uniform()];
+                let (turn, scale) = (uniform() * std::f64::consts::FRAC_PI_2, 1.0 + 0.1 * uniform());
+                let (s, c) = turn.sin_cos();
+                let b = [scale * (c * a[0] - s * a[1]), scale * (s * a[0] + c * a[1])];
+                let (na, nb) = (a[0].hypot(a[1]), b[0].hypot(b[1]));
+                let angle = ((a[0] * b[0] + a[1] * b[1]) / (na * nb)).clamp(-1.0, 1.0).acos();
+                let ratio = na / nb;
+                if (ratio - 0.9).abs() < 1e-9 || (ratio - 1.1).abs() < 1e-9 || (angle - dip_th).abs() < 1e-9 {
+                    continue; // rounding decides on the boundary
+                }
+                let expected = ratio > 0.9 && ratio < 1.1 && angle < dip_th;
+                assert_eq!(tol.close(a, b), expected, "dip_th {dip_th}, a {a:?}, b {b:?}");
+            }
+        }
+    }
 
     #[test]
     fn exp_step_and_exp_tiny_match_the_exact_exponential() {
