@@ -55,6 +55,10 @@ def data(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def best(fn: Callable[[], object], repeat: int) -> float:
+    # One untimed call first: the first calls of a process also pay for fresh output memory
+    # (page faults and, with transparent huge pages, the kernel's compaction), which a
+    # process reprocessing many recordings pays only once.
+    fn()
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()

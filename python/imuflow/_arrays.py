@@ -19,6 +19,8 @@ F64 = NDArray[np.float64]
 
 def as_float(x: ArrayLike, name: str) -> F64:
     """``x`` as a C-contiguous float64 array, with a clear error for non-numeric input."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous:
+        return x  # the common case, without a conversion call (per-call cost matters in bulk)
     try:
         a = np.asarray(x)
     except ValueError as e:  # ragged nested lists
@@ -39,7 +41,7 @@ def as_rows(x: ArrayLike, name: str, shape: tuple[int, ...]) -> tuple[F64, bool]
     if a.shape == shape:
         return a.reshape(1, width), True
     if a.ndim == k + 1 and a.shape[1:] == shape:
-        return a.reshape(a.shape[0], width), False
+        return (a if k == 1 else a.reshape(a.shape[0], width)), False
     want = ", ".join(str(s) for s in shape)
     one = f"({want},)" if k == 1 else f"({want})"
     raise ShapeError(f"Expected `{name}` to have shape (N, {want}) or {one}, got {a.shape}.")

@@ -38,6 +38,7 @@ The state can be read (``f.state``), saved (it pickles) and restored (``f.state 
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -308,13 +309,13 @@ class _Filter:
             qq = as_float(q0, "q0")
             if qq.shape != (4,):
                 raise ShapeError(f"Expected `q0` to have shape (4,), got {qq.shape}.")
-        given = sum(x is not None for x in (rate, dt, timestamps))
+        given = (rate is not None) + (dt is not None) + (timestamps is not None)
         if given != 1:
             raise ValueError("Give exactly one of `rate` (Hz), `dt` (s) and `timestamps` (s).")
         last = self._last_time
         if rate is not None or (dt is not None and np.ndim(dt) == 0):
             period = 1.0 / float(rate) if rate is not None else float(dt)  # type: ignore[arg-type]
-            if not (np.isfinite(period) and period > 0):
+            if not (math.isfinite(period) and period > 0):
                 what = (
                     f"`rate` to be a positive number of Hz, got {rate!r}"
                     if rate is not None
@@ -323,7 +324,7 @@ class _Filter:
                 raise ValueError(f"Expected {what}.")
             d = np.array([period])
             nominal = self._nominal or period
-            gap = np.full(n, period > GAP_FACTOR * nominal)
+            gap = (np.ones if period > GAP_FACTOR * nominal else np.zeros)(n, dtype=bool)
             return _Prepared(g, a, m, d, qq, nominal, last, gap)
         if timestamps is not None:
             t = check_timestamps(timestamps, n)
@@ -356,14 +357,21 @@ class _Filter:
         return _Prepared(g, a, m, np.ascontiguousarray(d), qq, nom or 0.0, last, gap)
 
 
+#: The flag bits as a column, to decode all four in one broadcast.
+_BITS = np.array([_REST, _ACC, _MAG, _GYR], dtype=np.uint8)[:, None]
+
+
 def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str) -> FilterResult:
+    # The rows of one (4, N) array, each contiguous: one broadcast instead of four pairs of
+    # operations (for many short recordings, NumPy's per-call cost is what counts).
+    bits = (_BITS & flags) != 0
     return FilterResult(
         quat=quat,
         bias=bias,
-        rest=(flags & _REST) != 0,
-        acc_rejected=(flags & _ACC) != 0,
-        mag_rejected=(flags & _MAG) != 0,
-        gyr_missing=(flags & _GYR) != 0,
+        rest=bits[0],
+        acc_rejected=bits[1],
+        mag_rejected=bits[2],
+        gyr_missing=bits[3],
         gap=gap,
         frame=frame,
     )
