@@ -12,16 +12,23 @@ magnetic-disturbance logic) run sample after sample, each a short dependency cha
 them the work that needs only their results (step quaternions, the specific force in the
 inertial frame, the tilt, the field in the frame of q6 with its norm and dip, the output) runs over
 the block and vectorises; the driver is compiled a second time for AVX2 and picked at run time
-(bit-identical). Roughly, per sample: the recursions ~25 ns (the quaternion integration alone
-~7, latency-bound), the vectorised passes ~19 (square roots and divisions: tilt, field norm,
-horizontal direction), writing the outputs ~7. KalmanFilter (~1300 instructions/sample by
+(bit-identical). With a fixed period the gains are constants of the run, not per-sample
+values. By callgrind (~405 instructions/sample for the whole driver; throughput-bound:
+interleaving the recursions of two blocks gained nothing), per sample: the magnetic-disturbance logic
+~110, rest detection and bias ~85, the gyroscope integration ~50 (one quaternion product), the
+vectorised passes ~65 (step quaternions, specific force in I, tilt, field, output), the
+accelerometer low-pass ~27, loading and checking the inputs ~30. From Python, 10⁶ samples
+take ~37.5 ms once the output memory is reused (the first calls of a process also pay for fresh
+pages: page faults and, with transparent huge pages on a fragmented machine, compaction).
+KalmanFilter (~1300 instructions/sample by
 callgrind, throughput-bound): the covariance prediction (~210), the quaternion step (~105), the
 two covariance downdates (~150), the rest detector (~60); the attitude error is kept in the
-reference frame so the measurement Jacobians are constant. Mahony: the error is formed from the
-rows of R(q) (no rotation on the chain); two quaternion products per update. From
-Python, preparing the inputs and wrapping the outputs adds a few ns per sample; for many short
-recordings (``run_many``) the per-recording cost (~10-30 us: argument checks, six output arrays)
-dominates below ~1000 samples.
+reference frame so the measurement Jacobians are constant. Mahony (~440 instructions per update, ~600
+with the driver): the error is formed from the rows of R(q) (no rotation on the chain); two
+quaternion products per update; mostly throughput-bound (two filters interleaved in one loop:
+~45 ns per update against ~53 alone). For many short recordings (``run_many``) the
+per-recording cost dominates below ~1000 samples: ~3 us of argument checks, ~2.5 us in the
+core call (borrowing the inputs, three output arrays), ~3.7 us wrapping the result.
 
 Usage::
 
