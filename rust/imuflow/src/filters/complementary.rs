@@ -900,14 +900,24 @@ mod tests {
         let acc: Vec<Vec3> =
             (0..n).map(|i| if i == 90 { [nan; 3] } else { [0.3 * (i as f64).cos(), 0.2, 9.8] }).collect();
         let mag: Vec<Vec3> = (0..n).map(|i| [0.5 * (i as f64 * 0.3).sin(), 20.0, -40.0]).collect();
-        let job = Job { gyr: &gyr, acc: &acc, mag: Some(&mag), dt: Dt::Fixed(0.01), q0: None };
+        // A fixed period, and per-sample spacings (gains per sample).
+        let jittered: Vec<f64> = (0..n).map(|i| 0.01 + 0.002 * (i as f64 * 0.7).sin()).collect();
+        for (dt, at) in [(Dt::Fixed(0.01), vec![0.01; n]), (Dt::PerSample(&jittered), jittered.clone())] {
+            let job = Job { gyr: &gyr, acc: &acc, mag: Some(&mag), dt, q0: None };
+            check_blocked_run(&job, &at);
+        }
+    }
+
+    /// `update` sample by sample (spacings `dt`) against one blocked `run` of `job`.
+    fn check_blocked_run(job: &Job<'_>, dt: &[f64]) {
+        let (gyr, acc, mag, n) = (job.gyr, job.acc, job.mag.unwrap(), job.gyr.len());
         for motion in [f64::INFINITY, 30.0] {
             let settings = ComplementarySettings { tau_bias_motion: motion, ..Default::default() };
-            let whole = run(&mut Complementary::new(settings.clone()), &job, Frame::Enu).unwrap();
+            let whole = run(&mut Complementary::new(settings.clone()), job, Frame::Enu).unwrap();
             let mut f = Complementary::new(settings);
             for i in 0..n {
                 let v = |r: &Vec3| Vector3::from(*r);
-                let flags = f.update(&v(&gyr[i]), &v(&acc[i]), Some(&v(&mag[i])), 0.01);
+                let flags = f.update(&v(&gyr[i]), &v(&acc[i]), Some(&v(&mag[i])), dt[i]);
                 assert_eq!(flags, whole.flags[i], "row {i}");
                 assert_eq!(row(&f.quat()), whole.quat[i], "row {i}");
                 assert_eq!(f.bias(), Vector3::from(whole.bias[i]), "row {i}");
