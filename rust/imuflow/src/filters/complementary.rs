@@ -661,6 +661,7 @@ impl Complementary {
         // 7. The magnetic logic and the field direction's low-pass filter.
         let tol = FieldTolerance::new(s.mag_norm_th, s.mag_dip_th);
         let fixed = self.gains;
+        let mut lp = self.mag_lp;
         for k in 0..n {
             if b.flags[k] & GYR_MISSING == 0 {
                 let h = b.field[2][k];
@@ -677,14 +678,14 @@ impl Complementary {
                         // A plain low-pass filter of unit vectors: to first order the same as
                         // δ += k·(angle error), with no trig or normalisation on the recursion
                         // (only the direction is used; see `half_heading`).
-                        let v = self.mag_lp;
-                        self.mag_lp = [low_pass(v[0], b.field[0][k], kg), low_pass(v[1], b.field[1][k], kg)];
+                        lp = [low_pass(lp[0], b.field[0][k], kg), low_pass(lp[1], b.field[1][k], kg)];
                     }
                     None => b.flags[k] |= MAG_REJECTED,
                 }
             }
-            (b.mag_lp[0][k], b.mag_lp[1][k]) = (self.mag_lp[0], self.mag_lp[1]);
+            (b.mag_lp[0][k], b.mag_lp[1][k]) = (lp[0], lp[1]);
         }
+        self.mag_lp = lp;
         // 8. The output, Rz(δ) ⊗ q6, as rows in `frame`.
         let q = |k: usize| with_heading(half_heading([b.mag_lp[0][k], b.mag_lp[1][k]]), &q4(&b.q6, k));
         if frame == Frame::Enu {
