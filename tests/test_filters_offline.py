@@ -240,6 +240,24 @@ def test_without_rest_phases_the_bias_comes_from_motion(seed: int) -> None:
     assert rmse_deg(offline.quat, rec.quat, False) < 0.5 * rmse_deg(causal.quat, rec.quat, False)
 
 
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_without_rest_phases_the_9d_bias_is_fitted_to_the_drift(seed: int) -> None:
+    # One constant bias keeps gravity and the field fixed in the integrated frame: with MEMS
+    # scale and misalignment errors and 3 m/s² of linear acceleration it comes out within
+    # 0.1°/s (measured 0.016–0.042°/s; the KalmanFilter's estimate it starts from is ~0.5°/s off
+    # near the ends).
+    motion = simulate.random_motion(60.0, seed=seed, peak_rate=2.0, peak_acc=3.0)
+    gyr = simulate.SensorErrors.mems_gyroscope()
+    gyr.bias, gyr.bias_sd = BIAS, 0.0
+    acc = simulate.SensorErrors.mems_accelerometer()
+    acc.bias_sd = 0.0
+    rec = simulate.simulate(motion, simulate.ImuErrors(gyr=gyr, acc=acc), seed=seed)
+    res = filters.ComplementaryFilter().run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+    assert not res.rest.any()
+    assert np.degrees(np.abs(res.bias - BIAS).max()) < 0.1
+    assert rmse_deg(res.quat, rec.quat, False) < 1.0
+
+
 @settings(max_examples=25)
 @given(
     st.integers(0, 2**31 - 1),

@@ -38,6 +38,7 @@ The state can be read (``f.state``), saved (it pickles) and restored (``f.state 
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -232,8 +233,11 @@ class _Filter:
             and backwards in time to detect rest and magnetic disturbances (a sample counts as
             rest, or as disturbed, when either pass says so). The gyroscope bias is the mean
             reading of each rest phase, interpolated linearly in time between them and held
-            before the first and after the last (without any rest phase: the average of
-            forward and backward :class:`KalmanFilter` estimates). The bias-corrected gyroscope
+            before the first and after the last. Without any rest phase it is the average of
+            forward and backward :class:`KalmanFilter` estimates; in 9D that is the start of a
+            fit of one constant to the whole recording, so that gravity's and the undisturbed
+            field's directions stay fixed in the frame the corrected gyroscope integrates into
+            (Gauss–Newton in 20 s windows). The bias-corrected gyroscope
             is integrated into an almost-inertial frame; the specific force there is smoothed
             with a zero-phase local-linear kernel and made vertical (tilt), and the
             magnetometer's horizontal direction is smoothed the same way, disturbed readings
@@ -399,6 +403,82 @@ def _smooth(x: F64, w: F64, t: F64, tau: float, order: int = 2, degree: int = 1)
     return np.asarray(_core.smooth(xs, w, t, tau, order, degree).reshape(x.shape), np.float64)
 
 
+#: Windows (s) and Gauss–Newton iterations of :func:`_bias_from_drift`.
+_DRIFT_WINDOW = 20.0
+_DRIFT_ITERATIONS = 3
+
+
+def _bias_from_drift(p: _Prepared, t: F64, b0: F64, mag_ok: _B) -> F64:
+    """A constant gyroscope bias that keeps gravity's (and the field's) direction fixed in the
+    frame the bias-corrected gyroscope integrates into, fitted by Gauss–Newton from ``b0``.
+
+    A residual bias ``δb`` turns that frame by ``θ(t) ≈ M(t) δb`` with ``M(t) = ∫ R(s) ds``
+    (``R`` sensor → frame), so a fixed direction ``u₀`` is seen as
+    ``u(t) ≈ u₀ − [u₀]× M(t) δb``. In windows of ``_DRIFT_WINDOW`` seconds (where the turn stays
+    small) the unknown ``u₀`` of each window is eliminated by centring, and one ``δb`` is fitted
+    to all windows; linear accelerations and noise average out over the recording. Gravity
+    sees every axis the sensor tilts; the field (undisturbed samples only) the vertical one. A
+    direction that the motion leaves unobserved keeps ``b0``'s value, and of the estimates
+    tried the one whose directions stay most constant is returned (never worse than ``b0``).
+    """
+    from imuflow.rotation import to_matrix
+
+    gyro = _core.FilterCore("gyro", [], "ENU")
+    dt = np.broadcast_to(p.dt, t.shape)
+    start = np.array([1.0, 0.0, 0.0, 0.0])
+    # Missing gyroscope rows interpolated: a held orientation would jump, which no bias explains.
+    g_ok = np.isfinite(p.gyr).all(axis=1)
+    if not g_ok.any():
+        return np.asarray(b0, np.float64)
+    gyr = p.gyr.copy()
+    gyr[~g_ok] = np.stack([np.interp(t[~g_ok], t[g_ok], p.gyr[g_ok, k]) for k in range(3)], axis=1)
+    acc_ok = np.isfinite(p.acc).all(axis=1) & (np.einsum("ij,ij->i", p.acc, p.acc) > 0)
+    rows = [(p.acc, acc_ok)]
+    if p.mag is not None:
+        ok = mag_ok & np.isfinite(p.mag).all(axis=1) & (np.einsum("ij,ij->i", p.mag, p.mag) > 0)
+        rows.append((p.mag, ok))
+    edges = np.searchsorted(t, np.arange(0.0, t[-1] + _DRIFT_WINDOW, _DRIFT_WINDOW))
+    edges = np.unique(np.append(edges, len(t)))
+
+    def normal_equations(b: F64) -> tuple[F64, F64, float]:
+        q, _, _ = gyro.copy().run(np.ascontiguousarray(gyr - b), p.acc, None, p.dt, start)
+        r = to_matrix(q)
+        big_m = np.cumsum(r * dt[:, None, None], axis=0)
+        ata, atb, cost = np.zeros((3, 3)), np.zeros(3), 0.0
+        for x, ok in rows:
+            u = np.einsum("nij,nj->ni", r, np.where(ok[:, None], x, 0.0))
+            u /= np.where(ok, np.linalg.norm(u, axis=1), 1.0)[:, None]
+            for s, e in itertools.pairwise(edges):
+                k = s + np.flatnonzero(ok[s:e])
+                if len(k) < 2:
+                    continue
+                u0 = u[k].mean(axis=0)
+                u0 /= np.linalg.norm(u0)
+                cross = np.array([[0.0, -u0[2], u0[1]], [u0[2], 0.0, -u0[0]], [-u0[1], u0[0], 0.0]])
+                jac = -np.einsum("ij,njk->nik", cross, big_m[k])
+                jac -= jac.mean(axis=0)
+                res = (u[k] - u[k].mean(axis=0)).reshape(-1)
+                a = jac.reshape(-1, 3)
+                ata += a.T @ a
+                atb += a.T @ res
+                cost += float(res @ res)
+        return ata, atb, cost
+
+    b = np.where(np.isfinite(b0), b0, 0.0)
+    best = (np.inf, b)
+    for it in range(_DRIFT_ITERATIONS + 1):
+        ata, atb, cost = normal_equations(b)
+        if not (np.isfinite(cost) and np.isfinite(ata).all()):
+            break
+        if cost < best[0]:
+            best = (cost, b)
+        if it == _DRIFT_ITERATIONS or np.trace(ata) == 0:
+            break
+        # The small ridge keeps unobserved directions where they are.
+        b = b + np.linalg.solve(ata + 1e-9 * np.trace(ata) * np.eye(3), atb)
+    return best[1]
+
+
 def _runs(mask: _B) -> list[tuple[int, int]]:
     """``[start, end)`` index pairs of the runs of True in ``mask``."""
     m = np.concatenate([[False], mask, [False]])
@@ -533,15 +613,25 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     if centres:
         mu = np.array(means)
         bias = np.stack([np.interp(t, centres, mu[:, k]) for k in range(3)], axis=1)
-    elif f._kind == "kalman":
-        bias = 0.5 * (fwd.bias + bb)
     else:
-        # No rest phase: the bias as the KalmanFilter estimates it in motion (gravity observes
-        # the horizontal axes, the field the vertical one), averaged over both directions.
-        kf = _core.FilterCore("kalman", [], "ENU")
-        b_f = kf.copy().run(p.gyr, p.acc, p.mag, p.dt, None)[1]
-        b_b = kf.copy().run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)[1]
-        bias = 0.5 * (b_f - b_b[::-1])
+        # No rest phase: start from the bias as the KalmanFilter estimates it in motion,
+        # averaged over both directions of time, then fit a constant one to the whole recording.
+        if f._kind == "kalman":
+            b0 = 0.5 * (fwd.bias + bb)
+        else:
+            kf = _core.FilterCore("kalman", [], "ENU")
+            b_f = kf.copy().run(p.gyr, p.acc, p.mag, p.dt, None)[1]
+            b_b = kf.copy().run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)[1]
+            b0 = 0.5 * (b_f - b_b[::-1])
+        bias = b0
+        if p.mag is not None:
+            # With the field, which pins the vertical axis, a constant bias fitted to the whole
+            # recording is far better under linear accelerations. (In 6D, gyroscope scale and
+            # misalignment errors bias that fit on short recordings; the KalmanFilter's
+            # time-varying estimate stays.)
+            undisturbed = ~(fwd.mag_rejected | ((flags_b & _MAG) != 0))
+            b = _bias_from_drift(p, t, np.nanmean(b0, axis=0), undisturbed)
+            bias = np.broadcast_to(b, (n, 3)).copy()
     # Strapdown integration with that bias, into an almost-inertial frame.
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
     gyro = _core.FilterCore("gyro", [], "ENU")
