@@ -442,22 +442,24 @@ def _bias_from_drift(p: _Prepared, t: F64, b0: F64, mag_ok: _B) -> F64:
 
     def normal_equations(b: F64) -> tuple[F64, F64, float]:
         q, _, _ = gyro.copy().run(np.ascontiguousarray(gyr - b), p.acc, None, p.dt, start)
-        r = to_matrix(q)
-        big_m = np.cumsum(r * dt[:, None, None], axis=0)
         ata, atb, cost = np.zeros((3, 3)), np.zeros(3), 0.0
-        for x, ok in rows:
-            u = np.einsum("nij,nj->ni", r, np.where(ok[:, None], x, 0.0))
-            u /= np.where(ok, np.linalg.norm(u, axis=1), 1.0)[:, None]
-            for s, e in itertools.pairwise(edges):
-                k = s + np.flatnonzero(ok[s:e])
+        # Window by window (memory stays small for long recordings); M's offset at the window's
+        # start cancels in the centring.
+        for s, e in itertools.pairwise(edges):
+            r = to_matrix(q[s:e])
+            big_m = np.cumsum(r * dt[s:e, None, None], axis=0)
+            for x, ok in rows:
+                k = np.flatnonzero(ok[s:e])
                 if len(k) < 2:
                     continue
-                u0 = u[k].mean(axis=0)
+                u = np.einsum("nij,nj->ni", r[k], x[s:e][k])
+                u /= np.linalg.norm(u, axis=1)[:, None]
+                u0 = u.mean(axis=0)
                 u0 /= np.linalg.norm(u0)
                 cross = np.array([[0.0, -u0[2], u0[1]], [u0[2], 0.0, -u0[0]], [-u0[1], u0[0], 0.0]])
                 jac = -np.einsum("ij,njk->nik", cross, big_m[k])
                 jac -= jac.mean(axis=0)
-                res = (u[k] - u[k].mean(axis=0)).reshape(-1)
+                res = (u - u.mean(axis=0)).reshape(-1)
                 a = jac.reshape(-1, 3)
                 ata += a.T @ a
                 atb += a.T @ res
