@@ -405,7 +405,7 @@ def _smooth(x: F64, w: F64, t: F64, tau: float, order: int = 2, degree: int = 1)
 
 #: Windows (s) and Gauss–Newton iterations of :func:`_bias_from_drift`.
 _DRIFT_WINDOW = 20.0
-_DRIFT_ITERATIONS = 3
+_DRIFT_ITERATIONS = 2
 
 
 def _bias_from_drift(p: _Prepared, t: F64, b0: F64, mag_ok: _B) -> F64:
@@ -452,12 +452,12 @@ def _bias_from_drift(p: _Prepared, t: F64, b0: F64, mag_ok: _B) -> F64:
                 k = np.flatnonzero(ok[s:e])
                 if len(k) < 2:
                     continue
-                u = np.einsum("nij,nj->ni", r[k], x[s:e][k])
+                u = (r[k] @ x[s:e][k][:, :, None])[:, :, 0]
                 u /= np.linalg.norm(u, axis=1)[:, None]
                 u0 = u.mean(axis=0)
                 u0 /= np.linalg.norm(u0)
                 cross = np.array([[0.0, -u0[2], u0[1]], [u0[2], 0.0, -u0[0]], [-u0[1], u0[0], 0.0]])
-                jac = -np.einsum("ij,njk->nik", cross, big_m[k])
+                jac = -(cross @ big_m[k])
                 jac -= jac.mean(axis=0)
                 res = (u - u.mean(axis=0)).reshape(-1)
                 a = jac.reshape(-1, 3)
