@@ -71,6 +71,9 @@ class FilterResult:
         Orientation, unit quaternions (w, x, y, z), sensor → global frame.
     bias : (N, 3) float64
         Gyroscope-bias estimate, rad/s, sensor frame (zeros for filters without one).
+    flags : (N,) uint8
+        The per-sample diagnostics as bits, decoded on access by ``rest`` (1),
+        ``acc_rejected`` (2), ``mag_rejected`` (4) and ``gyr_missing`` (8).
     rest : (N,) bool
         Rest detected.
     acc_rejected : (N,) bool
@@ -87,12 +90,27 @@ class FilterResult:
 
     quat: F64
     bias: F64
-    rest: _B
-    acc_rejected: _B
-    mag_rejected: _B
-    gyr_missing: _B
+    flags: NDArray[np.uint8]
     gap: _B
     frame: str = "ENU"
+
+    # The flags are decoded only when asked for: with many short recordings, or one long one,
+    # four decodes per run cost more than a few percent of the filter itself.
+    @property
+    def rest(self) -> _B:
+        return (self.flags & _REST) != 0
+
+    @property
+    def acc_rejected(self) -> _B:
+        return (self.flags & _ACC) != 0
+
+    @property
+    def mag_rejected(self) -> _B:
+        return (self.flags & _MAG) != 0
+
+    @property
+    def gyr_missing(self) -> _B:
+        return (self.flags & _GYR) != 0
 
     def __len__(self) -> int:
         return len(self.quat)
@@ -361,24 +379,13 @@ class _Filter:
         return _Prepared(g, a, m, np.ascontiguousarray(d), qq, nom or 0.0, last, gap)
 
 
-#: The flag bits as a column, to decode all four in one broadcast.
-_BITS = np.array([_REST, _ACC, _MAG, _GYR], dtype=np.uint8)[:, None]
-
-
 def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str) -> FilterResult:
-    # The rows of one (4, N) array, each contiguous: one broadcast instead of four pairs of
-    # operations (for many short recordings, NumPy's per-call cost is what counts).
-    bits = (_BITS & flags) != 0
-    return FilterResult(
-        quat=quat,
-        bias=bias,
-        rest=bits[0],
-        acc_rejected=bits[1],
-        mag_rejected=bits[2],
-        gyr_missing=bits[3],
-        gap=gap,
-        frame=frame,
-    )
+    return FilterResult(quat=quat, bias=bias, flags=flags, gap=gap, frame=frame)
+
+
+def _with_bit(flags: NDArray[np.uint8], bit: int, on: _B) -> NDArray[np.uint8]:
+    """``flags`` with ``bit`` set where ``on`` and cleared elsewhere."""
+    return np.where(on, flags | bit, flags & (0xFF ^ bit)).astype(np.uint8)
 
 
 # ----- the offline (non-causal) pipeline --------------------------------------------------------
@@ -591,7 +598,9 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     else:
         detectors = _core.FilterCore("complementary", [], f.frame)
         flags_f = detectors.copy().run(p.gyr, p.acc, p.mag, p.dt, p.q0)[2]
-        fwd.rest, fwd.mag_rejected = (flags_f & _REST) != 0, (flags_f & _MAG) != 0
+        fwd.flags = _with_bit(
+            _with_bit(fwd.flags, _REST, (flags_f & _REST) != 0), _MAG, (flags_f & _MAG) != 0
+        )
     # Backward pass: step j goes from forward sample N−j to N−1−j, with the rate of interval N−j.
     back = detectors.copy()
     g = np.ascontiguousarray(-np.roll(p.gyr[::-1], 1, axis=0))
@@ -681,8 +690,7 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     q = q / np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
     fwd.quat = np.ascontiguousarray(_from_enu(q, f.frame))
     fwd.bias = np.ascontiguousarray(bias)
-    fwd.rest = rest
-    fwd.mag_rejected = mag_rej
+    fwd.flags = _with_bit(_with_bit(fwd.flags, _REST, rest), _MAG, mag_rej)
     return fwd
 
 
