@@ -18,7 +18,7 @@ interleaving the recursions of two blocks gained nothing), per sample: the magne
 ~110, rest detection and bias ~85, the gyroscope integration ~50 (one quaternion product), the
 vectorised passes ~65 (step quaternions, specific force in I, tilt, field, output), the
 accelerometer low-pass ~27, loading and checking the inputs ~30. From Python, 10⁶ samples
-take ~37.5 ms once the output memory is reused (the first calls of a process also pay for fresh
+take ~36.5 ms once the output memory is reused (the first calls of a process also pay for fresh
 pages: page faults and, with transparent huge pages on a fragmented machine, compaction).
 KalmanFilter (~1300 instructions/sample by
 callgrind, throughput-bound): the covariance prediction (~210), the quaternion step (~105), the
@@ -28,7 +28,8 @@ with the driver): the error is formed from the rows of R(q) (no rotation on the 
 quaternion products per update; mostly throughput-bound (two filters interleaved in one loop:
 ~45 ns per update against ~53 alone). For many short recordings (``run_many``) the
 per-recording cost dominates below ~1000 samples: ~3 us of argument checks, ~2.5 us in the
-core call (borrowing the inputs, three output arrays), ~3.7 us wrapping the result.
+core call (borrowing the inputs, three output arrays), ~0.5 us wrapping the result (the
+flags are decoded only on access).
 
 Usage::
 
