@@ -28,7 +28,8 @@
 use super::rest::{RestDetector, RestThresholds};
 use super::{
     ACC_REJECTED, Dt, EXP_SMALL, FieldTolerance, Filter, GYR_MISSING, Job, MAG_REJECTED, Output, REST,
-    Settings, bad, big, exp_small, field_parts, gain, initial, low_pass, push, renorm, state_len, unknown,
+    Settings, bad, big, exp_small, field_parts, gain, initial, low_pass, prefetch_rows, push, renorm,
+    state_len, unknown,
 };
 use crate::error::Result;
 use crate::orientation::{Frame, tilt_quat};
@@ -716,6 +717,7 @@ impl Complementary {
         while i < total {
             let n = (total - i).min(B);
             let rows = i..i + n;
+            prefetch_rows(job, i + B, B);
             b.ok.fill(0);
             *inf |= load(&job.gyr[rows.clone()], &mut b.gyr, &mut b.ok, GYR_OK);
             *inf |= load(&job.acc[rows.clone()], &mut b.acc, &mut b.ok, ACC_OK);
