@@ -13,12 +13,14 @@ them the work that needs only their results (step quaternions, the specific forc
 inertial frame, the tilt, the field in the frame of q6 with its norm and dip, the output) runs over
 the block and vectorises; the driver is compiled a second time for AVX2 and picked at run time
 (bit-identical). With a fixed period the gains are constants of the run, not per-sample
-values. By callgrind (~405 instructions/sample for the whole driver; throughput-bound:
+values. Every driver prefetches its input rows a block ahead: this machine's hardware
+prefetcher does not keep up with three input streams (CF 38.7 → 36.2, Mahony 61.5 → 57.2 ns/sample
+in the Rust driver). By callgrind (~405 instructions/sample for the whole driver; throughput-bound:
 interleaving the recursions of two blocks gained nothing), per sample: the magnetic-disturbance logic
 ~110, rest detection and bias ~85, the gyroscope integration ~50 (one quaternion product), the
 vectorised passes ~65 (step quaternions, specific force in I, tilt, field, output), the
 accelerometer low-pass ~27, loading and checking the inputs ~30. From Python, 10⁶ samples
-take ~36.5 ms once the output memory is reused (the first calls of a process also pay for fresh
+take ~36 ms once the output memory is reused (the first calls of a process also pay for fresh
 pages: page faults and, with transparent huge pages on a fragmented machine, compaction).
 KalmanFilter (~1300 instructions/sample by
 callgrind, throughput-bound): the covariance prediction (~210), the quaternion step (~105), the
