@@ -2,14 +2,15 @@
 //! complementary filters on the special orthogonal group", IEEE TAC 53(5), 2008): a PI
 //! controller on the measurement error `e = â × v̂ + m̂ × ŵ`, where `v̂ = q* ⊗ ẑ ⊗ q` and
 //! `ŵ = q* ⊗ b ⊗ q` are the predicted directions of gravity and of the field (reference
-//! `b = (0, |h_xy|, h_z)` from `h = q ⊗ m̂ ⊗ q*`, north on y in ENU):
+//! `b = (0, |h_xy|, h_z)` from `h = q ⊗ m̂ ⊗ q*`, north on y in ENU; `|h_xy|` is taken from the
+//! previous update, which keeps its square root off the dependency chain):
 //! `ω_c = ω + k_p e + ∫k_i e dt`, discretised as a prediction `q⁻ = q ⊗ exp((ω + ∫k_i e) dt)`,
 //! the error `e` evaluated at `q⁻`, then `q = q⁻ ⊗ exp(k_p e dt)`. The integral is minus the
 //! bias estimate.
 
 use super::{
-    ACC_REJECTED, Filter, Job, MAG_REJECTED, Output, Settings, bad, begin, exp_step, exp_tiny, mul_renorm,
-    quat_state, read_quat_state, run_rows_blocked, unknown,
+    ACC_REJECTED, Filter, Job, MAG_REJECTED, Output, Settings, bad, begin, exp_tiny, mul_renorm, quat_state,
+    read_quat_state, run_rows_blocked, unknown,
 };
 use crate::error::Result;
 use crate::orientation::Frame;
@@ -27,6 +28,8 @@ pub struct Mahony {
     pub ki: f64,
     q: Quaternion<f64>,
     integral: Vector3<f64>,
+    /// `|h_xy|` of the previous update (0 before the first field reading).
+    h_xy: f64,
     initialised: bool,
 }
 
@@ -37,6 +40,7 @@ impl Default for Mahony {
             ki: 0.001,
             q: Quaternion::identity(),
             integral: Vector3::zeros(),
+            h_xy: 0.0,
             initialised: false,
         }
     }
@@ -54,6 +58,13 @@ impl Settings for Mahony {
         }
         Ok(())
     }
+}
+
+/// `|(hx, hy)|` for the first field reading of [`Mahony`] (kept out of line: see its use).
+#[cold]
+#[inline(never)]
+fn horizontal(hx: f64, hy: f64) -> f64 {
+    (hx * hx + hy * hy).sqrt()
 }
 
 impl Filter for Mahony {
@@ -75,7 +86,7 @@ impl Filter for Mahony {
         // code does, lags by one sample: an error of ω·dt under rotation). A product of unit
         // quaternions is unit to rounding: one renormalisation, by the Newton factor of the
         // previous estimate (`mul_renorm`: off the dependency chain), covers both steps.
-        let pred = mul_renorm(self.q, exp_step(&((gyr + self.integral) * dt)));
+        let pred = mul_renorm(self.q, exp_tiny(&((gyr + self.integral) * dt)));
         if an > 0.0 && an.is_finite() {
             // The rows of R(q⁻) are the reference axes seen from the sensor: v̂ is the last,
             // h = R m̂ is three dot products, and ŵ = Rᵀb = |h_xy| n̂ + h_z v̂ (n̂ the middle row),
@@ -93,7 +104,11 @@ impl Filter for Mahony {
                 Some(m) => {
                     let m = m / m.norm();
                     let (hx, hy, hz) = (east.dot(&m), north.dot(&m), up.dot(&m));
-                    let h_xy = (hx * hx + hy * hy).sqrt(); // no overflow risk: unit h
+                    // The reference's horizontal magnitude as of the previous update (it changes
+                    // only as the tilt estimate does), so the square root leaves the chain; the
+                    // first reading has no previous one (a call, so not a select on the chain).
+                    let h_xy = if self.h_xy > 0.0 { self.h_xy } else { horizontal(hx, hy) };
+                    self.h_xy = (hx * hx + hy * hy).sqrt(); // no overflow risk: unit h
                     e += m.cross(&north) * h_xy + m.cross(&up) * hz;
                 }
                 None => flags |= MAG_REJECTED,
@@ -122,12 +137,14 @@ impl Filter for Mahony {
     }
 
     fn state(&self) -> Vec<f64> {
-        quat_state(&self.q, self.integral.as_slice(), self.initialised)
+        let i = &self.integral;
+        quat_state(&self.q, &[i.x, i.y, i.z, self.h_xy], self.initialised)
     }
 
     fn set_state(&mut self, s: &[f64]) -> Result<()> {
-        let (q, integral, initialised) = read_quat_state(s, 3)?;
-        (self.q, self.integral, self.initialised) = (q, Vector3::from_column_slice(integral), initialised);
+        let (q, extra, initialised) = read_quat_state(s, 4)?;
+        (self.q, self.integral, self.initialised) = (q, Vector3::from_column_slice(&extra[..3]), initialised);
+        self.h_xy = extra[3];
         Ok(())
     }
 }
