@@ -26,9 +26,10 @@ KalmanFilter (~1300 instructions/sample by
 callgrind, throughput-bound): the covariance prediction (~210), the quaternion step (~105), the
 two covariance downdates (~150), the rest detector (~60); the attitude error is kept in the
 reference frame so the measurement Jacobians are constant. Mahony (~440 instructions per update, ~600
-with the driver): the error is formed from the rows of R(q) (no rotation on the chain); two
-quaternion products per update; mostly throughput-bound (two filters interleaved in one loop:
-~45 ns per update against ~53 alone). For many short recordings (``run_many``) the
+with the driver): the error is formed from the rows of R(q) (no rotation on the chain) and the
+field reference's horizontal magnitude is the previous update's (no square root on the chain:
+~50 → ~44 ns per update); two quaternion products per update. Its latency matters: moving the
+cross products after the square root made it slower. For many short recordings (``run_many``) the
 per-recording cost dominates below ~1000 samples: ~3 us of argument checks, ~2.5 us in the
 core call (borrowing the inputs, three output arrays), ~0.5 us wrapping the result (the
 flags are decoded only on access).
