@@ -67,7 +67,7 @@ pub trait Filter: Clone + Send + Sync {
     fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
         for i in start..job.gyr.len() {
             if i % 8 == 0 {
-                prefetch_rows(job, i + 64, 8);
+                prefetch_rows(job, i + PREFETCH_AHEAD, 8);
             }
             let dt = job.dt.at(i);
             *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
@@ -118,7 +118,7 @@ pub(crate) fn run_rows_blocked<F: Filter>(
         }
         for (k, i) in (base..end).enumerate() {
             if k % 8 == 0 {
-                prefetch_rows(job, i + BLOCK, 8);
+                prefetch_rows(job, i + PREFETCH_AHEAD, 8);
             }
             let mag = if job.mag.is_some() { Some(&mb[k]) } else { None };
             let flags = f.update(&gb[k], &ab[k], mag, job.dt.at(i));
@@ -442,6 +442,9 @@ fn rows_avx2<F: Filter>(
 ) {
     f.run_rows(job, frame, out, start, inf)
 }
+
+/// How many rows ahead the per-row drivers prefetch (as good as 128 for Mahony; 32 is worse).
+const PREFETCH_AHEAD: usize = 64;
 
 /// Asks the CPU to bring rows `from..from + count` of the job's inputs into cache ahead of use
 /// (every other row: a 64-byte line holds 2.7). On this machine the hardware prefetcher does not
