@@ -20,12 +20,16 @@ from imuflow.recording import Recording
 BIAS = np.array([0.02, -0.015, 0.012])  # rad/s: about 1°/s, a poor MEMS gyroscope
 
 
-def recording(seed: int = 0, bias: np.ndarray = BIAS, **errors: object) -> Recording:
-    motion = simulate.concatenate(
-        simulate.stationary(6.0),
-        simulate.random_motion(50.0, seed=seed, peak_rate=2.0, peak_acc=3.0),
-        simulate.stationary(6.0),
-    )
+def recording(seed: int = 0, bias: np.ndarray = BIAS, rest: bool = True, **errors: object) -> Recording:
+    """Rest, 50 s of random motion, rest; or 60 s of motion only (``rest=False``)."""
+    if rest:
+        motion = simulate.concatenate(
+            simulate.stationary(6.0),
+            simulate.random_motion(50.0, seed=seed, peak_rate=2.0, peak_acc=3.0),
+            simulate.stationary(6.0),
+        )
+    else:
+        motion = simulate.random_motion(60.0, seed=seed, peak_rate=2.0, peak_acc=3.0)
     gyr = simulate.SensorErrors.mems_gyroscope()
     gyr.bias = bias
     gyr.bias_sd = 0.0
@@ -226,12 +230,7 @@ def test_local_linear_smoothing_follows_a_trend_to_the_ends() -> None:
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_without_rest_phases_the_bias_comes_from_motion(seed: int) -> None:
-    motion = simulate.random_motion(60.0, seed=seed, peak_rate=2.0, peak_acc=3.0)
-    gyr = simulate.SensorErrors.mems_gyroscope()
-    gyr.bias, gyr.bias_sd = BIAS, 0.0
-    acc = simulate.SensorErrors.mems_accelerometer()
-    acc.bias_sd = 0.0
-    rec = simulate.simulate(motion, simulate.ImuErrors(gyr=gyr, acc=acc), seed=seed)
+    rec = recording(seed, rest=False)
     f = filters.ComplementaryFilter()
     causal = f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate)
     offline = f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
@@ -246,12 +245,7 @@ def test_without_rest_phases_the_9d_bias_is_fitted_to_the_drift(seed: int) -> No
     # scale and misalignment errors and 3 m/s² of linear acceleration it comes out within
     # 0.1°/s (measured 0.016–0.042°/s; the KalmanFilter's estimate it starts from is ~0.5°/s off
     # near the ends).
-    motion = simulate.random_motion(60.0, seed=seed, peak_rate=2.0, peak_acc=3.0)
-    gyr = simulate.SensorErrors.mems_gyroscope()
-    gyr.bias, gyr.bias_sd = BIAS, 0.0
-    acc = simulate.SensorErrors.mems_accelerometer()
-    acc.bias_sd = 0.0
-    rec = simulate.simulate(motion, simulate.ImuErrors(gyr=gyr, acc=acc), seed=seed)
+    rec = recording(seed, rest=False)
     res = filters.ComplementaryFilter().run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
     assert not res.rest.any()
     assert np.degrees(np.abs(res.bias - BIAS).max()) < 0.1
