@@ -383,6 +383,11 @@ def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str)
     return FilterResult(quat=quat, bias=bias, flags=flags, gap=gap, frame=frame)
 
 
+def _usable(x: F64) -> _B:
+    """Rows that are finite and not all zero."""
+    return np.asarray(np.isfinite(x).all(axis=1) & (x != 0).any(axis=1))
+
+
 def _with_bit(flags: NDArray[np.uint8], bit: int, on: _B) -> NDArray[np.uint8]:
     """``flags`` with ``bit`` set where ``on`` and cleared elsewhere."""
     return np.where(on, flags | bit, flags & (0xFF ^ bit)).astype(np.uint8)
@@ -415,7 +420,7 @@ _DRIFT_WINDOW = 20.0
 _DRIFT_ITERATIONS = 2
 
 
-def _bias_from_drift(p: _Prepared, t: F64, b0: F64, mag_ok: _B) -> F64:
+def _bias_from_drift(p: _Prepared, t: F64, b0: F64, acc_ok: _B, mag_ok: _B | None) -> F64:
     """A constant gyroscope bias that keeps gravity's (and the field's) direction fixed in the
     frame the bias-corrected gyroscope integrates into, fitted by Gauss–Newton from ``b0``.
 
@@ -427,6 +432,7 @@ def _bias_from_drift(p: _Prepared, t: F64, b0: F64, mag_ok: _B) -> F64:
     sees every axis the sensor tilts; the field (undisturbed samples only) the vertical one. A
     direction that the motion leaves unobserved keeps ``b0``'s value, and of the estimates
     tried the one whose directions stay most constant is returned (never worse than ``b0``).
+    ``acc_ok`` and ``mag_ok`` mark the usable readings (``mag_ok`` ``None``: no field).
     """
     from imuflow.rotation import to_matrix
 
@@ -439,11 +445,9 @@ def _bias_from_drift(p: _Prepared, t: F64, b0: F64, mag_ok: _B) -> F64:
         return np.asarray(b0, np.float64)
     gyr = p.gyr.copy()
     gyr[~g_ok] = np.stack([np.interp(t[~g_ok], t[g_ok], p.gyr[g_ok, k]) for k in range(3)], axis=1)
-    acc_ok = np.isfinite(p.acc).all(axis=1) & (np.einsum("ij,ij->i", p.acc, p.acc) > 0)
     rows = [(p.acc, acc_ok)]
-    if p.mag is not None:
-        ok = mag_ok & np.isfinite(p.mag).all(axis=1) & (np.einsum("ij,ij->i", p.mag, p.mag) > 0)
-        rows.append((p.mag, ok))
+    if p.mag is not None and mag_ok is not None:
+        rows.append((p.mag, mag_ok))
     edges = np.searchsorted(t, np.arange(0.0, t[-1] + _DRIFT_WINDOW, _DRIFT_WINDOW))
     edges = np.unique(np.append(edges, len(t)))
 
@@ -611,6 +615,7 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     rest = fwd.rest | ((flags_b & _REST) != 0)
     # Sample times (s) from the first sample.
     t = np.asarray(np.arange(n) * float(p.dt[0]) if len(p.dt) == 1 else np.cumsum(p.dt) - p.dt[0], np.float64)
+    acc_ok = _usable(p.acc)
     # Gyroscope bias: the mean reading of every rest phase, interpolated linearly over time.
     centres, means = [], []
     for s, e in _runs(rest):
@@ -641,14 +646,13 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
             # misalignment errors bias that fit on short recordings; the KalmanFilter's
             # time-varying estimate stays.)
             undisturbed = ~(fwd.mag_rejected | ((flags_b & _MAG) != 0))
-            b = _bias_from_drift(p, t, np.nanmean(b0, axis=0), undisturbed)
+            b = _bias_from_drift(p, t, np.nanmean(b0, axis=0), acc_ok, _usable(p.mag) & undisturbed)
             bias = np.broadcast_to(b, (n, 3)).copy()
     # Strapdown integration with that bias, into an almost-inertial frame.
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
     gyro = _core.FilterCore("gyro", [], "ENU")
     q3, _, _ = gyro.run(np.ascontiguousarray(p.gyr - bias), p.acc, None, p.dt, q0)
     # Tilt: the specific force in that frame, smoothed (zero phase), made vertical.
-    acc_ok = np.isfinite(p.acc).all(axis=1) & (p.acc != 0).any(axis=1)
     acc_i = rotate(q3, np.where(acc_ok[:, None], p.acc, 0.0))
     acc_s = _smooth(acc_i, acc_ok.astype(float), t, o.tau_acc, o.order, o.degree)
     bad = ~np.isfinite(acc_s).all(axis=1)
