@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from scipy.spatial.transform import Rotation as R
@@ -203,6 +203,8 @@ def test_rotvec_matches_scipy(v):
 
 
 @given(quats())
+# A vector part whose squares are subnormal: the axis must still be a unit vector.
+@example(np.array([[1.0, 3e-160, 3e-160, 3e-160]]))
 def test_axis_angle_round_trip(q):
     axis, angle = rot.to_axis_angle(q)
     np.testing.assert_allclose(np.linalg.norm(axis, axis=1), 1.0, atol=TOL)

@@ -32,6 +32,18 @@ pub fn unit(q: &Quaternion<f64>) -> Quaternion<f64> {
     if n > 0.0 { q / n } else { Quaternion::new(f64::NAN, f64::NAN, f64::NAN, f64::NAN) }
 }
 
+/// `v`'s direction and length, without the underflow or overflow of squaring its components
+/// (a vector part of 1e-160 has a subnormal square); `None` for the zero vector.
+pub fn direction(v: &Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
+    let m = v.amax();
+    if m == 0.0 {
+        return None;
+    }
+    let w = v / m;
+    let n = w.norm();
+    Some((w / n, n * m))
+}
+
 /// Rotates `v` by the unit quaternion `q`: `q ⊗ v ⊗ q*` (seed eq. 11), without forming products.
 #[inline]
 pub fn rotate_vec(q: &Quaternion<f64>, v: &Vector3<f64>) -> Vector3<f64> {

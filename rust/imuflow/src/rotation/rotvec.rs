@@ -1,7 +1,9 @@
 //! Rotation vectors (axis × angle, rad) and axis–angle pairs (seed eq. 10:
 //! `q = (cos(α/2), sin(α/2)·n)`), through the exponential and logarithm maps.
 
-use super::quaternion::{Quat, Vec3, exp_rotvec, from_axis_angle_unit, log_rotvec, quat, row, unit};
+use super::quaternion::{
+    Quat, Vec3, direction, exp_rotvec, from_axis_angle_unit, log_rotvec, quat, row, unit,
+};
 use crate::batch::{Input, at, map_rows, never_invalid};
 use crate::error::{Error, Result};
 use nalgebra::Vector3;
@@ -25,10 +27,9 @@ pub fn from_axis_angle(axis: &[Vec3], angle: &[f64]) -> Result<Vec<Quat>> {
     let inp = [Input::new("axis", axis), Input::scalars("angle", angle)];
     map_rows(
         &inp,
-        |i| {
-            let n = Vector3::from(at(axis, i));
-            let len = n.norm();
-            if len == 0.0 { [f64::NAN; 4] } else { row(&from_axis_angle_unit(&(n / len), at(angle, i))) }
+        |i| match direction(&Vector3::from(at(axis, i))) {
+            Some((n, _)) => row(&from_axis_angle_unit(&n, at(angle, i))),
+            None => [f64::NAN; 4],
         },
         |i| Error::ZeroNorm { arg: "axis", row: if axis.len() == 1 { 0 } else { i } },
     )
@@ -43,8 +44,10 @@ pub fn to_axis_angle(q: &[Quat]) -> Result<(Vec<Vec3>, Vec<f64>)> {
             let u = unit(&quat(&q[i]));
             // From the quaternion itself (not |rotvec|), so the angle never exceeds π by rounding.
             let u = if u.w < 0.0 { -u } else { u };
-            let s = u.imag().norm();
-            if s > 0.0 { [u.i / s, u.j / s, u.k / s, 2.0 * s.atan2(u.w)] } else { [1.0, 0.0, 0.0, 0.0] }
+            match direction(&u.imag()) {
+                Some((n, s)) => [n.x, n.y, n.z, 2.0 * s.atan2(u.w)],
+                None => [1.0, 0.0, 0.0, 0.0],
+            }
         },
         |row| Error::ZeroNorm { arg: "q", row },
     )?;
@@ -63,6 +66,20 @@ mod tests {
         let (axis, angle) = to_axis_angle(&[q]).unwrap();
         assert!((angle[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
         assert!((axis[0][2] - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn tiny_and_huge_axes_keep_their_direction() {
+        // Squares of these components underflow or overflow; the direction must not.
+        let t = 3e-160;
+        let (axis, angle) = to_axis_angle(&[[1.0, t, t, t]]).unwrap();
+        let third = 1.0 / 3f64.sqrt();
+        assert!(axis[0].iter().all(|a| (a - third).abs() < 1e-15), "{axis:?}");
+        assert!((angle[0] - 2.0 * 3f64.sqrt() * t).abs() < 1e-15 * t);
+        for s in [1e-170, 1e170] {
+            let q = from_axis_angle(&[[0.0, s, 0.0]], &[1.0]).unwrap()[0];
+            assert!((q[0] - 0.5f64.cos()).abs() < 1e-15 && (q[2] - 0.5f64.sin()).abs() < 1e-15, "{q:?}");
+        }
     }
 
     #[test]
