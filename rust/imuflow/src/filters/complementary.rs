@@ -717,7 +717,7 @@ impl Complementary {
         while i < total {
             let n = (total - i).min(B);
             let rows = i..i + n;
-            prefetch_rows(job, i + B, B);
+            prefetch_rows(job, out, i + B, B);
             b.ok.fill(0);
             *inf |= load(&job.gyr[rows.clone()], &mut b.gyr, &mut b.ok, GYR_OK);
             *inf |= load(&job.acc[rows.clone()], &mut b.acc, &mut b.ok, ACC_OK);

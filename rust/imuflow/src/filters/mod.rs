@@ -67,7 +67,7 @@ pub trait Filter: Clone + Send + Sync {
     fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
         for i in start..job.gyr.len() {
             if i % 8 == 0 {
-                prefetch_rows(job, i + PREFETCH_AHEAD, 8);
+                prefetch_rows(job, out, i + PREFETCH_AHEAD, 8);
             }
             let dt = job.dt.at(i);
             *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
@@ -118,7 +118,7 @@ pub(crate) fn run_rows_blocked<F: Filter>(
         }
         for (k, i) in (base..end).enumerate() {
             if k % 8 == 0 {
-                prefetch_rows(job, i + PREFETCH_AHEAD, 8);
+                prefetch_rows(job, out, i + PREFETCH_AHEAD, 8);
             }
             let mag = if job.mag.is_some() { Some(&mb[k]) } else { None };
             let flags = f.update(&gb[k], &ab[k], mag, job.dt.at(i));
@@ -446,32 +446,49 @@ fn rows_avx2<F: Filter>(
 /// How many rows ahead the per-row drivers prefetch (as good as 128 for Mahony; 32 is worse).
 const PREFETCH_AHEAD: usize = 64;
 
-/// Asks the CPU to bring rows `from..from + count` of the job's inputs into cache ahead of use
-/// (every other row: a 64-byte line holds 2.7). On this machine the hardware prefetcher does not
-/// keep up with the filters' input streams: prefetching a block ahead took the Mahony driver from
-/// 61.7 to 56.8 ns/sample and the ComplementaryFilter's from 39.4 to 36.5 (filter_speed `run:`
-/// lines). A hint only: it changes no result.
+/// Asks the CPU to bring rows `from..from + count` of the job's inputs and of `out` (rows not
+/// written yet: the vectors hold the capacity for all rows) into cache ahead of use, every other
+/// row (a 64-byte line holds 2–2.7). On this machine the hardware prefetcher keeps up neither
+/// with the filters' three input streams nor with their output stores. Prefetching the inputs a
+/// block ahead took the Mahony driver from 61.7 to 56.8 ns/sample and the ComplementaryFilter's
+/// from 39.4 to 36.5 (filter_speed `run:` lines); the outputs as well took the
+/// ComplementaryFilter from 36–38 to 33.4–34.5 ns/sample from Python. A hint only: it changes no
+/// result.
 #[inline(always)]
-pub(crate) fn prefetch_rows(job: &Job<'_>, from: usize, count: usize) {
+pub(crate) fn prefetch_rows(job: &Job<'_>, out: &Output, from: usize, count: usize) {
     for a in [job.gyr, job.acc].into_iter().chain(job.mag) {
         for r in a.iter().skip(from).take(count).step_by(2) {
-            prefetch(r);
+            prefetch(r.as_ptr().cast());
         }
+    }
+    prefetch_spare(&out.quat, from, count, 2);
+    prefetch_spare(&out.bias, from, count, 2);
+    prefetch_spare(&out.flags, from, count, 64);
+}
+
+/// Prefetches elements `from..from + count` of `v`'s allocation that lie past its length and
+/// within its capacity, every `step`-th one.
+#[inline(always)]
+fn prefetch_spare<T>(v: &Vec<T>, from: usize, count: usize, step: usize) {
+    let end = (from + count).min(v.capacity());
+    for k in (from.max(v.len())..end).step_by(step) {
+        // In the allocation, so the offset is in bounds; nothing is read through it.
+        prefetch(v.as_ptr().wrapping_add(k).cast());
     }
 }
 
 #[inline(always)]
 #[allow(unsafe_code)] // One intrinsic call; see the SAFETY note.
-fn prefetch(row: &Vec3) {
+fn prefetch(p: *const i8) {
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch never faults and reads nothing architecturally (here from a valid
-    // reference anyway); SSE, which provides it, is part of every x86-64 CPU.
+    // SAFETY: a prefetch never faults and reads nothing architecturally (the callers pass
+    // addresses in their allocations anyway); SSE, which provides it, is part of every x86-64 CPU.
     unsafe {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        _mm_prefetch::<_MM_HINT_T0>(row.as_ptr().cast());
+        _mm_prefetch::<_MM_HINT_T0>(p);
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = row;
+    let _ = p;
 }
 
 /// Whether a row holds an infinite value.
