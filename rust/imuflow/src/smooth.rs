@@ -31,108 +31,175 @@ pub fn smooth(
     order: usize,
     degree: usize,
 ) -> Result<Vec<f64>> {
-    let n = w.len();
-    if cols == 0 {
-        return Err(Error::Value { arg: "x", msg: "expected at least one column.".into() });
-    }
-    if !x.len().is_multiple_of(cols) || x.len() / cols != n {
-        return Err(Error::Length { args: ("x", "w"), got: (x.len() / cols, n) });
-    }
-    if t.len() != n {
-        return Err(Error::Length { args: ("t", "w"), got: (t.len(), n) });
-    }
-    if !(tau > 0.0 && tau.is_finite()) {
-        return Err(Error::Value { arg: "tau", msg: format!("expected a finite value > 0, got {tau}.") });
-    }
-    if !(1..=3).contains(&order) {
-        return Err(Error::Value { arg: "order", msg: format!("expected 1, 2 or 3, got {order}.") });
-    }
-    if degree > 1 {
-        return Err(Error::Value { arg: "degree", msg: format!("expected 0 or 1, got {degree}.") });
-    }
-    if let Some(row) = w.iter().position(|&v| !(v >= 0.0 && v.is_finite())) {
-        return Err(Error::Value {
-            arg: "w",
-            msg: format!("expected finite values ≥ 0, got {} in row {row}.", w[row]),
-        });
-    }
-    if let Some(row) = t.iter().position(|v| !v.is_finite()) {
-        return Err(Error::NonFinite { arg: "t", row });
-    }
-    if let Some(i) = t.windows(2).position(|p| p[1] < p[0]) {
-        return Err(Error::Value {
-            arg: "t",
-            msg: format!("expected non-decreasing times, row {} is earlier.", i + 1),
-        });
-    }
-    if let Some(row) =
-        x.chunks_exact(cols).zip(w).position(|(r, &wi)| wi > 0.0 && !r.iter().all(|v| v.is_finite()))
-    {
-        return Err(Error::NonFinite { arg: "x", row });
-    }
-    if n == 0 {
-        return Ok(vec![]);
-    }
+    Smoother::new(t, tau, order, degree)?.smooth(x, cols, w)
+}
 
-    // Channels per sample, about its own time: [S0, T0 (cols)] and for a line [S1, S2, T1 (cols)];
-    // a sample alone has S1 = S2 = T1 = 0.
-    let k = cols;
-    let m = if degree == 1 { 2 * k + 3 } else { k + 1 };
-    let mut mom = vec![0.0; n * m];
-    for (i, row) in mom.chunks_exact_mut(m).enumerate() {
-        let wi = w[i];
-        if wi > 0.0 {
-            row[0] = wi;
-            for j in 0..k {
-                row[1 + j] = wi * x[i * k + j];
+/// [`smooth`] for one set of sample times and settings, called any number of times: the
+/// intervals' decays are computed once and the work buffers are reused (the offline heading
+/// smooths the same times five times).
+pub struct Smoother {
+    order: usize,
+    lines: bool,
+    /// Each interval's length in units of τ and its decay: index i links samples i − 1 and i.
+    d: Vec<f64>,
+    decay: Vec<f64>,
+    /// The moments, and the forward recursion's sums (N × channels).
+    mom: Vec<f64>,
+    fwd: Vec<f64>,
+}
+
+impl Smoother {
+    /// Checks the times and settings (see [`smooth`]).
+    pub fn new(t: &[f64], tau: f64, order: usize, degree: usize) -> Result<Self> {
+        if !(tau > 0.0 && tau.is_finite()) {
+            return Err(Error::Value { arg: "tau", msg: format!("expected a finite value > 0, got {tau}.") });
+        }
+        if !(1..=3).contains(&order) {
+            return Err(Error::Value { arg: "order", msg: format!("expected 1, 2 or 3, got {order}.") });
+        }
+        if degree > 1 {
+            return Err(Error::Value { arg: "degree", msg: format!("expected 0 or 1, got {degree}.") });
+        }
+        if let Some(row) = t.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite { arg: "t", row });
+        }
+        if let Some(i) = t.windows(2).position(|p| p[1] < p[0]) {
+            return Err(Error::Value {
+                arg: "t",
+                msg: format!("expected non-decreasing times, row {} is earlier.", i + 1),
+            });
+        }
+        let d: Vec<f64> = (0..t.len()).map(|i| if i == 0 { 0.0 } else { (t[i] - t[i - 1]) / tau }).collect();
+        // The series for every interval (a loop that vectorises), then the rare long ones exactly.
+        let mut decay: Vec<f64> = d.iter().map(|&v| exp_neg_short(v)).collect();
+        for (e, &v) in decay.iter_mut().zip(&d) {
+            if v >= SHORT {
+                *e = (-v).exp();
             }
         }
+        Ok(Smoother { order, lines: degree == 1, d, decay, mom: Vec::new(), fwd: Vec::new() })
     }
 
-    // Each interval's decay and length in units of τ, shared by all passes: index i links
-    // samples i − 1 and i.
-    let d: Vec<f64> = (0..n).map(|i| if i == 0 { 0.0 } else { (t[i] - t[i - 1]) / tau }).collect();
-    let decay: Vec<f64> = d.iter().map(|v| (-v).exp()).collect();
-    let mut fwd = vec![0.0; n * m];
-    let mut after = vec![0.0; m];
-    // The usual widths compiled with constant channel counts (the loops unroll); 0 = any width.
-    let pass = match (k, degree == 1) {
-        (1, false) => two_sided::<1, false>,
-        (2, false) => two_sided::<2, false>,
-        (3, false) => two_sided::<3, false>,
-        (_, false) => two_sided::<0, false>,
-        (1, true) => two_sided::<1, true>,
-        (2, true) => two_sided::<2, true>,
-        (3, true) => two_sided::<3, true>,
-        (_, true) => two_sided::<0, true>,
-    };
-    for _ in 0..order {
-        pass(&mut mom, &mut fwd, &mut after, &decay, &d, k);
-    }
-
-    let mut out = vec![0.0; n * k];
-    for (row, o) in mom.chunks_exact(m).zip(out.chunks_exact_mut(k)) {
-        let s0 = row[0];
-        let t0 = &row[1..1 + k];
-        if s0 <= 0.0 {
-            o.fill(f64::NAN);
-            continue;
+    /// Smooths `x` (as many rows as there are times, `cols` values each) with weights `w`.
+    pub fn smooth(&mut self, x: &[f64], cols: usize, w: &[f64]) -> Result<Vec<f64>> {
+        let n = self.d.len();
+        if cols == 0 {
+            return Err(Error::Value { arg: "x", msg: "expected at least one column.".into() });
         }
-        if degree == 0 {
-            for j in 0..k {
-                o[j] = t0[j] / s0;
+        if w.len() != n {
+            return Err(Error::Length { args: ("t", "w"), got: (n, w.len()) });
+        }
+        if !x.len().is_multiple_of(cols) || x.len() / cols != n {
+            return Err(Error::Length { args: ("x", "w"), got: (x.len() / cols, n) });
+        }
+        // Branch-free scans first (they vectorise); the offending row only when there is one.
+        let good_w = |v: f64| v >= 0.0 && v.is_finite();
+        if !w.iter().fold(true, |ok, &v| ok & good_w(v))
+            && let Some(row) = w.iter().position(|&v| !good_w(v))
+        {
+            return Err(Error::Value {
+                arg: "w",
+                msg: format!("expected finite values ≥ 0, got {} in row {row}.", w[row]),
+            });
+        }
+        let good_x = |r: &[f64], wi: f64| wi <= 0.0 || r.iter().fold(true, |ok, v| ok & v.is_finite());
+        if !x.chunks_exact(cols).zip(w).fold(true, |ok, (r, &wi)| ok & good_x(r, wi))
+            && let Some(row) = x.chunks_exact(cols).zip(w).position(|(r, &wi)| !good_x(r, wi))
+        {
+            return Err(Error::NonFinite { arg: "x", row });
+        }
+        if n == 0 {
+            return Ok(vec![]);
+        }
+        if cols > MAX_COLS {
+            // The columns are independent given the weights: smooth them a few at a time.
+            let mut out = vec![0.0; x.len()];
+            for first in (0..cols).step_by(MAX_COLS) {
+                let g = (cols - first).min(MAX_COLS);
+                let part: Vec<f64> =
+                    x.chunks_exact(cols).flat_map(|r| &r[first..first + g]).copied().collect();
+                let y = self.smooth(&part, g, w)?;
+                for (o, yr) in out.chunks_exact_mut(cols).zip(y.chunks_exact(g)) {
+                    o[first..first + g].copy_from_slice(yr);
+                }
             }
-            continue;
+            return Ok(out);
         }
-        let (s1, s2, t1) = (row[1 + k], row[2 + k], &row[3 + k..]);
-        let det = s0 * s2 - s1 * s1;
-        let ok = det > 1e-9 * s0 * s2.max(1e-300 * s0);
-        for j in 0..k {
-            // Too little spread in time for a slope (a lone sample): the weighted mean.
-            o[j] = if ok { (s2 * t0[j] - s1 * t1[j]) / det } else { t0[j] / s0 };
-        }
+        // Compiled for each width with constant channel counts (the loops unroll).
+        let kernel = match (cols, self.lines) {
+            (1, false) => Self::fit::<1, false>,
+            (2, false) => Self::fit::<2, false>,
+            (_, false) => Self::fit::<3, false>,
+            (1, true) => Self::fit::<1, true>,
+            (2, true) => Self::fit::<2, true>,
+            (_, true) => Self::fit::<3, true>,
+        };
+        Ok(kernel(self, x, w))
     }
-    Ok(out)
+
+    /// [`Smoother::smooth`] after its checks, for `K` columns, with local lines if `LINES`.
+    fn fit<const K: usize, const LINES: bool>(&mut self, x: &[f64], w: &[f64]) -> Vec<f64> {
+        let k = K;
+        let n = w.len();
+        // Channels per sample, about its own time: [S0, T0 (k)] and for a line [S1, S2, T1 (k)];
+        // a sample alone has S1 = S2 = T1 = 0.
+        let m = if LINES { 2 * k + 3 } else { k + 1 };
+        // The buffers are appended to, row by row, never zeroed first: they are many MB, and
+        // writing them twice cost as much as a pass of the recursions.
+        let mom = &mut self.mom;
+        mom.clear();
+        for (&wi, xi) in w.iter().zip(x.chunks_exact(k)) {
+            let mut row = [0.0; 2 * MAX_COLS + 3];
+            if wi > 0.0 {
+                row[0] = wi;
+                for j in 0..k {
+                    row[1 + j] = wi * xi[j];
+                }
+            }
+            mom.extend_from_slice(&row[..m]);
+        }
+        for _ in 0..self.order {
+            two_sided::<K, LINES>(mom, &mut self.fwd, &self.decay, &self.d);
+        }
+
+        let mut out = Vec::with_capacity(n * k);
+        for row in mom.chunks_exact(m) {
+            let (s0, t0) = (row[0], &row[1..1 + k]);
+            let mut o = [f64::NAN; MAX_COLS];
+            if s0 > 0.0 && !LINES {
+                for j in 0..k {
+                    o[j] = t0[j] / s0;
+                }
+            } else if s0 > 0.0 {
+                let (s1, s2, t1) = (row[1 + k], row[2 + k], &row[3 + k..]);
+                let det = s0 * s2 - s1 * s1;
+                let ok = det > 1e-9 * s0 * s2.max(1e-300 * s0);
+                for j in 0..k {
+                    // Too little spread in time for a slope (a lone sample): the weighted mean.
+                    o[j] = if ok { (s2 * t0[j] - s1 * t1[j]) / det } else { t0[j] / s0 };
+                }
+            }
+            out.extend_from_slice(&o[..k]);
+        }
+        out
+    }
+}
+
+/// Intervals (units of τ) below which [`exp_neg_short`] is exact to rounding.
+const SHORT: f64 = 1.0 / 64.0;
+
+/// `exp(−d)` for `0 ≤ d < SHORT` by its Taylor series to d⁷, whose truncation error (< 1e-19
+/// relative) is far below rounding. At the usual sampling rates every interval is short, and
+/// the series is ~5× faster than `exp`.
+#[inline]
+fn exp_neg_short(d: f64) -> f64 {
+    let c = [1.0, 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0, 1.0 / 720.0, 1.0 / 5040.0];
+    let mut p = 0.0;
+    for ck in c.iter().rev() {
+        p = ck - d * p;
+    }
+    // p = 1 − d/2 + d²/6 − …, so exp(−d) = 1 − d·p.
+    1.0 - d * p
 }
 
 /// Moves the origin of the moments in `row` (layout as in [`smooth`]) later by `d` (units of τ).
@@ -146,49 +213,44 @@ fn shift(row: &mut [f64], k: usize, d: f64) {
     }
 }
 
+/// Most columns smoothed at once: the channels of a row (2·3 + 3) then fit in registers.
+const MAX_COLS: usize = 3;
+
 /// `Σ_k exp(−|t_n − t_k|/τ)·v_k` in place for the rows of `v` (N × m), each moved to the time of
 /// sample n when `LINES`: the forward recursion into `fwd`, then the backward one, which adds
-/// the terms after each sample (so the sample counts once). `K` is the number of columns, or 0
-/// to take it from `k`.
-fn two_sided<const K: usize, const LINES: bool>(
-    v: &mut [f64],
-    fwd: &mut [f64],
-    after: &mut [f64],
-    decay: &[f64],
-    d: &[f64],
-    k: usize,
-) {
-    let k = if K == 0 { k } else { K };
-    let m = if LINES { 2 * k + 3 } else { k + 1 };
-    let n = decay.len();
-    let after = &mut after[..m];
-    fwd[..m].copy_from_slice(&v[..m]);
-    for i in 1..n {
-        let (prev, cur) = fwd[(i - 1) * m..(i + 1) * m].split_at_mut(m);
-        cur.copy_from_slice(prev);
+/// the terms after each sample (so the sample counts once). `K` is the number of columns. The
+/// running sums are locals, so each recursion's chain stays in registers. (Running the two
+/// recursions in one loop, from either end, to overlap their chains was slower: the loops are
+/// bound by memory traffic, which that adds.)
+#[inline(never)]
+fn two_sided<const K: usize, const LINES: bool>(v: &mut [f64], fwd: &mut Vec<f64>, decay: &[f64], d: &[f64]) {
+    let m = if LINES { 2 * K + 3 } else { K + 1 };
+    let mut sum = [0.0; 2 * MAX_COLS + 3];
+    let sum = &mut sum[..m];
+    // From zero: at the first sample d = 0 and the decay is 1, so the sum starts as its row.
+    fwd.clear();
+    for (row, (&a, &di)) in v.chunks_exact(m).zip(decay.iter().zip(d)) {
         if LINES {
-            shift(cur, k, d[i]);
+            shift(sum, K, di);
         }
-        let a = decay[i];
-        for (c, x) in cur.iter_mut().zip(&v[i * m..(i + 1) * m]) {
+        for (c, x) in sum.iter_mut().zip(row) {
             *c = a * *c + x;
         }
+        fwd.extend_from_slice(sum);
     }
-    // `after` holds the sum over the samples after i, about t_i, as the loop reaches i.
-    after.fill(0.0);
-    for i in (0..n).rev() {
-        let row = &mut v[i * m..(i + 1) * m];
-        let f = &fwd[i * m..(i + 1) * m];
+    // Now the sum over the samples after i, about t_i, as the loop reaches i.
+    sum.fill(0.0);
+    for ((row, f), (&a, &di)) in v.chunks_exact_mut(m).zip(fwd.chunks_exact(m)).zip(decay.iter().zip(d)).rev()
+    {
         for j in 0..m {
-            let later = after[j];
-            after[j] = later + row[j];
+            let later = sum[j];
+            sum[j] = later + row[j];
             row[j] = f[j] + later;
         }
         if LINES {
-            shift(after, k, -d[i]);
+            shift(sum, K, -di);
         }
-        let a = decay[i];
-        after.iter_mut().for_each(|v| *v *= a);
+        sum.iter_mut().for_each(|v| *v *= a);
     }
 }
 
@@ -327,6 +389,15 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_short_exponential_is_exact_to_rounding() {
+        for i in 0..=1000 {
+            let d = SHORT * f64::from(i) / 1000.0;
+            let (a, b) = (exp_neg_short(d), (-d).exp());
+            assert!((a - b).abs() <= 2.0 * f64::EPSILON * b, "{d}: {a} vs {b}");
         }
     }
 
