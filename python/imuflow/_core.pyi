@@ -117,3 +117,25 @@ class FilterCore:
 def filt_run_many(
     core: FilterCore, jobs: list[tuple[_F, _F, _F | None, _F, _F | None]]
 ) -> list[tuple[_F, _F, NDArray[np.uint8]] | ImuflowError]: ...
+
+# offline
+def offline_orientation(
+    gyr: _F,
+    acc: _F,
+    mag: _F | None,
+    dt: _F,
+    t: _F,
+    bias: _F,
+    acc_ok: NDArray[np.bool_],
+    disturbed: NDArray[np.bool_],
+    settings: tuple[float, float, int, int, float, int, float],
+) -> tuple[_F, NDArray[np.bool_]]: ...
+def bias_from_drift(
+    gyr: _F,
+    t: _F,
+    dt: _F,
+    refs: list[tuple[_F, NDArray[np.bool_]]],
+    b0: tuple[float, float, float],
+    window: float,
+    iterations: int,
+) -> list[float]: ...

@@ -38,7 +38,6 @@ The state can be read (``f.state``), saved (it pickles) and restored (``f.state 
 from __future__ import annotations
 
 import copy
-import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -422,74 +421,15 @@ _DRIFT_ITERATIONS = 2
 
 def _bias_from_drift(p: _Prepared, t: F64, b0: F64, acc_ok: _B, mag_ok: _B | None) -> F64:
     """A constant gyroscope bias that keeps gravity's (and the field's) direction fixed in the
-    frame the bias-corrected gyroscope integrates into, fitted by Gauss–Newton from ``b0``.
-
-    A residual bias ``δb`` turns that frame by ``θ(t) ≈ M(t) δb`` with ``M(t) = ∫ R(s) ds``
-    (``R`` sensor → frame), so a fixed direction ``u₀`` is seen as
-    ``u(t) ≈ u₀ − [u₀]× M(t) δb``. In windows of ``_DRIFT_WINDOW`` seconds (where the turn stays
-    small) the unknown ``u₀`` of each window is eliminated by centring, and one ``δb`` is fitted
-    to all windows; linear accelerations and noise average out over the recording. Gravity
-    sees every axis the sensor tilts; the field (undisturbed samples only) the vertical one. A
-    direction that the motion leaves unobserved keeps ``b0``'s value, and of the estimates
-    tried the one whose directions stay most constant is returned (never worse than ``b0``).
-    ``acc_ok`` and ``mag_ok`` mark the usable readings (``mag_ok`` ``None``: no field).
-    """
-    from imuflow.rotation import to_matrix
-
-    gyro = _core.FilterCore("gyro", [], "ENU")
-    dt = np.broadcast_to(p.dt, t.shape)
-    start = np.array([1.0, 0.0, 0.0, 0.0])
-    # Missing gyroscope rows interpolated: a held orientation would jump, which no bias explains.
-    g_ok = np.isfinite(p.gyr).all(axis=1)
-    if not g_ok.any():
-        return np.asarray(b0, np.float64)
-    gyr = p.gyr.copy()
-    gyr[~g_ok] = np.stack([np.interp(t[~g_ok], t[g_ok], p.gyr[g_ok, k]) for k in range(3)], axis=1)
-    rows = [(p.acc, acc_ok)]
+    frame the bias-corrected gyroscope integrates into, fitted by Gauss–Newton from ``b0``
+    (the core's ``drift`` module says how). ``acc_ok`` and ``mag_ok`` mark the usable readings
+    (``mag_ok`` ``None``: no field)."""
+    refs = [(p.acc, acc_ok)]
     if p.mag is not None and mag_ok is not None:
-        rows.append((p.mag, mag_ok))
-    edges = np.searchsorted(t, np.arange(0.0, t[-1] + _DRIFT_WINDOW, _DRIFT_WINDOW))
-    edges = np.unique(np.append(edges, len(t)))
-
-    def normal_equations(b: F64) -> tuple[F64, F64, float]:
-        q, _, _ = gyro.copy().run(np.ascontiguousarray(gyr - b), p.acc, None, p.dt, start)
-        ata, atb, cost = np.zeros((3, 3)), np.zeros(3), 0.0
-        # Window by window (memory stays small for long recordings); M's offset at the window's
-        # start cancels in the centring.
-        for s, e in itertools.pairwise(edges):
-            r = to_matrix(q[s:e])
-            big_m = np.cumsum(r * dt[s:e, None, None], axis=0)
-            for x, ok in rows:
-                k = np.flatnonzero(ok[s:e])
-                if len(k) < 2:
-                    continue
-                u = (r[k] @ x[s:e][k][:, :, None])[:, :, 0]
-                u /= np.linalg.norm(u, axis=1)[:, None]
-                u0 = u.mean(axis=0)
-                u0 /= np.linalg.norm(u0)
-                cross = np.array([[0.0, -u0[2], u0[1]], [u0[2], 0.0, -u0[0]], [-u0[1], u0[0], 0.0]])
-                jac = -(cross @ big_m[k])
-                jac -= jac.mean(axis=0)
-                res = (u - u.mean(axis=0)).reshape(-1)
-                a = jac.reshape(-1, 3)
-                ata += a.T @ a
-                atb += a.T @ res
-                cost += float(res @ res)
-        return ata, atb, cost
-
-    b = np.where(np.isfinite(b0), b0, 0.0)
-    best = (np.inf, b)
-    for it in range(_DRIFT_ITERATIONS + 1):
-        ata, atb, cost = normal_equations(b)
-        if not (np.isfinite(cost) and np.isfinite(ata).all()):
-            break
-        if cost < best[0]:
-            best = (cost, b)
-        if it == _DRIFT_ITERATIONS or np.trace(ata) == 0:
-            break
-        # The small ridge keeps unobserved directions where they are.
-        b = b + np.linalg.solve(ata + 1e-9 * np.trace(ata) * np.eye(3), atb)
-    return best[1]
+        refs.append((p.mag, mag_ok))
+    flags = [(x, np.ascontiguousarray(ok, np.bool_)) for x, ok in refs]
+    b = _core.bias_from_drift(p.gyr, t, p.dt, flags, tuple(b0), _DRIFT_WINDOW, _DRIFT_ITERATIONS)
+    return np.asarray(b, np.float64)
 
 
 def _runs(mask: _B) -> list[tuple[int, int]]:
@@ -497,18 +437,6 @@ def _runs(mask: _B) -> list[tuple[int, int]]:
     m = np.concatenate([[False], mask, [False]])
     edges = np.flatnonzero(m[1:] != m[:-1])
     return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
-
-
-def _tilt_to_vertical(v: F64) -> F64:
-    """The smallest rotations turning the directions ``v`` (N, 3) to +z (ENU up)."""
-    n = np.linalg.norm(v, axis=1)
-    u = v / np.where(n > 0, n, 1.0)[:, None]
-    q = np.stack([1.0 + u[:, 2], u[:, 1], -u[:, 0], np.zeros(len(u))], axis=1)
-    qn = np.linalg.norm(q, axis=1)
-    flip = ~(qn > 1e-9)
-    q[flip] = [0.0, 1.0, 0.0, 0.0]
-    qn[flip] = 1.0
-    return q / qn[:, None]
 
 
 def _rz(angle: F64) -> F64:
@@ -580,7 +508,7 @@ class OfflineSettings:
 
 def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     """The offline estimate of a whole recording (see :meth:`_Filter.run`, ``causal=False``)."""
-    from imuflow.rotation import multiply, rotate
+    from imuflow.rotation import multiply
 
     for name in ("tau_acc", "tau_mag", "robust_sigma"):
         v = getattr(o, name)
@@ -613,6 +541,9 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
     _, bb, flags_b = back.run(g, np.ascontiguousarray(p.acc[::-1]), m, d, None)
     bb, flags_b = -bb[::-1], flags_b[::-1]
     rest = fwd.rest | ((flags_b & _REST) != 0)
+    # Disturbed where either pass rejected the field (each detects a disturbance only some time
+    # after its onset in its own direction of time).
+    disturbed = np.ascontiguousarray(fwd.mag_rejected | ((flags_b & _MAG) != 0))
     # Sample times (s) from the first sample.
     t = np.asarray(np.arange(n) * float(p.dt[0]) if len(p.dt) == 1 else np.cumsum(p.dt) - p.dt[0], np.float64)
     acc_ok = _usable(p.acc)
@@ -645,53 +576,20 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
             # recording is far better under linear accelerations. (In 6D, gyroscope scale and
             # misalignment errors bias that fit on short recordings; the KalmanFilter's
             # time-varying estimate stays.)
-            undisturbed = ~(fwd.mag_rejected | ((flags_b & _MAG) != 0))
-            b = _bias_from_drift(p, t, np.nanmean(b0, axis=0), acc_ok, _usable(p.mag) & undisturbed)
+            b = _bias_from_drift(p, t, np.nanmean(b0, axis=0), acc_ok, _usable(p.mag) & ~disturbed)
             bias = np.broadcast_to(b, (n, 3)).copy()
-    # Strapdown integration with that bias, into an almost-inertial frame.
-    q0 = np.array([1.0, 0.0, 0.0, 0.0])
-    gyro = _core.FilterCore("gyro", [], "ENU")
-    q3, _, _ = gyro.run(np.ascontiguousarray(p.gyr - bias), p.acc, None, p.dt, q0)
-    # Tilt: the specific force in that frame, smoothed (zero phase), made vertical.
-    acc_i = rotate(q3, np.where(acc_ok[:, None], p.acc, 0.0))
-    acc_s = _smooth(acc_i, acc_ok.astype(float), t, o.tau_acc, o.order, o.degree)
-    bad = ~np.isfinite(acc_s).all(axis=1)
-    acc_s[bad] = [0.0, 0.0, 1.0]
-    q6 = multiply(_tilt_to_vertical(acc_s), q3)
-    q = q6
-    mag_rej = np.ones(n, dtype=bool)
-    if p.mag is not None:
-        mag_ok: _B = np.asarray(np.isfinite(p.mag).all(axis=1))
-        m_e = rotate(q6, np.where(mag_ok[:, None], p.mag, 0.0))
-        horiz = np.hypot(m_e[:, 0], m_e[:, 1])
-        mag_ok &= horiz > 1e-9 * np.maximum(np.sqrt(np.einsum("ij,ij->i", m_e, m_e)), 1e-300)
-        if mag_ok.any():
-            # The disagreement angle δ (field's horizontal direction from north), averaged as a
-            # unit vector (no unwrapping, so no 2π slips where the field is disturbed).
-            u = m_e[:, :2] / np.where(mag_ok, horiz, 1.0)[:, None]
-            # Disturbed where either pass rejected the field (each detects the disturbance only
-            # some time after its onset in its own direction of time).
-            disturbed = fwd.mag_rejected | ((flags_b & _MAG) != 0)
-            w = np.where(mag_ok, np.where(disturbed, o.disturbed_weight, 1.0), 0.0)
-            u_s = _smooth(u, w, t, o.tau_mag, o.order, o.degree)
-            # Iteratively reweighted (Cauchy weights on the residual angle): readings that disagree
-            # with the smoothed heading, as near a magnet the flags missed, lose their weight.
-            for _ in range(o.robust_iter):
-                r = np.arctan2(u[:, 0] * u_s[:, 1] - u[:, 1] * u_s[:, 0], np.sum(u * u_s, axis=1))
-                w2 = w / (1.0 + (np.nan_to_num(r) / o.robust_sigma) ** 2)
-                u_s = _smooth(u, w2, t, o.tau_mag, o.order, o.degree)
-            ok = np.isfinite(u_s).all(axis=1) & (np.hypot(u_s[:, 0], u_s[:, 1]) > 0)
-            delta = np.arctan2(u_s[:, 0], u_s[:, 1])
-            delta = np.interp(np.arange(n), np.flatnonzero(ok), np.unwrap(delta[ok]))
-            q = multiply(_rz(delta), q6)
-            mag_rej = ~mag_ok | disturbed
-    elif p.q0 is not None:
+    # The smoothed orientation (the core's `offline` module): tilt from the specific force in
+    # the frame the corrected gyroscope integrates into, heading from the field's direction there.
+    settings = (o.tau_acc, o.tau_mag, o.order, o.degree, o.disturbed_weight, o.robust_iter, o.robust_sigma)
+    bias = np.ascontiguousarray(np.broadcast_to(bias, (n, 3)), np.float64)
+    q, mag_rej = _core.offline_orientation(p.gyr, p.acc, p.mag, p.dt, t, bias, acc_ok, disturbed, settings)
+    if p.mag is None and p.q0 is not None:
         # 6D: the heading is free; start at q0's (q0 is in the output frame).
         c = _enu_to(f.frame)
         q0e = multiply(c * np.array([1.0, -1.0, -1.0, -1.0]), p.q0 / np.linalg.norm(p.q0))
         rel = multiply(q0e, q[0] * np.array([1.0, -1.0, -1.0, -1.0]))
         q = multiply(_rz(np.full(n, 2.0 * np.arctan2(rel[3], rel[0]))), q)
-    q = q / np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
+        q = q / np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
     fwd.quat = np.ascontiguousarray(_from_enu(q, f.frame))
     fwd.bias = np.ascontiguousarray(bias)
     fwd.flags = _with_bit(_with_bit(fwd.flags, _REST, rest), _MAG, mag_rej)

@@ -9,6 +9,7 @@ mod alloc;
 mod convert;
 mod errors;
 mod filters;
+mod offline;
 mod orientation;
 mod rotation;
 mod sensors;
@@ -42,6 +43,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     filters::register(m)?;
     orientation::register(m)?;
     smooth::register(m)?;
+    offline::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     Ok(())

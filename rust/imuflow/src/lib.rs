@@ -16,9 +16,11 @@
 //! ```
 
 pub mod batch;
+pub mod drift;
 pub mod error;
 pub mod fastmath;
 pub mod filters;
+pub mod offline;
 pub mod orientation;
 pub mod rotation;
 pub mod sensors;

@@ -21,6 +21,25 @@ impl Default for GyroIntegrator {
     }
 }
 
+/// The orientations of a strapdown integration from the identity at sample 0 (the frame's
+/// origin): sample k ≥ 1 integrates the rate `rate(k)` (rad/s) over `dt(k)`; a non-finite rate
+/// holds the orientation. What the offline estimates integrate their bias-corrected rates with.
+pub fn strapdown(
+    n: usize,
+    rate: impl Fn(usize) -> Vector3<f64>,
+    dt: impl Fn(usize) -> f64,
+) -> impl Iterator<Item = Quaternion<f64>> {
+    let mut g = GyroIntegrator::default();
+    g.set_orientation(&Quaternion::identity());
+    let zero = Vector3::zeros();
+    (0..n).map(move |k| {
+        if k > 0 {
+            g.update(&rate(k), &zero, None, dt(k));
+        }
+        g.q
+    })
+}
+
 impl Filter for GyroIntegrator {
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
         if !self.initialised

@@ -1,0 +1,284 @@
+//! The offline (non-causal) orientation of a whole recording, once its gyroscope bias is known
+//! (from its rest phases or [`crate::drift`]) and its magnetic disturbances are flagged (by a
+//! causal filter run in both directions of time).
+//!
+//! 1. Strapdown integration of the bias-corrected gyroscope into an almost-inertial frame I.
+//! 2. Tilt: the specific force in I, smoothed with zero phase ([`crate::smooth`]), is gravity's
+//!    direction; the smallest rotation turning it to vertical corrects the drift of I's tilt.
+//! 3. Heading: the field's horizontal direction in that frame, smoothed the same way (as a unit
+//!    vector, so there is no unwrapping and no 2π slip where the field is disturbed), gives the
+//!    disagreement angle δ; flagged readings weigh little, and iteratively reweighted least
+//!    squares with Cauchy weights `1/(1 + (r/σ)²)` on each reading's residual angle `r` drops
+//!    the disturbances the flags missed. The output is `Rz(δ) ⊗ q6`.
+//!
+//! As the complementary filter (seed eq. 15) splits the spectrum between the gyroscope and the
+//! references, this splits it with a two-sided kernel: no lag, and no transient at the ends.
+
+use crate::error::{Error, Result};
+use crate::filters::gyro::strapdown;
+use crate::rotation::quaternion::{Quat, Vec3, rotate_vec, row};
+use crate::smooth::Smoother;
+use nalgebra::{Quaternion, Vector3};
+use std::f64::consts::{PI, TAU};
+
+/// The smoothing settings (as `OfflineSettings` in the Python package).
+#[derive(Clone, Copy, Debug)]
+pub struct Smoothing {
+    /// Time constant of the tilt's kernel, s.
+    pub tau_acc: f64,
+    /// Time constant of the heading's kernel, s.
+    pub tau_mag: f64,
+    /// Applications of the two-sided exponential kernel (1 to 3).
+    pub order: usize,
+    /// 0: weighted mean; 1: local lines.
+    pub degree: usize,
+    /// Weight of a flagged field reading relative to an unflagged one.
+    pub disturbed_weight: f64,
+    /// Reweighting iterations of the heading.
+    pub robust_iter: usize,
+    /// Scale of the Cauchy weights, rad.
+    pub robust_sigma: f64,
+}
+
+/// One recording, with what the causal passes found.
+pub struct Recording<'a> {
+    /// Gyroscope (rad/s); non-finite rows hold the orientation.
+    pub gyr: &'a [Vec3],
+    /// Accelerometer; `acc_ok` marks the usable rows.
+    pub acc: &'a [Vec3],
+    /// Magnetometer (any unit), if any; non-finite rows are not used.
+    pub mag: Option<&'a [Vec3]>,
+    /// Sample spacing: one value or one per sample, as the filters take it.
+    pub dt: &'a [f64],
+    /// Sample times from the first sample, s.
+    pub t: &'a [f64],
+    /// Gyroscope bias per sample, rad/s.
+    pub bias: &'a [Vec3],
+    /// Accelerometer rows to use (finite and not all zero).
+    pub acc_ok: &'a [bool],
+    /// Field readings flagged as disturbed.
+    pub disturbed: &'a [bool],
+}
+
+/// The orientation (sensor → ENU, unit) of every sample, and which field readings were not
+/// used for the heading (all of them without a magnetometer).
+pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<bool>)> {
+    let n = r.gyr.len();
+    let lengths = [
+        ("acc", r.acc.len()),
+        ("mag", r.mag.map_or(n, <[Vec3]>::len)),
+        ("t", r.t.len()),
+        ("bias", r.bias.len()),
+        ("acc_ok", r.acc_ok.len()),
+        ("disturbed", r.disturbed.len()),
+    ];
+    if let Some(&(name, len)) = lengths.iter().find(|(_, len)| *len != n) {
+        return Err(Error::Length { args: ("gyr", name), got: (n, len) });
+    }
+    if r.dt.len() != 1 && r.dt.len() != n {
+        return Err(Error::Length { args: ("gyr", "dt"), got: (n, r.dt.len()) });
+    }
+    let dt = |k: usize| if r.dt.len() == 1 { r.dt[0] } else { r.dt[k] };
+    let v = |a: &[Vec3], k: usize| Vector3::from(a[k]);
+    // 1. The almost-inertial frame.
+    let q3: Vec<Quaternion<f64>> = strapdown(n, |k| v(r.gyr, k) - v(r.bias, k), dt).collect();
+    // 2. The tilt.
+    let mut acc_i = Vec::with_capacity(3 * n);
+    for (k, q) in q3.iter().enumerate() {
+        let a = if r.acc_ok[k] { v(r.acc, k) } else { Vector3::zeros() };
+        acc_i.extend_from_slice(rotate_vec(q, &a).as_slice());
+    }
+    let w: Vec<f64> = r.acc_ok.iter().map(|&ok| f64::from(u8::from(ok))).collect();
+    let up = Smoother::new(r.t, s.tau_acc, s.order, s.degree)?.smooth(&acc_i, 3, &w)?;
+    let q6: Vec<Quaternion<f64>> = up
+        .chunks_exact(3)
+        .zip(&q3)
+        .map(|(g, q)| {
+            let g = Vector3::new(g[0], g[1], g[2]);
+            let g = if g.iter().all(|x| x.is_finite()) { g } else { Vector3::z() };
+            to_vertical(&g) * q
+        })
+        .collect();
+    // 3. The heading (without a usable field reading, the tilt-corrected frame as it is).
+    let mut rejected = vec![true; n];
+    let plain = |q6: &[Quaternion<f64>]| q6.iter().map(|q| row(&unit(q))).collect();
+    let Some(mag) = r.mag else {
+        return Ok((plain(&q6), rejected));
+    };
+    let mut u = vec![0.0; 2 * n];
+    let mut w = vec![0.0; n];
+    for (k, q) in q6.iter().enumerate() {
+        let m = v(mag, k);
+        if !m.iter().all(|x| x.is_finite()) {
+            continue;
+        }
+        let m = rotate_vec(q, &m);
+        let h = (m.x * m.x + m.y * m.y).sqrt();
+        if h > 1e-9 * m.norm().max(1e-300) {
+            (u[2 * k], u[2 * k + 1]) = (m.x / h, m.y / h);
+            w[k] = if r.disturbed[k] { s.disturbed_weight } else { 1.0 };
+            rejected[k] = r.disturbed[k];
+        }
+    }
+    if w.iter().all(|&x| x == 0.0) {
+        return Ok((plain(&q6), rejected));
+    }
+    let mut heading = Smoother::new(r.t, s.tau_mag, s.order, s.degree)?;
+    let mut dir = heading.smooth(&u, 2, &w)?;
+    let mut w2 = vec![0.0; n];
+    for _ in 0..s.robust_iter {
+        for k in 0..n {
+            let (a, b) = ((u[2 * k], u[2 * k + 1]), (dir[2 * k], dir[2 * k + 1]));
+            let res = (a.0 * b.1 - a.1 * b.0).atan2(a.0 * b.0 + a.1 * b.1);
+            // No smoothed direction here (no weight within reach): the reading keeps its weight.
+            let res = if res.is_nan() { 0.0 } else { res };
+            w2[k] = w[k] / (1.0 + (res / s.robust_sigma).powi(2));
+        }
+        dir = heading.smooth(&u, 2, &w2)?;
+    }
+    // δ where the smoothed direction exists, unwrapped and interpolated across the rest.
+    let (mut known, mut delta) = (Vec::new(), Vec::new());
+    for (k, d) in dir.chunks_exact(2).enumerate() {
+        if d.iter().all(|x| x.is_finite()) && (d[0] != 0.0 || d[1] != 0.0) {
+            known.push(k);
+            delta.push(d[0].atan2(d[1]));
+        }
+    }
+    if known.is_empty() {
+        return Ok((plain(&q6), rejected));
+    }
+    unwrap(&mut delta);
+    let out = q6
+        .iter()
+        .zip(interpolate(&known, &delta, n))
+        .map(|(q, d)| {
+            let (sin, cos) = (0.5 * d).sin_cos();
+            row(&unit(&(Quaternion::new(cos, 0.0, 0.0, sin) * q)))
+        })
+        .collect();
+    Ok((out, rejected))
+}
+
+fn unit(q: &Quaternion<f64>) -> Quaternion<f64> {
+    q / q.norm()
+}
+
+/// The smallest rotation turning the direction `g` to +z (ENU up); a direction straight down
+/// turns about x.
+fn to_vertical(g: &Vector3<f64>) -> Quaternion<f64> {
+    let n = g.norm();
+    let u = if n > 0.0 { g / n } else { *g };
+    let q = Quaternion::new(1.0 + u.z, u.y, -u.x, 0.0);
+    let qn = q.norm();
+    if qn > 1e-9 { q / qn } else { Quaternion::new(0.0, 1.0, 0.0, 0.0) }
+}
+
+/// Removes the 2π jumps between consecutive angles (as `numpy.unwrap`).
+fn unwrap(a: &mut [f64]) {
+    let mut shift = 0.0;
+    let mut prev = match a.first() {
+        Some(&x) => x,
+        None => return,
+    };
+    for x in a.iter_mut().skip(1) {
+        let raw = *x;
+        let d = raw - prev;
+        if d.abs() >= PI {
+            let mut m = (d + PI).rem_euclid(TAU) - PI;
+            if m == -PI && d > 0.0 {
+                m = PI;
+            }
+            shift += m - d;
+        }
+        prev = raw;
+        *x = raw + shift;
+    }
+}
+
+/// The values `y` known at the increasing indices `at`, at every index `0..n`: linear between
+/// them, held beyond the ends (as `numpy.interp`). `at` must not be empty.
+fn interpolate(at: &[usize], y: &[f64], n: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(n);
+    let mut j = 0;
+    for k in 0..n {
+        while j + 1 < at.len() && at[j + 1] <= k {
+            j += 1;
+        }
+        out.push(if k <= at[0] {
+            y[0]
+        } else if j + 1 == at.len() {
+            y[j]
+        } else {
+            let (p, q) = (at[j], at[j + 1]);
+            y[j] + (y[j + 1] - y[j]) * ((k - p) as f64 / (q - p) as f64)
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unwrap_removes_jumps_of_two_pi() {
+        let mut a = [3.0, -3.0, -2.9, 3.1, 0.0];
+        unwrap(&mut a);
+        let want = [3.0, 3.0 + (TAU - 6.0), -2.9 + TAU, 3.1, 0.0];
+        for (x, y) in a.iter().zip(want) {
+            assert!((x - y).abs() < 1e-12, "{a:?}");
+        }
+    }
+
+    #[test]
+    fn interpolation_is_linear_inside_and_held_outside() {
+        assert_eq!(interpolate(&[1, 3], &[1.0, 2.0], 5), vec![1.0, 1.0, 1.5, 2.0, 2.0]);
+        assert_eq!(interpolate(&[2], &[7.0], 3), vec![7.0; 3]);
+    }
+
+    #[test]
+    fn the_smallest_rotation_to_vertical() {
+        for g in [Vector3::new(0.3, -0.2, 0.9), Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 0.0, -1.0)] {
+            let q = to_vertical(&g);
+            let up = rotate_vec(&q, &g.normalize());
+            assert!((up - Vector3::z()).norm() < 1e-12, "{g:?} → {up:?}");
+            // No turn about the vertical: q has no z component.
+            assert_eq!(q.k, 0.0);
+        }
+    }
+
+    /// A level sensor at rest with a known bias removed, gravity up and a field to the north:
+    /// the identity throughout.
+    #[test]
+    fn a_sensor_at_rest_stays_at_the_identity() {
+        let n = 2000;
+        let gyr = vec![[0.01, 0.0, -0.02]; n];
+        let bias = gyr.clone();
+        let acc = vec![[0.0, 0.0, 9.81]; n];
+        let mag = vec![[0.0, 20.0, -40.0]; n];
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 0.01).collect();
+        let (ok, disturbed) = (vec![true; n], vec![false; n]);
+        let r = Recording {
+            gyr: &gyr,
+            acc: &acc,
+            mag: Some(&mag),
+            dt: &[0.01],
+            t: &t,
+            bias: &bias,
+            acc_ok: &ok,
+            disturbed: &disturbed,
+        };
+        let s = Smoothing {
+            tau_acc: 1.5,
+            tau_mag: 9.0,
+            order: 2,
+            degree: 1,
+            disturbed_weight: 1e-4,
+            robust_iter: 4,
+            robust_sigma: 0.03,
+        };
+        let (q, rejected) = orientation(&r, &s).unwrap();
+        assert!(q.iter().all(|q| (q[0] - 1.0).abs() < 1e-12), "{:?}", q[0]);
+        assert!(rejected.iter().all(|&x| !x));
+    }
+}
