@@ -87,8 +87,8 @@ def main(argv: list[str] | None = None) -> None:
     gyr, acc, mag = data(n)
     rows: list[tuple[str, float, int]] = []
 
-    def add(name: str, fn: Callable[[], object], m: int) -> None:
-        rows.append((name, best(fn, rep) / m * 1e9, m))
+    def add(name: str, fn: Callable[[], object], m: int, repeat: int | None = None) -> None:
+        rows.append((name, best(fn, repeat or rep) / m * 1e9, m))
 
     for name, f in [
         ("imuflow ComplementaryFilter 9D", filters.ComplementaryFilter()),
@@ -120,6 +120,19 @@ def main(argv: list[str] | None = None) -> None:
             f"imuflow run_many CF 9D, {len(short)} x 100, {threads} thr.",
             lambda: filters.run_many(cf, short),
             n,
+        )
+    # The offline estimate (no rest phases in this data: the bias is fitted to the drift), alone
+    # and for 8 recordings through run_many's Python threads.
+    k = min(n, 200_000)
+    add("imuflow CF 9D offline", lambda: cf.run(gyr[:k], acc[:k], mag[:k], rate=RATE, causal=False), k, 3)
+    off = [Recording(gyr=g, acc=a, mag=m, rate=RATE) for g, a, m in (data(k // 8, s) for s in range(8))]
+    for threads in (1, 2):
+        imuflow.set_num_threads(threads)
+        add(
+            f"imuflow run_many CF 9D offline, {threads} thr.",
+            lambda: filters.run_many(cf, off, causal=False),
+            8 * (k // 8),
+            3,
         )
     imuflow.set_num_threads(1)
 

@@ -333,22 +333,28 @@ def test_recording_input_and_result_helpers() -> None:
     assert res.euler("ZYX").shape == (len(rec), 3) and res.matrix().shape == (len(rec), 3, 3)
 
 
-def test_run_many_keeps_order_and_reports_bad_recordings() -> None:
+@pytest.mark.parametrize("causal", [True, False])
+def test_run_many_keeps_order_and_reports_bad_recordings(causal: bool) -> None:
     recs = []
     for s in range(4):
         gyr, acc, mag, _ = trajectory(100.0, 3.0, seed=20 + s)
         recs.append(Recording(gyr=gyr, acc=acc, mag=mag, rate=100.0))
     broken = Recording(gyr=np.full((10, 3), np.inf), acc=np.tile(UP, (10, 1)), rate=100.0)
+    acc_inf = np.tile(UP, (10, 1))
+    acc_inf[5, 2] = -np.inf
+    bad_acc = Recording(gyr=np.zeros((10, 3)), acc=acc_inf, rate=100.0)
     f = filters.ComplementaryFilter()
     imuflow.set_num_threads(2)
     try:
-        out = filters.run_many(f, [recs[0], broken, *recs[1:]])
+        out = filters.run_many(f, [recs[0], broken, *recs[1:3], bad_acc, recs[3]], causal=causal)
     finally:
         imuflow.set_num_threads(1)
-    assert isinstance(out[1], NonFiniteError)
-    for r, rec in zip([out[0], *out[2:]], recs, strict=True):
+    assert isinstance(out[1], NonFiniteError) and "gyr" in str(out[1])
+    assert isinstance(out[4], NonFiniteError) and "acc" in str(out[4])
+    for r, rec in zip([out[0], *out[2:4], out[5]], recs, strict=True):
         assert isinstance(r, filters.FilterResult)
-        assert np.array_equal(r.quat, f.run(rec).quat)
+        assert np.array_equal(r.quat, f.run(rec, causal=causal).quat)
+        assert np.array_equal(r.flags, f.run(rec, causal=causal).flags)
 
 
 def test_run_many_over_many_windows_of_one_array() -> None:

@@ -40,6 +40,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -881,13 +882,18 @@ class KalmanFilter(_Filter):
 
 
 def run_many(
-    filter: _Filter, recordings: Iterable[Recording] | Sequence[Recording]
+    filter: _Filter, recordings: Iterable[Recording] | Sequence[Recording], *, causal: bool = True
 ) -> list[FilterResult | ImuflowError]:
     """Runs ``filter`` (fresh, from its settings) over many recordings in parallel.
 
     The loops run on imuflow's Rust thread pool with the GIL released (set the number of threads
     with :func:`imuflow.set_num_threads`). Results come back in the order given; a recording
     that cannot be processed gives its exception object in its place, without losing the others.
+
+    ``causal=False`` gives each recording's offline estimate, as ``run(..., causal=False)``. Those
+    pipelines are partly NumPy, partly the core, so they run on as many Python threads as the
+    pool has, each releasing the GIL in its array work (1.5–1.9× faster on 2 cores than one after
+    the other; ``benches/bench_filters.py``).
 
     Examples
     --------
@@ -898,20 +904,21 @@ def run_many(
     >>> out = run_many(ComplementaryFilter(), [good, bad, good])
     >>> [type(r).__name__ for r in out]
     ['FilterResult', 'NonFiniteError', 'FilterResult']
+    >>> [type(r).__name__ for r in run_many(ComplementaryFilter(), [good, bad], causal=False)]
+    ['FilterResult', 'NonFiniteError']
     """
     fresh = filter.copy()
     fresh.reset()
+    if not causal:
+        return _run_many_offline(fresh, list(recordings))
     jobs: list[tuple[F64, F64, F64 | None, F64, F64 | None]] = []
     slots: list[int | ImuflowError] = []
     gaps: list[_B] = []
     for rec in recordings:
         try:
             p = fresh._prepare(rec, None, None, None, None, None, None)
-        except ImuflowError as e:
-            slots.append(e)
-            continue
-        except ValueError as e:
-            slots.append(ImuflowError(str(e)))
+        except (ImuflowError, ValueError) as e:
+            slots.append(_as_imuflow_error(e))
             continue
         slots.append(len(jobs))
         jobs.append((p.gyr, p.acc, p.mag, p.dt, p.q0))
@@ -929,6 +936,27 @@ def run_many(
         else:
             out.append(s)
     return out
+
+
+def _as_imuflow_error(e: ImuflowError | ValueError) -> ImuflowError:
+    """A bad recording's exception as run_many reports it (ValueErrors from NumPy wrapped)."""
+    return e if isinstance(e, ImuflowError) else ImuflowError(str(e))
+
+
+def _run_many_offline(fresh: _Filter, recordings: list[Recording]) -> list[FilterResult | ImuflowError]:
+    """:func:`run_many` with ``causal=False``: one fresh copy of ``fresh`` per recording."""
+
+    def one(rec: Recording) -> FilterResult | ImuflowError:
+        try:
+            return fresh.copy().run(rec, causal=False)
+        except (ImuflowError, ValueError) as e:
+            return _as_imuflow_error(e)
+
+    workers = max(1, min(_core.num_threads(), len(recordings)))
+    if workers == 1:
+        return [one(r) for r in recordings]
+    with ThreadPoolExecutor(workers) as ex:
+        return list(ex.map(one, recordings))
 
 
 __all__ = [
