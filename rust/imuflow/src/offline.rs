@@ -89,7 +89,9 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
         acc_i.extend_from_slice(rotate_vec(q, &a).as_slice());
     }
     let w: Vec<f64> = r.acc_ok.iter().map(|&ok| f64::from(u8::from(ok))).collect();
-    let up = Smoother::new(r.t, s.tau_acc, s.order, s.degree)?.smooth(&acc_i, 3, &w)?;
+    // One smoother for the tilt and the heading: its buffers are allocated once.
+    let mut smoother = Smoother::new(r.t, s.tau_acc, s.order, s.degree)?;
+    let up = smoother.smooth(&acc_i, 3, &w)?;
     let q6: Vec<Quaternion<f64>> = up
         .chunks_exact(3)
         .zip(&q3)
@@ -123,8 +125,8 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
     if w.iter().all(|&x| x == 0.0) {
         return Ok((plain(&q6), rejected));
     }
-    let mut heading = Smoother::new(r.t, s.tau_mag, s.order, s.degree)?;
-    let mut dir = heading.smooth(&u, 2, &w)?;
+    smoother.set_tau(s.tau_mag)?;
+    let mut dir = smoother.smooth(&u, 2, &w)?;
     let mut w2 = vec![0.0; n];
     for _ in 0..s.robust_iter {
         for k in 0..n {
@@ -134,7 +136,7 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
             let res = if res.is_nan() { 0.0 } else { res };
             w2[k] = w[k] / (1.0 + (res / s.robust_sigma).powi(2));
         }
-        dir = heading.smooth(&u, 2, &w2)?;
+        dir = smoother.smooth(&u, 2, &w2)?;
     }
     // δ where the smoothed direction exists, unwrapped and interpolated across the rest.
     let (mut known, mut delta) = (Vec::new(), Vec::new());

@@ -40,7 +40,9 @@ pub fn smooth(
 pub struct Smoother {
     order: usize,
     lines: bool,
-    /// Each interval's length in units of τ and its decay: index i links samples i − 1 and i.
+    /// Each interval's length (s), in units of τ, and its decay: index i links samples i − 1
+    /// and i.
+    gaps: Vec<f64>,
     d: Vec<f64>,
     decay: Vec<f64>,
     /// The moments, and the forward recursion's sums (N × channels).
@@ -51,9 +53,6 @@ pub struct Smoother {
 impl Smoother {
     /// Checks the times and settings (see [`smooth`]).
     pub fn new(t: &[f64], tau: f64, order: usize, degree: usize) -> Result<Self> {
-        if !(tau > 0.0 && tau.is_finite()) {
-            return Err(Error::Value { arg: "tau", msg: format!("expected a finite value > 0, got {tau}.") });
-        }
         if !(1..=3).contains(&order) {
             return Err(Error::Value { arg: "order", msg: format!("expected 1, 2 or 3, got {order}.") });
         }
@@ -69,15 +68,36 @@ impl Smoother {
                 msg: format!("expected non-decreasing times, row {} is earlier.", i + 1),
             });
         }
-        let d: Vec<f64> = (0..t.len()).map(|i| if i == 0 { 0.0 } else { (t[i] - t[i - 1]) / tau }).collect();
+        let gaps = (0..t.len()).map(|i| if i == 0 { 0.0 } else { t[i] - t[i - 1] }).collect();
+        let mut s = Smoother {
+            order,
+            lines: degree == 1,
+            gaps,
+            d: Vec::new(),
+            decay: Vec::new(),
+            mom: Vec::new(),
+            fwd: Vec::new(),
+        };
+        s.set_tau(tau)?;
+        Ok(s)
+    }
+
+    /// Changes the kernel's time constant, keeping the times and the buffers.
+    pub fn set_tau(&mut self, tau: f64) -> Result<()> {
+        if !(tau > 0.0 && tau.is_finite()) {
+            return Err(Error::Value { arg: "tau", msg: format!("expected a finite value > 0, got {tau}.") });
+        }
+        self.d.clear();
+        self.d.extend(self.gaps.iter().map(|g| g / tau));
         // The series for every interval (a loop that vectorises), then the rare long ones exactly.
-        let mut decay: Vec<f64> = d.iter().map(|&v| exp_neg_short(v)).collect();
-        for (e, &v) in decay.iter_mut().zip(&d) {
+        self.decay.clear();
+        self.decay.extend(self.d.iter().map(|&v| exp_neg_short(v)));
+        for (e, &v) in self.decay.iter_mut().zip(&self.d) {
             if v >= SHORT {
                 *e = (-v).exp();
             }
         }
-        Ok(Smoother { order, lines: degree == 1, d, decay, mom: Vec::new(), fwd: Vec::new() })
+        Ok(())
     }
 
     /// Smooths `x` (as many rows as there are times, `cols` values each) with weights `w`.
@@ -139,50 +159,69 @@ impl Smoother {
 
     /// [`Smoother::smooth`] after its checks, for `K` columns, with local lines if `LINES`.
     fn fit<const K: usize, const LINES: bool>(&mut self, x: &[f64], w: &[f64]) -> Vec<f64> {
-        let k = K;
         let n = w.len();
-        // Channels per sample, about its own time: [S0, T0 (k)] and for a line [S1, S2, T1 (k)];
-        // a sample alone has S1 = S2 = T1 = 0.
-        let m = if LINES { 2 * k + 3 } else { k + 1 };
-        // The buffers are appended to, row by row, never zeroed first: they are many MB, and
-        // writing them twice cost as much as a pass of the recursions.
+        let m = channels::<K, LINES>();
+        let mut out = vec![0.0; n * K];
+        let (decay, d, fwd) = (&self.decay, &self.d, &mut self.fwd);
+        // The first pass reads its rows from the samples and the last one writes the fit; only
+        // the passes between them need the moments stored (memory traffic bounds these loops).
+        if self.order == 1 {
+            two_sided::<K, LINES, true, true>(&mut [], x, w, fwd, &mut out, decay, d);
+            return out;
+        }
         let mom = &mut self.mom;
-        mom.clear();
-        for (&wi, xi) in w.iter().zip(x.chunks_exact(k)) {
-            let mut row = [0.0; 2 * MAX_COLS + 3];
-            if wi > 0.0 {
-                row[0] = wi;
-                for j in 0..k {
-                    row[1 + j] = wi * xi[j];
-                }
-            }
-            mom.extend_from_slice(&row[..m]);
+        mom.resize(n * m, 0.0);
+        two_sided::<K, LINES, true, false>(mom, x, w, fwd, &mut [], decay, d);
+        for _ in 2..self.order {
+            two_sided::<K, LINES, false, false>(mom, x, w, fwd, &mut [], decay, d);
         }
-        for _ in 0..self.order {
-            two_sided::<K, LINES>(mom, &mut self.fwd, &self.decay, &self.d);
-        }
-
-        let mut out = Vec::with_capacity(n * k);
-        for row in mom.chunks_exact(m) {
-            let (s0, t0) = (row[0], &row[1..1 + k]);
-            let mut o = [f64::NAN; MAX_COLS];
-            if s0 > 0.0 && !LINES {
-                for j in 0..k {
-                    o[j] = t0[j] / s0;
-                }
-            } else if s0 > 0.0 {
-                let (s1, s2, t1) = (row[1 + k], row[2 + k], &row[3 + k..]);
-                let det = s0 * s2 - s1 * s1;
-                let ok = det > 1e-9 * s0 * s2.max(1e-300 * s0);
-                for j in 0..k {
-                    // Too little spread in time for a slope (a lone sample): the weighted mean.
-                    o[j] = if ok { (s2 * t0[j] - s1 * t1[j]) / det } else { t0[j] / s0 };
-                }
-            }
-            out.extend_from_slice(&o[..k]);
-        }
+        two_sided::<K, LINES, false, true>(mom, x, w, fwd, &mut out, decay, d);
         out
     }
+}
+
+/// Channels per sample, about its own time: [S0, T0 (K)] and for a line [S1, S2, T1 (K)].
+const fn channels<const K: usize, const LINES: bool>() -> usize {
+    if LINES { 2 * K + 3 } else { K + 1 }
+}
+
+/// A row of channels (the first [`channels`] are used).
+type Row = [f64; 2 * MAX_COLS + 3];
+
+/// The moments of one sample of weight `w` about its own time (a sample alone has S1 = S2 =
+/// T1 = 0; weight 0 counts nothing, whatever the values).
+#[inline(always)]
+fn moments<const K: usize>(w: f64, x: &[f64]) -> Row {
+    let mut row = [0.0; 2 * MAX_COLS + 3];
+    if w > 0.0 {
+        row[0] = w;
+        for j in 0..K {
+            row[1 + j] = w * x[j];
+        }
+    }
+    row
+}
+
+/// The fitted value of `K` columns from the smoothed moments `row`: the weighted mean, or the
+/// local line's value at the sample; NaN where no sample has weight.
+#[inline(always)]
+fn solve<const K: usize, const LINES: bool>(row: &Row) -> [f64; MAX_COLS] {
+    let (s0, t0) = (row[0], &row[1..1 + K]);
+    let mut o = [f64::NAN; MAX_COLS];
+    if s0 > 0.0 && !LINES {
+        for j in 0..K {
+            o[j] = t0[j] / s0;
+        }
+    } else if s0 > 0.0 {
+        let (s1, s2, t1) = (row[1 + K], row[2 + K], &row[3 + K..]);
+        let det = s0 * s2 - s1 * s1;
+        let ok = det > 1e-9 * s0 * s2.max(1e-300 * s0);
+        for j in 0..K {
+            // Too little spread in time for a slope (a lone sample): the weighted mean.
+            o[j] = if ok { (s2 * t0[j] - s1 * t1[j]) / det } else { t0[j] / s0 };
+        }
+    }
+    o
 }
 
 /// Intervals (units of τ) below which [`exp_neg_short`] is exact to rounding.
@@ -216,41 +255,74 @@ fn shift(row: &mut [f64], k: usize, d: f64) {
 /// Most columns smoothed at once: the channels of a row (2·3 + 3) then fit in registers.
 const MAX_COLS: usize = 3;
 
-/// `Σ_k exp(−|t_n − t_k|/τ)·v_k` in place for the rows of `v` (N × m), each moved to the time of
-/// sample n when `LINES`: the forward recursion into `fwd`, then the backward one, which adds
-/// the terms after each sample (so the sample counts once). `K` is the number of columns. The
-/// running sums are locals, so each recursion's chain stays in registers. (Running the two
-/// recursions in one loop, from either end, to overlap their chains was slower: the loops are
-/// bound by memory traffic, which that adds.)
+/// One application of the kernel, `Σ_k exp(−|t_n − t_k|/τ)·v_k` for each row n (moved to the
+/// time of sample n when `LINES`): the forward recursion into `fwd`, then the backward one,
+/// which adds the terms after each sample (so the sample counts once). The rows `v` are the
+/// samples' moments (`FROM_X`) or those in `mom`; the result goes to `mom`, or as the fit to
+/// `out` (`TO_OUT`). The running sums are locals, so each recursion's chain stays in
+/// registers. (Running the two recursions in one loop from either end, to overlap their
+/// chains, was slower: these loops are bound by memory traffic, which that adds.)
 #[inline(never)]
-fn two_sided<const K: usize, const LINES: bool>(v: &mut [f64], fwd: &mut Vec<f64>, decay: &[f64], d: &[f64]) {
-    let m = if LINES { 2 * K + 3 } else { K + 1 };
+#[allow(clippy::too_many_arguments)] // the buffers of `Smoother::fit`, one for one
+fn two_sided<const K: usize, const LINES: bool, const FROM_X: bool, const TO_OUT: bool>(
+    mom: &mut [f64],
+    x: &[f64],
+    w: &[f64],
+    fwd: &mut Vec<f64>,
+    out: &mut [f64],
+    decay: &[f64],
+    d: &[f64],
+) {
+    let m = channels::<K, LINES>();
+    let row = |mom: &[f64], i: usize| -> Row {
+        if FROM_X {
+            moments::<K>(w[i], &x[i * K..(i + 1) * K])
+        } else {
+            let mut r = [0.0; 2 * MAX_COLS + 3];
+            r[..m].copy_from_slice(&mom[i * m..(i + 1) * m]);
+            r
+        }
+    };
+    let n = decay.len();
+    // The lengths up front, so the loops index without checks.
+    assert!(d.len() == n && w.len() == n && x.len() == n * K);
+    assert!(FROM_X && TO_OUT || mom.len() == n * m);
+    assert!(!TO_OUT || out.len() == n * K);
     let mut sum = [0.0; 2 * MAX_COLS + 3];
-    let sum = &mut sum[..m];
     // From zero: at the first sample d = 0 and the decay is 1, so the sum starts as its row.
     fwd.clear();
-    for (row, (&a, &di)) in v.chunks_exact(m).zip(decay.iter().zip(d)) {
+    for i in 0..n {
+        let r = row(mom, i);
         if LINES {
-            shift(sum, K, di);
+            shift(&mut sum[..m], K, d[i]);
         }
-        for (c, x) in sum.iter_mut().zip(row) {
-            *c = a * *c + x;
+        for j in 0..m {
+            sum[j] = decay[i] * sum[j] + r[j];
         }
-        fwd.extend_from_slice(sum);
+        fwd.extend_from_slice(&sum[..m]);
     }
     // Now the sum over the samples after i, about t_i, as the loop reaches i.
-    sum.fill(0.0);
-    for ((row, f), (&a, &di)) in v.chunks_exact_mut(m).zip(fwd.chunks_exact(m)).zip(decay.iter().zip(d)).rev()
-    {
+    let fwd = &fwd[..n * m];
+    sum = [0.0; 2 * MAX_COLS + 3];
+    for i in (0..n).rev() {
+        let r = row(mom, i);
+        let mut y = [0.0; 2 * MAX_COLS + 3];
         for j in 0..m {
             let later = sum[j];
-            sum[j] = later + row[j];
-            row[j] = f[j] + later;
+            sum[j] = later + r[j];
+            y[j] = fwd[i * m + j] + later;
+        }
+        if TO_OUT {
+            out[i * K..(i + 1) * K].copy_from_slice(&solve::<K, LINES>(&y)[..K]);
+        } else {
+            mom[i * m..(i + 1) * m].copy_from_slice(&y[..m]);
         }
         if LINES {
-            shift(sum, K, -di);
+            shift(&mut sum[..m], K, -d[i]);
         }
-        sum.iter_mut().for_each(|v| *v *= a);
+        for c in &mut sum[..m] {
+            *c *= decay[i];
+        }
     }
 }
 
@@ -387,6 +459,24 @@ mod tests {
                         (a - b).abs() < 1e-10 * (1.0 + b.abs()),
                         "order {order} degree {degree}: {a} vs {b}"
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn many_columns_are_smoothed_as_each_alone() {
+        let t = irregular_times(400);
+        let n = t.len();
+        let x: Vec<f64> = (0..n * 5).map(|i| (i as f64 * 0.37).sin()).collect();
+        let w: Vec<f64> = (0..n).map(|i| (i % 4) as f64).collect();
+        for (order, degree) in [(1, 0), (2, 1), (3, 1)] {
+            let all = smooth(&x, 5, &w, &t, 0.3, order, degree).unwrap();
+            for c in 0..5 {
+                let col: Vec<f64> = x.iter().skip(c).step_by(5).copied().collect();
+                let one = smooth(&col, 1, &w, &t, 0.3, order, degree).unwrap();
+                for (a, b) in all.iter().skip(c).step_by(5).zip(&one) {
+                    assert!((a - b).abs() < 1e-12, "{a} vs {b}");
                 }
             }
         }
