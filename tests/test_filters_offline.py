@@ -297,3 +297,25 @@ def test_bad_offline_settings_are_errors(name: str, value: float) -> None:
     setattr(f.offline, name, value)
     with pytest.raises(ValueError, match=f"offline.{name}"):
         f.run(rec.gyr, rec.acc, rec.mag, rate=rec.rate, causal=False)
+
+
+def test_the_core_offline_steps_reject_mismatched_arrays() -> None:
+    from imuflow import _core
+    from imuflow.errors import ImuflowError, ShapeError
+
+    n = 50
+    gyr, acc, mag = np.zeros((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1)), np.tile([0.0, 20.0, -40.0], (n, 1))
+    t, dt, ok = np.arange(n) * 0.01, np.array([0.01]), np.ones(n, bool)
+    settings = (1.5, 9.0, 2, 1, 1e-4, 4, 0.03)
+    q, rejected = _core.offline_orientation(gyr, acc, mag, dt, t, gyr, ok, ~ok, settings)
+    assert q.shape == (n, 4) and not rejected.any()
+    with pytest.raises(ShapeError, match="disturbed"):
+        _core.offline_orientation(gyr, acc, mag, dt, t, gyr, ok, ~ok[:-1], settings)
+    with pytest.raises(ShapeError, match="acc"):
+        _core.offline_orientation(gyr, acc[:-1], mag, dt, t, gyr, ok, ~ok, settings)
+    b = _core.bias_from_drift(gyr, t, dt, [(acc, ok), (mag, ok)], (0.0, 0.0, 0.0), 20.0, 2)
+    assert np.allclose(b, 0.0, atol=1e-12)
+    with pytest.raises(ShapeError):
+        _core.bias_from_drift(gyr, t[:-1], dt, [(acc, ok)], (0.0, 0.0, 0.0), 20.0, 2)
+    with pytest.raises(ImuflowError, match="window"):
+        _core.bias_from_drift(gyr, t, dt, [(acc, ok)], (0.0, 0.0, 0.0), 0.0, 2)
