@@ -16,7 +16,7 @@
 
 use crate::error::{Error, Result};
 use crate::filters::gyro::strapdown;
-use crate::rotation::quaternion::{Quat, Vec3, rotate_vec, row};
+use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row};
 use crate::smooth::Smoother;
 use nalgebra::{Quaternion, Vector3};
 use std::f64::consts::{PI, TAU};
@@ -80,41 +80,45 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
     }
     let dt = |k: usize| if r.dt.len() == 1 { r.dt[0] } else { r.dt[k] };
     let v = |a: &[Vec3], k: usize| Vector3::from(a[k]);
+    // Buffers are reused from step to step: at 10⁵–10⁶ samples fresh memory costs more than the
+    // arithmetic (page faults).
     // 1. The almost-inertial frame.
-    let q3: Vec<Quaternion<f64>> = strapdown(n, |k| v(r.gyr, k) - v(r.bias, k), dt).collect();
+    let mut q: Vec<Quat> = strapdown(n, |k| v(r.gyr, k) - v(r.bias, k), dt).map(|q| row(&q)).collect();
     // 2. The tilt.
     let mut acc_i = Vec::with_capacity(3 * n);
-    for (k, q) in q3.iter().enumerate() {
+    for (k, qk) in q.iter().enumerate() {
         let a = if r.acc_ok[k] { v(r.acc, k) } else { Vector3::zeros() };
-        acc_i.extend_from_slice(rotate_vec(q, &a).as_slice());
+        acc_i.extend_from_slice(rotate_vec(&quat(qk), &a).as_slice());
     }
-    let w: Vec<f64> = r.acc_ok.iter().map(|&ok| f64::from(u8::from(ok))).collect();
+    let mut w: Vec<f64> = r.acc_ok.iter().map(|&ok| f64::from(u8::from(ok))).collect();
     // One smoother for the tilt and the heading: its buffers are allocated once.
     let mut smoother = Smoother::new(r.t, s.tau_acc, s.order, s.degree)?;
-    let up = smoother.smooth(&acc_i, 3, &w)?;
-    let q6: Vec<Quaternion<f64>> = up
-        .chunks_exact(3)
-        .zip(&q3)
-        .map(|(g, q)| {
-            let g = Vector3::new(g[0], g[1], g[2]);
-            let g = if g.iter().all(|x| x.is_finite()) { g } else { Vector3::z() };
-            to_vertical(&g) * q
-        })
-        .collect();
+    let mut smoothed = Vec::new();
+    smoother.smooth_into(&acc_i, 3, &w, &mut smoothed)?;
+    for (qk, g) in q.iter_mut().zip(smoothed.chunks_exact(3)) {
+        let g = Vector3::new(g[0], g[1], g[2]);
+        let g = if g.iter().all(|x| x.is_finite()) { g } else { Vector3::z() };
+        *qk = row(&(to_vertical(&g) * quat(qk)));
+    }
     // 3. The heading (without a usable field reading, the tilt-corrected frame as it is).
     let mut rejected = vec![true; n];
-    let plain = |q6: &[Quaternion<f64>]| q6.iter().map(|q| row(&unit(q))).collect();
-    let Some(mag) = r.mag else {
-        return Ok((plain(&q6), rejected));
+    let plain = |mut q: Vec<Quat>| {
+        q.iter_mut().for_each(|qk| *qk = row(&unit(&quat(qk))));
+        q
     };
-    let mut u = vec![0.0; 2 * n];
-    let mut w = vec![0.0; n];
-    for (k, q) in q6.iter().enumerate() {
+    let Some(mag) = r.mag else {
+        return Ok((plain(q), rejected));
+    };
+    let mut u = acc_i;
+    u.clear();
+    u.resize(2 * n, 0.0);
+    w.fill(0.0);
+    for (k, qk) in q.iter().enumerate() {
         let m = v(mag, k);
         if !m.iter().all(|x| x.is_finite()) {
             continue;
         }
-        let m = rotate_vec(q, &m);
+        let m = rotate_vec(&quat(qk), &m);
         let h = (m.x * m.x + m.y * m.y).sqrt();
         if h > 1e-9 * m.norm().max(1e-300) {
             (u[2 * k], u[2 * k + 1]) = (m.x / h, m.y / h);
@@ -123,10 +127,11 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
         }
     }
     if w.iter().all(|&x| x == 0.0) {
-        return Ok((plain(&q6), rejected));
+        return Ok((plain(q), rejected));
     }
     smoother.set_tau(s.tau_mag)?;
-    let mut dir = smoother.smooth(&u, 2, &w)?;
+    let dir = &mut smoothed;
+    smoother.smooth_into(&u, 2, &w, dir)?;
     let mut w2 = vec![0.0; n];
     for _ in 0..s.robust_iter {
         for k in 0..n {
@@ -136,7 +141,7 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
             let res = if res.is_nan() { 0.0 } else { res };
             w2[k] = w[k] / (1.0 + (res / s.robust_sigma).powi(2));
         }
-        dir = smoother.smooth(&u, 2, &w2)?;
+        smoother.smooth_into(&u, 2, &w2, dir)?;
     }
     // δ where the smoothed direction exists, unwrapped and interpolated across the rest.
     let (mut known, mut delta) = (Vec::new(), Vec::new());
@@ -147,18 +152,14 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
         }
     }
     if known.is_empty() {
-        return Ok((plain(&q6), rejected));
+        return Ok((plain(q), rejected));
     }
     unwrap(&mut delta);
-    let out = q6
-        .iter()
-        .zip(interpolate(&known, &delta, n))
-        .map(|(q, d)| {
-            let (sin, cos) = (0.5 * d).sin_cos();
-            row(&unit(&(Quaternion::new(cos, 0.0, 0.0, sin) * q)))
-        })
-        .collect();
-    Ok((out, rejected))
+    for (qk, d) in q.iter_mut().zip(interpolate(&known, &delta, n)) {
+        let (sin, cos) = (0.5 * d).sin_cos();
+        *qk = row(&unit(&(Quaternion::new(cos, 0.0, 0.0, sin) * quat(qk))));
+    }
+    Ok((q, rejected))
 }
 
 fn unit(q: &Quaternion<f64>) -> Quaternion<f64> {

@@ -102,6 +102,13 @@ impl Smoother {
 
     /// Smooths `x` (as many rows as there are times, `cols` values each) with weights `w`.
     pub fn smooth(&mut self, x: &[f64], cols: usize, w: &[f64]) -> Result<Vec<f64>> {
+        let mut out = Vec::new();
+        self.smooth_into(x, cols, w, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Smoother::smooth`] into `out` (replacing its contents, reusing its memory).
+    pub fn smooth_into(&mut self, x: &[f64], cols: usize, w: &[f64], out: &mut Vec<f64>) -> Result<()> {
         let n = self.d.len();
         if cols == 0 {
             return Err(Error::Value { arg: "x", msg: "expected at least one column.".into() });
@@ -128,12 +135,13 @@ impl Smoother {
         {
             return Err(Error::NonFinite { arg: "x", row });
         }
+        out.clear();
+        out.resize(x.len(), 0.0);
         if n == 0 {
-            return Ok(vec![]);
+            return Ok(());
         }
         if cols > MAX_COLS {
             // The columns are independent given the weights: smooth them a few at a time.
-            let mut out = vec![0.0; x.len()];
             for first in (0..cols).step_by(MAX_COLS) {
                 let g = (cols - first).min(MAX_COLS);
                 let part: Vec<f64> =
@@ -143,7 +151,7 @@ impl Smoother {
                     o[first..first + g].copy_from_slice(yr);
                 }
             }
-            return Ok(out);
+            return Ok(());
         }
         // Compiled for each width with constant channel counts (the loops unroll).
         let kernel = match (cols, self.lines) {
@@ -154,20 +162,20 @@ impl Smoother {
             (2, true) => Self::fit::<2, true>,
             (_, true) => Self::fit::<3, true>,
         };
-        Ok(kernel(self, x, w))
+        kernel(self, x, w, out);
+        Ok(())
     }
 
     /// [`Smoother::smooth`] after its checks, for `K` columns, with local lines if `LINES`.
-    fn fit<const K: usize, const LINES: bool>(&mut self, x: &[f64], w: &[f64]) -> Vec<f64> {
+    fn fit<const K: usize, const LINES: bool>(&mut self, x: &[f64], w: &[f64], out: &mut [f64]) {
         let n = w.len();
         let m = channels::<K, LINES>();
-        let mut out = vec![0.0; n * K];
         let (decay, d, fwd) = (&self.decay, &self.d, &mut self.fwd);
         // The first pass reads its rows from the samples and the last one writes the fit; only
         // the passes between them need the moments stored (memory traffic bounds these loops).
         if self.order == 1 {
-            two_sided::<K, LINES, true, true>(&mut [], x, w, fwd, &mut out, decay, d);
-            return out;
+            two_sided::<K, LINES, true, true>(&mut [], x, w, fwd, out, decay, d);
+            return;
         }
         let mom = &mut self.mom;
         mom.resize(n * m, 0.0);
@@ -175,8 +183,7 @@ impl Smoother {
         for _ in 2..self.order {
             two_sided::<K, LINES, false, false>(mom, x, w, fwd, &mut [], decay, d);
         }
-        two_sided::<K, LINES, false, true>(mom, x, w, fwd, &mut out, decay, d);
-        out
+        two_sided::<K, LINES, false, true>(mom, x, w, fwd, out, decay, d);
     }
 }
 
