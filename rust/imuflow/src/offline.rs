@@ -15,6 +15,8 @@
 //! references, this splits it with a two-sided kernel: no lag, and no transient at the ends.
 
 use crate::error::{Error, Result};
+// A few units in the last place, twice as fast as the library's: 5 calls per sample here.
+use crate::fastmath::atan2;
 use crate::filters::gyro::strapdown;
 use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row};
 use crate::smooth::Smoother;
@@ -136,7 +138,7 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
     for _ in 0..s.robust_iter {
         for k in 0..n {
             let (a, b) = ((u[2 * k], u[2 * k + 1]), (dir[2 * k], dir[2 * k + 1]));
-            let res = (a.0 * b.1 - a.1 * b.0).atan2(a.0 * b.0 + a.1 * b.1);
+            let res = atan2(a.0 * b.1 - a.1 * b.0, a.0 * b.0 + a.1 * b.1);
             // No smoothed direction here (no weight within reach): the reading keeps its weight.
             let res = if res.is_nan() { 0.0 } else { res };
             w2[k] = w[k] / (1.0 + (res / s.robust_sigma).powi(2));
@@ -148,7 +150,7 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
     for (k, d) in dir.chunks_exact(2).enumerate() {
         if d.iter().all(|x| x.is_finite()) && (d[0] != 0.0 || d[1] != 0.0) {
             known.push(k);
-            delta.push(d[0].atan2(d[1]));
+            delta.push(atan2(d[0], d[1]));
         }
     }
     if known.is_empty() {
