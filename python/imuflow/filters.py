@@ -384,8 +384,11 @@ def _result(quat: F64, bias: F64, flags: NDArray[np.uint8], gap: _B, frame: str)
 
 
 def _usable(x: F64) -> _B:
-    """Rows that are finite and not all zero."""
-    return np.asarray(np.isfinite(x).all(axis=1) & (x != 0).any(axis=1))
+    """Rows that are finite and not all zero (column by column: NumPy's reductions along a row
+    of three are several times slower)."""
+    c0, c1, c2 = x[:, 0], x[:, 1], x[:, 2]
+    finite = np.isfinite(c0) & np.isfinite(c1) & np.isfinite(c2)
+    return np.asarray(finite & ((c0 != 0) | (c1 != 0) | (c2 != 0)))
 
 
 def _with_bit(flags: NDArray[np.uint8], bit: int, on: _B) -> NDArray[np.uint8]:
@@ -577,7 +580,9 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
             # recording is far better under linear accelerations. (In 6D, gyroscope scale and
             # misalignment errors bias that fit on short recordings; the KalmanFilter's
             # time-varying estimate stays.)
-            b = _bias_from_drift(p, t, np.nanmean(b0, axis=0), acc_ok, _usable(p.mag) & ~disturbed)
+            start = b0.mean(axis=0)  # the filters' bias rows are finite; nanmean only if not
+            start = start if np.isfinite(start).all() else np.nanmean(b0, axis=0)
+            b = _bias_from_drift(p, t, start, acc_ok, _usable(p.mag) & ~disturbed)
             bias = np.broadcast_to(b, (n, 3)).copy()
     # The smoothed orientation (the core's `offline` module): tilt from the specific force in
     # the frame the corrected gyroscope integrates into, heading from the field's direction there.
