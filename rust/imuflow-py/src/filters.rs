@@ -172,8 +172,9 @@ type JobArgs<'py> = (In<'py>, In<'py>, Option<In<'py>>, In<'py>, Option<In<'py>>
 /// Recordings whose arrays are borrowed at a time in [`filt_run_many`]: rust-numpy checks each
 /// new borrow against every live one of the same base array, so borrowing all recordings at
 /// once was quadratic in their number (10⁴ windows of one array: 0.74 s instead of 0.05 s).
-/// A batch still gives the thread pool plenty of work.
-const BATCH: usize = 256;
+/// 64 rather than 256 took another 0.8 µs off each of 10⁴ windows of 100 samples (32 gained
+/// nothing more); a batch still gives the thread pool plenty of work.
+const BATCH: usize = 64;
 
 /// Runs copies of `core` (in its current state) over many recordings in parallel with the GIL
 /// released. Returns, in order, a `(quat, bias, flags)` tuple or the exception of each recording.
