@@ -13,14 +13,16 @@ them the work that needs only their results (step quaternions, the specific forc
 inertial frame, the tilt, the field in the frame of q6 with its norm and dip, the output) runs over
 the block and vectorises; the driver is compiled a second time for AVX2 and picked at run time
 (bit-identical). With a fixed period the gains are constants of the run, not per-sample
-values. Every driver prefetches its input rows a block ahead: this machine's hardware
-prefetcher does not keep up with three input streams (CF 38.7 → 36.2, Mahony 61.5 → 57.2 ns/sample
-in the Rust driver). By callgrind (~405 instructions/sample for the whole driver; throughput-bound:
+values. Every driver prefetches its input rows and its output rows a block ahead: this
+machine's hardware prefetcher keeps up neither with three input streams nor with the output
+stores (inputs: CF 38.7 → 36.2, Mahony 61.5 → 57.2 ns/sample in the Rust driver; outputs too:
+CF 36–37 → 33.5 from Python). By callgrind (~405 instructions/sample for the whole driver, ~416 with
+the output prefetches; throughput-bound:
 interleaving the recursions of two blocks gained nothing), per sample: the magnetic-disturbance logic
 ~110, rest detection and bias ~85, the gyroscope integration ~50 (one quaternion product), the
 vectorised passes ~65 (step quaternions, specific force in I, tilt, field, output), the
 accelerometer low-pass ~27, loading and checking the inputs ~30. From Python, 10⁶ samples
-take ~36 ms once the output memory is reused (the first calls of a process also pay for fresh
+take ~33 ms once the output memory is reused (the first calls of a process also pay for fresh
 pages: page faults and, with transparent huge pages on a fragmented machine, compaction).
 KalmanFilter (~1300 instructions/sample by
 callgrind, throughput-bound): the covariance prediction (~210), the quaternion step (~105), the
@@ -30,9 +32,14 @@ with the driver): the error is formed from the rows of R(q) (no rotation on the 
 field reference's horizontal magnitude is the previous update's (no square root on the chain:
 ~50 → ~44 ns per update); two quaternion products per update. Its latency matters: moving the
 cross products after the square root made it slower. For many short recordings (``run_many``) the
-per-recording cost dominates below ~1000 samples: ~3 us of argument checks, ~2.5 us in the
-core call (borrowing the inputs, three output arrays), ~0.5 us wrapping the result (the
-flags are decoded only on access).
+per-recording cost dominates below ~1000 samples: ~3 us of argument checks, ~2 us in the
+core call (borrowing the inputs, 64 recordings at a time; three output arrays), ~0.5 us
+wrapping the result (the flags are decoded only on access). The offline estimate
+(``causal=False``): two passes of the filter (forward and backward) for rest and disturbances,
+then in the core the strapdown integration, six zero-phase smoothings (tilt, heading and its four
+reweighting iterations; each two recursions per direction, bound by memory traffic) and, without
+rest phases as in this data, the drift fit of the bias (three Gauss–Newton evaluations) started
+from two KalmanFilter passes.
 
 Usage::
 
