@@ -30,6 +30,7 @@ def best(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
 
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 10_000_000
+    imuflow.set_num_threads(1)  # one thread unless a row says otherwise (the default is all cores)
     rate = 100.0
     rng = np.random.default_rng(0)
     y = 1e-3 * rng.standard_normal(n) + np.cumsum(1e-6 * rng.standard_normal(n))

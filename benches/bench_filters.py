@@ -90,6 +90,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--n", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
+    imuflow.set_num_threads(1)  # one thread unless a row says otherwise (the default is all cores)
     n, rep = args.n, args.repeat
     gyr, acc, mag = data(n)
     rows: list[tuple[str, float, int]] = []

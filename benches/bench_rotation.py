@@ -50,6 +50,7 @@ def main(n: int = 1_000_000, markdown: bool = False) -> None:
     except ImportError:
         npq = None
 
+    imuflow.set_num_threads(1)  # one thread unless a row says otherwise (the default is all cores)
     rng = np.random.default_rng(0)
     p = rot.normalize(rng.normal(size=(n, 4)))
     q = rot.normalize(rng.normal(size=(n, 4)))

@@ -82,6 +82,7 @@ def numpy_reference(m: sim.Motion, e: sim.ImuErrors, seed: int = 0) -> tuple[np.
 
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000
+    imuflow.set_num_threads(1)  # one thread unless a row says otherwise (the default is all cores)
     rate = 100.0
     m = sim.random_motion(n / rate, rate, seed=1)
     e = full_errors()

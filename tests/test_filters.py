@@ -348,7 +348,7 @@ def test_run_many_keeps_order_and_reports_bad_recordings(causal: bool) -> None:
     try:
         out = filters.run_many(f, [recs[0], broken, *recs[1:3], bad_acc, recs[3]], causal=causal)
     finally:
-        imuflow.set_num_threads(1)
+        imuflow.set_num_threads(0)
     assert isinstance(out[1], NonFiniteError) and "gyr" in str(out[1])
     assert isinstance(out[4], NonFiniteError) and "acc" in str(out[4])
     for r, rec in zip([out[0], *out[2:4], out[5]], recs, strict=True):

@@ -361,10 +361,21 @@ def test_multithreaded_path_matches_single_thread():
     rng = np.random.default_rng(1)
     q = rot.normalize(rng.normal(size=(200_000, 4)))
     v = rng.normal(size=(200_000, 3))
-    single = rot.rotate(q, v)
-    imuflow.set_num_threads(2)
     try:
+        imuflow.set_num_threads(1)
+        single = rot.rotate(q, v)
+        imuflow.set_num_threads(2)
         assert imuflow.num_threads() == 2
         np.testing.assert_array_equal(rot.rotate(q, v), single)
     finally:
-        imuflow.set_num_threads(1)
+        imuflow.set_num_threads(0)
+
+
+def test_the_default_is_one_thread_per_core():
+    import os
+    import subprocess
+    import sys
+
+    code = "import imuflow; print(imuflow.num_threads())"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert int(out.stdout) == len(os.sched_getaffinity(0))

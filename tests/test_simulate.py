@@ -288,12 +288,13 @@ def test_threads_do_not_change_the_draws():
     import imuflow
 
     m = sim.random_motion(1000.0, seed=2)  # 10⁵ samples: above the threading threshold
-    a = sim.simulate(m, seed=1)
-    imuflow.set_num_threads(2)
     try:
+        imuflow.set_num_threads(1)
+        a = sim.simulate(m, seed=1)
+        imuflow.set_num_threads(2)
         b = sim.simulate(m, seed=1)
     finally:
-        imuflow.set_num_threads(1)
+        imuflow.set_num_threads(0)
     for x, y in ((a.gyr, b.gyr), (a.acc, b.acc), (a.mag, b.mag)):
         np.testing.assert_array_equal(x, y)
 

@@ -891,8 +891,8 @@ def run_many(
 ) -> list[FilterResult | ImuflowError]:
     """Runs ``filter`` (fresh, from its settings) over many recordings in parallel.
 
-    The loops run on imuflow's Rust thread pool with the GIL released (set the number of threads
-    with :func:`imuflow.set_num_threads`). Results come back in the order given; a recording
+    The loops run on imuflow's Rust thread pool with the GIL released (one thread per core unless
+    set otherwise with :func:`imuflow.set_num_threads`). Results come back in the order given; a recording
     that cannot be processed gives its exception object in its place, without losing the others.
 
     ``causal=False`` gives each recording's offline estimate, as ``run(..., causal=False)``. Those

@@ -21,7 +21,7 @@ Conventions
 Missing data: a row containing NaN gives an all-NaN row of the result and nothing else;
 infinite values, zero-norm quaternions and non-rotation matrices raise :mod:`imuflow.errors`
 exceptions naming the argument and row. All loops run in Rust with the GIL released;
-:func:`imuflow.set_num_threads` enables a multi-threaded path for large batches.
+large batches use one thread per core (:func:`imuflow.set_num_threads` sets how many).
 """
 
 from __future__ import annotations

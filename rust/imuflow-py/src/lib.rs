@@ -22,13 +22,14 @@ use pyo3::prelude::*;
 #[global_allocator]
 static ALLOC: alloc::HugePageHint = alloc::HugePageHint;
 
-/// Sets how many threads batch functions may use (0 = one per core).
+/// Sets how many threads batch functions and `run_many` may use: 0, the default, means one per
+/// core; 1 is single-threaded (as in the worker processes of a pool of one's own).
 #[pyfunction]
 fn set_num_threads(n: usize) {
     imuflow::set_num_threads(n);
 }
 
-/// The number of threads batch functions may use.
+/// The number of threads batch functions and `run_many` may use.
 #[pyfunction]
 fn num_threads() -> usize {
     imuflow::num_threads()

@@ -161,20 +161,24 @@ fn settle_bad_rows<const O: usize>(
 /// Rows per parallel task: large enough to amortise scheduling, small enough to balance.
 const CHUNK: usize = 1 << 14;
 
-static THREADS: AtomicUsize = AtomicUsize::new(1);
+/// The thread setting; 0 until set, which means one per available core.
+static THREADS: AtomicUsize = AtomicUsize::new(0);
 static POOL: Mutex<Option<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
 
-/// Sets how many threads batch functions may use (1, the default, is single-threaded;
-/// 0 means one per available core). Batches below a few tens of thousands of rows always run
-/// on the calling thread, where threading would cost more than it saves.
+/// Sets how many threads batch functions and `run_many` may use: 0 (and the default) means one
+/// per available core, 1 single-threaded (as in the worker processes of a pool of one's own).
+/// Batches below a few tens of thousands of rows always run on the calling thread, where
+/// threading would cost more than it saves.
 pub fn set_num_threads(n: usize) {
-    let n = if n == 0 { std::thread::available_parallelism().map_or(1, |p| p.get()) } else { n };
     THREADS.store(n, Ordering::Relaxed);
 }
 
-/// The number of threads batch functions may use.
+/// The number of threads batch functions and `run_many` may use.
 pub fn num_threads() -> usize {
-    THREADS.load(Ordering::Relaxed)
+    match THREADS.load(Ordering::Relaxed) {
+        0 => std::thread::available_parallelism().map_or(1, |p| p.get()),
+        n => n,
+    }
 }
 
 fn threads_for(n: usize) -> usize {
