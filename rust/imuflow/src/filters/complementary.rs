@@ -524,8 +524,11 @@ impl Complementary {
     /// magnetic logic) run sample after sample, and between them the work that only needs
     /// their results (rotations, tilt, field direction, output) runs over the whole block,
     /// where it vectorises. Each sample's arithmetic is the same as one sample at a time.
+    /// `GYR_ALL`: no gyroscope row of the block is missing, so the passes need not check (~14
+    /// instructions per sample); the step quaternions' exact path runs only for a block that
+    /// has a large step (the check had been its own loop, ~20 instructions per sample).
     #[inline(always)]
-    fn process<const B: usize, const FIXED: bool>(
+    fn process<const B: usize, const FIXED: bool, const GYR_ALL: bool>(
         &mut self,
         b: &mut Block<B>,
         n: usize,
@@ -547,7 +550,7 @@ impl Complementary {
                 self.gains_for(dt);
                 b.gains[k] = self.gains;
             }
-            b.flags[k] = if b.ok[k] & GYR_OK == 0 {
+            b.flags[k] = if !GYR_ALL && b.ok[k] & GYR_OK == 0 {
                 GYR_MISSING
             } else {
                 let th = RestThresholds {
@@ -572,19 +575,25 @@ impl Complementary {
         }
         (self.rest, self.bias) = (detector, bias);
         // 2. The step quaternions: the series everywhere, the rare large steps exactly.
+        let mut large = false;
         for k in 0..B {
-            put4(&mut b.step, k, &exp_small(&v3(&b.rotvec, k)));
-        }
-        for k in 0..n {
             let w = v3(&b.rotvec, k);
-            if w.norm_squared() >= EXP_SMALL {
-                put4(&mut b.step, k, &exp_rotvec(&w));
+            large |= w.norm_squared() >= EXP_SMALL;
+            put4(&mut b.step, k, &exp_small(&w));
+        }
+        // (`large` may also come from the unused rows past `n`: then this loop just finds none.)
+        if large {
+            for k in 0..n {
+                let w = v3(&b.rotvec, k);
+                if w.norm_squared() >= EXP_SMALL {
+                    put4(&mut b.step, k, &exp_rotvec(&w));
+                }
             }
         }
         // 3. The gyroscope integration.
         let mut q = self.q_gyr;
         for k in 0..n {
-            if b.flags[k] & GYR_MISSING == 0 {
+            if GYR_ALL || b.flags[k] & GYR_MISSING == 0 {
                 // A product of unit quaternions is unit to rounding: renormalising every 32 steps
                 // (|q| stays within ~1e-15 of 1) keeps the normalisation off this recursion.
                 q *= q4(&b.step, k);
@@ -608,24 +617,11 @@ impl Complementary {
         }
         // 5. Its low-pass filter.
         let prev_lp = self.acc_lp;
-        let (mut lp1, mut lp, ka) = (self.acc_lp1, self.acc_lp, self.gains.acc);
-        for k in 0..n {
-            if b.flags[k] & GYR_MISSING == 0 {
-                if b.use_acc[k] {
-                    let (ai, kg) = (v3(&b.acc_i, k), if FIXED { ka } else { b.gains[k].acc });
-                    if s.acc_lp_order == 2.0 {
-                        lp1 = low_pass(lp1, ai, kg);
-                        lp = low_pass(lp, lp1, kg);
-                    } else {
-                        lp = low_pass(lp, ai, kg);
-                    }
-                } else {
-                    b.flags[k] |= ACC_REJECTED;
-                }
-            }
-            put3(&mut b.acc_i, k, &lp);
+        if s.acc_lp_order == 2.0 {
+            self.acc_low_pass::<B, FIXED, GYR_ALL, true>(b, n);
+        } else {
+            self.acc_low_pass::<B, FIXED, GYR_ALL, false>(b, n);
         }
-        (self.acc_lp1, self.acc_lp) = (lp1, lp);
         // 6. The tilt, q6 = q_acc ⊗ q_gyr, and the field in the frame of q6.
         for k in 0..B {
             let q6 = tilt_quat(&v3(&b.acc_i, k)) * q4(&b.q_gyr, k);
@@ -664,7 +660,7 @@ impl Complementary {
         let fixed = self.gains;
         let mut lp = self.mag_lp;
         for k in 0..n {
-            if b.flags[k] & GYR_MISSING == 0 {
+            if GYR_ALL || b.flags[k] & GYR_MISSING == 0 {
                 let h = b.field[2][k];
                 let usable = with_mag && b.ok[k] & MAG_OK != 0 && h > 0.0;
                 let kg = if usable {
@@ -701,6 +697,35 @@ impl Complementary {
         }
     }
 
+    /// Pass 5 of [`Complementary::process`]: the low-pass filter of the specific force in I
+    /// (of order 2 if `SECOND`: the order is a setting, and a branch on it in the loop cost ~2
+    /// instructions per sample), flagging the readings not used.
+    #[inline(always)]
+    fn acc_low_pass<const B: usize, const FIXED: bool, const GYR_ALL: bool, const SECOND: bool>(
+        &mut self,
+        b: &mut Block<B>,
+        n: usize,
+    ) {
+        let (mut lp1, mut lp, ka) = (self.acc_lp1, self.acc_lp, self.gains.acc);
+        for k in 0..n {
+            if GYR_ALL || b.flags[k] & GYR_MISSING == 0 {
+                if b.use_acc[k] {
+                    let (ai, kg) = (v3(&b.acc_i, k), if FIXED { ka } else { b.gains[k].acc });
+                    if SECOND {
+                        lp1 = low_pass(lp1, ai, kg);
+                        lp = low_pass(lp, lp1, kg);
+                    } else {
+                        lp = low_pass(lp, ai, kg);
+                    }
+                } else {
+                    b.flags[k] |= ACC_REJECTED;
+                }
+            }
+            put3(&mut b.acc_i, k, &lp);
+        }
+        (self.acc_lp1, self.acc_lp) = (lp1, lp);
+    }
+
     /// [`Filter::run_rows`] with blocks of `B` samples.
     #[inline(always)]
     fn rows<const B: usize, const FIXED: bool>(
@@ -729,7 +754,12 @@ impl Complementary {
                     b.dt[k] = job.dt.at(r);
                 }
             }
-            self.process::<B, FIXED>(&mut b, n, job.mag.is_some(), frame);
+            // A block without missing gyroscope rows (the usual case) skips the per-sample checks.
+            if b.ok[..n].iter().all(|o| o & GYR_OK != 0) {
+                self.process::<B, FIXED, true>(&mut b, n, job.mag.is_some(), frame);
+            } else {
+                self.process::<B, FIXED, false>(&mut b, n, job.mag.is_some(), frame);
+            }
             out.quat.extend_from_slice(&b.quat[..n]);
             out.bias.extend_from_slice(&b.bias[..n]);
             out.flags.extend_from_slice(&b.flags[..n]);
@@ -757,7 +787,7 @@ impl Filter for Complementary {
             load(&[(*m).into()], &mut b.mag, &mut b.ok, MAG_OK);
         }
         b.dt[0] = dt;
-        self.process::<1, true>(&mut b, 1, mag.is_some(), Frame::Enu);
+        self.process::<1, true, false>(&mut b, 1, mag.is_some(), Frame::Enu);
         b.flags[0]
     }
 
