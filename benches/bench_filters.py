@@ -16,14 +16,16 @@ the block and vectorises; the driver is compiled a second time for AVX2 and pick
 values. Every driver prefetches its input rows and its output rows a block ahead: this
 machine's hardware prefetcher keeps up neither with three input streams nor with the output
 stores (inputs: CF 38.7 → 36.2, Mahony 61.5 → 57.2 ns/sample in the Rust driver; outputs too:
-CF 36–37 → 33.5 from Python). By callgrind (~405 instructions/sample for the whole driver, ~416 with
-the output prefetches; throughput-bound:
+CF 36–37 → 33.5 from Python). Blocks without missing gyroscope rows skip the per-sample checks,
+and the exact path of the step quaternions runs only for a block with a large step (33.5 → 32.3).
+By callgrind (~378 instructions/sample for the whole driver; throughput-bound:
 interleaving the recursions of two blocks gained nothing), per sample: the magnetic-disturbance logic
 ~110, rest detection and bias ~85, the gyroscope integration ~50 (one quaternion product), the
 vectorised passes ~65 (step quaternions, specific force in I, tilt, field, output), the
-accelerometer low-pass ~27, loading and checking the inputs ~30. From Python, 10⁶ samples
-take ~33 ms once the output memory is reused (the first calls of a process also pay for fresh
-pages: page faults and, with transparent huge pages on a fragmented machine, compaction).
+accelerometer low-pass ~25, loading and checking the inputs ~30 (counted before the last
+changes: ~416 in all). From Python, 10⁶ samples take ~32 ms once the output memory is reused
+(the first calls of a process also pay for fresh pages: page faults and, with transparent huge
+pages on a fragmented machine, compaction).
 KalmanFilter (~1300 instructions/sample by
 callgrind, throughput-bound): the covariance prediction (~210), the quaternion step (~105), the
 two covariance downdates (~150), the rest detector (~60); the attitude error is kept in the
