@@ -428,11 +428,10 @@ def _bias_from_drift(p: _Prepared, t: F64, b0: F64, acc_ok: _B, mag_ok: _B | Non
     frame the bias-corrected gyroscope integrates into, fitted by Gauss–Newton from ``b0``
     (the core's ``drift`` module says how). ``acc_ok`` and ``mag_ok`` mark the usable readings
     (``mag_ok`` ``None``: no field)."""
-    refs = [(p.acc, acc_ok)]
+    refs = [(p.acc, np.ascontiguousarray(acc_ok))]
     if p.mag is not None and mag_ok is not None:
-        refs.append((p.mag, mag_ok))
-    flags = [(x, np.ascontiguousarray(ok, np.bool_)) for x, ok in refs]
-    b = _core.bias_from_drift(p.gyr, t, p.dt, flags, tuple(b0), _DRIFT_WINDOW, _DRIFT_ITERATIONS)
+        refs.append((p.mag, np.ascontiguousarray(mag_ok)))
+    b = _core.bias_from_drift(p.gyr, t, p.dt, refs, tuple(b0), _DRIFT_WINDOW, _DRIFT_ITERATIONS)
     return np.asarray(b, np.float64)
 
 

@@ -18,6 +18,7 @@ use crate::error::{Error, Result};
 // A few units in the last place, twice as fast as the library's: 5 calls per sample here.
 use crate::fastmath::atan2;
 use crate::filters::gyro::strapdown;
+use crate::orientation::tilt_quat;
 use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row};
 use crate::smooth::Smoother;
 use nalgebra::{Quaternion, Vector3};
@@ -100,7 +101,7 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
     for (qk, g) in q.iter_mut().zip(smoothed.chunks_exact(3)) {
         let g = Vector3::new(g[0], g[1], g[2]);
         let g = if g.iter().all(|x| x.is_finite()) { g } else { Vector3::z() };
-        *qk = row(&(to_vertical(&g) * quat(qk)));
+        *qk = row(&(tilt_quat(&g) * quat(qk)));
     }
     // 3. The heading (without a usable field reading, the tilt-corrected frame as it is).
     let mut rejected = vec![true; n];
@@ -168,16 +169,6 @@ fn unit(q: &Quaternion<f64>) -> Quaternion<f64> {
     q / q.norm()
 }
 
-/// The smallest rotation turning the direction `g` to +z (ENU up); a direction straight down
-/// turns about x.
-fn to_vertical(g: &Vector3<f64>) -> Quaternion<f64> {
-    let n = g.norm();
-    let u = if n > 0.0 { g / n } else { *g };
-    let q = Quaternion::new(1.0 + u.z, u.y, -u.x, 0.0);
-    let qn = q.norm();
-    if qn > 1e-9 { q / qn } else { Quaternion::new(0.0, 1.0, 0.0, 0.0) }
-}
-
 /// Removes the 2π jumps between consecutive angles (as `numpy.unwrap`).
 fn unwrap(a: &mut [f64]) {
     let mut shift = 0.0;
@@ -239,17 +230,6 @@ mod tests {
     fn interpolation_is_linear_inside_and_held_outside() {
         assert_eq!(interpolate(&[1, 3], &[1.0, 2.0], 5), vec![1.0, 1.0, 1.5, 2.0, 2.0]);
         assert_eq!(interpolate(&[2], &[7.0], 3), vec![7.0; 3]);
-    }
-
-    #[test]
-    fn the_smallest_rotation_to_vertical() {
-        for g in [Vector3::new(0.3, -0.2, 0.9), Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 0.0, -1.0)] {
-            let q = to_vertical(&g);
-            let up = rotate_vec(&q, &g.normalize());
-            assert!((up - Vector3::z()).norm() < 1e-12, "{g:?} → {up:?}");
-            // No turn about the vertical: q has no z component.
-            assert_eq!(q.k, 0.0);
-        }
     }
 
     /// A level sensor at rest with a known bias removed, gravity up and a field to the north:
