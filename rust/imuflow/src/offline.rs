@@ -19,7 +19,7 @@ use crate::error::{Error, Result};
 use crate::fastmath::atan2;
 use crate::filters::gyro::strapdown;
 use crate::orientation::tilt_quat;
-use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row};
+use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row, unit};
 use crate::smooth::Smoother;
 use nalgebra::{Quaternion, Vector3};
 use std::f64::consts::{PI, TAU};
@@ -163,10 +163,6 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
         *qk = row(&unit(&(Quaternion::new(cos, 0.0, 0.0, sin) * quat(qk))));
     }
     Ok((q, rejected))
-}
-
-fn unit(q: &Quaternion<f64>) -> Quaternion<f64> {
-    q / q.norm()
 }
 
 /// Removes the 2π jumps between consecutive angles (as `numpy.unwrap`).
