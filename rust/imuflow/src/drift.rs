@@ -11,6 +11,7 @@
 
 use crate::error::{Error, Result};
 use crate::filters::gyro::strapdown;
+use crate::offline::interpolate;
 use crate::rotation::matrix::matrix_of;
 use crate::rotation::quaternion::{Vec3, row};
 use nalgebra::{Matrix3, Vector3};
@@ -104,32 +105,12 @@ pub fn bias_from_drift(
 /// `gyr` with its non-finite rows interpolated linearly in time between the nearest finite rows
 /// (held at the ends); `None` if no row is finite.
 fn fill_missing(gyr: &[Vec3], t: &[f64]) -> Option<Vec<Vector3<f64>>> {
-    let finite = |k: usize| gyr[k].iter().all(|x| x.is_finite());
-    let ok: Vec<usize> = (0..gyr.len()).filter(|&k| finite(k)).collect();
-    let (&first, &last) = (ok.first()?, ok.last()?);
-    let mut next = 0; // index into `ok` of the first finite row at or after k
-    Some(
-        (0..gyr.len())
-            .map(|k| {
-                while next < ok.len() && ok[next] < k {
-                    next += 1;
-                }
-                let at = |i: usize| Vector3::from(gyr[i]);
-                if next < ok.len() && ok[next] == k {
-                    at(k)
-                } else if k < first {
-                    at(first)
-                } else if k > last {
-                    at(last)
-                } else {
-                    let (p, q) = (ok[next - 1], ok[next]);
-                    let span = t[q] - t[p];
-                    let w = if span > 0.0 { (t[k] - t[p]) / span } else { 0.0 };
-                    at(p) + (at(q) - at(p)) * w
-                }
-            })
-            .collect(),
-    )
+    let ok: Vec<usize> = (0..gyr.len()).filter(|&k| gyr[k].iter().all(|x| x.is_finite())).collect();
+    if ok.is_empty() {
+        return None;
+    }
+    let values: Vec<Vector3<f64>> = ok.iter().map(|&k| Vector3::from(gyr[k])).collect();
+    Some(interpolate(&ok, &values, |k| t[k], gyr.len()))
 }
 
 /// `(AᵀA, Aᵀr, |r|²)` of the linearised fit about the bias `b`.

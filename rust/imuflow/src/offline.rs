@@ -158,7 +158,7 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
         return Ok((plain(q), rejected));
     }
     unwrap(&mut delta);
-    for (qk, d) in q.iter_mut().zip(interpolate(&known, &delta, n)) {
+    for (qk, d) in q.iter_mut().zip(interpolate(&known, &delta, |k| k as f64, n)) {
         let (sin, cos) = (0.5 * d).sin_cos();
         *qk = row(&unit(&(Quaternion::new(cos, 0.0, 0.0, sin) * quat(qk))));
     }
@@ -187,9 +187,13 @@ fn unwrap(a: &mut [f64]) {
     }
 }
 
-/// The values `y` known at the increasing indices `at`, at every index `0..n`: linear between
-/// them, held beyond the ends (as `numpy.interp`). `at` must not be empty.
-fn interpolate(at: &[usize], y: &[f64], n: usize) -> Vec<f64> {
+/// The values `y` known at the increasing indices `at`, at every index `0..n`: linear in the
+/// abscissa `x(k)` between them (equal abscissas give the earlier value), held beyond the ends
+/// (as `numpy.interp`). `at` must not be empty.
+pub(crate) fn interpolate<T>(at: &[usize], y: &[T], x: impl Fn(usize) -> f64, n: usize) -> Vec<T>
+where
+    T: Copy + std::ops::Add<Output = T> + std::ops::Sub<Output = T> + std::ops::Mul<f64, Output = T>,
+{
     let mut out = Vec::with_capacity(n);
     let mut j = 0;
     for k in 0..n {
@@ -201,8 +205,9 @@ fn interpolate(at: &[usize], y: &[f64], n: usize) -> Vec<f64> {
         } else if j + 1 == at.len() {
             y[j]
         } else {
-            let (p, q) = (at[j], at[j + 1]);
-            y[j] + (y[j + 1] - y[j]) * ((k - p) as f64 / (q - p) as f64)
+            let (p, q) = (x(at[j]), x(at[j + 1]));
+            let w = if q > p { (x(k) - p) / (q - p) } else { 0.0 };
+            y[j] + (y[j + 1] - y[j]) * w
         });
     }
     out
@@ -224,8 +229,9 @@ mod tests {
 
     #[test]
     fn interpolation_is_linear_inside_and_held_outside() {
-        assert_eq!(interpolate(&[1, 3], &[1.0, 2.0], 5), vec![1.0, 1.0, 1.5, 2.0, 2.0]);
-        assert_eq!(interpolate(&[2], &[7.0], 3), vec![7.0; 3]);
+        let index = |k: usize| k as f64;
+        assert_eq!(interpolate(&[1, 3], &[1.0, 2.0], index, 5), vec![1.0, 1.0, 1.5, 2.0, 2.0]);
+        assert_eq!(interpolate(&[2], &[7.0], index, 3), vec![7.0; 3]);
     }
 
     /// A level sensor at rest with a known bias removed, gravity up and a field to the north:
