@@ -87,13 +87,7 @@ impl<'a> Views<'a> {
     }
 
     fn job(&self) -> Job<'a> {
-        // A single value is one period for all samples.
-        let dt = if self.dt.len() == 1 && self.gyr.len() != 1 {
-            Dt::Fixed(self.dt[0])
-        } else {
-            Dt::PerSample(self.dt)
-        };
-        Job { gyr: self.gyr, acc: self.acc, mag: self.mag, dt, q0: self.q0 }
+        Job { gyr: self.gyr, acc: self.acc, mag: self.mag, dt: Dt::of(self.dt, self.gyr.len()), q0: self.q0 }
     }
 }
 

@@ -4,6 +4,7 @@
 use crate::convert::{flat, rows, run, to_array};
 use crate::errors::ShapeError;
 use imuflow::drift::{DriftFit, Reference};
+use imuflow::filters::Dt;
 use imuflow::offline::{self, Recording, Smoothing};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -34,7 +35,8 @@ fn bias_from_drift(
     window: f64,
     iterations: usize,
 ) -> PyResult<[f64; 3]> {
-    let (g, ts, d) = (rows::<3>(&gyr, "gyr")?, flat(&t, "t")?, flat(&dt, "dt")?);
+    let (g, ts) = (rows::<3>(&gyr, "gyr")?, flat(&t, "t")?);
+    let d = Dt::of(flat(&dt, "dt")?, g.len());
     let mut views = Vec::with_capacity(refs.len());
     for (x, ok) in &refs {
         views.push(Reference { readings: rows::<3>(x, "readings")?, usable: bools(ok, "usable")? });
@@ -68,11 +70,12 @@ fn offline_orientation<'py>(
 ) -> PyResult<Oriented<'py>> {
     let (tau_acc, tau_mag, order, degree, disturbed_weight, robust_iter, robust_sigma) = settings;
     let s = Smoothing { tau_acc, tau_mag, order, degree, disturbed_weight, robust_iter, robust_sigma };
+    let gyr = rows(&gyr, "gyr")?;
     let r = Recording {
-        gyr: rows(&gyr, "gyr")?,
+        gyr,
         acc: rows(&acc, "acc")?,
         mag: mag.as_ref().map(|m| rows(m, "mag")).transpose()?,
-        dt: flat(&dt, "dt")?,
+        dt: Dt::of(flat(&dt, "dt")?, gyr.len()),
         t: flat(&t, "t")?,
         bias: rows(&bias, "bias")?,
         acc_ok: bools(&acc_ok, "acc_ok")?,

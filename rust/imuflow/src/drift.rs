@@ -10,6 +10,7 @@
 //! one. Gauss–Newton repeats the fit about the corrected bias.
 
 use crate::error::{Error, Result};
+use crate::filters::Dt;
 use crate::filters::gyro::strapdown;
 use crate::offline::interpolate;
 use crate::rotation::matrix::matrix_of;
@@ -35,7 +36,7 @@ pub struct DriftFit {
 }
 
 /// The constant bias (rad/s) for the gyroscope readings `gyr` at times `t` (s, from the first
-/// sample) with spacings `dt` (one value or one per sample, as the filters take them), starting
+/// sample) with spacings `dt` (as the filters take them), starting
 /// from `b0` (non-finite components start at 0).
 ///
 /// Missing (non-finite) gyroscope rows are interpolated linearly in time: a held orientation
@@ -46,7 +47,7 @@ pub struct DriftFit {
 pub fn bias_from_drift(
     gyr: &[Vec3],
     t: &[f64],
-    dt: &[f64],
+    dt: Dt<'_>,
     refs: &[Reference<'_>],
     b0: Vec3,
     fit: DriftFit,
@@ -55,9 +56,7 @@ pub fn bias_from_drift(
     if t.len() != n {
         return Err(Error::Length { args: ("gyr", "t"), got: (n, t.len()) });
     }
-    if dt.len() != 1 && dt.len() != n {
-        return Err(Error::Length { args: ("gyr", "dt"), got: (n, dt.len()) });
-    }
+    dt.check(n)?;
     for r in refs {
         if r.readings.len() != n || r.usable.len() != n {
             return Err(Error::Length {
@@ -78,11 +77,10 @@ pub fn bias_from_drift(
     let Some(gyr) = fill_missing(gyr, t) else {
         return Ok(b0);
     };
-    let dt_at = |k: usize| if dt.len() == 1 { dt[0] } else { dt[k] };
     let mut b = Vector3::from(b0).map(|x| if x.is_finite() { x } else { 0.0 });
     let mut best = (f64::INFINITY, b);
     for it in 0..=fit.iterations {
-        let (ata, atb, cost) = normal_equations(&gyr, t, &dt_at, refs, &b, fit.window);
+        let (ata, atb, cost) = normal_equations(&gyr, t, dt, refs, &b, fit.window);
         if !(cost.is_finite() && ata.iter().all(|x| x.is_finite())) {
             break;
         }
@@ -117,7 +115,7 @@ fn fill_missing(gyr: &[Vec3], t: &[f64]) -> Option<Vec<Vector3<f64>>> {
 fn normal_equations(
     gyr: &[Vector3<f64>],
     t: &[f64],
-    dt: &impl Fn(usize) -> f64,
+    dt: Dt<'_>,
     refs: &[Reference<'_>],
     b: &Vector3<f64>,
     window: f64,
@@ -127,7 +125,7 @@ fn normal_equations(
     let mut seen: Vec<Vec<(Vector3<f64>, Matrix3<f64>)>> = refs.iter().map(|_| Vec::new()).collect();
     let mut m = Matrix3::zeros();
     let mut w = 0usize; // the window [w·window, (w + 1)·window) of the current sample
-    for (k, q) in strapdown(gyr.len(), |k| gyr[k] - b, dt).enumerate() {
+    for (k, q) in strapdown(gyr.len(), |k| gyr[k] - b, |k| dt.at(k)).enumerate() {
         if t[k] >= (w + 1) as f64 * window {
             for s in &mut seen {
                 add_window(s, &mut sums);
@@ -139,7 +137,7 @@ fn normal_equations(
             m = Matrix3::zeros();
         }
         let r = Matrix3::from_row_slice(&matrix_of(&row(&q)));
-        m += r * dt(k);
+        m += r * dt.at(k);
         for (s, rf) in seen.iter_mut().zip(refs) {
             if rf.usable[k] {
                 let u = r * Vector3::from(rf.readings[k]);
@@ -192,14 +190,14 @@ mod tests {
         let fit = DriftFit { window: 20.0, iterations: 2 };
         let gravity = Reference { readings: &acc, usable: &ok };
         let field = Reference { readings: &mag, usable: &ok };
-        let b = bias_from_drift(&gyr, &t, &[0.01], &[gravity, field], [0.0; 3], fit).unwrap();
+        let b = bias_from_drift(&gyr, &t, Dt::Fixed(0.01), &[gravity, field], [0.0; 3], fit).unwrap();
         for (e, x) in b.iter().zip(truth) {
             assert!((e - x).abs() < 1e-5, "{b:?}");
         }
         // Gravity alone barely sees the vertical component (only through the tilt the
         // horizontal bias causes): it stays near where it started.
         let gravity = Reference { readings: &acc, usable: &ok };
-        let b = bias_from_drift(&gyr, &t, &[0.01], &[gravity], [0.0, 0.0, 0.003], fit).unwrap();
+        let b = bias_from_drift(&gyr, &t, Dt::Fixed(0.01), &[gravity], [0.0, 0.0, 0.003], fit).unwrap();
         assert!((b[0] - truth[0]).abs() < 1e-5 && (b[1] - truth[1]).abs() < 1e-5, "{b:?}");
         assert!((b[2] - 0.003).abs() < 1e-4, "{b:?}");
     }
@@ -219,12 +217,12 @@ mod tests {
     fn bad_arguments_are_errors() {
         let fit = DriftFit { window: 20.0, iterations: 2 };
         assert!(matches!(
-            bias_from_drift(&[[0.0; 3]; 3], &[0.0, 1.0], &[1.0], &[], [0.0; 3], fit),
+            bias_from_drift(&[[0.0; 3]; 3], &[0.0, 1.0], Dt::Fixed(1.0), &[], [0.0; 3], fit),
             Err(Error::Length { .. })
         ));
         let bad = DriftFit { window: 0.0, iterations: 2 };
         assert!(matches!(
-            bias_from_drift(&[[0.0; 3]; 2], &[0.0, 1.0], &[1.0], &[], [0.0; 3], bad),
+            bias_from_drift(&[[0.0; 3]; 2], &[0.0, 1.0], Dt::Fixed(1.0), &[], [0.0; 3], bad),
             Err(Error::Value { arg: "window", .. })
         ));
     }

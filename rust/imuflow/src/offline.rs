@@ -17,6 +17,7 @@
 use crate::error::{Error, Result};
 // A few units in the last place, twice as fast as the library's: 5 calls per sample here.
 use crate::fastmath::atan2;
+use crate::filters::Dt;
 use crate::filters::gyro::strapdown;
 use crate::orientation::tilt_quat;
 use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row, unit};
@@ -51,8 +52,8 @@ pub struct Recording<'a> {
     pub acc: &'a [Vec3],
     /// Magnetometer (any unit), if any; non-finite rows are not used.
     pub mag: Option<&'a [Vec3]>,
-    /// Sample spacing: one value or one per sample, as the filters take it.
-    pub dt: &'a [f64],
+    /// Sample spacing, as the filters take it.
+    pub dt: Dt<'a>,
     /// Sample times from the first sample, s.
     pub t: &'a [f64],
     /// Gyroscope bias per sample, rad/s.
@@ -78,15 +79,13 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
     if let Some(&(name, len)) = lengths.iter().find(|(_, len)| *len != n) {
         return Err(Error::Length { args: ("gyr", name), got: (n, len) });
     }
-    if r.dt.len() != 1 && r.dt.len() != n {
-        return Err(Error::Length { args: ("gyr", "dt"), got: (n, r.dt.len()) });
-    }
-    let dt = |k: usize| if r.dt.len() == 1 { r.dt[0] } else { r.dt[k] };
+    r.dt.check(n)?;
     let v = |a: &[Vec3], k: usize| Vector3::from(a[k]);
     // Buffers are reused from step to step: at 10⁵–10⁶ samples fresh memory costs more than the
     // arithmetic (page faults).
     // 1. The almost-inertial frame.
-    let mut q: Vec<Quat> = strapdown(n, |k| v(r.gyr, k) - v(r.bias, k), dt).map(|q| row(&q)).collect();
+    let mut q: Vec<Quat> =
+        strapdown(n, |k| v(r.gyr, k) - v(r.bias, k), |k| r.dt.at(k)).map(|q| row(&q)).collect();
     // 2. The tilt.
     let mut acc_i = Vec::with_capacity(3 * n);
     for (k, qk) in q.iter().enumerate() {
@@ -249,7 +248,7 @@ mod tests {
             gyr: &gyr,
             acc: &acc,
             mag: Some(&mag),
-            dt: &[0.01],
+            dt: Dt::Fixed(0.01),
             t: &t,
             bias: &bias,
             acc_ok: &ok,

@@ -295,7 +295,29 @@ pub enum Dt<'a> {
     PerSample(&'a [f64]),
 }
 
-impl Dt<'_> {
+impl<'a> Dt<'a> {
+    /// The spacing of `n` samples given as one value (one period for all samples) or one per
+    /// sample, as the bindings receive it.
+    pub fn of(dt: &'a [f64], n: usize) -> Self {
+        if dt.len() == 1 && n != 1 { Dt::Fixed(dt[0]) } else { Dt::PerSample(dt) }
+    }
+
+    /// Checks a spacing for `n` samples: a positive finite period, or `n` finite values ≥ 0.
+    pub fn check(&self, n: usize) -> Result<()> {
+        match *self {
+            Dt::Fixed(dt) if !(dt.is_finite() && dt > 0.0) => Err(Error::Value {
+                arg: "dt",
+                msg: format!("expected a positive finite period in seconds, got {dt}."),
+            }),
+            Dt::PerSample(d) if d.len() != n => Err(Error::Length { args: ("gyr", "dt"), got: (n, d.len()) }),
+            Dt::PerSample(d) => match d.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+                Some(row) => Err(Error::Timestamps { arg: "timestamps", row }),
+                None => Ok(()),
+            },
+            _ => Ok(()),
+        }
+    }
+
     /// The spacing before sample `i`.
     #[inline(always)]
     pub fn at(&self, i: usize) -> f64 {
@@ -362,18 +384,7 @@ fn check_job(job: &Job<'_>, scan: bool) -> Result<()> {
             check_rows(m, "mag", n, "gyr", true)?;
         }
     }
-    match job.dt {
-        Dt::Fixed(dt) if !(dt.is_finite() && dt > 0.0) => Err(Error::Value {
-            arg: "dt",
-            msg: format!("expected a positive finite period in seconds, got {dt}."),
-        }),
-        Dt::PerSample(d) if d.len() != n => Err(Error::Length { args: ("gyr", "dt"), got: (n, d.len()) }),
-        Dt::PerSample(d) => match d.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
-            Some(row) => Err(Error::Timestamps { arg: "timestamps", row }),
-            None => Ok(()),
-        },
-        _ => Ok(()),
-    }
+    job.dt.check(n)
 }
 
 /// Runs `f` over one recording from its current state, converting output to `frame`
