@@ -581,12 +581,11 @@ def _offline(f: _Filter, p: _Prepared, o: OfflineSettings) -> FilterResult:
             # time-varying estimate stays.)
             start = b0.mean(axis=0)  # the filters' bias rows are finite; nanmean only if not
             start = start if np.isfinite(start).all() else np.nanmean(b0, axis=0)
-            b = _bias_from_drift(p, t, start, acc_ok, _usable(p.mag) & ~disturbed)
-            bias = np.broadcast_to(b, (n, 3)).copy()
+            bias = _bias_from_drift(p, t, start, acc_ok, _usable(p.mag) & ~disturbed)
     # The smoothed orientation (the core's `offline` module): tilt from the specific force in
     # the frame the corrected gyroscope integrates into, heading from the field's direction there.
     settings = (o.tau_acc, o.tau_mag, o.order, o.degree, o.disturbed_weight, o.robust_iter, o.robust_sigma)
-    bias = np.ascontiguousarray(np.broadcast_to(bias, (n, 3)), np.float64)
+    bias = np.ascontiguousarray(np.broadcast_to(bias, (n, 3)), np.float64)  # (3,) from the drift fit
     q, mag_rej = _core.offline_orientation(p.gyr, p.acc, p.mag, p.dt, t, bias, acc_ok, disturbed, settings)
     if p.mag is None and p.q0 is not None:
         # 6D: the heading is free; start at q0's (q0 is in the output frame).
@@ -896,7 +895,7 @@ def run_many(
 
     ``causal=False`` gives each recording's offline estimate, as ``run(..., causal=False)``. Those
     pipelines are partly NumPy, partly the core, so they run on as many Python threads as the
-    pool has, each releasing the GIL in its array work (1.5–1.9× faster on 2 cores than one after
+    pool has, each releasing the GIL in its array work (1.8–1.95× faster on 2 cores than one after
     the other; ``benches/bench_filters.py``).
 
     Examples
