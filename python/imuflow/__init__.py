@@ -30,7 +30,7 @@ from imuflow import (
     sensors,
     simulate,
 )
-from imuflow._core import num_threads, set_num_threads
+from imuflow._core import num_threads, set_num_threads, set_simd, simd_level
 from imuflow.filters import (
     ComplementaryFilter,
     EulerComplementaryFilter,
@@ -65,5 +65,7 @@ __all__ = [
     "run_many",
     "sensors",
     "set_num_threads",
+    "set_simd",
+    "simd_level",
     "simulate",
 ]

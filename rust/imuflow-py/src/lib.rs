@@ -36,6 +36,20 @@ fn num_threads() -> usize {
     imuflow::num_threads()
 }
 
+/// Caps the instruction set of the vectorised kernels ("auto", "scalar", "baseline", "avx2",
+/// "avx512"; never above the CPU's) and returns the level now in use.
+#[pyfunction]
+fn set_simd(level: &str) -> PyResult<&'static str> {
+    let l = imuflow::simd::Level::parse(level).map_err(errors::to_py)?;
+    Ok(imuflow::simd::set_level(l).name())
+}
+
+/// The instruction set the vectorised kernels use now, and the best this CPU supports.
+#[pyfunction]
+fn simd_level() -> (&'static str, &'static str) {
+    (imuflow::simd::level().name(), imuflow::simd::detected().name())
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
@@ -49,5 +63,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     kinematics::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(set_simd, m)?)?;
+    m.add_function(wrap_pyfunction!(simd_level, m)?)?;
     Ok(())
 }

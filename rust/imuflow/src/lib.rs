@@ -25,6 +25,7 @@ pub mod orientation;
 pub mod position;
 pub mod rotation;
 pub mod sensors;
+pub mod simd;
 pub mod simulate;
 
 pub use batch::{num_threads, set_num_threads};

@@ -237,8 +237,8 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
 #[allow(unsafe_code)] // Calling a `target_feature` function; the feature is checked first.
 fn rows<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above), all `rows_avx2` requires.
+    if crate::simd::level() >= crate::simd::Level::Avx2 {
+        // SAFETY: the CPU supports AVX2 (`simd::level` never exceeds it), all `rows_avx2` requires.
         return unsafe { rows_avx2(f, job, frame, out, start, inf) };
     }
     f.run_rows(job, frame, out, start, inf)
