@@ -20,8 +20,14 @@ class DTypeError(ImuflowError, TypeError):
     """An array whose values are not real numbers (complex, strings, objects)."""
 
 
+class FileFormatError(ImuflowError):
+    """A file that cannot be read or written in the format asked for (or guessed): its name is
+    in the message."""
+
+
 __all__ = [
     "DTypeError",
+    "FileFormatError",
     "ImuflowError",
     "NonFiniteError",
     "NotOrthonormalError",

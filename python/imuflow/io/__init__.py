@@ -1,0 +1,136 @@
+"""Files in and out: readers that turn a user's file into :class:`~imuflow.recording.Recording`
+objects, and writers of recordings and results.
+
+:data:`FORMATS` is the one table of file formats: :func:`read`, :func:`read_all`, :func:`write`,
+:func:`guess_format` and the command line (``imuflow run/batch/info --format NAME``) read it. A
+new format is one module defining a :class:`Format` and one line here.
+
+* :func:`read` — the one recording in a file (a file of several sensors needs ``sensor=``);
+* :func:`read_all` — every recording in a file (one per sensor);
+* :func:`write` — a recording, or a result with the recording it came from, to a file.
+
+>>> import tempfile, os
+>>> import numpy as np
+>>> rec = Recording(gyr=np.zeros((100, 3)), acc=np.tile([0.0, 0.0, 9.81], (100, 1)), rate=100.0, name="rest")
+>>> path = os.path.join(tempfile.mkdtemp(), "rest.npz")
+>>> write(path, rec)
+>>> read(path) == rec
+True
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from imuflow.errors import FileFormatError
+from imuflow.recording import Recording
+
+__all__ = ["FORMATS", "Format", "formats", "guess_format", "read", "read_all", "write"]
+
+
+PathLike = str | os.PathLike[str]
+
+
+@dataclass(frozen=True)
+class Format:
+    """One file format: how to recognise it and how to read (and optionally write) it.
+
+    ``sniff(path)`` says whether a file is in this format by its name and first bytes (cheap,
+    never raises); ``read_all(path, **options)`` returns every recording in the file;
+    ``write(path, obj, **options)`` writes a recording or a result, when the format has a writer.
+    """
+
+    name: str
+    suffixes: tuple[str, ...]
+    sniff: Callable[[Path], bool]
+    read_all: Callable[..., list[Recording]]
+    write: Callable[..., None] | None = None
+    doc: str = ""
+
+
+def _registry() -> dict[str, Format]:
+    from imuflow.io import npz
+
+    return {f.name: f for f in (npz.FORMAT,)}
+
+
+#: Every file format by its name (``--format NAME``).
+FORMATS: dict[str, Format] = _registry()
+
+
+def formats() -> list[str]:
+    """The format names :func:`read` and :func:`write` accept."""
+    return sorted(FORMATS)
+
+
+def _path(path: PathLike, must_exist: bool = True) -> Path:
+    try:
+        p = Path(os.fspath(path))
+    except TypeError:
+        raise FileFormatError(f"Expected `path` to be a file path, got {type(path).__name__}.") from None
+    if must_exist and not p.is_file():
+        raise FileFormatError(f"Expected `path` to be an existing file, got {str(p)!r}.")
+    return p
+
+
+def _format(name: str | None, path: Path, writing: bool = False) -> Format:
+    if name is not None:
+        if not isinstance(name, str) or name not in FORMATS:
+            raise FileFormatError(f"Expected `format` to be one of {formats()}, got {name!r}.")
+        f = FORMATS[name]
+    else:
+        f = FORMATS[guess_format(path, by_content=not writing)]
+    if writing and f.write is None:
+        writable = [n for n in formats() if FORMATS[n].write is not None]
+        raise FileFormatError(f"Format {f.name!r} has no writer; `format` can be one of {writable}.")
+    return f
+
+
+def guess_format(path: PathLike, *, by_content: bool = True) -> str:
+    """The name of the format of ``path``: by content first, then by the file name's suffix."""
+    p = _path(path, must_exist=by_content)
+    if by_content:
+        hits = [f.name for f in FORMATS.values() if f.sniff(p)]
+        if len(hits) == 1:
+            return hits[0]
+    by_suffix = [f.name for f in FORMATS.values() if p.suffix.lower() in f.suffixes]
+    if len(by_suffix) == 1:
+        return by_suffix[0]
+    raise FileFormatError(f"Cannot tell the format of {str(p)!r}; pass `format`, one of {formats()}.")
+
+
+def read_all(path: PathLike, *, format: str | None = None, **options: Any) -> list[Recording]:
+    """Every recording in the file at ``path`` (one per sensor), in the file's order."""
+    p = _path(path)
+    recs = _format(format, p).read_all(p, **options)
+    if not recs:
+        raise FileFormatError(f"The file {str(p)!r} holds no recording.")
+    return recs
+
+
+def read(
+    path: PathLike, *, format: str | None = None, sensor: str | None = None, **options: Any
+) -> Recording:
+    """The recording in the file at ``path``; ``sensor`` picks one from a file of several."""
+    recs = read_all(path, format=format, **options)
+    if sensor is not None:
+        hit = [r for r in recs if r.name == sensor]
+        if len(hit) != 1:
+            raise FileFormatError(f"Expected `sensor` to be one of {[r.name for r in recs]}, got {sensor!r}.")
+        return hit[0]
+    if len(recs) > 1:
+        raise FileFormatError(
+            f"The file {str(path)!r} holds {len(recs)} recordings; pass `sensor` (one of "
+            f"{[r.name for r in recs]}) or use read_all."
+        )
+    return recs[0]
+
+
+def write(path: PathLike, obj: Any, *, format: str | None = None, **options: Any) -> None:
+    """Write ``obj`` (a :class:`Recording`, or what the format's writer documents) to ``path``."""
+    p = _path(path, must_exist=False)
+    _format(format, p, writing=True).write(p, obj, **options)  # type: ignore[misc]

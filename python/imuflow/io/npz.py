@@ -1,0 +1,76 @@
+"""imuflow's own lossless format: a NumPy ``.npz`` archive of one :class:`Recording`.
+
+Every array field is stored as itself; ``name``, ``rate`` and ``meta`` go in a JSON member, so a
+written file reads back to an equal recording (``meta`` must then hold JSON values and arrays).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imuflow.errors import FileFormatError
+from imuflow.recording import Recording
+
+_ARRAYS = ("gyr", "acc", "mag", "timestamps", "quat", "pos", "valid")
+_MAGIC = "imuflow.recording/1"
+
+
+def _sniff(path: Path) -> bool:
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "_imuflow.npy" in z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def _meta_arrays(meta: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    plain, arrays = {}, {}
+    for k, v in meta.items():
+        if isinstance(v, np.ndarray):
+            arrays[f"meta.{k}"] = v
+        else:
+            plain[k] = v
+    return plain, arrays
+
+
+def read_all(path: Path) -> list[Recording]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            head = json.loads(str(z["_imuflow"]))
+            if head.get("format") != _MAGIC:
+                raise FileFormatError(f"{str(path)!r} is not an imuflow recording ({head.get('format')!r}).")
+            arrays = {k: z[k] for k in _ARRAYS if k in z.files}
+            meta = dict(head.get("meta", {}))
+            meta.update({k[5:]: z[k] for k in z.files if k.startswith("meta.")})
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as e:
+        raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
+    return [Recording(**arrays, rate=head.get("rate"), name=head.get("name", ""), meta=meta)]
+
+
+def write(path: Path, rec: Recording) -> None:
+    if not isinstance(rec, Recording):
+        raise FileFormatError(
+            f"Expected `obj` to be a Recording for the npz format, got {type(rec).__name__}."
+        )
+    plain, meta_arrays = _meta_arrays(rec.meta)
+    try:
+        head = json.dumps({"format": _MAGIC, "name": rec.name, "rate": rec.rate, "meta": plain})
+    except TypeError as e:
+        raise FileFormatError(f"Expected `obj.meta` to hold JSON values or arrays: {e}") from None
+    arrays: dict[str, Any] = {k: getattr(rec, k) for k in _ARRAYS if getattr(rec, k) is not None}
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, _imuflow=np.array(head), **arrays, **meta_arrays)
+
+
+def _format() -> Any:
+    from imuflow.io import Format
+
+    return Format("npz", (".npz",), _sniff, read_all, write, doc="imuflow's own lossless .npz")
+
+
+FORMAT = _format()
