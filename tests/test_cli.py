@@ -129,3 +129,21 @@ def test_console_entry_and_python_m_share_exit_codes(folder: Path) -> None:
         text=True,
     )
     assert bad.returncode == 2 and "unknown filter 'x'" in bad.stderr
+
+
+def test_evaluate_report_writes_a_self_contained_page(folder: Path, tmp_path: Path, capsys) -> None:
+    pytest.importorskip("matplotlib")
+    page_dir = tmp_path / "page"
+    argv = ["evaluate", "--dataset", "broad", str(folder), "--filters", "complementary", "mahony"]
+    argv += ["--grid", "complementary.tau_acc=1,4", "--report", str(page_dir), "--workers", "1"]
+    assert main(argv) == 0
+    assert f"wrote {page_dir / 'report.html'}" in capsys.readouterr().out
+    assert sorted(p.name for p in page_dir.iterdir()) == ["report.html"]  # one file, nothing beside it
+    text = (page_dir / "report.html").read_text(encoding="utf-8")
+    assert "<script" not in text and "http" not in text
+    assert "<td>undisturbed</td>" in text and "<td>disturbed</td>" in text
+    assert text.count('src="data:image/png;base64,') == 2  # groups bar chart, tau_acc curve
+    # without figures the page still holds the tables and says why
+    assert main([*argv[:-4], "--report", str(tmp_path / "plain"), "--no-figures", "--workers", "1"]) == 0
+    plain = (tmp_path / "plain" / "report.html").read_text(encoding="utf-8")
+    assert "Figures were not asked for." in plain and "base64" not in plain

@@ -429,3 +429,6 @@ def sim_walking(
     turn: float,
     rest: float,
 ) -> tuple[_F, _F, _F, _F, NDArray[np.bool_]]: ...
+
+# --- figures and reports (issue 15): gimbal-lock distance of Euler angles -------------------
+def euler_singularity_distance(angles: _F, seq: str) -> _F: ...

@@ -6,7 +6,11 @@ Commands:
   (:mod:`imuflow.demo`); nothing is downloaded.
 * ``imuflow evaluate``: benchmark filters on a dataset and write a report, as in D. Laidig,
   M. Caruso, A. Cereatti, T. Seel, "BROAD — A Benchmark for Robust Inertial Orientation
-  Estimation", *Data* 6(7):72, 2021 (:mod:`imuflow.evaluate`, :mod:`imuflow.report`).
+  Estimation", *Data* 6(7):72, 2021 (:mod:`imuflow.evaluate`, :mod:`imuflow.report`);
+  ``--report DIR`` writes a self-contained HTML page.
+* ``imuflow allan FILE``: Allan deviation of a static recording's gyroscope and accelerometer and
+  the fitted noise terms (random walk = the seed's noise density, eq. 2; bias instability; rate
+  random walk; IEEE Std 952-1997) (:mod:`imuflow.sensors`).
 
 Exit status: 0 when everything ran, 1 when something failed (a dataset that cannot be read, a
 filter that failed on a trial: the report is still written, with NaN for that run), 2 for a usage
@@ -123,8 +127,18 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         "demo",
         help="the demonstration on built-in, simulated data (the default)",
         description="Simulates a 60 s recording with MEMS errors and a magnetic disturbance, and scores "
-        "every orientation filter on it (9D and 6D). Nothing is downloaded.",
+        "every orientation filter on it (9D and 6D); then a simulated upper-limb session (three "
+        "reaching movements, four sensors) through calibration and ISB joint angles. Writes a short "
+        "report folder (report.md, report.html and, with matplotlib, figures). Nothing is downloaded.",
     )
+    demo.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="the report folder (default: ./imuflow-demo in the current directory)",
+    )
+    demo.add_argument("--no-report", action="store_true", help="print the tables only, write no files")
     ev = sub.add_parser(
         "evaluate",
         help="benchmark filters on a dataset and write a report",
@@ -193,11 +207,19 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     run.add_argument(
         "--out", type=Path, metavar="DIR", help="folder for results.csv, group_means.csv, report.md, figures"
     )
+    run.add_argument(
+        "--report",
+        type=Path,
+        metavar="DIR",
+        help="also write DIR/report.html: tables and figures on one self-contained page",
+    )
     run.add_argument("--no-figures", action="store_true", help="write no figures (they need matplotlib)")
     run.add_argument(
         "--list", action="store_true", help="list the available filters and dataset kinds, then exit"
     )
-    return p, {"demo": demo, "evaluate": ev}
+    commands = {"demo": demo, "evaluate": ev}
+    commands["allan"] = _allan_parser(sub)
+    return p, commands
 
 
 def _progress(done: int, total: int) -> None:
@@ -289,6 +311,10 @@ def _evaluate(a: argparse.Namespace) -> int:
     if a.out is not None:  # files first, so a closed stdout (| head) cannot lose them
         files = write_report(res, a.out, figures=not a.no_figures)
         print("wrote", ", ".join(str(f) for f in files))
+    if a.report is not None:
+        from imuflow.report import evaluation_html
+
+        print("wrote", evaluation_html(res, a.report, figures=not a.no_figures))
     print(markdown_report(res))
     failed = [run for run in res.runs if run["error"] is not None]
     if failed:
@@ -313,6 +339,178 @@ def _list() -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------------------------
+# imuflow allan FILE
+
+
+ALLAN_EXAMPLES = """examples:
+  imuflow allan static.npz
+  imuflow allan session.npz --sensor wrist --out allan/ --plot
+
+The recording must be static (the sensor still, at constant temperature) and gap-free; an hour or
+more shows the bias instability and rate random walk, minutes only the random walk.
+exit status: 0 ok; 1 the file cannot be read or is too short / has gaps; 2 usage error.
+"""
+
+_D = 180.0 / 3.141592653589793
+
+
+def _allan_parser(sub: Any) -> argparse.ArgumentParser:
+    from imuflow.io import formats
+
+    p = sub.add_parser(
+        "allan",
+        help="Allan deviation and noise terms of a static recording",
+        description=textwrap.fill(
+            "Overlapping Allan deviation (IEEE Std 952-1997) of a static recording's gyroscope and "
+            "accelerometer, and the fit sigma^2(tau) = N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 per axis: "
+            "N the random walk (angle / velocity random walk, the noise density of the seed's eq. 2), "
+            "B the bias instability, K the rate random walk; B is also read off the curve's minimum.",
+            width=88,
+        ),
+        epilog=ALLAN_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("file", type=Path, metavar="FILE", help="the recording (read with imuflow.io.read)")
+    p.add_argument(
+        "--format", choices=formats(), metavar="NAME", help=f"file format ({', '.join(formats())})"
+    )
+    p.add_argument("--sensor", metavar="NAME", help="the sensor to use from a file of several")
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help="write allan.csv (the curves) and noise_terms.csv (SI units)"
+    )
+    p.add_argument("--plot", action="store_true", help="write allan.png (in --out, else the current folder)")
+    return p
+
+
+def _allan_table(title: str, dev: Any, gyro: bool) -> list[str]:
+    """The fitted terms of one signal per axis, in SI and in datasheet units."""
+    import numpy as np
+
+    from imuflow.errors import ImuflowError
+
+    t = dev.noise()
+    try:
+        b_min = dev.bias_instability()
+    except ImuflowError:  # too short for a reliable minimum
+        b_min = np.full(dev.adev.shape[1], np.nan)
+    if gyro:
+        head = (
+            "N (rad/s/√Hz)",
+            "ARW (°/√h)",
+            "B (rad/s)",
+            "B (°/h)",
+            "B min (°/h)",
+            "K (rad/s/√s)",
+            "RRW (°/h/√h)",
+        )
+        conv = (1.0, _D * 60.0, 1.0, _D * 3600.0, _D * 3600.0, 1.0, _D * 3600.0**1.5)
+    else:
+        head = (
+            "N (m/s²/√Hz)",
+            "VRW (m/s/√h)",
+            "B (m/s²)",
+            "B (mg)",
+            "B min (mg)",
+            "K (m/s²/√s)",
+            "K (m/s/h^1.5)",
+        )
+        mg = 1000.0 / 9.80665
+        conv = (1.0, 60.0, 1.0, mg, mg, 1.0, 3600.0**1.5)
+    width = [max(len(h), 10) for h in head]
+    lines = [title, "  axis  " + "  ".join(h.rjust(w) for h, w in zip(head, width, strict=True))]
+    for k, axis in enumerate("xyz"[: dev.adev.shape[1]]):
+        vals = (t.random_walk[k], t.random_walk[k], t.bias_instability[k], t.bias_instability[k], b_min[k])
+        vals += (t.rate_random_walk[k], t.rate_random_walk[k])
+        cells = [f"{v * c:.4g}".rjust(w) for v, c, w in zip(vals, conv, width, strict=True)]
+        lines.append(f"  {axis:<4}  " + "  ".join(cells))
+    return lines
+
+
+def _allan(a: argparse.Namespace) -> int:
+    """``imuflow allan FILE``: prints the noise terms, writes the curves and the figure if asked."""
+    import csv
+
+    import numpy as np
+
+    from imuflow import io
+    from imuflow.errors import ImuflowError
+    from imuflow.sensors import allan_deviation
+
+    rec = io.read(a.file, format=a.format, sensor=a.sensor)
+    rate = rec.nominal_rate
+    note = "" if rec.rate is not None else f" (timestamps: taken at the median interval, {rate:.6g} Hz)"
+    devs = {"gyr": allan_deviation(rec.gyr, rate), "acc": allan_deviation(rec.acc, rate)}
+    if len(devs["gyr"].tau) < 3:
+        raise ImuflowError(f"Expected a longer recording for an Allan deviation, got {len(rec)} samples.")
+    n = len(rec)
+    print(
+        f"Allan deviation of {a.file} ({rec.name or 'recording'}): {n} samples at {rate:.6g} Hz, "
+        f"{n / rate:.6g} s{note}; {len(devs['gyr'].tau)} averaging times, "
+        f"{devs['gyr'].tau[0]:.3g}–{devs['gyr'].tau[-1]:.3g} s."
+    )
+    print("Fit σ²(τ) = N²/τ + (2 ln2/π)·B² + K²·τ/3 (IEEE Std 952); B min = the curve's minimum / 0.664.")
+    print()
+    print("\n".join(_allan_table("gyroscope", devs["gyr"], gyro=True)))
+    print()
+    print("\n".join(_allan_table("accelerometer", devs["acc"], gyro=False)))
+    out_dir = a.out
+    if out_dir is not None:
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            with open(out_dir / "allan.csv", "w", newline="", encoding="utf-8") as f:
+                w = csv.writer(f)
+                w.writerow(["tau_s", "terms", *(f"{s}_{x}" for s in devs for x in "xyz")])
+                g = devs["gyr"]
+                for i in range(len(g.tau)):
+                    w.writerow(
+                        [
+                            repr(float(g.tau[i])),
+                            int(g.terms[i]),
+                            *(repr(float(devs[s].adev[i, k])) for s in devs for k in range(3)),
+                        ]
+                    )
+            with open(out_dir / "noise_terms.csv", "w", newline="", encoding="utf-8") as f:
+                w = csv.writer(f)
+                w.writerow(
+                    [
+                        "signal",
+                        "axis",
+                        "random_walk",
+                        "bias_instability",
+                        "rate_random_walk",
+                        "bias_instability_min",
+                    ]
+                )
+                for s, dev in devs.items():
+                    t = dev.noise()
+                    try:
+                        b_min = dev.bias_instability()
+                    except ImuflowError:
+                        b_min = np.full(3, np.nan)
+                    for k, x in enumerate("xyz"):
+                        w.writerow(
+                            [
+                                s,
+                                x,
+                                *(
+                                    repr(float(v[k]))
+                                    for v in (t.random_walk, t.bias_instability, t.rate_random_walk, b_min)
+                                ),
+                            ]
+                        )
+        except OSError as e:
+            raise ImuflowError(f"Could not write to {str(out_dir)!r}: {e.strerror or e}.") from e
+        print(f"\nwrote {out_dir / 'allan.csv'}, {out_dir / 'noise_terms.csv'}")
+    if a.plot:
+        from imuflow import plot
+
+        path = (out_dir or Path(".")) / "allan.png"
+        fig = plot.allan(devs, title=f"Allan deviation: {rec.name or a.file.name}")
+        print("wrote", plot.save(fig, path))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs one ``imuflow`` command and returns its exit status (0 ok, 1 failure, 2 usage).
 
@@ -334,8 +532,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if command == "demo":
             from imuflow.demo import main as demo_main
 
-            demo_main()
+            out = getattr(a, "out", None)
+            demo_main(None if getattr(a, "no_report", False) else (out or Path("imuflow-demo")))
             return 0
+        if command == "allan":
+            return _allan(a)
         if a.list:
             return _list()
         return _evaluate(a)

@@ -59,6 +59,7 @@ __all__ = [
     "rx",
     "ry",
     "rz",
+    "singularity_distance",
     "slerp",
     "to_axis_angle",
     "to_euler",
@@ -316,6 +317,27 @@ def to_euler(q: ArrayLike, seq: str = "ZYX", degrees: bool = False, suppress_war
     if degrees:
         angles = np.rad2deg(angles)
     return shaped(angles, single, V)
+
+
+def singularity_distance(angles: ArrayLike, seq: str = "ZYX", degrees: bool = False) -> Any:
+    """How far Euler angles are from gimbal lock (§III.1): the middle angle's distance from its
+    singular value, ±90° for Tait–Bryan sequences (``"ZYX"``: pitch), 0° or 180° for proper ones.
+
+    ``angles`` ``(N, 3)`` or ``(3,)`` as :func:`to_euler` returns them (in degrees with
+    ``degrees=True``, and the distance then too); NaN rows give NaN. Within a distance ``d`` an
+    orientation error ``ε`` can become an error of up to ``ε/sin d`` in the first and third
+    angles: plots shade the rows closer than a few degrees (:func:`imuflow.plot.orientation`).
+
+    >>> singularity_distance([[30.0, 85.0, 20.0], [0.0, -90.0, 0.0]], "ZYX", degrees=True).round(9)
+    array([5., 0.])
+    """
+    a, single = as_rows(angles, "angles", V)
+    if degrees:
+        a = np.deg2rad(a)
+    d = _core.euler_singularity_distance(a, str(seq))
+    if degrees:
+        d = np.rad2deg(d)
+    return d[0] if single else d
 
 
 def from_rotvec(rotvec: ArrayLike, degrees: bool = False) -> F64:

@@ -21,7 +21,7 @@ import numpy as np
 from imuflow._arrays import F64
 from imuflow.evaluate.errors import EvaluationError, MissingDependencyError, UnknownNameError
 
-__all__ = ["UNGROUPED", "Best", "Results", "format_params"]
+__all__ = ["UNGROUPED", "Best", "Results", "format_params", "group_table", "main_groups"]
 
 #: The group of every recording when the dataset defines no groups at all.
 UNGROUPED = "all_trials"
@@ -344,6 +344,61 @@ class Results:
                 w.writerows(recs)
         except OSError as e:
             raise EvaluationError(f"Could not write {os.fspath(path)!r}: {e.strerror or e}.") from e
+
+
+def group_table(
+    results: Results,
+    metric: str = "total",
+    setting: str = "best",
+    group_order: Sequence[str] | None = None,
+) -> list[dict[str, Any]]:
+    """One row per group: ``group``, ``trials`` and one column per filter (mean RMSE, degrees).
+
+    ``setting`` as in :meth:`~imuflow.evaluate.Results.group_means`.
+
+    >>> group_table(_demo_results())[:2]
+    [{'group': 'all_trials', 'trials': 2, 'tilt': 1.0}, {'group': 'a', 'trials': 1, 'tilt': 1.0}]
+    """
+    rows = [r for r in results.group_means([metric], setting) if r["metric"] == metric]
+    order = _order(results, group_order)
+    out = []
+    for g in order:
+        row: dict[str, Any] = {"group": g, "trials": len(results.members(g))}
+        for f in results.filters:
+            row[f] = next(r["value"] for r in rows if r["filter"] == f and r["group"] == g)
+        out.append(row)
+    return out
+
+
+def _order(results: Results, group_order: Sequence[str] | None) -> list[str]:
+    have = results.group_order
+    if group_order is None:
+        return list(have)
+    return [g for g in group_order if g in have] + [g for g in have if g not in group_order]
+
+
+def main_groups(results: Results) -> list[str | None]:
+    """The curves worth drawing (:func:`imuflow.plot.parameter`): all trials, and the first split
+    of them the dataset lists.
+
+    For BROAD that is ``all_trials``, ``undisturbed`` and ``disturbed``: the first groups, in the
+    dataset's order, that do not overlap and together hold every trial. ``None`` is all trials.
+
+    >>> main_groups(_demo_results())
+    ['all_trials', 'a', 'b']
+    """
+    n = len(results.trials())
+    out: list[str | None] = [results.overall]
+    taken: set[int] = set()
+    split: list[str] = []
+    for g in results.group_order:
+        m = set(results.members(g))
+        if len(m) < n and not m & taken:
+            split.append(g)
+            taken |= m
+            if len(taken) == n:
+                return out + list(split)
+    return out
 
 
 def _demo_results() -> Results:

@@ -130,6 +130,19 @@ fn quat_to_euler<'py>(py: Python<'py>, q: In<'py>, seq: &str) -> PyResult<(Arr<'
     Ok((to_array(py, angles)?, locked))
 }
 
+/// The middle angle's distance (rad) from its singular value, per row of Euler angles.
+#[pyfunction]
+fn euler_singularity_distance<'py>(
+    py: Python<'py>,
+    angles: In<'py>,
+    seq: &str,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let seq = rot::Sequence::parse(seq).map_err(to_py)?;
+    let a = rows(&angles, "angles")?;
+    let d = run(py, || Ok(rot::euler::singularity_distances(&seq, a)))?;
+    Ok(PyArray1::from_vec(py, d))
+}
+
 #[pyfunction]
 fn quat_from_rotvec<'py>(py: Python<'py>, rotvec: In<'py>) -> Out<'py> {
     let v = rows(&rotvec, "rotvec")?;
@@ -175,6 +188,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(quat_from_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(quat_from_euler, m)?)?;
     m.add_function(wrap_pyfunction!(quat_to_euler, m)?)?;
+    m.add_function(wrap_pyfunction!(euler_singularity_distance, m)?)?;
     m.add_function(wrap_pyfunction!(quat_from_rotvec, m)?)?;
     m.add_function(wrap_pyfunction!(quat_to_rotvec, m)?)?;
     m.add_function(wrap_pyfunction!(quat_from_axis_angle, m)?)?;

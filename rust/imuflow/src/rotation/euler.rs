@@ -139,15 +139,32 @@ pub(crate) fn wrap(x: f64) -> f64 {
     }
 }
 
+/// Distance (rad) of the middle angle of [`euler_from_quat`]'s angles from its singular value
+/// (0 or π for proper sequences, ±π/2 for Tait–Bryan ones); NaN for a NaN row. Near the
+/// singularity an orientation error ε becomes an error of up to ε/sin(distance) in the first
+/// and third angles, so a plot or a table can mark the rows closer than a tolerance of its own.
+#[inline]
+pub fn singularity_distance(seq: &Sequence, angles: &[f64; 3]) -> f64 {
+    let m = angles[1].abs();
+    if seq.is_proper() { m.min(PI - m) } else { (FRAC_PI_2 - m).abs() }
+}
+
+/// [`singularity_distance`] of every row of angles (rad).
+///
+/// ```
+/// use imuflow::rotation::euler::{Sequence, singularity_distances};
+/// let zyx = Sequence::parse("ZYX").unwrap();
+/// let d = singularity_distances(&zyx, &[[0.3, 1.5, 0.1], [0.0, -1.6, 0.0]]);
+/// assert!((d[0] - (std::f64::consts::FRAC_PI_2 - 1.5)).abs() < 1e-15 && d[1] < 0.03);
+/// ```
+pub fn singularity_distances(seq: &Sequence, angles: &[[f64; 3]]) -> Vec<f64> {
+    angles.iter().map(|a| singularity_distance(seq, a)).collect()
+}
+
 /// Whether angles returned by [`euler_from_quat`] sit at gimbal lock.
 #[inline]
 pub fn is_gimbal_locked(seq: &Sequence, angles: &[f64; 3]) -> bool {
-    let m = angles[1];
-    if seq.is_proper() {
-        m.abs() <= GIMBAL_TOL || (PI - m.abs()) <= GIMBAL_TOL
-    } else {
-        (FRAC_PI_2 - m.abs()).abs() <= GIMBAL_TOL
-    }
+    singularity_distance(seq, angles) <= GIMBAL_TOL
 }
 
 /// Euler angles (rad) to unit quaternions.
@@ -184,6 +201,20 @@ mod tests {
 
     const ALL: [&str; 12] =
         ["xyz", "xzy", "yxz", "yzx", "zxy", "zyx", "xyx", "xzx", "yxy", "yzy", "zxz", "zyz"];
+
+    #[test]
+    fn singularity_distance_of_both_kinds() {
+        let zyx = Sequence::parse("ZYX").unwrap();
+        let zxz = Sequence::parse("zxz").unwrap();
+        assert!((singularity_distance(&zyx, &[1.0, -1.2, 2.0]) - (FRAC_PI_2 - 1.2)).abs() < 1e-15);
+        assert!((singularity_distance(&zxz, &[1.0, 3.0, 2.0]) - (PI - 3.0)).abs() < 1e-15);
+        assert!((singularity_distance(&zxz, &[1.0, 0.2, 2.0]) - 0.2).abs() < 1e-15);
+        assert!(singularity_distance(&zyx, &[f64::NAN; 3]).is_nan());
+        let q = from_euler(&zyx, &[[0.3, FRAC_PI_2, 0.1]]).unwrap();
+        let (a, locked) = to_euler(&zyx, &q).unwrap();
+        assert_eq!(locked, 1);
+        assert!(singularity_distances(&zyx, &a)[0] <= GIMBAL_TOL);
+    }
 
     #[test]
     fn parse_errors() {
