@@ -63,8 +63,8 @@ def test_orientation_png_and_gimbal_rows(tmp_path: Path, rec) -> None:
     labels = fig.axes[0].get_legend_handles_labels()[1]
     assert f"within 5.2° of gimbal lock ({expected} rows)" in labels
     # the shaded spans cover [first, last] locked sample in time
-    spans = [p for p in fig.axes[0].patches]
-    assert len(spans) == 1
+    (spans,) = [c for c in fig.axes[0].collections if c.get_label().startswith("within")]
+    assert len(spans.get_paths()) == 1  # one run of rows, from 85° up to 85° down
     out, size = save(fig, tmp_path, "gimbal")
     check_png(out, size)
     # A filter result with the recording's reference, other sequence

@@ -420,8 +420,8 @@ def _allan_table(title: str, dev: Any, gyro: bool) -> list[str]:
     width = [max(len(h), 10) for h in head]
     lines = [title, "  axis  " + "  ".join(h.rjust(w) for h, w in zip(head, width, strict=True))]
     for k, axis in enumerate("xyz"[: dev.adev.shape[1]]):
-        vals = (t.random_walk[k], t.random_walk[k], t.bias_instability[k], t.bias_instability[k], b_min[k])
-        vals += (t.rate_random_walk[k], t.rate_random_walk[k])
+        n, b, rrw = t.random_walk[k], t.bias_instability[k], t.rate_random_walk[k]
+        vals = (n, n, b, b, b_min[k], rrw, rrw)
         cells = [f"{v * c:.4g}".rjust(w) for v, c, w in zip(vals, conv, width, strict=True)]
         lines.append(f"  {axis:<4}  " + "  ".join(cells))
     return lines

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from imuflow import filters, kinematics, metrics, rotation, simulate
+from imuflow.errors import ImuflowError
 
 
 def gimbal_lock_table() -> str:
@@ -107,7 +108,7 @@ def arm_session(seed: int = 0) -> ArmSession:
     >>> len(s.metrics.repetitions), s.rmse["elbow"]["flexion"] < 5.0
     (3, True)
     """
-    sim = kinematics.simulate_arm("reach", repetitions=3, mount_error=float(np.radians(20.0)), seed=seed)
+    sim = kinematics.simulate_arm("reach", repetitions=1, mount_error=float(np.radians(20.0)), seed=seed)
     q = kinematics.orientations(sim.recordings, filters.OfflineEstimator())
     cal = kinematics.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0])
     kin = kinematics.arm_kinematics(cal.segments(q), sim.model)
@@ -213,8 +214,6 @@ def write_report(out_dir: str | os.PathLike[str], gimbal: str, table: str, s: Ar
         d.mkdir(parents=True, exist_ok=True)
         (d / "report.md").write_text(md, encoding="utf-8")
     except OSError as e:
-        from imuflow.errors import ImuflowError
-
         raise ImuflowError(f"Could not write the demo report to {str(d)!r}: {e.strerror or e}.") from e
     files = [d / "report.md"]
     figs: dict[str, Any] = {}
@@ -235,8 +234,13 @@ def write_report(out_dir: str | os.PathLike[str], gimbal: str, table: str, s: Ar
         figs["joint_angles"] = plot.joint_angles(
             s.kin, s.sim.rate, truth=s.sim.angles, title="Reaching, right arm"
         )
-        for name, fig in figs.items():
-            files.append(plot.save(fig, d / f"{name}.png", close=False))
+        for name, fig in figs.items():  # drawn once: the same PNG in its file and on the page
+            figs[name] = img = report.figure_image(fig)
+            try:
+                (d / f"{name}.png").write_bytes(img.png)
+            except OSError as e:
+                raise ImuflowError(f"Could not write {str(d / name)!r}.png: {e.strerror or e}.") from e
+            files.append(d / f"{name}.png")
     sections = [
         report.Section("Gimbal lock (seed Fig. 5)", [report.Preformatted(gimbal)]),
         report.Section(

@@ -143,9 +143,14 @@ def _runs(mask: ArrayLike) -> list[tuple[int, int]]:
 def _shade(ax: Any, t: F64, mask: ArrayLike, colour: str, label: str | None) -> int:
     """Shades the runs of ``mask`` over time ``t``; returns how many rows are shaded."""
     runs = _runs(mask)
+    if not runs:
+        return 0
     step = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    for k, (a, b) in enumerate(runs):
-        ax.axvspan(t[a], t[b - 1] + step, color=colour, lw=0, label=label if k == 0 else None, zorder=0)
+    # one collection for all runs: a recording can have hundreds, and a patch each is slow
+    spans = [(float(t[a]), float(t[b - 1] + step - t[a])) for a, b in runs]
+    ax.broken_barh(
+        spans, (0.0, 1.0), transform=ax.get_xaxis_transform(), color=colour, lw=0, label=label, zorder=0
+    )
     return int(sum(b - a for a, b in runs))
 
 

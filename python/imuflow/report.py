@@ -36,10 +36,12 @@ from imuflow.evaluate.peers import PEERS
 from imuflow.evaluate.results import Results, group_table
 
 __all__ = [
+    "Image",
     "Preformatted",
     "Section",
     "Table",
     "evaluation_html",
+    "figure_image",
     "figure_png",
     "group_table",
     "html_page",
@@ -249,7 +251,7 @@ class Preformatted:
 @dataclass
 class Section:
     """A titled part of an HTML page. ``content``: paragraphs (``str``), :class:`Table`,
-    :class:`Preformatted`, and matplotlib figures (embedded as PNG, then closed)."""
+    :class:`Preformatted`, :class:`Image` and matplotlib figures (embedded as PNG, then closed)."""
 
     title: str
     content: list[Any] = field(default_factory=list)
@@ -316,15 +318,37 @@ def figure_png(fig: Any, *, dpi: float = 100.0, close: bool = True) -> bytes:
     return buf.getvalue()
 
 
-def _html_figure(fig: Any, index: int) -> str:
+@dataclass
+class Image:
+    """A PNG image for an HTML page (e.g. a figure already rendered with :func:`figure_png`,
+    so a figure written to a file and shown on the page is drawn once)."""
+
+    png: bytes
+    caption: str = ""
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """Width and height in pixels, from the PNG header."""
+        if self.png[:8] != b"\x89PNG\r\n\x1a\n" or len(self.png) < 24:
+            raise ImuflowError("Expected `png` to hold a PNG image.")
+        return int.from_bytes(self.png[16:20], "big"), int.from_bytes(self.png[20:24], "big")
+
+
+def figure_image(fig: Any, *, dpi: float = 100.0) -> Image:
+    """A matplotlib figure rendered once as an :class:`Image` (closed afterwards), its caption
+    the figure's title."""
     sup = getattr(fig, "_suptitle", None)  # Figure.get_suptitle() needs matplotlib 3.8
     title = sup.get_text() if sup is not None else (fig.axes[0].get_title() if fig.axes else "")
-    w, h = (round(float(v)) for v in fig.get_size_inches() * 100)
-    data = base64.b64encode(figure_png(fig)).decode("ascii")
-    alt = html.escape(title or f"figure {index}")
+    return Image(figure_png(fig, dpi=dpi), title)
+
+
+def _html_image(img: Image, index: int) -> str:
+    w, h = img.size
+    data = base64.b64encode(img.png).decode("ascii")
+    alt = html.escape(img.caption or f"figure {index}")
     return (
         f'<figure><img src="data:image/png;base64,{data}" width="{w}" height="{h}" alt="{alt}">'
-        + (f"<figcaption>{alt}</figcaption>" if title else "")
+        + (f"<figcaption>{alt}</figcaption>" if img.caption else "")
         + "</figure>"
     )
 
@@ -353,12 +377,13 @@ def html_page(title: str, sections: Sequence[Section], *, subtitle: str = "") ->
                 body.append(_html_table(item))
             elif isinstance(item, Preformatted):
                 body.append(f"<pre>{html.escape(item.text)}</pre>")
-            elif hasattr(item, "savefig"):
+            elif isinstance(item, Image) or hasattr(item, "savefig"):
                 n_fig += 1
-                body.append(_html_figure(item, n_fig))
+                body.append(_html_image(item if isinstance(item, Image) else figure_image(item), n_fig))
             else:
                 raise ImuflowError(
-                    f"Cannot put a {type(item).__name__} on a page: expected text, a Table or a figure."
+                    f"Cannot put a {type(item).__name__} on a page: expected text, a Table, an Image "
+                    "or a figure."
                 )
         body.append("</section>")
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
