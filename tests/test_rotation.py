@@ -379,3 +379,25 @@ def test_the_default_is_one_thread_per_core():
     code = "import imuflow; print(imuflow.num_threads())"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert int(out.stdout) == len(os.sched_getaffinity(0))
+
+
+@pytest.mark.parametrize("seq", ALL_SEQS)
+def test_singularity_distance_against_scipys_middle_angle(seq: str) -> None:
+    rng = np.random.default_rng(5)
+    q = R.random(500, random_state=rng)
+    mid = q.as_euler(seq)[:, 1]
+    proper = seq[0].lower() == seq[2].lower()
+    expected = np.minimum(np.abs(mid), np.pi - np.abs(mid)) if proper else np.abs(np.pi / 2 - np.abs(mid))
+    ours = rot.to_euler(rot.from_scipy(q), seq, suppress_warnings=True)
+    d = rot.singularity_distance(ours, seq)
+    np.testing.assert_allclose(d, expected, atol=1e-9)
+    np.testing.assert_allclose(rot.singularity_distance(np.degrees(ours), seq, degrees=True), np.degrees(d))
+
+
+def test_singularity_distance_at_lock_nan_and_one_row() -> None:
+    q = rot.from_euler("ZYX", [[0.3, np.pi / 2, 0.1], [np.nan] * 3])
+    d = rot.singularity_distance(rot.to_euler(q, suppress_warnings=True))
+    assert d[0] < 1e-7 and np.isnan(d[1])
+    assert rot.singularity_distance([0.0, 0.5, 0.0], "zxz") == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="shape"):
+        rot.singularity_distance(np.zeros((3, 2)))
