@@ -4,6 +4,8 @@ Commands:
 
 * ``imuflow demo`` (also plain ``imuflow``): imuflow end to end on simulated data
   (:mod:`imuflow.demo`); nothing is downloaded.
+* ``imuflow info FILE``: what a reader of :mod:`imuflow.io` sees in a file: format, sensors,
+  samples, rate, duration, units declared and guessed, dropped timestamps, gaps, warnings.
 * ``imuflow evaluate``: benchmark filters on a dataset and write a report, as in D. Laidig,
   M. Caruso, A. Cereatti, T. Seel, "BROAD — A Benchmark for Robust Inertial Orientation
   Estimation", *Data* 6(7):72, 2021 (:mod:`imuflow.evaluate`, :mod:`imuflow.report`).
@@ -197,7 +199,171 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     run.add_argument(
         "--list", action="store_true", help="list the available filters and dataset kinds, then exit"
     )
-    return p, {"demo": demo, "evaluate": ev}
+    info = _info_parser(sub)
+    return p, {"demo": demo, "evaluate": ev, "info": info}
+
+
+# --------------------------------------------------------------------------------------------
+# imuflow info FILE
+# --------------------------------------------------------------------------------------------
+
+INFO_EXAMPLES = """examples:
+  imuflow info ../shared/data/walking/xio/short_walk.csv
+  imuflow info imu_sample.csv --rate 204.8 --json
+  imuflow info log.csv --format csv --units gyr=deg/s --units acc=g --option rate=100
+
+exit status: 0 the file was read (warnings are printed, not failures); 1 it cannot be read;
+2 usage error.
+"""
+
+
+def _info_parser(sub: Any) -> argparse.ArgumentParser:
+    from imuflow.io import FORMATS
+
+    info = sub.add_parser(
+        "info",
+        help="what imuflow reads in a file: format, sensors, rate, duration, units, gaps",
+        description=textwrap.fill(
+            "Read FILE as imuflow.io.read_all does and describe each recording in it: the format "
+            "(guessed from the content unless --format), the sensors, samples, rate, duration, the "
+            "fields, units declared and guessed, timestamps dropped by the repair policy, gaps, and "
+            "every warning the reader issued. Nothing is written.",
+            width=88,
+        ),
+        epilog=INFO_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    info.add_argument("file", type=Path, metavar="FILE", help="the file to read")
+    info.add_argument(
+        "--format",
+        choices=sorted(FORMATS),
+        metavar="NAME",
+        help=f"the file format ({', '.join(sorted(FORMATS))})",
+    )
+    info.add_argument("--rate", type=float, metavar="HZ", help="sampling rate for files without timestamps")
+    info.add_argument(
+        "--units",
+        action="append",
+        default=[],
+        metavar="FIELD=UNIT",
+        help="declared unit of gyr, acc or mag, e.g. gyr=deg/s (repeatable)",
+    )
+    info.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any other reader option, e.g. delimiter=';' or time_unit=ms (repeatable)",
+    )
+    info.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    return info
+
+
+def _info_options(a: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    for text in a.option:
+        key, sep, value = text.partition("=")
+        if not sep or not key:
+            raise _Usage(f"--option expects KEY=VALUE, got {text!r}")
+        vals = parse_values(value) if value else [""]
+        opts[key] = vals[0] if len(vals) == 1 else vals
+    units = {}
+    for text in a.units:
+        key, sep, value = text.partition("=")
+        if not sep or key not in ("gyr", "acc", "mag"):
+            raise _Usage(f"--units expects gyr=UNIT, acc=UNIT or mag=UNIT, got {text!r}")
+        units[key] = value
+    if units:
+        opts["units"] = units
+    if a.rate is not None:
+        opts["rate"] = a.rate
+    return opts
+
+
+def _describe(rec: Any) -> dict[str, Any]:
+    m = rec.meta
+    t = rec.time
+    fields = [k for k in ("gyr", "acc", "mag", "quat", "pos", "valid") if getattr(rec, k) is not None]
+    return {
+        "name": rec.name,
+        "format": m.get("format"),
+        "samples": len(rec),
+        "rate": rec.nominal_rate if len(rec) > 1 or rec.rate is not None else None,
+        "time_base": "rate" if rec.rate is not None else "timestamps",
+        "start": float(t[0]) if len(t) else None,
+        "duration": float(t[-1] - t[0]) + (1.0 / rec.rate if rec.rate else 0.0) if len(t) else 0.0,
+        "fields": fields,
+        "columns": m.get("columns", {}),
+        "units": m.get("units", {}),
+        "units_guessed": m.get("units_guessed", {}),
+        "dropped": m.get("dropped", {"repeated": 0, "backwards": 0}),
+        "gaps": m.get("gaps", []),
+        "warnings": list(m.get("warnings", [])),
+    }
+
+
+def _info(a: argparse.Namespace) -> int:
+    """``imuflow info FILE``: describes what the readers see; 0 when read, 1 when not."""
+    import json
+    import warnings
+
+    from imuflow import io
+
+    opts = _info_options(a)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fmt = a.format or io.guess_format(a.file)
+        recs = io.read_all(a.file, format=fmt, **opts)
+    described = [_describe(r) for r in recs]
+    known = {w for d in described for w in d["warnings"]}
+    other = [str(w.message) for w in caught if str(w.message) not in known]
+    report = {"file": str(a.file), "format": fmt, "recordings": described, "warnings": other}
+    if a.json:
+        print(json.dumps(report, indent=2, default=float))
+        return 0
+    doc = io.FORMATS[fmt].doc
+    print(f"file      {a.file}")
+    print(f"format    {fmt}" + (f" ({doc})" if doc else ""))
+    print(f"sensors   {len(recs)}: {', '.join(r.name for r in recs)}")
+    for d in described:
+        print(f"\n[{d['name']}]")
+        drop = d["dropped"]
+        n_drop = drop.get("repeated", 0) + drop.get("backwards", 0)
+        extra = (
+            f" ({n_drop} rows dropped: {drop['repeated']} repeated, {drop['backwards']} going back)"
+            if n_drop
+            else ""
+        )
+        print(f"  samples   {d['samples']}{extra}")
+        rate = f"{d['rate']:.6g} Hz" if d["rate"] else "unknown"
+        base = "fixed rate" if d["time_base"] == "rate" else "from timestamps, median interval"
+        print(f"  rate      {rate} ({base})")
+        print(f"  duration  {d['duration']:.6g} s from t = {d['start']:.6g} s")
+        print(f"  fields    {' '.join(d['fields'])}")
+        for k in ("gyr", "acc", "mag"):
+            if k in d["units"]:
+                cols = ", ".join(d["columns"].get(k, []))
+                g = d["units_guessed"].get(k)
+                verdict = "" if g == d["units"][k] else f", looks like {g}" if g else ", fits no known unit"
+                if g is None and k == "mag" and d["units"][k] == "a.u.":
+                    verdict = ", not checked"
+                print(f"  {k}       {d['units'][k]}{verdict}  [{cols}]")
+        gaps = d["gaps"]
+        if gaps:
+            worst = max(gaps, key=lambda g: g["interval"])
+            missing = sum(g["missing"] for g in gaps)
+            print(
+                f"  gaps      {len(gaps)} ({missing} samples missing; longest {worst['interval']:.6g} s "
+                f"after t = {worst['start']:.6g} s)"
+            )
+        else:
+            print("  gaps      none")
+    warned = [w for d in described for w in d["warnings"]] + other
+    if warned:
+        print("\nwarnings")
+        for w in warned:
+            print(f"  - {w}")
+    return 0
 
 
 def _progress(done: int, total: int) -> None:
@@ -336,6 +502,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             demo_main()
             return 0
+        if command == "info":
+            return _info(a)
         if a.list:
             return _list()
         return _evaluate(a)

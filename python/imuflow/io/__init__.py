@@ -53,9 +53,21 @@ class Format:
 
 
 def _registry() -> dict[str, Format]:
-    from imuflow.io import npz
+    from imuflow.io import broad, delimited, gaitmap, hdf5, matlab, npz, xio, xsens
 
-    return {f.name: f for f in (npz.FORMAT,)}
+    return {
+        f.name: f
+        for f in (
+            npz.FORMAT,
+            delimited.FORMAT,
+            xio.FORMAT,
+            gaitmap.FORMAT,
+            xsens.FORMAT,
+            matlab.FORMAT,
+            hdf5.FORMAT,
+            broad.FORMAT,
+        )
+    }
 
 
 #: Every file format by its name (``--format NAME``).

@@ -11,6 +11,7 @@ mod errors;
 mod filters;
 mod kinematics;
 mod orientation;
+mod plausibility;
 mod position;
 mod rotation;
 mod sensors;
@@ -61,6 +62,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     position::register(m)?;
     smooth::register(m)?;
     kinematics::register(m)?;
+    plausibility::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(set_simd, m)?)?;

@@ -1,6 +1,8 @@
-//! Sensor characterisation: Allan deviation (IEEE Std 952-1997, Annex C) and static calibration.
+//! Sensor characterisation: Allan deviation (IEEE Std 952-1997, Annex C), static calibration,
+//! and the plausibility of a file's units and time base.
 
 pub mod allan;
 pub mod calibration;
+pub mod plausibility;
 
 pub use allan::{allan_m, overlapping_adev};

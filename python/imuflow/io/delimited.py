@@ -1,0 +1,281 @@
+"""Delimited text (CSV, TSV, semicolon- or space-separated): any table of IMU samples.
+
+``read(path, format="csv", columns=..., units=..., time=..., rate=...)``:
+
+* ``columns`` maps ``gyr``, ``acc`` (required), ``mag``, ``quat`` (w, x, y, z) and ``pos`` to
+  the file's column names (or 0-based indices), three per field (four for ``quat``). Without
+  it the header is searched: ``gx``/``gyr_x``/``gyro_x``/``Gyroscope X``… for the gyroscope,
+  ``ax``/``acc_x``/``Accelerometer X``… for the accelerometer, ``mx``/``mag_x``… for the
+  magnetometer, ``qw``/``quat_w``/``q0``… for a quaternion.
+* ``units`` maps ``gyr`` (``rad/s``, ``deg/s``), ``acc`` (``m/s^2``, ``g``, ``mg``) and ``mag``
+  (``uT``, ``gauss``, ``nT``, ``mT``, ``counts``/``a.u.`` kept as they are) to the unit in the
+  file. Without it, a unit written in the header (``Gyroscope X (deg/s)``, ``acc_x [g]``) is
+  used, else the computing unit (rad/s, m/s², µT). Values are converted to rad/s, m/s², µT.
+* ``time``: the timestamp column (default: a column named ``time``, ``timestamp``, ``t``…),
+  in ``time_unit`` (``s``, ``ms``, ``us``, ``ns``; default from the header, else ``s``); or
+  ``rate`` (Hz) when the file has no timestamps (``time=False`` ignores a time column).
+* ``delimiter`` (default: tab for ``.tsv``, else guessed from the header among ``, ; tab``
+  and spaces); lines starting with ``#``, ``//`` or ``%`` are comments; the first other line
+  is the header. An empty or non-numeric cell is a missing value (NaN).
+
+Readers of named exports (x-io, Xsens, gaitmap) reuse :func:`read_table` and :func:`find_columns`.
+
+>>> import tempfile, os, numpy as np
+>>> p = os.path.join(tempfile.mkdtemp(), "rest.csv")
+>>> rows = "\\n".join(f"{i/100},0,0,0,0,0,1" for i in range(200))
+>>> _ = open(p, "w").write("time,gx,gy,gz,ax,ay,az\\n" + rows)
+>>> from imuflow import io
+>>> rec = io.read(p, format="csv", units={"gyr": "deg/s", "acc": "g"})
+>>> len(rec), round(rec.nominal_rate, 6), rec.acc[0].tolist(), rec.meta["columns"]["gyr"]
+(200, 100.0, [0.0, 0.0, 9.80665], ['gx', 'gy', 'gz'])
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imuflow.errors import FileFormatError
+from imuflow.io import _common
+from imuflow.recording import Recording
+
+COMMENTS = ("#", "//", "%")
+_AXES = {"gyr": "xyz", "acc": "xyz", "mag": "xyz", "pos": "xyz", "quat": "wxyz"}
+_STEMS = {
+    "gyr": r"g|gyr|gyro|gyroscope|angular[ _]?(?:rate|velocity)|omega|w",
+    "acc": r"a|acc|accel|accelerometer|acceleration",
+    "mag": r"m|mag|magn|magnetometer|magnetic[ _]?field|b",
+    "quat": r"q|quat|quaternion|orientation",
+    "pos": r"p|pos|position",
+}
+_QUAT_AXES = {"w": "w", "x": "x", "y": "y", "z": "z", "0": "w", "1": "x", "2": "y", "3": "z"}
+_TIME = re.compile(r"^(?:t|time|times|timestamp|timestamps|time[ _]?stamp|seconds|sec|elapsed[ _]?time)$")
+_UNIT = re.compile(r"\s*[\(\[]\s*([^\)\]]*?)\s*[\)\]]\s*$")
+
+
+def split_unit(header: str) -> tuple[str, str | None]:
+    """``"Gyroscope X (deg/s)"`` → ``("Gyroscope X", "deg/s")``; no unit → ``(header, None)``."""
+    m = _UNIT.search(header)
+    if not m:
+        return header.strip(), None
+    return header[: m.start()].strip(), m.group(1)
+
+
+def find_columns(header: Sequence[str]) -> tuple[dict[str, list[int]], int | None]:
+    """Columns of each field recognised by name in ``header``, and the time column (or None)."""
+    names = [split_unit(h)[0].lower().strip() for h in header]
+    found: dict[str, list[int]] = {}
+    for field, stems in _STEMS.items():
+        axes = _AXES[field]
+        pat = re.compile(rf"^(?:{stems})[ _\-\.]?([a-z0-9])$")
+        hits: dict[str, int] = {}
+        for i, n in enumerate(names):
+            m = pat.match(n)
+            if not m:
+                continue
+            ax = _QUAT_AXES.get(m.group(1)) if field == "quat" else m.group(1)
+            if ax in axes and ax not in hits:
+                hits[ax] = i
+        if all(a in hits for a in axes):
+            found[field] = [hits[a] for a in axes]
+    time = next((i for i, n in enumerate(names) if _TIME.match(n)), None)
+    return found, time
+
+
+def _lines(path: Path) -> list[str]:
+    try:
+        with open(path, encoding="utf-8-sig", errors="replace") as f:
+            return f.read().splitlines()
+    except OSError as e:
+        raise FileFormatError(f"Cannot read {str(path)!r}: {e.strerror}.") from None
+
+
+def _delimiter(path: Path, header: str, delimiter: str | None) -> str | None:
+    if delimiter is not None:
+        return delimiter
+    if path.suffix.lower() == ".tsv":
+        return "\t"
+    for d in ("\t", ",", ";"):
+        if d in header:
+            return d
+    return None  # runs of whitespace
+
+
+def read_table(
+    path: Path,
+    *,
+    delimiter: str | None = None,
+    comments: Sequence[str] = COMMENTS,
+    header_rows: int = 1,
+) -> tuple[list[list[str]], list[str], list[str], str | None]:
+    """The header rows (split), the comment lines and the data lines of a delimited file, and
+    the delimiter (None: whitespace)."""
+    lines = _lines(path)
+    comment_lines: list[str] = []
+    body: list[str] = []
+    for line in lines:
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith(tuple(comments)):
+            if not body:
+                comment_lines.append(s)
+            continue
+        body.append(line)
+    if len(body) < header_rows:
+        raise FileFormatError(f"{str(path)!r} has no header row (and no data).")
+    d = _delimiter(path, body[0], delimiter)
+    heads = [
+        [c.strip().strip('"') for c in (row.split(d) if d else row.split())] for row in body[:header_rows]
+    ]
+    return heads, comment_lines, body[header_rows:], d
+
+
+def parse(path: Path, data: list[str], delimiter: str | None, cols: Sequence[int], width: int) -> np.ndarray:
+    """The numbers in columns ``cols`` of the data lines (NaN for empty or non-numeric cells)."""
+    if not data:
+        raise FileFormatError(f"{str(path)!r} has a header but no data rows.")
+    if max(cols, default=0) >= width:
+        raise FileFormatError(f"{str(path)!r}: column {max(cols)} does not exist (the header has {width}).")
+    try:
+        return np.loadtxt(
+            data, delimiter=delimiter, usecols=list(cols), ndmin=2, dtype=np.float64, quotechar='"'
+        )
+    except ValueError:
+        pass  # empty or text cells: the slower parser reads them as missing values
+    try:
+        return np.genfromtxt(
+            data, delimiter=delimiter, usecols=list(cols), dtype=np.float64, invalid_raise=False
+        ).reshape(-1, len(cols))
+    except ValueError as e:
+        raise FileFormatError(f"Cannot parse the numbers of {str(path)!r}: {e}") from None
+
+
+def _index(path: Path, header: list[str], c: Any, field: str) -> int:
+    if isinstance(c, (int, np.integer)) and not isinstance(c, bool):
+        if not 0 <= int(c) < len(header):
+            raise FileFormatError(
+                f"{str(path)!r}: column index {c} for `{field}` is out of range (0–{len(header) - 1})."
+            )
+        return int(c)
+    if isinstance(c, str):
+        if c in header:
+            return header.index(c)
+        low = [h.lower() for h in header]
+        bare = [split_unit(h)[0].lower() for h in header]
+        for names in (low, bare):
+            if c.lower() in names:
+                return names.index(c.lower())
+    raise FileFormatError(f"{str(path)!r} has no column {c!r} (for `{field}`); its columns are {header}.")
+
+
+def read_all(
+    path: Path,
+    *,
+    columns: Mapping[str, Sequence[str | int]] | None = None,
+    units: Mapping[str, str] | None = None,
+    time: str | int | bool | None = None,
+    time_unit: str | None = None,
+    rate: float | None = None,
+    delimiter: str | None = None,
+    name: str | None = None,
+    fmt: str = "csv",
+) -> list[Recording]:
+    """The one recording of a delimited file (see the module docs for the options)."""
+    (header,), _, data, d = read_table(path, delimiter=delimiter)
+    auto, auto_time = find_columns(header)
+    if columns is None:
+        cols = auto
+    else:
+        if not isinstance(columns, Mapping):
+            raise FileFormatError(
+                f"Expected `columns` to map fields to column names, got {type(columns).__name__}."
+            )
+        cols = {}
+        for field, names in columns.items():
+            if field not in _AXES:
+                raise FileFormatError(
+                    f"Expected the keys of `columns` to be among {sorted(_AXES)}, got {field!r}."
+                )
+            if isinstance(names, (str, bytes)) or len(names) != len(_AXES[field]):
+                raise FileFormatError(
+                    f"Expected `columns[{field!r}]` to name {len(_AXES[field])} columns, got {names!r}."
+                )
+            cols[field] = [_index(path, header, c, field) for c in names]
+    for need in ("gyr", "acc"):
+        if need not in cols:
+            raise FileFormatError(
+                f"{str(path)!r}: no {need} columns recognised in the header {header}; pass "
+                f"`columns={{{need!r}: [x, y, z], ...}}`."
+            )
+    if time is False:
+        tcol = None
+    elif time is None or time is True:
+        tcol = auto_time
+    else:
+        tcol = _index(path, header, time, "time")
+    if tcol is None and rate is None:
+        raise FileFormatError(
+            f"{str(path)!r} has no time column (looked for time/timestamp/t); pass `time` or `rate`."
+        )
+    if tcol is not None and rate is not None and time is None:
+        tcol = None  # an explicit rate wins over a guessed time column
+    order = [c for f in cols for c in cols[f]] + ([tcol] if tcol is not None else [])
+    table = parse(path, data, d, order, len(header))
+    fields: dict[str, Any] = {}
+    k = 0
+    for f, cs in cols.items():
+        fields[f] = table[:, k : k + len(cs)]
+        k += len(cs)
+    declared: dict[str, str] = {}
+    given = dict(units or {})
+    for f in ("gyr", "acc", "mag"):
+        if f in given:
+            declared[f] = given.pop(f)
+        elif f in cols:
+            head_units = {split_unit(header[c])[1] for c in cols[f]}
+            head = head_units.pop() if len(head_units) == 1 else None
+            declared[f] = head if head else _common.SI[f]
+    if given:
+        raise FileFormatError(f"Expected the keys of `units` to be among gyr, acc, mag, got {sorted(given)}.")
+    tu = time_unit
+    if tu is None:
+        tu = (split_unit(header[tcol])[1] if tcol is not None else None) or "s"
+    return [
+        _common.build(
+            path,
+            fmt,
+            name=name or path.stem,
+            fields=fields,
+            units=declared,
+            columns={f: [header[c] for c in cs] for f, cs in cols.items()},
+            timestamps=table[:, -1] if tcol is not None else None,
+            time_unit=tu,
+            time_column=header[tcol] if tcol is not None else "time",
+            rate=rate,
+        )
+    ]
+
+
+def _sniff(path: Path) -> bool:
+    return False  # generic: chosen by suffix (.csv, .tsv, .txt) or by name
+
+
+def _format() -> Any:
+    from imuflow.io import Format
+
+    return Format(
+        "csv",
+        (".csv", ".tsv", ".txt", ".dat"),
+        _sniff,
+        read_all,
+        None,
+        doc="delimited text with a column mapping",
+    )
+
+
+FORMAT = _format()

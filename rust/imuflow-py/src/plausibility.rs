@@ -1,0 +1,79 @@
+//! Bindings of `imuflow::sensors::plausibility`: unit names and factors, unit checks, gaps.
+
+use crate::convert::{flat, rows, run};
+use imuflow::sensors::plausibility as pl;
+use numpy::{PyArray1, PyReadonlyArrayDyn};
+use pyo3::prelude::*;
+
+type In<'py> = PyReadonlyArrayDyn<'py, f64>;
+
+/// The canonical name of a unit of `quantity` ("gyr", "acc", "mag", "time") and its factor to
+/// rad/s, m/s², µT or s (0 for arbitrary magnetometer units).
+#[pyfunction]
+fn io_unit(quantity: &str, text: &str) -> PyResult<(&'static str, f64)> {
+    let u = run_now(|| pl::unit(pl::Quantity::parse(quantity)?, text))?;
+    Ok((u.name, u.factor))
+}
+
+/// `data` (N, 3) raw values in `declared`: (statistic, plausible, guessed unit or None).
+#[pyfunction]
+fn io_check_units<'py>(
+    py: Python<'py>,
+    quantity: &str,
+    data: In<'py>,
+    declared: &str,
+) -> PyResult<(f64, bool, Option<&'static str>)> {
+    let q = run_now(|| pl::Quantity::parse(quantity))?;
+    let d = rows::<3>(&data, quantity)?;
+    let c = run(py, || pl::check_units(q, d, declared))?;
+    Ok((c.statistic, c.plausible, c.guess))
+}
+
+/// Gaps of increasing timestamps: (rows, start times, intervals, missing samples, nominal period).
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn io_gaps<'py>(
+    py: Python<'py>,
+    timestamps: In<'py>,
+) -> PyResult<(
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<i64>>,
+    f64,
+)> {
+    let t = flat(&timestamps, "timestamps")?;
+    let (g, nominal) = run(py, || pl::gaps(t))?;
+    Ok((
+        PyArray1::from_vec(py, g.iter().map(|x| x.row as i64).collect()),
+        PyArray1::from_vec(py, g.iter().map(|x| x.start).collect()),
+        PyArray1::from_vec(py, g.iter().map(|x| x.interval).collect()),
+        PyArray1::from_vec(py, g.iter().map(|x| x.missing as i64).collect()),
+        nominal,
+    ))
+}
+
+/// The limits of the checks: (standard gravity m/s², gyroscope limit rad/s, field range µT).
+#[pyfunction]
+fn io_limits() -> (f64, f64, (f64, f64)) {
+    (pl::GRAVITY, pl::GYR_LIMIT, pl::MAG_RANGE)
+}
+
+/// The filters' gap definition: intervals longer than this many nominal periods.
+#[pyfunction]
+fn io_gap_factor() -> f64 {
+    imuflow::filters::GAP_FACTOR
+}
+
+fn run_now<T>(f: impl FnOnce() -> imuflow::Result<T>) -> PyResult<T> {
+    f().map_err(crate::errors::to_py)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(io_unit, m)?)?;
+    m.add_function(wrap_pyfunction!(io_check_units, m)?)?;
+    m.add_function(wrap_pyfunction!(io_gaps, m)?)?;
+    m.add_function(wrap_pyfunction!(io_limits, m)?)?;
+    m.add_function(wrap_pyfunction!(io_gap_factor, m)?)?;
+    Ok(())
+}
