@@ -50,7 +50,7 @@ _STEMS = {
     "acc": r"a|acc|accel|accelerometer|acceleration",
     "mag": r"m|mag|magn|magnetometer|magnetic[ _]?field|b",
     "quat": r"q|quat|quaternion|orientation",
-    "pos": r"p|pos|position",
+    "pos": r"pos|position",
 }
 _QUAT_AXES = {"w": "w", "x": "x", "y": "y", "z": "z", "0": "w", "1": "x", "2": "y", "3": "z"}
 _TIME = re.compile(r"^(?:t|time|times|timestamp|timestamps|time[ _]?stamp|seconds|sec|elapsed[ _]?time)$")
@@ -77,8 +77,8 @@ def find_columns(header: Sequence[str]) -> tuple[dict[str, list[int]], int | Non
             m = pat.match(n)
             if not m:
                 continue
-            ax = _QUAT_AXES.get(m.group(1)) if field == "quat" else m.group(1)
-            if ax in axes and ax not in hits:
+            ax = _QUAT_AXES.get(m.group(1), "") if field == "quat" else str(m.group(1))
+            if ax and ax in axes and ax not in hits:
                 hits[ax] = i
         if all(a in hits for a in axes):
             found[field] = [hits[a] for a in axes]

@@ -47,7 +47,7 @@ def _header(path: Path) -> list[str] | None:
 
 def _sniff(path: Path) -> bool:
     h = _header(path)
-    return bool(h) and h[0] in _TIMES and all(c in h for c in (*_GYR, *_ACC))  # type: ignore[index]
+    return h is not None and bool(h) and h[0] in _TIMES and all(c in h for c in (*_GYR, *_ACC))
 
 
 def read_all(path: Path, *, units: dict[str, str] | None = None, name: str | None = None) -> list[Recording]:
