@@ -124,6 +124,10 @@ def test_csv_empty_cells_are_missing_values(tmp_path: Path) -> None:
     p.write_text("t,gx,gy,gz,ax,ay,az\n" + "\n".join(rows))
     rec = io.read(p)
     assert np.isnan(rec.gyr[7]).all() and np.isfinite(rec.gyr[8]).all()
+    # comment and blank lines among the data are skipped
+    rows[7] = "0.07,0.1,0.2,0.3,0,0,9.81"
+    p.write_text("t,gx,gy,gz,ax,ay,az\n" + "\n".join(rows[:20]) + "\n# paused\n\n" + "\n".join(rows[20:]))
+    assert len(io.read(p)) == 50
 
 
 def test_csv_errors_name_the_file_and_the_column(tmp_path: Path) -> None:
@@ -581,6 +585,13 @@ def test_broad_file_synthetic(tmp_path: Path) -> None:
         f["imu_gyr"] = m["gyr"]
     with pytest.raises(FileFormatError, match="not a BROAD trial"):
         io.read(p)
+    # a BROAD trial as MATLAB v5: found by the mat reader, handed to the broad one
+    sio = pytest.importorskip("scipy.io")
+    q = tmp_path / "02_trial.mat"
+    sio.savemat(q, {"imu_gyr": m["gyr"], "imu_acc": m["acc"], "sampling_rate": 100.0})
+    with no_warnings():
+        rec = io.read(q)
+    assert io.guess_format(q) == "mat" and rec.meta["format"] == "broad" and rec.name == "02_trial"
 
 
 def test_broad_trial() -> None:

@@ -29,24 +29,21 @@ UNITS = {"gyr": "rad/s", "acc": "m/s^2", "mag": "uT"}
 
 
 def _sniff(path: Path) -> bool:
+    """An HDF5 file with an ``imu_gyr`` dataset (a BROAD ``.mat`` is recognised by the mat reader)."""
     try:
         with open(path, "rb") as f:
-            head = f.read(520)
+            head = f.read(8)
     except OSError:
         return False
-    try:
-        if head.startswith(b"\x89HDF\r\n\x1a\n") or head[512:520] == b"\x89HDF\r\n\x1a\n":
-            import h5py
-
-            with h5py.File(path, "r") as h:
-                return "imu_gyr" in h
-        if head.startswith(b"MATLAB 5.0 MAT-file"):
-            import scipy.io as spio
-
-            return "imu_gyr" in [w[0] for w in spio.whosmat(path)]
-    except Exception:
+    if head != b"\x89HDF\r\n\x1a\n":
         return False
-    return False
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as h:
+            return "imu_gyr" in h
+    except Exception:  # a sniffer never raises
+        return False
 
 
 def read_all(path: Path) -> list[Recording]:

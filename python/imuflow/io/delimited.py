@@ -115,17 +115,13 @@ def read_table(
     """The header rows (split), the comment lines and the data lines of a delimited file, and
     the delimiter (None: whitespace)."""
     lines = _lines(path)
-    comment_lines: list[str] = []
-    body: list[str] = []
-    for line in lines:
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith(tuple(comments)):
-            if not body:
-                comment_lines.append(s)
-            continue
-        body.append(line)
+    starts = tuple(comments)
+    start = next(
+        (i for i, line in enumerate(lines) if line.strip() and not line.strip().startswith(starts)),
+        len(lines),
+    )
+    comment_lines = [line.strip() for line in lines[:start] if line.strip()]
+    body = lines[start:]  # comment and blank lines among the data: left to parse()
     if len(body) < header_rows:
         raise FileFormatError(f"{str(path)!r} has no header row (and no data).")
     d = _delimiter(path, body[0], delimiter)
@@ -135,24 +131,37 @@ def read_table(
     return heads, comment_lines, body[header_rows:], d
 
 
-def parse(path: Path, data: list[str], delimiter: str | None, cols: Sequence[int], width: int) -> np.ndarray:
-    """The numbers in columns ``cols`` of the data lines (NaN for empty or non-numeric cells)."""
-    if not data:
-        raise FileFormatError(f"{str(path)!r} has a header but no data rows.")
+def parse(
+    path: Path,
+    data: list[str],
+    delimiter: str | None,
+    cols: Sequence[int],
+    width: int,
+    comments: Sequence[str] = COMMENTS,
+) -> np.ndarray:
+    """The numbers in columns ``cols`` of the data lines (NaN for empty or non-numeric cells;
+    blank and comment lines skipped)."""
     if max(cols, default=0) >= width:
         raise FileFormatError(f"{str(path)!r}: column {max(cols)} does not exist (the header has {width}).")
+    out = None
     try:
-        return np.loadtxt(
-            data, delimiter=delimiter, usecols=list(cols), ndmin=2, dtype=np.float64, quotechar='"'
+        out = np.loadtxt(
+            data, delimiter=delimiter, usecols=list(cols), ndmin=2, dtype=np.float64, comments=list(comments)
         )
     except ValueError:
         pass  # empty or text cells: the slower parser reads them as missing values
-    try:
-        return np.genfromtxt(
-            data, delimiter=delimiter, usecols=list(cols), dtype=np.float64, invalid_raise=False
-        ).reshape(-1, len(cols))
-    except ValueError as e:
-        raise FileFormatError(f"Cannot parse the numbers of {str(path)!r}: {e}") from None
+    if out is None:
+        data = [line for line in data if line.strip() and not line.lstrip().startswith(tuple(comments))]
+        if data:
+            try:
+                out = np.genfromtxt(
+                    data, delimiter=delimiter, usecols=list(cols), dtype=np.float64, invalid_raise=False
+                ).reshape(-1, len(cols))
+            except ValueError as e:
+                raise FileFormatError(f"Cannot parse the numbers of {str(path)!r}: {e}") from None
+    if out is None or not len(out):
+        raise FileFormatError(f"{str(path)!r} has a header but no data rows.")
+    return out
 
 
 def _index(path: Path, header: list[str], c: Any, field: str) -> int:

@@ -7,7 +7,8 @@ Layouts read:
   structs: ``outer/inner``). This is the layout of qmt's full-body example (16 segments,
   ``upper_arm_left.acc`` …, a shared ``t``);
 * ``gyr`` and ``acc`` as top-level variables: one recording named after the file;
-* a BROAD trial (``imu_gyr``, ``imu_acc``, ``sampling_rate``): read as :mod:`imuflow.io.broad`.
+* a BROAD trial (``imu_gyr``, ``imu_acc``, ``sampling_rate``): read as :mod:`imuflow.io.broad`
+  (so ``guess_format`` names a BROAD ``.mat`` file ``mat``; its recording says ``broad``).
 
 Time: a ``t``/``time``/``timestamps`` vector (seconds; ``time_unit=`` otherwise) in the struct or
 at the top level, else a rate (``rate``/``fs``/``sampling_rate``/``freq``, Hz) in the struct or at
@@ -53,30 +54,9 @@ def _magic(path: Path) -> bytes:
 
 def _sniff(path: Path) -> bool:
     head = _magic(path)
-    if not head.startswith(_V5) and not (path.suffix.lower() == ".mat" and head[512:520] == _HDF5):
-        return False
-    try:
-        return "imu_gyr" not in _variables(path)
-    except FileFormatError:
-        return False
-
-
-def _variables(path: Path) -> list[str]:
-    head = _magic(path)
-    if head.startswith(_V5):
-        import scipy.io as spio
-
-        try:
-            return [w[0] for w in spio.whosmat(path)]
-        except Exception as e:
-            raise FileFormatError(f"Cannot read {str(path)!r} as a MATLAB file: {e}") from None
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            return [k for k in f if not k.startswith("#")]
-    except OSError as e:
-        raise FileFormatError(f"Cannot read {str(path)!r} as a MATLAB v7.3 (HDF5) file: {e}") from None
+    # By the header alone (listing the variables of a compressed file costs a full decompression):
+    # a BROAD trial in .mat form is recognised when read, and handed to the broad reader.
+    return head.startswith(_V5) or (path.suffix.lower() == ".mat" and head[512:520] == _HDF5)
 
 
 def _plain(x: Any) -> Any:
@@ -157,11 +137,11 @@ def read_all(
     sensors: Sequence[str] | None = None,
 ) -> list[Recording]:
     """Every sensor of a ``.mat`` file (see the module docs)."""
-    if "imu_gyr" in _variables(path):
+    top = _load(path)
+    if "imu_gyr" in top:
         from imuflow.io import broad
 
         return broad.read_all(path)
-    top = _load(path)
     found = _sensors(top)
     if not found and "gyr" in top and "acc" in top:
         found = [(path.stem, top)]
