@@ -22,6 +22,7 @@ from conftest import broad_path
 from imuflow import io
 from imuflow.cli import main
 from imuflow.errors import FileFormatError, GapWarning, ImuflowWarning, TimestampWarning, UnitWarning
+from imuflow.recording import Recording
 
 G = 9.80665
 DEG = np.pi / 180
@@ -644,6 +645,20 @@ def test_info_text_and_json(tmp_path: Path, capsys) -> None:
     assert main(["info", str(q), *opts]) == 1  # a reader error: exit 1, message on stderr
     assert "Expected `columns` to map" in capsys.readouterr().err
     assert main(["info", str(tmp_path / "none.csv")]) == 1
+    # imuflow's own .npz keeps the first reader's meta
+    rec = io.read(p)
+    io.write(tmp_path / "own.npz", rec)
+    capsys.readouterr()
+    assert main(["info", str(tmp_path / "own.npz")]) == 0
+    out = capsys.readouterr().out
+    assert "format    npz" in out and "gyr       deg/s" in out  # units as the first reader declared
+    assert main(["info", str(tmp_path / "own.npz"), "--format", "npz", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["format"] == "npz"
+    # a recording made in Python (no reader meta): computing units, checked as a reader would
+    io.write(tmp_path / "py.npz", Recording(gyr=m["gyr"] / DEG, acc=m["acc"], rate=100.0))
+    assert main(["info", str(tmp_path / "py.npz")]) == 0
+    out = capsys.readouterr().out
+    assert "gyr       rad/s, looks like deg/s\n" in out and "acc       m/s^2\n" in out
     assert main(["info", str(q), "--format", "excel"]) == 2
     assert main(["info", str(q), "--units", "speed=3"]) == 2
     capsys.readouterr()

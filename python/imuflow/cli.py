@@ -281,8 +281,19 @@ def _info_options(a: argparse.Namespace) -> dict[str, Any]:
 
 
 def _describe(rec: Any) -> dict[str, Any]:
+    import numpy as np
+
+    from imuflow import _core
+    from imuflow.io._common import SI
+
     m = rec.meta
     t = rec.time
+    units, guessed = m.get("units"), m.get("units_guessed")
+    if units is None:  # imuflow's own files: the computing units, checked here as a reader would
+        units = {k: SI[k] for k in ("gyr", "acc", "mag") if getattr(rec, k) is not None}
+        guessed = {
+            k: _core.io_check_units(k, np.ascontiguousarray(getattr(rec, k)), u)[2] for k, u in units.items()
+        }
     fields = [k for k in ("gyr", "acc", "mag", "quat", "pos", "valid") if getattr(rec, k) is not None]
     return {
         "name": rec.name,
@@ -294,8 +305,8 @@ def _describe(rec: Any) -> dict[str, Any]:
         "duration": float(t[-1] - t[0]) + (1.0 / rec.rate if rec.rate else 0.0) if len(t) else 0.0,
         "fields": fields,
         "columns": m.get("columns", {}),
-        "units": m.get("units", {}),
-        "units_guessed": m.get("units_guessed", {}),
+        "units": units,
+        "units_guessed": guessed or {},
         "dropped": m.get("dropped", {"repeated": 0, "backwards": 0}),
         "gaps": m.get("gaps", []),
         "warnings": list(m.get("warnings", [])),
@@ -347,7 +358,7 @@ def _info(a: argparse.Namespace) -> int:
                 verdict = "" if g == d["units"][k] else f", looks like {g}" if g else ", fits no known unit"
                 if g is None and k == "mag" and d["units"][k] == "a.u.":
                     verdict = ", not checked"
-                print(f"  {k}       {d['units'][k]}{verdict}  [{cols}]")
+                print(f"  {k}       {d['units'][k]}{verdict}" + (f"  [{cols}]" if cols else ""))
         gaps = d["gaps"]
         if gaps:
             worst = max(gaps, key=lambda g: g["interval"])
