@@ -9,6 +9,16 @@ new format is one module defining a :class:`Format` and one line here.
 * :func:`read_all` — every recording in a file (one per sensor);
 * :func:`write` — a recording, or a result with the recording it came from, to a file.
 
+Readers (one module each): ``csv`` (:mod:`~imuflow.io.delimited`, any delimited text with a
+column mapping and declared units), ``xio`` (x-io NGIMU/x-IMU3), ``gaitmap`` (two-row header),
+``xsens`` (MT Manager text export), ``mat`` (:mod:`~imuflow.io.matlab`, one struct per sensor),
+``hdf5`` (a generic layout), ``broad`` (BROAD trials), ``npz`` (imuflow's own). Every reader
+converts to rad/s, m/s² and µT, checks the units against physics (a
+:class:`~imuflow.errors.UnitWarning` naming the columns), drops rows whose timestamp repeats or
+goes back (a :class:`~imuflow.errors.TimestampWarning` with the count: the policy of
+:mod:`imuflow.position` too) and reports gaps without filling them (``meta["gaps"]``, a
+:class:`~imuflow.errors.GapWarning`); see ``docs/io.md``.
+
 >>> import tempfile, os
 >>> import numpy as np
 >>> rec = Recording(gyr=np.zeros((100, 3)), acc=np.tile([0.0, 0.0, 9.81], (100, 1)), rate=100.0, name="rest")

@@ -75,7 +75,7 @@ impl Quantity {
             ],
             Quantity::Mag => &[
                 ("uT", 1.0, &["ut", "µt", "μt", "microtesla"]),
-                ("gauss", 100.0, &["gauss", "ga"]),
+                ("gauss", 100.0, &["gauss", "ga", "g"]),
                 ("mgauss", 0.1, &["mgauss", "mga", "milligauss"]),
                 ("nT", 1e-3, &["nt", "nanotesla"]),
                 ("mT", 1e3, &["mt", "millitesla"]),
@@ -116,7 +116,7 @@ pub fn unit(q: Quantity, text: &str) -> Result<Unit> {
     let key: String = text.chars().filter(|c| !c.is_whitespace()).collect::<String>();
     let lower = key.to_lowercase();
     let table = q.units();
-    // "G" alone is gauss for a magnetometer but g for an accelerometer: lower-casing covers both.
+    // "G" alone is gauss for a magnetometer but g for an accelerometer: each table has its own.
     for &(name, factor, spellings) in table {
         if spellings.contains(&lower.as_str()) || name.eq_ignore_ascii_case(&key) {
             return Ok(Unit { name, factor });
