@@ -117,13 +117,22 @@ def test_offline_estimator_results_and_recordings_pickle() -> None:
     assert pickle.loads(pickle.dumps(res)) == res == est2.run(rec)
 
 
-@pytest.mark.parametrize("name", errors.__all__)
+@pytest.mark.parametrize("name", [n for n in errors.__all__ if not issubclass(getattr(errors, n), Warning)])
 def test_every_exception_pickles_from_its_public_module(name: str) -> None:
     cls = getattr(errors, name)
     assert issubclass(cls, ImuflowError) and issubclass(cls, ValueError)
     assert cls.__module__ == "imuflow.errors"
     e = pickle.loads(pickle.dumps(cls("Expected `q` to be something.")))
     assert type(e) is cls and str(e) == "Expected `q` to be something."
+
+
+@pytest.mark.parametrize("name", [n for n in errors.__all__ if issubclass(getattr(errors, n), Warning)])
+def test_every_warning_is_an_imuflow_warning_from_its_public_module(name: str) -> None:
+    cls = getattr(errors, name)
+    assert issubclass(cls, errors.ImuflowWarning) and issubclass(cls, UserWarning)
+    assert cls.__module__ == "imuflow.errors"
+    w = pickle.loads(pickle.dumps(cls("3 gaps")))
+    assert type(w) is cls and str(w) == "3 gaps"
 
 
 def _run_in_worker(job: tuple[filters.Estimator, Recording]) -> filters.FilterResult | ImuflowError:
