@@ -312,7 +312,8 @@ def test_xio_short_walk(walking: Path) -> None:
         np.diff(rec.timestamps)[[g["row"] - 1 for g in gaps]], [g["interval"] for g in gaps]
     )
     # declared wrong (rad/s, m/s²), both are caught
-    with pytest.warns(UnitWarning) as record:
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
         io.read(p, units={"gyr": "rad/s", "acc": "m/s^2"})
     text = " ".join(str(w.message) for w in record if w.category is UnitWarning)
     assert (
@@ -646,7 +647,9 @@ def test_info_text_and_json(tmp_path: Path, capsys) -> None:
     assert "Expected `columns` to map" in capsys.readouterr().err
     assert main(["info", str(tmp_path / "none.csv")]) == 1
     # imuflow's own .npz keeps the first reader's meta
-    rec = io.read(p)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ImuflowWarning)
+        rec = io.read(p)
     io.write(tmp_path / "own.npz", rec)
     capsys.readouterr()
     assert main(["info", str(tmp_path / "own.npz")]) == 0
