@@ -7,6 +7,10 @@ Commands:
 * ``imuflow evaluate``: benchmark filters on a dataset and write a report, as in D. Laidig,
   M. Caruso, A. Cereatti, T. Seel, "BROAD — A Benchmark for Robust Inertial Orientation
   Estimation", *Data* 6(7):72, 2021 (:mod:`imuflow.evaluate`, :mod:`imuflow.report`).
+* ``imuflow run FILE``: one filter over one recording, the result written to a file
+  (:mod:`imuflow.io.results`).
+* ``imuflow batch DIR|GLOB --out DIR``: the same over a folder, on all cores or a Dask cluster
+  (:mod:`imuflow.batch`).
 
 Exit status: 0 when everything ran, 1 when something failed (a dataset that cannot be read, a
 filter that failed on a trial: the report is still written, with NaN for that run), 2 for a usage
@@ -197,7 +201,9 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     run.add_argument(
         "--list", action="store_true", help="list the available filters and dataset kinds, then exit"
     )
-    return p, {"demo": demo, "evaluate": ev}
+    commands = {"demo": demo, "evaluate": ev}
+    commands.update(_run_batch_parsers(sub))
+    return p, commands
 
 
 def _progress(done: int, total: int) -> None:
@@ -313,6 +319,251 @@ def _list() -> int:
     return 0
 
 
+# ----- imuflow run / imuflow batch ----------------------------------------------------------------------
+RUN_EXAMPLES = """examples:
+  imuflow run walk.npz --out walk.csv
+  imuflow run trial.h5 --filter kalman --set acc_gate=2.0 --out trial.parquet --orientation euler --degrees
+  imuflow run trial.npz --filter offline --set tau_mag=12 --out trial.h5
+
+exit status: 0 ok; 1 the file could not be read, processed or written; 2 usage error.
+"""
+
+BATCH_EXAMPLES = """examples:
+  imuflow batch recordings/ --out results/
+  imuflow batch 'site-*/**/*.npz' --out results/ --jobs 8 --out-format result-parquet
+  imuflow batch /shared/recordings --out /shared/results --scheduler tcp://head-node:8786
+
+Finished outputs are skipped (--overwrite replaces them), so an interrupted batch is resumed by
+running the same command again. Outputs are written under a temporary name and renamed, so a
+partial output is never left behind.
+
+exit status: 0 every input processed (now or before); 1 one or more inputs failed (listed in
+the summary); 2 usage error.
+"""
+
+
+def _processing_options(p: argparse.ArgumentParser) -> None:
+    from imuflow.filters import FILTERS
+    from imuflow.io import formats
+
+    g = p.add_argument_group("filter")
+    g.add_argument(
+        "--filter",
+        default="complementary",
+        choices=sorted(FILTERS),
+        metavar="NAME",
+        help=f"the estimator ({', '.join(sorted(FILTERS))}; default complementary)",
+    )
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a setting of the filter, typed as declared (e.g. tau_acc=2.5, rest_detection=false, "
+        "acc_gate=none); repeatable",
+    )
+    g.add_argument("--frame", default="ENU", choices=["ENU", "NED", "NWU"], help="global frame (default ENU)")
+    io_ = p.add_argument_group("files")
+    io_.add_argument(
+        "--format", choices=formats(), metavar="NAME", help=f"input format ({', '.join(formats())}; default: guessed)"
+    )
+    io_.add_argument(
+        "--orientation",
+        default="quat",
+        choices=["quat", "matrix", "euler"],
+        help="orientation columns: quaternion (default), rotation matrix or Euler angles",
+    )
+    io_.add_argument("--seq", default="ZYX", help="Euler sequence, scipy's names (default ZYX: yaw, pitch, roll)")
+    io_.add_argument("--degrees", action="store_true", help="Euler and joint angles in degrees (default radians)")
+    io_.add_argument(
+        "--no-signals", action="store_true", help="leave the input signals out of the result file (smaller)"
+    )
+
+
+def _run_batch_parsers(sub: Any) -> dict[str, argparse.ArgumentParser]:
+    run = sub.add_parser(
+        "run",
+        help="run a filter over one recording and write the result",
+        description="Read the recording in FILE, run an orientation filter on it and write the "
+        "orientation, bias, rest/rejection flags and gaps (and the input signals) to --out "
+        "(.csv, .parquet or .h5, read back by imuflow.io.read_result). Without --out, print a summary.",
+        epilog=RUN_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("file", type=Path, metavar="FILE", help="the recording")
+    run.add_argument("--sensor", help="the sensor to use, in a file of several")
+    run.add_argument("--out", type=Path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
+    run.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    run.add_argument(
+        "--plot", type=Path, metavar="FILE", help="also save a figure of the orientation (needs imuflow.plot)"
+    )
+    _processing_options(run)
+    batch = sub.add_parser(
+        "batch",
+        help="run a filter over every recording of a folder (all cores, or a Dask cluster)",
+        description="Run an orientation filter over every recording in DIR (its files of a known "
+        "format) or matched by GLOB ('**' recursive), writing one result per input into --out. "
+        "Resumable, a bad file never stops the rest, nothing overwritten without --overwrite.",
+        epilog=BATCH_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    batch.add_argument("inputs", metavar="DIR|GLOB", help="a folder of recordings or a glob pattern (quote it)")
+    batch.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the results")
+    batch.add_argument("--overwrite", action="store_true", help="replace existing results (default: skip them)")
+    batch.add_argument(
+        "--out-format",
+        default="result-csv",
+        choices=["result-csv", "result-parquet", "result-hdf5"],
+        help="result file format (default result-csv)",
+    )
+    where = batch.add_argument_group("where to run")
+    where.add_argument(
+        "--jobs", type=_positive_int, metavar="N", help="worker processes on this machine (default: all CPUs)"
+    )
+    where.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a Dask scheduler (tcp://host:8786) to run on: one task per recording; inputs and --out "
+        "must be reachable by every worker",
+    )
+    where.add_argument(
+        "--chunk", type=_positive_int, default=None, metavar="SAMPLES", help="samples per streamed chunk (memory bound)"
+    )
+    where.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    where.add_argument("--all", action="store_true", help="list every input in the summary, not only the failed")
+    _processing_options(batch)
+    return {"run": run, "batch": batch}
+
+
+def _make_filter(a: argparse.Namespace) -> Any:
+    """The filter named by --filter with the --set values, typed by the filter's declared fields."""
+    from imuflow import _core
+    from imuflow.errors import ImuflowError
+    from imuflow.filters import FILTERS, OfflineEstimator
+
+    cls: Any = FILTERS[a.filter]
+    fields = {f[0]: f[1] for f in (_core.Offline if cls is OfflineEstimator else cls._core_class).fields()}
+    settings: dict[str, Any] = {}
+    for item in a.set:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise _Usage(f"--set expects KEY=VALUE, got {item!r}")
+        if key not in fields:
+            raise _Usage(f"{a.filter} has no setting {key!r} (settings: {', '.join(fields) or 'none'})")
+        vals = parse_values(text)
+        if len(vals) != 1:
+            raise _Usage(f"--set {key} expects one value, got {text!r}")
+        v = vals[0]
+        kind = fields[key]
+        if isinstance(v, str) and v.lower() in ("none", "off") and "None" in kind:
+            v = None
+        elif kind.startswith("float") and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        settings[key] = v
+    try:
+        return cls(frame=a.frame, **settings)
+    except ImuflowError as e:
+        raise _Usage(str(e)) from None
+
+
+def _check_output_options(a: argparse.Namespace) -> None:
+    from imuflow.errors import ImuflowError
+    from imuflow.io.results import _check_orientation
+
+    try:
+        _check_orientation(a.orientation, a.seq)
+    except ImuflowError as e:
+        raise _Usage(str(e)) from None
+
+
+def _run(a: argparse.Namespace) -> int:
+    """``imuflow run``: one recording through one filter, to a file or a summary."""
+    import numpy as np
+
+    from imuflow import io
+    from imuflow.batch import _publish, _remove, _tmp_name
+    from imuflow.io.results import ResultFile, describe, write_result
+
+    f = _make_filter(a)
+    _check_output_options(a)
+    if a.out is not None and a.out.exists() and not a.overwrite:
+        raise _Usage(f"{a.out} exists (pass --overwrite to replace it)")
+    plot = None
+    if a.plot is not None:
+        try:
+            from imuflow import plot  # type: ignore[attr-defined, no-redef]
+        except ImportError:
+            raise _Usage("--plot needs the figures module imuflow.plot, which this installation lacks") from None
+    t0 = time.perf_counter()
+    rec = io.read(a.file, format=a.format, sensor=a.sensor)
+    res = f.run(rec)
+    elapsed = time.perf_counter() - t0
+    rf = ResultFile.of(rec, res, signals=not a.no_signals, meta={"source": str(a.file)})
+    rf.settings = describe(f)
+    yaw, pitch, roll = np.degrees(res.euler("ZYX")[-1])
+    print(f"{a.file}: {len(rec)} samples, {rec.time[-1] - rec.time[0]:.1f} s at {rec.nominal_rate:g} Hz, "
+          f"{'9D' if rec.mag is not None else '6D'}, {f!r}")  # fmt: skip
+    print(f"  final yaw/pitch/roll {yaw:.2f}/{pitch:.2f}/{roll:.2f}°, rest {res.rest.mean():.0%}, "
+          f"acc rejected {res.acc_rejected.mean():.0%}, mag rejected {res.mag_rejected.mean():.0%}, "
+          f"gaps {int(res.gap.sum())}; final bias {np.degrees(res.bias[-1]).round(3).tolist()} °/s; "
+          f"{elapsed:.2f} s")  # fmt: skip
+    if a.out is not None:
+        tmp = _tmp_name(a.out)
+        try:
+            a.out.parent.mkdir(parents=True, exist_ok=True)
+            write_result(tmp, rf, format=_result_format(a.out), orientation=a.orientation, seq=a.seq,
+                         degrees=a.degrees)  # fmt: skip
+            if not _publish(tmp, a.out, a.overwrite):
+                raise _Usage(f"{a.out} appeared meanwhile (pass --overwrite to replace it)")
+        finally:
+            _remove(tmp)
+        print("wrote", a.out)
+    if plot is not None:
+        fig = plot.orientation(res, time=rec.time, seq=a.seq, degrees=True)
+        fig.savefig(a.plot)
+        print("wrote", a.plot)
+    return 0
+
+
+def _result_format(path: Path) -> str:
+    from imuflow.io.results import FORMATS
+
+    for name, f in FORMATS.items():
+        if path.suffix.lower() in f.suffixes:
+            return name
+    raise _Usage(f"--out {path}: expected a .csv, .parquet or .h5 file name")
+
+
+def _batch(a: argparse.Namespace) -> int:
+    """``imuflow batch``: a folder through one filter; returns 1 when any input failed."""
+    from imuflow.batch import CHUNK, run_batch
+
+    f = _make_filter(a)
+    _check_output_options(a)
+    report = run_batch(
+        a.inputs,
+        a.out,
+        filter=f,
+        format=a.format,
+        out_format=a.out_format,
+        orientation=a.orientation,
+        seq=a.seq,
+        degrees=a.degrees,
+        signals=not a.no_signals,
+        overwrite=a.overwrite,
+        jobs=a.jobs,
+        scheduler=a.scheduler,
+        chunk=a.chunk or CHUNK,
+        progress=False if a.quiet else None,
+    )
+    if not report.outcomes:
+        print(f"imuflow batch: no recordings found in {a.inputs!r}", file=sys.stderr)
+        return 1
+    print(report.table(all_rows=a.all))
+    return 0 if report.ok else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs one ``imuflow`` command and returns its exit status (0 ok, 1 failure, 2 usage).
 
@@ -336,6 +587,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             demo_main()
             return 0
+        if command == "run":
+            return _run(a)
+        if command == "batch":
+            return _batch(a)
         if a.list:
             return _list()
         return _evaluate(a)

@@ -7,7 +7,10 @@ new format is one module defining a :class:`Format` and one line here.
 
 * :func:`read` — the one recording in a file (a file of several sensors needs ``sensor=``);
 * :func:`read_all` — every recording in a file (one per sensor);
-* :func:`write` — a recording, or a result with the recording it came from, to a file.
+* :func:`write` — a recording, or a result with the recording it came from, to a file;
+* :func:`read_chunks` — a long recording as consecutive pieces, in bounded memory;
+* :func:`read_result` / :func:`write_result` / :class:`ResultFile` — the result files of
+  ``imuflow run`` and ``imuflow batch`` (CSV, Parquet, HDF5; :mod:`imuflow.io.results`).
 
 >>> import tempfile, os
 >>> import numpy as np
@@ -21,7 +24,7 @@ True
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +32,19 @@ from typing import Any
 from imuflow.errors import FileFormatError
 from imuflow.recording import Recording
 
-__all__ = ["FORMATS", "Format", "formats", "guess_format", "read", "read_all", "write"]
+__all__ = [
+    "FORMATS",
+    "Format",
+    "ResultFile",
+    "formats",
+    "guess_format",
+    "read",
+    "read_all",
+    "read_chunks",
+    "read_result",
+    "write",
+    "write_result",
+]
 
 
 PathLike = str | os.PathLike[str]
@@ -41,7 +56,9 @@ class Format:
 
     ``sniff(path)`` says whether a file is in this format by its name and first bytes (cheap,
     never raises); ``read_all(path, **options)`` returns every recording in the file;
-    ``write(path, obj, **options)`` writes a recording or a result, when the format has a writer.
+    ``write(path, obj, **options)`` writes a recording or a result, when the format has a writer;
+    ``chunks(path, size)`` yields the file's one recording as consecutive recordings of at most
+    ``size`` samples without reading it whole, when the format can.
     """
 
     name: str
@@ -50,12 +67,13 @@ class Format:
     read_all: Callable[..., list[Recording]]
     write: Callable[..., None] | None = None
     doc: str = ""
+    chunks: Callable[..., Iterator[Recording]] | None = None
 
 
 def _registry() -> dict[str, Format]:
-    from imuflow.io import npz
+    from imuflow.io import npz, results
 
-    return {f.name: f for f in (npz.FORMAT,)}
+    return {f.name: f for f in (npz.FORMAT, *results.FORMATS.values())}
 
 
 #: Every file format by its name (``--format NAME``).
@@ -83,21 +101,26 @@ def _format(name: str | None, path: Path, writing: bool = False) -> Format:
             raise FileFormatError(f"Expected `format` to be one of {formats()}, got {name!r}.")
         f = FORMATS[name]
     else:
-        f = FORMATS[guess_format(path, by_content=not writing)]
+        f = FORMATS[guess_format(path, by_content=not writing, writable=writing)]
     if writing and f.write is None:
         writable = [n for n in formats() if FORMATS[n].write is not None]
         raise FileFormatError(f"Format {f.name!r} has no writer; `format` can be one of {writable}.")
     return f
 
 
-def guess_format(path: PathLike, *, by_content: bool = True) -> str:
-    """The name of the format of ``path``: by content first, then by the file name's suffix."""
+def guess_format(path: PathLike, *, by_content: bool = True, writable: bool = False) -> str:
+    """The name of the format of ``path``: by content first, then by the file name's suffix
+    (among the formats with a writer when ``writable``)."""
     p = _path(path, must_exist=by_content)
     if by_content:
         hits = [f.name for f in FORMATS.values() if f.sniff(p)]
         if len(hits) == 1:
             return hits[0]
-    by_suffix = [f.name for f in FORMATS.values() if p.suffix.lower() in f.suffixes]
+    by_suffix = [
+        f.name
+        for f in FORMATS.values()
+        if p.suffix.lower() in f.suffixes and (f.write is not None or not writable)
+    ]
     if len(by_suffix) == 1:
         return by_suffix[0]
     raise FileFormatError(f"Cannot tell the format of {str(p)!r}; pass `format`, one of {formats()}.")
@@ -134,3 +157,54 @@ def write(path: PathLike, obj: Any, *, format: str | None = None, **options: Any
     """Write ``obj`` (a :class:`Recording`, or what the format's writer documents) to ``path``."""
     p = _path(path, must_exist=False)
     _format(format, p, writing=True).write(p, obj, **options)  # type: ignore[misc]
+
+
+def read_chunks(
+    path: PathLike, size: int, *, format: str | None = None, sensor: str | None = None, **options: Any
+) -> Iterator[Recording]:
+    """The recording in ``path`` as consecutive recordings of at most ``size`` samples.
+
+    Formats that can (``Format.chunks``: npz, the result formats) never hold more than one
+    chunk in memory; others are read whole and then cut. Chunks on a regular grid keep ``rate``
+    (each chunk's ``time`` starts at 0); timestamped chunks keep their timestamps, so a filter's
+    :meth:`~imuflow.filters.ComplementaryFilter.update` over the chunks continues its time base.
+
+    >>> import tempfile, os
+    >>> import numpy as np
+    >>> rec = Recording(gyr=np.zeros((10, 3)), acc=np.tile([0.0, 0.0, 9.81], (10, 1)), rate=100.0)
+    >>> path = os.path.join(tempfile.mkdtemp(), "r.npz")
+    >>> write(path, rec)
+    >>> [len(c) for c in read_chunks(path, 4)]
+    [4, 4, 2]
+    """
+    if not isinstance(size, int) or isinstance(size, bool) or size < 1:
+        raise FileFormatError(f"Expected `size` to be a positive integer, got {size!r}.")
+    p = _path(path)
+    f = _format(format, p)
+    if f.chunks is not None and sensor is None and not options:
+        yield from f.chunks(p, size)
+        return
+    rec = read(p, format=format, sensor=sensor, **options)
+    yield from slice_recording(rec, size)
+
+
+def slice_recording(rec: Recording, size: int) -> Iterator[Recording]:
+    """``rec`` as consecutive recordings of at most ``size`` samples (see :func:`read_chunks`)."""
+    n = len(rec)
+    for i in range(0, n, size):
+        s = slice(i, i + size)
+        yield Recording(
+            gyr=rec.gyr[s],
+            acc=rec.acc[s],
+            mag=None if rec.mag is None else rec.mag[s],
+            rate=rec.rate,
+            timestamps=None if rec.timestamps is None else rec.timestamps[s],
+            quat=None if rec.quat is None else rec.quat[s],
+            pos=None if rec.pos is None else rec.pos[s],
+            valid=None if rec.valid is None else rec.valid[s],
+            name=rec.name,
+            meta=rec.meta,
+        )
+
+
+from imuflow.io.results import ResultFile, read_result, write_result  # noqa: E402

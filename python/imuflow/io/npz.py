@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -67,10 +68,69 @@ def write(path: Path, rec: Recording) -> None:
         np.savez_compressed(fh, _imuflow=np.array(head), **arrays, **meta_arrays)
 
 
+def _member(z: zipfile.ZipFile, name: str, path: Path) -> tuple[Any, tuple[int, ...], np.dtype[Any]]:
+    """An open stream of one array member, positioned at its first row, with shape and dtype."""
+    fh = z.open(f"{name}.npy")
+    try:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+        else:
+            raise ValueError(f"unsupported .npy version {version}")
+    except ValueError as e:
+        raise FileFormatError(f"Cannot read {str(path)!r}: member {name!r}: {e}") from None
+    if fortran or dtype.hasobject:
+        raise FileFormatError(f"Cannot stream member {name!r} of {str(path)!r} (Fortran order or objects).")
+    return fh, shape, dtype
+
+
+def chunks(path: Path, size: int) -> Iterator[Recording]:
+    """The recording in ``path`` as consecutive recordings of at most ``size`` samples, read
+    from the (decompressing) member streams: memory holds one chunk, never the whole file."""
+    try:
+        z = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as e:
+        raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
+    with z:
+        try:
+            with z.open("_imuflow.npy") as fh:
+                head = json.loads(str(np.lib.format.read_array(fh)))
+        except (KeyError, ValueError, json.JSONDecodeError) as e:
+            raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
+        if head.get("format") != _MAGIC:
+            raise FileFormatError(f"{str(path)!r} is not an imuflow recording ({head.get('format')!r}).")
+        meta = dict(head.get("meta", {}))
+        for k in z.namelist():
+            if k.startswith("meta."):
+                with z.open(k) as fh:
+                    meta[k[5:-4]] = np.lib.format.read_array(fh)
+        names = [k for k in _ARRAYS if f"{k}.npy" in z.namelist()]
+        streams = {k: _member(z, k, path) for k in names}
+        try:
+            n = streams["gyr"][1][0]
+            for i in range(0, n, size):
+                m = min(size, n - i)
+                parts: dict[str, Any] = {}
+                for k, (fh, shape, dtype) in streams.items():
+                    row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
+                    buf = fh.read(m * row)
+                    if len(buf) != m * row:
+                        raise FileFormatError(f"{str(path)!r}: member {k!r} is shorter than its header says.")
+                    parts[k] = np.frombuffer(buf, dtype=dtype).reshape((m, *shape[1:])).copy()
+                yield Recording(**parts, rate=head.get("rate"), name=head.get("name", ""), meta=meta)
+        except KeyError:
+            raise FileFormatError(f"{str(path)!r} holds no `gyr` member.") from None
+        finally:
+            for fh, _, _ in streams.values():
+                fh.close()
+
+
 def _format() -> Any:
     from imuflow.io import Format
 
-    return Format("npz", (".npz",), _sniff, read_all, write, doc="imuflow's own lossless .npz")
+    return Format("npz", (".npz",), _sniff, read_all, write, doc="imuflow's own lossless .npz", chunks=chunks)
 
 
 FORMAT = _format()

@@ -1,0 +1,520 @@
+"""Bulk offline reprocessing: one filter over a folder of recordings, on one machine or a Dask cluster.
+
+:func:`run_batch` (and ``imuflow batch DIR|GLOB --out DIR``) reads every recording
+(:func:`imuflow.io.read_all`, any format in :data:`imuflow.io.FORMATS`), runs one filter on it
+and writes one result file (:mod:`imuflow.io.results`) per input into the output folder. It
+orchestrates only; the filters are the core's.
+
+* **Resumable.** An input whose output exists is skipped (unless ``overwrite``). An output is
+  written under a temporary name in its target folder (``.NAME.imuflow-tmp-…``) and published
+  by a rename, without replacing an existing file unless ``overwrite``: a killed run never
+  leaves a partial output, and a task run twice (a Dask retry) publishes once.
+* **Failures are rows, not crashes.** A file that cannot be read or processed is reported in the
+  :class:`BatchReport` (and the command's summary table); the others carry on.
+* **Bounded memory.** Causal filters stream: the input is read in chunks of ``chunk`` samples
+  (:func:`imuflow.io.read_chunks`: npz and the result formats never load more than a chunk),
+  each chunk goes through :meth:`~imuflow.filters.ComplementaryFilter.update` (the state and
+  time base carry over) and is appended to the output; the file equals a one-shot run's.
+  :class:`~imuflow.filters.OfflineEstimator` needs the whole recording and reads it whole.
+* **One machine:** ``jobs`` worker processes (default: every CPU available), each with
+  ``imuflow.set_num_threads(1)``. **A cluster:** ``client=`` a :class:`distributed.Client`
+  (or ``scheduler="tcp://host:8786"``): one task per recording; the workers read the inputs and
+  write the outputs themselves, so both paths must be reachable from every worker (a shared
+  filesystem); a task whose worker dies is rerun elsewhere by Dask. See ``docs/batch.md``.
+
+>>> import tempfile, pathlib
+>>> import numpy as np
+>>> import imuflow
+>>> from imuflow.recording import Recording
+>>> src, out = pathlib.Path(tempfile.mkdtemp()), pathlib.Path(tempfile.mkdtemp())
+>>> rest = Recording(gyr=np.zeros((500, 3)), acc=np.tile([0.0, 0.0, 9.81], (500, 1)), rate=100.0)
+>>> for name in ("a", "b"):
+...     imuflow.io.write(src / f"{name}.npz", rest)
+>>> _ = (src / "broken.npz").write_bytes(b"not a zip")
+>>> report = run_batch(src, out, jobs=1)
+>>> [(o.source.name, o.status) for o in report.outcomes]
+[('a.npz', 'done'), ('b.npz', 'done'), ('broken.npz', 'failed')]
+>>> sorted(p.name for p in out.iterdir())
+['a.csv', 'b.csv']
+>>> [o.status for o in run_batch(src, out, jobs=1).outcomes]  # resumed: nothing to do again
+['skipped', 'skipped', 'failed']
+"""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import os
+import shutil
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from imuflow.errors import ImuflowError
+
+__all__ = ["BatchReport", "Job", "Outcome", "collect", "plan", "run_batch", "run_job"]
+
+#: Samples per chunk when streaming (2¹⁸ ≈ 44 min at 100 Hz; a few tens of MB per chunk).
+CHUNK = 1 << 18
+#: Result formats an output can have, by ``--out-format`` name, and their file suffix.
+OUT_SUFFIX = {"result-csv": ".csv", "result-parquet": ".parquet", "result-hdf5": ".h5"}
+_TMP = ".imuflow-tmp-"
+
+
+@dataclass(frozen=True)
+class Job:
+    """One input file and what to do with it (pickles: it travels to a worker)."""
+
+    source: Path
+    output: Path
+    filter: Any
+    format: str | None = None
+    out_format: str = "result-csv"
+    orientation: str = "quat"
+    seq: str = "ZYX"
+    degrees: bool = False
+    signals: bool = True
+    chunk: int = CHUNK
+    overwrite: bool = False
+
+
+@dataclass
+class Outcome:
+    """What happened to one input: ``status`` is ``"done"``, ``"skipped"`` (its output existed)
+    or ``"failed"`` (``error`` says why)."""
+
+    source: Path
+    output: Path
+    status: str
+    recordings: int = 0
+    samples: int = 0
+    seconds: float = 0.0
+    error: str = ""
+
+
+@dataclass
+class BatchReport:
+    """The outcome of every input, in input order."""
+
+    outcomes: list[Outcome] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def count(self, status: str) -> int:
+        return sum(o.status == status for o in self.outcomes)
+
+    @property
+    def failed(self) -> list[Outcome]:
+        return [o for o in self.outcomes if o.status == "failed"]
+
+    @property
+    def ok(self) -> bool:
+        """Every input was processed (now or before)."""
+        return not self.failed
+
+    def table(self, all_rows: bool = False) -> str:
+        """A plain-text summary: the counts, then one row per failed input (every input with
+        ``all_rows``)."""
+        done = [o for o in self.outcomes if o.status == "done"]
+        samples = sum(o.samples for o in done)
+        lines = [
+            f"{len(self.outcomes)} input(s): {len(done)} done, {self.count('skipped')} skipped "
+            f"(output exists), {len(self.failed)} failed; {samples} samples in {self.seconds:.1f} s"
+        ]
+        rows = self.outcomes if all_rows else self.failed
+        if rows:
+            width = max(len(str(o.source)) for o in rows)
+            lines.append(f"{'input':<{width}}  {'status':<7}  detail")
+            for o in rows:
+                detail = o.error if o.status == "failed" else str(o.output)
+                lines.append(f"{str(o.source):<{width}}  {o.status:<7}  {detail}")
+        return "\n".join(lines)
+
+
+# ----- which files, which outputs ------------------------------------------------------------------
+def _reader_suffixes(format: str | None) -> set[str]:
+    from imuflow.io import FORMATS
+
+    fmts = [FORMATS[format]] if format is not None and format in FORMATS else FORMATS.values()
+    return {s for f in fmts for s in f.suffixes}
+
+
+def collect(inputs: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], format: str | None = None) -> tuple[list[Path], Path]:
+    """The input files of ``inputs`` (a folder: its files with a known suffix; a glob pattern,
+    ``**`` recursive; or a list of files) and the folder their output names are relative to.
+
+    Hidden files (``.name``) are left out, so are files under an ``.imuflow-tmp-`` name.
+    """
+    if isinstance(inputs, (str, os.PathLike)):
+        text = os.fspath(inputs)
+        p = Path(text)
+        if p.is_dir():
+            suffixes = _reader_suffixes(format)
+            files = [f for f in p.iterdir() if f.is_file() and f.suffix.lower() in suffixes]
+            return sorted(f for f in files if not f.name.startswith(".")), p
+        if glob.has_magic(text):
+            fixed: list[str] = []
+            for part in Path(text).parts:
+                if glob.has_magic(part):
+                    break
+                fixed.append(part)
+            base = Path(*fixed) if fixed else Path(".")
+            files = [Path(f) for f in glob.glob(text, recursive=True)]
+            files = [f for f in files if f.is_file() and not f.name.startswith(".")]
+            return sorted(files), base
+        if p.is_file():
+            return [p], p.parent
+        raise ImuflowError(f"Expected `inputs` to be a folder, a glob pattern or a file, got {text!r} (not found).")
+    files = [Path(os.fspath(f)) for f in inputs]
+    missing = [str(f) for f in files if not f.is_file()]
+    if missing:
+        raise ImuflowError(f"Expected `inputs` to be existing files, got {missing[:3]} (not found).")
+    common = Path(os.path.commonpath([str(f.resolve().parent) for f in files])) if files else Path(".")
+    return [f.resolve() for f in files], common
+
+
+def plan(
+    files: Sequence[Path], base: Path, out_dir: Path, out_format: str = "result-csv"
+) -> list[tuple[Path, Path]]:
+    """``(input, output)`` pairs: the output mirrors the input's path below ``base`` in
+    ``out_dir``, with the result suffix in place of the input's (kept, when two inputs
+    would otherwise share an output: ``a.csv.parquet`` and ``a.npz.parquet``)."""
+    if out_format not in OUT_SUFFIX:
+        raise ImuflowError(f"Expected `out_format` to be one of {sorted(OUT_SUFFIX)}, got {out_format!r}.")
+    suffix = OUT_SUFFIX[out_format]
+    out_dir = Path(out_dir)
+    rel = []
+    for f in files:
+        try:
+            rel.append(f.resolve().relative_to(base.resolve()))
+        except ValueError:
+            rel.append(Path(f.name))
+    stems = [r.with_suffix(suffix) for r in rel]
+    clash = {s for s in stems if stems.count(s) > 1}
+    return [
+        (f, out_dir / (r.with_name(r.name + suffix) if s in clash else s))
+        for f, r, s in zip(files, rel, stems, strict=True)
+    ]
+
+
+# ----- one job -----------------------------------------------------------------------------------------
+def _tmp_name(output: Path) -> Path:
+    return output.with_name(f".{output.name}{_TMP}{os.getpid()}-{uuid.uuid4().hex[:8]}")
+
+
+def _publish(tmp: Path, output: Path, overwrite: bool) -> bool:
+    """Moves ``tmp`` to ``output`` atomically; without ``overwrite`` never replaces an existing
+    output (returns False then: another attempt of the same job finished first)."""
+    if overwrite:
+        if tmp.is_dir() and output.is_dir():
+            trash = _tmp_name(output)
+            os.replace(output, trash)
+            os.replace(tmp, output)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(tmp, output)
+        return True
+    if tmp.is_dir():
+        try:
+            os.rename(tmp, output)  # fails on an existing, non-empty folder
+            return True
+        except OSError:
+            if output.exists():
+                return False
+            raise
+    try:
+        os.link(tmp, output)  # atomic and never replaces: a hard link fails if `output` exists
+    except FileExistsError:
+        return False
+    except OSError:  # a filesystem without hard links
+        if output.exists():
+            return False
+        os.replace(tmp, output)
+        return True
+    tmp.unlink()
+    return True
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        p.unlink(missing_ok=True)
+
+
+def _describe(f: Any) -> dict[str, Any]:
+    from imuflow.io.results import describe
+
+    return describe(f)
+
+
+def _stream(job: Job, tmp: Path, recs: Iterable[Any]) -> int:
+    """Runs the filter over chunks of one recording, appending each to ``tmp``."""
+    from imuflow.filters import OfflineEstimator
+    from imuflow.io.results import ResultFile, open_writer
+
+    f = job.filter.copy()
+    settings = _describe(job.filter)
+    n = 0
+    with open_writer(tmp, format=job.out_format, orientation=job.orientation, seq=job.seq, degrees=job.degrees) as w:
+        for i, rec in enumerate(recs):
+            if isinstance(f, OfflineEstimator):
+                res = f.run(rec)
+            else:
+                res = f.run(rec) if i == 0 else f.update(rec)
+            rf = ResultFile.of(rec, res, signals=job.signals, meta={"source": str(job.source)})
+            rf.settings = settings
+            w.append(rf)
+            n += len(rec)
+    return n
+
+
+def run_job(job: Job) -> Outcome:
+    """Processes one input into its output (see the module docs); never raises for a bad file."""
+    from imuflow import io
+    from imuflow.filters import OfflineEstimator
+
+    t0 = time.perf_counter()
+    out = Outcome(job.source, job.output, "done")
+    if job.output.exists() and not job.overwrite:
+        out.status = "skipped"
+        return out
+    tmp = _tmp_name(job.output)
+    try:
+        job.output.parent.mkdir(parents=True, exist_ok=True)
+        fmt = io.FORMATS[job.format or io.guess_format(job.source)]
+        causal = not isinstance(job.filter, OfflineEstimator)
+        if fmt.chunks is not None and causal:
+            out.samples = _stream(job, tmp, fmt.chunks(job.source, job.chunk))
+            out.recordings = 1
+        else:
+            recs = fmt.read_all(job.source)
+            if not recs:
+                raise ImuflowError(f"The file {str(job.source)!r} holds no recording.")
+            if len(recs) == 1:
+                chunks = io.slice_recording(recs[0], job.chunk) if causal else [recs[0]]
+                out.samples = _stream(job, tmp, chunks)
+            else:  # several sensors: a folder of one result per sensor
+                tmp.mkdir()
+                names = _sensor_names([r.name for r in recs])
+                suffix = OUT_SUFFIX[job.out_format]
+                for name, rec in zip(names, recs, strict=True):
+                    chunks = io.slice_recording(rec, job.chunk) if causal else [rec]
+                    out.samples += _stream(job, tmp / f"{name}{suffix}", chunks)
+            out.recordings = len(recs)
+        if not _publish(tmp, job.output, job.overwrite):
+            out.status = "skipped"
+    except Exception as e:  # a bad file is a row of the report, never the end of the batch
+        out.status, out.error = "failed", f"{type(e).__name__}: {e}"
+    finally:
+        _remove(tmp)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _sensor_names(names: list[str]) -> list[str]:
+    clean = ["".join(c if c.isalnum() or c in "-_." else "_" for c in n) or f"sensor{i}" for i, n in enumerate(names)]
+    return [f"{i:02d}_{c}" if clean.count(c) > 1 else c for i, c in enumerate(clean)]
+
+
+# ----- many jobs -------------------------------------------------------------------------------------------
+def _init_worker() -> None:
+    import imuflow
+
+    imuflow.set_num_threads(1)  # the processes are the parallelism
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _local(jobs: list[Job], n: int, tick: Callable[[Outcome], None]) -> list[Outcome]:
+    if n <= 1 or len(jobs) <= 1:
+        out = []
+        for j in jobs:
+            out.append(run_job(j))
+            tick(out[-1])
+        return out
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    done: dict[int, Outcome] = {}
+    todo = list(range(len(jobs)))
+    for _attempt in range(2):  # a worker that crashed (not a Python error) breaks the pool: rerun once
+        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(max_workers=min(n, len(todo)), mp_context=ctx, initializer=_init_worker) as pool:
+            futures = {pool.submit(run_job, jobs[i]): i for i in todo}
+            for fut in as_completed(futures):
+                i = futures[fut]
+                try:
+                    done[i] = fut.result()
+                except BrokenProcessPool:
+                    continue
+                tick(done[i])
+        todo = [i for i in range(len(jobs)) if i not in done]
+        if not todo:
+            break
+    for i in todo:
+        done[i] = Outcome(jobs[i].source, jobs[i].output, "failed", error="a worker process died on it (twice)")
+        tick(done[i])
+    return [done[i] for i in range(len(jobs))]
+
+
+def _dask(jobs: list[Job], client: Any, retries: int, tick: Callable[[Outcome], None]) -> list[Outcome]:
+    from distributed import as_completed
+
+    # One task per recording, keyed by its output (pure=False: reruns are real reruns). A task
+    # whose worker dies is rescheduled by Dask on another (up to the scheduler's
+    # `allowed-failures`); `retries` reruns tasks that raised, which run_job never does for a
+    # bad file, only for a failure of the machinery (e.g. a full disk while importing).
+    futures = {
+        client.submit(run_job, j, key=f"imuflow-batch-{uuid.uuid4().hex}", pure=False, retries=retries): i
+        for i, j in enumerate(jobs)
+    }
+    done: dict[int, Outcome] = {}
+    for fut in as_completed(futures):
+        i = futures[fut]
+        try:
+            done[i] = fut.result()
+        except Exception as e:  # KilledWorker, a worker without imuflow, ...
+            done[i] = Outcome(jobs[i].source, jobs[i].output, "failed", error=f"{type(e).__name__}: {e}")
+        tick(done[i])
+    return [done[i] for i in range(len(jobs))]
+
+
+def _sweep(outputs: list[Path]) -> None:
+    """Removes the temporary files a killed worker left next to these outputs."""
+    for folder in {o.parent for o in outputs}:
+        if folder.is_dir():
+            names = {o.name for o in outputs if o.parent == folder}
+            for p in folder.iterdir():
+                if p.name.startswith(".") and _TMP in p.name and p.name[1:].split(_TMP)[0] in names:
+                    _remove(p)
+
+
+def run_batch(
+    inputs: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    out_dir: str | os.PathLike[str],
+    *,
+    filter: Any = None,
+    format: str | None = None,
+    out_format: str = "result-csv",
+    orientation: str = "quat",
+    seq: str = "ZYX",
+    degrees: bool = False,
+    signals: bool = True,
+    overwrite: bool = False,
+    jobs: int | None = None,
+    client: Any = None,
+    scheduler: str | None = None,
+    retries: int = 1,
+    chunk: int = CHUNK,
+    progress: bool | None = None,
+) -> BatchReport:
+    """Runs ``filter`` (default :class:`~imuflow.filters.ComplementaryFilter()`) over every
+    recording of ``inputs`` and writes one result per input into ``out_dir``.
+
+    Parameters
+    ----------
+    inputs : folder, glob pattern or list of files
+        See :func:`collect`; ``format`` forces the input format (default: guessed per file).
+    out_dir : folder
+        Created if needed; outputs mirror the inputs' names (:func:`plan`).
+    out_format, orientation, seq, degrees, signals
+        The result files (:func:`imuflow.io.write_result`): ``"result-csv"`` (default),
+        ``"result-parquet"`` or ``"result-hdf5"``; ``signals=False`` leaves the input out.
+    overwrite : bool
+        Replace existing outputs (default: skip their inputs).
+    jobs : int, optional
+        Worker processes on this machine (default: every CPU available; 1 runs in this process).
+    client, scheduler
+        A :class:`distributed.Client`, or the address of a Dask scheduler to connect to: run
+        there instead, one task per input (``jobs`` is then ignored).
+    retries : int
+        Dask reruns of a task that raised (default 1).
+    chunk : int
+        Samples per chunk for causal filters (memory bound), default :data:`CHUNK`.
+    progress : bool, optional
+        A progress bar (tqdm) on stderr; default: when stderr is a terminal.
+    """
+    from imuflow.filters import ComplementaryFilter, OfflineEstimator, _Filter
+    from imuflow.io.results import _check_orientation
+
+    t0 = time.perf_counter()
+    if filter is None:
+        filter = ComplementaryFilter()
+    if not isinstance(filter, (_Filter, OfflineEstimator)):
+        raise ImuflowError(f"Expected `filter` to be an imuflow filter, got {filter!r}.")
+    _check_orientation(orientation, seq)
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ImuflowError(f"Expected `chunk` to be a positive integer, got {chunk!r}.")
+    if jobs is not None and (not isinstance(jobs, int) or jobs < 1):
+        raise ImuflowError(f"Expected `jobs` to be a positive integer, got {jobs!r}.")
+    out = Path(os.fspath(out_dir))
+    files, base = collect(inputs, format)
+    out_abs = out.resolve()
+    files = [f for f in files if out_abs not in f.resolve().parents]  # never our own outputs
+    pairs = plan(files, base, out, out_format)
+    job_list = [
+        Job(src, dst, filter, format, out_format, orientation, seq, degrees, signals, chunk, overwrite)
+        for src, dst in pairs
+    ]
+    out.mkdir(parents=True, exist_ok=True)
+    bar = _bar(len(job_list), progress)
+
+    failures = 0
+
+    def tick(o: Outcome) -> None:
+        nonlocal failures
+        if bar is not None:
+            if o.status == "failed":
+                failures += 1
+                bar.set_postfix_str(f"{failures} failed", refresh=False)
+            bar.update(1)
+
+    # Finished inputs are skipped here already, so they cost neither a process nor a task.
+    todo = [i for i, j in enumerate(job_list) if overwrite or not j.output.exists()]
+    outcomes: dict[int, Outcome] = {
+        i: Outcome(j.source, j.output, "skipped") for i, j in enumerate(job_list) if i not in set(todo)
+    }
+    if bar is not None:
+        bar.update(len(outcomes))
+    pending = [job_list[i] for i in todo]
+    own_client = None
+    try:
+        if client is None and scheduler is not None:
+            from distributed import Client
+
+            client = own_client = Client(scheduler)
+        if client is not None:
+            results = _dask(pending, client, retries, tick)
+        else:
+            results = _local(pending, jobs or _cpus(), tick)
+    finally:
+        if bar is not None:
+            bar.close()
+        if own_client is not None:
+            own_client.close()
+        _sweep([j.output for j in job_list])
+    outcomes.update(zip(todo, results, strict=True))
+    return BatchReport([outcomes[i] for i in range(len(job_list))], time.perf_counter() - t0)
+
+
+def _bar(total: int, progress: bool | None) -> Any:
+    show = sys.stderr.isatty() if progress is None else progress
+    if not show:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    with contextlib.suppress(Exception):
+        return tqdm(total=total, unit="rec", file=sys.stderr, dynamic_ncols=True, desc="imuflow batch")
+    return None

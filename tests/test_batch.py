@@ -1,0 +1,243 @@
+"""imuflow.batch: a folder of recordings through one filter — resumable, failures reported,
+chunked streaming equal to one-shot, a process pool and a real Dask cluster with a worker killed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import imuflow
+from imuflow import io, simulate
+from imuflow.batch import collect, plan, run_batch
+from imuflow.errors import ImuflowError
+from imuflow.io.results import ResultFile, read_result
+from imuflow.recording import Recording
+
+
+def _sim(seconds: float, seed: int, name: str) -> Recording:
+    r = simulate.simulate(simulate.random_motion(seconds, 100.0, seed=seed), seed=seed)
+    return Recording(gyr=r.gyr, acc=r.acc, mag=r.mag, rate=r.rate, quat=r.quat, name=name)
+
+
+def _expected(rec: Recording, f: imuflow.filters.Estimator, source: Path) -> ResultFile:
+    rf = ResultFile.of(rec, f.run(rec), meta={"source": str(source)})
+    rf.settings = io.results.describe(f)
+    return rf
+
+
+@pytest.fixture()
+def folder(tmp_path: Path) -> Path:
+    d = tmp_path / "in"
+    d.mkdir()
+    for i in range(4):
+        io.write(d / f"rec{i}.npz", _sim(20.0, i, f"rec{i}"))
+    bad = _sim(5.0, 9, "inf")
+    gyr = bad.gyr.copy()
+    gyr[300] = np.inf  # the filter refuses infinite input
+    io.write(d / "inf.npz", Recording(gyr=gyr, acc=bad.acc, rate=bad.rate, name="inf"))
+    (d / "broken.npz").write_bytes(b"PK\x03\x04 this is not a zip archive")
+    (d / "notes.txt").write_text("not a recording: not collected")
+    return d
+
+
+def _no_temporaries(d: Path) -> bool:
+    return not [p for p in d.rglob("*") if ".imuflow-tmp-" in p.name]
+
+
+def test_outputs_equal_a_one_shot_run_and_failures_are_rows(folder: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    f = imuflow.ComplementaryFilter(tau_acc=2.0)
+    report = run_batch(folder, out, filter=f, jobs=1)
+    status = {o.source.name: o.status for o in report.outcomes}
+    assert status == {"broken.npz": "failed", "inf.npz": "failed", **{f"rec{i}.npz": "done" for i in range(4)}}
+    assert not report.ok and len(report.failed) == 2
+    assert "NonFiniteError" in next(o.error for o in report.failed if o.source.name == "inf.npz")
+    assert "FileFormatError" in next(o.error for o in report.failed if o.source.name == "broken.npz")
+    table = report.table()
+    assert "4 done, 0 skipped (output exists), 2 failed" in table and "broken.npz" in table
+    assert sorted(p.name for p in out.iterdir()) == [f"rec{i}.csv" for i in range(4)]
+    for i in range(4):
+        src = folder / f"rec{i}.npz"
+        assert read_result(out / f"rec{i}.csv") == _expected(io.read(src), f, src)
+    assert _no_temporaries(out)
+
+
+def test_resumable_and_nothing_overwritten_without_overwrite(folder: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run_batch(folder, out, jobs=1)
+    stamps = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    (out / "rec1.csv").unlink()  # as if the first run had been killed before this one
+    again = run_batch(folder, out, jobs=1)
+    assert {o.source.name: o.status for o in again.outcomes if o.status != "failed"} == {
+        "rec0.npz": "skipped", "rec1.npz": "done", "rec2.npz": "skipped", "rec3.npz": "skipped"
+    }  # fmt: skip
+    assert all((out / n).stat().st_mtime_ns == t for n, t in stamps.items() if n != "rec1.csv")
+    forced = run_batch(folder, out, jobs=1, overwrite=True)
+    assert forced.count("done") == 4
+    assert all((out / n).stat().st_mtime_ns != t for n, t in stamps.items())
+
+
+def test_a_process_pool_writes_the_same_files(folder: Path, tmp_path: Path) -> None:
+    one, two = tmp_path / "one", tmp_path / "two"
+    run_batch(folder, one, jobs=1)
+    report = run_batch(folder, two, jobs=2, out_format="result-csv")
+    assert report.count("done") == 4 and report.count("failed") == 2
+    for p in one.iterdir():
+        assert (two / p.name).read_bytes() == p.read_bytes()
+
+
+@pytest.mark.parametrize("fmt", ["result-csv", "result-hdf5", "result-parquet"])
+def test_chunked_streaming_equals_one_shot(fmt: str, folder: Path, tmp_path: Path) -> None:
+    if fmt == "result-parquet":
+        pytest.importorskip("pyarrow")
+    if fmt == "result-hdf5":
+        pytest.importorskip("h5py")
+    a, b = tmp_path / "a", tmp_path / "b"
+    sources = [folder / "rec0.npz", folder / "rec1.npz"]
+    big = run_batch(sources, a, out_format=fmt, jobs=1)
+    small = run_batch(sources, b, out_format=fmt, jobs=1, chunk=257)  # 2000 samples: 8 chunks
+    assert big.ok and small.ok
+    for p in a.iterdir():
+        assert read_result(b / p.name) == read_result(p)
+
+
+def test_timestamps_streamed_from_a_result_file(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    r = _sim(12.0, 5, "irregular")
+    t = np.arange(len(r)) / 100.0 + rng.uniform(0, 0.004, len(r))
+    rec = Recording(gyr=r.gyr, acc=r.acc, mag=r.mag, timestamps=t, name="irregular")
+    src = tmp_path / "in" / "irregular.parquet"
+    src.parent.mkdir()
+    pytest.importorskip("pyarrow")
+    io.write(src, rec)  # a result file of a bare recording is an input like any other
+    f = imuflow.KalmanFilter()
+    run_batch(src, tmp_path / "one", filter=f, jobs=1)
+    run_batch(src, tmp_path / "parts", filter=f, jobs=1, chunk=100)
+    one = read_result(tmp_path / "one" / "irregular.csv")
+    assert read_result(tmp_path / "parts" / "irregular.csv") == one
+    assert one.result == f.run(rec)
+
+
+def test_the_offline_estimator_reads_whole_recordings(folder: Path, tmp_path: Path) -> None:
+    f = imuflow.OfflineEstimator()
+    report = run_batch([folder / "rec2.npz"], tmp_path / "o", filter=f, jobs=1, chunk=100)
+    assert report.ok
+    got = read_result(tmp_path / "o" / "rec2.csv")
+    assert got.result == f.run(io.read(folder / "rec2.npz"))
+    assert got.settings["filter"] == "offline" and "detector" in got.settings
+
+
+def test_a_failure_mid_stream_leaves_no_partial_output(tmp_path: Path) -> None:
+    r = _sim(10.0, 2, "late")
+    gyr = r.gyr.copy()
+    gyr[-5] = np.inf  # found in the last chunk, after the first were written
+    src = tmp_path / "late.npz"
+    io.write(src, Recording(gyr=gyr, acc=r.acc, rate=r.rate))
+    out = tmp_path / "out"
+    report = run_batch([src], out, jobs=1, chunk=128)
+    assert report.outcomes[0].status == "failed"
+    assert list(out.iterdir()) == []
+
+
+def test_several_sensors_in_one_file_give_a_folder(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    recs = [_sim(5.0, 1, "left wrist"), _sim(5.0, 2, "right/wrist")]
+
+    def read_all(path: Path) -> list[Recording]:
+        return recs
+
+    fake = io.Format("pair", (".pair",), lambda p: p.suffix == ".pair", read_all)
+    monkeypatch.setitem(io.FORMATS, "pair", fake)
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "s.pair").write_text("two sensors")
+    report = run_batch(tmp_path / "in", tmp_path / "out", jobs=1)
+    assert report.ok and report.outcomes[0].recordings == 2
+    assert sorted(p.name for p in (tmp_path / "out" / "s.csv").iterdir()) == ["left_wrist.csv", "right_wrist.csv"]
+    got = read_result(tmp_path / "out" / "s.csv" / "left_wrist.csv")
+    assert got.recording == recs[0]
+    assert run_batch(tmp_path / "in", tmp_path / "out", jobs=1).outcomes[0].status == "skipped"
+    assert _no_temporaries(tmp_path / "out")
+
+
+def test_collect_and_plan(folder: Path, tmp_path: Path) -> None:
+    files, base = collect(folder)
+    assert [f.name for f in files] == ["broken.npz", "inf.npz", *[f"rec{i}.npz" for i in range(4)]]
+    assert base == folder
+    sub = folder / "site" / "day1"
+    sub.mkdir(parents=True)
+    io.write(sub / "rec0.npz", _sim(2.0, 1, "x"))
+    files, base = collect(str(folder / "**" / "rec0.npz"))
+    assert base == folder and [f.relative_to(folder).as_posix() for f in files] == ["rec0.npz", "site/day1/rec0.npz"]
+    pairs = plan(files, base, tmp_path / "o", "result-parquet")
+    assert [p[1].relative_to(tmp_path / "o").as_posix() for p in pairs] == ["rec0.parquet", "site/day1/rec0.parquet"]
+    (folder / "rec0.csv").write_text("x")
+    clash = plan([folder / "rec0.npz", folder / "rec0.csv"], folder, tmp_path / "o")
+    assert [p[1].name for p in clash] == ["rec0.npz.csv", "rec0.csv.csv"]
+    with pytest.raises(ImuflowError, match="`inputs`"):
+        collect(tmp_path / "nowhere")
+    with pytest.raises(ImuflowError, match="`filter`"):
+        run_batch(folder, tmp_path / "o", filter="complementary")
+
+
+def test_outputs_inside_the_input_folder_are_not_inputs(folder: Path) -> None:
+    report = run_batch(folder, folder / "results", jobs=1, out_format="result-parquet")
+    again = run_batch(str(folder / "**" / "*.parquet"), folder / "results", jobs=1)
+    assert report.count("done") == 4 and again.outcomes == []
+
+
+def test_progress_bar_on_stderr(folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("tqdm")
+    run_batch([folder / "rec0.npz"], tmp_path / "p", jobs=1, progress=True)
+    err = capsys.readouterr().err
+    assert "imuflow batch" in err and "1/1" in err and "rec/s" in err
+    run_batch([folder / "rec1.npz"], tmp_path / "p", jobs=1)  # not a terminal: no bar
+    assert capsys.readouterr().err == ""
+
+
+def test_dask_cluster_with_a_worker_killed_mid_run(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    src = tmp_path / "in"
+    src.mkdir()
+    base = _sim(300.0, 4, "base")  # 30 000 samples: each task takes a noticeable fraction of a second
+    n = 12
+    for i in range(n):
+        io.write(src / f"r{i:02d}.npz", Recording(gyr=base.gyr, acc=base.acc, mag=base.mag, rate=100.0, name=f"r{i}"))
+    out = tmp_path / "out"
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        import threading
+
+        killed: list[int] = []
+
+        def kill_one_when_started() -> None:
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                done = list(out.glob("*.csv")) if out.is_dir() else []
+                if len(done) >= 2:  # tasks have run; the others are in flight or queued
+                    pids = client.run(os.getpid)
+                    pid = sorted(pids.values())[0]
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+                    return
+                time.sleep(0.05)
+
+        t = threading.Thread(target=kill_one_when_started)
+        t.start()
+        report = run_batch(src, out, client=client)
+        t.join()
+    assert killed, "no worker was killed: the test did not test anything"
+    assert [o.status for o in report.outcomes] == ["done"] * n, report.table(all_rows=True)
+    assert sorted(p.name for p in out.iterdir()) == [f"r{i:02d}.csv" for i in range(n)]
+    assert _no_temporaries(out)
+    expect = imuflow.ComplementaryFilter().run(base)
+    for i in (0, n - 1):
+        got = read_result(out / f"r{i:02d}.csv")
+        assert got.result == expect and len(got) == len(base)
