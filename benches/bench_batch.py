@@ -36,7 +36,10 @@ def make_folder(folder: Path, count: int, minutes: float) -> list[Path]:
     paths = [folder / f"rec{i:03d}.npz" for i in range(count)]
     todo = [p for p in paths if not p.exists()]
     if todo:
-        print(f"writing {len(todo)} simulated recordings of {minutes:g} min at 100 Hz to {folder} ...", flush=True)
+        print(
+            f"writing {len(todo)} simulated recordings of {minutes:g} min at 100 Hz to {folder} ...",
+            flush=True,
+        )
     for p in todo:
         seed = int(p.stem[3:])
         r = simulate.simulate(simulate.random_motion(60.0 * minutes, 100.0, seed=seed), seed=seed)
@@ -50,6 +53,13 @@ def make_folder(folder: Path, count: int, minutes: float) -> list[Path]:
 def timed(fn) -> float:  # type: ignore[no-untyped-def]
     t0 = time.perf_counter()
     fn()
+    return time.perf_counter() - t0
+
+
+def timed_batch(folder: Path, out: Path, **options: object) -> float:
+    t0 = time.perf_counter()
+    report = run_batch(folder, out, **options)  # type: ignore[arg-type]
+    assert report.ok, report.table()
     return time.perf_counter() - t0
 
 
@@ -81,7 +91,9 @@ def main() -> None:
     for fmt in a.formats:
         rfs = [ResultFile.of(r, res, filter=f) for r, res in zip(recs, results, strict=True)]
         t_write[fmt] = timed(
-            lambda fmt=fmt, rfs=rfs: [write_result(scratch / f"{i}{suffix[fmt]}", rf) for i, rf in enumerate(rfs)]
+            lambda fmt=fmt, rfs=rfs: [
+                write_result(scratch / f"{i}{suffix[fmt]}", rf) for i, rf in enumerate(rfs)
+            ]
         ) / len(sample)
     shutil.rmtree(scratch)
     print(f"\nper recording, alone (mean of {len(sample)}): read .npz {t_read * 1e3:.1f} ms, "
@@ -97,25 +109,31 @@ def main() -> None:
                     from distributed import Client, LocalCluster
 
                     with (
-                        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c,
+                        LocalCluster(
+                            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+                        ) as c,
                         Client(c) as client,
                     ):
                         client.run(lambda: None)  # workers up before the clock starts
-                        t = timed(lambda out=out, client=client: run_batch(folder, out, out_format=fmt, client=client))
+                        t = timed_batch(folder, out, out_format=fmt, client=client)
                 else:
                     jobs = 1 if mode == "one" else cpus
-                    t = timed(lambda out=out, jobs=jobs: run_batch(folder, out, out_format=fmt, jobs=jobs))
+                    t = timed_batch(folder, out, out_format=fmt, jobs=jobs)
                 done = len(list(out.iterdir()))
             finally:
                 shutil.rmtree(out, ignore_errors=True)
-            label = {"one": "one core", "all": f"all cores ({cpus} processes)", "dask": "Dask LocalCluster, 2 workers"}
+            label = {
+                "one": "one core",
+                "all": f"all cores ({cpus} processes)",
+                "dask": "Dask LocalCluster, 2 workers",
+            }
             rows.append((fmt, label[mode], a.count / t, t / a.count, done))
     print(f"\n{'output':<16} {'where':<30} {'rec/s':>7} {'s/rec':>7}  vs filter alone")
     for fmt, where, rate, per, done in rows:
         assert done == a.count, f"{done} of {a.count} outputs written"
         print(f"{fmt:<16} {where:<30} {rate:7.2f} {per:7.3f}  {per / t_filter:6.1f}×")
-    print(f"\nfilter alone, one core: {1 / t_filter:.1f} rec/s; end to end alone (read + filter + write): "
-          + ", ".join(f"{k} {1 / (t_read + t_filter + v):.1f} rec/s" for k, v in t_write.items()))  # fmt: skip
+    alone = ", ".join(f"{k} {1 / (t_read + t_filter + v):.1f} rec/s" for k, v in t_write.items())
+    print(f"\nfilter alone, one core: {1 / t_filter:.1f} rec/s; read + filter + write alone: {alone}")
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ chunked streaming equal to one-shot, a process pool and a real Dask cluster with
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import time
 from pathlib import Path
@@ -54,7 +55,11 @@ def test_outputs_equal_a_one_shot_run_and_failures_are_rows(folder: Path, tmp_pa
     f = imuflow.ComplementaryFilter(tau_acc=2.0)
     report = run_batch(folder, out, filter=f, jobs=1)
     status = {o.source.name: o.status for o in report.outcomes}
-    assert status == {"broken.npz": "failed", "inf.npz": "failed", **{f"rec{i}.npz": "done" for i in range(4)}}
+    assert status == {
+        "broken.npz": "failed",
+        "inf.npz": "failed",
+        **{f"rec{i}.npz": "done" for i in range(4)},
+    }
     assert not report.ok and len(report.failed) == 2
     assert "NonFiniteError" in next(o.error for o in report.failed if o.source.name == "inf.npz")
     assert "FileFormatError" in next(o.error for o in report.failed if o.source.name == "broken.npz")
@@ -156,7 +161,10 @@ def test_several_sensors_in_one_file_give_a_folder(monkeypatch: pytest.MonkeyPat
     (tmp_path / "in" / "s.pair").write_text("two sensors")
     report = run_batch(tmp_path / "in", tmp_path / "out", jobs=1)
     assert report.ok and report.outcomes[0].recordings == 2
-    assert sorted(p.name for p in (tmp_path / "out" / "s.csv").iterdir()) == ["left_wrist.csv", "right_wrist.csv"]
+    assert sorted(p.name for p in (tmp_path / "out" / "s.csv").iterdir()) == [
+        "left_wrist.csv",
+        "right_wrist.csv",
+    ]
     got = read_result(tmp_path / "out" / "s.csv" / "left_wrist.csv")
     assert got.recording == recs[0]
     assert run_batch(tmp_path / "in", tmp_path / "out", jobs=1).outcomes[0].status == "skipped"
@@ -171,9 +179,15 @@ def test_collect_and_plan(folder: Path, tmp_path: Path) -> None:
     sub.mkdir(parents=True)
     io.write(sub / "rec0.npz", _sim(2.0, 1, "x"))
     files, base = collect(str(folder / "**" / "rec0.npz"))
-    assert base == folder and [f.relative_to(folder).as_posix() for f in files] == ["rec0.npz", "site/day1/rec0.npz"]
+    assert base == folder and [f.relative_to(folder).as_posix() for f in files] == [
+        "rec0.npz",
+        "site/day1/rec0.npz",
+    ]
     pairs = plan(files, base, tmp_path / "o", "result-parquet")
-    assert [p[1].relative_to(tmp_path / "o").as_posix() for p in pairs] == ["rec0.parquet", "site/day1/rec0.parquet"]
+    assert [p[1].relative_to(tmp_path / "o").as_posix() for p in pairs] == [
+        "rec0.parquet",
+        "site/day1/rec0.parquet",
+    ]
     (folder / "rec0.csv").write_text("x")
     clash = plan([folder / "rec0.npz", folder / "rec0.csv"], folder, tmp_path / "o")
     assert [p[1].name for p in clash] == ["rec0.npz.csv", "rec0.csv.csv"]
@@ -200,12 +214,14 @@ def test_progress_bar_on_stderr(folder: Path, tmp_path: Path, capsys: pytest.Cap
 
 def test_dask_cluster_with_a_worker_killed_mid_run(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
+    pytest.importorskip("h5py")
     src = tmp_path / "in"
     src.mkdir()
     base = _sim(300.0, 4, "base")  # 30 000 samples: each task takes a noticeable fraction of a second
     n = 12
-    for i in range(n):
-        io.write(src / f"r{i:02d}.npz", Recording(gyr=base.gyr, acc=base.acc, mag=base.mag, rate=100.0, name=f"r{i}"))
+    io.write(src / "r00.npz", Recording(gyr=base.gyr, acc=base.acc, mag=base.mag, rate=100.0, name="r"))
+    for i in range(1, n):
+        shutil.copy(src / "r00.npz", src / f"r{i:02d}.npz")
     out = tmp_path / "out"
     with (
         distributed.LocalCluster(
@@ -220,10 +236,10 @@ def test_dask_cluster_with_a_worker_killed_mid_run(tmp_path: Path) -> None:
         def kill_one_when_started() -> None:
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline:
-                done = list(out.glob("*.csv")) if out.is_dir() else []
-                if len(done) >= 2:  # tasks have run; the others are in flight or queued
-                    pids = client.run(os.getpid)
-                    pid = sorted(pids.values())[0]
+                done = list(out.glob("*.h5")) if out.is_dir() else []
+                busy = [w for w, keys in client.processing().items() if keys] if len(done) >= 2 else []
+                if busy:  # a worker with a recording in flight: kill it, its task must be rerun
+                    pid = client.run(os.getpid, workers=busy[:1])[busy[0]]
                     os.kill(pid, signal.SIGKILL)
                     killed.append(pid)
                     return
@@ -231,13 +247,13 @@ def test_dask_cluster_with_a_worker_killed_mid_run(tmp_path: Path) -> None:
 
         t = threading.Thread(target=kill_one_when_started)
         t.start()
-        report = run_batch(src, out, client=client)
+        report = run_batch(src, out, client=client, out_format="result-hdf5")
         t.join()
     assert killed, "no worker was killed: the test did not test anything"
     assert [o.status for o in report.outcomes] == ["done"] * n, report.table(all_rows=True)
-    assert sorted(p.name for p in out.iterdir()) == [f"r{i:02d}.csv" for i in range(n)]
+    assert sorted(p.name for p in out.iterdir()) == [f"r{i:02d}.h5" for i in range(n)]
     assert _no_temporaries(out)
     expect = imuflow.ComplementaryFilter().run(base)
     for i in (0, n - 1):
-        got = read_result(out / f"r{i:02d}.csv")
+        got = read_result(out / f"r{i:02d}.h5")
         assert got.result == expect and len(got) == len(base)

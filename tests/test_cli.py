@@ -129,3 +129,103 @@ def test_console_entry_and_python_m_share_exit_codes(folder: Path) -> None:
         text=True,
     )
     assert bad.returncode == 2 and "unknown filter 'x'" in bad.stderr
+
+
+# ----- imuflow run / imuflow batch --------------------------------------------------------------------
+def _npz_folder(d: Path) -> Path:
+    from imuflow import io
+    from imuflow.recording import Recording
+
+    d.mkdir()
+    for i in range(2):
+        r = simulate.simulate(simulate.random_motion(8.0, 100.0, seed=i), seed=i)
+        io.write(d / f"rec{i}.npz", Recording(gyr=r.gyr, acc=r.acc, mag=r.mag, rate=100.0, name=f"rec{i}"))
+    return d
+
+
+def test_run_writes_a_result_equal_to_the_python_api(tmp_path: Path, capsys) -> None:
+    import imuflow
+    from imuflow import io
+
+    src = _npz_folder(tmp_path / "in") / "rec0.npz"
+    out = tmp_path / "rec0.parquet"
+    pytest.importorskip("pyarrow")
+    argv = ["run", str(src), "--filter", "kalman", "--set", "acc_gate=2", "--set", "rest_detection=false"]
+    assert main([*argv, "--out", str(out), "--orientation", "euler", "--degrees"]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    got = io.read_result(out)
+    f = imuflow.KalmanFilter(acc_gate=2.0, rest_detection=False)
+    expect = f.run(io.read(src))
+    assert np.max(imuflow.rotation.angle_between(got.result.quat, expect.quat)) < 1e-9
+    assert got.settings["settings"]["acc_gate"] == 2.0 and got.settings["settings"]["rest_detection"] is False
+    assert main([*argv, "--out", str(out)]) == 2  # exists: not overwritten
+    assert "exists" in capsys.readouterr().err
+    assert main([*argv, "--out", str(out), "--overwrite"]) == 0
+
+
+@pytest.mark.parametrize(
+    ("sets", "message"),
+    [
+        (["--set", "nope=1"], "no setting 'nope'"),
+        (["--set", "tau_acc"], "KEY=VALUE"),
+        (["--set", "tau_acc=1,2"], "one value"),
+        (["--set", "tau_acc=-1"], "tau_acc"),
+        (["--orientation", "euler", "--seq", "ZZX"], "ZZX"),
+    ],
+)
+def test_run_usage_errors_exit_2(tmp_path: Path, capsys, sets: list[str], message: str) -> None:
+    src = _npz_folder(tmp_path / "in") / "rec0.npz"
+    assert main(["run", str(src), *sets]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_run_errors_on_the_file_exit_1_and_plot_is_optional(tmp_path: Path, capsys) -> None:
+    import importlib.util
+
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    assert main(["run", str(tmp_path / "junk.npz")]) == 1
+    assert "junk.npz" in capsys.readouterr().err
+    src = _npz_folder(tmp_path / "in") / "rec1.npz"
+    if importlib.util.find_spec("imuflow.plot") is None:
+        assert main(["run", str(src), "--plot", str(tmp_path / "o.png")]) == 2
+        assert "imuflow.plot" in capsys.readouterr().err
+    assert main(["run", str(src), "--set", "acc_gate=none"]) == 0
+    assert "rec1.npz: 800 samples, 8.0 s at 100 Hz, 9D" in capsys.readouterr().out
+
+
+def test_batch_exit_codes_summary_and_resume(tmp_path: Path, capsys) -> None:
+    d = _npz_folder(tmp_path / "in")
+    (d / "bad.npz").write_bytes(b"not a zip")
+    out = tmp_path / "out"
+    assert main(["batch", str(d), "--out", str(out), "--jobs", "1", "--set", "tau_acc=2"]) == 1
+    text = capsys.readouterr().out
+    assert "3 input(s): 2 done, 0 skipped (output exists), 1 failed" in text and "bad.npz" in text
+    (d / "bad.npz").unlink()
+    assert main(["batch", str(d / "*.npz"), "--out", str(out), "--jobs", "1", "--all"]) == 0
+    text = capsys.readouterr().out
+    assert "2 input(s): 0 done, 2 skipped" in text and "rec0.npz  skipped" in text
+    assert sorted(p.name for p in out.iterdir()) == ["rec0.csv", "rec1.csv"]
+    assert main(["batch", str(d), "--out", str(out), "--filter", "nofilter"]) == 2
+    assert main(["batch", str(tmp_path / "empty*"), "--out", str(out)]) == 1
+
+
+def test_batch_as_a_console_script(tmp_path: Path) -> None:
+    d = _npz_folder(tmp_path / "in")
+    out = tmp_path / "out"
+    cmd = [
+        sys.executable,
+        "-m",
+        "imuflow",
+        "batch",
+        str(d),
+        "--out",
+        str(out),
+        "--jobs",
+        "2",
+        "--out-format",
+        "result-hdf5",
+    ]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "2 input(s): 2 done" in p.stdout and p.stderr == ""  # not a terminal: no progress bar
+    assert sorted(x.name for x in out.iterdir()) == ["rec0.h5", "rec1.h5"]

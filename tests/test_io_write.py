@@ -73,7 +73,10 @@ def test_quaternion_files_read_back_equal(fmt: str, full: ResultFile, tmp_path: 
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
-@pytest.mark.parametrize(("orientation", "seq", "degrees"), [("matrix", "ZYX", False), ("euler", "ZYX", True), ("euler", "xyz", False), ("euler", "ZXZ", True)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("orientation", "seq", "degrees"),
+    [("matrix", "ZYX", False), ("euler", "ZYX", True), ("euler", "xyz", False), ("euler", "ZXZ", True)],
+)
 def test_matrix_and_euler_read_back_to_the_same_rotation(
     fmt: str, orientation: str, seq: str, degrees: bool, full: ResultFile, tmp_path: Path
 ) -> None:
@@ -100,7 +103,9 @@ def test_euler_columns_and_units(full: ResultFile, tmp_path: Path) -> None:
     i = header.index("euler1_Z")
     assert header[i : i + 3] == ["euler1_Z", "euler2_Y", "euler3_X"]
     row = np.array(lines[2 + 100].split(","), dtype=float)
-    np.testing.assert_allclose(row[i : i + 3], full.result.euler("ZYX", degrees=True)[100], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        row[i : i + 3], full.result.euler("ZYX", degrees=True)[100], rtol=0, atol=1e-12
+    )
     for name in ("bias_x", "rest", "acc_rejected", "mag_rejected", "gyr_missing", "gap", "pos_x", "vel_z",
                  "zupt", "right_elbow.flexion", "right_elbow.gimbal", "ref_q_w", "valid"):  # fmt: skip
         assert name in header, name
@@ -110,7 +115,9 @@ def test_euler_columns_and_units(full: ResultFile, tmp_path: Path) -> None:
 def test_timestamped_recording_without_result(tmp_path: Path) -> None:
     rng = np.random.default_rng(0)
     t = np.cumsum(rng.uniform(0.005, 0.015, 300))
-    rec = Recording(gyr=rng.normal(size=(300, 3)), acc=rng.normal(size=(300, 3)), timestamps=t, name="irregular")
+    rec = Recording(
+        gyr=rng.normal(size=(300, 3)), acc=rng.normal(size=(300, 3)), timestamps=t, name="irregular"
+    )
     for fmt in FORMATS:
         _needs(fmt)
         path = tmp_path / f"r{SUFFIX[fmt]}"
@@ -149,7 +156,9 @@ def test_written_in_chunks_equals_written_at_once(fmt: str, sim: Recording, tmp_
 
 
 def test_npz_streams_in_chunks(sim: Recording, tmp_path: Path) -> None:
-    rec = Recording(gyr=sim.gyr, acc=sim.acc, mag=sim.mag, rate=sim.rate, quat=sim.quat, name="x", meta={"k": 1})
+    rec = Recording(
+        gyr=sim.gyr, acc=sim.acc, mag=sim.mag, rate=sim.rate, quat=sim.quat, name="x", meta={"k": 1}
+    )
     path = tmp_path / "r.npz"
     io.write(path, rec)
     chunks = list(io.read_chunks(path, 777))
@@ -184,3 +193,13 @@ def test_bad_arguments_and_files_are_clear_errors(sim: Recording, full: ResultFi
         list(io.read_chunks(tmp_path / "other.csv", 0))
     with pytest.raises(FileFormatError, match="`pos`"):
         ResultFile(time=np.arange(10.0), pos=np.zeros((9, 3)))
+
+
+def test_module_examples_run() -> None:
+    import doctest
+
+    from imuflow.io import npz, results
+
+    for m in (results, npz):
+        r = doctest.testmod(m, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+        assert r.failed == 0, f"{r.failed} of {r.attempted} examples failed in {m.__name__}"

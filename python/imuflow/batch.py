@@ -130,7 +130,7 @@ class BatchReport:
             lines.append(f"{'input':<{width}}  {'status':<7}  detail")
             for o in rows:
                 detail = o.error if o.status == "failed" else str(o.output)
-                lines.append(f"{str(o.source):<{width}}  {o.status:<7}  {detail}")
+                lines.append(f"{o.source!s:<{width}}  {o.status:<7}  {detail}")
         return "\n".join(lines)
 
 
@@ -142,7 +142,9 @@ def _reader_suffixes(format: str | None) -> set[str]:
     return {s for f in fmts for s in f.suffixes}
 
 
-def collect(inputs: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], format: str | None = None) -> tuple[list[Path], Path]:
+def collect(
+    inputs: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], format: str | None = None
+) -> tuple[list[Path], Path]:
     """The input files of ``inputs`` (a folder: its files with a known suffix; a glob pattern,
     ``**`` recursive; or a list of files) and the folder their output names are relative to.
 
@@ -167,7 +169,9 @@ def collect(inputs: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], f
             return sorted(files), base
         if p.is_file():
             return [p], p.parent
-        raise ImuflowError(f"Expected `inputs` to be a folder, a glob pattern or a file, got {text!r} (not found).")
+        raise ImuflowError(
+            f"Expected `inputs` to be a folder, a glob pattern or a file, got {text!r} (not found)."
+        )
     files = [Path(os.fspath(f)) for f in inputs]
     missing = [str(f) for f in files if not f.is_file()]
     if missing:
@@ -259,7 +263,9 @@ def _stream(job: Job, tmp: Path, recs: Iterable[Any]) -> int:
     f = job.filter.copy()
     settings = _describe(job.filter)
     n = 0
-    with open_writer(tmp, format=job.out_format, orientation=job.orientation, seq=job.seq, degrees=job.degrees) as w:
+    with open_writer(
+        tmp, format=job.out_format, orientation=job.orientation, seq=job.seq, degrees=job.degrees
+    ) as w:
         for i, rec in enumerate(recs):
             if isinstance(f, OfflineEstimator):
                 res = f.run(rec)
@@ -316,7 +322,10 @@ def run_job(job: Job) -> Outcome:
 
 
 def _sensor_names(names: list[str]) -> list[str]:
-    clean = ["".join(c if c.isalnum() or c in "-_." else "_" for c in n) or f"sensor{i}" for i, n in enumerate(names)]
+    clean = [
+        "".join(c if c.isalnum() or c in "-_." else "_" for c in n) or f"sensor{i}"
+        for i, n in enumerate(names)
+    ]
     return [f"{i:02d}_{c}" if clean.count(c) > 1 else c for i, c in enumerate(clean)]
 
 
@@ -349,7 +358,9 @@ def _local(jobs: list[Job], n: int, tick: Callable[[Outcome], None]) -> list[Out
     todo = list(range(len(jobs)))
     for _attempt in range(2):  # a worker that crashed (not a Python error) breaks the pool: rerun once
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=min(n, len(todo)), mp_context=ctx, initializer=_init_worker) as pool:
+        with ProcessPoolExecutor(
+            max_workers=min(n, len(todo)), mp_context=ctx, initializer=_init_worker
+        ) as pool:
             futures = {pool.submit(run_job, jobs[i]): i for i in todo}
             for fut in as_completed(futures):
                 i = futures[fut]
@@ -362,7 +373,9 @@ def _local(jobs: list[Job], n: int, tick: Callable[[Outcome], None]) -> list[Out
         if not todo:
             break
     for i in todo:
-        done[i] = Outcome(jobs[i].source, jobs[i].output, "failed", error="a worker process died on it (twice)")
+        done[i] = Outcome(
+            jobs[i].source, jobs[i].output, "failed", error="a worker process died on it (twice)"
+        )
         tick(done[i])
     return [done[i] for i in range(len(jobs))]
 

@@ -365,7 +365,10 @@ def _processing_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--frame", default="ENU", choices=["ENU", "NED", "NWU"], help="global frame (default ENU)")
     io_ = p.add_argument_group("files")
     io_.add_argument(
-        "--format", choices=formats(), metavar="NAME", help=f"input format ({', '.join(formats())}; default: guessed)"
+        "--format",
+        choices=formats(),
+        metavar="NAME",
+        help=f"input format ({', '.join(formats())}; default: guessed)",
     )
     io_.add_argument(
         "--orientation",
@@ -373,8 +376,12 @@ def _processing_options(p: argparse.ArgumentParser) -> None:
         choices=["quat", "matrix", "euler"],
         help="orientation columns: quaternion (default), rotation matrix or Euler angles",
     )
-    io_.add_argument("--seq", default="ZYX", help="Euler sequence, scipy's names (default ZYX: yaw, pitch, roll)")
-    io_.add_argument("--degrees", action="store_true", help="Euler and joint angles in degrees (default radians)")
+    io_.add_argument(
+        "--seq", default="ZYX", help="Euler sequence, scipy's names (default ZYX: yaw, pitch, roll)"
+    )
+    io_.add_argument(
+        "--degrees", action="store_true", help="Euler and joint angles in degrees (default radians)"
+    )
     io_.add_argument(
         "--no-signals", action="store_true", help="leave the input signals out of the result file (smaller)"
     )
@@ -384,9 +391,12 @@ def _run_batch_parsers(sub: Any) -> dict[str, argparse.ArgumentParser]:
     run = sub.add_parser(
         "run",
         help="run a filter over one recording and write the result",
-        description="Read the recording in FILE, run an orientation filter on it and write the "
-        "orientation, bias, rest/rejection flags and gaps (and the input signals) to --out "
-        "(.csv, .parquet or .h5, read back by imuflow.io.read_result). Without --out, print a summary.",
+        description=textwrap.fill(
+            "Read the recording in FILE, run an orientation filter on it and write the orientation, "
+            "bias, rest/rejection flags and gaps (and the input signals) to --out (.csv, .parquet or "
+            ".h5, read back by imuflow.io.read_result). Without --out, print a summary.",
+            width=88,
+        ),
         epilog=RUN_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -401,15 +411,22 @@ def _run_batch_parsers(sub: Any) -> dict[str, argparse.ArgumentParser]:
     batch = sub.add_parser(
         "batch",
         help="run a filter over every recording of a folder (all cores, or a Dask cluster)",
-        description="Run an orientation filter over every recording in DIR (its files of a known "
-        "format) or matched by GLOB ('**' recursive), writing one result per input into --out. "
-        "Resumable, a bad file never stops the rest, nothing overwritten without --overwrite.",
+        description=textwrap.fill(
+            "Run an orientation filter over every recording in DIR (its files of a known format) or "
+            "matched by GLOB ('**' recursive), writing one result per input into --out. Resumable, a "
+            "bad file never stops the rest, nothing is overwritten without --overwrite.",
+            width=88,
+        ),
         epilog=BATCH_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    batch.add_argument("inputs", metavar="DIR|GLOB", help="a folder of recordings or a glob pattern (quote it)")
+    batch.add_argument(
+        "inputs", metavar="DIR|GLOB", help="a folder of recordings or a glob pattern (quote it)"
+    )
     batch.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the results")
-    batch.add_argument("--overwrite", action="store_true", help="replace existing results (default: skip them)")
+    batch.add_argument(
+        "--overwrite", action="store_true", help="replace existing results (default: skip them)"
+    )
     batch.add_argument(
         "--out-format",
         default="result-csv",
@@ -427,10 +444,16 @@ def _run_batch_parsers(sub: Any) -> dict[str, argparse.ArgumentParser]:
         "must be reachable by every worker",
     )
     where.add_argument(
-        "--chunk", type=_positive_int, default=None, metavar="SAMPLES", help="samples per streamed chunk (memory bound)"
+        "--chunk",
+        type=_positive_int,
+        default=None,
+        metavar="SAMPLES",
+        help="samples per streamed chunk (memory bound)",
     )
     where.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
-    where.add_argument("--all", action="store_true", help="list every input in the summary, not only the failed")
+    where.add_argument(
+        "--all", action="store_true", help="list every input in the summary, not only the failed"
+    )
     _processing_options(batch)
     return {"run": run, "batch": batch}
 
@@ -494,7 +517,9 @@ def _run(a: argparse.Namespace) -> int:
         try:
             from imuflow import plot  # type: ignore[attr-defined, no-redef]
         except ImportError:
-            raise _Usage("--plot needs the figures module imuflow.plot, which this installation lacks") from None
+            raise _Usage(
+                "--plot needs the figures module imuflow.plot, which this installation lacks"
+            ) from None
     t0 = time.perf_counter()
     rec = io.read(a.file, format=a.format, sensor=a.sensor)
     res = f.run(rec)

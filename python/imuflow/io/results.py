@@ -28,15 +28,15 @@ files larger than memory); a file written in chunks equals one written at once.
 >>> import numpy as np
 >>> import imuflow
 >>> from imuflow.recording import Recording
->>> rec = Recording(gyr=np.zeros((100, 3)), acc=np.tile([0.0, 0.0, 9.81], (100, 1)), rate=100.0, name="rest")
+>>> rec = Recording(gyr=np.zeros((300, 3)), acc=np.tile([0.0, 0.0, 9.81], (300, 1)), rate=100.0, name="rest")
 >>> f = imuflow.ComplementaryFilter()
 >>> out = ResultFile.of(rec, f.run(rec), filter=f)
 >>> path = os.path.join(tempfile.mkdtemp(), "rest.csv")
 >>> write_result(path, out)
 >>> read_result(path) == out
 True
->>> read_result(path).result.rest[-1]  # the diagnostics came back too
-np.True_
+>>> bool(read_result(path).result.rest[-1])  # the diagnostics came back too (rest after 1.5 s)
+True
 """
 
 from __future__ import annotations
@@ -254,7 +254,9 @@ def _orientation_columns(orientation: str, seq: str) -> list[str]:
 
 def _check_orientation(orientation: str, seq: str) -> None:
     if orientation not in ORIENTATIONS:
-        raise FileFormatError(f"Expected `orientation` to be one of {list(ORIENTATIONS)}, got {orientation!r}.")
+        raise FileFormatError(
+            f"Expected `orientation` to be one of {list(ORIENTATIONS)}, got {orientation!r}."
+        )
     if orientation == "euler":
         from imuflow.rotation import to_euler
 
@@ -301,7 +303,9 @@ def _blocks(rf: ResultFile, orientation: str, seq: str, degrees: bool, start: in
     return out
 
 
-def _header(rf: ResultFile, blocks: list[_Block], orientation: str, seq: str, degrees: bool) -> dict[str, Any]:
+def _header(
+    rf: ResultFile, blocks: list[_Block], orientation: str, seq: str, degrees: bool
+) -> dict[str, Any]:
     rec, res = rf.recording, rf.result
     return {
         "format": MAGIC,
@@ -324,7 +328,9 @@ def _header(rf: ResultFile, blocks: list[_Block], orientation: str, seq: str, de
         },
         "blocks": [[b.name, b.columns, "bool" if b.data.dtype == bool else "float64"] for b in blocks],
         "joints": {k: {"joint": j.joint, "side": j.side} for k, j in rf.joints.items()},
-        "recording": None if rec is None else {"name": rec.name, "meta": _to_json(rec.meta, "recording.meta")},
+        "recording": None
+        if rec is None
+        else {"name": rec.name, "meta": _to_json(rec.meta, "recording.meta")},
         "settings": _to_json(rf.settings, "settings"),
         "meta": _to_json(rf.meta, "meta"),
     }
@@ -427,7 +433,9 @@ class ResultWriter:
     next samples, same columns), then :meth:`close`. Used as a context manager; on an error
     inside the ``with`` block the partial file is removed."""
 
-    def __init__(self, path: Path, kind: str, orientation: str = "quat", seq: str = "ZYX", degrees: bool = False):
+    def __init__(
+        self, path: Path, kind: str, orientation: str = "quat", seq: str = "ZYX", degrees: bool = False
+    ):
         _check_orientation(orientation, seq)
         self.path, self.kind = Path(path), kind
         self.orientation, self.seq, self.degrees = orientation, seq, bool(degrees)
@@ -442,7 +450,9 @@ class ResultWriter:
             self._sink = _SINKS[self.kind](self.path, head, blocks)
             self._columns = [b.columns for b in blocks]
         elif [b.columns for b in blocks] != self._columns:
-            raise FileFormatError(f"Expected every chunk written to {str(self.path)!r} to have the same columns.")
+            raise FileFormatError(
+                f"Expected every chunk written to {str(self.path)!r} to have the same columns."
+            )
         self._sink.write(blocks)
         self.rows += len(rf)
 
@@ -471,7 +481,7 @@ def _floats(b: _Block) -> NDArray[np.float64]:
 
 class _CsvSink:
     def __init__(self, path: Path, head: dict[str, Any], blocks: list[_Block]) -> None:
-        self.fh = open(path, "w", encoding="utf-8", newline="\n")  # noqa: SIM115  closed in close()
+        self.fh = open(path, "w", encoding="utf-8", newline="\n")  # closed in close()
         self.fh.write(f"# {MAGIC} {json.dumps(head, allow_nan=False)}\n")
         self.fh.write(",".join(c for b in blocks for c in b.columns) + "\n")
 
@@ -493,10 +503,13 @@ class _ParquetSink:
             metadata={b"imuflow": json.dumps(head, allow_nan=False).encode()},
         )
         self.schema = schema
-        self.writer = pq.ParquetWriter(str(path), schema)
+        # Dictionary encoding of sensor floats (nearly all distinct) costs ~6x the write time.
+        self.writer = pq.ParquetWriter(str(path), schema, use_dictionary=False)
 
     def write(self, blocks: list[_Block]) -> None:
-        arrays = [self.pa.array(b.data[:, i]) for b in blocks for i in range(len(b.columns))]
+        arrays = [
+            self.pa.array(np.ascontiguousarray(b.data[:, i])) for b in blocks for i in range(len(b.columns))
+        ]
         self.writer.write_table(self.pa.Table.from_arrays(arrays, schema=self.schema))
 
     def close(self) -> None:
@@ -510,7 +523,9 @@ class _Hdf5Sink:
         self.f.attrs["imuflow"] = json.dumps(head, allow_nan=False)
         for b in blocks:
             k = len(b.columns)
-            d = self.f.create_dataset(b.name, shape=(0, k), maxshape=(None, k), dtype=b.data.dtype, chunks=True)
+            d = self.f.create_dataset(
+                b.name, shape=(0, k), maxshape=(None, k), dtype=b.data.dtype, chunks=True
+            )
             d.attrs["columns"] = b.columns
 
     def write(self, blocks: list[_Block]) -> None:
@@ -554,7 +569,8 @@ def _kind(path: Path, format: str | None) -> str:
         if path.suffix.lower() in f.suffixes:
             return _KINDS[name]
     raise FileFormatError(
-        f"Cannot tell the result format of {str(path)!r} from its suffix; pass `format`, one of {sorted(_KINDS)}."
+        f"Cannot tell the result format of {str(path)!r} from its suffix; pass `format`, one of "
+        f"{sorted(_KINDS)}."
     )
 
 
@@ -616,7 +632,9 @@ def _csv_head(path: Path) -> dict[str, Any]:
         first = fh.readline()
     prefix = f"# {MAGIC} "
     if not first.startswith(prefix):
-        raise FileFormatError(f"{str(path)!r} is not an imuflow result CSV (no '{prefix.strip()}' first line).")
+        raise FileFormatError(
+            f"{str(path)!r} is not an imuflow result CSV (no '{prefix.strip()}' first line)."
+        )
     try:
         head: dict[str, Any] = json.loads(first[len(prefix) :])
     except json.JSONDecodeError as e:
@@ -707,7 +725,7 @@ def read_result(path: str | os.PathLike[str], *, format: str | None = None) -> R
 
 
 def _sniffed_kind(p: Path) -> str:
-    for name, kind in _KINDS.items():
+    for kind in _KINDS.values():
         if _SNIFF[kind](p):
             return kind
     return _kind(p, None)
@@ -748,7 +766,9 @@ def concat(parts: Sequence[ResultFile]) -> ResultFile:
 
         js = [p.joints[key] for p in parts]
         joints[key] = JointAngles(
-            ja.joint, ja.side, *(np.concatenate([getattr(j, a) for j in js]) for a in ("angles", "gimbal", "missing"))
+            ja.joint,
+            ja.side,
+            *(np.concatenate([getattr(j, a) for j in js]) for a in ("angles", "gimbal", "missing")),
         )
     return ResultFile(
         time=np.concatenate([p.time for p in parts]),
@@ -845,7 +865,13 @@ def _formats() -> dict[str, Any]:
     }
     return {
         name: Format(
-            name, suffixes[kind], _SNIFF[kind], _reader(kind), _writer(kind), doc=docs[kind], chunks=_chunker(kind)
+            name,
+            suffixes[kind],
+            _SNIFF[kind],
+            _reader(kind),
+            _writer(kind),
+            doc=docs[kind],
+            chunks=_chunker(kind),
         )
         for name, kind in _KINDS.items()
     }
