@@ -257,3 +257,58 @@ def test_dask_cluster_with_a_worker_killed_mid_run(tmp_path: Path) -> None:
     for i in (0, n - 1):
         got = read_result(out / f"r{i:02d}.h5")
         assert got.result == expect and len(got) == len(base)
+
+
+def _dies_on_rec1(job):  # type: ignore[no-untyped-def]
+    """A job runner whose process dies (like a segfault or the OOM killer) on one input."""
+    from imuflow.batch import run_job
+
+    if job.source.name == "rec1.npz":
+        os._exit(3)
+    return run_job(job)
+
+
+def test_a_worker_that_dies_costs_only_its_own_input(folder: Path, tmp_path: Path) -> None:
+    from imuflow.batch import Job, _local
+
+    f = imuflow.ComplementaryFilter()
+    pairs = plan(sorted(folder.glob("rec*.npz")), folder, tmp_path / "out")
+    jobs = [Job(src, dst, f) for src, dst in pairs]
+    (tmp_path / "out").mkdir()
+    seen: list[str] = []
+    outcomes = _local(jobs, 2, lambda o: seen.append(o.source.name), work=_dies_on_rec1)
+    assert [o.status for o in outcomes] == ["done", "failed", "done", "done"]
+    assert "worker process died" in outcomes[1].error and sorted(seen) == [f"rec{i}.npz" for i in range(4)]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["rec0.csv", "rec2.csv", "rec3.csv"]
+
+
+@pytest.fixture(scope="module")
+def long_npz(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    n = 200_000  # 33 min at 100 Hz: 10 MB of input signals, ~29 MB of output columns
+    rng = np.random.default_rng(0)
+    rec = Recording(
+        gyr=rng.normal(0, 0.1, (n, 3)), acc=rng.normal(0, 0.1, (n, 3)) + np.array([0, 0, 9.81]), rate=100.0
+    )
+    src = tmp_path_factory.mktemp("long") / "long.npz"
+    io.write(src, rec)
+    return src
+
+
+@pytest.mark.parametrize("chunk", [10_000, 200_000])
+def test_streaming_keeps_memory_bounded(long_npz: Path, tmp_path: Path, chunk: int) -> None:
+    import tracemalloc
+
+    pytest.importorskip("h5py")
+    tracemalloc.start()
+    try:
+        report = run_batch([long_npz], tmp_path / "out", jobs=1, out_format="result-hdf5", chunk=chunk)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert report.ok and len(read_result(tmp_path / "out" / "long.h5")) == 200_000
+    # A chunk is 10 000 × (7 input + 12 output columns) × 8 B ≈ 1.5 MB; one piece ~30 MB (the
+    # second case shows that the measurement sees the difference).
+    if chunk == 10_000:
+        assert peak < 8e6, f"peak {peak / 1e6:.1f} MB"
+    else:
+        assert peak > 20e6, f"peak {peak / 1e6:.1f} MB"

@@ -12,6 +12,8 @@ A Rust core (nalgebra) behind a NumPy API. Modules:
 * :mod:`imuflow.evaluate` — run filters on datasets, parameter search, peers (``imuflow evaluate``).
 * :mod:`imuflow.position` — dead reckoning: gravity removal, zero-velocity updates, strides (§V.3).
 * :mod:`imuflow.kinematics` — upper-limb chain: calibration, ISB joint angles, positions, metrics (§V.2).
+* :mod:`imuflow.io` — files in and out: readers, result files (CSV, Parquet, HDF5).
+* :mod:`imuflow.batch` — bulk reprocessing of a folder, all cores or a Dask cluster (``imuflow batch``).
 * :mod:`imuflow.errors` — the exceptions, all :class:`ValueError` subclasses.
 
 Quaternions are scalar first ``(w, x, y, z)``; an orientation maps sensor-frame vectors into the
@@ -19,6 +21,7 @@ global frame (ENU by default). Inputs are SI units: rad/s, m/s², seconds.
 """
 
 from imuflow import (
+    batch,
     datasets,
     errors,
     filters,
@@ -54,6 +57,7 @@ __all__ = [
     "Mahony",
     "OfflineEstimator",
     "__version__",
+    "batch",
     "datasets",
     "errors",
     "filters",

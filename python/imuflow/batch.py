@@ -343,39 +343,42 @@ def _cpus() -> int:
         return os.cpu_count() or 1
 
 
-def _local(jobs: list[Job], n: int, tick: Callable[[Outcome], None]) -> list[Outcome]:
+def _local(
+    jobs: list[Job], n: int, tick: Callable[[Outcome], None], work: Callable[[Job], Outcome] = run_job
+) -> list[Outcome]:
     if n <= 1 or len(jobs) <= 1:
         out = []
         for j in jobs:
-            out.append(run_job(j))
+            out.append(work(j))
             tick(out[-1])
         return out
-    import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
     done: dict[int, Outcome] = {}
-    todo = list(range(len(jobs)))
-    for _attempt in range(2):  # a worker that crashed (not a Python error) breaks the pool: rerun once
+
+    def pool(workers: int) -> ProcessPoolExecutor:
+        import multiprocessing as mp
+
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(
-            max_workers=min(n, len(todo)), mp_context=ctx, initializer=_init_worker
-        ) as pool:
-            futures = {pool.submit(run_job, jobs[i]): i for i in todo}
-            for fut in as_completed(futures):
-                i = futures[fut]
-                try:
-                    done[i] = fut.result()
-                except BrokenProcessPool:
-                    continue
-                tick(done[i])
-        todo = [i for i in range(len(jobs)) if i not in done]
-        if not todo:
-            break
-    for i in todo:
-        done[i] = Outcome(
-            jobs[i].source, jobs[i].output, "failed", error="a worker process died on it (twice)"
-        )
+        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+
+    with pool(min(n, len(jobs))) as p:
+        futures = {p.submit(work, j): i for i, j in enumerate(jobs)}
+        for fut in as_completed(futures):
+            try:
+                done[futures[fut]] = fut.result()
+            except BrokenProcessPool:  # a worker died (not a Python error): its jobs are lost
+                continue
+            tick(done[futures[fut]])
+    # A dead worker breaks the whole pool, so the jobs in flight with it are rerun one per pool:
+    # the one that kills its process is then reported, the others are processed.
+    for i in [i for i in range(len(jobs)) if i not in done]:
+        with pool(1) as p:
+            try:
+                done[i] = p.submit(work, jobs[i]).result()
+            except BrokenProcessPool:
+                done[i] = Outcome(jobs[i].source, jobs[i].output, "failed", error="its worker process died")
         tick(done[i])
     return [done[i] for i in range(len(jobs))]
 
