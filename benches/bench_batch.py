@@ -51,6 +51,8 @@ def make_folder(folder: Path, count: int, minutes: float) -> list[Path]:
 
 
 def timed(fn) -> float:  # type: ignore[no-untyped-def]
+    """Seconds of one call of ``fn`` after an untimed one (imports, first-touch memory)."""
+    fn()
     t0 = time.perf_counter()
     fn()
     return time.perf_counter() - t0
@@ -76,7 +78,8 @@ def main() -> None:
     paths = make_folder(folder, a.count, a.minutes)
     cpus = len(os.sched_getaffinity(0))
     n = len(io.read(paths[0]))
-    print(f"{a.count} recordings × {n} samples (9D, 100 Hz); {cpus} CPUs; imuflow {imuflow.__version__}")
+    print(f"{a.count} recordings × {n} samples (9D, 100 Hz); {cpus} CPUs; imuflow {imuflow.__version__}; "
+          f"load average {os.getloadavg()[0]:.1f}")  # fmt: skip
 
     # The parts, alone, in this process (one core).
     f = imuflow.ComplementaryFilter()
@@ -132,6 +135,7 @@ def main() -> None:
     for fmt, where, rate, per, done in rows:
         assert done == a.count, f"{done} of {a.count} outputs written"
         print(f"{fmt:<16} {where:<30} {rate:7.2f} {per:7.3f}  {per / t_filter:6.1f}×")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
     alone = ", ".join(f"{k} {1 / (t_read + t_filter + v):.1f} rec/s" for k, v in t_write.items())
     print(f"\nfilter alone, one core: {1 / t_filter:.1f} rec/s; read + filter + write alone: {alone}")
 

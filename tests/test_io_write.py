@@ -48,7 +48,9 @@ def full(sim: Recording) -> ResultFile:
         kinematics.joint_angles("shoulder", np.array([1.0, 0, 0, 0]), upper, side="left"),
     ]
     rf = ResultFile.of(sim, res, filter=f, track=trk, joints=joints, meta={"operator": "A. B.", "trial": 3})
-    assert rf.result.rest.any() or rf.result.mag_rejected.any() or True
+    arm = kinematics.arm_kinematics({"upper_arm": upper, "forearm": fore})
+    rf.points = ResultFile.of(sim, joints=arm).points  # elbow, wrist, hand (+ in the trunk frame)
+    assert set(rf.points) == {"elbow", "wrist", "hand", "elbow_trunk", "wrist_trunk", "hand_trunk"}
     return rf
 
 
@@ -106,8 +108,8 @@ def test_euler_columns_and_units(full: ResultFile, tmp_path: Path) -> None:
     np.testing.assert_allclose(
         row[i : i + 3], full.result.euler("ZYX", degrees=True)[100], rtol=0, atol=1e-12
     )
-    for name in ("bias_x", "rest", "acc_rejected", "mag_rejected", "gyr_missing", "gap", "pos_x", "vel_z",
-                 "zupt", "right_elbow.flexion", "right_elbow.gimbal", "ref_q_w", "valid"):  # fmt: skip
+    names = "bias_x rest acc_rejected mag_rejected gyr_missing gap pos_x vel_z zupt right_elbow.flexion"
+    for name in [*names.split(), "right_elbow.gimbal", "ref_q_w", "valid", "wrist_trunk_z"]:
         assert name in header, name
     assert '"degrees": true' in lines[0] and '"version": "' in lines[0]
 

@@ -473,6 +473,10 @@ def run_batch(
         raise ImuflowError(f"Expected `chunk` to be a positive integer, got {chunk!r}.")
     if jobs is not None and (not isinstance(jobs, int) or jobs < 1):
         raise ImuflowError(f"Expected `jobs` to be a positive integer, got {jobs!r}.")
+    from imuflow.io import FORMATS, formats
+
+    if format is not None and format not in FORMATS:
+        raise ImuflowError(f"Expected `format` to be one of {formats()}, got {format!r}.")
     out = Path(os.fspath(out_dir))
     files, base = collect(inputs, format)
     out_abs = out.resolve()
@@ -506,9 +510,16 @@ def run_batch(
     own_client = None
     try:
         if client is None and scheduler is not None:
-            from distributed import Client
-
-            client = own_client = Client(scheduler)
+            try:
+                from distributed import Client
+            except ImportError:
+                raise ImuflowError(
+                    "A Dask scheduler needs dask.distributed: pip install 'imuflow[batch]'."
+                ) from None
+            try:
+                client = own_client = Client(scheduler, timeout=30)
+            except (OSError, TimeoutError) as e:
+                raise ImuflowError(f"Cannot reach the Dask scheduler at {scheduler!r}: {e}") from None
         if client is not None:
             results = _dask(pending, client, retries, tick)
         else:

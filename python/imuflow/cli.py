@@ -545,7 +545,10 @@ def _run(a: argparse.Namespace) -> int:
             _remove(tmp)
         print("wrote", a.out)
     if plot is not None:
-        fig = plot.orientation(res, time=rec.time, seq=a.seq, degrees=True)
+        figure = getattr(plot, "orientation", None)
+        if figure is None:
+            raise _Usage("--plot needs imuflow.plot.orientation, which this installation lacks")
+        fig = figure(res, time=rec.time, seq=a.seq, degrees=True)
         fig.savefig(a.plot)
         print("wrote", a.plot)
     return 0

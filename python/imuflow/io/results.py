@@ -101,6 +101,9 @@ class ResultFile:
         Zero-velocity samples used.
     joints : dict of str to JointAngles
         Joint angles (:func:`imuflow.kinematics.joint_angles`), e.g. ``"right_elbow"``.
+    points : dict of str to (N, 3) float64
+        Named positions, m, e.g. the elbow, wrist and hand of
+        :func:`imuflow.kinematics.arm_kinematics` (``"wrist"``, ``"wrist_trunk"``, ...).
     settings : dict
         How the result was made: ``{"filter": name, "frame": ..., "settings": {...}}``.
     meta : dict
@@ -118,6 +121,7 @@ class ResultFile:
     vel: F64 | None = None
     zupt: NDArray[np.bool_] | None = None
     joints: dict[str, Any] = field(default_factory=dict)
+    points: dict[str, F64] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
     version: str = field(default_factory=_version)
@@ -140,6 +144,11 @@ class ResultFile:
         for key, ja in self.joints.items():
             if len(ja) != n:
                 raise FileFormatError(f"Expected joint {key!r} to have {n} samples, got {len(ja)}.")
+        for key, v in list(self.points.items()):
+            a = np.ascontiguousarray(v, dtype=np.float64)
+            if a.shape != (n, 3):
+                raise FileFormatError(f"Expected point {key!r} to have shape ({n}, 3), got {a.shape}.")
+            self.points[key] = a
 
     def __len__(self) -> int:
         return len(self.time)
@@ -165,11 +174,16 @@ class ResultFile:
 
         ``track``: a :class:`imuflow.position.TrackResult` (its ``pos``, ``vel``, ``zupt``);
         ``joints``: a list of :class:`imuflow.kinematics.JointAngles` (keys ``side_joint``) or an
-        :class:`imuflow.kinematics.ArmKinematics`; ``signals=False`` leaves the input out.
+        :class:`imuflow.kinematics.ArmKinematics` (its joint angles, and its positions as
+        ``points``); ``signals=False`` leaves the input out.
         """
         if not isinstance(recording, Recording):
             raise FileFormatError(f"Expected `recording` to be a Recording, got {type(recording).__name__}.")
         ja: dict[str, Any] = {}
+        points: dict[str, F64] = {}
+        if joints is not None and hasattr(joints, "positions"):
+            pos = joints.positions
+            points = {f.name: getattr(pos, f.name) for f in fields(pos)}
         if joints is not None:
             items = (
                 [j for j in (joints.shoulder, joints.elbow, joints.wrist) if j is not None]
@@ -187,6 +201,7 @@ class ResultFile:
             vel=None if track is None else track.vel,
             zupt=None if track is None else track.zupt,
             joints=ja,
+            points=points,
             settings={} if filter is None else describe(filter),
             meta=dict(meta or {}),
         )
@@ -300,6 +315,8 @@ def _blocks(rf: ResultFile, orientation: str, seq: str, degrees: bool, start: in
         angles = np.degrees(ja.angles) if degrees else ja.angles
         data = np.concatenate([angles, ja.gimbal.reshape(n, 1), ja.missing.reshape(n, 1)], axis=1)
         out.append(_Block(f"joint.{key}", cols, data))
+    for key, v in rf.points.items():
+        out.append(_Block(f"point.{key}", [f"{key}_{c}" for c in _XYZ], v))
     return out
 
 
@@ -328,6 +345,7 @@ def _header(
         },
         "blocks": [[b.name, b.columns, "bool" if b.data.dtype == bool else "float64"] for b in blocks],
         "joints": {k: {"joint": j.joint, "side": j.side} for k, j in rf.joints.items()},
+        "points": list(rf.points),
         "recording": None
         if rec is None
         else {"name": rec.name, "meta": _to_json(rec.meta, "recording.meta")},
@@ -404,6 +422,7 @@ def _decode(head: dict[str, Any], data: dict[str, NDArray[Any]]) -> ResultFile:
         vel=None if "vel" not in data else np.ascontiguousarray(data["vel"], dtype=np.float64),
         zupt=None if "zupt" not in data else data["zupt"].reshape(n).astype(bool),
         joints=joints,
+        points={k: data[f"point.{k}"] for k in head.get("points", [])},
         settings=_from_json(head.get("settings", {})),
         meta=_from_json(head.get("meta", {})),
         version=head.get("version", ""),
@@ -780,6 +799,7 @@ def concat(parts: Sequence[ResultFile]) -> ResultFile:
         vel=cat([p.vel for p in parts]),
         zupt=cat([p.zupt for p in parts]),
         joints=joints,
+        points={k: np.concatenate([p.points[k] for p in parts]) for k in first.points},
         settings=first.settings,
         meta=first.meta,
         version=first.version,
