@@ -205,3 +205,11 @@ def test_module_examples_run() -> None:
     for m in (results, npz):
         r = doctest.testmod(m, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         assert r.failed == 0, f"{r.failed} of {r.attempted} examples failed in {m.__name__}"
+
+
+def test_csv_without_pyarrow_is_lossless_too(full: ResultFile, tmp_path: Path, monkeypatch) -> None:
+    from imuflow.io import results
+
+    monkeypatch.setattr(results, "_arrow_csv", lambda: None)
+    write_result(tmp_path / "plain.csv", full)
+    assert read_result(tmp_path / "plain.csv") == full
