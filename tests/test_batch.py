@@ -250,7 +250,11 @@ def test_dask_cluster_with_a_worker_killed_mid_run(tmp_path: Path) -> None:
         report = run_batch(src, out, client=client, out_format="result-hdf5")
         t.join()
     assert killed, "no worker was killed: the test did not test anything"
-    assert [o.status for o in report.outcomes] == ["done"] * n, report.table(all_rows=True)
+    # A rerun of a task whose worker died after publishing finds the output and skips it.
+    assert report.ok and {o.status for o in report.outcomes} <= {"done", "skipped"}, report.table(
+        all_rows=True
+    )
+    assert report.count("done") >= n - 1 and len(report.outcomes) == n
     assert sorted(p.name for p in out.iterdir()) == [f"r{i:02d}.h5" for i in range(n)]
     assert _no_temporaries(out)
     expect = imuflow.ComplementaryFilter().run(base)
@@ -269,7 +273,7 @@ def _dies_on_rec1(job):  # type: ignore[no-untyped-def]
 
 
 def test_a_worker_that_dies_costs_only_its_own_input(folder: Path, tmp_path: Path) -> None:
-    from imuflow.batch import Job, _local
+    from imuflow.batch import Job, _local, _sweep
 
     f = imuflow.ComplementaryFilter()
     pairs = plan(sorted(folder.glob("rec*.npz")), folder, tmp_path / "out")
@@ -279,6 +283,7 @@ def test_a_worker_that_dies_costs_only_its_own_input(folder: Path, tmp_path: Pat
     outcomes = _local(jobs, 2, lambda o: seen.append(o.source.name), work=_dies_on_rec1)
     assert [o.status for o in outcomes] == ["done", "failed", "done", "done"]
     assert "worker process died" in outcomes[1].error and sorted(seen) == [f"rec{i}.npz" for i in range(4)]
+    _sweep([j.output for j in jobs])  # a broken pool kills its other workers mid-write too: run_batch sweeps
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["rec0.csv", "rec2.csv", "rec3.csv"]
 
 
