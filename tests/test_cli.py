@@ -189,6 +189,11 @@ def test_run_errors_on_the_file_exit_1_and_plot_is_optional(tmp_path: Path, caps
     if importlib.util.find_spec("imuflow.plot") is None:
         assert main(["run", str(src), "--plot", str(tmp_path / "o.png")]) == 2
         assert "imuflow.plot" in capsys.readouterr().err
+    else:
+        pytest.importorskip("matplotlib")
+        assert main(["run", str(src), "--plot", str(tmp_path / "o.png")]) == 0
+        assert (tmp_path / "o.png").stat().st_size > 10_000
+        capsys.readouterr()
     assert main(["run", str(src), "--set", "acc_gate=none"]) == 0
     assert "rec1.npz: 800 samples, 8.0 s at 100 Hz, 9D" in capsys.readouterr().out
 

@@ -545,11 +545,8 @@ def _run(a: argparse.Namespace) -> int:
             _remove(tmp)
         print("wrote", a.out)
     if plot is not None:
-        figure = getattr(plot, "orientation", None)
-        if figure is None:
-            raise _Usage("--plot needs imuflow.plot.orientation, which this installation lacks")
-        fig = figure(res, time=rec.time, seq=a.seq, degrees=True)
-        fig.savefig(a.plot)
+        fig = plot.orientation(res, rec, seq=a.seq)  # Euler angles with gimbal-lock rows shaded
+        plot.save(fig, a.plot)
         print("wrote", a.plot)
     return 0
 
