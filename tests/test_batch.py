@@ -42,7 +42,7 @@ def folder(tmp_path: Path) -> Path:
     gyr[300] = np.inf  # the filter refuses infinite input
     io.write(d / "inf.npz", Recording(gyr=gyr, acc=bad.acc, rate=bad.rate, name="inf"))
     (d / "broken.npz").write_bytes(b"PK\x03\x04 this is not a zip archive")
-    (d / "notes.txt").write_text("not a recording: not collected")
+    (d / "notes.md").write_text("not a recording (no reader has this suffix): not collected")
     return d
 
 

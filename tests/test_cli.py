@@ -204,13 +204,15 @@ def test_run_errors_on_the_file_exit_1_and_plot_is_optional(tmp_path: Path, caps
     assert main(["run", str(tmp_path / "junk.npz")]) == 1
     assert "junk.npz" in capsys.readouterr().err
     src = _npz_folder(tmp_path / "in") / "rec1.npz"
-    if importlib.util.find_spec("imuflow.plot") is None:
+    if importlib.util.find_spec("matplotlib") is None:
         assert main(["run", str(src), "--plot", str(tmp_path / "o.png")]) == 2
-        assert "imuflow.plot" in capsys.readouterr().err
+        assert "matplotlib" in capsys.readouterr().err
     else:
-        pytest.importorskip("matplotlib")
-        assert main(["run", str(src), "--plot", str(tmp_path / "o.png")]) == 0
+        argv = ["run", str(src), "--plot", str(tmp_path / "o.png"), "--report", str(tmp_path / "page")]
+        assert main(argv) == 0
         assert (tmp_path / "o.png").stat().st_size > 10_000
+        page = (tmp_path / "page" / "report.html").read_text()
+        assert "<img" in page and "rec1" in page
         capsys.readouterr()
     assert main(["run", str(src), "--set", "acc_gate=none"]) == 0
     assert "rec1.npz: 800 samples, 8.0 s at 100 Hz, 9D" in capsys.readouterr().out

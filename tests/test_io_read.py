@@ -612,7 +612,9 @@ def test_broad_trial() -> None:
 
 
 def test_every_format_is_in_the_table() -> None:
-    assert io.formats() == ["broad", "csv", "gaitmap", "hdf5", "mat", "npz", "xio", "xsens"]
+    readers = ["broad", "csv", "gaitmap", "hdf5", "mat", "npz", "xio", "xsens"]
+    results = ["result-csv", "result-hdf5", "result-parquet"]
+    assert io.formats() == sorted(readers + results)
     with pytest.raises(FileFormatError, match="Expected `format` to be one of"):
         io.read(__file__, format="excel")
 

@@ -779,7 +779,13 @@ def _run_batch_parsers(sub: Any) -> dict[str, argparse.ArgumentParser]:
     run.add_argument("--out", type=Path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
     run.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     run.add_argument(
-        "--plot", type=Path, metavar="FILE", help="also save a figure of the orientation (needs imuflow.plot)"
+        "--plot", type=Path, metavar="FILE", help="also save a figure of the orientation (needs matplotlib)"
+    )
+    run.add_argument(
+        "--report",
+        type=Path,
+        metavar="DIR",
+        help="also write a self-contained HTML page of the run (DIR/report.html; figures need matplotlib)",
     )
     _processing_options(run)
     batch = sub.add_parser(
@@ -886,14 +892,13 @@ def _run(a: argparse.Namespace) -> int:
     _check_output_options(a)
     if a.out is not None and a.out.exists() and not a.overwrite:
         raise _Usage(f"{a.out} exists (pass --overwrite to replace it)")
-    plot = None
+    plot: Any = None
     if a.plot is not None:
-        try:
-            from imuflow import plot  # type: ignore[attr-defined, no-redef]
-        except ImportError:
-            raise _Usage(
-                "--plot needs the figures module imuflow.plot, which this installation lacks"
-            ) from None
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:
+            raise _Usage("--plot needs matplotlib (pip install 'imuflow[plot]')")
+        from imuflow import plot
     t0 = time.perf_counter()
     rec = io.read(a.file, format=a.format, sensor=a.sensor)
     res = f.run(rec)
@@ -922,6 +927,10 @@ def _run(a: argparse.Namespace) -> int:
         fig = plot.orientation(res, rec, seq=a.seq)  # Euler angles with gimbal-lock rows shaded
         plot.save(fig, a.plot)
         print("wrote", a.plot)
+    if a.report is not None:
+        from imuflow.report import run_report
+
+        print("wrote", run_report(rec, res, a.report, filter=f, seq=a.seq))
     return 0
 
 

@@ -68,7 +68,8 @@ class Format:
     never raises); ``read_all(path, **options)`` returns every recording in the file;
     ``write(path, obj, **options)`` writes a recording or a result, when the format has a writer;
     ``chunks(path, size)`` yields the file's one recording as consecutive recordings of at most
-    ``size`` samples without reading it whole, when the format can.
+    ``size`` samples without reading it whole, when the format can. ``signed`` formats mark
+    their files (a magic header): a file their ``sniff`` rejects is never theirs by suffix.
     """
 
     name: str
@@ -78,6 +79,7 @@ class Format:
     write: Callable[..., None] | None = None
     doc: str = ""
     chunks: Callable[..., Iterator[Recording]] | None = None
+    signed: bool = False
 
 
 def _registry() -> dict[str, Format]:
@@ -135,14 +137,16 @@ def guess_format(path: PathLike, *, by_content: bool = True, writable: bool = Fa
     """The name of the format of ``path``: by content first, then by the file name's suffix
     (among the formats with a writer when ``writable``)."""
     p = _path(path, must_exist=by_content)
+    rejected: set[str] = set()
     if by_content:
         hits = [f.name for f in FORMATS.values() if f.sniff(p)]
         if len(hits) == 1:
             return hits[0]
+        rejected = {f.name for f in FORMATS.values() if f.signed and f.name not in hits}
     by_suffix = [
         f.name
         for f in FORMATS.values()
-        if p.suffix.lower() in f.suffixes and (f.write is not None or not writable)
+        if p.suffix.lower() in f.suffixes and (f.write is not None or not writable) and f.name not in rejected
     ]
     if len(by_suffix) == 1:
         return by_suffix[0]

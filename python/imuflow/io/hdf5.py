@@ -59,7 +59,8 @@ def _sniff(path: Path) -> bool:
         import h5py
 
         with h5py.File(path, "r") as f:
-            return "imu_gyr" not in f and not any(k.startswith("#") for k in f)  # BROAD, MATLAB v7.3
+            # BROAD, MATLAB v7.3 and imuflow's own result files are other formats.
+            return "imu_gyr" not in f and "imuflow" not in f.attrs and not any(k.startswith("#") for k in f)
     except (ImportError, OSError):
         return False
 

@@ -130,7 +130,16 @@ def chunks(path: Path, size: int) -> Iterator[Recording]:
 def _format() -> Any:
     from imuflow.io import Format
 
-    return Format("npz", (".npz",), _sniff, read_all, write, doc="imuflow's own lossless .npz", chunks=chunks)
+    return Format(
+        "npz",
+        (".npz",),
+        _sniff,
+        read_all,
+        write,
+        doc="imuflow's own lossless .npz",
+        chunks=chunks,
+        signed=True,
+    )
 
 
 FORMAT = _format()

@@ -911,6 +911,7 @@ def _formats() -> dict[str, Any]:
             _writer(kind),
             doc=docs[kind],
             chunks=_chunker(kind),
+            signed=True,
         )
         for name, kind in _KINDS.items()
     }
