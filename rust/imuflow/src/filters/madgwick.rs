@@ -7,6 +7,7 @@
 //! doubled intermediate terms without halving them mis-scale it by two.) The gradient of
 //! `½|q* ⊗ d ⊗ q − s|²` is `−2·d ⊗ q ⊗ e` for the residual `e`, used for both terms.
 
+use super::lanes::{self, LaneKernel, M, V, splat};
 use super::settings::{Settings, non_negative};
 use super::state::{checked, unit_state};
 use super::{ACC_REJECTED, Filter, MAG_REJECTED, begin, renorm};
@@ -115,6 +116,17 @@ impl Filter for Madgwick {
         flags
     }
 
+    const LANE_KERNEL: bool = true;
+
+    fn lanes(
+        filters: &mut [Self],
+        jobs: &[super::Job<'_>],
+        frame: crate::orientation::Frame,
+        sink: &mut lanes::Sink<'_>,
+    ) -> Option<[bool; lanes::LANES]> {
+        Some(lanes::run_group(filters, jobs, frame, sink))
+    }
+
     fn quat(&self) -> Quaternion<f64> {
         self.q
     }
@@ -132,6 +144,93 @@ impl Filter for Madgwick {
         checked(s)?;
         (self.q, self.initialised) = (unit_state(&s.q, "q")?, s.initialised);
         Ok(())
+    }
+}
+
+/// [`Madgwick`]'s state and settings in lanes.
+#[derive(Clone, Debug)]
+pub struct MadgwickLanes {
+    q: Quaternion<V>,
+    initialised: M,
+    beta: V,
+}
+
+fn pure_v(v: &Vector3<V>) -> Quaternion<V> {
+    Quaternion::from_parts(splat(0.0), *v)
+}
+
+/// [`residual_gradient`] lane-wise: the same operations in the same order.
+#[inline(always)]
+fn residual_gradient_v(q: &Quaternion<V>, d: &Vector3<V>, s: &Vector3<V>) -> Quaternion<V> {
+    let e = lanes::rotate_vec(&q.conjugate(), d) - s;
+    pure_v(d) * q * pure_v(&e) * splat(-2.0) - q * (splat(2.0) * d.dot(&e))
+}
+
+impl LaneKernel for Madgwick {
+    type Pack = MadgwickLanes;
+
+    fn pack(f: &[Self]) -> MadgwickLanes {
+        MadgwickLanes {
+            q: lanes::pack_quat(|l| f[l].q),
+            initialised: lanes::mask(|l| f[l].initialised),
+            beta: lanes::pack_f64(|l| f[l].settings.beta),
+        }
+    }
+
+    fn unpack(p: &MadgwickLanes, l: usize, into: &mut Self) {
+        into.q = lanes::lane_quat(&p.q, l);
+        into.initialised = p.initialised.0[l];
+    }
+
+    fn repack(p: &mut MadgwickLanes, l: usize, from: &Self) {
+        lanes::set_quat(&mut p.q, l, &from.q);
+        p.initialised.0[l] = from.initialised;
+    }
+
+    /// [`Madgwick::update`]'s common case: initialised, gyroscope and accelerometer finite with
+    /// a non-zero reading, the field (9D) usable, a non-zero gradient.
+    #[inline(always)]
+    fn step(
+        p: &mut MadgwickLanes,
+        gyr: &Vector3<V>,
+        acc: &Vector3<V>,
+        mag: Option<&Vector3<V>>,
+        dt: V,
+    ) -> (M, u8) {
+        let mut ok = lanes::and(p.initialised, lanes::finite3(gyr));
+        let q = p.q + p.q * pure_v(gyr) * (splat(0.5) * dt);
+        let q = q * lanes::unit_factor(&q);
+        let mut qdot = Quaternion::new(splat(0.0), splat(0.0), splat(0.0), splat(0.0));
+        let an = acc.norm();
+        ok = lanes::and(ok, lanes::and(lanes::gt(an, splat(0.0)), lanes::finite3(acc)));
+        let a = acc / an;
+        let mut grad = residual_gradient_v(&q, &Vector3::z(), &a);
+        let flags = match mag {
+            Some(m) => {
+                let n2 = m.norm_squared();
+                ok = lanes::and(ok, lanes::and(lanes::finite3(m), lanes::gt(n2, splat(0.0))));
+                let m = m / m.norm();
+                let h = lanes::rotate_vec(&q, &m);
+                let b = Vector3::new(splat(0.0), lanes::sqrt(h.x * h.x + h.y * h.y), h.z);
+                grad += residual_gradient_v(&q, &b, &m);
+                0
+            }
+            None => MAG_REJECTED,
+        };
+        let gn = grad.norm();
+        ok = lanes::and(ok, lanes::gt(gn, splat(0.0)));
+        qdot -= grad * (p.beta / gn);
+        let q = q + qdot * dt;
+        p.q = q * lanes::unit_factor(&q);
+        (ok, flags)
+    }
+
+    fn quat(p: &MadgwickLanes) -> Quaternion<V> {
+        p.q
+    }
+
+    fn bias(_: &MadgwickLanes) -> Vector3<V> {
+        Vector3::new(splat(0.0), splat(0.0), splat(0.0))
     }
 }
 

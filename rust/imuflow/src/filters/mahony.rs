@@ -8,6 +8,7 @@
 //! the error `e` evaluated at `q⁻`, then `q = q⁻ ⊗ exp(k_p e dt)`. The integral is minus the
 //! bias estimate.
 
+use super::lanes::{self, LaneKernel, M, V, splat};
 use super::settings::{Settings, non_negative};
 use super::state::{checked, unit_state};
 use super::{ACC_REJECTED, Filter, Job, MAG_REJECTED, Output, begin, exp_tiny, mul_renorm, run_rows_blocked};
@@ -146,6 +147,17 @@ impl Filter for Mahony {
         flags
     }
 
+    const LANE_KERNEL: bool = true;
+
+    fn lanes(
+        filters: &mut [Self],
+        jobs: &[Job<'_>],
+        frame: Frame,
+        sink: &mut lanes::Sink<'_>,
+    ) -> Option<[bool; lanes::LANES]> {
+        Some(lanes::run_group(filters, jobs, frame, sink))
+    }
+
     fn quat(&self) -> Quaternion<f64> {
         self.q
     }
@@ -169,4 +181,114 @@ impl Filter for Mahony {
         (self.integral, self.h_xy, self.initialised) = (s.integral, s.h_xy, s.initialised);
         Ok(())
     }
+}
+
+/// [`Mahony`]'s state and settings in lanes.
+#[derive(Clone, Debug)]
+pub struct MahonyLanes {
+    q: Quaternion<V>,
+    integral: Vector3<V>,
+    h_xy: V,
+    initialised: M,
+    kp: V,
+    ki: V,
+}
+
+impl LaneKernel for Mahony {
+    type Pack = MahonyLanes;
+
+    fn pack(f: &[Self]) -> MahonyLanes {
+        MahonyLanes {
+            q: lanes::pack_quat(|l| f[l].q),
+            integral: lanes::pack_vec(|l| f[l].integral),
+            h_xy: lanes::pack_f64(|l| f[l].h_xy),
+            initialised: lanes::mask(|l| f[l].initialised),
+            kp: lanes::pack_f64(|l| f[l].settings.kp),
+            ki: lanes::pack_f64(|l| f[l].settings.ki),
+        }
+    }
+
+    fn unpack(p: &MahonyLanes, l: usize, into: &mut Self) {
+        into.q = lanes::lane_quat(&p.q, l);
+        into.integral = lanes::lane_vec(&p.integral, l);
+        into.h_xy = p.h_xy.0[l];
+        into.initialised = p.initialised.0[l];
+    }
+
+    fn repack(p: &mut MahonyLanes, l: usize, from: &Self) {
+        lanes::set_quat(&mut p.q, l, &from.q);
+        lanes::set_vec(&mut p.integral, l, &from.integral);
+        p.h_xy.0[l] = from.h_xy;
+        p.initialised.0[l] = from.initialised;
+    }
+
+    /// [`Mahony::update`]'s common case: initialised, inputs finite with a non-zero
+    /// accelerometer (and usable field in 9D, after the first reading), both exponentials by
+    /// their series.
+    #[inline(always)]
+    fn step(
+        p: &mut MahonyLanes,
+        gyr: &Vector3<V>,
+        acc: &Vector3<V>,
+        mag: Option<&Vector3<V>>,
+        dt: V,
+    ) -> (M, u8) {
+        let mut ok = lanes::and(p.initialised, lanes::finite3(gyr));
+        let an = acc.norm();
+        let (step, small) = lanes::exp_tiny(&((gyr + p.integral) * dt));
+        let pred = (p.q * step) * lanes::unit_factor(&p.q);
+        ok = lanes::and(ok, lanes::and(small, lanes::and(lanes::gt(an, splat(0.0)), lanes::finite3(acc))));
+        let r = matrix_v(&pred);
+        let (east, north, up) =
+            (Vector3::new(r[0], r[1], r[2]), Vector3::new(r[3], r[4], r[5]), Vector3::new(r[6], r[7], r[8]));
+        let mut e = (acc / an).cross(&up);
+        let flags = match mag {
+            Some(m) => {
+                let n2 = m.norm_squared();
+                ok = lanes::and(ok, lanes::and(lanes::finite3(m), lanes::gt(n2, splat(0.0))));
+                let m = m / m.norm();
+                let (hx, hy, hz) = (east.dot(&m), north.dot(&m), up.dot(&m));
+                let now = lanes::sqrt(hx * hx + hy * hy);
+                let h_xy = lanes::select(lanes::gt(p.h_xy, splat(0.0)), p.h_xy, now);
+                p.h_xy = now;
+                e += m.cross(&north) * h_xy + m.cross(&up) * hz;
+                0
+            }
+            None => MAG_REJECTED,
+        };
+        p.integral += e * (p.ki * dt);
+        let (corr, small) = lanes::exp_tiny(&(e * (p.kp * dt)));
+        p.q = pred * corr;
+        (lanes::and(ok, small), flags)
+    }
+
+    fn quat(p: &MahonyLanes) -> Quaternion<V> {
+        p.q
+    }
+
+    fn bias(p: &MahonyLanes) -> Vector3<V> {
+        -p.integral
+    }
+}
+
+/// `matrix_of` (rotation/matrix.rs) lane-wise, the same operations in the same order.
+#[inline(always)]
+fn matrix_v(q: &Quaternion<V>) -> [V; 9] {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let s = splat(2.0);
+    let one = splat(1.0);
+    let (xx, yy, zz) = (x * x, y * y, z * z);
+    let (xy, xz, yz) = (x * y, x * z, y * z);
+    let (wx, wy, wz) = (w * x, w * y, w * z);
+    [
+        one - s * (yy + zz),
+        s * (xy - wz),
+        s * (xz + wy),
+        s * (xy + wz),
+        one - s * (xx + zz),
+        s * (yz - wx),
+        s * (xz - wy),
+        s * (yz + wx),
+        one - s * (xx + yy),
+    ]
 }

@@ -24,6 +24,7 @@ pub mod euler;
 pub mod gyro;
 pub mod kalman;
 mod kernels;
+pub mod lanes;
 pub mod madgwick;
 pub mod mahony;
 pub mod rest;
@@ -120,6 +121,22 @@ pub trait Filter: Clone + Send + Sync {
     /// Restores a state read with [`Filter::state`]; values that are not finite, or a zero
     /// quaternion, are refused.
     fn set_state(&mut self, s: &Self::State) -> Result<()>;
+    /// Whether [`Filter::lanes`] runs lanes (a [`lanes::LaneKernel`]); `false`: callers run
+    /// every stream single-stream.
+    const LANE_KERNEL: bool = false;
+    /// Runs `filters` (1 to [`lanes::LANES`], one per lane) over `jobs` (one each, non-empty,
+    /// without `q0`, all 9D or all 6D) in SIMD lanes, handing the output to `sink` block by
+    /// block; returns per lane whether an input was infinite, or `None` when this filter has no
+    /// lane kernel. Each lane's output is [`run`]'s bit for bit.
+    fn lanes(
+        filters: &mut [Self],
+        jobs: &[Job<'_>],
+        frame: Frame,
+        sink: &mut lanes::Sink<'_>,
+    ) -> Option<[bool; lanes::LANES]> {
+        let _ = (filters, jobs, frame, sink);
+        None
+    }
     /// Processes rows `start..` of `job`, appending to `out` (orientation in `frame`) and
     /// setting `inf` if an input is infinite. The default calls [`Filter::update`] per row; a
     /// filter may override it with a faster arrangement that gives the same numbers.
