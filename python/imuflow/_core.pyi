@@ -135,6 +135,28 @@ class GyroIntegrator:
         q0: _F | None = None,
     ) -> _Chunk: ...
     def run_many(self, jobs: list[_Job]) -> list[_Chunk | ImuflowError]: ...
+    # lanes (docs/lanes.md)
+    LANES: ClassVar[bool]
+    @staticmethod
+    def lanes_engine() -> str: ...
+    def run_stacked(
+        self,
+        gyr: _F,
+        acc: _F,
+        mag: _F | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | None = None,
+        timestamps: _F | None = None,
+    ) -> tuple[_F, _F, NDArray[np.uint8], NDArray[np.bool_], list[ImuflowError | None], str]: ...
+    def score_grid(
+        self,
+        settings: list[dict[str, _Setting]],
+        jobs: list[_Job],
+        refs: list[tuple[_F, NDArray[np.bool_] | None]],
+        metrics: list[tuple[str, str]],
+        remove: list[bool],
+    ) -> tuple[_F, _F, NDArray[np.uint64], list[ImuflowError | None], str]: ...
     def reset(self) -> None: ...
     def get_state(self) -> _F: ...
     def set_state(self, state: _F) -> None: ...
@@ -167,6 +189,28 @@ class Complementary:
         q0: _F | None = None,
     ) -> _Chunk: ...
     def run_many(self, jobs: list[_Job]) -> list[_Chunk | ImuflowError]: ...
+    # lanes (docs/lanes.md)
+    LANES: ClassVar[bool]
+    @staticmethod
+    def lanes_engine() -> str: ...
+    def run_stacked(
+        self,
+        gyr: _F,
+        acc: _F,
+        mag: _F | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | None = None,
+        timestamps: _F | None = None,
+    ) -> tuple[_F, _F, NDArray[np.uint8], NDArray[np.bool_], list[ImuflowError | None], str]: ...
+    def score_grid(
+        self,
+        settings: list[dict[str, _Setting]],
+        jobs: list[_Job],
+        refs: list[tuple[_F, NDArray[np.bool_] | None]],
+        metrics: list[tuple[str, str]],
+        remove: list[bool],
+    ) -> tuple[_F, _F, NDArray[np.uint64], list[ImuflowError | None], str]: ...
     def reset(self) -> None: ...
     def get_state(self) -> _F: ...
     def set_state(self, state: _F) -> None: ...
@@ -199,6 +243,28 @@ class Madgwick:
         q0: _F | None = None,
     ) -> _Chunk: ...
     def run_many(self, jobs: list[_Job]) -> list[_Chunk | ImuflowError]: ...
+    # lanes (docs/lanes.md)
+    LANES: ClassVar[bool]
+    @staticmethod
+    def lanes_engine() -> str: ...
+    def run_stacked(
+        self,
+        gyr: _F,
+        acc: _F,
+        mag: _F | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | None = None,
+        timestamps: _F | None = None,
+    ) -> tuple[_F, _F, NDArray[np.uint8], NDArray[np.bool_], list[ImuflowError | None], str]: ...
+    def score_grid(
+        self,
+        settings: list[dict[str, _Setting]],
+        jobs: list[_Job],
+        refs: list[tuple[_F, NDArray[np.bool_] | None]],
+        metrics: list[tuple[str, str]],
+        remove: list[bool],
+    ) -> tuple[_F, _F, NDArray[np.uint64], list[ImuflowError | None], str]: ...
     def reset(self) -> None: ...
     def get_state(self) -> _F: ...
     def set_state(self, state: _F) -> None: ...
@@ -231,6 +297,28 @@ class Mahony:
         q0: _F | None = None,
     ) -> _Chunk: ...
     def run_many(self, jobs: list[_Job]) -> list[_Chunk | ImuflowError]: ...
+    # lanes (docs/lanes.md)
+    LANES: ClassVar[bool]
+    @staticmethod
+    def lanes_engine() -> str: ...
+    def run_stacked(
+        self,
+        gyr: _F,
+        acc: _F,
+        mag: _F | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | None = None,
+        timestamps: _F | None = None,
+    ) -> tuple[_F, _F, NDArray[np.uint8], NDArray[np.bool_], list[ImuflowError | None], str]: ...
+    def score_grid(
+        self,
+        settings: list[dict[str, _Setting]],
+        jobs: list[_Job],
+        refs: list[tuple[_F, NDArray[np.bool_] | None]],
+        metrics: list[tuple[str, str]],
+        remove: list[bool],
+    ) -> tuple[_F, _F, NDArray[np.uint64], list[ImuflowError | None], str]: ...
     def reset(self) -> None: ...
     def get_state(self) -> _F: ...
     def set_state(self, state: _F) -> None: ...
@@ -263,6 +351,28 @@ class EulerComplementary:
         q0: _F | None = None,
     ) -> _Chunk: ...
     def run_many(self, jobs: list[_Job]) -> list[_Chunk | ImuflowError]: ...
+    # lanes (docs/lanes.md)
+    LANES: ClassVar[bool]
+    @staticmethod
+    def lanes_engine() -> str: ...
+    def run_stacked(
+        self,
+        gyr: _F,
+        acc: _F,
+        mag: _F | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | None = None,
+        timestamps: _F | None = None,
+    ) -> tuple[_F, _F, NDArray[np.uint8], NDArray[np.bool_], list[ImuflowError | None], str]: ...
+    def score_grid(
+        self,
+        settings: list[dict[str, _Setting]],
+        jobs: list[_Job],
+        refs: list[tuple[_F, NDArray[np.bool_] | None]],
+        metrics: list[tuple[str, str]],
+        remove: list[bool],
+    ) -> tuple[_F, _F, NDArray[np.uint64], list[ImuflowError | None], str]: ...
     def reset(self) -> None: ...
     def get_state(self) -> _F: ...
     def set_state(self, state: _F) -> None: ...
@@ -295,6 +405,28 @@ class Kalman:
         q0: _F | None = None,
     ) -> _Chunk: ...
     def run_many(self, jobs: list[_Job]) -> list[_Chunk | ImuflowError]: ...
+    # lanes (docs/lanes.md)
+    LANES: ClassVar[bool]
+    @staticmethod
+    def lanes_engine() -> str: ...
+    def run_stacked(
+        self,
+        gyr: _F,
+        acc: _F,
+        mag: _F | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | None = None,
+        timestamps: _F | None = None,
+    ) -> tuple[_F, _F, NDArray[np.uint8], NDArray[np.bool_], list[ImuflowError | None], str]: ...
+    def score_grid(
+        self,
+        settings: list[dict[str, _Setting]],
+        jobs: list[_Job],
+        refs: list[tuple[_F, NDArray[np.bool_] | None]],
+        metrics: list[tuple[str, str]],
+        remove: list[bool],
+    ) -> tuple[_F, _F, NDArray[np.uint64], list[ImuflowError | None], str]: ...
     def reset(self) -> None: ...
     def get_state(self) -> _F: ...
     def set_state(self, state: _F) -> None: ...

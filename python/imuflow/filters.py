@@ -12,7 +12,9 @@
   pitch ±90°), for reproducing the paper.
 * :class:`KalmanFilter` — multiplicative EKF with a gyroscope-bias state (Markley 2003).
 * :class:`OfflineEstimator` — the offline (non-causal) estimate of a recording known as a whole.
-* :func:`run_many` — many recordings in parallel (Rust threads, GIL released).
+* :func:`run_many` — many recordings in parallel (Rust threads, GIL released; SIMD lanes where
+  the filter has a lane kernel), and ``f.run_stacked`` — many equal-length windows in one call
+  (:class:`StackedResult`).
 * :data:`FILTERS` — every estimator by its registry name.
 
 Every algorithm and every check runs in the Rust core (``rust/imuflow/src/filters``); each class
@@ -159,6 +161,78 @@ class FilterState:
         if not isinstance(other, FilterState):
             return NotImplemented
         return self.kind == other.kind and np.array_equal(self.values, other.values)
+
+
+@dataclass(eq=False)
+class StackedResult:
+    """The output of :meth:`ComplementaryFilter.run_stacked` (any causal filter): ``R`` windows
+    of ``N`` samples, each run from the filter's initial state.
+
+    Attributes
+    ----------
+    quat : (R, N, 4) float64
+        Orientation per window and sample (NaN rows for a window that failed).
+    bias : (R, N, 3) float64
+        Gyroscope-bias estimate, rad/s.
+    flags : (R, N) uint8
+        Diagnostic bits as in :class:`FilterResult` (decoded by ``rest``, ``acc_rejected``,
+        ``mag_rejected``, ``gyr_missing``).
+    gap : (R, N) bool
+        Intervals longer than ``GAP_FACTOR`` nominal periods.
+    errors : list of ImuflowError or None
+        One entry per window: ``None``, or the exception that window raised (e.g. an infinite
+        value); the other windows are kept.
+    frame : str
+        The global frame of ``quat``.
+    engine : str
+        ``"lanes"`` (SIMD lanes, bit-identical to one :meth:`run` per window) or ``"single"``.
+    """
+
+    quat: F64
+    bias: F64
+    flags: NDArray[np.uint8]
+    gap: _B
+    errors: list[ImuflowError | None]
+    frame: str = "ENU"
+    engine: str = "single"
+
+    @property
+    def ok(self) -> _B:
+        """``(R,)``: whether each window ran."""
+        return np.array([e is None for e in self.errors], dtype=bool)
+
+    @property
+    def rest(self) -> _B:
+        return (self.flags & _REST) != 0
+
+    @property
+    def acc_rejected(self) -> _B:
+        return (self.flags & _ACC) != 0
+
+    @property
+    def mag_rejected(self) -> _B:
+        return (self.flags & _MAG) != 0
+
+    @property
+    def gyr_missing(self) -> _B:
+        return (self.flags & _GYR) != 0
+
+    def __len__(self) -> int:
+        return len(self.quat)
+
+    def window(self, i: int) -> FilterResult:
+        """Window ``i`` as a :class:`FilterResult` (its exception is raised if it failed)."""
+        e = self.errors[i]
+        if e is not None:
+            raise e
+        return FilterResult(self.quat[i], self.bias[i], self.flags[i], self.gap[i], self.frame)
+
+
+def _stack(x: ArrayLike, name: str) -> F64:
+    a = as_float(x, name)
+    if a.ndim != 3 or a.shape[2] != 3:
+        raise ShapeError(f"Expected `{name}` to have shape (R, N, 3), got {a.shape}.")
+    return a
 
 
 def _series(x: ArrayLike, name: str) -> F64:
@@ -350,6 +424,84 @@ class _Filter:
         """
         args = _arguments(gyr, acc, mag, rate, dt, timestamps, q0)
         return _result(self._core.run(**args), self.frame)
+
+    @property
+    def engine(self) -> str:
+        """The engine :func:`run_many`, :meth:`run_stacked` and :func:`imuflow.evaluate.evaluate`
+        use for this filter now: ``"lanes"`` (several runs in the SIMD lanes of one pass,
+        bit-identical to one :meth:`run` each; Madgwick and Mahony today) or ``"single"`` (one
+        stream at a time: the filter has no lane kernel yet, or ``imuflow.set_simd("scalar")``)."""
+        return str(self._core.lanes_engine())
+
+    def run_stacked(
+        self,
+        gyr: ArrayLike,
+        acc: ArrayLike,
+        mag: ArrayLike | None = None,
+        *,
+        rate: float | None = None,
+        dt: float | None = None,
+        timestamps: ArrayLike | None = None,
+    ) -> StackedResult:
+        """Runs the filter over ``R`` equal-length windows at once, each from its initial state.
+
+        One call, one borrow of each ``(R, N, 3)`` input and one ``(R, N, 4)`` output array, no
+        per-window Python work; in SIMD lanes where the filter has a lane kernel
+        (:attr:`engine`), in parallel on imuflow's thread pool. Each window's output is
+        bit-identical to ``f.run(gyr[i], acc[i], mag[i], ...)``. A window that fails (e.g. an
+        infinite value) gets NaN rows and its exception in ``errors``; the others are kept.
+
+        Parameters
+        ----------
+        gyr, acc, mag : (R, N, 3) array_like
+            Angular rate (rad/s), specific force (m/s²), magnetic field (any unit; ``None``: 6D).
+        rate : float, optional
+            Sampling rate, Hz (the same for all windows).
+        dt : float, optional
+            Sampling period, s.
+        timestamps : (R, N) array_like, optional
+            Sample times per window, s.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> acc = np.tile([0.0, 0.0, 9.81], (4, 100, 1))
+        >>> gyr = np.zeros((4, 100, 3))
+        >>> gyr[2, 50] = np.inf  # a bad window is reported, the others kept
+        >>> out = Madgwick().run_stacked(gyr, acc, rate=100.0)
+        >>> out.quat.shape, out.ok.tolist()
+        ((4, 100, 4), [True, True, False, True])
+        >>> bool(np.array_equal(out.quat[0], Madgwick().run(gyr[0], acc[0], rate=100.0).quat))
+        True
+        """
+        g, a = _stack(gyr, "gyr"), _stack(acc, "acc")
+        m = None if mag is None else _stack(mag, "mag")
+        for name, x in (("acc", a), ("mag", m)):
+            if x is not None and x.shape != g.shape:
+                raise ShapeError(f"Expected `{name}` to have the shape of `gyr` {g.shape}, got {x.shape}.")
+        kw: dict[str, Any] = {}
+        if rate is not None:
+            kw["rate"] = _number(rate, "rate")
+        if dt is not None:
+            kw["dt"] = _number(dt, "dt")
+        if timestamps is not None:
+            t = as_float(timestamps, "timestamps")
+            if t.shape != g.shape[:2]:
+                raise ShapeError(f"Expected `timestamps` to have shape {g.shape[:2]}, got {t.shape}.")
+            kw["timestamps"] = t
+        core = self._core.copy()
+        core.reset()
+        r, n = g.shape[:2]
+        quat, bias, flags, gap, errors, engine = core.run_stacked(g, a, m, **kw)
+        return StackedResult(
+            quat=quat.reshape(r, n, 4),
+            bias=bias.reshape(r, n, 3),
+            flags=flags.reshape(r, n),
+            gap=gap.reshape(r, n),
+            errors=list(errors),
+            frame=self.frame,
+            engine=str(engine),
+        )
 
 
 class GyroIntegrator(_Filter):
@@ -814,7 +966,9 @@ def run_many(
 
     The loops run on imuflow's Rust thread pool with the GIL released (one thread per core unless
     set otherwise with :func:`imuflow.set_num_threads`), for the causal filters and the
-    :class:`OfflineEstimator` alike. Results come back in the order given; a recording that cannot
+    :class:`OfflineEstimator` alike. Filters with a lane kernel (``filter.engine == "lanes"``:
+    Madgwick, Mahony) run up to eight recordings in the SIMD lanes of one pass, each output
+    bit-identical to its own :meth:`~ComplementaryFilter.run`; the others one stream at a time. Results come back in the order given; a recording that cannot
     be processed gives its exception object in its place, without losing the others.
 
     Examples
@@ -865,5 +1019,6 @@ __all__ = [
     "Mahony",
     "OfflineEstimator",
     "SettingValue",
+    "StackedResult",
     "run_many",
 ]

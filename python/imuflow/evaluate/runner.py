@@ -7,9 +7,12 @@ inclination error over the scored samples; a 6D estimate's constant heading offs
 trial). Datasets come as any sized iterable of :class:`~imuflow.recording.Recording`, with their
 groups when they follow :class:`imuflow.datasets.Dataset`.
 
-Scheduling: work units are (parameter setting × trial). imuflow's Rust filters go through
-``imuflow.filters.run_many`` (one call per setting, parallel across trials on imuflow's thread
-pool, sized to ``workers`` for the call); other filters that declare ``releases_gil = True`` run
+Scheduling: work units are (parameter setting × trial). imuflow's causal filters run a whole
+grid in one core call (``score_grid``: every setting on every trial, parallel on imuflow's thread
+pool sized to ``workers``, settings in SIMD lanes where the filter has a lane kernel, and the BROAD
+metrics computed in the core as the output is produced — no orientation or error arrays come
+back to Python; see ``docs/lanes.md``); the offline estimator goes through
+``imuflow.filters.run_many`` (one call per setting, parallel across trials); other filters that declare ``releases_gil = True`` run
 on threads; Python callables and peers that hold the GIL run in forked worker processes that
 inherit the decoded recordings (no pickling of arrays); ``workers=1`` runs everything in the
 calling thread. Each unit catches its own failure, so one diverging run never loses the others.
@@ -207,6 +210,47 @@ def _run_many_candidate(job: _Job, ci: int, run_many: Callable[..., Any]) -> lis
     return out
 
 
+def _grid_spec(job: _Job, cis: list[int]) -> list[dict[str, Any]] | None:
+    """Every setting of one spec on every trial in one core call, scored in the core
+    (``score_grid``: settings in SIMD lanes where the filter has a lane kernel, no orientation or
+    error arrays back in Python). ``None`` when the spec is not an imuflow causal filter (the
+    caller then runs ``run_many`` per setting)."""
+    from imuflow.filters import _Filter
+
+    try:
+        ests = [job.candidates[ci].spec.factory(**job.candidates[ci].params) for ci in cis]
+    except Exception:
+        return None
+    if not ests or not all(isinstance(e, _Filter) for e in ests):
+        return None
+    if len({(type(e), e.frame) for e in ests}) != 1:
+        return None
+    c0 = job.candidates[cis[0]]
+    recs = job.recordings
+    mags = [_uses_mag(ests[0], c0.mag, r) for r in recs]
+    remove = [(not m) if job.heading_offset is None else bool(job.heading_offset) for m in mags]
+    runs = [(r.gyr, r.acc, r.mag if m else None, r.rate, r.timestamps) for r, m in zip(recs, mags, strict=True)]
+    refs = [(np.ascontiguousarray(r.quat, dtype=np.float64), np.ascontiguousarray(r.mask)) for r in recs]
+    t0 = time.perf_counter()
+    vals, offs, _, errs, _ = ests[0]._core.score_grid(
+        [e.settings for e in ests], runs, refs, [(e, st) for _, e, st in job.metrics], remove
+    )
+    nr, nm = len(recs), len(job.metrics)
+    per = (time.perf_counter() - t0) / max(len(cis) * nr, 1)
+    vals = vals.reshape(len(cis), nr, nm)
+    out = []
+    for a, ci in enumerate(cis):
+        for ti in range(nr):
+            err = errs[a * nr + ti]
+            if err is not None:
+                out.append(_outcome(ci, ti, per, error=f"{type(err).__name__}: {err}"))
+                continue
+            values = {name: float(vals[a, ti, m]) for m, (name, _, _) in enumerate(job.metrics)}
+            off = float(offs[a * nr + ti]) if remove[ti] else None
+            out.append(_outcome(ci, ti, per, values, off))
+    return out
+
+
 def _intake(dataset: Any) -> tuple[list[Recording], dict[str, list[str]], list[str]]:
     """The recordings (distinct names), trial → groups, and the dataset's group order."""
     if isinstance(dataset, Recording):
@@ -382,8 +426,17 @@ def evaluate(
         before = num_threads()
         set_num_threads(nw)
         try:
-            with ThreadPoolExecutor(max(1, min(2, len(cis)))) as ex:
-                for part in ex.map(lambda ci: _run_many_candidate(job, ci, rm), cis):
+            # Each spec's whole grid in one core call where it is an imuflow causal filter.
+            rest = []
+            for spec in dict.fromkeys(id(cands[ci].spec) for ci in cis):
+                mine = [ci for ci in cis if id(cands[ci].spec) == spec]
+                part = _grid_spec(job, mine)
+                if part is None:
+                    rest += mine
+                else:
+                    add(part)
+            with ThreadPoolExecutor(max(1, min(2, len(rest)))) as ex:
+                for part in ex.map(lambda ci: _run_many_candidate(job, ci, rm), rest):
                     add(part)
         finally:
             set_num_threads(before)

@@ -5,9 +5,9 @@
 
 use crate::convert::{flat, rows, run, to_array};
 use crate::errors::to_py;
-use imuflow::filters::{Chunk, Kind, Samples, Settings, Spacing, Value};
+use imuflow::filters::{Chunk, Kind, Samples, Settings, Spacing, Value, lanes};
 use imuflow::orientation::Frame;
-use numpy::{PyArray1, PyReadonlyArrayDyn};
+use numpy::{PyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyTuple};
 
@@ -303,9 +303,166 @@ macro_rules! filter_classes {
                     }
 
                     /// A fresh copy of this filter (its current state) over each `(gyr, acc, mag,
-                    /// rate, timestamps)`, in parallel with the GIL released.
+                    /// rate, timestamps)`, in parallel with the GIL released; in SIMD lanes where
+                    /// the filter has a lane kernel (`lanes_engine`), bit-identical either way.
                     fn run_many<'py>(&self, py: Python<'py>, jobs: Vec<Bound<'py, PyAny>>) -> PyResult<Vec<Py<PyAny>>> {
-                        many(py, &jobs, |s| self.s.run_many(s))
+                        many(py, &jobs, |s| lanes::stream_many(&self.s, s).0)
+                    }
+
+                    /// Whether this filter has a lane kernel (see `imuflow::filters::lanes`).
+                    #[classattr]
+                    const LANES: bool = <Core as Filter>::LANE_KERNEL;
+
+                    /// The engine `run_many`, `run_stacked` and `score_grid` use now:
+                    /// "lanes" or "single" (no lane kernel, or the SIMD level is "scalar").
+                    #[staticmethod]
+                    fn lanes_engine() -> &'static str {
+                        if lanes::available::<Core>() { "lanes" } else { "single" }
+                    }
+
+                    /// A fresh copy of this filter (its current state) over each of `R` windows
+                    /// of `N` samples: `gyr`, `acc`, `mag` C-contiguous `(R, N, 3)`; spacing a
+                    /// rate, a period or `(R, N)` timestamps. Returns `(quat (R·N, 4), bias
+                    /// (R·N, 3), flags (R·N,), gap (R·N,), errors, engine)`, `errors` one entry
+                    /// per window: `None` or the window's exception (its rows are NaN).
+                    #[pyo3(signature = (gyr, acc, mag = None, *, rate = None, dt = None, timestamps = None))]
+                    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+                    fn run_stacked<'py>(
+                        &self,
+                        py: Python<'py>,
+                        gyr: In<'py>,
+                        acc: In<'py>,
+                        mag: Option<In<'py>>,
+                        rate: Option<f64>,
+                        dt: Option<f64>,
+                        timestamps: Option<In<'py>>,
+                    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Vec<Py<PyAny>>, &'static str)> {
+                        let windows = gyr.shape().first().copied().unwrap_or(0);
+                        let g = rows::<3>(&gyr, "gyr")?;
+                        let a = rows::<3>(&acc, "acc")?;
+                        let m = mag.as_ref().map(|m| rows::<3>(m, "mag")).transpose()?;
+                        let t = timestamps.as_ref().map(|t| flat(t, "timestamps")).transpose()?;
+                        let spacing = Spacing::one_of(rate, dt, None, t).map_err(to_py)?;
+                        let (f, frame) = (self.s.filter(), self.s.frame());
+                        let (quat, bias, flags, gap, res, engine) = run(py, move || {
+                            if a.len() != g.len() {
+                                return Err(imuflow::Error::Length { args: ("gyr", "acc"), got: (g.len(), a.len()) });
+                            }
+                            if let Some(m) = m && m.len() != g.len() {
+                                return Err(imuflow::Error::Length { args: ("gyr", "mag"), got: (g.len(), m.len()) });
+                            }
+                            let mut timed = Vec::new();
+                            let jobs = lanes::stacked_jobs(g, a, m, windows, spacing, &mut timed)?;
+                            let n = g.len();
+                            let (mut q, mut b, mut fl) = (vec![[0.0; 4]; n], vec![[0.0; 3]; n], vec![0u8; n]);
+                            let (res, engine) = lanes::run_stacked(f, &jobs, frame, &mut q, &mut b, &mut fl);
+                            let gap: Vec<bool> = timed.into_iter().flat_map(|t| t.gap).collect();
+                            Ok((q, b, fl, gap, res, engine))
+                        })?;
+                        let errors = res
+                            .into_iter()
+                            .map(|r| match r {
+                                Ok(()) => py.None(),
+                                Err(e) => to_py(e).into_value(py).into_any(),
+                            })
+                            .collect();
+                        Ok((
+                            to_array(py, quat)?.into_any(),
+                            to_array(py, bias)?.into_any(),
+                            PyArray1::from_vec(py, flags).into_any(),
+                            PyArray1::from_vec(py, gap).into_any(),
+                            errors,
+                            engine.name(),
+                        ))
+                    }
+
+                    /// BROAD scores of every setting dict (over the defaults, this filter's frame)
+                    /// on every `(gyr, acc, mag, rate, timestamps)` recording against its
+                    /// `(quat (N, 4), mask (N,) bool or None)` reference, `remove[r]` whether that
+                    /// recording's heading offset is removed, `metrics` `(error, statistic)`
+                    /// pairs. Returns `(values (K·R·M,), offsets (K·R,), samples (K·R,), errors,
+                    /// engine)`, setting-major; `errors` one entry per run, `None` or its exception.
+                    #[allow(clippy::type_complexity)]
+                    fn score_grid<'py>(
+                        &self,
+                        py: Python<'py>,
+                        settings: Vec<Bound<'py, PyDict>>,
+                        jobs: Vec<Bound<'py, PyAny>>,
+                        refs: Vec<(In<'py>, Option<PyReadonlyArrayDyn<'py, bool>>)>,
+                        metrics: Vec<(String, String)>,
+                        remove: Vec<bool>,
+                    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<u64>>, Vec<Py<PyAny>>, &'static str)> {
+                        let scoring = lanes::Scoring {
+                            metrics: metrics
+                                .iter()
+                                .map(|(w, s)| Ok((lanes::Which::parse(w)?, lanes::Stat::parse(s)?)))
+                                .collect::<imuflow::Result<Vec<_>>>()
+                                .map_err(to_py)?,
+                        };
+                        let filters = settings
+                            .iter()
+                            .map(|d| {
+                                let s = settings_from(CoreSettings::default(), Some(d))?;
+                                Core::with_settings(s).map_err(to_py)
+                            })
+                            .collect::<PyResult<Vec<Core>>>()?;
+                        if refs.len() != jobs.len() || remove.len() != jobs.len() {
+                            return Err(to_py(imuflow::Error::Value {
+                                arg: "refs",
+                                msg: format!("expected one reference and one `remove` per recording ({}), got {} and {}.", jobs.len(), refs.len(), remove.len()),
+                            }));
+                        }
+                        let arrays = jobs.iter().map(Arrays::from_job).collect::<PyResult<Vec<_>>>()?;
+                        let samples = arrays.iter().map(|a| a.samples()).collect::<PyResult<Vec<_>>>()?;
+                        let mut references = Vec::with_capacity(refs.len());
+                        for (q, m) in &refs {
+                            let mask = match m {
+                                Some(m) => Some(m.as_slice().map_err(|_| {
+                                    crate::errors::ShapeError::new_err("Expected `mask` to be a C-contiguous bool array.")
+                                })?),
+                                None => None,
+                            };
+                            references.push(lanes::Reference { quat: rows::<4>(q, "quat")?, mask });
+                        }
+                        let frame = self.s.frame();
+                        let (k, r, m) = (filters.len(), samples.len(), scoring.metrics.len());
+                        let (scores, engine) = run(py, move || {
+                            let mut timed = Vec::with_capacity(r);
+                            for s in &samples {
+                                timed.push(imuflow::filters::TimeBase::default().next(s.gyr.len(), s.spacing)?);
+                            }
+                            let jobs = samples
+                                .iter()
+                                .zip(&timed)
+                                .map(|(s, t)| s.job(&t.dt))
+                                .collect::<imuflow::Result<Vec<_>>>()?;
+                            Ok(lanes::score_grid(&filters, &jobs, &references, &remove, &scoring, frame))
+                        })?;
+                        let mut values = Vec::with_capacity(k * r * m);
+                        let (mut offsets, mut counts, mut errors) = (Vec::new(), Vec::new(), Vec::new());
+                        for s in scores {
+                            match s {
+                                Ok(s) => {
+                                    values.extend(s.values);
+                                    offsets.push(s.heading_offset.unwrap_or(f64::NAN));
+                                    counts.push(s.samples as u64);
+                                    errors.push(py.None());
+                                }
+                                Err(e) => {
+                                    values.extend(std::iter::repeat_n(f64::NAN, m));
+                                    offsets.push(f64::NAN);
+                                    counts.push(0);
+                                    errors.push(to_py(e).into_value(py).into_any());
+                                }
+                            }
+                        }
+                        Ok((
+                            PyArray1::from_vec(py, values),
+                            PyArray1::from_vec(py, offsets),
+                            PyArray1::from_vec(py, counts),
+                            errors,
+                            engine.name(),
+                        ))
                     }
 
                     /// Back to the initial state.

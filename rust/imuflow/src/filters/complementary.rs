@@ -25,6 +25,7 @@
 //! and magnetic-disturbance rejection (field norm or dip departing from a learned reference;
 //! a new homogeneous field is adopted after `mag_new_time` of consistent readings in motion).
 
+use super::lanes::{self, LaneKernel, M, V, splat};
 use super::rest::{RestDetector, RestThresholds};
 use super::settings::{
     Settings, any, at_least_one, non_negative, off_or_non_negative, off_or_positive, positive,
@@ -773,6 +774,17 @@ impl Filter for Complementary {
         }
     }
 
+    const LANE_KERNEL: bool = true;
+
+    fn lanes(
+        filters: &mut [Self],
+        jobs: &[Job<'_>],
+        frame: Frame,
+        sink: &mut lanes::Sink<'_>,
+    ) -> Option<[bool; lanes::LANES]> {
+        Some(lanes::run_group(filters, jobs, frame, sink))
+    }
+
     fn quat(&self) -> Quaternion<f64> {
         if self.initialised { self.compose() } else { Quaternion::identity() }
     }
@@ -830,6 +842,452 @@ impl Filter for Complementary {
         self.initialised = s.initialised;
         self.steps = s.steps;
         Ok(())
+    }
+}
+
+/// [`Complementary`]'s state in lanes (see `filters::lanes`).
+#[derive(Clone, Debug)]
+pub struct ComplementaryLanes {
+    // --- state ---
+    q_gyr: Quaternion<V>,
+    steps: V,
+    acc_lp: Vector3<V>,
+    acc_lp1: Vector3<V>,
+    bias: Vector3<V>,
+    rest_gyr_lp: Vector3<V>,
+    rest_acc_lp: Vector3<V>,
+    rest_init: M,
+    rest_t: V,
+    k_mag_init: V,
+    mag_ref: [V; 2],
+    mag_cur: [V; 2],
+    mag_cand: [V; 2],
+    mag_cand_t: V,
+    mag_undisturbed_t: V,
+    mag_reject_t: V,
+    mag_lp: [V; 2],
+    initialised: M,
+    /// The output of the last sample, `Rz(δ) ⊗ q6`.
+    out: Quaternion<V>,
+}
+
+/// [`Complementary`]'s gains (of `g_dt`) and settings in lanes.
+#[derive(Clone, Debug)]
+pub struct ComplementaryParams {
+    g_dt: V,
+    g_acc: V,
+    g_mag: V,
+    g_mag_slow: V,
+    g_rest: V,
+    g_bias_rest: V,
+    g_current: V,
+    g_reference: V,
+    /// Lanes that never take the lane path (bias correction in motion: blocks of one sample).
+    motion: M,
+    order2: M,
+    rest_detection: M,
+    bias_estimation: M,
+    rest_th_gyr: V,
+    rest_th_acc: V,
+    rest_min_t: V,
+    bias_clip: V,
+    gate: V,
+    gravity: V,
+    mag_rejection: M,
+    tol_lo2: V,
+    tol_hi2: V,
+    tol_cos_dip2: V,
+    mag_min_undisturbed: V,
+    mag_rejection_factor: V,
+    mag_new_min_gyr: V,
+    mag_new_time: V,
+    mag_max_rejection: V,
+}
+
+/// `low_pass` lane-wise: `x·(1 − k) + u·k`.
+#[inline(always)]
+fn lp_v(x: V, u: V, k: V) -> V {
+    x * (splat(1.0) - k) + u * k
+}
+
+/// `low_pass` of vectors lane-wise.
+#[inline(always)]
+fn lp3(x: &Vector3<V>, u: &Vector3<V>, k: V) -> Vector3<V> {
+    x * (splat(1.0) - k) + u * k
+}
+
+fn sel3(c: M, a: &Vector3<V>, b: &Vector3<V>) -> Vector3<V> {
+    Vector3::new(lanes::select(c, a.x, b.x), lanes::select(c, a.y, b.y), lanes::select(c, a.z, b.z))
+}
+
+fn sel2(c: M, a: [V; 2], b: [V; 2]) -> [V; 2] {
+    [lanes::select(c, a[0], b[0]), lanes::select(c, a[1], b[1])]
+}
+
+fn selq(c: M, a: &Quaternion<V>, b: &Quaternion<V>) -> Quaternion<V> {
+    Quaternion::new(
+        lanes::select(c, a.w, b.w),
+        lanes::select(c, a.i, b.i),
+        lanes::select(c, a.j, b.j),
+        lanes::select(c, a.k, b.k),
+    )
+}
+
+fn not(a: M) -> M {
+    lanes::mask(|l| !a.0[l])
+}
+
+fn or(a: M, b: M) -> M {
+    lanes::mask(|l| a.0[l] | b.0[l])
+}
+
+fn le(x: V, y: V) -> M {
+    lanes::mask(|l| x.0[l] <= y.0[l])
+}
+
+fn ge(x: V, y: V) -> M {
+    lanes::mask(|l| x.0[l] >= y.0[l])
+}
+
+fn max_v(x: V, y: V) -> V {
+    lanes::pack_f64(|l| x.0[l].max(y.0[l]))
+}
+
+/// `FieldTolerance::close` lane-wise.
+#[inline(always)]
+fn close_v(c: &ComplementaryParams, a: [V; 2], b: [V; 2]) -> M {
+    let (a2, b2, dot) = (a[0] * a[0] + a[1] * a[1], b[0] * b[0] + b[1] * b[1], a[0] * b[0] + a[1] * b[1]);
+    let dip = lanes::gt(dot * lanes::abs(dot), c.tol_cos_dip2 * a2 * b2);
+    lanes::and(lanes::and(lanes::lt(c.tol_lo2 * b2, a2), lanes::lt(a2, c.tol_hi2 * b2)), dip)
+}
+
+/// `tilt_quat` lane-wise.
+#[inline(always)]
+fn tilt_v(a: &Vector3<V>) -> Quaternion<V> {
+    let r = a.norm();
+    let w = r + a.z;
+    let s = splat(1.0) / lanes::sqrt(splat(2.0) * r * w);
+    let ok = lanes::gt(w, splat(1e-12) * r);
+    let z = splat(0.0);
+    let q = Quaternion::new(w * s, a.y * s, -a.x * s, z);
+    selq(ok, &q, &Quaternion::new(z, splat(1.0), z, z))
+}
+
+/// `half_heading` lane-wise.
+#[inline(always)]
+fn half_heading_v(v: [V; 2]) -> [V; 2] {
+    let r = lanes::sqrt(v[0] * v[0] + v[1] * v[1]);
+    let c = r + v[1];
+    let n = splat(1.0) / lanes::sqrt(c * c + v[0] * v[0]);
+    let ok = lanes::gt(c, splat(1e-12) * r);
+    sel2(ok, [c * n, v[0] * n], [splat(0.0), splat(1.0)])
+}
+
+/// `with_heading` lane-wise.
+#[inline(always)]
+fn with_heading_v(h: [V; 2], q: &Quaternion<V>) -> Quaternion<V> {
+    let [c, s] = h;
+    Quaternion::new(c * q.w - s * q.k, c * q.i - s * q.j, c * q.j + s * q.i, c * q.k + s * q.w)
+}
+
+impl LaneKernel for Complementary {
+    type Pack = ComplementaryLanes;
+    type Params = ComplementaryParams;
+
+    fn pack(f: &[Self]) -> (ComplementaryLanes, ComplementaryParams) {
+        let v = |g: &dyn Fn(&Complementary) -> f64| lanes::pack_f64(|l| g(&f[l]));
+        let b = |g: &dyn Fn(&Complementary) -> bool| lanes::mask(|l| g(&f[l]));
+        // FieldTolerance::new's numbers, the same operations.
+        let tol: Vec<[f64; 3]> = f
+            .iter()
+            .map(|c| {
+                let th = c.settings.mag_norm_th;
+                let (lo, hi) = ((1.0 - th).max(0.0), 1.0 + th);
+                let cd = c.settings.mag_dip_th.cos();
+                [lo * lo, hi * hi, cd * cd.abs()]
+            })
+            .collect();
+        let mut p = ComplementaryLanes {
+            q_gyr: lanes::pack_quat(|l| f[l].q_gyr),
+            steps: v(&|c| c.steps),
+            acc_lp: lanes::pack_vec(|l| f[l].acc_lp),
+            acc_lp1: lanes::pack_vec(|l| f[l].acc_lp1),
+            bias: lanes::pack_vec(|l| f[l].bias),
+            rest_gyr_lp: lanes::pack_vec(|l| f[l].rest.gyr_lp),
+            rest_acc_lp: lanes::pack_vec(|l| f[l].rest.acc_lp),
+            rest_init: b(&|c| c.rest.init),
+            rest_t: v(&|c| c.rest.t),
+            k_mag_init: v(&|c| c.k_mag_init),
+            mag_ref: [v(&|c| c.mag_ref[0]), v(&|c| c.mag_ref[1])],
+            mag_cur: [v(&|c| c.mag_cur[0]), v(&|c| c.mag_cur[1])],
+            mag_cand: [v(&|c| c.mag_cand[0]), v(&|c| c.mag_cand[1])],
+            mag_cand_t: v(&|c| c.mag_cand_t),
+            mag_undisturbed_t: v(&|c| c.mag_undisturbed_t),
+            mag_reject_t: v(&|c| c.mag_reject_t),
+            mag_lp: [v(&|c| c.mag_lp[0]), v(&|c| c.mag_lp[1])],
+            initialised: b(&|c| c.initialised),
+            out: lanes::pack_quat(|l| f[l].quat()),
+        };
+        let mut c = ComplementaryParams {
+            g_dt: v(&|c| c.gains.dt),
+            g_acc: v(&|c| c.gains.acc),
+            g_mag: v(&|c| c.gains.mag),
+            g_mag_slow: v(&|c| c.gains.mag_slow),
+            g_rest: v(&|c| c.gains.rest),
+            g_bias_rest: v(&|c| c.gains.bias_rest),
+            g_current: v(&|c| c.gains.current),
+            g_reference: v(&|c| c.gains.reference),
+            motion: b(&|c| c.bias_in_motion()),
+            order2: b(&|c| c.settings.acc_lp_order == 2),
+            rest_detection: b(&|c| c.settings.rest_detection),
+            bias_estimation: b(&|c| c.settings.bias_estimation),
+            rest_th_gyr: v(&|c| c.settings.rest_th_gyr),
+            rest_th_acc: v(&|c| c.settings.rest_th_acc),
+            rest_min_t: v(&|c| c.settings.rest_min_t),
+            bias_clip: v(&|c| c.settings.bias_clip),
+            gate: v(&|c| c.settings.acc_gate.unwrap_or(f64::INFINITY)),
+            gravity: v(&|c| c.settings.gravity),
+            mag_rejection: b(&|c| c.settings.mag_rejection),
+            tol_lo2: lanes::pack_f64(|l| tol[l][0]),
+            tol_hi2: lanes::pack_f64(|l| tol[l][1]),
+            tol_cos_dip2: lanes::pack_f64(|l| tol[l][2]),
+            mag_min_undisturbed: v(&|c| c.settings.mag_min_undisturbed),
+            mag_rejection_factor: v(&|c| c.settings.mag_rejection_factor),
+            mag_new_min_gyr: v(&|c| c.settings.mag_new_min_gyr),
+            mag_new_time: v(&|c| c.settings.mag_new_time),
+            mag_max_rejection: v(&|c| c.settings.mag_max_rejection),
+        };
+        for (l, x) in f.iter().enumerate() {
+            Self::repack(&mut p, &mut c, l, x);
+        }
+        (p, c)
+    }
+
+    fn unpack(p: &ComplementaryLanes, k: &ComplementaryParams, l: usize, c: &mut Self) {
+        c.q_gyr = lanes::lane_quat(&p.q_gyr, l);
+        c.steps = p.steps.0[l];
+        c.acc_lp = lanes::lane_vec(&p.acc_lp, l);
+        c.acc_lp1 = lanes::lane_vec(&p.acc_lp1, l);
+        c.bias = lanes::lane_vec(&p.bias, l);
+        c.rest.gyr_lp = lanes::lane_vec(&p.rest_gyr_lp, l);
+        c.rest.acc_lp = lanes::lane_vec(&p.rest_acc_lp, l);
+        c.rest.init = p.rest_init.0[l];
+        c.rest.t = p.rest_t.0[l];
+        c.k_mag_init = p.k_mag_init.0[l];
+        c.mag_ref = [p.mag_ref[0].0[l], p.mag_ref[1].0[l]];
+        c.mag_cur = [p.mag_cur[0].0[l], p.mag_cur[1].0[l]];
+        c.mag_cand = [p.mag_cand[0].0[l], p.mag_cand[1].0[l]];
+        c.mag_cand_t = p.mag_cand_t.0[l];
+        c.mag_undisturbed_t = p.mag_undisturbed_t.0[l];
+        c.mag_reject_t = p.mag_reject_t.0[l];
+        c.mag_lp = [p.mag_lp[0].0[l], p.mag_lp[1].0[l]];
+        c.initialised = p.initialised.0[l];
+        c.gains = Gains {
+            dt: k.g_dt.0[l],
+            acc: k.g_acc.0[l],
+            mag: k.g_mag.0[l],
+            mag_slow: k.g_mag_slow.0[l],
+            rest: k.g_rest.0[l],
+            bias_rest: k.g_bias_rest.0[l],
+            current: k.g_current.0[l],
+            reference: k.g_reference.0[l],
+        };
+    }
+
+    fn repack(p: &mut ComplementaryLanes, k: &mut ComplementaryParams, l: usize, c: &Self) {
+        lanes::set_quat(&mut p.q_gyr, l, &c.q_gyr);
+        p.steps.0[l] = c.steps;
+        lanes::set_vec(&mut p.acc_lp, l, &c.acc_lp);
+        lanes::set_vec(&mut p.acc_lp1, l, &c.acc_lp1);
+        lanes::set_vec(&mut p.bias, l, &c.bias);
+        lanes::set_vec(&mut p.rest_gyr_lp, l, &c.rest.gyr_lp);
+        lanes::set_vec(&mut p.rest_acc_lp, l, &c.rest.acc_lp);
+        p.rest_init.0[l] = c.rest.init;
+        p.rest_t.0[l] = c.rest.t;
+        p.k_mag_init.0[l] = c.k_mag_init;
+        for i in 0..2 {
+            p.mag_ref[i].0[l] = c.mag_ref[i];
+            p.mag_cur[i].0[l] = c.mag_cur[i];
+            p.mag_cand[i].0[l] = c.mag_cand[i];
+            p.mag_lp[i].0[l] = c.mag_lp[i];
+        }
+        p.mag_cand_t.0[l] = c.mag_cand_t;
+        p.mag_undisturbed_t.0[l] = c.mag_undisturbed_t;
+        p.mag_reject_t.0[l] = c.mag_reject_t;
+        p.initialised.0[l] = c.initialised;
+        lanes::set_quat(&mut p.out, l, &c.quat());
+        let g = &c.gains;
+        (k.g_dt.0[l], k.g_acc.0[l], k.g_mag.0[l], k.g_mag_slow.0[l]) = (g.dt, g.acc, g.mag, g.mag_slow);
+        (k.g_rest.0[l], k.g_bias_rest.0[l], k.g_current.0[l], k.g_reference.0[l]) =
+            (g.rest, g.bias_rest, g.current, g.reference);
+    }
+
+    /// [`Complementary::update`] (a block of one sample) in its common case: initialised, the
+    /// gains of this `dt` already derived, inputs finite, no large gyroscope step, the bias not
+    /// corrected in motion, the field's reference set and its horizontal part non-zero (9D).
+    #[inline(always)]
+    fn step(
+        p: &mut ComplementaryLanes,
+        c: &ComplementaryParams,
+        g: &Vector3<V>,
+        a: &Vector3<V>,
+        mag: Option<&Vector3<V>>,
+        dt: V,
+    ) -> (M, [u8; lanes::LANES]) {
+        let z = splat(0.0);
+        let mut ok = lanes::and(
+            lanes::and(p.initialised, not(c.motion)),
+            lanes::and(lanes::finite3(g), lanes::finite3(a)),
+        );
+        ok = lanes::and(ok, lanes::mask(|l| c.g_dt.0[l] == dt.0[l]));
+        let mut flags = [0u8; lanes::LANES];
+        // 1. Rest detection and the bias at rest.
+        let seeded = p.rest_init;
+        let gl = sel3(seeded, &p.rest_gyr_lp, g);
+        let al = sel3(seeded, &p.rest_acc_lp, a);
+        let gl = lp3(&gl, g, c.g_rest);
+        let al = lp3(&al, a, c.g_rest);
+        let amax = lanes::pack_f64(|l| gl.x.0[l].abs().max(gl.y.0[l].abs()).max(gl.z.0[l].abs()));
+        let still = lanes::and(
+            lanes::and(
+                le((g - gl).norm_squared(), c.rest_th_gyr * c.rest_th_gyr),
+                le((a - al).norm_squared(), c.rest_th_acc * c.rest_th_acc),
+            ),
+            le(amax, c.bias_clip),
+        );
+        let t = lanes::select(still, p.rest_t + dt, z);
+        let det = c.rest_detection;
+        p.rest_gyr_lp = sel3(det, &gl, &p.rest_gyr_lp);
+        p.rest_acc_lp = sel3(det, &al, &p.rest_acc_lp);
+        p.rest_init = or(det, p.rest_init);
+        p.rest_t = lanes::select(det, t, p.rest_t);
+        let rest = lanes::and(det, ge(t, c.rest_min_t));
+        let upd = lanes::and(rest, c.bias_estimation);
+        let nb = lp3(&p.bias, &p.rest_gyr_lp, c.g_bias_rest);
+        let clip = c.bias_clip;
+        let cl = |x: V| lanes::pack_f64(|l| x.0[l].clamp(-clip.0[l], clip.0[l]));
+        let nb = Vector3::new(cl(nb.x), cl(nb.y), cl(nb.z));
+        p.bias = sel3(upd, &nb, &p.bias);
+        for (l, f) in flags.iter_mut().enumerate() {
+            *f = if rest.0[l] { REST } else { 0 };
+        }
+        let w = (g - p.bias) * dt;
+        // 2.–3. The step quaternion (series) and the gyroscope integration.
+        ok = lanes::and(ok, lanes::lt(w.norm_squared(), splat(EXP_SMALL)));
+        let q = p.q_gyr * lanes::exp_small(&w);
+        let steps = p.steps + splat(1.0);
+        let renorm = ge(steps, splat(32.0));
+        p.q_gyr =
+            if renorm.0.iter().any(|&b| b) { selq(renorm, &(q * lanes::unit_factor(&q)), &q) } else { q };
+        p.steps = lanes::select(renorm, z, steps);
+        // 4.–5. The specific force in I and its low-pass filter.
+        let n2 = a.norm_squared();
+        let gated =
+            lanes::mask(|l| c.gate.0[l].is_finite() && (n2.0[l].sqrt() - c.gravity.0[l]).abs() > c.gate.0[l]);
+        let use_acc = lanes::and(lanes::gt(n2, z), not(gated));
+        let ai = lanes::rotate_vec(&p.q_gyr, a);
+        let ka = c.g_acc;
+        let lp1 = lp3(&p.acc_lp1, &ai, ka);
+        let lp = sel3(c.order2, &lp3(&p.acc_lp, &lp1, ka), &lp3(&p.acc_lp, &ai, ka));
+        let u1 = lanes::and(use_acc, c.order2);
+        p.acc_lp1 = sel3(u1, &lp1, &p.acc_lp1);
+        p.acc_lp = sel3(use_acc, &lp, &p.acc_lp);
+        for (l, f) in flags.iter_mut().enumerate() {
+            if !use_acc.0[l] {
+                *f |= ACC_REJECTED;
+            }
+        }
+        // 6. The tilt, and the field in the frame of q6.
+        let q6 = tilt_v(&p.acc_lp) * p.q_gyr;
+        match mag {
+            Some(m) => {
+                ok = lanes::and(ok, lanes::finite3(m));
+                let mr = lanes::rotate_vec(&q6, m);
+                let h = lanes::sqrt(mr.x * mr.x + mr.y * mr.y);
+                let inv = splat(1.0) / h;
+                let field = [mr.x * inv, mr.y * inv];
+                let cur = [h, mr.z];
+                ok = lanes::and(ok, lanes::gt(h, z));
+                // 7. The magnetic logic (`mag_gain`), every branch a select.
+                let rej = c.mag_rejection;
+                ok = lanes::and(
+                    ok,
+                    or(not(rej), lanes::mask(|l| p.mag_ref[0].0[l] != 0.0 || p.mag_ref[1].0[l] != 0.0)),
+                );
+                let kc = c.g_current;
+                let mcur = [lp_v(p.mag_cur[0], cur[0], kc), lp_v(p.mag_cur[1], cur[1], kc)];
+                let kr = c.g_reference;
+                let und = close_v(c, mcur, p.mag_ref);
+                // undisturbed branch
+                let u_t = p.mag_undisturbed_t + dt;
+                let u_rej = max_v(p.mag_reject_t - c.mag_rejection_factor * dt, z);
+                let refine = ge(u_t, c.mag_min_undisturbed);
+                let u_ref = sel2(
+                    refine,
+                    [lp_v(p.mag_ref[0], mcur[0], kr), lp_v(p.mag_ref[1], mcur[1], kr)],
+                    p.mag_ref,
+                );
+                // disturbed branch
+                let d_rej = p.mag_reject_t + dt;
+                let near = close_v(c, mcur, p.mag_cand);
+                let moving = ge(g.norm_squared(), c.mag_new_min_gyr * c.mag_new_min_gyr);
+                let c_lp = [lp_v(p.mag_cand[0], mcur[0], kr), lp_v(p.mag_cand[1], mcur[1], kr)];
+                let d_cand = sel2(near, c_lp, mcur);
+                let d_cand_t = lanes::select(near, lanes::select(moving, p.mag_cand_t + dt, p.mag_cand_t), z);
+                let adopt = ge(d_cand_t, c.mag_new_time);
+                let d_ref = sel2(adopt, d_cand, p.mag_ref);
+                let d_rej = lanes::select(adopt, z, d_rej);
+                let n_ref = sel2(und, u_ref, d_ref);
+                let n_cur = mcur;
+                let n_cand = sel2(und, mcur, d_cand);
+                let n_cand_t = lanes::select(und, z, d_cand_t);
+                let n_und_t = lanes::select(und, u_t, z);
+                let n_rej = lanes::select(und, u_rej, d_rej);
+                let undisturbed = or(und, adopt);
+                let reject = lanes::and(not(undisturbed), le(n_rej, c.mag_max_rejection));
+                let k = lanes::select(undisturbed, c.g_mag, c.g_mag_slow);
+                // without rejection: the plain gain, no state of the logic changes
+                let k = lanes::select(rej, k, c.g_mag);
+                let rejected = lanes::and(rej, reject);
+                p.mag_ref = sel2(rej, n_ref, p.mag_ref);
+                p.mag_cur = sel2(rej, n_cur, p.mag_cur);
+                p.mag_cand = sel2(rej, n_cand, p.mag_cand);
+                p.mag_cand_t = lanes::select(rej, n_cand_t, p.mag_cand_t);
+                p.mag_undisturbed_t = lanes::select(rej, n_und_t, p.mag_undisturbed_t);
+                p.mag_reject_t = lanes::select(rej, n_rej, p.mag_reject_t);
+                // the first readings' gain
+                let init = lanes::gt(p.k_mag_init, z);
+                let ki = p.k_mag_init;
+                let k = lanes::select(init, max_v(k, ki), k);
+                let nki = ki / (ki + splat(1.0));
+                let nki = lanes::select(lanes::lt(nki, c.g_mag), z, nki);
+                let used = not(rejected);
+                p.k_mag_init = lanes::select(lanes::and(init, used), nki, p.k_mag_init);
+                let lp = [lp_v(p.mag_lp[0], field[0], k), lp_v(p.mag_lp[1], field[1], k)];
+                p.mag_lp = sel2(used, lp, p.mag_lp);
+                for (l, f) in flags.iter_mut().enumerate() {
+                    if rejected.0[l] {
+                        *f |= MAG_REJECTED;
+                    }
+                }
+            }
+            None => {
+                for f in &mut flags {
+                    *f |= MAG_REJECTED;
+                }
+            }
+        }
+        // 8. The output.
+        p.out = with_heading_v(half_heading_v(p.mag_lp), &q6);
+        (ok, flags)
+    }
+
+    fn quat(p: &ComplementaryLanes) -> Quaternion<V> {
+        p.out
+    }
+
+    fn bias(p: &ComplementaryLanes) -> Vector3<V> {
+        p.bias
     }
 }
 

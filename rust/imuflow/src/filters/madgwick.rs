@@ -152,7 +152,6 @@ impl Filter for Madgwick {
 pub struct MadgwickLanes {
     q: Quaternion<V>,
     initialised: M,
-    beta: V,
 }
 
 fn pure_v(v: &Vector3<V>) -> Quaternion<V> {
@@ -168,21 +167,21 @@ fn residual_gradient_v(q: &Quaternion<V>, d: &Vector3<V>, s: &Vector3<V>) -> Qua
 
 impl LaneKernel for Madgwick {
     type Pack = MadgwickLanes;
+    /// β per lane.
+    type Params = V;
 
-    fn pack(f: &[Self]) -> MadgwickLanes {
-        MadgwickLanes {
-            q: lanes::pack_quat(|l| f[l].q),
-            initialised: lanes::mask(|l| f[l].initialised),
-            beta: lanes::pack_f64(|l| f[l].settings.beta),
-        }
+    fn pack(f: &[Self]) -> (MadgwickLanes, V) {
+        let p =
+            MadgwickLanes { q: lanes::pack_quat(|l| f[l].q), initialised: lanes::mask(|l| f[l].initialised) };
+        (p, lanes::pack_f64(|l| f[l].settings.beta))
     }
 
-    fn unpack(p: &MadgwickLanes, l: usize, into: &mut Self) {
+    fn unpack(p: &MadgwickLanes, _: &V, l: usize, into: &mut Self) {
         into.q = lanes::lane_quat(&p.q, l);
         into.initialised = p.initialised.0[l];
     }
 
-    fn repack(p: &mut MadgwickLanes, l: usize, from: &Self) {
+    fn repack(p: &mut MadgwickLanes, _: &mut V, l: usize, from: &Self) {
         lanes::set_quat(&mut p.q, l, &from.q);
         p.initialised.0[l] = from.initialised;
     }
@@ -192,11 +191,12 @@ impl LaneKernel for Madgwick {
     #[inline(always)]
     fn step(
         p: &mut MadgwickLanes,
+        beta: &V,
         gyr: &Vector3<V>,
         acc: &Vector3<V>,
         mag: Option<&Vector3<V>>,
         dt: V,
-    ) -> (M, u8) {
+    ) -> (M, [u8; lanes::LANES]) {
         let mut ok = lanes::and(p.initialised, lanes::finite3(gyr));
         let q = p.q + p.q * pure_v(gyr) * (splat(0.5) * dt);
         let q = q * lanes::unit_factor(&q);
@@ -219,10 +219,10 @@ impl LaneKernel for Madgwick {
         };
         let gn = grad.norm();
         ok = lanes::and(ok, lanes::gt(gn, splat(0.0)));
-        qdot -= grad * (p.beta / gn);
+        qdot -= grad * (*beta / gn);
         let q = q + qdot * dt;
         p.q = q * lanes::unit_factor(&q);
-        (ok, flags)
+        (ok, [flags; lanes::LANES])
     }
 
     fn quat(p: &MadgwickLanes) -> Quaternion<V> {

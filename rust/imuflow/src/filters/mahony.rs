@@ -190,32 +190,31 @@ pub struct MahonyLanes {
     integral: Vector3<V>,
     h_xy: V,
     initialised: M,
-    kp: V,
-    ki: V,
 }
 
 impl LaneKernel for Mahony {
     type Pack = MahonyLanes;
+    /// `(kp, ki)` per lane.
+    type Params = (V, V);
 
-    fn pack(f: &[Self]) -> MahonyLanes {
-        MahonyLanes {
+    fn pack(f: &[Self]) -> (MahonyLanes, (V, V)) {
+        let p = MahonyLanes {
             q: lanes::pack_quat(|l| f[l].q),
             integral: lanes::pack_vec(|l| f[l].integral),
             h_xy: lanes::pack_f64(|l| f[l].h_xy),
             initialised: lanes::mask(|l| f[l].initialised),
-            kp: lanes::pack_f64(|l| f[l].settings.kp),
-            ki: lanes::pack_f64(|l| f[l].settings.ki),
-        }
+        };
+        (p, (lanes::pack_f64(|l| f[l].settings.kp), lanes::pack_f64(|l| f[l].settings.ki)))
     }
 
-    fn unpack(p: &MahonyLanes, l: usize, into: &mut Self) {
+    fn unpack(p: &MahonyLanes, _: &(V, V), l: usize, into: &mut Self) {
         into.q = lanes::lane_quat(&p.q, l);
         into.integral = lanes::lane_vec(&p.integral, l);
         into.h_xy = p.h_xy.0[l];
         into.initialised = p.initialised.0[l];
     }
 
-    fn repack(p: &mut MahonyLanes, l: usize, from: &Self) {
+    fn repack(p: &mut MahonyLanes, _: &mut (V, V), l: usize, from: &Self) {
         lanes::set_quat(&mut p.q, l, &from.q);
         lanes::set_vec(&mut p.integral, l, &from.integral);
         p.h_xy.0[l] = from.h_xy;
@@ -228,11 +227,12 @@ impl LaneKernel for Mahony {
     #[inline(always)]
     fn step(
         p: &mut MahonyLanes,
+        &(kp, ki): &(V, V),
         gyr: &Vector3<V>,
         acc: &Vector3<V>,
         mag: Option<&Vector3<V>>,
         dt: V,
-    ) -> (M, u8) {
+    ) -> (M, [u8; lanes::LANES]) {
         let mut ok = lanes::and(p.initialised, lanes::finite3(gyr));
         let an = acc.norm();
         let (step, small) = lanes::exp_tiny(&((gyr + p.integral) * dt));
@@ -256,10 +256,10 @@ impl LaneKernel for Mahony {
             }
             None => MAG_REJECTED,
         };
-        p.integral += e * (p.ki * dt);
-        let (corr, small) = lanes::exp_tiny(&(e * (p.kp * dt)));
+        p.integral += e * (ki * dt);
+        let (corr, small) = lanes::exp_tiny(&(e * (kp * dt)));
         p.q = pred * corr;
-        (lanes::and(ok, small), flags)
+        (lanes::and(ok, small), [flags; lanes::LANES])
     }
 
     fn quat(p: &MahonyLanes) -> Quaternion<V> {

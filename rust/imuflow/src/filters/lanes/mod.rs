@@ -14,8 +14,8 @@
 //!
 //! The instruction set follows [`crate::simd::level`]: an AVX-512 and an AVX2 copy of the loop
 //! are chosen at run time; `scalar` runs every lane through the single-stream driver (the
-//! reference path). Filters without a lane kernel ([`Filter::LANE_KERNEL`] false: the
-//! complementary, Euler, gyroscope and Kalman filters today) always run single-stream; callers
+//! reference path). Filters without a lane kernel ([`Filter::LANE_KERNEL`] false: the Euler,
+//! gyroscope and Kalman filters today) always run single-stream; callers
 //! report which engine ran ([`Engine`]).
 //!
 //! [`score`] holds the BROAD metrics computed in the core, fed block by block, so a grid of
@@ -70,24 +70,27 @@ pub type Sink<'s> = dyn FnMut(usize, usize, &[Quat], &[Vec3], &[u8]) + 's;
 /// The lane form of a filter: its state (and settings) for [`LANES`] runs, and one update of
 /// the common case.
 pub trait LaneKernel: Filter {
-    /// The state and settings of `LANES` filters, lane-wise.
+    /// The state of `LANES` filters, lane-wise (copied before every sample: keep it small).
     type Pack: Clone;
+    /// Their settings and derived gains, lane-wise.
+    type Params;
     /// Packs `LANES` filters.
-    fn pack(lanes: &[Self]) -> Self::Pack;
+    fn pack(lanes: &[Self]) -> (Self::Pack, Self::Params);
     /// Writes lane `l`'s state into `into` (whose settings are that lane's).
-    fn unpack(p: &Self::Pack, l: usize, into: &mut Self);
-    /// Writes `from`'s state into lane `l`.
-    fn repack(p: &mut Self::Pack, l: usize, from: &Self);
+    fn unpack(p: &Self::Pack, c: &Self::Params, l: usize, into: &mut Self);
+    /// Writes `from`'s state (and gains) into lane `l`.
+    fn repack(p: &mut Self::Pack, c: &mut Self::Params, l: usize, from: &Self);
     /// One update of every lane; returns the lanes that took the common case (their new state
-    /// is the scalar update's, bit for bit) and the flags those lanes get. The other lanes'
+    /// is the scalar update's, bit for bit) and the flags of every lane. The other lanes'
     /// state is garbage: the engine redoes them with [`Filter::update`].
     fn step(
         p: &mut Self::Pack,
+        c: &Self::Params,
         gyr: &Vector3<V>,
         acc: &Vector3<V>,
         mag: Option<&Vector3<V>>,
         dt: V,
-    ) -> (M, u8);
+    ) -> (M, [u8; LANES]);
     /// The lanes' orientations (sensor → ENU), as [`Filter::quat`].
     fn quat(p: &Self::Pack) -> Quaternion<V>;
     /// The lanes' bias estimates, as [`Filter::bias`].
@@ -224,15 +227,27 @@ pub fn exp_tiny(v: &Vector3<V>) -> (Quaternion<V>, M) {
     if tiny.0.iter().all(|&b| b) {
         return (Quaternion::from_parts(c, v * s), tiny);
     }
-    // exp_small, as in kernels.rs (divisions kept where it divides).
-    let cs = splat(1.0)
+    let (small, vs) = (exp_small(v), v * s);
+    let q = Quaternion::new(
+        select(tiny, c, small.w),
+        select(tiny, vs.x, small.i),
+        select(tiny, vs.y, small.j),
+        select(tiny, vs.z, small.k),
+    );
+    (q, lt(t2, splat(super::EXP_SMALL)))
+}
+
+/// `exp_small` of the kernels lane-wise (the divisions kept where it divides).
+#[inline(always)]
+pub fn exp_small(v: &Vector3<V>) -> Quaternion<V> {
+    let t2 = v.norm_squared();
+    let c = splat(1.0)
         - t2 * (splat(1.0 / 8.0)
             - t2 * (splat(1.0 / 384.0) - t2 * (splat(1.0 / 46080.0) - t2 / splat(10321920.0))));
-    let ss = splat(0.5)
+    let s = splat(0.5)
         - t2 * (splat(1.0 / 48.0)
             - t2 * (splat(1.0 / 3840.0) - t2 * (splat(1.0 / 645120.0) - t2 / splat(185794560.0))));
-    let (c, s) = (select(tiny, c, cs), select(tiny, s, ss));
-    (Quaternion::from_parts(c, v * s), lt(t2, splat(super::EXP_SMALL)))
+    Quaternion::from_parts(c, v * s)
 }
 
 /// `frame.out(q)` lane-wise.
@@ -261,7 +276,7 @@ fn group_loop<F: LaneKernel>(
     let nl = filters.len();
     let mut lf: Vec<F> = (0..LANES).map(|l| filters[l.min(nl - 1)].clone()).collect();
     let job = |l: usize| &jobs[l.min(nl - 1)];
-    let mut pack = F::pack(&lf);
+    let (mut pack, mut params) = F::pack(&lf);
     let with_mag = jobs[0].mag.is_some();
     let n_max = jobs.iter().map(|j| j.len()).max().unwrap_or(0);
     let mut inf = [false; LANES];
@@ -294,19 +309,21 @@ fn group_loop<F: LaneKernel>(
                 dt.0[l] = j.dt.at(r);
             }
             let before = pack.clone();
-            let (ok, fl) = F::step(&mut pack, &g, &a, with_mag.then_some(&m), dt);
-            let mut flags = [fl; LANES];
+            let (ok, fl) = F::step(&mut pack, &params, &g, &a, with_mag.then_some(&m), dt);
+            let mut flags = fl;
             let okb = ok.0.iter().enumerate().fold(0u32, |b, (l, &o)| b | (u32::from(o) << l));
             let redo = active & !okb;
+            #[cfg(test)]
+            tests::count(active.count_ones() as usize, (redo & active).count_ones() as usize);
             if redo != 0 {
                 for l in 0..nl {
                     if redo & (1 << l) != 0 {
                         let f = &mut lf[l];
-                        F::unpack(&before, l, f);
+                        F::unpack(&before, &params, l, f);
                         let mv = lane_vec(&m, l);
                         flags[l] =
                             f.update(&lane_vec(&g, l), &lane_vec(&a, l), with_mag.then_some(&mv), dt.0[l]);
-                        F::repack(&mut pack, l, f);
+                        F::repack(&mut pack, &mut params, l, f);
                     }
                 }
             }
@@ -328,7 +345,7 @@ fn group_loop<F: LaneKernel>(
         base = end;
     }
     for (l, f) in filters.iter_mut().enumerate() {
-        F::unpack(&pack, l, f);
+        F::unpack(&pack, &params, l, f);
     }
     inf
 }
@@ -726,6 +743,18 @@ mod tests {
         (gyr, acc, mag)
     }
 
+    thread_local! {
+        /// Lane-samples run, and those redone by the scalar update, on this thread.
+        static COUNTS: std::cell::Cell<(usize, usize)> = const { std::cell::Cell::new((0, 0)) };
+    }
+
+    pub(super) fn count(active: usize, redone: usize) {
+        COUNTS.with(|c| {
+            let (a, r) = c.get();
+            c.set((a + active, r + redone));
+        });
+    }
+
     fn bits(o: &Output) -> (Vec<u64>, Vec<u64>, Vec<u8>) {
         (
             o.quat.iter().flatten().map(|x| x.to_bits()).collect(),
@@ -742,6 +771,7 @@ mod tests {
                 .map(|(g, a, m)| Job::new(g, a, mag.then_some(&m[..]), Dt::Fixed(0.01), None).unwrap())
                 .collect();
             // K settings over one recording
+            COUNTS.with(|c| c.set((0, 0)));
             for job in &jobs {
                 let mut fs = settings.to_vec();
                 let js = vec![*job; fs.len()];
@@ -757,6 +787,10 @@ mod tests {
                     assert_eq!(bits(o), bits(&want));
                 }
             }
+            // The lanes did the work: few samples were redone by the scalar update (the first,
+            // the missing rows, large steps, lanes correcting the bias in motion).
+            let (all, redone) = COUNTS.with(|c| c.get());
+            assert!(all > 0 && redone * 5 < all, "{redone} of {all} lane-samples redone");
             // recordings of different lengths in lanes
             let (many, engine) = run_many(&settings[0], &jobs, frame);
             assert_eq!(engine, Engine::Lanes);
@@ -774,6 +808,28 @@ mod tests {
             .collect();
         check_lanes(&fs, Frame::Enu);
         check_lanes(&fs[..3], Frame::Ned);
+    }
+
+    #[test]
+    fn complementary_lanes_are_bit_identical() {
+        use crate::filters::{Complementary, ComplementarySettings};
+        let d = ComplementarySettings::default();
+        let fs: Vec<Complementary> = [
+            ComplementarySettings { tau_acc: 1.0, ..d.clone() },
+            ComplementarySettings { tau_acc: 0.3, tau_mag: 2.0, acc_lp_order: 1, ..d.clone() },
+            ComplementarySettings { rest_detection: false, ..d.clone() },
+            ComplementarySettings { mag_rejection: false, acc_gate: Some(0.2), ..d.clone() },
+            ComplementarySettings { tau_bias_motion: Some(30.0), ..d.clone() },
+            ComplementarySettings { mag_norm_th: 0.01, mag_dip_th: 0.02, mag_new_time: 0.5, ..d.clone() },
+            ComplementarySettings { rest_th_gyr: 1.0, rest_th_acc: 2.0, rest_min_t: 0.1, ..d.clone() },
+            ComplementarySettings { mag_max_rejection: 0.3, bias_clip: 0.001, ..d.clone() },
+            d.clone(),
+        ]
+        .into_iter()
+        .map(|s| Complementary::with_settings(s).unwrap())
+        .collect();
+        check_lanes(&fs, Frame::Enu);
+        check_lanes(&fs[..4], Frame::Ned);
     }
 
     #[test]
