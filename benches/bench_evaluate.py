@@ -8,6 +8,8 @@ Rows:
 * a naive loop (read each trial from disk for every setting, run, score with NumPy) against
   ``imuflow.evaluate`` with 1 and 2 workers, for vqf's ``VQF`` over ``tauAcc`` and, when this
   build has them, imuflow's ``ComplementaryFilter`` over ``tau_acc``;
+* for imuflow's filter, what ``evaluate`` did before issue 16 (``run_many`` per setting, NumPy
+  scoring), in the same run, for the ratio;
 * with ``--peers``, one pass of each installed peer with default parameters.
 """
 
@@ -56,6 +58,31 @@ def naive(folder: Path, names: list[str], make, param: str, grid: list[float]) -
                 rate = float(f.attrs["sampling_rate"])
             q = make(**{param: v}).run(d["imu_gyr"], d["imu_acc"], d["imu_mag"], rate=rate).quat
             me.broad_errors(q, d["opt_quat"], d["movement"])
+    return time.perf_counter() - t0
+
+
+def before_lanes(recs, make, param: str, grid, workers: int) -> float:
+    """What ``evaluate`` did before scoring moved into the core (issue 16): one ``run_many`` call
+    per setting (parallel across trials), the orientations back in Python, scored with NumPy
+    (:func:`imuflow.metrics.scored_errors`), two settings in flight."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import imuflow
+
+    masks = [r.mask for r in recs]
+    refs = [np.ascontiguousarray(r.quat[m]) for r, m in zip(recs, masks, strict=True)]
+
+    def one(v):
+        for res, m, ref in zip(imuflow.run_many(make(**{param: v}), recs), masks, refs, strict=True):
+            s = me.scored_errors(res.quat[m], ref)
+            [me.statistic(getattr(s, e)) for e in ("total", "heading", "inclination")]
+
+    before = imuflow.num_threads()
+    imuflow.set_num_threads(workers)
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(2) as ex:
+        list(ex.map(one, grid))
+    imuflow.set_num_threads(before)
     return time.perf_counter() - t0
 
 
@@ -134,6 +161,13 @@ def main() -> int:
                 f"{1e3 * wall / runs:8.1f} {ratio}"
             )
             b = res.best()[next(iter(res.best()))]
+            if make is cf:
+                c0 = cpu_now()
+                t_old = before_lanes(recs, make, param, list(grid), w)
+                print(
+                    f"{label:30} {f'before (run_many+NumPy) w={w}':22} {runs:5d} {t_old:8.1f} "
+                    f"{cpu_now() - c0:8.1f} {1e3 * t_old / runs:8.1f}   {t_old / wall:5.1f}x slower"
+                )
         est = sum(r["seconds"] for r in res.runs)
         print(
             f"{'':30} estimation {est:.1f} s of runs; "

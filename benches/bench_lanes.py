@@ -34,7 +34,9 @@ def main(argv: list[str] | None = None) -> None:
     imuflow.set_simd(a.simd)
     imuflow.set_num_threads(1)
     level, cpu = imuflow.simd_level()
-    print(f"SIMD level in use: {level} (CPU supports up to {cpu}); 1 thread; {a.n} samples, best of {a.repeat}")
+    print(
+        f"SIMD level in use: {level} (CPU supports up to {cpu}); 1 thread; {a.n} samples, best of {a.repeat}"
+    )
     n, rep = a.n, a.repeat
     gyr, acc, mag = data(n)
     k = n // 8
@@ -56,13 +58,18 @@ def main(argv: list[str] | None = None) -> None:
         from vqf import VQF
 
         g, x, m = (np.ascontiguousarray(v) for v in (gyr, acc, mag))
-        rows.append(("vqf VQF.updateBatch 9D", best(lambda: VQF(1 / RATE).updateBatch(g, x, m), rep) / n * 1e9))
+        rows.append(
+            ("vqf VQF.updateBatch 9D", best(lambda: VQF(1 / RATE).updateBatch(g, x, m), rep) / n * 1e9)
+        )
     except ImportError:
         print("vqf not installed")
     w, s = 10_000, 100
     gw, aw, mw = (v[: w * s].reshape(w, s, 3) for v in (gyr, acc, mag))
     overhead: list[tuple[str, float]] = []
-    for name, f in [("ComplementaryFilter 9D", filters.ComplementaryFilter()), ("Madgwick 9D", filters.Madgwick())]:
+    for name, f in [
+        ("ComplementaryFilter 9D", filters.ComplementaryFilter()),
+        ("Madgwick 9D", filters.Madgwick()),
+    ]:
         t = best(lambda f=f: f.run_stacked(gw, aw, mw, rate=RATE), rep)
         long = best(lambda f=f: f.run(gyr[: w * s], acc[: w * s], mag[: w * s], rate=RATE), rep)
         eng = f.run_stacked(gw[:1], aw[:1], mw[:1], rate=RATE).engine

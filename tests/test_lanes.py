@@ -38,6 +38,9 @@ def same(a: filters.FilterResult, b: filters.FilterResult) -> bool:
 
 
 LANE_FILTERS = [
+    filters.ComplementaryFilter(),
+    filters.ComplementaryFilter(tau_acc=0.5, acc_lp_order=1, mag_rejection=False, frame="NED"),
+    filters.ComplementaryFilter(rest_detection=False, acc_gate=0.3, tau_bias_motion=40.0),
     filters.Madgwick(beta=0.05),
     filters.Madgwick(beta=0.3, frame="NED"),
     filters.Mahony(kp=0.5, ki=0.01),
@@ -85,8 +88,9 @@ def test_scalar_level_runs_single_with_the_same_bits():
 
 
 def test_filters_without_a_lane_kernel_say_so():
-    assert filters.ComplementaryFilter().engine == "single"
-    assert filters.KalmanFilter().engine == "single"
+    assert filters.ComplementaryFilter().engine == "lanes"
+    assert filters.KalmanFilter().engine == "single"  # no kernel yet: single-stream, and says so
+    assert filters.GyroIntegrator().engine == "single"
 
 
 @pytest.mark.parametrize(
@@ -141,7 +145,7 @@ def test_core_scores_match_metrics_within_the_stated_bound(name, mag):
     mets = ["total", "heading", "inclination", "total_max", "heading_mean", "inclination_p95"]
     res = ev.evaluate(name, recs, grid, metrics=mets, mag=mag, workers=2)
     cls = filters.FILTERS[name]
-    (k, vals), = grid.items()
+    ((k, vals),) = grid.items()
     for setting, v in enumerate(vals):
         for rec in recs:
             f = cls(**{k: v})
@@ -158,7 +162,7 @@ def test_core_scores_match_metrics_within_the_stated_bound(name, mag):
                         if row["trial"] == rec.name and row["setting"] == setting and row["metric"] == m
                     ]
                     assert abs(got[0] - w) <= TOL_REL * abs(w) + TOL_ABS, (m, got[0], w)
-            run = [x for x in res.runs if x["trial"] == rec.name and x["setting"] == setting][0]
+            run = next(x for x in res.runs if x["trial"] == rec.name and x["setting"] == setting)
             if mag:
                 assert run["heading_offset"] is None
             else:
@@ -167,7 +171,9 @@ def test_core_scores_match_metrics_within_the_stated_bound(name, mag):
 
 def test_grid_errors_are_reported_per_run():
     recs = recordings(2)
-    bad = dataclasses.replace(recs[1], gyr=np.where(np.arange(len(recs[1]))[:, None] == 5, np.inf, recs[1].gyr))
+    bad = dataclasses.replace(
+        recs[1], gyr=np.where(np.arange(len(recs[1]))[:, None] == 5, np.inf, recs[1].gyr)
+    )
     res = ev.evaluate("madgwick", [recs[0], bad], {"beta": [0.1, 0.2]}, workers=1, on_error="nan")
     errs = {(r["trial"], r["setting"]): r["error"] for r in res.runs}
     assert errs[(recs[0].name, 0)] is None and errs[(recs[0].name, 1)] is None

@@ -12,10 +12,11 @@ grid in one core call (``score_grid``: every setting on every trial, parallel on
 pool sized to ``workers``, settings in SIMD lanes where the filter has a lane kernel, and the BROAD
 metrics computed in the core as the output is produced — no orientation or error arrays come
 back to Python; see ``docs/lanes.md``); the offline estimator goes through
-``imuflow.filters.run_many`` (one call per setting, parallel across trials); other filters that declare ``releases_gil = True`` run
-on threads; Python callables and peers that hold the GIL run in forked worker processes that
-inherit the decoded recordings (no pickling of arrays); ``workers=1`` runs everything in the
-calling thread. Each unit catches its own failure, so one diverging run never loses the others.
+``imuflow.filters.run_many`` (one call per setting, parallel across trials); other filters that
+declare ``releases_gil = True`` run on threads; Python callables and peers that hold the GIL run
+in forked worker processes that inherit the decoded recordings (no pickling of arrays);
+``workers=1`` runs everything in the calling thread. Each unit catches its own failure, so one
+diverging run never loses the others.
 """
 
 from __future__ import annotations
@@ -215,8 +216,10 @@ def _grid_spec(job: _Job, cis: list[int]) -> list[dict[str, Any]] | None:
     (``score_grid``: settings in SIMD lanes where the filter has a lane kernel, no orientation or
     error arrays back in Python). ``None`` when the spec is not an imuflow causal filter (the
     caller then runs ``run_many`` per setting)."""
-    from imuflow.filters import _Filter
-
+    try:  # looked up per evaluation, as run_many (imuflow.filters may be replaced, in tests)
+        from imuflow.filters import _Filter
+    except ImportError:
+        return None
     try:
         ests = [job.candidates[ci].spec.factory(**job.candidates[ci].params) for ci in cis]
     except Exception:
@@ -229,7 +232,9 @@ def _grid_spec(job: _Job, cis: list[int]) -> list[dict[str, Any]] | None:
     recs = job.recordings
     mags = [_uses_mag(ests[0], c0.mag, r) for r in recs]
     remove = [(not m) if job.heading_offset is None else bool(job.heading_offset) for m in mags]
-    runs = [(r.gyr, r.acc, r.mag if m else None, r.rate, r.timestamps) for r, m in zip(recs, mags, strict=True)]
+    runs = [
+        (r.gyr, r.acc, r.mag if m else None, r.rate, r.timestamps) for r, m in zip(recs, mags, strict=True)
+    ]
     refs = [(np.ascontiguousarray(r.quat, dtype=np.float64), np.ascontiguousarray(r.mask)) for r in recs]
     t0 = time.perf_counter()
     vals, offs, _, errs, _ = ests[0]._core.score_grid(
@@ -427,14 +432,14 @@ def evaluate(
         set_num_threads(nw)
         try:
             # Each spec's whole grid in one core call where it is an imuflow causal filter.
-            rest = []
-            for spec in dict.fromkeys(id(cands[ci].spec) for ci in cis):
-                mine = [ci for ci in cis if id(cands[ci].spec) == spec]
-                part = _grid_spec(job, mine)
-                if part is None:
+            rest: list[int] = []
+            for sid in dict.fromkeys(id(cands[ci].spec) for ci in cis):
+                mine = [ci for ci in cis if id(cands[ci].spec) == sid]
+                scored = _grid_spec(job, mine)
+                if scored is None:
                     rest += mine
                 else:
-                    add(part)
+                    add(scored)
             with ThreadPoolExecutor(max(1, min(2, len(rest)))) as ex:
                 for part in ex.map(lambda ci: _run_many_candidate(job, ci, rm), rest):
                     add(part)
