@@ -892,6 +892,8 @@ pub struct ComplementaryParams {
     rest_min_t: V,
     bias_clip: V,
     gate: V,
+    /// Lanes with an acceleration gate.
+    gate_on: M,
     gravity: V,
     mag_rejection: M,
     tol_lo2: V,
@@ -949,8 +951,10 @@ fn ge(x: V, y: V) -> M {
     lanes::mask(|l| x.0[l] >= y.0[l])
 }
 
+/// `f64::max` for the non-NaN values it is used on, as a select (equal values are the same
+/// number here: no signed zeros reach it).
 fn max_v(x: V, y: V) -> V {
-    lanes::pack_f64(|l| x.0[l].max(y.0[l]))
+    lanes::select(lanes::gt(x, y), x, y)
 }
 
 /// `FieldTolerance::close` lane-wise.
@@ -1046,6 +1050,7 @@ impl LaneKernel for Complementary {
             rest_min_t: v(&|c| c.settings.rest_min_t),
             bias_clip: v(&|c| c.settings.bias_clip),
             gate: v(&|c| c.settings.acc_gate.unwrap_or(f64::INFINITY)),
+            gate_on: b(&|c| c.settings.acc_gate.is_some_and(f64::is_finite)),
             gravity: v(&|c| c.settings.gravity),
             mag_rejection: b(&|c| c.settings.mag_rejection),
             tol_lo2: lanes::pack_f64(|l| tol[l][0]),
@@ -1147,7 +1152,7 @@ impl LaneKernel for Complementary {
         let al = sel3(seeded, &p.rest_acc_lp, a);
         let gl = lp3(&gl, g, c.g_rest);
         let al = lp3(&al, a, c.g_rest);
-        let amax = lanes::pack_f64(|l| gl.x.0[l].abs().max(gl.y.0[l].abs()).max(gl.z.0[l].abs()));
+        let amax = max_v(max_v(lanes::abs(gl.x), lanes::abs(gl.y)), lanes::abs(gl.z));
         let still = lanes::and(
             lanes::and(
                 le((g - gl).norm_squared(), c.rest_th_gyr * c.rest_th_gyr),
@@ -1165,7 +1170,8 @@ impl LaneKernel for Complementary {
         let upd = lanes::and(rest, c.bias_estimation);
         let nb = lp3(&p.bias, &p.rest_gyr_lp, c.g_bias_rest);
         let clip = c.bias_clip;
-        let cl = |x: V| lanes::pack_f64(|l| x.0[l].clamp(-clip.0[l], clip.0[l]));
+        // f64::clamp as selects (x < −clip: −clip; x > clip: clip).
+        let cl = |x: V| lanes::select(lanes::lt(x, -clip), -clip, lanes::select(lanes::gt(x, clip), clip, x));
         let nb = Vector3::new(cl(nb.x), cl(nb.y), cl(nb.z));
         p.bias = sel3(upd, &nb, &p.bias);
         for (l, f) in flags.iter_mut().enumerate() {
@@ -1182,8 +1188,7 @@ impl LaneKernel for Complementary {
         p.steps = lanes::select(renorm, z, steps);
         // 4.–5. The specific force in I and its low-pass filter.
         let n2 = a.norm_squared();
-        let gated =
-            lanes::mask(|l| c.gate.0[l].is_finite() && (n2.0[l].sqrt() - c.gravity.0[l]).abs() > c.gate.0[l]);
+        let gated = lanes::and(c.gate_on, lanes::gt(lanes::abs(lanes::sqrt(n2) - c.gravity), c.gate));
         let use_acc = lanes::and(lanes::gt(n2, z), not(gated));
         let ai = lanes::rotate_vec(&p.q_gyr, a);
         let ka = c.g_acc;

@@ -283,38 +283,54 @@ fn group_loop<F: LaneKernel>(
     let mut qb = vec![[[0.0; 4]; BLK]; LANES];
     let mut bb = vec![[[0.0; 3]; BLK]; LANES];
     let mut fb = vec![[0u8; BLK]; LANES];
-    let zero = || Vector3::new(splat(0.0), splat(0.0), splat(0.0));
+    // Per block: the inputs gathered lane-wise first (so the vector loads of the update never
+    // wait on the scalar stores of the gather), the updates, then the outputs transposed.
+    let mut inp = vec![[splat(0.0); 10]; BLK];
+    let mut act = [0u32; BLK];
+    let mut qo = vec![[splat(0.0); 4]; BLK];
+    let mut bo = vec![[splat(0.0); 3]; BLK];
+    let mut fo = [[0u8; LANES]; BLK];
     let mut base = 0;
     while base < n_max {
         let end = (base + BLK).min(n_max);
-        for i in base..end {
-            let (mut g, mut a, mut m, mut dt) = (zero(), zero(), zero(), splat(0.0));
-            let mut active = 0u32;
-            for l in 0..LANES {
-                let j = job(l);
-                let len = j.len();
-                let r = i.min(len - 1);
+        act.fill(0);
+        for l in 0..LANES {
+            let j = job(l);
+            let len = j.len();
+            for i in base..end {
+                let (k, r) = (i - base, i.min(len - 1));
                 if i < len && l < nl {
-                    active |= 1 << l;
+                    act[k] |= 1 << l;
                 }
                 let (gr, ar) = (&j.gyr[r], &j.acc[r]);
-                (g.x.0[l], g.y.0[l], g.z.0[l]) = (gr[0], gr[1], gr[2]);
-                (a.x.0[l], a.y.0[l], a.z.0[l]) = (ar[0], ar[1], ar[2]);
+                let x = &mut inp[k];
+                (x[0].0[l], x[1].0[l], x[2].0[l]) = (gr[0], gr[1], gr[2]);
+                (x[3].0[l], x[4].0[l], x[5].0[l]) = (ar[0], ar[1], ar[2]);
                 inf[l] |= big(gr) | big(ar);
                 if let Some(mm) = j.mag {
                     let mr = &mm[r];
-                    (m.x.0[l], m.y.0[l], m.z.0[l]) = (mr[0], mr[1], mr[2]);
+                    (x[6].0[l], x[7].0[l], x[8].0[l]) = (mr[0], mr[1], mr[2]);
                     inf[l] |= big(mr);
                 }
-                dt.0[l] = j.dt.at(r);
+                x[9].0[l] = j.dt.at(r);
             }
+        }
+        for k in 0..end - base {
+            let x = &inp[k];
+            let (g, a, m, dt) = (
+                Vector3::new(x[0], x[1], x[2]),
+                Vector3::new(x[3], x[4], x[5]),
+                Vector3::new(x[6], x[7], x[8]),
+                x[9],
+            );
+            let active = act[k];
             let before = pack.clone();
             let (ok, fl) = F::step(&mut pack, &params, &g, &a, with_mag.then_some(&m), dt);
             let mut flags = fl;
             let okb = ok.0.iter().enumerate().fold(0u32, |b, (l, &o)| b | (u32::from(o) << l));
             let redo = active & !okb;
             #[cfg(test)]
-            tests::count(active.count_ones() as usize, (redo & active).count_ones() as usize);
+            tests::count(active.count_ones() as usize, redo.count_ones() as usize);
             if redo != 0 {
                 for l in 0..nl {
                     if redo & (1 << l) != 0 {
@@ -329,16 +345,19 @@ fn group_loop<F: LaneKernel>(
             }
             let q = frame_out(frame, <F as LaneKernel>::quat(&pack));
             let b = <F as LaneKernel>::bias(&pack);
-            let k = i - base;
-            for l in 0..nl {
-                qb[l][k] = [q.w.0[l], q.i.0[l], q.j.0[l], q.k.0[l]];
-                bb[l][k] = [b.x.0[l], b.y.0[l], b.z.0[l]];
-                fb[l][k] = flags[l];
-            }
+            qo[k] = [q.w, q.i, q.j, q.k];
+            bo[k] = [b.x, b.y, b.z];
+            fo[k] = flags;
         }
         for l in 0..nl {
             let hi = end.min(jobs[l].len());
             if base < hi {
+                for k in 0..hi - base {
+                    let (q, b) = (&qo[k], &bo[k]);
+                    qb[l][k] = [q[0].0[l], q[1].0[l], q[2].0[l], q[3].0[l]];
+                    bb[l][k] = [b[0].0[l], b[1].0[l], b[2].0[l]];
+                    fb[l][k] = fo[k][l];
+                }
                 sink(l, base, &qb[l][..hi - base], &bb[l][..hi - base], &fb[l][..hi - base]);
             }
         }
@@ -536,7 +555,7 @@ pub fn run_stacked<F: Filter>(
     flags: &mut [u8],
 ) -> (Vec<Result<()>>, Engine) {
     let r = windows.len();
-    let n = if r == 0 { 0 } else { quat.len() / r };
+    let n = quat.len().checked_div(r).unwrap_or(0);
     let engine = if available::<F>() && n > 0 { Engine::Lanes } else { Engine::Single };
     let step = if engine == Engine::Lanes { LANES } else { 1 };
     let fail = |q: &mut [Quat], b: &mut [Vec3], f: &mut [u8]| {
@@ -544,7 +563,8 @@ pub fn run_stacked<F: Filter>(
         b.fill([f64::NAN; 3]);
         f.fill(0);
     };
-    let work = |(k, ((q, b), f)): (usize, ((&mut [Quat], &mut [Vec3]), &mut [u8]))| -> Vec<Result<()>> {
+    type Part<'p> = (usize, ((&'p mut [Quat], &'p mut [Vec3]), &'p mut [u8]));
+    let work = |(k, ((q, b), f)): Part<'_>| -> Vec<Result<()>> {
         let js = &windows[k * step..(k * step + step).min(r)];
         if engine == Engine::Lanes && js.iter().all(laneable) {
             let mut fs = vec![template.clone(); js.len()];
@@ -609,7 +629,7 @@ pub fn stacked_jobs<'a>(
     spacing: Spacing<'a>,
     dts: &'a mut Vec<super::Timed>,
 ) -> Result<Vec<Job<'a>>> {
-    let n = if windows == 0 { 0 } else { gyr.len() / windows };
+    let n = gyr.len().checked_div(windows).unwrap_or(0);
     dts.clear();
     for k in 0..windows {
         let sp = match spacing {
