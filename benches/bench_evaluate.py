@@ -99,6 +99,7 @@ def main() -> int:
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     p.add_argument("--peers", action="store_true", help="also time one pass of each installed peer")
     p.add_argument("--no-naive", action="store_true")
+    p.add_argument("--no-vqf", action="store_true", help="skip the VQF grid (slow on a loaded machine)")
     a = p.parse_args()
     folder = broad_folder(a.broad)
     if folder is None:
@@ -133,9 +134,11 @@ def main() -> int:
     try:
         import vqf  # noqa: F401
 
+        if a.no_vqf:
+            raise ImportError
         cases.append(("vqf VQF", "tauAcc", np.geomspace(0.5, 20.0, a.points), ev.VQFAdapter))
     except ImportError:
-        print("vqf not installed: skipping the VQF grid")
+        print("vqf not installed or --no-vqf: skipping the VQF grid")
     cf = FILTERS["complementary"]
     cases.append((f"imuflow {cf.__name__}", "tau_acc", np.geomspace(0.1, 20.0, a.points), cf))
 

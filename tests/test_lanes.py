@@ -61,7 +61,8 @@ def test_run_many_lanes_equal_single_runs_bit_for_bit(f, six_d):
     recs = recordings(11)  # more than one group of 8, of different lengths
     if six_d:
         recs = [dataclasses.replace(r, mag=None) for r in recs]
-    assert f.engine == ("lanes" if imuflow.simd_level()[0] != "scalar" else "single")
+    lanes = isinstance(f, (filters.Madgwick, filters.Mahony)) and imuflow.simd_level()[0] != "scalar"
+    assert f.engine == ("lanes" if lanes else "single")
     many = filters.run_many(f, recs)
     for r, m in zip(recs, many, strict=True):
         assert same(m, f.copy().run(r))
@@ -88,8 +89,10 @@ def test_scalar_level_runs_single_with_the_same_bits():
 
 
 def test_filters_without_a_lane_kernel_say_so():
-    assert filters.ComplementaryFilter().engine == "lanes"
-    assert filters.KalmanFilter().engine == "single"  # no kernel yet: single-stream, and says so
+    # The ComplementaryFilter's kernel is bit-identical (the core's tests) but not yet faster
+    # than one stream, so it is not used by default; the Kalman filter has none yet.
+    assert filters.ComplementaryFilter().engine == "single"
+    assert filters.KalmanFilter().engine == "single"
     assert filters.GyroIntegrator().engine == "single"
 
 

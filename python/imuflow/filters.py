@@ -429,7 +429,7 @@ class _Filter:
     def engine(self) -> str:
         """The engine :func:`run_many`, :meth:`run_stacked` and :func:`imuflow.evaluate.evaluate`
         use for this filter now: ``"lanes"`` (several runs in the SIMD lanes of one pass,
-        bit-identical to one :meth:`run` each; ComplementaryFilter, Madgwick and Mahony today)
+        bit-identical to one :meth:`run` each; Madgwick and Mahony today)
         or ``"single"`` (one stream at a time: the filter has no lane kernel yet, or
         ``imuflow.set_simd("scalar")``)."""
         return str(self._core.lanes_engine())
@@ -968,10 +968,10 @@ def run_many(
     The loops run on imuflow's Rust thread pool with the GIL released (one thread per core unless
     set otherwise with :func:`imuflow.set_num_threads`), for the causal filters and the
     :class:`OfflineEstimator` alike. Filters with a lane kernel (``filter.engine == "lanes"``:
-    ComplementaryFilter, Madgwick, Mahony) run up to eight recordings in the SIMD lanes of one
-    pass, each output bit-identical to its own :meth:`~ComplementaryFilter.run`; the others one
-    stream at a time. Results come back in the order given; a recording that cannot be processed
-    gives its exception object in its place, without losing the others.
+    Madgwick, Mahony) run up to eight recordings in the SIMD lanes of one pass, each output
+    bit-identical to its own :meth:`~ComplementaryFilter.run`; the others one stream at a time.
+    Results come back in the order given; a recording that cannot be processed gives its
+    exception object in its place, without losing the others.
 
     Examples
     --------

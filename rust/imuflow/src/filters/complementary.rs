@@ -775,6 +775,9 @@ impl Filter for Complementary {
     }
 
     const LANE_KERNEL: bool = true;
+    // Bit-identical (tested), but slower than the single stream so far (benches/bench_lanes.py:
+    // the lane code is not yet vectorised wide enough to pay for evaluating every branch).
+    const LANE_DEFAULT: bool = false;
 
     fn lanes(
         filters: &mut [Self],
@@ -1180,7 +1183,7 @@ impl LaneKernel for Complementary {
         let w = (g - p.bias) * dt;
         // 2.–3. The step quaternion (series) and the gyroscope integration.
         ok = lanes::and(ok, lanes::lt(w.norm_squared(), splat(EXP_SMALL)));
-        let q = p.q_gyr * lanes::exp_small(&w);
+        let q = lanes::qmul(&p.q_gyr, &lanes::exp_small(&w));
         let steps = p.steps + splat(1.0);
         let renorm = ge(steps, splat(32.0));
         p.q_gyr =
@@ -1203,7 +1206,7 @@ impl LaneKernel for Complementary {
             }
         }
         // 6. The tilt, and the field in the frame of q6.
-        let q6 = tilt_v(&p.acc_lp) * p.q_gyr;
+        let q6 = lanes::qmul(&tilt_v(&p.acc_lp), &p.q_gyr);
         match mag {
             Some(m) => {
                 ok = lanes::and(ok, lanes::finite3(m));

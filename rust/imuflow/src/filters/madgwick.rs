@@ -162,7 +162,7 @@ fn pure_v(v: &Vector3<V>) -> Quaternion<V> {
 #[inline(always)]
 fn residual_gradient_v(q: &Quaternion<V>, d: &Vector3<V>, s: &Vector3<V>) -> Quaternion<V> {
     let e = lanes::rotate_vec(&q.conjugate(), d) - s;
-    pure_v(d) * q * pure_v(&e) * splat(-2.0) - q * (splat(2.0) * d.dot(&e))
+    lanes::qmul(&lanes::qmul(&pure_v(d), q), &pure_v(&e)) * splat(-2.0) - q * (splat(2.0) * d.dot(&e))
 }
 
 impl LaneKernel for Madgwick {
@@ -198,7 +198,7 @@ impl LaneKernel for Madgwick {
         dt: V,
     ) -> (M, [u8; lanes::LANES]) {
         let mut ok = lanes::and(p.initialised, lanes::finite3(gyr));
-        let q = p.q + p.q * pure_v(gyr) * (splat(0.5) * dt);
+        let q = p.q + lanes::qmul(&p.q, &pure_v(gyr)) * (splat(0.5) * dt);
         let q = q * lanes::unit_factor(&q);
         let mut qdot = Quaternion::new(splat(0.0), splat(0.0), splat(0.0), splat(0.0));
         let an = acc.norm();

@@ -236,7 +236,7 @@ impl LaneKernel for Mahony {
         let mut ok = lanes::and(p.initialised, lanes::finite3(gyr));
         let an = acc.norm();
         let (step, small) = lanes::exp_tiny(&((gyr + p.integral) * dt));
-        let pred = (p.q * step) * lanes::unit_factor(&p.q);
+        let pred = lanes::qmul(&p.q, &step) * lanes::unit_factor(&p.q);
         ok = lanes::and(ok, lanes::and(small, lanes::and(lanes::gt(an, splat(0.0)), lanes::finite3(acc))));
         let r = matrix_v(&pred);
         let (east, north, up) =
@@ -258,7 +258,7 @@ impl LaneKernel for Mahony {
         };
         p.integral += e * (ki * dt);
         let (corr, small) = lanes::exp_tiny(&(e * (kp * dt)));
-        p.q = pred * corr;
+        p.q = lanes::qmul(&pred, &corr);
         (lanes::and(ok, small), [flags; lanes::LANES])
     }
 

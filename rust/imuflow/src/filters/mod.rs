@@ -124,6 +124,9 @@ pub trait Filter: Clone + Send + Sync {
     /// Whether [`Filter::lanes`] runs lanes (a [`lanes::LaneKernel`]); `false`: callers run
     /// every stream single-stream.
     const LANE_KERNEL: bool = false;
+    /// Whether callers (`run_many`, `run_stacked`, `score_grid`) use the lane kernel by default:
+    /// `false` for a kernel that is bit-identical but measured slower than the single stream.
+    const LANE_DEFAULT: bool = true;
     /// Runs `filters` (1 to [`lanes::LANES`], one per lane) over `jobs` (one each, non-empty,
     /// without `q0`, all 9D or all 6D) in SIMD lanes, handing the output to `sink` block by
     /// block; returns per lane whether an input was infinite, or `None` when this filter has no

@@ -250,6 +250,18 @@ pub fn exp_small(v: &Vector3<V>) -> Quaternion<V> {
     Quaternion::from_parts(c, v * s)
 }
 
+/// The Hamilton product `a ⊗ b` lane-wise: nalgebra's formula, term by term in its order,
+/// written here so that it is inlined into the lane loop (nalgebra's was called out of line).
+#[inline(always)]
+pub fn qmul(a: &Quaternion<V>, b: &Quaternion<V>) -> Quaternion<V> {
+    Quaternion::new(
+        a.w * b.w - a.i * b.i - a.j * b.j - a.k * b.k,
+        a.w * b.i + a.i * b.w + a.j * b.k - a.k * b.j,
+        a.w * b.j - a.i * b.k + a.j * b.w + a.k * b.i,
+        a.w * b.k + a.i * b.j - a.j * b.i + a.k * b.w,
+    )
+}
+
 /// `frame.out(q)` lane-wise.
 #[inline(always)]
 fn frame_out(frame: Frame, q: Quaternion<V>) -> Quaternion<V> {
@@ -257,7 +269,7 @@ fn frame_out(frame: Frame, q: Quaternion<V>) -> Quaternion<V> {
         Frame::Enu => q,
         _ => {
             let c = frame.from_enu();
-            Quaternion::new(splat(c.w), splat(c.i), splat(c.j), splat(c.k)) * q
+            qmul(&Quaternion::new(splat(c.w), splat(c.i), splat(c.j), splat(c.k)), &q)
         }
     }
 }
@@ -427,9 +439,10 @@ pub fn run_group<F: LaneKernel>(
     group_loop(filters, jobs, frame, sink)
 }
 
-/// Whether lanes may run for filter type `F` now: it has a kernel and the level is not `scalar`.
+/// Whether lanes run for filter type `F` now: it has a kernel used by default
+/// ([`Filter::LANE_DEFAULT`]) and the level is not `scalar`.
 pub fn available<F: Filter>() -> bool {
-    F::LANE_KERNEL && crate::simd::level() > crate::simd::Level::Scalar
+    F::LANE_KERNEL && F::LANE_DEFAULT && crate::simd::level() > crate::simd::Level::Scalar
 }
 
 /// Whether a job can go into a lane group: non-empty and without `q0`.
@@ -813,7 +826,7 @@ mod tests {
             assert!(all > 0 && redone * 5 < all, "{redone} of {all} lane-samples redone");
             // recordings of different lengths in lanes
             let (many, engine) = run_many(&settings[0], &jobs, frame);
-            assert_eq!(engine, Engine::Lanes);
+            assert_eq!(engine, if F::LANE_DEFAULT { Engine::Lanes } else { Engine::Single });
             for (j, o) in jobs.iter().zip(many) {
                 assert_eq!(bits(&o.unwrap()), bits(&run(&mut settings[0].clone(), j, frame).unwrap()));
             }
