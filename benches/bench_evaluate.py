@@ -8,6 +8,8 @@ Rows:
 * a naive loop (read each trial from disk for every setting, run, score with NumPy) against
   ``imuflow.evaluate`` with 1 and 2 workers, for vqf's ``VQF`` over ``tauAcc`` and, when this
   build has them, imuflow's ``ComplementaryFilter`` over ``tau_acc``;
+* for imuflow's filter, what ``evaluate`` did before issue 16 (``run_many`` per setting, NumPy
+  scoring), in the same run, for the ratio;
 * with ``--peers``, one pass of each installed peer with default parameters.
 """
 
@@ -59,6 +61,31 @@ def naive(folder: Path, names: list[str], make, param: str, grid: list[float]) -
     return time.perf_counter() - t0
 
 
+def before_lanes(recs, make, param: str, grid, workers: int) -> float:
+    """What ``evaluate`` did before scoring moved into the core (issue 16): one ``run_many`` call
+    per setting (parallel across trials), the orientations back in Python, scored with NumPy
+    (:func:`imuflow.metrics.scored_errors`), two settings in flight."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import imuflow
+
+    masks = [r.mask for r in recs]
+    refs = [np.ascontiguousarray(r.quat[m]) for r, m in zip(recs, masks, strict=True)]
+
+    def one(v):
+        for res, m, ref in zip(imuflow.run_many(make(**{param: v}), recs), masks, refs, strict=True):
+            s = me.scored_errors(res.quat[m], ref)
+            [me.statistic(getattr(s, e)) for e in ("total", "heading", "inclination")]
+
+    before = imuflow.num_threads()
+    imuflow.set_num_threads(workers)
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(2) as ex:
+        list(ex.map(one, grid))
+    imuflow.set_num_threads(before)
+    return time.perf_counter() - t0
+
+
 def timed(fn):
     c0, t0 = cpu_now(), time.perf_counter()
     out = fn()
@@ -72,6 +99,7 @@ def main() -> int:
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     p.add_argument("--peers", action="store_true", help="also time one pass of each installed peer")
     p.add_argument("--no-naive", action="store_true")
+    p.add_argument("--no-vqf", action="store_true", help="skip the VQF grid (slow on a loaded machine)")
     a = p.parse_args()
     folder = broad_folder(a.broad)
     if folder is None:
@@ -106,9 +134,11 @@ def main() -> int:
     try:
         import vqf  # noqa: F401
 
+        if a.no_vqf:
+            raise ImportError
         cases.append(("vqf VQF", "tauAcc", np.geomspace(0.5, 20.0, a.points), ev.VQFAdapter))
     except ImportError:
-        print("vqf not installed: skipping the VQF grid")
+        print("vqf not installed or --no-vqf: skipping the VQF grid")
     cf = FILTERS["complementary"]
     cases.append((f"imuflow {cf.__name__}", "tau_acc", np.geomspace(0.1, 20.0, a.points), cf))
 
@@ -134,6 +164,13 @@ def main() -> int:
                 f"{1e3 * wall / runs:8.1f} {ratio}"
             )
             b = res.best()[next(iter(res.best()))]
+            if make is cf:
+                c0 = cpu_now()
+                t_old = before_lanes(recs, make, param, list(grid), w)
+                print(
+                    f"{label:30} {f'before (run_many+NumPy) w={w}':22} {runs:5d} {t_old:8.1f} "
+                    f"{cpu_now() - c0:8.1f} {1e3 * t_old / runs:8.1f}   {t_old / wall:5.1f}x slower"
+                )
         est = sum(r["seconds"] for r in res.runs)
         print(
             f"{'':30} estimation {est:.1f} s of runs; "
