@@ -542,13 +542,17 @@ def ref_kalman(
     mag,
     dt,
     q0,
-    gyr_noise=0.005,
+    gyr_noise=0.002,
+    gyr_rate_noise=0.01,
     bias_noise=2e-5,
-    acc_noise=0.04,
-    mag_noise=0.1,
+    acc_noise=0.01,
+    acc_lin_factor=0.3,
+    acc_inflation_max=100.0,
+    tau_acc=1.5,
+    mag_noise=0.05,
+    tau_mag=5.0,
     bias_init=0.01,
     gravity=9.81,
-    acc_inflation=1e5,
     bias_clip=2 * DEG,
     mag_norm_th=0.1,
     mag_dip_th=10 * DEG,
@@ -557,27 +561,31 @@ def ref_kalman(
     rest_gyr_noise=0.001,
     acc_gate=np.inf,
 ):
-    """The model documented in kalman.rs. Nominal ``q`` (sensor → ENU), ``b``; error state
-    ``x = [δθ, δb]`` with ``q_true = exp(δθ) ⊗ q`` (δθ in ENU, Solà 2017 §7's global error) and
-    ``b_true = b + δb``.
+    """The model documented in kalman.rs (Markley 2003; Solà 2017 §7; Sabatini 2006/2011;
+    Laidig & Seel 2023). Nominal ``q`` (sensor → ENU), ``b``; error state ``x = [δθ, δb]`` with
+    ``q_true = exp(δθ) ⊗ q`` (δθ in ENU) and ``b_true = b + δb``.
 
     * prediction: ``q ← q ⊗ exp((ω − b) dt)``, ``Φ = [[I, −R dt], [0, I]]`` (R of the new q),
-      ``P ← Φ P Φᵀ + diag(σ_g² dt I, σ_b² dt I)``;
+      ``P ← Φ P Φᵀ + diag((σ_g² + (k_ω |ω − b|)²) dt I, σ_b² dt I)``;
     * updates, in this order, each linearised about the prediction with its residual corrected
       to first order by the corrections ``dx`` before it, gains ``K = Π P Hᵀ S⁻¹`` (``Π`` a
       projection), covariance in Joseph form; ``dx`` applied once, ``q ← exp(δθ) ⊗ q``,
-      ``b ← clip(b + δb)``:
-      - at rest, zero rate: ``z = ω − b``, ``H = [0, I]``, ``R = σ_r²/dt I``;
-      - accelerometer (unless ``| |a| − g |`` exceeds ``acc_gate``): ``R â + dθ × R â ≈
-        ẑ + ẑ × δθ``, ``z = (a_y, −a_x)``, ``H = [I₂, 0]``, ``R = σ_a²/dt (1 + c ((|a| −
-        g)/g)²) I₂``, ``Π = I − diag(ẑẑᵀ, v vᵀ)``, ``v = Rᵀẑ`` (neither the heading nor the
-        bias about the vertical);
+      ``b ← clip(b + δb)``, and the filtered specific force turned with it, ``a ← a + δθ × a``:
+      - at rest, zero rate: ``z = ω − b``, ``H = [0, I]``, ``R = σ_r²/dt I``; gravity
+        ``g ← g + k_rest (|a| − g)``;
+      - accelerometer (unless ``| |a| − g |`` exceeds ``acc_gate``): ``R a`` low-pass filtered
+        by two stages of ``tau_acc/2``; the level ``ℓ`` of ``|R a − a_lp|²/g²`` by one; the
+        direction ``â + dθ × â ≈ ẑ + ẑ × δθ`` of ``a_lp``, ``z = (a_y, −a_x)``,
+        ``H = [I₂, 0]``, ``R = min(σ_a² + c² ℓ, σ_a² m) · max(τ, dt)/dt · I₂``,
+        ``Π = I − diag(ẑẑᵀ, v vᵀ)``, ``v = Rᵀẑ`` (neither the heading nor the bias about the
+        vertical);
       - magnetometer heading: the field ``R m + dθ × R m``, rejected unless its (horizontal,
         vertical) parts are within the learned reference's norm and dip thresholds (reference
-        low-pass ``mag_ref_tau``), ``z = atan2(m_x, m_y)``, ``H = [ẑᵀ, 0]``, ``R = σ_m²/dt``,
-        ``Π = I − diag(I − ẑẑᵀ, 0)`` (never the tilt).
+        low-pass ``mag_ref_tau``), ``z = atan2(m_x, m_y)``, ``H = [−m_z m_x/h², −m_z m_y/h², 1,
+        0, 0, 0]`` (the tilt error's tan(dip) share), ``R = σ_m² max(τ_m, dt)/dt``,
+        ``Π = diag(0, 0, 1, 1, 1, 1)`` (never the tilt).
     Start: TRIAD, ``P = diag(0.05² I, σ_b0² I)`` (without the field, variance 1 about the
-    sensor's z axis); ``q0``: ``P = diag(0.01² I, σ_b0² I)``."""
+    sensor's z axis), ``a_lp = R a``; ``q0``: ``P = diag(0.01² I, σ_b0² I)``, ``a_lp = g ẑ``."""
     n, eye3, z3 = len(gyr), np.eye(3), np.zeros((3, 3))
     out, bias = outputs(n)
     q, b = (IDENTITY, np.zeros(3)) if q0 is None else (q0, np.zeros(3))
@@ -586,6 +594,8 @@ def ref_kalman(
         if q0 is None
         else np.diag([0.01**2] * 3 + [bias_init**2] * 3)
     )
+    g, lin = gravity, 0.0
+    lp1 = lp = np.array([0.0, 0.0, gravity])
     start, det, ref = q0 is not None, RestDetector(bias_clip=bias_clip), None
     for k in range(n):
         h = dt[k]
@@ -599,32 +609,40 @@ def ref_kalman(
             if not with_mag:
                 zs = qrot(q, EZ)
                 p[:3, :3] = 0.05**2 * eye3 + (1 - 0.05**2) * np.outer(zs, zs)
+            lp1 = lp = qrot(q, acc[k])
             if m is not None:
                 mg = qrot(q, m)
                 ref = np.array([np.hypot(mg[0], mg[1]), mg[2]])
         elif not finite(gyr[k]):
             pass  # hold (nor is the covariance propagated)
         else:
-            q = qunit(qmul(q, qexp((gyr[k] - b) * h)))
+            w = gyr[k] - b
+            q = qunit(qmul(q, qexp(w * h)))
             rot = qmatrix(q)
             phi = np.block([[eye3, -rot * h], [z3, eye3]])
-            p = phi @ p @ phi.T + np.diag([gyr_noise**2 * h] * 3 + [bias_noise**2 * h] * 3)
+            qg = (gyr_noise**2 + gyr_rate_noise**2 * (w @ w)) * h
+            p = phi @ p @ phi.T + np.diag([qg] * 3 + [bias_noise**2 * h] * 3)
             dx, used = np.zeros(6), False
             if finite(acc[k]) and rest and det.update(gyr[k], acc[k], h):
+                g = g + gain(h, 0.5) * (np.linalg.norm(acc[k]) - g)
                 hm = np.hstack([z3, eye3])
                 rm = rest_gyr_noise**2 / h * eye3
                 kg = p @ hm.T @ np.linalg.inv(hm @ p @ hm.T + rm)
                 dx, p, used = kg @ (gyr[k] - b), joseph(p, kg, hm, rm), True
-            if usable(acc[k]) and abs(np.linalg.norm(acc[k]) - gravity) <= acc_gate:
-                an = np.linalg.norm(acc[k])
-                ag = rot @ (acc[k] / an)
-                ag = ag + np.cross(dx[:3], ag)
+            if usable(acc[k]) and abs(np.linalg.norm(acc[k]) - g) <= acc_gate:
+                ag, kl = rot @ acc[k], gain(h, tau_acc / 2)
+                lp1 = lp1 + kl * (ag - lp1)
+                lp = lp + kl * (lp1 - lp)
+                lin = lin + kl * (np.sum((ag - lp) ** 2) / g**2 - lin)
+                a = lp / np.linalg.norm(lp)
+                a = a + np.cross(dx[:3], a)
                 hm = np.hstack([np.eye(2), np.zeros((2, 4))])
-                rm = acc_noise**2 / h * (1 + acc_inflation * (an / gravity - 1) ** 2) * np.eye(2)
+                var = min(acc_noise**2 + acc_lin_factor**2 * lin, acc_noise**2 * acc_inflation_max)
+                rm = var * max(tau_acc, h) / h * np.eye(2)
                 v = rot.T @ EZ
                 proj = np.eye(6) - np.block([[np.outer(EZ, EZ), z3], [z3, np.outer(v, v)]])
                 kg = proj @ p @ hm.T @ np.linalg.inv(hm @ p @ hm.T + rm)
-                dx, p, used = dx + kg @ [ag[1], -ag[0]], joseph(p, kg, hm, rm), True
+                dx, p, used = dx + kg @ [a[1], -a[0]], joseph(p, kg, hm, rm), True
             if m is not None:
                 mg = rot @ m
                 mg = mg + np.cross(dx[:3], mg)
@@ -632,9 +650,10 @@ def ref_kalman(
                 ref = cur if ref is None else ref
                 if field_close(cur, ref, mag_norm_th, mag_dip_th):
                     ref = ref + gain(h, mag_ref_tau) * (cur - ref)
-                    if cur[0] ** 2 >= 1e-12 * (mg @ mg):
-                        hm = np.r_[EZ, np.zeros(3)][None, :]
-                        rm = np.array([[mag_noise**2 / h]])
+                    h2 = mg[0] ** 2 + mg[1] ** 2
+                    if h2 >= 1e-12 * (mg @ mg):
+                        hm = np.array([[-mg[2] * mg[0] / h2, -mg[2] * mg[1] / h2, 1.0, 0, 0, 0]])
+                        rm = np.array([[mag_noise**2 * max(tau_mag, h) / h]])
                         proj = np.diag([0.0, 0, 1, 1, 1, 1])
                         kg = proj @ p @ hm.T / (hm @ p @ hm.T + rm)
                         dx = dx + kg[:, 0] * np.arctan2(mg[0], mg[1])
@@ -642,6 +661,7 @@ def ref_kalman(
             if used:
                 q = qunit(qmul(qexp(dx[:3]), q))
                 b = np.clip(b + dx[3:], -bias_clip, bias_clip)
+                lp1, lp = lp1 + np.cross(dx[:3], lp1), lp + np.cross(dx[:3], lp)
         out[k], bias[k] = q, b
     return out, bias
 
@@ -727,6 +747,11 @@ def test_kalman_matches_reference(name: str, dims: int) -> None:
         (
             {"gyr_noise": 0.01, "acc_noise": 0.02, "mag_noise": 0.3, "bias_noise": 1e-4, "tau_mag_ref": 2.0},
             {"gyr_noise": 0.01, "acc_noise": 0.02, "mag_noise": 0.3, "bias_noise": 1e-4, "mag_ref_tau": 2.0},
+            "magnet-nearby",
+        ),
+        (
+            {"gyr_rate_noise": 0.05, "tau_acc": 0.0, "acc_lin_factor": 1.0, "acc_inflation_max": 3.0},
+            {"gyr_rate_noise": 0.05, "tau_acc": 0.0, "acc_lin_factor": 1.0, "acc_inflation_max": 3.0},
             "magnet-nearby",
         ),
     ],

@@ -93,6 +93,9 @@ class FilterResult:
         The time since the previous sample exceeded ``GAP_FACTOR`` nominal periods.
     frame : str
         The global frame of ``quat``.
+    sigma : (N, 2) float64 or None
+        The filter's own standard deviations of the tilt (inclination) and heading errors, rad,
+        from its covariance (:class:`KalmanFilter`); ``None`` for filters without one.
     """
 
     quat: F64
@@ -100,6 +103,7 @@ class FilterResult:
     flags: NDArray[np.uint8]
     gap: _B
     frame: str = "ENU"
+    sigma: F64 | None = None
 
     # The flags are decoded only when asked for: with many short recordings, or one long one,
     # four decodes per run cost more than a few percent of the filter itself.
@@ -126,7 +130,10 @@ class FilterResult:
         if not isinstance(other, FilterResult):
             return NotImplemented
         arrays = ("quat", "bias", "flags", "gap")
-        return self.frame == other.frame and all(
+        same_sigma = (self.sigma is None) == (other.sigma is None) and (
+            self.sigma is None or np.array_equal(self.sigma, other.sigma)
+        )
+        return same_sigma and self.frame == other.frame and all(
             np.array_equal(getattr(self, a), getattr(other, a)) for a in arrays
         )
 
@@ -208,8 +215,8 @@ def _number(x: Any, name: str) -> float:
 
 
 def _result(out: tuple[Any, ...], frame: str) -> FilterResult:
-    quat, bias, flags, gap = out
-    return FilterResult(quat=quat, bias=bias, flags=flags, gap=gap, frame=frame)
+    quat, bias, flags, gap, sigma = out
+    return FilterResult(quat=quat, bias=bias, flags=flags, gap=gap, frame=frame, sigma=sigma)
 
 
 class _Filter:
@@ -551,43 +558,57 @@ class EulerComplementaryFilter(_Filter):
 
 
 class KalmanFilter(_Filter):
-    """Multiplicative (error-state) extended Kalman filter with a gyroscope-bias state, 6D/9D.
+    """Multiplicative (error-state) extended Kalman filter with a gyroscope-bias state, 6D/9D,
+    whose covariance is honest: ``FilterResult.sigma`` gives its tilt and heading σ per sample.
 
-    Nominal orientation and bias; error state ``[δθ, δb]`` (sensor-frame attitude error,
-    Markley 2003). The accelerometer's direction corrects the tilt (noise inflated when ``|a|``
-    departs from g, optionally gated) and neither the heading nor the bias about the vertical,
-    which gravity cannot observe; the magnetometer corrects only the heading (its gain is
-    projected on the vertical, so it never changes the tilt), and fields whose norm (±10 %) or
-    dip (±10°) depart from the learned reference are rejected. At rest (detected as in
-    :class:`ComplementaryFilter`) a zero-rate update — the gyroscope reads the bias — estimates
-    the bias about all three axes, the vertical one included. Noise densities make it rate
-    independent; the steady-state tilt time constant is about ``acc_noise/gyr_noise`` s.
+    Nominal orientation and bias; error state ``[δθ, δb]`` (attitude error in the global frame,
+    Markley 2003, Solà 2017). Process noise: white gyroscope noise plus a rate-proportional term
+    for scale-factor and misalignment errors (``gyr_rate_noise·|ω|``), and a bias random walk.
+    The specific force is low-pass filtered in a quasi-inertial frame (as in VQF and
+    :class:`ComplementaryFilter`; mean delay ``tau_acc``), so the accelerometer stays
+    informative in motion; its noise is the direction error of that filtered vector
+    (``acc_noise``, grown with the measured linear-acceleration level at most
+    ``acc_inflation_max``-fold) correlated over ``tau_acc``. It corrects the tilt and neither the
+    heading nor the bias about the vertical. The magnetometer corrects only the heading: its
+    Jacobian includes the ``tan(dip)`` share of the tilt error (so tilt uncertainty weakens it)
+    and its gain is projected on the vertical (it never changes the tilt); fields whose norm
+    or dip depart from the learned reference are rejected. At rest (detected as in
+    :class:`ComplementaryFilter`) a zero-rate update — the gyroscope reads the bias —
+    estimates the bias about all three axes, and the gravity magnitude is learned. The model,
+    with its papers, is documented in ``rust/imuflow/src/filters/kalman.rs`` and
+    ``docs/kalman.md``.
 
     Parameters
     ----------
     gyr_noise : float
-        Gyroscope noise density of the prediction, rad/s/√Hz (default 0.005).
+        Gyroscope white-noise density, rad/s/√Hz (default 0.002).
+    gyr_rate_noise : float
+        Rate-proportional gyroscope error: process-noise density ``gyr_rate_noise·|ω|``, √s
+        (default 0.01).
     acc_noise : float
-        Accelerometer direction noise density, 1/√Hz (default 0.04: tilt τ ≈ 8 s; it grows
-        with ``| |a| − g |`` by ``acc_inflation``, default 1e5 on the variance).
+        Direction error of the low-passed specific force without linear acceleration, rad
+        (default 0.01: about 10 mg of accelerometer bias).
+    tau_acc : float
+        Low-pass mean delay of the specific force in the quasi-inertial frame and correlation
+        time of its error, s (default 1.5).
     mag_noise : float
-        Heading noise density, rad/√Hz (default 0.1: heading τ ≈ 20 s).
+        Heading error of the magnetometer, rad (default 0.05), correlated over ``tau_mag`` s
+        (default 5).
     bias_noise : float
         Bias random walk, rad/s/√s (default 2e-5).
     frame : {"ENU", "NED", "NWU"}
     rest_detection : bool
         Rest detection and the zero-rate update (default on).
     acc_gate : float or None
-        Skip the accelerometer update when ``| |a| − 9.81 |`` exceeds this (m/s²); default
-        ``None`` (off: the inflation already discounts such samples).
+        Skip the accelerometer update when ``| |a| − g |`` exceeds this (m/s², g learned at
+        rest); default ``None`` (off: the low-pass averages linear accelerations out).
     **advanced
+        ``acc_lin_factor`` (default 0.3: the share of the linear-acceleration level left after
+        the low-pass), ``acc_inflation_max`` (default 100), ``tau_mag`` (s),
         ``rest_gyr_noise`` (rad/s/√Hz, default 0.001: the gyroscope's white noise at rest),
         ``rest_th_gyr`` (rad/s), ``rest_th_acc`` (m/s²), ``rest_min_t``, ``tau_rest`` (s),
-        ``bias_init`` (rad/s), ``bias_clip`` (rad/s), ``gravity``, ``acc_inflation``,
+        ``bias_init`` (rad/s), ``bias_clip`` (rad/s), ``gravity`` (m/s², until learned),
         ``mag_norm_th``, ``mag_dip_th`` (rad), ``tau_mag_ref`` (s).
-
-    Accuracy on the 11 BROAD trials (mean total RMSE, ``python benches/broad_accuracy.py
-    --filters kalman``): 9D 2.77°, 6D 2.51°.
 
     Examples
     --------
@@ -598,6 +619,8 @@ class KalmanFilter(_Filter):
     >>> res = KalmanFilter().run(gyr, acc, rate=100.0)
     >>> bool(res.rest[-1]), bool(np.allclose(res.bias[-1], [0.01, -0.01, 0.005], atol=1e-3))
     (True, True)
+    >>> res.sigma.shape, bool(res.sigma[-1, 0] < res.sigma[0, 0])  # tilt σ shrinks at rest
+    ((3000, 2), True)
     """
 
     _core_class = _core.Kalman
@@ -605,9 +628,11 @@ class KalmanFilter(_Filter):
     def __init__(
         self,
         *,
-        gyr_noise: float = 0.005,
-        acc_noise: float = 0.04,
-        mag_noise: float = 0.1,
+        gyr_noise: float = 0.002,
+        gyr_rate_noise: float = 0.01,
+        acc_noise: float = 0.01,
+        tau_acc: float = 1.5,
+        mag_noise: float = 0.05,
         bias_noise: float = 2e-5,
         frame: str = "ENU",
         rest_detection: bool = True,
@@ -617,7 +642,9 @@ class KalmanFilter(_Filter):
         super().__init__(
             frame=frame,
             gyr_noise=gyr_noise,
+            gyr_rate_noise=gyr_rate_noise,
             acc_noise=acc_noise,
+            tau_acc=tau_acc,
             mag_noise=mag_noise,
             bias_noise=bias_noise,
             rest_detection=rest_detection,

@@ -160,9 +160,11 @@ impl<'py> Arrays<'py> {
     }
 }
 
-/// `(quat (N, 4), bias (N, 3), flags (N,) uint8, gap (N,) bool)`.
+/// `(quat (N, 4), bias (N, 3), flags (N,) uint8, gap (N,) bool, sigma (N, 2) or None)`;
+/// `sigma` (the Kalman filter's tilt and heading standard deviations) is `None` when empty.
 fn chunk<'py>(py: Python<'py>, c: Chunk) -> PyResult<Bound<'py, PyTuple>> {
     let Chunk { out, gap } = c;
+    let sigma = if out.sigma.is_empty() { py.None().into_bound(py) } else { to_array(py, out.sigma)?.into_any() };
     PyTuple::new(
         py,
         [
@@ -170,6 +172,7 @@ fn chunk<'py>(py: Python<'py>, c: Chunk) -> PyResult<Bound<'py, PyTuple>> {
             to_array(py, out.bias)?.into_any(),
             PyArray1::from_vec(py, out.flags).into_any(),
             PyArray1::from_vec(py, gap).into_any(),
+            sigma,
         ],
     )
 }

@@ -161,6 +161,9 @@ pub struct Output {
     pub bias: Vec<Vec3>,
     /// Flag bits ([`REST`], [`ACC_REJECTED`], [`MAG_REJECTED`], [`GYR_MISSING`]).
     pub flags: Vec<u8>,
+    /// Standard deviations (rad) of the tilt and heading errors ([`Filter::sigma`]), per
+    /// sample; empty for filters without a covariance.
+    pub sigma: Vec<[f64; 2]>,
 }
 
 fn check_rows(a: &[Vec3], name: &'static str, n: usize, first: &'static str, scan: bool) -> Result<()> {
@@ -206,8 +209,12 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
     let saved = f.clone();
     let mut inf = false;
     let n = job.gyr.len();
-    let mut out =
-        Output { quat: Vec::with_capacity(n), bias: Vec::with_capacity(n), flags: Vec::with_capacity(n) };
+    let mut out = Output {
+        quat: Vec::with_capacity(n),
+        bias: Vec::with_capacity(n),
+        flags: Vec::with_capacity(n),
+        sigma: Vec::with_capacity(if f.sigma().is_some() { n } else { 0 }),
+    };
     let mut start = 0;
     if let Some(q0) = job.q0 {
         let q = quat(&q0);
@@ -219,6 +226,9 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
             let b = f.bias();
             out.bias.push([b.x, b.y, b.z]);
             out.flags.push(0);
+            if let Some(s) = f.sigma() {
+                out.sigma.push(s);
+            }
             start = 1;
         }
     }
@@ -314,6 +324,9 @@ pub(crate) fn push<F: Filter>(f: &F, frame: Frame, out: &mut Output, flags: u8) 
     let b = f.bias();
     out.bias.push([b.x, b.y, b.z]);
     out.flags.push(flags);
+    if let Some(s) = f.sigma() {
+        out.sigma.push(s);
+    }
 }
 
 /// Runs a copy of `template` (in its current state) over each recording, in parallel on the

@@ -1,42 +1,67 @@
-//! A multiplicative (error-state) extended Kalman filter with a gyroscope-bias state
-//! (F. L. Markley, "Attitude error representations for Kalman filtering", J. Guid. Control Dyn.
-//! 26(2), 2003; the kind of filter in the seed's commercial reference sensor), with the attitude
-//! error in the reference frame (the "global" error of J. Solà, "Quaternion kinematics for the
-//! error-state Kalman filter", arXiv:1711.02508, 2017, §7).
+//! A multiplicative (error-state) extended Kalman filter with a gyroscope-bias state whose
+//! covariance is meant to be honest: the true attitude error should lie inside its 3σ.
 //!
-//! Nominal state: orientation `q` (sensor → ENU) and bias `b`; error state `x = [δθ, δb]` with
-//! `q_true = exp(δθ) ⊗ q` (δθ in the ENU frame) and `b_true = b + δb` (sensor frame).
-//! Prediction `q ← q ⊗ exp((ω − b)·dt)`; δθ is constant over the step but for the bias error,
-//! `Φ = [[I, −R dt], [0, I]]` (`R` the rotation matrix of `q`), process noise `σ_g²·dt`
-//! (attitude, isotropic so frame-free) and `σ_b²·dt` (bias). The updates of a step are
-//! sequential, all about the predicted state (each residual corrected to first order by the
-//! corrections before it); their summed correction is applied once, `q ← exp(δθ) ⊗ q`,
-//! `b ← b + δb` (clipped to `bias_clip`).
-//! Updates:
-//! * accelerometer direction: `q ⊗ â ⊗ q* ≈ ẑ + ẑ × δθ` observes the two tilt errors directly,
-//!   `H = [I₂, 0₂ₓ₄]`, noise density `σ_a` (per √Hz, so `R = σ_a²/dt`: rate independent),
-//!   inflated by `(| |a| − g |/g)²`; its gain on the heading error and on the bias about the
-//!   sensor's vertical `v = q* ⊗ ẑ ⊗ q` is removed (gravity cannot observe them);
-//! * magnetometer heading only: the angle `ψ` of the field's horizontal part from north in the
-//!   estimated frame, `H = [ẑᵀ, 0]` (a rotation about the vertical), with the attitude gain
-//!   projected on `ẑ` so that the magnetometer never changes the tilt.
-//!   Fields whose norm or dip departs from the learned reference (±10 %, ±10°) are rejected;
-//! * at rest (gyroscope and accelerometer within thresholds of their 0.5 s low-pass values for
-//!   1.5 s, as in the complementary filter), a zero-rate update: the gyroscope reads the bias,
-//!   `z = ω = b + n`, `H = [0, I]`, `R = σ_r²/dt`. It observes the bias about all three axes,
-//!   the vertical one included, which nothing else does in 6D;
-//! * optionally, acceleration gating: no accelerometer update when `| |a| − g |` exceeds
-//!   `acc_gate`.
+//! References: F. L. Markley, "Attitude error representations for Kalman filtering", J. Guid.
+//! Control Dyn. 26(2), 2003 (the multiplicative error state); J. Solà, "Quaternion kinematics
+//! for the error-state Kalman filter", arXiv:1711.02508, 2017, §7 (the error in the reference
+//! frame, "global" error); A. M. Sabatini, "Quaternion-based extended Kalman filter for
+//! determining orientation by inertial and magnetic sensing", IEEE TBME 53(7), 2006, and
+//! "Kalman-filter-based orientation determination using inertial/magnetic sensors:
+//! observability analysis and performance evaluation", Sensors 11, 2011 (adaptive
+//! accelerometer noise, magnetometer decoupled from tilt); D. Laidig, T. Seel, "VQF: Highly
+//! accurate IMU orientation estimation with bias estimation and magnetic disturbance
+//! rejection", Information Fusion 91, 2023 (the specific force low-pass filtered in a
+//! quasi-inertial frame, rest detection, field reference).
 //!
-//! The covariance updates are the Joseph form of these projected gains, in an equivalent form
-//! that needs only rank-2 (accelerometer) or rank-1 (magnetometer) products and keeps `P`
-//! exactly symmetric (see `Kalman::downdate`). The Jacobians are constant, so `PHᵀ` is read off
-//! `P`. `state()` holds `P` in this error representation.
+//! **States.** Nominal orientation `q` (sensor → ENU) and bias `b`; error state
+//! `x = [δθ, δb]` with `q_true = exp(δθ) ⊗ q` (δθ in ENU, rad) and `b_true = b + δb` (sensor
+//! frame, rad/s); covariance `P` (6×6).
 //!
-//! The steady-state tilt time constant is about `σ_a/σ_g` seconds and the heading one `σ_m/σ_g`.
+//! **Prediction.** `q ← q ⊗ exp((ω − b)·dt)`; δθ is constant over the step but for the bias
+//! error, `Φ = [[I, −R dt], [0, I]]` (`R` the rotation matrix of `q`). Process noise on δθ:
+//! `(σ_g² + (k_ω·|ω − b|)²)·dt·I`, white gyroscope noise (`gyr_noise`) plus a
+//! rate-proportional term (`gyr_rate_noise`) for the scale-factor and misalignment errors,
+//! which grow with the rotation rate; on δb: `σ_b²·dt` (`bias_noise`).
+//!
+//! **Accelerometer.** The specific force is rotated into the reference frame with the
+//! predicted `q` and low-pass filtered there (two first-order stages of `tau_acc/2`, mean delay
+//! `tau_acc`), as VQF does in its almost-inertial frame: each correction of `q` also rotates
+//! the filtered vector, so it stays in a frame that moves only with the gyroscope's errors, and
+//! linear accelerations average out instead of being gated out. Its direction observes the
+//! two tilt errors, `a/|a| ≈ ẑ + ẑ × δθ`, so `z = (a_y, −a_x)`, `H = [I₂, 0₂ₓ₄]`. Noise: the
+//! direction error of the filtered vector, variance `σ_a² + (c·ℓ)²` with `σ_a = acc_noise`
+//! (accelerometer bias and misalignment), `ℓ` the filtered level of `|a − a_lp|/g` (linear
+//! acceleration) and `c = acc_lin_factor` what the low-pass leaves of it, grown at most
+//! `acc_inflation_max`-fold; that error is correlated over `tau_acc`, so one update per
+//! `tau_acc` is worth one independent reading: `R = (σ_a² + (c·ℓ)²)·tau_acc/dt`. Its gain on the
+//! heading error and on the bias about the sensor's vertical is removed (gravity cannot
+//! observe them).
+//!
+//! **Magnetometer (heading only).** The field in the estimated frame gives the heading
+//! residual `ψ = atan2(m_x, m_y)`. A tilt error moves it too: to first order
+//! `ψ = δθ_z + (v/h)·u·δθ`, with `u` the field's horizontal direction, `h` and `v` its
+//! horizontal and downward parts (the `tan(dip)` coupling), so `H = [(v/h)u_x, (v/h)u_y, 1, 0₃]`
+//! and the tilt uncertainty enters `S`. The attitude gain is then projected on the vertical,
+//! so the magnetometer never changes the tilt. `R = σ_m²·tau_mag/dt`: a heading error `σ_m`
+//! (`mag_noise`) correlated over `tau_mag`, as for the accelerometer. Fields
+//! whose norm or dip departs from the learned reference (`mag_norm_th`, `mag_dip_th`) are
+//! rejected; the reference follows accepted fields with `tau_mag_ref`.
+//!
+//! **Rest.** At rest (gyroscope and accelerometer within thresholds of their 0.5 s low-pass
+//! values for 1.5 s, as in the complementary filter) a zero-rate update: the gyroscope reads
+//! the bias, `z = ω = b + n`, `H = [0, I]`, `R = σ_r²/dt`; it observes all three bias axes, the
+//! vertical one included, which nothing else does in 6D. The gravity magnitude (used to
+//! normalise `ℓ` and for the optional `acc_gate`) is learned at rest.
+//!
+//! The updates of a step are sequential about the predicted state (each residual corrected to
+//! first order by the corrections before it); their sum is applied once, `q ← exp(δθ) ⊗ q`,
+//! `b ← b + δb` (clipped to `bias_clip`). The covariance updates are the Joseph form of the
+//! projected gains in an equivalent form that needs only rank-2 or rank-1 products and keeps
+//! `P` exactly symmetric (see `Kalman::downdate`). [`Kalman::sigma`] gives the standard
+//! deviations of the tilt (`√(P₀₀ + P₁₁)`) and heading (`√P₂₂`) errors.
 
 use super::rest::{RestDetector, RestThresholds};
-use super::settings::{Settings, any, non_negative, off_or_non_negative, positive};
+use super::settings::{Settings, any, at_least_one, non_negative, off_or_non_negative, positive};
 use super::state::{checked, unit_state};
 use super::{
     ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, MAG_REJECTED, REST, exp_tiny, field_parts, gain,
@@ -48,23 +73,36 @@ use crate::rotation::quaternion::rotate_vec;
 use nalgebra::{Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
 crate::settings! {
-    /// Settings of [`Kalman`].
+    /// Settings of [`Kalman`] (noise values are physical: one setting for every recording).
     KalmanSettings {
-        /// Gyroscope noise density (rad/s/√Hz), default 0.005.
-        gyr_noise: f64 = 0.005, positive;
+        /// Gyroscope white-noise density (rad/s/√Hz), default 0.002 (with margin for
+        /// quantisation and vibration).
+        gyr_noise: f64 = 0.002, positive;
+        /// Rate-proportional gyroscope error (scale factor, misalignment): process-noise density
+        /// `gyr_rate_noise·|ω|` (√s), default 0.01 (≈ 1 % of the rate per √s).
+        gyr_rate_noise: f64 = 0.01, non_negative;
         /// Gyroscope-bias random walk (rad/s/√s), default 2e-5.
         bias_noise: f64 = 2e-5, non_negative;
-        /// Accelerometer direction noise density (1/√Hz), default 0.04 (tilt τ ≈ 8 s).
-        acc_noise: f64 = 0.04, positive;
-        /// Magnetometer heading noise density (rad/√Hz), default 0.1 (heading τ ≈ 20 s).
-        mag_noise: f64 = 0.1, positive;
+        /// Direction error of the low-passed specific force without linear acceleration (rad),
+        /// default 0.01 (≈ 10 mg of accelerometer bias).
+        acc_noise: f64 = 0.01, positive;
+        /// Fraction of the linear-acceleration level (`|a − a_lp|/g`) left in the low-passed
+        /// direction, default 0.3.
+        acc_lin_factor: f64 = 0.3, non_negative;
+        /// Largest growth of the accelerometer variance (bounded adaptivity), default 100.
+        acc_inflation_max: f64 = 100.0, at_least_one;
+        /// Mean delay of the specific force's low-pass in the quasi-inertial frame, and the
+        /// correlation time of its error (s), default 1.5.
+        tau_acc: f64 = 1.5, non_negative;
+        /// Heading error of the magnetometer (rad: calibration residuals, field
+        /// inhomogeneity), default 0.05.
+        mag_noise: f64 = 0.05, positive;
+        /// Correlation time of the magnetometer's heading error (s), default 5.
+        tau_mag: f64 = 5.0, non_negative;
         /// Initial bias standard deviation (rad/s), default 0.01.
         bias_init: f64 = 0.01, non_negative;
-        /// Gravity (m/s²), default 9.81.
+        /// Gravity (m/s²) until it is learned at rest, default 9.81.
         gravity: f64 = 9.81, positive;
-        /// Accelerometer noise variance grows by `1 + acc_inflation·((|a| − g)/g)²`, default 1e5
-        /// (30× the noise at 1 m/s² of linear acceleration: it is not white, the filter must not follow it).
-        acc_inflation: f64 = 1e5, non_negative;
         /// Largest bias estimated, per axis (rad/s), default 2°/s.
         bias_clip: f64 = 2f64.to_radians(), non_negative;
         /// Relative field-norm deviation rejected, default 0.1.
@@ -74,7 +112,7 @@ crate::settings! {
         /// Time constant of the learned field reference (s), default 20.
         tau_mag_ref: f64 = 20.0, non_negative;
         /// Skip the accelerometer update when `| |a| − g |` exceeds this (m/s²), or `None`, the
-        /// default: off (the inflation already discounts such samples).
+        /// default: off (the low-pass filter averages linear accelerations out).
         acc_gate: Option<f64> = None, off_or_non_negative;
         /// Rest detection and the zero-rate update, default on.
         rest_detection: bool = true, any;
@@ -101,6 +139,14 @@ crate::state! {
         bias: Vector3<f64>,
         /// Error covariance of `[δθ, δb]` (δθ in ENU, rad; δb rad/s), symmetric.
         p: Matrix6<f64>,
+        /// The specific force in the reference frame, low-pass filtered (first stage), m/s².
+        acc_lp1: Vector3<f64>,
+        /// The same, second stage, m/s².
+        acc_lp: Vector3<f64>,
+        /// The filtered linear-acceleration level `(|a − a_lp|/g)²`.
+        lin: f64,
+        /// The gravity magnitude (learned at rest), m/s².
+        g: f64,
         /// The learned field reference's (horizontal, vertical) parts.
         mag_ref: [f64; 2],
         /// Whether the filter was initialised (from the first samples or an orientation).
@@ -120,23 +166,31 @@ pub struct Kalman {
     /// `state` writes the mirrored matrix). Mirroring each step cost ~10 % of the update:
     /// scalar stores read back as pairs stall store forwarding.
     p: Matrix6<f64>,
+    acc_lp1: Vector3<f64>,
+    acc_lp: Vector3<f64>,
+    lin: f64,
+    g: f64,
     mag_ref: [f64; 2],
     initialised: bool,
     rest: RestDetector,
     gains: Gains,
 }
 
-/// Per-dt constants: `1/dt` and the low-pass gains of the rest detector and of the field
-/// reference, recomputed only when the sample spacing or their time constants change (`exp_m1`
-/// per sample was ~5 % of the update, and divisions are slow).
+/// Per-dt constants, recomputed only when the sample spacing or the settings change
+/// (`exp_m1` per sample was ~5 % of the update, and divisions are slow).
 #[derive(Clone, Debug)]
 struct Gains {
-    /// `[dt, tau_rest, tau_mag_ref, mag_norm_th, mag_dip_th, gravity]` they were computed for.
-    key: [f64; 6],
+    /// `[dt, tau_rest, tau_mag_ref, mag_norm_th, mag_dip_th, tau_acc, tau_mag]` they were
+    /// computed for.
+    key: [f64; 7],
     /// `1/dt` (the measurement noise variances are densities over `dt`).
     inv_dt: f64,
-    /// `1/g`.
-    inv_g: f64,
+    /// `max(tau_acc, dt)/dt`: readings per correlation time of the accelerometer's error.
+    acc_corr: f64,
+    /// `max(tau_mag, dt)/dt`, the same for the magnetometer's error.
+    mag_corr: f64,
+    /// The gain of one low-pass stage of the specific force (`tau_acc/2`).
+    acc: f64,
     rest: f64,
     mag_ref: f64,
     field: FieldTolerance,
@@ -196,21 +250,34 @@ fn mirror(p: &mut Matrix6<f64>) {
     }
 }
 
+/// Column `j` of the symmetric `p` read from its lower triangle.
+#[inline(always)]
+fn column(p: &Matrix6<f64>, j: usize) -> Vector6<f64> {
+    Vector6::from_fn(|i, _| if i >= j { p[(i, j)] } else { p[(j, i)] })
+}
+
 impl Kalman {
     /// A filter with the given settings, initialised from the first samples.
     pub(crate) fn new(settings: KalmanSettings) -> Self {
+        let g = settings.gravity;
         let mut k = Kalman {
             settings,
             q: Quaternion::identity(),
             bias: Vector3::zeros(),
             p: Matrix6::zeros(),
+            acc_lp1: Vector3::new(0.0, 0.0, g),
+            acc_lp: Vector3::new(0.0, 0.0, g),
+            lin: 0.0,
+            g,
             mag_ref: [0.0; 2],
             initialised: false,
             rest: RestDetector::default(),
             gains: Gains {
-                key: [f64::NAN; 6],
+                key: [f64::NAN; 7],
                 inv_dt: 0.0,
-                inv_g: 0.0,
+                acc_corr: 0.0,
+                mag_corr: 0.0,
+                acc: 0.0,
                 rest: 0.0,
                 mag_ref: 0.0,
                 field: FieldTolerance::new(0.0, 0.0),
@@ -218,6 +285,13 @@ impl Kalman {
         };
         k.reset_covariance(0.05);
         k
+    }
+
+    /// The standard deviations (rad) of the tilt error, `√(P₀₀ + P₁₁)` (the inclination),
+    /// and of the heading error, `√P₂₂`, from the covariance.
+    pub fn sigma(&self) -> [f64; 2] {
+        let p = &self.p;
+        [(p[(0, 0)] + p[(1, 1)]).sqrt(), p[(2, 2)].sqrt()]
     }
 
     fn reset_covariance(&mut self, attitude_std: f64) {
@@ -255,23 +329,29 @@ impl Kalman {
         }
     }
 
-    /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped).
+    /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped); the filtered specific force turns
+    /// with the orientation (to first order), so it stays in the quasi-inertial frame.
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
         // A reference-frame correction, e ⊗ q, normalised by q's own factor (off the chain).
         self.q = (exp_tiny(&dth) * self.q) * unit_factor(&self.q);
+        self.acc_lp1 += dth.cross(&self.acc_lp1);
+        self.acc_lp += dth.cross(&self.acc_lp);
         let clip = self.settings.bias_clip;
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
     }
 
     fn update_gains(&mut self, dt: f64) {
         let s = &self.settings;
-        let key = [dt, s.tau_rest, s.tau_mag_ref, s.mag_norm_th, s.mag_dip_th, s.gravity];
+        let key = [dt, s.tau_rest, s.tau_mag_ref, s.mag_norm_th, s.mag_dip_th, s.tau_acc, s.tau_mag];
         if self.gains.key != key {
+            let inv_dt = 1.0 / dt.max(1e-9);
             self.gains = Gains {
                 key,
-                inv_dt: 1.0 / dt.max(1e-9),
-                inv_g: 1.0 / s.gravity,
+                inv_dt,
+                acc_corr: s.tau_acc.max(dt) * inv_dt,
+                mag_corr: s.tau_mag.max(dt) * inv_dt,
+                acc: gain(dt, 0.5 * s.tau_acc),
                 rest: gain(dt, s.tau_rest),
                 mag_ref: gain(dt, s.tau_mag_ref),
                 field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
@@ -296,8 +376,10 @@ impl Kalman {
     }
 
     /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`; the
-    /// first update of a step, so the correction `dx` is still zero and is set.
-    fn rest_update(&mut self, gyr: &Vector3<f64>, dx: &mut Vector6<f64>) {
+    /// first update of a step, so the correction `dx` is still zero and is set. The gravity
+    /// magnitude is learned here too.
+    fn rest_update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dx: &mut Vector6<f64>) {
+        self.g = low_pass(self.g, acc.norm(), self.gains.rest);
         // Rare (only at rest): the whole P12 column block is read, so mirror first.
         mirror(&mut self.p);
         let r = self.settings.rest_gyr_noise.powi(2) * self.gains.inv_dt;
@@ -313,22 +395,34 @@ impl Kalman {
     /// The accelerometer update, `rot` the rotation matrix of `q` before the correction `dx`
     /// of this step so far (to which its own is added).
     fn acc_update(&mut self, acc: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
-        let n = acc.norm();
-        if n.is_nan() || n <= 0.0 {
+        let n2 = acc.norm_squared();
+        if n2.is_nan() || n2 <= 0.0 {
             return false;
         }
         let s = &self.settings;
         if let Some(gate) = s.acc_gate
-            && (n - s.gravity).abs() > gate
+            && (n2.sqrt() - self.g).abs() > gate
         {
             return false;
         }
-        let dev = n * self.gains.inv_g - 1.0; // (|a| − g)/g, one division fewer per sample
-        let r = s.acc_noise * s.acc_noise * self.gains.inv_dt * (1.0 + s.acc_inflation * dev * dev);
-        // In the reference frame `q ⊗ â ⊗ q* − ẑ ≈ ẑ × δθ = (−δθ_y, δθ_x, 0)`: the measured
-        // direction observes the two tilt errors directly, `z = (a_y, −a_x)`, `H = [I₂, 0]`,
-        // noise `r I₂` (isotropic noise stays isotropic when rotated), so `C = P[:, :2]`.
-        let a = rot * (acc * (1.0 / n));
+        // The specific force in the reference frame and its low-pass (two stages).
+        let ag = rot * acc;
+        let kl = self.gains.acc;
+        self.acc_lp1 = low_pass(self.acc_lp1, ag, kl);
+        self.acc_lp = low_pass(self.acc_lp, self.acc_lp1, kl);
+        let e = ag - self.acc_lp;
+        self.lin = low_pass(self.lin, e.norm_squared() / (self.g * self.g), kl);
+        let var0 = s.acc_noise * s.acc_noise;
+        let c2 = s.acc_lin_factor * s.acc_lin_factor;
+        let r = (var0 + c2 * self.lin).min(var0 * s.acc_inflation_max) * self.gains.acc_corr;
+        let ln2 = self.acc_lp.norm_squared();
+        if ln2 <= 0.0 {
+            return false;
+        }
+        // In the reference frame `a/|a| − ẑ ≈ ẑ × δθ = (−δθ_y, δθ_x, 0)`: the filtered direction
+        // observes the two tilt errors directly, `z = (a_y, −a_x)`, `H = [I₂, 0]`, noise `r I₂`
+        // (isotropic noise stays isotropic when rotated), so `C = P[:, :2]`.
+        let a = self.acc_lp * (1.0 / ln2.sqrt());
         let a = a + dx.fixed_rows::<3>(0).cross(&a);
         let z = Vector2::new(a.y, -a.x);
         let mut c: SMatrix<f64, 6, 2> = self.p.fixed_view::<6, 2>(0, 0).into_owned();
@@ -387,19 +481,23 @@ impl Kalman {
         }
         let kr = self.gains.mag_ref;
         self.mag_ref = [low_pass(self.mag_ref[0], cur[0], kr), low_pass(self.mag_ref[1], cur[1], kr)];
-        if cur[0] * cur[0] < 1e-12 * n2 {
+        let h2 = m.x * m.x + m.y * m.y;
+        if h2 < 1e-12 * n2 {
             return false;
         }
-        // Heading error: rotating the estimate by ψ about the vertical turns the field north;
-        // it observes the reference-frame error about the vertical, `H = [ẑᵀ, 0]`, `C = P[:, 2]`.
+        // Heading residual: rotating the estimate by ψ about the vertical turns the field
+        // north. To first order ψ = δθ_z + (v/h)·u·δθ (u = (m_x, m_y)/h, v = −m_z): a tilt
+        // error about the field's horizontal direction reads as tan(dip) times as much heading.
         let psi = fastmath::atan2(m.x, m.y);
-        let r = self.settings.mag_noise * self.settings.mag_noise * self.gains.inv_dt;
-        let mut c: Vector6<f64> = self.p.column(2).into_owned();
-        (c[0], c[1]) = (self.p[(2, 0)], self.p[(2, 1)]); // (only the lower triangle is up to date)
-        let k = 1.0 / (c[2] + r);
+        let ct = -m.z / h2;
+        let (hx, hy) = (ct * m.x, ct * m.y);
+        let r = self.settings.mag_noise * self.settings.mag_noise * self.gains.mag_corr;
+        let c = column(&self.p, 0) * hx + column(&self.p, 1) * hy + column(&self.p, 2);
+        let sv = hx * c[0] + hy * c[1] + c[2] + r;
+        let k = 1.0 / sv;
         let k0 = c * k;
-        // The magnetometer may only turn the estimate about the vertical: the attitude gain is
-        // projected on ẑ, `V = diag(I − ẑẑᵀ, 0)`, and V K₀Cᵀ Vᵀ = u uᵀ/S with u = V C.
+        // The magnetometer may only turn the estimate about the vertical: the tilt rows of the
+        // gain are projected out, `V = diag(I₂, 0₄)`, and V K₀Cᵀ Vᵀ = u uᵀ/S with u = V C.
         *dx += Vector6::new(0.0, 0.0, k0[2], k0[3], k0[4], k0[5]) * psi;
         let u = Vector6::new(c[0], c[1], 0.0, 0.0, 0.0, 0.0);
         let ku = u * k;
@@ -431,7 +529,7 @@ impl Filter for Kalman {
         settings.validate()?;
         self.settings = settings;
         // The gains were derived from the old settings.
-        self.gains.key = [f64::NAN; 6];
+        self.gains.key = [f64::NAN; 7];
         Ok(())
     }
 
@@ -443,16 +541,17 @@ impl Filter for Kalman {
         {
             self.q = q;
             self.initialised = true;
-            // Heading unknown without the field: a large heading variance lets the first
-            // readings set it.
             self.reset_covariance(0.05);
             if !with_mag {
-                // Variance 1 about the sensor's z axis, written in the reference frame.
+                // Heading unknown without the field: variance 1 about the sensor's z axis,
+                // written in the reference frame, lets the first readings set it.
                 let z = rotate_vec(&q, &Vector3::z());
                 let s2 = 0.05 * 0.05;
                 let p11 = Matrix3::identity() * s2 + z * z.transpose() * (1.0 - s2);
                 self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p11);
             }
+            self.acc_lp = rotate_vec(&q, acc);
+            self.acc_lp1 = self.acc_lp;
             if let Some(m) = mag {
                 let mr = rotate_vec(&q, m);
                 self.mag_ref = field_parts(&mr);
@@ -477,7 +576,9 @@ impl Filter for Kalman {
         let p22 =
             Matrix3::new(l(3, 3), l(4, 3), l(5, 3), l(4, 3), l(4, 4), l(5, 4), l(5, 3), l(5, 4), l(5, 5));
         let n21 = p21 - p22 * bt;
-        let qg = s.gyr_noise * s.gyr_noise * dt;
+        // White noise plus the rate-proportional error (scale factor, misalignment).
+        let (sg, sr) = (s.gyr_noise, s.gyr_rate_noise);
+        let qg = (sg * sg + sr * sr * w.norm_squared()) * dt;
         for j in 0..3 {
             for i in j..3 {
                 let d = p21.column(i).dot(&bt.column(j)) + bt.column(i).dot(&n21.column(j));
@@ -495,7 +596,7 @@ impl Filter for Kalman {
         let mut dx = Vector6::zeros();
         let mut flags = 0;
         if acc_ok && self.rest_detect(gyr, acc, dt) {
-            self.rest_update(gyr, &mut dx);
+            self.rest_update(gyr, acc, &mut dx);
             flags |= REST;
         }
         if !(acc_ok && self.acc_update(acc, &rot, &mut dx)) {
@@ -519,10 +620,16 @@ impl Filter for Kalman {
         self.bias
     }
 
+    fn sigma(&self) -> Option<[f64; 2]> {
+        Some(Kalman::sigma(self))
+    }
+
     fn set_orientation(&mut self, q: &Quaternion<f64>) {
         self.q = *q;
         self.initialised = true;
         self.reset_covariance(0.01);
+        self.acc_lp = Vector3::new(0.0, 0.0, self.g);
+        self.acc_lp1 = self.acc_lp;
     }
 
     fn state(&self) -> KalmanState {
@@ -532,6 +639,10 @@ impl Filter for Kalman {
             q: self.q,
             bias: self.bias,
             p,
+            acc_lp1: self.acc_lp1,
+            acc_lp: self.acc_lp,
+            lin: self.lin,
+            g: self.g,
             mag_ref: self.mag_ref,
             initialised: self.initialised,
             rest: self.rest.clone(),
@@ -543,6 +654,10 @@ impl Filter for Kalman {
         self.q = unit_state(&s.q, "q")?;
         self.bias = s.bias;
         self.p = s.p;
+        self.acc_lp1 = s.acc_lp1;
+        self.acc_lp = s.acc_lp;
+        self.lin = s.lin;
+        self.g = s.g;
         self.mag_ref = s.mag_ref;
         self.initialised = s.initialised;
         self.rest = s.rest.clone();

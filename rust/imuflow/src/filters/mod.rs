@@ -112,6 +112,11 @@ pub trait Filter: Clone + Send + Sync {
     fn bias(&self) -> Vector3<f64> {
         Vector3::zeros()
     }
+    /// The standard deviations (rad) of the tilt and heading errors from the filter's own
+    /// covariance, or `None` for a filter without one (only the Kalman filter has one).
+    fn sigma(&self) -> Option<[f64; 2]> {
+        None
+    }
     /// Starts from orientation `q` (sensor → ENU, unit) instead of initialising from the first
     /// accelerometer and magnetometer samples.
     fn set_orientation(&mut self, q: &Quaternion<f64>);

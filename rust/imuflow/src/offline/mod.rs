@@ -276,6 +276,8 @@ impl Offline {
         }
         out.quat = q.iter().map(|r| row(&frame.out(&quat(r)))).collect();
         out.bias = bias;
+        // The detector's own standard deviations do not describe the offline estimate.
+        out.sigma = Vec::new();
         for i in 0..n {
             let f = out.flags[i] & !(REST | MAG_REJECTED);
             out.flags[i] =
