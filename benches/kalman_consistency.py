@@ -99,6 +99,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--scenarios", default="issue12,moderate,fast_rotation,translation,breaks,magnet")
     ap.add_argument("--no-vqf", action="store_true")
+    ap.add_argument("--dims", default="9,6", help="9, 6 or both")
     ap.add_argument("--set", nargs="*", default=[])
     args = ap.parse_args(argv)
     kset = {}
@@ -108,7 +109,7 @@ def main(argv: list[str] | None = None) -> None:
     summary: dict[str, list[dict[str, float]]] = {}
     print(f"{'scenario':<14}{'dims':>5}{'cf':>8}{'kalman':>8}{'vqf':>8}{'cov tilt':>10}{'cov head':>10}{'nrms t':>8}{'nrms h':>8}")
     for name in args.scenarios.split(","):
-        for six in (False, True):
+        for six in [d == "6" for d in args.dims.split(",")]:
             cols: dict[str, list[float]] = {k: [] for k in ("cf", "kalman", "vqf", "ct", "ch", "nt", "nh")}
             for seed in range(args.seeds):
                 rec, mask = scenario(name, seed)

@@ -584,8 +584,8 @@ def ref_kalman(
         low-pass ``mag_ref_tau``), ``z = atan2(m_x, m_y)``, ``H = [−m_z m_x/h², −m_z m_y/h², 1,
         0, 0, 0]`` (the tilt error's tan(dip) share), ``R = σ_m² max(τ_m, dt)/dt``,
         ``Π = diag(0, 0, 1, 1, 1, 1)`` (never the tilt).
-    Start: TRIAD, ``P = diag(0.05² I, σ_b0² I)`` (without the field, variance 1 about the
-    sensor's z axis), ``a_lp = R a``; ``q0``: ``P = diag(0.01² I, σ_b0² I)``, ``a_lp = g ẑ``."""
+    Start: TRIAD, ``P = diag(0.05², 0.05², 0.5², σ_b0² I)`` (without the field, variance 1
+    about the sensor's z axis), ``a_lp = R a``; ``q0``: ``P = diag(0.01² I, σ_b0² I)``, ``a_lp = g ẑ``."""
     n, eye3, z3 = len(gyr), np.eye(3), np.zeros((3, 3))
     out, bias = outputs(n)
     q, b = (IDENTITY, np.zeros(3)) if q0 is None else (q0, np.zeros(3))
@@ -605,7 +605,7 @@ def ref_kalman(
             pass
         elif first is not None:
             (q, with_mag), start = first, True
-            p = np.diag([0.05**2] * 3 + [bias_init**2] * 3)
+            p = np.diag([0.05**2] * 2 + [0.5**2] + [bias_init**2] * 3)
             if not with_mag:
                 zs = qrot(q, EZ)
                 p[:3, :3] = 0.05**2 * eye3 + (1 - 0.05**2) * np.outer(zs, zs)

@@ -42,8 +42,10 @@
 //! `ψ = δθ_z + (v/h)·u·δθ`, with `u` the field's horizontal direction, `h` and `v` its
 //! horizontal and downward parts (the `tan(dip)` coupling), so `H = [(v/h)u_x, (v/h)u_y, 1, 0₃]`
 //! and the tilt uncertainty enters `S`. The attitude gain is then projected on the vertical,
-//! so the magnetometer never changes the tilt. `R = σ_m²·tau_mag/dt`: a heading error `σ_m`
-//! (`mag_noise`) correlated over `tau_mag`, as for the accelerometer. Fields
+//! so the magnetometer never changes the tilt. `R = (σ_m² + |H_tilt|²σ_ab²)·tau_mag/dt`: a
+//! heading error `σ_m` (`mag_noise`) and the share of the accelerometer bias's tilt error
+//! `σ_ab` (`acc_bias`, a "consider" error the filter cannot estimate), correlated over
+//! `tau_mag`, as for the accelerometer. Fields
 //! whose norm or dip departs from the learned reference (`mag_norm_th`, `mag_dip_th`) are
 //! rejected; the reference follows accepted fields with `tau_mag_ref`.
 //!
@@ -58,7 +60,7 @@
 //! `b ← b + δb` (clipped to `bias_clip`). The covariance updates are the Joseph form of the
 //! projected gains in an equivalent form that needs only rank-2 or rank-1 products and keeps
 //! `P` exactly symmetric (see `Kalman::downdate`). [`Kalman::sigma`] gives the standard
-//! deviations of the tilt (`√(P₀₀ + P₁₁)`) and heading (`√P₂₂`) errors.
+//! deviations of the tilt (`√(P₀₀ + P₁₁ + 2σ_ab²)`) and heading (`√P₂₂`) errors.
 
 use super::rest::{RestDetector, RestThresholds};
 use super::settings::{Settings, any, at_least_one, non_negative, off_or_non_negative, positive};
@@ -86,6 +88,11 @@ crate::settings! {
         /// Direction error of the low-passed specific force without linear acceleration (rad),
         /// default 0.01 (≈ 10 mg of accelerometer bias).
         acc_noise: f64 = 0.01, positive;
+        /// Tilt error of the accelerometer's bias, which the filter cannot observe (rad), default
+        /// 0.02 (≈ 20 mg, a consumer MEMS part's turn-on bias): a "consider" term added to the
+        /// reported tilt variance and, times the tilt's share of the heading residual, to the
+        /// magnetometer's noise.
+        acc_bias: f64 = 0.02, non_negative;
         /// Fraction of the linear-acceleration level (`|a − a_lp|/g`) left in the low-passed
         /// direction, default 0.3.
         acc_lin_factor: f64 = 0.3, non_negative;
@@ -250,6 +257,10 @@ fn mirror(p: &mut Matrix6<f64>) {
     }
 }
 
+/// Initial standard deviation of the heading error when it comes from the first
+/// magnetometer sample (rad).
+const INIT_HEADING_STD: f64 = 0.5;
+
 /// Column `j` of the symmetric `p` read from its lower triangle.
 #[inline(always)]
 fn column(p: &Matrix6<f64>, j: usize) -> Vector6<f64> {
@@ -287,11 +298,12 @@ impl Kalman {
         k
     }
 
-    /// The standard deviations (rad) of the tilt error, `√(P₀₀ + P₁₁)` (the inclination),
-    /// and of the heading error, `√P₂₂`, from the covariance.
+    /// The standard deviations (rad) of the tilt error, `√(P₀₀ + P₁₁ + 2σ_ab²)` (the
+    /// inclination, with the unobservable accelerometer bias `σ_ab = acc_bias` per axis), and
+    /// of the heading error, `√P₂₂`, from the covariance.
     pub fn sigma(&self) -> [f64; 2] {
-        let p = &self.p;
-        [(p[(0, 0)] + p[(1, 1)]).sqrt(), p[(2, 2)].sqrt()]
+        let (p, b) = (&self.p, self.settings.acc_bias);
+        [(p[(0, 0)] + p[(1, 1)] + 2.0 * b * b).sqrt(), p[(2, 2)].sqrt()]
     }
 
     fn reset_covariance(&mut self, attitude_std: f64) {
@@ -491,7 +503,8 @@ impl Kalman {
         let psi = fastmath::atan2(m.x, m.y);
         let ct = -m.z / h2;
         let (hx, hy) = (ct * m.x, ct * m.y);
-        let r = self.settings.mag_noise * self.settings.mag_noise * self.gains.mag_corr;
+        let (sm, sb) = (self.settings.mag_noise, self.settings.acc_bias);
+        let r = (sm * sm + (hx * hx + hy * hy) * sb * sb) * self.gains.mag_corr;
         let c = column(&self.p, 0) * hx + column(&self.p, 1) * hy + column(&self.p, 2);
         let sv = hx * c[0] + hy * c[1] + c[2] + r;
         let k = 1.0 / sv;
@@ -542,6 +555,9 @@ impl Filter for Kalman {
             self.q = q;
             self.initialised = true;
             self.reset_covariance(0.05);
+            // The heading of one magnetometer sample is uncertain (noise, and tan(dip) times the
+            // first sample's tilt error): a wide prior lets the first readings average it.
+            self.p[(2, 2)] = INIT_HEADING_STD * INIT_HEADING_STD;
             if !with_mag {
                 // Heading unknown without the field: variance 1 about the sensor's z axis,
                 // written in the reference frame, lets the first readings set it.
