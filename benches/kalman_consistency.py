@@ -40,7 +40,7 @@ def errors(scale: float = 0.005, mis_deg: float = 0.5) -> ImuErrors:
     return ImuErrors(gyr=g)
 
 
-def scenario(name: str, seed: int):  # noqa: ANN201
+def scenario(name: str, seed: int, calibrated: bool = False):  # noqa: ANN201
     """(recording, motion mask) of a named scenario."""
     rate, dip = 100.0, 66.0
     peak_rate, peak_acc, length, bw = 3.0, 5.0, 120.0, 2.0
@@ -75,6 +75,8 @@ def scenario(name: str, seed: int):  # noqa: ANN201
         move = simulate.random_motion(
             length, rate, seed=seed, peak_rate=peak_rate, peak_acc=peak_acc, bandwidth=bw
         )
+    if calibrated:
+        err.acc.bias_sd = 2e-3 * 9.81
     m = simulate.concatenate(rest, move, simulate.stationary(30.0, rate))
     field = MagneticField(dip=float(np.radians(dip)))
     rec = simulate.simulate(m, err, seed=seed + 100, field=field)
@@ -100,6 +102,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--scenarios", default="issue12,moderate,fast_rotation,translation,breaks,magnet")
     ap.add_argument("--no-vqf", action="store_true")
     ap.add_argument("--dims", default="9,6", help="9, 6 or both")
+    ap.add_argument("--calibrated", action="store_true", help="accelerometer bias 2 mg instead of 20 mg")
     ap.add_argument("--set", nargs="*", default=[])
     args = ap.parse_args(argv)
     kset = {}
@@ -112,7 +115,7 @@ def main(argv: list[str] | None = None) -> None:
         for six in [d == "6" for d in args.dims.split(",")]:
             cols: dict[str, list[float]] = {k: [] for k in ("cf", "kalman", "vqf", "ct", "ch", "nt", "nh")}
             for seed in range(args.seeds):
-                rec, mask = scenario(name, seed)
+                rec, mask = scenario(name, seed, args.calibrated)
                 mag = None if six else rec.mag
                 cf = filters.ComplementaryFilter().run(rec.gyr, rec.acc, mag, rate=rec.rate).quat
                 res = filters.KalmanFilter(**kset).run(rec.gyr, rec.acc, mag, rate=rec.rate)

@@ -543,14 +543,15 @@ def ref_kalman(
     dt,
     q0,
     gyr_noise=0.002,
-    gyr_rate_noise=0.01,
+    gyr_rate_noise=0.006,
     bias_noise=2e-5,
     acc_noise=0.01,
     acc_lin_factor=0.3,
     acc_inflation_max=100.0,
     tau_acc=1.5,
-    mag_noise=0.05,
-    tau_mag=5.0,
+    mag_noise=0.1,
+    tau_mag=10.0,
+    acc_bias=0.02,
     bias_init=0.01,
     gravity=9.81,
     bias_clip=2 * DEG,
@@ -560,6 +561,7 @@ def ref_kalman(
     rest=True,
     rest_gyr_noise=0.001,
     acc_gate=np.inf,
+    sigma_out=None,
 ):
     """The model documented in kalman.rs (Markley 2003; Solà 2017 §7; Sabatini 2006/2011;
     Laidig & Seel 2023). Nominal ``q`` (sensor → ENU), ``b``; error state ``x = [δθ, δb]`` with
@@ -582,10 +584,13 @@ def ref_kalman(
       - magnetometer heading: the field ``R m + dθ × R m``, rejected unless its (horizontal,
         vertical) parts are within the learned reference's norm and dip thresholds (reference
         low-pass ``mag_ref_tau``), ``z = atan2(m_x, m_y)``, ``H = [−m_z m_x/h², −m_z m_y/h², 1,
-        0, 0, 0]`` (the tilt error's tan(dip) share), ``R = σ_m² max(τ_m, dt)/dt``,
+        0, 0, 0]`` (the tilt error's tan(dip) share), ``R = (σ_m² + |H_tilt|² σ_ab²)
+        max(τ_m, dt)/dt`` (``σ_ab`` the unobservable accelerometer bias's tilt),
         ``Π = diag(0, 0, 1, 1, 1, 1)`` (never the tilt).
     Start: TRIAD, ``P = diag(0.05², 0.05², 0.5², σ_b0² I)`` (without the field, variance 1
-    about the sensor's z axis), ``a_lp = R a``; ``q0``: ``P = diag(0.01² I, σ_b0² I)``, ``a_lp = g ẑ``."""
+    about the sensor's z axis), ``a_lp = R a``; ``q0``: ``P = diag(0.01² I, σ_b0² I)``,
+    ``a_lp = g ẑ``. ``sigma_out``, a list, receives each sample's ``(√(P₀₀ + P₁₁ + 2σ_ab²),
+    √P₂₂)``."""
     n, eye3, z3 = len(gyr), np.eye(3), np.zeros((3, 3))
     out, bias = outputs(n)
     q, b = (IDENTITY, np.zeros(3)) if q0 is None else (q0, np.zeros(3))
@@ -653,7 +658,8 @@ def ref_kalman(
                     h2 = mg[0] ** 2 + mg[1] ** 2
                     if h2 >= 1e-12 * (mg @ mg):
                         hm = np.array([[-mg[2] * mg[0] / h2, -mg[2] * mg[1] / h2, 1.0, 0, 0, 0]])
-                        rm = np.array([[mag_noise**2 * max(tau_mag, h) / h]])
+                        ht = hm[0, :2] @ hm[0, :2]
+                        rm = np.array([[(mag_noise**2 + ht * acc_bias**2) * max(tau_mag, h) / h]])
                         proj = np.diag([0.0, 0, 1, 1, 1, 1])
                         kg = proj @ p @ hm.T / (hm @ p @ hm.T + rm)
                         dx = dx + kg[:, 0] * np.arctan2(mg[0], mg[1])
@@ -663,6 +669,8 @@ def ref_kalman(
                 b = np.clip(b + dx[3:], -bias_clip, bias_clip)
                 lp1, lp = lp1 + np.cross(dx[:3], lp1), lp + np.cross(dx[:3], lp)
         out[k], bias[k] = q, b
+        if sigma_out is not None:
+            sigma_out.append((np.sqrt(p[0, 0] + p[1, 1] + 2 * acc_bias**2), np.sqrt(p[2, 2])))
     return out, bias
 
 
@@ -737,6 +745,20 @@ def test_complementary_acc_gate_matches_reference(dims: int) -> None:
 def test_kalman_matches_reference(name: str, dims: int) -> None:
     dq, db = compare(lambda f: filters.KalmanFilter(frame=f), ref_kalman, name, dims)
     assert dq < TOL and db < TOL
+
+
+@pytest.mark.parametrize("dims", DIMS)
+@pytest.mark.parametrize("name", ["simulated", "missing-rows", "magnet-nearby"])
+def test_kalman_sigma_matches_reference(name: str, dims: int) -> None:
+    # The reported tilt and heading standard deviations are the reference's covariance.
+    c = case(name)
+    mag = c.mag if dims == 9 else None
+    res = filters.KalmanFilter(frame=c.frame).run(c.gyr, c.acc, mag, q0=c.q0, **c.time)
+    q0 = None if c.q0 is None else from_frame(c.q0, c.frame)
+    sig: list[tuple[float, float]] = []
+    ref_kalman(c.gyr, c.acc, mag, spacing(len(c.gyr), c.time), q0, sigma_out=sig)
+    assert res.sigma is not None
+    np.testing.assert_allclose(res.sigma, np.array(sig), rtol=1e-8, atol=1e-12)
 
 
 @pytest.mark.parametrize(

@@ -583,8 +583,8 @@ class KalmanFilter(_Filter):
     gyr_noise : float
         Gyroscope white-noise density, rad/s/√Hz (default 0.002).
     gyr_rate_noise : float
-        Rate-proportional gyroscope error: process-noise density ``gyr_rate_noise·|ω|``, √s
-        (default 0.01).
+        Rate-proportional gyroscope error (scale factor, misalignment): process-noise density
+        ``gyr_rate_noise·|ω|``, √s (default 0.006).
     acc_noise : float
         Direction error of the low-passed specific force without linear acceleration, rad
         (default 0.01: about 10 mg of accelerometer bias).
@@ -592,8 +592,8 @@ class KalmanFilter(_Filter):
         Low-pass mean delay of the specific force in the quasi-inertial frame and correlation
         time of its error, s (default 1.5).
     mag_noise : float
-        Heading error of the magnetometer, rad (default 0.05), correlated over ``tau_mag`` s
-        (default 5).
+        Heading error of the magnetometer, rad (default 0.1), correlated over ``tau_mag`` s
+        (default 10).
     bias_noise : float
         Bias random walk, rad/s/√s (default 2e-5).
     frame : {"ENU", "NED", "NWU"}
@@ -603,6 +603,8 @@ class KalmanFilter(_Filter):
         Skip the accelerometer update when ``| |a| − g |`` exceeds this (m/s², g learned at
         rest); default ``None`` (off: the low-pass averages linear accelerations out).
     **advanced
+        ``acc_bias`` (rad, default 0.02: the tilt error of an accelerometer bias the filter
+        cannot observe, added to the reported tilt σ and to the magnetometer's noise),
         ``acc_lin_factor`` (default 0.3: the share of the linear-acceleration level left after
         the low-pass), ``acc_inflation_max`` (default 100), ``tau_mag`` (s),
         ``rest_gyr_noise`` (rad/s/√Hz, default 0.001: the gyroscope's white noise at rest),
@@ -629,10 +631,10 @@ class KalmanFilter(_Filter):
         self,
         *,
         gyr_noise: float = 0.002,
-        gyr_rate_noise: float = 0.01,
+        gyr_rate_noise: float = 0.006,
         acc_noise: float = 0.01,
         tau_acc: float = 1.5,
-        mag_noise: float = 0.05,
+        mag_noise: float = 0.1,
         bias_noise: float = 2e-5,
         frame: str = "ENU",
         rest_detection: bool = True,

@@ -81,8 +81,9 @@ crate::settings! {
         /// quantisation and vibration).
         gyr_noise: f64 = 0.002, positive;
         /// Rate-proportional gyroscope error (scale factor, misalignment): process-noise density
-        /// `gyr_rate_noise·|ω|` (√s), default 0.01 (≈ 1 % of the rate per √s).
-        gyr_rate_noise: f64 = 0.01, non_negative;
+        /// `gyr_rate_noise·|ω|` (√s), default 0.006 (a consumer MEMS part's 0.5 % scale and 0.1°
+        /// misalignment, accumulating over the ~1.5 s the accelerometer needs to correct them).
+        gyr_rate_noise: f64 = 0.006, non_negative;
         /// Gyroscope-bias random walk (rad/s/√s), default 2e-5.
         bias_noise: f64 = 2e-5, non_negative;
         /// Direction error of the low-passed specific force without linear acceleration (rad),
@@ -102,10 +103,10 @@ crate::settings! {
         /// correlation time of its error (s), default 1.5.
         tau_acc: f64 = 1.5, non_negative;
         /// Heading error of the magnetometer (rad: calibration residuals, field
-        /// inhomogeneity), default 0.05.
-        mag_noise: f64 = 0.05, positive;
-        /// Correlation time of the magnetometer's heading error (s), default 5.
-        tau_mag: f64 = 5.0, non_negative;
+        /// inhomogeneity indoors), default 0.1.
+        mag_noise: f64 = 0.1, positive;
+        /// Correlation time of the magnetometer's heading error (s), default 10.
+        tau_mag: f64 = 10.0, non_negative;
         /// Initial bias standard deviation (rad/s), default 0.01.
         bias_init: f64 = 0.01, non_negative;
         /// Gravity (m/s²) until it is learned at rest, default 9.81.
