@@ -145,6 +145,7 @@ def main(argv: list[str] | None = None) -> None:
         m = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
         print(
             f"{'mean':<14}{dims:>5}{m['cf']:8.2f}{m['kalman']:8.2f}{m['vqf']:8.2f}{m['ct']:10.3f}{m['ch']:10.3f}"
+            f"{m['nt']:8.2f}{m['nh']:8.2f}"
         )
 
 

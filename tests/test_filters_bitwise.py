@@ -3,7 +3,8 @@ the typed settings and the named states (commit ab98817): SHA-256 prefixes of th
 bias and flag arrays of 64 runs (8 filter set-ups × 9D/6D × ENU/NED × rate/timestamps).
 
 Only Madgwick's differ, by a deliberate fix (the paper's gradient, see
-``test_filter_reference.py``). The inputs come from an integer generator, so they are the same
+``test_filter_reference.py``), and the KalmanFilter's, redesigned in issue 12 (its hashes were
+remade then). The inputs come from an integer generator, so they are the same
 bits everywhere; the outputs go through the platform's ``exp``/``sin``/``cos``, so the hashes are
 checked where they were made (x86-64 Linux) and skipped elsewhere.
 """
@@ -65,14 +66,14 @@ HASHES = {
     "gyro/NED/6d/timestamps": "27ec47b4edfb1bf9",
     "gyro/NED/9d/rate": "3461f16c58fb0144",
     "gyro/NED/9d/timestamps": "62fddfa4e5494cfe",
-    "kalman/ENU/6d/rate": "a44009534ae76fdb",
-    "kalman/ENU/6d/timestamps": "48ed4e91e4aed60b",
-    "kalman/ENU/9d/rate": "f788a07db69076eb",
-    "kalman/ENU/9d/timestamps": "3720c974c99fafce",
-    "kalman/NED/6d/rate": "a3cfe973daae5a6c",
-    "kalman/NED/6d/timestamps": "c082815929c06926",
-    "kalman/NED/9d/rate": "a615f7a7190713d2",
-    "kalman/NED/9d/timestamps": "10137f2a2d727d2d",
+    "kalman/ENU/6d/rate": "87fd87c3c3143464",
+    "kalman/ENU/6d/timestamps": "e35a81f541976ded",
+    "kalman/ENU/9d/rate": "479413ec78c3a861",
+    "kalman/ENU/9d/timestamps": "33382d2296b1e2b7",
+    "kalman/NED/6d/rate": "7322542e42c57bea",
+    "kalman/NED/6d/timestamps": "1714739543b98d85",
+    "kalman/NED/9d/rate": "2ba15f52df080a33",
+    "kalman/NED/9d/timestamps": "4943b2d6b561899a",
     "madgwick/ENU/6d/rate": "fb7fb890e42d106a",  # the paper's gradient (was 2e4abfcb5b253d4f)
     "madgwick/ENU/6d/timestamps": "bfac7aed82329694",  # the paper's gradient (was d401ee5ea74a0005)
     "madgwick/ENU/9d/rate": "e4afeda940dd08e3",  # the paper's gradient (was a6eb329ef4bf32b1)

@@ -107,7 +107,7 @@ def smooth(x: _F, w: _F, t: _F, tau: float, order: int, degree: int) -> _F: ...
 
 # filters: one class per name of the core's list
 _Setting: TypeAlias = float | int | bool | None
-_Chunk: TypeAlias = tuple[_F, _F, NDArray[np.uint8], NDArray[np.bool_]]
+_Chunk: TypeAlias = tuple[_F, _F, NDArray[np.uint8], NDArray[np.bool_], _F | None]  # (+ sigma: Kalman only)
 _Job: TypeAlias = tuple[_F, _F, _F | None, float | None, _F | None]
 FILTER_NAMES: list[str]
 GAP_FACTOR: float

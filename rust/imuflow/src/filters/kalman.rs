@@ -707,6 +707,45 @@ mod tests {
     }
 
     #[test]
+    fn gravity_is_learned_at_rest() {
+        let mut k = Kalman::default();
+        let (z, acc) = (Vector3::zeros(), Vector3::new(0.0, 0.3, 9.87));
+        for _ in 0..1000 {
+            k.update(&z, &acc, None, 0.01);
+        }
+        assert!((k.g - acc.norm()).abs() < 1e-6, "{}", k.g);
+    }
+
+    #[test]
+    fn heading_jacobian_is_the_derivative_of_the_residual() {
+        // ψ(δθ) = atan2 of the field turned by −δθ: its finite-difference gradient at 0 is
+        // H = [−m_z m_x/h², −m_z m_y/h², 1] (the tan(dip) coupling of a tilt error).
+        let m = Vector3::new(12.0, 17.0, -41.0);
+        let psi = |d: Vector3<f64>| {
+            let r = rotation(&exp_tiny(&(-d)));
+            let v = r * m;
+            v.x.atan2(v.y)
+        };
+        let h2 = m.x * m.x + m.y * m.y;
+        let want = [-m.z * m.x / h2, -m.z * m.y / h2, 1.0];
+        for (i, w) in want.iter().enumerate() {
+            let mut d = Vector3::zeros();
+            d[i] = 1e-6;
+            let g = (psi(d) - psi(-d)) / 2e-6;
+            assert!((g - w).abs() < 1e-6, "{i}: {g} vs {w}");
+        }
+    }
+
+    #[test]
+    fn sigma_is_the_covariance() {
+        let k = Kalman::default();
+        let s = k.sigma();
+        let b = k.settings.acc_bias;
+        assert!((s[0] - (2.0 * 0.05f64.powi(2) + 2.0 * b * b).sqrt()).abs() < 1e-15);
+        assert_eq!(Filter::sigma(&k), Some(s));
+    }
+
+    #[test]
     fn acceleration_gate_skips_the_update() {
         let s = KalmanSettings { acc_gate: Some(1.0), ..KalmanSettings::default() };
         let mut k = Kalman::new(s);
