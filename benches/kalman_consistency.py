@@ -28,6 +28,7 @@ import argparse
 import numpy as np
 
 from imuflow import filters, metrics, simulate
+from imuflow.recording import Recording
 from imuflow.simulate import Disturbance, ImuErrors, MagneticField, SensorErrors
 
 DEG = np.pi / 180.0
@@ -40,7 +41,7 @@ def errors(scale: float = 0.005, mis_deg: float = 0.5) -> ImuErrors:
     return ImuErrors(gyr=g)
 
 
-def scenario(name: str, seed: int, calibrated: bool = False):  # noqa: ANN201
+def scenario(name: str, seed: int, calibrated: bool = False) -> tuple[Recording, np.ndarray]:
     """(recording, motion mask) of a named scenario."""
     rate, dip = 100.0, 66.0
     peak_rate, peak_acc, length, bw = 3.0, 5.0, 120.0, 2.0
@@ -67,7 +68,9 @@ def scenario(name: str, seed: int, calibrated: bool = False):  # noqa: ANN201
         parts = []
         for i in range(4):
             parts += [
-                simulate.random_motion(25.0, rate, seed=10 * seed + i, peak_rate=peak_rate, peak_acc=peak_acc),
+                simulate.random_motion(
+                    25.0, rate, seed=10 * seed + i, peak_rate=peak_rate, peak_acc=peak_acc
+                ),
                 simulate.stationary(5.0, rate),
             ]
         move = simulate.concatenate(*parts)
@@ -86,12 +89,14 @@ def scenario(name: str, seed: int, calibrated: bool = False):  # noqa: ANN201
     return rec, mask
 
 
-def vqf_quat(rec, six: bool) -> np.ndarray:  # noqa: ANN001
+def vqf_quat(rec: Recording, six: bool) -> np.ndarray:
     from vqf import VQF
 
     ts = 1.0 / float(rec.rate)
     r = VQF(ts).updateBatch(
-        np.ascontiguousarray(rec.gyr), np.ascontiguousarray(rec.acc), None if six else np.ascontiguousarray(rec.mag)
+        np.ascontiguousarray(rec.gyr),
+        np.ascontiguousarray(rec.acc),
+        None if six else np.ascontiguousarray(rec.mag),
     )
     return np.asarray(r["quat6D" if six else "quat9D"])
 
@@ -110,7 +115,10 @@ def main(argv: list[str] | None = None) -> None:
         k, v = kv.split("=")
         kset[k] = None if v == "None" else (v == "True" if v in ("True", "False") else float(v))
     summary: dict[str, list[dict[str, float]]] = {}
-    print(f"{'scenario':<14}{'dims':>5}{'cf':>8}{'kalman':>8}{'vqf':>8}{'cov tilt':>10}{'cov head':>10}{'nrms t':>8}{'nrms h':>8}")
+    print(
+        f"{'scenario':<14}{'dims':>5}{'cf':>8}{'kalman':>8}{'vqf':>8}"
+        f"{'cov tilt':>10}{'cov head':>10}{'nrms t':>8}{'nrms h':>8}"
+    )
     for name in args.scenarios.split(","):
         for six in [d == "6" for d in args.dims.split(",")]:
             cols: dict[str, list[float]] = {k: [] for k in ("cf", "kalman", "vqf", "ct", "ch", "nt", "nh")}
@@ -138,14 +146,15 @@ def main(argv: list[str] | None = None) -> None:
             mean = {k: float(np.mean(v)) if v else float("nan") for k, v in cols.items()}
             summary.setdefault("6D" if six else "9D", []).append(mean)
             print(
-                f"{name:<14}{'6D' if six else '9D':>5}{mean['cf']:8.2f}{mean['kalman']:8.2f}{mean['vqf']:8.2f}"
+                f"{name:<14}{'6D' if six else '9D':>5}"
+                f"{mean['cf']:8.2f}{mean['kalman']:8.2f}{mean['vqf']:8.2f}"
                 f"{mean['ct']:10.3f}{mean['ch']:10.3f}{mean['nt']:8.2f}{mean['nh']:8.2f}"
             )
     for dims, rows in summary.items():
         m = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
         print(
-            f"{'mean':<14}{dims:>5}{m['cf']:8.2f}{m['kalman']:8.2f}{m['vqf']:8.2f}{m['ct']:10.3f}{m['ch']:10.3f}"
-            f"{m['nt']:8.2f}{m['nh']:8.2f}"
+            f"{'mean':<14}{dims:>5}{m['cf']:8.2f}{m['kalman']:8.2f}{m['vqf']:8.2f}"
+            f"{m['ct']:10.3f}{m['ch']:10.3f}{m['nt']:8.2f}{m['nh']:8.2f}"
         )
 
 

@@ -4,6 +4,7 @@ issue-12 reproducer (fast random motion with gyroscope scale and misalignment er
 
 from __future__ import annotations
 
+import itertools
 import pickle
 
 import numpy as np
@@ -103,7 +104,7 @@ def test_chunks_give_the_same_result_as_one_run_sigma_included() -> None:
     k = filters.KalmanFilter()
     parts, edges = [], [0, 333, 1000, 2501, len(gyr)]
     k.reset()
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
+    for a, b in itertools.pairwise(edges):
         if a == 1000:
             k = pickle.loads(pickle.dumps(k))  # the state travels too
         parts.append(k.update(gyr[a:b], rec.acc[a:b], rec.mag[a:b], rate=rec.rate))

@@ -130,11 +130,12 @@ class FilterResult:
         if not isinstance(other, FilterResult):
             return NotImplemented
         arrays = ("quat", "bias", "flags", "gap")
-        same_sigma = (self.sigma is None) == (other.sigma is None) and (
-            self.sigma is None or np.array_equal(self.sigma, other.sigma)
-        )
-        return same_sigma and self.frame == other.frame and all(
-            np.array_equal(getattr(self, a), getattr(other, a)) for a in arrays
+        a, b = self.sigma, other.sigma
+        same_sigma = (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+        return (
+            same_sigma
+            and self.frame == other.frame
+            and all(np.array_equal(getattr(self, a), getattr(other, a)) for a in arrays)
         )
 
     def euler(self, seq: str = "ZYX", degrees: bool = False) -> F64:

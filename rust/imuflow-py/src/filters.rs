@@ -164,7 +164,8 @@ impl<'py> Arrays<'py> {
 /// `sigma` (the Kalman filter's tilt and heading standard deviations) is `None` when empty.
 fn chunk<'py>(py: Python<'py>, c: Chunk) -> PyResult<Bound<'py, PyTuple>> {
     let Chunk { out, gap } = c;
-    let sigma = if out.sigma.is_empty() { py.None().into_bound(py) } else { to_array(py, out.sigma)?.into_any() };
+    let sigma =
+        if out.sigma.is_empty() { py.None().into_bound(py) } else { to_array(py, out.sigma)?.into_any() };
     PyTuple::new(
         py,
         [
