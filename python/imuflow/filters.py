@@ -10,7 +10,8 @@
   the field's baselines.
 * :class:`EulerComplementaryFilter` — eq. 15 literally on roll, pitch and yaw (gimbal lock at
   pitch ±90°), for reproducing the paper.
-* :class:`KalmanFilter` — multiplicative EKF with a gyroscope-bias state (Markley 2003).
+* :class:`KalmanFilter` — multiplicative (error-state) EKF with a gyroscope-bias state (Markley
+  2003) and an honest covariance: per-sample tilt and heading σ in ``FilterResult.sigma``.
 * :class:`OfflineEstimator` — the offline (non-causal) estimate of a recording known as a whole.
 * :func:`run_many` — many recordings in parallel (Rust threads, GIL released).
 * :data:`FILTERS` — every estimator by its registry name.
@@ -35,7 +36,7 @@ integrated over (constant rate assumed) and flagged in ``gap``.
 Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
 ``python benches/broad_accuracy.py``; vqf 2.1.2 run in the same script): ComplementaryFilter
 9D 2.03° (VQF 2.46°), 6D 1.65° (VQF 1.64°), OfflineEstimator 9D 1.61° / 6D 1.59° (offlineVQF
-1.94° / 1.60°); KalmanFilter 9D 2.77° / 6D 2.51°, Madgwick 5.25°, Mahony 10.1°.
+1.94° / 1.60°); KalmanFilter 9D 1.96° / 6D 1.68°, Madgwick 5.25°, Mahony 10.1°.
 
 Streaming: :meth:`ComplementaryFilter.update` continues from the filter's state (time base
 included), and chunks fed to it give bit-identical output to one
