@@ -71,6 +71,8 @@ const DRIFT: drift::DriftFit = drift::DriftFit { window: 20.0, iterations: 2 };
 
 /// The causal filter whose passes detect rest and magnetic disturbances.
 #[derive(Clone, Debug)]
+// One detector per estimator, built once: the Kalman filter's larger state is not worth a box.
+#[allow(clippy::large_enum_variant)]
 pub enum Detector {
     /// [`Complementary`], with its settings (the default, with default settings).
     Complementary(Complementary),
