@@ -6,6 +6,7 @@
 
 #[cfg(target_os = "linux")]
 mod alloc;
+mod align;
 mod convert;
 mod errors;
 mod filters;
@@ -54,6 +55,7 @@ fn simd_level() -> (&'static str, &'static str) {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     rotation::register(m)?;
+    align::register(m)?;
     simulate::register(m)?;
     sensors::register(m)?;
     filters::register(m)?;

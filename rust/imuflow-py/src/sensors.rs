@@ -9,8 +9,8 @@ type In<'py> = PyReadonlyArrayDyn<'py, f64>;
 type Arr<'py> = Bound<'py, PyArray2<f64>>;
 
 #[pyfunction]
-fn sens_allan_m(n: usize, per_decade: usize) -> Vec<usize> {
-    allan::allan_m(n, per_decade)
+fn sens_allan_m(n: usize, per_decade: i64) -> PyResult<Vec<usize>> {
+    allan::allan_m(n, per_decade).map_err(crate::errors::to_py)
 }
 
 /// `data` is (N, K); returns the deviations (T, K) and the number of terms (T,).
@@ -27,6 +27,56 @@ fn sens_adev<'py>(
     let t = m.len();
     let dev = PyArray1::from_vec(py, dev).reshape([t, width])?;
     Ok((dev, PyArray1::from_vec(py, terms.into_iter().map(|x| x as u64).collect())))
+}
+
+/// Fits the noise terms of each channel of `adev` (T, K); returns terms (3, K), their
+/// standard errors (3, K) and the degrees of freedom (T, K).
+#[pyfunction]
+fn sens_allan_fit<'py>(
+    py: Python<'py>,
+    n: usize,
+    m: Vec<usize>,
+    rate: f64,
+    adev: In<'py>,
+) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>)> {
+    let width = if adev.ndim() == 2 { adev.shape()[1] } else { 1 };
+    let d = flat(&adev, "adev")?;
+    let t = m.len();
+    let fits = run(py, || {
+        (0..width)
+            .map(|c| {
+                let var: Vec<f64> = (0..t).map(|i| d[i * width + c] * d[i * width + c]).collect();
+                allan::fit_noise(n, &m, rate, &var)
+            })
+            .collect::<imuflow::Result<Vec<_>>>()
+    })?;
+    let terms = (0..3).map(|k| fits.iter().map(|f| f.terms[k]).collect::<Vec<f64>>()).collect::<Vec<_>>();
+    let std = (0..3).map(|k| fits.iter().map(|f| f.std[k]).collect::<Vec<f64>>()).collect::<Vec<_>>();
+    let edf: Vec<f64> = (0..t).flat_map(|i| fits.iter().map(move |f| f.edf[i])).collect();
+    Ok((
+        PyArray1::from_vec(py, terms.concat()).reshape([3, width])?,
+        PyArray1::from_vec(py, std.concat()).reshape([3, width])?,
+        PyArray1::from_vec(py, edf).reshape([t, width])?,
+    ))
+}
+
+/// The (low, high) confidence interval of each deviation (any shape, with `edf` alike).
+#[pyfunction]
+fn sens_allan_ci<'py>(
+    py: Python<'py>,
+    adev: In<'py>,
+    edf: In<'py>,
+    ci: f64,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    let (d, e) = (flat(&adev, "adev")?, flat(&edf, "edf")?);
+    let out = run(py, || {
+        if d.len() != e.len() {
+            return Err(imuflow::Error::Length { args: ("adev", "edf"), got: (d.len(), e.len()) });
+        }
+        d.iter().zip(e).map(|(&d, &e)| allan::confidence_interval(d, e, ci)).collect::<imuflow::Result<Vec<_>>>()
+    })?;
+    let (lo, hi): (Vec<f64>, Vec<f64>) = out.into_iter().unzip();
+    Ok((PyArray1::from_vec(py, lo), PyArray1::from_vec(py, hi)))
 }
 
 #[pyfunction]
@@ -71,6 +121,8 @@ fn sens_mag_calibration<'py>(
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sens_allan_m, m)?)?;
     m.add_function(wrap_pyfunction!(sens_adev, m)?)?;
+    m.add_function(wrap_pyfunction!(sens_allan_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(sens_allan_ci, m)?)?;
     m.add_function(wrap_pyfunction!(sens_gyro_bias, m)?)?;
     m.add_function(wrap_pyfunction!(sens_acc_calibration, m)?)?;
     m.add_function(wrap_pyfunction!(sens_mag_calibration, m)?)?;

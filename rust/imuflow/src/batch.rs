@@ -133,6 +133,15 @@ pub fn never_invalid(row: usize) -> Error {
     Error::Value { arg: "input", msg: format!("internal error: finite row {row} gave a non-finite result.") }
 }
 
+/// The `invalid` of kernels whose only failure on finite input is an overflow of the result
+/// (a product of components near the largest float): names `arg` and says so.
+pub fn overflow(arg: &'static str, what: &'static str) -> impl Fn(usize) -> Error {
+    move |row| Error::Value {
+        arg,
+        msg: format!("{what} in row {row} overflows (values too large to represent)."),
+    }
+}
+
 /// The slow path: first infinite input is an error, NaN input rows give NaN output rows, any
 /// other non-finite output is the caller's `invalid` error.
 fn settle_bad_rows<const O: usize>(

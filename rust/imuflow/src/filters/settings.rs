@@ -150,19 +150,26 @@ pub fn any<T>(_: &T) -> std::result::Result<(), &'static str> {
     Ok(())
 }
 
-/// A finite number > 0.
+/// The largest magnitude of a real setting, and the smallest of a positive one. No time
+/// constant, gain, noise level or threshold of these filters is meaningful beyond, and products
+/// of settings and readings must not overflow (`beta = 1e300` made NaN quaternions).
+pub const SETTING_MAX: f64 = 1e12;
+/// See [`SETTING_MAX`].
+pub const SETTING_MIN_POSITIVE: f64 = 1e-12;
+
+/// A number in `[1e-12, 1e12]`.
 pub fn positive(v: &f64) -> std::result::Result<(), &'static str> {
-    if v.is_finite() && *v > 0.0 { Ok(()) } else { Err("a finite positive number") }
+    if (SETTING_MIN_POSITIVE..=SETTING_MAX).contains(v) { Ok(()) } else { Err("a positive number from 1e-12 to 1e12") }
 }
 
-/// A finite number ≥ 0.
+/// 0 or a number in `[1e-12, 1e12]` (`0` often turns a term off).
 pub fn non_negative(v: &f64) -> std::result::Result<(), &'static str> {
-    if v.is_finite() && *v >= 0.0 { Ok(()) } else { Err("a finite non-negative number") }
+    if *v == 0.0 || positive(v).is_ok() { Ok(()) } else { Err("0 or a number from 1e-12 to 1e12") }
 }
 
-/// A finite number ≥ 1.
+/// A number in `[1, 1e12]`.
 pub fn at_least_one(v: &f64) -> std::result::Result<(), &'static str> {
-    if v.is_finite() && *v >= 1.0 { Ok(()) } else { Err("a finite number of at least 1") }
+    if (1.0..=SETTING_MAX).contains(v) { Ok(()) } else { Err("a number from 1 to 1e12") }
 }
 
 /// A finite number in `[0, 1]`.
@@ -173,7 +180,7 @@ pub fn fraction(v: &f64) -> std::result::Result<(), &'static str> {
 /// `None` (off) or a finite number > 0.
 pub fn off_or_positive(v: &Option<f64>) -> std::result::Result<(), &'static str> {
     match v {
-        Some(x) if !(x.is_finite() && *x > 0.0) => Err("None (off) or a finite positive number"),
+        Some(x) if positive(x).is_err() => Err("None (off) or a positive number from 1e-12 to 1e12"),
         _ => Ok(()),
     }
 }
@@ -181,7 +188,7 @@ pub fn off_or_positive(v: &Option<f64>) -> std::result::Result<(), &'static str>
 /// `None` (off) or a finite number ≥ 0.
 pub fn off_or_non_negative(v: &Option<f64>) -> std::result::Result<(), &'static str> {
     match v {
-        Some(x) if !(x.is_finite() && *x >= 0.0) => Err("None (off) or a finite non-negative number"),
+        Some(x) if non_negative(x).is_err() => Err("None (off), 0 or a number from 1e-12 to 1e12"),
         _ => Ok(()),
     }
 }

@@ -14,6 +14,18 @@ use crate::error::{Error, Result};
 /// Intervals longer than this many nominal periods are flagged as gaps.
 pub const GAP_FACTOR: f64 = 3.0;
 
+/// The longest sample spacing accepted (s, ~32 years): a longer one is a unit error (a rate
+/// of 1e-300 Hz, timestamps ×1e300), refused rather than integrated into NaN. Nanosecond
+/// timestamps read as seconds (10⁷ "s" at 100 Hz) still pass.
+pub const MAX_INTERVAL: f64 = 1e9;
+
+fn too_long(arg: &'static str, what: &str, x: f64) -> Error {
+    Error::Value {
+        arg,
+        msg: format!("expected sample spacings of at most {MAX_INTERVAL:e} s (a unit error?), got {what} {x}."),
+    }
+}
+
 /// How the samples of a chunk are spaced in time.
 #[derive(Clone, Copy, Debug)]
 pub enum Spacing<'a> {
@@ -95,6 +107,9 @@ impl TimeBase {
                         ),
                     });
                 }
+                if period > MAX_INTERVAL {
+                    return Err(too_long("rate", "a rate (Hz) of", rate));
+                }
                 return Ok(self.fixed(n, period));
             }
             Spacing::Period(period) => {
@@ -103,6 +118,9 @@ impl TimeBase {
                         arg: "dt",
                         msg: format!("expected a positive number of seconds, got {period}."),
                     });
+                }
+                if period > MAX_INTERVAL {
+                    return Err(too_long("dt", "a period of", period));
                 }
                 return Ok(self.fixed(n, period));
             }
@@ -115,6 +133,9 @@ impl TimeBase {
                         arg: "dt",
                         msg: format!("expected finite non-negative seconds, got {} in row {row}.", d[row]),
                     });
+                }
+                if let Some(row) = d.iter().position(|x| *x > MAX_INTERVAL) {
+                    return Err(too_long("dt", &format!("in row {row}"), d[row]));
                 }
                 d.to_vec()
             }
@@ -135,6 +156,9 @@ impl TimeBase {
                 for i in 1..n {
                     d[i] = t[i] - t[i - 1];
                 }
+                if let Some(row) = d.iter().position(|x| !(*x <= MAX_INTERVAL)) {
+                    return Err(too_long("timestamps", &format!("an interval before row {row} of"), d[row]));
+                }
                 if n > 0 {
                     match last {
                         Some(l) if t[0] <= l => {
@@ -145,6 +169,9 @@ impl TimeBase {
                                     t[0]
                                 ),
                             });
+                        }
+                        Some(l) if !(t[0] - l <= MAX_INTERVAL) => {
+                            return Err(too_long("timestamps", "an interval before row 0 of", t[0] - l));
                         }
                         Some(l) => d[0] = t[0] - l,
                         // The first sample initialises; its own interval is taken as the next one.

@@ -124,14 +124,17 @@ fn normal_equations(
     // Per reference, the current window's unit directions in the frame and M at their times.
     let mut seen: Vec<Vec<(Vector3<f64>, Matrix3<f64>)>> = refs.iter().map(|_| Vec::new()).collect();
     let mut m = Matrix3::zeros();
-    let mut w = 0usize; // the window [w·window, (w + 1)·window) of the current sample
+    let mut end = window; // the current sample's window ends here (s)
     for (k, q) in strapdown(gyr.len(), |k| gyr[k] - b, |k| dt.at(k)).enumerate() {
-        if t[k] >= (w + 1) as f64 * window {
+        if t[k] >= end {
             for s in &mut seen {
                 add_window(s, &mut sums);
             }
-            while t[k] >= (w + 1) as f64 * window {
-                w += 1;
+            // Straight to the window of t[k], not one window at a time: with timestamps far
+            // apart (nanoseconds read as seconds) the steps would be ~10⁹ per sample.
+            end = ((t[k] / window).floor() + 1.0) * window;
+            if end <= t[k] {
+                end = t[k] + window; // rounding at huge t (or t/window beyond 2^53)
             }
             // M's offset at the window's start cancels in the centring.
             m = Matrix3::zeros();

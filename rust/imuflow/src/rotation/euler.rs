@@ -9,7 +9,7 @@
 //! proper sequences, of ±π/2 for Tait–Bryan ones) the first and third angles are not separable:
 //! the third is set to zero and the first carries the whole rotation, as scipy does.
 
-use super::quaternion::{Quat, quat, row};
+use super::quaternion::{Quat, row, tame};
 use crate::batch::{Input, map_rows, never_invalid};
 use crate::error::{Error, Result};
 use crate::fastmath::atan2;
@@ -169,7 +169,11 @@ pub fn from_euler(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>> {
 pub fn to_euler(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
     let out = map_rows(
         &[Input::new("q", q)],
-        |i| if quat(&q[i]).norm_squared() > 0.0 { euler_from_quat(seq, &q[i]) } else { [f64::NAN; 3] },
+        |i| {
+            // Rescaled when |q|² would over- or underflow (the method squares components).
+            let t = tame(&q[i]);
+            if t.iter().any(|x| *x != 0.0) { euler_from_quat(seq, &t) } else { [f64::NAN; 3] }
+        },
         |row| Error::ZeroNorm { arg: "q", row },
     )?;
     let locked = out.iter().filter(|a| is_gimbal_locked(seq, a)).count();

@@ -4,7 +4,7 @@
 //!
 //! Matrices are rows of 9 values in row-major order (`m[3 * r + c]`), matching NumPy `(N, 3, 3)`.
 
-use super::quaternion::{Quat, quat, unit};
+use super::quaternion::{Quat, quat, tame, unit};
 use crate::batch::{Input, map_rows, never_invalid};
 use crate::error::{Error, Result};
 
@@ -73,7 +73,13 @@ pub fn matrix_of(q: &Quat) -> Mat3 {
 /// quaternion gives non-finite entries.
 #[inline]
 fn matrix_of_any(q: &Quat) -> Mat3 {
-    matrix_scaled(q, 2.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]))
+    let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if !(n2 > 1e-290 && n2 < 1e290) {
+        // |q|² over- or underflows: rescale first (rare).
+        let t = tame(q);
+        return matrix_scaled(&t, 2.0 / (t[0] * t[0] + t[1] * t[1] + t[2] * t[2] + t[3] * t[3]));
+    }
+    matrix_scaled(q, 2.0 / n2)
 }
 
 /// `I + s·(w[u]× + [u]×²)` written out, with `s = 2/|q|²`.
@@ -142,7 +148,9 @@ pub fn to_matrix(q: &[Quat]) -> Result<Vec<Mat3>> {
 
 /// Rotation matrices to unit quaternions (w ≥ 0). A matrix whose [`orthonormality_error`]
 /// exceeds `atol` is an error, so a scaled, sheared or reflecting matrix is never silently
-/// turned into some rotation.
+/// turned into some rotation; one within `atol` (beyond rounding) is first projected onto its
+/// nearest rotation ([`super::align::nearest_rotation`], as scipy does), so `atol = ∞`
+/// orthogonalises any non-zero matrix.
 ///
 /// ```
 /// use imuflow::rotation::{from_matrix, matrix::rz_one};
@@ -151,9 +159,26 @@ pub fn to_matrix(q: &[Quat]) -> Result<Vec<Mat3>> {
 /// assert!(from_matrix(&[[2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]], 1e-9).is_err());
 /// ```
 pub fn from_matrix(m: &[Mat3], atol: f64) -> Result<Vec<Quat>> {
+    if !(atol >= 0.0) {
+        return Err(Error::Value {
+            arg: "atol",
+            msg: format!("expected a non-negative tolerance (or infinity to skip the check), got {atol}."),
+        });
+    }
     map_rows(
         &[Input::new("matrix", m)],
-        |i| if orthonormality_error(&m[i]) <= atol { quat_of(&m[i]) } else { [f64::NAN; 4] },
+        |i| {
+            let e = orthonormality_error(&m[i]);
+            if e <= 1e-12 {
+                quat_of(&m[i])
+            } else if e <= atol {
+                // Within the tolerance but not a rotation to rounding: its nearest rotation
+                // (Shepperd's method on the matrix as given would return some other rotation).
+                super::align::nearest_rotation(&m[i]).map_or([f64::NAN; 4], |r| quat_of(&r))
+            } else {
+                [f64::NAN; 4]
+            }
+        },
         |row| Error::NotOrthonormal { arg: "matrix", row, deviation: orthonormality_error(&m[row]) },
     )
 }

@@ -5,12 +5,16 @@
 //! keeps NaN rows (missing data) to their own output rows and reports infinite input, zero norms
 //! and non-rotation matrices as [`crate::Error`]s naming the argument and row.
 
+pub mod align;
 pub mod euler;
 pub mod matrix;
 pub mod quaternion;
+pub mod resample;
 pub mod rotvec;
 
+pub use align::{Alignment, align_vectors, approx_equal, nearest_rotation};
 pub use euler::{Sequence, from_euler, to_euler};
+pub use resample::resample;
 pub use matrix::{from_matrix, rot2d, rx, ry, rz, to_matrix};
 pub use quaternion::{
     Quat, Vec3, angle_between, canonical, conjugate, inverse, make_continuous, mean, multiply, normalize,

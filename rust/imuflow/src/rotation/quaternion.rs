@@ -4,7 +4,7 @@
 //! Per-sample functions work on nalgebra's [`Quaternion`]; the batch functions take rows
 //! `[w, x, y, z]` and follow the policy of [`crate::batch`] (NaN rows stay NaN rows).
 
-use crate::batch::{Input, at, map_rows, never_invalid};
+use crate::batch::{Input, at, map_rows, never_invalid, overflow};
 use crate::error::{Error, Result};
 use nalgebra::{Matrix4, Quaternion, SymmetricEigen, Vector3};
 
@@ -26,10 +26,33 @@ pub fn row(q: &Quaternion<f64>) -> Quat {
 }
 
 /// `q / |q|`; a zero quaternion gives NaN (the batch loop turns that into an error).
+/// Components whose squares overflow or underflow (|x| ≳ 1e154 or ≲ 1e-154) are scaled by the
+/// largest first, so `[1e300, 1e300, 0, 0]` normalises like `[1, 1, 0, 0]`.
 #[inline]
 pub fn unit(q: &Quaternion<f64>) -> Quaternion<f64> {
-    let n = q.norm();
-    if n > 0.0 { q / n } else { Quaternion::new(f64::NAN, f64::NAN, f64::NAN, f64::NAN) }
+    let n2 = q.norm_squared();
+    if n2 > 1e-290 && n2 < 1e290 {
+        return q / n2.sqrt();
+    }
+    let m = q.coords.amax();
+    if m > 0.0 && m.is_finite() {
+        let s = q / m;
+        s / s.norm()
+    } else {
+        Quaternion::new(f64::NAN, f64::NAN, f64::NAN, f64::NAN)
+    }
+}
+
+/// `q` scaled to a norm near 1 when its squared norm would overflow or underflow (for
+/// the kernels that divide by `|q|²` instead of normalising).
+#[inline]
+pub fn tame(q: &Quat) -> Quat {
+    let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if n2 > 1e-290 && n2 < 1e290 {
+        return *q;
+    }
+    let m = q.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    if m > 0.0 && m.is_finite() { q.map(|x| x / m) } else { *q }
 }
 
 /// `v`'s direction and length, without the underflow or overflow of squaring its components
@@ -56,8 +79,18 @@ pub fn rotate_vec(q: &Quaternion<f64>, v: &Vector3<f64>) -> Vector3<f64> {
 /// non-finite values): `v + s·(w·(u×v) + u×(u×v))` with `s = 2/|q|²`.
 #[inline]
 fn rotate_vec_any(q: &Quaternion<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let n2 = q.norm_squared();
+    if !(n2 > 1e-290 && n2 < 1e290) {
+        // |q|² over- or underflows: rescale first (rare, so the common path stays lean).
+        let t = tame(&row(q));
+        return if t == row(q) { rotate_vec_scaled(q, v, 2.0 / n2) } else { rotate_vec_any(&quat(&t), v) };
+    }
+    rotate_vec_scaled(q, v, 2.0 / n2)
+}
+
+#[inline]
+fn rotate_vec_scaled(q: &Quaternion<f64>, v: &Vector3<f64>, s: f64) -> Vector3<f64> {
     let u = q.imag();
-    let s = 2.0 / q.norm_squared();
     let c = u.cross(v);
     v + (c * q.w + u.cross(&c)) * s
 }
@@ -73,6 +106,12 @@ pub fn from_axis_angle_unit(axis: &Vector3<f64>, angle: f64) -> Quaternion<f64> 
 #[inline]
 pub fn exp_rotvec(v: &Vector3<f64>) -> Quaternion<f64> {
     let angle = v.norm();
+    if angle > 1e150 {
+        // |v|² may overflow: the axis from the scaled vector (an angle beyond ~1.8e308 stays NaN).
+        if let Some((n, a)) = direction(v) {
+            return from_axis_angle_unit(&n, a);
+        }
+    }
     // sin(θ/2)/θ by its Taylor series where the division would lose precision.
     let scale = if angle <= 1e-3 {
         let a2 = angle * angle;
@@ -118,7 +157,7 @@ fn check_unit(arg: &'static str) -> impl Fn(usize) -> Error {
 /// ```
 pub fn multiply(p: &[Quat], q: &[Quat]) -> Result<Vec<Quat>> {
     let inp = [Input::new("p", p), Input::new("q", q)];
-    map_rows(&inp, |i| row(&(quat(&at(p, i)) * quat(&at(q, i)))), never_invalid)
+    map_rows(&inp, |i| row(&(quat(&at(p, i)) * quat(&at(q, i)))), overflow("p", "the product of `p` and `q`"))
 }
 
 /// `q*`, the conjugate.
@@ -131,8 +170,11 @@ pub fn inverse(q: &[Quat]) -> Result<Vec<Quat>> {
     map_rows(
         &[Input::new("q", q)],
         |i| {
-            let n2 = quat(&q[i]).norm_squared();
-            if n2 > 0.0 { [q[i][0] / n2, -q[i][1] / n2, -q[i][2] / n2, -q[i][3] / n2] } else { [f64::NAN; 4] }
+            // q*/|q|² as (q*/m)/(|q/m|²·m) with m the largest component: no overflow of |q|².
+            let m = q[i].iter().fold(0.0f64, |a, x| a.max(x.abs()));
+            let s = q[i].map(|x| x / m);
+            let d = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] + s[3] * s[3]) * m;
+            if m > 0.0 { [s[0] / d, -s[1] / d, -s[2] / d, -s[3] / d] } else { [f64::NAN; 4] }
         },
         check_unit("q"),
     )
@@ -253,16 +295,28 @@ pub fn make_continuous(q: &[Quat]) -> Result<Vec<Quat>> {
 /// The mean orientation by the eigenvector method (Markley, Cheng, Crassidis, Oshman 2007,
 /// "Averaging Quaternions", J. Guid. Control Dyn. 30(4)): the principal eigenvector of
 /// `Σ wᵢ qᵢ qᵢᵀ` over normalised `qᵢ`. Sign-invariant; NaN rows (or NaN weights) are left out.
-/// Returns NaN when no row is left; negative or all-zero weights are an error.
+/// Returns NaN when every row is NaN; no rows, negative or all-zero weights are an error.
 ///
 /// ```
 /// let m = imuflow::rotation::mean(&[[1.0, 0.0, 0.0, 0.0], [-1.0, 0.0, 0.0, 0.0]], None).unwrap();
 /// assert_eq!(m, [1.0, 0.0, 0.0, 0.0]);
 /// ```
 pub fn mean(q: &[Quat], weights: Option<&[f64]>) -> Result<Quat> {
+    if q.is_empty() {
+        return Err(Error::Value { arg: "q", msg: "expected at least one quaternion, got none.".into() });
+    }
+    // Weights relative to the largest, so that 1e300 weights do not overflow the sum.
+    let mut wmax = 1.0;
     if let Some(w) = weights {
         if w.len() != q.len() {
-            return Err(Error::Length { args: ("q", "weights"), got: (q.len(), w.len()) });
+            return Err(Error::Value {
+                arg: "weights",
+                msg: format!("expected one weight per row of `q` ({}), got {}.", q.len(), w.len()),
+            });
+        }
+        wmax = w.iter().copied().filter(|x| x.is_finite()).fold(0.0, f64::max);
+        if wmax == 0.0 {
+            wmax = 1.0;
         }
         if let Some(row) = w.iter().position(|x| x.is_infinite() || *x < 0.0) {
             return Err(Error::Value {
@@ -277,7 +331,7 @@ pub fn mean(q: &[Quat], weights: Option<&[f64]>) -> Result<Quat> {
         if r.iter().any(|x| x.is_infinite()) {
             return Err(Error::NonFinite { arg: "q", row: i });
         }
-        let wi = weights.map_or(1.0, |w| w[i]);
+        let wi = weights.map_or(1.0, |w| w[i] / wmax);
         if r.iter().any(|x| x.is_nan()) || wi.is_nan() {
             continue;
         }

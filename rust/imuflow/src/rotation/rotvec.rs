@@ -4,13 +4,13 @@
 use super::quaternion::{
     Quat, Vec3, direction, exp_rotvec, from_axis_angle_unit, log_rotvec, quat, row, unit,
 };
-use crate::batch::{Input, at, map_rows, never_invalid};
+use crate::batch::{Input, at, map_rows, overflow};
 use crate::error::{Error, Result};
 use nalgebra::Vector3;
 
 /// Rotation vectors to unit quaternions (w ≥ 0 for angles up to π).
 pub fn from_rotvec(v: &[Vec3]) -> Result<Vec<Quat>> {
-    map_rows(&[Input::new("rotvec", v)], |i| row(&exp_rotvec(&Vector3::from(v[i]))), never_invalid)
+    map_rows(&[Input::new("rotvec", v)], |i| row(&exp_rotvec(&Vector3::from(v[i]))), overflow("rotvec", "the angle"))
 }
 
 /// Quaternions (normalised first) to rotation vectors with angle in [0, π].

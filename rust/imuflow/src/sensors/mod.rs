@@ -3,4 +3,4 @@
 pub mod allan;
 pub mod calibration;
 
-pub use allan::{allan_m, overlapping_adev};
+pub use allan::{NoiseFit, allan_m, chi2_ppf, confidence_interval, edf, fit_noise, overlapping_adev};

@@ -263,6 +263,18 @@ pub fn arm_motion(settings: &ArmSettings) -> Result<ArmMotion> {
         return Err(Error::ZeroNorm { arg: "mounts", row: k });
     }
     let pattern = waypoints(s.task);
+    // The size before anything is allocated (the poses too grow with the repetitions).
+    let moves = (s.repetitions as f64 * pattern.len() as f64 + 1.0) * move_time;
+    let size = ((2.0 * s.rest + moves) * rate).round();
+    if !(size <= super::motion::MAX_SAMPLES as f64) {
+        return Err(Error::Value {
+            arg: "repetitions",
+            msg: format!(
+                "give {size} samples at {rate} Hz; expected at most {} (checked before allocating).",
+                super::motion::MAX_SAMPLES
+            ),
+        });
+    }
     let mut poses = vec![N_POSE];
     for _ in 0..s.repetitions {
         poses.extend_from_slice(&pattern);
@@ -270,9 +282,6 @@ pub fn arm_motion(settings: &ArmSettings) -> Result<ArmMotion> {
     poses.push(N_POSE);
     let traj = Trajectory { poses, rest: s.rest, move_time };
     let n = (traj.duration() * rate).round() as usize;
-    if n > 100_000_000 {
-        return Err(Error::Value { arg: "repetitions", msg: format!("gives {n} samples.") });
-    }
     let base = quat(&upright_trunk(s.heading));
     let hip = Vector3::new(0.0, 0.0, 0.6);
     let l = s.lengths;

@@ -50,6 +50,13 @@ impl<'a> From<&'a Motion> for MotionView<'a> {
     }
 }
 
+/// The most samples a simulated motion may have (~12 days at 100 Hz, ~10 GB with its signals):
+/// larger requests are refused before anything is allocated.
+pub const MAX_SAMPLES: usize = 100_000_000;
+
+/// The most sinusoids per axis of [`random_motion`] (its cost grows with samples × components).
+pub const MAX_COMPONENTS: usize = 1000;
+
 fn samples(duration: f64, rate: f64) -> Result<usize> {
     if !(rate.is_finite() && rate > 0.0) {
         return Err(Error::Value {
@@ -64,8 +71,13 @@ fn samples(duration: f64, rate: f64) -> Result<usize> {
         });
     }
     let n = (duration * rate).round();
-    if !(1.0..=1e10).contains(&n) {
-        return Err(Error::Value { arg: "duration", msg: format!("gives {n} samples at {rate} Hz.") });
+    if !(1.0..=MAX_SAMPLES as f64).contains(&n) {
+        return Err(Error::Value {
+            arg: "duration",
+            msg: format!(
+                "gives {n} samples at {rate} Hz; expected 1 to {MAX_SAMPLES} (checked before allocating)."
+            ),
+        });
     }
     Ok(n as usize)
 }
@@ -239,8 +251,11 @@ pub fn random_motion(
             msg: format!("expected less than the Nyquist frequency {} Hz, got {bandwidth} Hz.", 0.5 * rate),
         });
     }
-    if components == 0 {
-        return Err(Error::Value { arg: "components", msg: "expected at least 1.".into() });
+    if components == 0 || components > MAX_COMPONENTS {
+        return Err(Error::Value {
+            arg: "components",
+            msg: format!("expected 1 to {MAX_COMPONENTS} sinusoids per axis, got {components}."),
+        });
     }
     let dt = 1.0 / rate;
     let mut rng = Rng::stream(seed, 0x4D4F54); // "MOT"

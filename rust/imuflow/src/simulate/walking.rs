@@ -110,6 +110,19 @@ pub fn walking(s: &WalkSettings) -> Result<Walk> {
             msg: format!("expected a fraction in (0, 1), got {}.", s.swing),
         });
     }
+    // The size in floating point first: a rounded count cast to usize saturates, and a product
+    // of counts could wrap, which would allocate something else than was asked for.
+    let size = 2.0 * (s.rest * s.rate).round() + s.strides as f64 * (s.stride_time * s.rate).round().max(2.0) + 1.0;
+    if !(size <= super::motion::MAX_SAMPLES as f64) {
+        return Err(Error::Value {
+            arg: "strides",
+            msg: format!(
+                "gives {size} samples at {} Hz; expected at most {} (checked before allocating).",
+                s.rate,
+                super::motion::MAX_SAMPLES
+            ),
+        });
+    }
     // Phases start and end on samples, so that every swing is one polynomial between samples.
     let rest_n = (s.rest * s.rate).round() as usize;
     let stride_n = ((s.stride_time * s.rate).round() as usize).max(2);
