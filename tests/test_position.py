@@ -137,7 +137,7 @@ def test_combined_detector_and_defaults_find_the_stance() -> None:
         [parts[0] / c.gyr_threshold, parts[1] / c.acc_var_threshold, parts[2] / c.acc_mag_threshold]
     )
     np.testing.assert_allclose(st.stat, ref, rtol=1e-12)
-    with pytest.raises(errors.ImuflowError, match="detector"):
+    with pytest.raises(errors.ImuflowError, match="`kind`"):
         position.detect(rec.gyr, rec.acc, rate=200.0, kind="nope")
     with pytest.raises(errors.ImuflowError, match="window"):
         position.detect(rec.gyr, rec.acc, rate=200.0, window=-1.0)

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from imuflow.errors import DTypeError, ShapeError
+from imuflow.errors import DTypeError, ImuflowError, ShapeError
 
 F64 = NDArray[np.float64]
 
@@ -62,3 +62,22 @@ def shaped(out: F64, single: bool, shape: tuple[int, ...]) -> Any:
     if single:
         return out.reshape(shape)
     return out.reshape((out.shape[0], *shape))
+
+
+def as_real(x: Any, name: str) -> float:
+    """A real scalar argument as a float (a bool, None, string or array is a :class:`DTypeError`
+    naming the argument; its range is the core's to check)."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise DTypeError(f"Expected `{name}` to be a real number, got {type(x).__name__} {x!r:.40}.")
+    return float(x)
+
+
+def as_int(x: Any, name: str, lo: int = -(2**63), hi: int = 2**63 - 1) -> int:
+    """An integer argument in ``[lo, hi]`` (a float, bool or None is a :class:`DTypeError`, a
+    value outside the range an :class:`ImuflowError`, both naming the argument)."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
+        raise DTypeError(f"Expected `{name}` to be an integer, got {type(x).__name__} {x!r:.40}.")
+    v = int(x)
+    if not lo <= v <= hi:
+        raise ImuflowError(f"Expected `{name}` to be an integer from {lo} to {hi}, got {v}.")
+    return v

@@ -5,6 +5,8 @@ keeps working; :class:`DTypeError` is also a :class:`TypeError`. Messages name t
 what was received, e.g. ``Expected `q` to have shape (N, 4) or (4,), got (10, 3).``
 """
 
+from typing import Any
+
 from imuflow._core import (
     ImuflowError,
     NonFiniteError,
@@ -25,6 +27,47 @@ class FileFormatError(ImuflowError):
     in the message."""
 
 
+def _guard_core() -> None:
+    """Argument conversion errors of the binding (pyo3 raises ``TypeError``/``OverflowError``
+    before any imuflow code runs, e.g. ``duration=None`` or ``seed=-1``) become imuflow errors
+    naming the argument: every function of ``imuflow._core`` is wrapped once, at import."""
+    import functools
+    import inspect
+    import re
+
+    from imuflow import _core
+
+    pattern = re.compile(r"argument '(\w+)': (.*)", re.S)
+
+    def wrap(fn: Any) -> Any:
+        try:
+            params = [f"`{p}`" for p in inspect.signature(fn).parameters]
+        except (TypeError, ValueError):
+            params = []
+
+        @functools.wraps(fn)
+        def call(*args: Any, **kwargs: Any) -> Any:
+            try:
+                return fn(*args, **kwargs)
+            except (TypeError, OverflowError) as e:
+                if isinstance(e, ImuflowError):
+                    raise
+                m = pattern.match(str(e))
+                if m:
+                    what = f"Invalid `{m.group(1)}`: {m.group(2)}"
+                else:  # pyo3 names no argument for some conversions: name them all
+                    what = f"Invalid argument of {fn.__name__}({', '.join(params)}): {e}"
+                cls = DTypeError if isinstance(e, TypeError) else ImuflowError
+                raise cls(what) from None
+
+        return call
+
+    for name in dir(_core):
+        fn = getattr(_core, name)
+        if type(fn).__name__ == "builtin_function_or_method" and not name.startswith("_"):
+            setattr(_core, name, wrap(fn))
+
+
 __all__ = [
     "DTypeError",
     "FileFormatError",
@@ -36,3 +79,5 @@ __all__ = [
     "TimestampError",
     "ZeroNormError",
 ]
+
+_guard_core()

@@ -56,8 +56,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core, rotation
-from imuflow._arrays import F64, as_float, as_rows, as_scalars
-from imuflow.errors import ImuflowError, ShapeError
+from imuflow._arrays import F64, as_float, as_int, as_real, as_rows, as_scalars
+from imuflow.errors import DTypeError, ImuflowError, ShapeError
 from imuflow.recording import Recording
 
 __all__ = [
@@ -250,7 +250,7 @@ def joint_angles(
     """
     j, s = _joint(joint), _side(side)
     p, d = _quats(proximal, "proximal"), _quats(distal, "distal")
-    a, g, m = _core.kin_joint_angles(j, s, p, d, float(gimbal_tol))
+    a, g, m = _core.kin_joint_angles(j, s, p, d, as_real(gimbal_tol, "gimbal_tol"))
     return JointAngles(j, s, a, g, m)
 
 
@@ -416,6 +416,8 @@ def pose_segments(pose: str | Mapping[str, ArrayLike] = "n", side: str = "right"
         if p not in ("n", "t"):
             raise ImuflowError(f'Expected `pose` to be "n", "t" or joint angles per joint, got {pose!r}.')
         angles: Mapping[str, ArrayLike] = N_POSE if p == "n" else T_POSE
+    elif not isinstance(pose, Mapping):
+        raise DTypeError(f'Expected `pose` to be "n", "t" or joint angles per joint, got {type(pose).__name__}.')
     else:
         angles = pose
         bad = set(angles) - set(JOINTS)
@@ -503,7 +505,7 @@ def still_window(recordings: Mapping[str, Recording] | Sequence[Recording], dura
         raise ImuflowError("Expected at least one recording.")
     _same_grid(recordings if isinstance(recordings, Mapping) else {str(i): r for i, r in enumerate(recs)})
     rate = recs[0].nominal_rate
-    n = max(1, round(float(duration) * rate))
+    n = max(1, round(as_real(duration, "duration") * rate))
     start, _ = _core.kin_stillest_window([r.gyr for r in recs], n)
     return slice(start, start + n)
 
@@ -543,7 +545,7 @@ def calibrate_static(
     for k in names:
         q = _quats(orientations[k], k)[window]
         try:
-            m, sp = _core.kin_still_mean(q, float(max_spread))
+            m, sp = _core.kin_still_mean(q, as_real(max_spread, "max_spread"))
         except ImuflowError as e:
             raise type(e)(f"Sensor `{k}`: {e}") from None
         means.append(m[0])
@@ -577,7 +579,7 @@ def hinge_axis(gyr1: ArrayLike, gyr2: ArrayLike, *, min_rate: float = 0.2) -> Hi
     """
     a, _ = as_rows(gyr1, "gyr1", (3,))
     b, _ = as_rows(gyr2, "gyr2", (3,))
-    j1, j2, rms, obs, n = _core.kin_hinge_axis(a, b, float(min_rate))
+    j1, j2, rms, obs, n = _core.kin_hinge_axis(a, b, as_real(min_rate, "min_rate"))
     return HingeAxis(j1[0], j2[0], rms, obs, n)
 
 
@@ -626,7 +628,7 @@ def calibrate_functional(
     # upper arm turns slowly.
     b1, b2 = (np.nanmean(r.gyr[window], axis=0) for r in (ua, fa))
     h = hinge_axis(ua.gyr[mv] - b1, fa.gyr[mv] - b2, min_rate=min_rate)
-    p = float(pronation)
+    p = as_real(pronation, "pronation")
     # The flexion axis in each segment's frame, and the turn about Y from the axes' frame to it.
     axis = {"upper_arm": np.array([0.0, 0.0, 1.0]), "forearm": np.array([-np.sin(p), 0.0, np.cos(p)])}
     turn = {"upper_arm": _ID, "forearm": np.array([np.cos(p / 2), 0.0, -np.sin(p / 2), 0.0])}
@@ -743,7 +745,7 @@ def repetitions(x: ArrayLike, *, prominence: float) -> list[Repetition]:
     [(0, 100, 200), (200, 299, 399), (399, 499, 599)]
     """
     a, _ = as_scalars(x, "x")
-    return [Repetition(*r) for r in _core.kin_repetitions(a, float(prominence))]
+    return [Repetition(*r) for r in _core.kin_repetitions(a, as_real(prominence, "prominence"))]
 
 
 @dataclass
@@ -818,8 +820,11 @@ def movement_time(speed: ArrayLike, rate: float, *, fraction: float = 0.05) -> f
     0.84
     """
     s, _ = as_scalars(speed, "speed")
-    b = _core.kin_movement_bounds(s, float(fraction))
-    return float("nan") if b is None else (b[1] - b[0]) / float(rate)
+    b = _core.kin_movement_bounds(s, as_real(fraction, "fraction"))
+    r = as_real(rate, "rate")
+    if not (np.isfinite(r) and r > 0):
+        raise ImuflowError(f"Invalid `rate`: expected a positive number of Hz, got {r}.")
+    return float("nan") if b is None else (b[1] - b[0]) / r
 
 
 def reach_extent(pos: ArrayLike, reference: ArrayLike = (0.0, 0.0, 0.0)) -> float:
@@ -829,7 +834,10 @@ def reach_extent(pos: ArrayLike, reference: ArrayLike = (0.0, 0.0, 0.0)) -> floa
     0.5
     """
     p, _ = as_rows(pos, "pos", (3,))
-    d = np.linalg.norm(p - as_float(reference, "reference").ravel(), axis=1)
+    ref, _ = as_rows(reference, "reference", (3,))
+    if len(ref) != 1:
+        raise ShapeError(f"Expected `reference` to have shape (3,), got {np.shape(reference)}.")
+    d = np.linalg.norm(p - ref[0], axis=1)
     return float(np.nanmax(d)) if np.isfinite(d).any() else float("nan")
 
 
@@ -843,7 +851,7 @@ def sparc(speed: ArrayLike, rate: float, *, max_frequency: float = 10.0, thresho
     -1.41
     """
     s, _ = as_scalars(speed, "speed")
-    return float(_core.kin_sparc(s, float(rate), float(max_frequency), float(threshold)))
+    return float(_core.kin_sparc(s, as_real(rate, "rate"), as_real(max_frequency, "max_frequency"), as_real(threshold, "threshold")))
 
 
 def ldlj(velocity: ArrayLike, rate: float) -> float:
@@ -859,7 +867,7 @@ def ldlj(velocity: ArrayLike, rate: float) -> float:
     if v.ndim == 1:
         v = np.column_stack([v, np.zeros_like(v), np.zeros_like(v)])
     v, _ = as_rows(v, "velocity", (3,))
-    return float(_core.kin_ldlj(v, float(rate)))
+    return float(_core.kin_ldlj(v, as_real(rate, "rate")))
 
 
 @dataclass
@@ -901,7 +909,7 @@ def task_metrics(
     hand = kin.positions.hand_trunk
     x = np.linalg.norm(kin.positions.hand, axis=1) if signal is None else as_scalars(signal, "signal")[0]
     reps = repetitions(x, prominence=prominence)
-    speed = _speed(hand, float(rate))
+    speed = _speed(hand, as_real(rate, "rate"))
     mt, pl, ext, sp, lj = [], [], [], [], []
     for r in reps:
         rows = r.rows
@@ -993,18 +1001,18 @@ def simulate_arm(
 
     model = model or ArmModel()
     nominal = np.tile(_ID, (4, 1)) if mounts is None else _quats(mounts, "mounts")
-    m = _core.sim_mount_errors(nominal, float(mount_error), int(seed))
+    m = _core.sim_mount_errors(nominal, as_real(mount_error, "mount_error"), as_int(seed, "seed", 0, 2**59))
     angles, segs, joints, sensors, still = _core.sim_arm(
         str(task).lower(),
         model.side,
-        int(repetitions),
-        float(rate),
-        float(rest),
-        float(move_time),
+        as_int(repetitions, "repetitions", 0),
+        as_real(rate, "rate"),
+        as_real(rest, "rest"),
+        as_real(move_time, "move_time"),
         model.lengths,
         model.shoulder_position,
-        float(trunk_sway),
-        float(heading),
+        as_real(trunk_sway, "trunk_sway"),
+        as_real(heading, "heading"),
         m,
     )
     err = errors if errors is not None else sim.ImuErrors()
@@ -1021,5 +1029,5 @@ def simulate_arm(
         still=slice(0, int(still)),
         model=model,
         task=str(task).lower(),
-        rate=float(rate),
+        rate=as_real(rate, "rate"),
     )

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from imuflow import rotation as rot
 from imuflow._arrays import F64, as_float, as_rows
-from imuflow.errors import DTypeError, ImuflowError, ShapeError
+from imuflow.errors import DTypeError, ImuflowError, NonFiniteError, ShapeError, ZeroNormError
 
 __all__ = [
     "STATISTICS",
@@ -65,27 +65,54 @@ def _pair(q_est: ArrayLike, q_ref: ArrayLike) -> tuple[F64, F64]:
         raise ShapeError(
             f"Expected `q_est` ({len(a)} rows) and `q_ref` ({len(b)} rows) to have equal length."
         )
+    # One row broadcasts, to an empty series too (every later step then sees equal lengths).
+    if len(a) == 1 and len(b) != 1:
+        a = np.repeat(a, len(b), axis=0)
+    elif len(b) == 1 and len(a) != 1:
+        b = np.repeat(b, len(a), axis=0)
+    return a, b
+
+
+def _checked(q_est: ArrayLike, q_ref: ArrayLike) -> tuple[F64, F64]:
+    """The pair, with infinite values and zero-norm rows reported under their own names."""
+    a, b = _pair(q_est, q_ref)
+    for name, x in (("q_est", a), ("q_ref", b)):
+        if np.isinf(x).any():
+            raise NonFiniteError(
+                f"Expected `{name}` to be finite (NaN marks missing data), got an infinite value in "
+                f"row {int(np.argmax(np.isinf(x).any(axis=1)))}."
+            )
+        zero = ~np.any(x != 0, axis=1)
+        if zero.any():
+            raise ZeroNormError(
+                f"Expected `{name}` to have non-zero norm, got zero norm in row {int(np.argmax(zero))}."
+            )
     return a, b
 
 
 def _unit(q: F64) -> F64:
-    n = np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
-    n[n == 0] = np.nan  # zero norm: no orientation
-    return np.asarray(q / n, dtype=np.float64)
+    # Scaled by the largest component first, so that 1e300 (or 1e-300) components normalise.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = np.max(np.abs(q), axis=1, keepdims=True) if len(q) else np.ones((0, 1))
+        m[m == 0] = np.nan  # zero norm: no orientation
+        s = q / m
+        n = np.sqrt(np.einsum("ij,ij->i", s, s))[:, None]
+    return np.asarray(s / n, dtype=np.float64)
 
 
 def error_quat(q_est: ArrayLike, q_ref: ArrayLike) -> F64:
     """The error in the earth frame, ``e = q_est ⊗ conj(q_ref)``, normalised, ``(N, 4)``.
 
-    The inputs need not be unit quaternions: the product is normalised, which is the same as
-    normalising both first (``|p ⊗ q| = |p|·|q|``). NaN (or zero-norm) rows give NaN rows. One
-    quaternion broadcasts against many.
+    The inputs need not be unit quaternions: both are normalised (with a scaled norm, so any
+    finite scale works). NaN rows give NaN rows; zero-norm rows are a
+    :class:`~imuflow.errors.ZeroNormError`. One quaternion broadcasts against many.
 
     >>> error_quat([1, 0, 0, 0], rot.from_rotvec([0, 0, 0.2])).round(4) + 0.0
     array([[ 0.995 ,  0.    ,  0.    , -0.0998]])
     """
-    a, b = _pair(q_est, q_ref)
-    return _unit(rot.multiply(a, rot.conjugate(b)).reshape(-1, 4))
+    a, b = _checked(q_est, q_ref)
+    # Normalised first: the product of two 1e300-scaled quaternions would overflow.
+    return _unit(rot.multiply(_unit(a), rot.conjugate(_unit(b))).reshape(-1, 4))
 
 
 def _deg(x: F64, degrees: bool) -> F64:
@@ -203,7 +230,7 @@ def remove_heading_offset(
     if not np.isfinite(d):
         return a, d
     rz = np.array([np.cos(-d / 2), 0.0, 0.0, np.sin(-d / 2)])
-    return rot.multiply(rz, a).reshape(-1, 4), d
+    return _unit(rot.multiply(rz, _unit(a)).reshape(-1, 4)), d
 
 
 def rmse(err: ArrayLike, valid: ArrayLike | None = None) -> float:
@@ -323,6 +350,8 @@ def check_statistic(stat: str) -> str:
     >>> check_statistic("p95")
     'p95'
     """
+    if not isinstance(stat, str):
+        raise DTypeError(f"Expected `stat` to be a string, got {type(stat).__name__}.")
     if stat in ("rmse", "mean", "max"):
         return stat
     if stat.startswith("p"):
@@ -332,7 +361,7 @@ def check_statistic(stat: str) -> str:
             q = float("nan")
         if 0.0 <= q <= 100.0:
             return stat
-    raise ImuflowError(f"Expected a statistic 'rmse', 'mean', 'max' or 'p<0-100>', got {stat!r}.")
+    raise ImuflowError(f"Expected `stat` to be 'rmse', 'mean', 'max' or 'p<0-100>', got {stat!r:.60}.")
 
 
 def statistic(err: ArrayLike, stat: str = "rmse") -> float:
@@ -428,7 +457,7 @@ def euler_errors(
     >>> euler_errors(q_est, q_ref, "ZYX", degrees=True).round(6) + 0.0
     array([[ 2.,  0., -1.]])
     """
-    a, b = _pair(q_est, q_ref)
+    a, b = _checked(q_est, q_ref)
     ea = rot.to_euler(a, seq, suppress_warnings=suppress_warnings).reshape(-1, 3)
     eb = rot.to_euler(b, seq, suppress_warnings=suppress_warnings).reshape(-1, 3)
     d = np.angle(np.exp(1j * (ea - eb)))

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core
-from imuflow._arrays import F64, as_rows, as_scalars, shaped
+from imuflow._arrays import F64, as_float, as_int, as_real, as_rows, as_scalars, shaped
 from imuflow.errors import ShapeError
 from imuflow.simulate import Motion
 
@@ -74,7 +74,15 @@ def _series(x: ArrayLike, name: str) -> F64:
 
 def _time(rate: float | None, timestamps: ArrayLike | None) -> tuple[float | None, F64 | None]:
     ts = None if timestamps is None else as_scalars(timestamps, "timestamps")[0]
-    return (None if rate is None else float(rate)), ts
+    return (None if rate is None else as_real(rate, "rate")), ts
+
+
+def _start(x: ArrayLike, name: str) -> F64:
+    """A scalar or (3,) initial value as (3,)."""
+    a = as_float(x, name)
+    if a.shape not in ((), (1,), (3,)):
+        raise ShapeError(f"Expected `{name}` to be a scalar or have shape (3,), got {a.shape}.")
+    return np.broadcast_to(a.reshape(-1), (3,)).copy()
 
 
 def remove_gravity(
@@ -104,7 +112,7 @@ def remove_gravity(
     """
     q, s1 = as_rows(quat, "quat", (4,))
     a, s2 = as_rows(acc, "acc", (3,))
-    out = _core.pos_remove_gravity(q, a, str(frame), float(gravity), bool(sensor_frame))
+    out = _core.pos_remove_gravity(q, a, str(frame), as_real(gravity, "gravity"), bool(sensor_frame))
     return shaped(out, s1 and s2, (3,))
 
 
@@ -142,8 +150,7 @@ def integrate(
     """
     a = _series(acc, "acc")
     r, ts = _time(rate, timestamps)
-    v = np.broadcast_to(np.asarray(v0, dtype=np.float64), (3,)).copy()
-    p = np.broadcast_to(np.asarray(p0, dtype=np.float64), (3,)).copy()
+    v, p = _start(v0, "v0"), _start(p0, "p0")
     return _core.pos_integrate(a, r, ts, v, p)  # type: ignore[no-any-return]
 
 
@@ -301,7 +308,7 @@ class EskfSettings:
             float(self.init_tilt_sd),
             float(self.init_heading_sd),
             float(self.init_vel_sd),
-            float(gravity),
+            as_real(gravity, "gravity"),
         )
 
 
@@ -461,13 +468,13 @@ def track(
         qs,
         str(det.kind),
         det._args(),
-        es._args(float(gravity)),
+        es._args(as_real(gravity, "gravity")),
         str(method),
         bool(smooth),
         str(frame),
-        None if acc_range is None else float(acc_range),
-        None if gyr_range is None else float(gyr_range),
-        float(init_window),
+        None if acc_range is None else as_real(acc_range, "acc_range"),
+        None if gyr_range is None else as_real(gyr_range, "gyr_range"),
+        as_real(init_window, "init_window"),
     )
     repeated, backwards, missing, saturated, gaps, rest = counts
     if repeated or backwards:
@@ -555,6 +562,8 @@ def summary(pos: ArrayLike, reference: ArrayLike | None = None) -> dict[str, flo
     (0.0, 0.1, 0.9999)
     """
     p = _series(pos, "pos")
+    if not len(p):
+        raise ShapeError("Expected `pos` to have at least one row, got none.")
     out = {"closure": float(np.linalg.norm(p[-1, :2] - p[0, :2])), "distance": distance(p)}
     if reference is None:
         return out
@@ -631,14 +640,14 @@ def simulate_walk(
     ((621, 3), 2.8)
     """
     q, p, a, nxt, stance = _core.sim_walking(
-        int(strides),
-        float(rate),
-        float(stride_length),
-        float(stride_time),
-        float(swing),
-        float(clearance),
-        float(pitch),
-        float(turn),
-        float(rest),
+        as_int(strides, "strides", 0),
+        as_real(rate, "rate"),
+        as_real(stride_length, "stride_length"),
+        as_real(stride_time, "stride_time"),
+        as_real(swing, "swing"),
+        as_real(clearance, "clearance"),
+        as_real(pitch, "pitch"),
+        as_real(turn, "turn"),
+        as_real(rest, "rest"),
     )
-    return Walk(Motion(q, p, float(rate), acc=a, next_quat=nxt[0], name="walk"), stance)
+    return Walk(Motion(q, p, as_real(rate, "rate"), acc=a, next_quat=nxt[0], name="walk"), stance)

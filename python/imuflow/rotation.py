@@ -27,20 +27,24 @@ large batches use one thread per core (:func:`imuflow.set_num_threads` sets how 
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from imuflow import _core
-from imuflow._arrays import F64, as_rows, as_scalars, shaped
-from imuflow.errors import DTypeError
+from imuflow._arrays import F64, as_real, as_rows, as_scalars, shaped
+from imuflow.errors import DTypeError, ImuflowError
 
 if TYPE_CHECKING:
     from scipy.spatial.transform import Rotation
 
 __all__ = [
+    "Alignment",
+    "align_vectors",
     "angle_between",
+    "approx_equal",
     "canonical",
     "conjugate",
     "from_axis_angle",
@@ -54,6 +58,7 @@ __all__ = [
     "multiply",
     "normalize",
     "relative",
+    "resample",
     "rot2d",
     "rotate",
     "rx",
@@ -168,7 +173,10 @@ def angle_between(p: ArrayLike, q: ArrayLike) -> Any:
 def slerp(p: ArrayLike, q: ArrayLike, t: ArrayLike) -> F64:
     """Spherical linear interpolation from ``p`` (``t = 0``) to ``q`` (``t = 1``), shorter arc.
 
-    ``t`` is a scalar or ``(N,)``; ``p``, ``q`` and ``t`` broadcast against each other.
+    ``t`` is a scalar or ``(N,)``; ``p``, ``q`` and ``t`` broadcast against each other. ``t``
+    outside [0, 1] extrapolates along the same great circle (``t = 2`` turns twice as far);
+    the result is a unit quaternion for every finite ``t``. To interpolate a whole orientation
+    series at new times use :func:`resample`.
 
     >>> float(angle_between(slerp([1, 0, 0, 0], from_rotvec([0, 0, 1.0]), 0.25), [1, 0, 0, 0]))
     0.25
@@ -193,8 +201,9 @@ def make_continuous(q: ArrayLike) -> F64:
 def mean(q: ArrayLike, weights: ArrayLike | None = None) -> F64:
     """The mean orientation, ``(4,)``, by the eigenvector method of Markley et al. (2007).
 
-    Sign-invariant; ``weights`` (``(N,)``, non-negative) are optional. NaN rows are left out;
-    if no row is left the result is NaN.
+    Sign-invariant; ``weights`` (``(N,)``, one per row, non-negative, not all zero) are
+    optional. NaN rows are left out; if every row is NaN the result is NaN. An empty ``q`` is an
+    error (it has no mean).
 
     >>> mean([[1, 0, 0, 0], [-1, 0, 0, 0]])
     array([1., 0., 0., 0.])
@@ -268,13 +277,18 @@ def from_matrix(matrix: ArrayLike, atol: float = 1e-6) -> F64:
     """Rotation matrices to unit quaternions (``w ≥ 0``) by Shepperd's method.
 
     A matrix whose ``MᵀM`` or determinant deviates from ``I`` or 1 by more than ``atol`` raises
-    :class:`~imuflow.errors.NotOrthonormalError` instead of being silently projected.
+    :class:`~imuflow.errors.NotOrthonormalError` instead of being silently projected. A matrix
+    within ``atol`` that is not a rotation to rounding is first replaced by its nearest rotation
+    (the orthogonal polar factor by SVD, with the determinant fixed to +1; Frobenius-nearest),
+    so ``atol=np.inf`` orthogonalises any non-zero matrix, as scipy's ``from_matrix`` does.
 
     >>> from_matrix(np.eye(3))
     array([1., 0., 0., 0.])
+    >>> to_rotvec(from_matrix(0.5 * rz(90, degrees=True), atol=np.inf), degrees=True).round(9)
+    array([ 0.,  0., 90.])
     """
     a, single = as_rows(matrix, "matrix", M)
-    return shaped(_core.quat_from_matrix(a, float(atol)), single, Q)
+    return shaped(_core.quat_from_matrix(a, as_real(atol, "atol")), single, Q)
 
 
 def from_euler(seq: str, angles: ArrayLike, degrees: bool = False) -> F64:
@@ -378,6 +392,11 @@ def to_scipy(q: ArrayLike) -> Rotation:
     from scipy.spatial.transform import Rotation
 
     a, single = _quat(q)
+    if np.isnan(a).any():
+        raise ImuflowError(
+            f"Expected `q` to have no missing (NaN) rows for a scipy Rotation, got one in row "
+            f"{int(np.argmax(np.isnan(a).any(axis=1)))}."
+        )
     r = Rotation.from_quat(np.roll(normalize(a), -1, axis=1))
     return r[0] if single else r
 
@@ -394,3 +413,80 @@ def from_scipy(r: Rotation) -> F64:
         raise DTypeError(f"Expected `r` to be a scipy Rotation, got {type(r).__name__}.")
     xyzw = np.asarray(as_quat(), dtype=np.float64)
     return np.ascontiguousarray(np.roll(xyzw, 1, axis=-1))
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """The result of :func:`align_vectors`.
+
+    Attributes
+    ----------
+    quat : (4,)
+        The unit quaternion ``q`` (``w ≥ 0``) with ``a ≈ rotate(q, b)``.
+    rssd : float
+        ``√(Σ wᵢ |aᵢ − R bᵢ|²)`` (in the vectors' unit); infinitely weighted pairs count 0.
+    sensitivity : (3, 3)
+        The sensitivity matrix of the estimate (NaN for one pair or an infinite weight): with
+        weights ``1/σᵢ²`` it is the covariance of the rotation-vector error in rad², as scipy's.
+    """
+
+    quat: F64
+    rssd: float
+    sensitivity: F64
+
+
+def align_vectors(a: ArrayLike, b: ArrayLike, weights: ArrayLike | None = None) -> Alignment:
+    """The rotation that best maps vectors ``b`` onto vectors ``a`` (Wahba's problem).
+
+    Minimises ``½ Σ wᵢ |aᵢ − R bᵢ|²`` over rotations by the SVD of ``Σ wᵢ aᵢ bᵢᵀ`` (Kabsch),
+    exactly as scipy's ``Rotation.align_vectors(a, b, weights)``: ``a`` are the vectors in the
+    target frame (e.g. global), ``b`` the same vectors in the source frame (e.g. sensor), so the
+    result is the orientation ``q`` with ``a ≈ rotate(q, b)``. ``weights`` are non-negative,
+    one per pair; one may be ``inf`` (that pair is aligned exactly, the others about it). A
+    single pair gives the shortest-arc rotation. Used to align an IMU with a reference system
+    from matched directions (gravity and field, or axes of a calibration pose).
+
+    >>> b = np.eye(3)[:2]                      # x and y of the sensor
+    >>> a = rotate(from_rotvec([0, 0, 0.5]), b)  # ... seen in the global frame
+    >>> r = align_vectors(a, b)
+    >>> to_rotvec(r.quat).round(12), r.rssd < 1e-12
+    (array([0. , 0. , 0.5]), True)
+    """
+    (aa, _), (bb, _) = as_rows(a, "a", V), as_rows(b, "b", V)
+    w = None if weights is None else as_scalars(weights, "weights")[0]
+    q, rssd, sens = _core.rot_align_vectors(aa, bb, w)
+    return Alignment(q.reshape(4), float(rssd), sens)
+
+
+def resample(times: ArrayLike, q: ArrayLike, new_times: ArrayLike) -> F64:
+    """An orientation series ``q`` (one row per strictly increasing ``times``, s) at
+    ``new_times`` (s), by slerp between neighbouring keys, as scipy's ``Slerp(times, r)(new)``.
+
+    ``new_times`` must lie within ``[times[0], times[-1]]`` (no extrapolation; any order). Use it
+    to put an IMU's orientations and a reference system's on common times. NaN keys make the
+    intervals next to them NaN; NaN new times give NaN rows.
+
+    >>> q = from_rotvec([[0, 0, 0], [0, 0, 1.0]])
+    >>> to_rotvec(resample([0.0, 2.0], q, [0.5, 1.0])).round(12)
+    array([[0.  , 0.  , 0.25],
+           [0.  , 0.  , 0.5 ]])
+    """
+    t, _ = as_scalars(times, "times")
+    a, _ = _quat(q)
+    nt, single = as_scalars(new_times, "new_times")
+    return shaped(_core.rot_resample(t, a, nt), single, Q)
+
+
+def approx_equal(p: ArrayLike, q: ArrayLike, atol: float = 1e-8, degrees: bool = False) -> Any:
+    """Whether ``p`` and ``q`` are the same rotations within ``atol`` (rad, or degrees with
+    ``degrees=True``), ``q ≡ −q``; broadcasts as :func:`angle_between`. As scipy's
+    ``Rotation.approx_equal`` (whose default ``atol`` is also ~1e-8 rad). NaN rows are unequal.
+
+    >>> approx_equal([1, 0, 0, 0], [-1, 0, 0, 1e-9]), approx_equal([1, 0, 0, 0], from_rotvec([0, 0, 0.1]))
+    (True, False)
+    """
+    (a, sa), (b, sb) = _quat(p, "p"), _quat(q, "q")
+    tol = as_real(atol, "atol")
+    out = _core.rot_approx_equal(a, b, float(np.deg2rad(tol)) if degrees else tol)
+    return bool(out[0]) if sa and sb else out
+

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core
-from imuflow._arrays import F64, as_float, as_rows
+from imuflow._arrays import F64, as_float, as_int, as_real, as_rows
 from imuflow.errors import ImuflowError, ShapeError
 from imuflow.recording import Recording
 
@@ -62,6 +62,11 @@ class NoiseTerms:
     random_walk: F64
     bias_instability: F64
     rate_random_walk: F64
+    std: F64 | None = None
+    """(3, K): standard errors of ``random_walk``, ``bias_instability``, ``rate_random_walk``
+    from the fit's covariance (0 for a term fitted as zero)."""
+    edf: F64 | None = None
+    """(T, K): equivalent degrees of freedom of each averaging time at the fitted noise mix."""
 
     def model(self, tau: ArrayLike) -> F64:
         """The fitted Allan deviation at ``tau`` (s): shape (T, K)."""
@@ -91,12 +96,22 @@ class AllanDeviation:
     terms: NDArray[np.int64]
     rate: float
 
+    @property
+    def samples(self) -> int:
+        """The number of samples of the record (``terms + 2m − 1``)."""
+        m0 = round(float(self.tau[0]) * self.rate)
+        return int(self.terms[0]) + 2 * m0 - 1
+
     def noise(self) -> NoiseTerms:
         """Fits ``σ²(τ) = N²/τ + (2 ln2/π)·B² + K²·τ/3`` (non-negative terms) per channel.
 
-        The fit minimises the relative error of ``σ²`` weighted by each point's number of
-        independent averages (≈ terms/m), so the many short-τ points do not swamp the few
-        long ones beyond their statistical weight.
+        Weighted least squares on ``σ²`` where each point's weight is ``ν/σ⁴`` of the *model*
+        (``ν``: equivalent degrees of freedom of the overlapping estimator for the noise type
+        that dominates there, NIST SP 1065 Table 5, as allantools' ``edf_simple``), iterated to
+        convergence in the Rust core. Weights from the observed variances would favour points
+        that came out low, biasing the rate random walk low (0.78 of the truth on average; now
+        within a few per cent, ``tests/test_hostile_allan.py``). The standard errors and the
+        degrees of freedom come with the terms.
 
         >>> rng = np.random.default_rng(0)
         >>> a = allan_deviation(rng.normal(0, 0.1, (100_000, 1)), rate=100.0)
@@ -104,15 +119,26 @@ class AllanDeviation:
         >>> bool(abs(n - 0.01) < 3e-4)
         True
         """
-        basis = np.stack([1 / self.tau, np.full_like(self.tau, _FLICKER), self.tau / 3], axis=1)
-        w = np.sqrt(np.maximum(self.terms / np.round(self.tau * self.rate), 1.0))
-        out = np.zeros((3, self.adev.shape[1]))
-        for c in range(self.adev.shape[1]):
-            var = self.adev[:, c] ** 2
-            ok = var > 0
-            a = basis[ok] / var[ok, None] * w[ok, None]
-            out[:, c] = np.sqrt(_nnls(a, w[ok]))
-        return NoiseTerms(out[0], out[1], out[2])
+        m = [round(float(t) * self.rate) for t in self.tau]
+        terms, std, edf = _core.sens_allan_fit(self.samples, m, self.rate, np.ascontiguousarray(self.adev))
+        return NoiseTerms(terms[0], terms[1], terms[2], std=std, edf=edf)
+
+    def confidence_interval(self, ci: float = 0.6826894921370859, edf: ArrayLike | None = None) -> tuple[F64, F64]:
+        """The ``ci`` confidence interval ``(low, high)`` of each deviation, (T, K) each, from
+        χ² quantiles with ``edf`` degrees of freedom (NIST SP 1065 eq. 45, as allantools'
+        ``confidence_interval``); ``edf`` defaults to the fitted noise mix's (:meth:`noise`).
+        The default ``ci`` is one sigma.
+
+        >>> rng = np.random.default_rng(0)
+        >>> a = allan_deviation(rng.normal(0, 1, 10_000), rate=1.0, taus=[1, 100])
+        >>> lo, hi = a.confidence_interval()
+        >>> bool(np.all(lo < a.adev) and np.all(a.adev < hi))
+        True
+        """
+        nu = self.noise().edf if edf is None else as_float(edf, "edf")
+        nu = np.ascontiguousarray(np.broadcast_to(nu, self.adev.shape), dtype=np.float64)
+        lo, hi = _core.sens_allan_ci(np.ascontiguousarray(self.adev), nu, as_real(ci, "ci"))
+        return lo.reshape(self.adev.shape), hi.reshape(self.adev.shape)
 
     def bias_instability(self, min_averages: float = 20.0) -> F64:
         """The datasheet read-out of the bias instability per channel: the curve's minimum over
@@ -148,22 +174,6 @@ class AllanDeviation:
         return ax
 
 
-def _nnls(a: F64, b: F64) -> F64:
-    """Non-negative least squares by trying every active set (3 unknowns: 7 sets)."""
-    best, best_r = np.zeros(a.shape[1]), float(np.sum(b**2))
-    k = a.shape[1]
-    for mask in range(1, 2**k):
-        cols = [j for j in range(k) if mask >> j & 1]
-        x, *_ = np.linalg.lstsq(a[:, cols], b, rcond=None)
-        if np.all(x >= 0):
-            full = np.zeros(k)
-            full[cols] = x
-            r = float(np.sum((a @ full - b) ** 2))
-            if r < best_r:
-                best, best_r = full, r
-    return best
-
-
 def allan_deviation(
     data: ArrayLike | Recording,
     rate: float | None = None,
@@ -194,6 +204,7 @@ def allan_deviation(
     assert not isinstance(data, Recording)
     if rate is None:
         raise ImuflowError("Give `rate` (Hz) with an array.")
+    rate = as_real(rate, "rate")
     x = as_float(data, "data")
     if x.ndim == 1:
         x = x[:, None]
@@ -203,7 +214,7 @@ def allan_deviation(
     top = (n - 1) // 2
     if isinstance(taus, str):
         if taus == "log":
-            m = list(_core.sens_allan_m(n, per_decade))
+            m = list(_core.sens_allan_m(n, as_int(per_decade, "per_decade")))
         elif taus == "octave":
             m = [2**k for k in range(int(np.log2(max(top, 1))) + 1)] if top else []
         elif taus == "all":
@@ -212,11 +223,19 @@ def allan_deviation(
             raise ImuflowError(f'Expected `taus` to be "log", "octave", "all" or times in s, got {taus!r}.')
     else:
         t = as_float(taus, "taus").ravel()
-        m = sorted({int(v) for v in np.round(t * float(rate))})
+        with np.errstate(all="ignore"):
+            mt = np.round(t * rate)
+        bad = ~((mt >= 1) & (mt <= max(top, 1)))
+        if bad.any() and np.isfinite(rate) and rate > 0:  # (a bad rate is the core's to report)
+            raise ImuflowError(
+                f"Expected `taus` to be averaging times of 1 to {top} samples of {n} at {rate} Hz, "
+                f"got {t[bad][:3]} s."
+            )
+        m = sorted({int(v) for v in mt[~bad]}) or [1]
     if not m:
-        raise ImuflowError(f"Expected at least 3 samples for an Allan deviation, got {n}.")
-    dev, terms = _core.sens_adev(x, float(rate), m)
-    return AllanDeviation(np.asarray(m) / float(rate), dev, terms.astype(np.int64), float(rate))
+        raise ImuflowError(f"Expected `data` to have at least 3 samples for an Allan deviation, got {n}.")
+    dev, terms = _core.sens_adev(x, as_real(rate, "rate"), m)
+    return AllanDeviation(np.asarray(m) / as_real(rate, "rate"), dev, terms.astype(np.int64), as_real(rate, "rate"))
 
 
 def _replace(x: Any, key: str, fn: Any) -> Any:
@@ -279,14 +298,19 @@ def gyro_bias(
         gyr = gyr.gyr
     if rate is None:
         raise ImuflowError("Give `rate` (Hz) with an array.")
+    rate, window = as_real(rate, "rate"), as_real(window, "window")
     if not (np.isfinite(rate) and rate > 0 and np.isfinite(window) and window > 0):
         raise ImuflowError(
             f"Expected `rate` (Hz) and `window` (s) to be positive numbers, got {rate!r} and {window!r}."
         )
     g, _ = as_rows(gyr, "gyr", (3,))
     a = None if acc is None else as_rows(acc, "acc", (3,))[0]
-    w = max(1, round(window * float(rate)))
-    bias, std, _, n = _core.sens_gyro_bias(g, a, w, float(threshold), float(acc_threshold))
+    if window * rate > len(g):
+        raise ImuflowError(
+            f"Expected `window` ({window} s) to be at most the record ({len(g)} samples at {rate} Hz)."
+        )
+    w = max(1, round(window * rate))
+    bias, std, _, n = _core.sens_gyro_bias(g, a, w, as_real(threshold, "threshold"), as_real(acc_threshold, "acc_threshold"))
     return GyroCalibration(bias[0], std[0], int(n))
 
 
@@ -328,7 +352,7 @@ def accelerometer_calibration(
     else:
         means = as_rows(positions, "positions", (3,))[0]
     bias, scale, rms = _core.sens_acc_calibration(
-        np.ascontiguousarray(means, dtype=np.float64), float(gravity)
+        np.ascontiguousarray(means, dtype=np.float64), as_real(gravity, "gravity")
     )
     return AccelerometerCalibration(bias[0], scale[0], rms)
 
@@ -376,7 +400,7 @@ def magnetometer_calibration(
             raise ImuflowError("The recording has no `mag`.")
         mag = mag.mag
     m, _ = as_rows(mag, "mag", (3,))
-    h, w, r, rms = _core.sens_mag_calibration(m, None if strength is None else float(strength))
+    h, w, r, rms = _core.sens_mag_calibration(m, None if strength is None else as_real(strength, "strength"))
     return MagnetometerCalibration(h[0], w[0].reshape(3, 3), r, rms)
 
 
@@ -475,6 +499,7 @@ def check_sensor(
         ok = None if value is None else bool(value >= lo)
         checks.append(Check(name, value, req, ok, source))
 
+    max_rate, g = as_real(max_rate, "max_rate"), as_real(g, "g")
     check("acc_range", sheet.acc_range, 5 * g, "≥ 5 g", "seed §II.1: ±5 g is enough for the upper limb")
     for name, v in (("acc_bandwidth", sheet.acc_bandwidth), ("gyr_bandwidth", sheet.gyr_bandwidth)):
         check(name, v, 30.0, "≥ 30 Hz", "seed §II.1: 30–60 Hz is adequate for human motion")
@@ -483,7 +508,7 @@ def check_sensor(
     check(
         "gyr_range", sheet.gyr_range, max_rate, f"≥ {np.degrees(max_rate):g} °/s", "assumption (`max_rate`)"
     )
-    t = float(session)
+    t = as_real(session, "session")
     arw = (sheet.gyr_noise_density or 0.0) * np.sqrt(t)
     bi = (sheet.gyr_bias_stability or 0.0) * t
     b = (sheet.gyr_bias or 0.0) * t

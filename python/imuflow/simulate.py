@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imuflow import _core
-from imuflow._arrays import F64, as_float, as_rows
+from imuflow._arrays import F64, as_float, as_int, as_real, as_rows
 from imuflow.errors import ImuflowError, ShapeError
 from imuflow.recording import Recording
 
@@ -393,7 +393,7 @@ def random_motion(
     """
     q0 = None if initial is None else as_float(initial, "initial")
     out = _core.sim_random_motion(
-        duration, rate, int(seed), peak_rate, peak_acc, bandwidth, int(components), q0
+        duration, rate, _seed(seed), peak_rate, peak_acc, bandwidth, as_int(components, "components", 0), q0
     )
     return _motion(out, rate, f"random_motion(seed={seed})")
 
@@ -566,7 +566,7 @@ def simulate(
     meta = {
         "frame": str(frame).upper(),
         "seed": seed,
-        "gravity": float(gravity),
+        "gravity": as_real(gravity, "gravity"),
         "field": f,
         "settings": copy.deepcopy(errors),
         "ideal": IdealSignals(*ide),
@@ -611,10 +611,18 @@ def from_motion(
     >>> rec.acc[0]
     array([0.  , 0.  , 9.81])
     """
+    from imuflow import rotation
+
+    q = as_float(quat, "quat")
+    if q.ndim == 2 and q.shape[1:] == (4,):
+        try:
+            q = rotation.normalize(q)
+        except ImuflowError as e:  # the core names its argument `q`
+            raise type(e)(str(e).replace("`q`", "`quat`")) from None
     m = Motion(
-        as_float(quat, "quat"),
+        q,
         as_float(pos, "pos"),
-        rate,
+        as_real(rate, "rate"),
         acc=None if acc is None else as_float(acc, "acc"),
         next_quat=None if next_quat is None else as_float(next_quat, "next_quat"),
     )
@@ -622,7 +630,4 @@ def from_motion(
 
 
 def _seed(seed: int) -> int:
-    s = int(seed)
-    if not 0 <= s < 2**64:
-        raise ImuflowError(f"Expected `seed` to be an integer in [0, 2**64), got {seed}.")
-    return s
+    return as_int(seed, "seed", 0, 2**64 - 1)

@@ -32,7 +32,12 @@ fn rot_resample<'py>(py: Python<'py>, times: In<'py>, q: In<'py>, new_times: In<
 }
 
 #[pyfunction]
-fn rot_approx_equal<'py>(py: Python<'py>, p: In<'py>, q: In<'py>, atol: f64) -> PyResult<Bound<'py, PyArray1<bool>>> {
+fn rot_approx_equal<'py>(
+    py: Python<'py>,
+    p: In<'py>,
+    q: In<'py>,
+    atol: f64,
+) -> PyResult<Bound<'py, PyArray1<bool>>> {
     let (p, q) = (rows::<4>(&p, "p")?, rows::<4>(&q, "q")?);
     Ok(PyArray1::from_vec(py, run(py, || rot::approx_equal(p, q, atol))?))
 }

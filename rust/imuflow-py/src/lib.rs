@@ -4,9 +4,9 @@
 //! `imuflow` crate. The Python package (`python/imuflow`) checks shapes and dtypes and hands
 //! C-contiguous float64 arrays to these functions.
 
+mod align;
 #[cfg(target_os = "linux")]
 mod alloc;
-mod align;
 mod convert;
 mod errors;
 mod filters;

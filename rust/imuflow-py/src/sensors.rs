@@ -73,7 +73,10 @@ fn sens_allan_ci<'py>(
         if d.len() != e.len() {
             return Err(imuflow::Error::Length { args: ("adev", "edf"), got: (d.len(), e.len()) });
         }
-        d.iter().zip(e).map(|(&d, &e)| allan::confidence_interval(d, e, ci)).collect::<imuflow::Result<Vec<_>>>()
+        d.iter()
+            .zip(e)
+            .map(|(&d, &e)| allan::confidence_interval(d, e, ci))
+            .collect::<imuflow::Result<Vec<_>>>()
     })?;
     let (lo, hi): (Vec<f64>, Vec<f64>) = out.into_iter().unzip();
     Ok((PyArray1::from_vec(py, lo), PyArray1::from_vec(py, hi)))

@@ -89,7 +89,14 @@ impl Filter for Madgwick {
         // Gyroscope step first (Madgwick's first-order integration), then the gradient step
         // evaluated at the prediction for this sample's time: evaluating it at the previous
         // estimate, as the usual code does, lags by one sample (an error of ω·dt in rotation).
-        let q = renorm(self.q + self.q * pure(gyr) * (0.5 * dt));
+        let step = self.q + self.q * pure(gyr) * (0.5 * dt);
+        let q = if step.coords.iter().all(|x| x.is_finite()) {
+            renorm(step)
+        } else {
+            // ω·dt beyond ~1e300 overflows the sum: the same step as q ⊗ unit(1, ω·dt/2).
+            let inc = Quaternion::from_parts(1.0, gyr * (0.5 * dt));
+            renorm(self.q * crate::rotation::quaternion::unit(&inc))
+        };
         let mut qdot = Quaternion::new(0.0, 0.0, 0.0, 0.0);
         let an = acc.norm();
         if an > 0.0 && an.is_finite() {

@@ -159,7 +159,11 @@ pub const SETTING_MIN_POSITIVE: f64 = 1e-12;
 
 /// A number in `[1e-12, 1e12]`.
 pub fn positive(v: &f64) -> std::result::Result<(), &'static str> {
-    if (SETTING_MIN_POSITIVE..=SETTING_MAX).contains(v) { Ok(()) } else { Err("a positive number from 1e-12 to 1e12") }
+    if (SETTING_MIN_POSITIVE..=SETTING_MAX).contains(v) {
+        Ok(())
+    } else {
+        Err("a positive number from 1e-12 to 1e12")
+    }
 }
 
 /// 0 or a number in `[1e-12, 1e12]` (`0` often turns a term off).

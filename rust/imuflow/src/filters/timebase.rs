@@ -22,7 +22,9 @@ pub const MAX_INTERVAL: f64 = 1e9;
 fn too_long(arg: &'static str, what: &str, x: f64) -> Error {
     Error::Value {
         arg,
-        msg: format!("expected sample spacings of at most {MAX_INTERVAL:e} s (a unit error?), got {what} {x}."),
+        msg: format!(
+            "expected sample spacings of at most {MAX_INTERVAL:e} s (a unit error?), got {what} {x:e}."
+        ),
     }
 }
 

@@ -14,7 +14,7 @@ use crate::error::{Error, Result};
 use crate::filters::Dt;
 use crate::filters::strapdown;
 use crate::rotation::matrix::matrix_of;
-use crate::rotation::quaternion::{Vec3, row};
+use crate::rotation::quaternion::{Vec3, direction, row};
 use nalgebra::{Matrix3, Vector3};
 
 /// Readings of a direction that is fixed in the global frame (gravity, an undisturbed field),
@@ -143,8 +143,10 @@ fn normal_equations(
         m += r * dt.at(k);
         for (s, rf) in seen.iter_mut().zip(refs) {
             if rf.usable[k] {
-                let u = r * Vector3::from(rf.readings[k]);
-                s.push((u / u.norm(), m));
+                // The direction by a scaled norm: a 1e-300 reading's |u|² underflows to 0.
+                if let Some((u, _)) = direction(&(r * Vector3::from(rf.readings[k]))) {
+                    s.push((u, m));
+                }
             }
         }
     }

@@ -46,7 +46,7 @@ impl DetectorKind {
             "mag" => Ok(Self::Mag),
             "combined" => Ok(Self::Combined),
             _ => Err(Error::Value {
-                arg: "detector",
+                arg: "kind",
                 msg: format!("expected \"shoe\", \"ared\", \"amvd\", \"mag\" or \"combined\", got {s:?}."),
             }),
         }

@@ -127,7 +127,13 @@ pub fn align_vectors(a: &[Vec3], b: &[Vec3], weights: Option<&[f64]>) -> Result<
     let sw = max_abs(w);
     if sa == 0.0 || sb == 0.0 || sw == 0.0 {
         return Err(Error::Value {
-            arg: if sw == 0.0 { "weights" } else if sa == 0.0 { "a" } else { "b" },
+            arg: if sw == 0.0 {
+                "weights"
+            } else if sa == 0.0 {
+                "a"
+            } else {
+                "b"
+            },
             msg: "expected at least one non-zero vector pair with positive weight.".into(),
         });
     }
@@ -223,7 +229,10 @@ fn shortest_arc(from: &Vector3<f64>, to: &Vector3<f64>) -> Quaternion<f64> {
 /// `Rotation.approx_equal`. NaN rows compare unequal.
 pub fn approx_equal(p: &[Quat], q: &[Quat], atol: f64) -> Result<Vec<bool>> {
     if !(atol >= 0.0) {
-        return Err(Error::Value { arg: "atol", msg: format!("expected a non-negative angle (rad), got {atol}.") });
+        return Err(Error::Value {
+            arg: "atol",
+            msg: format!("expected a non-negative angle (rad), got {atol}."),
+        });
     }
     let angles = super::quaternion::angle_between(p, q)?;
     Ok(angles.iter().map(|a| *a <= atol).collect())

@@ -14,10 +14,10 @@ pub mod rotvec;
 
 pub use align::{Alignment, align_vectors, approx_equal, nearest_rotation};
 pub use euler::{Sequence, from_euler, to_euler};
-pub use resample::resample;
 pub use matrix::{from_matrix, rot2d, rx, ry, rz, to_matrix};
 pub use quaternion::{
     Quat, Vec3, angle_between, canonical, conjugate, inverse, make_continuous, mean, multiply, normalize,
     relative, rotate, slerp,
 };
+pub use resample::resample;
 pub use rotvec::{from_axis_angle, from_rotvec, to_axis_angle, to_rotvec};

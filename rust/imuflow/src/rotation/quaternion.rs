@@ -80,12 +80,12 @@ pub fn rotate_vec(q: &Quaternion<f64>, v: &Vector3<f64>) -> Vector3<f64> {
 #[inline]
 fn rotate_vec_any(q: &Quaternion<f64>, v: &Vector3<f64>) -> Vector3<f64> {
     let n2 = q.norm_squared();
-    if !(n2 > 1e-290 && n2 < 1e290) {
-        // |q|² over- or underflows: rescale first (rare, so the common path stays lean).
-        let t = tame(&row(q));
-        return if t == row(q) { rotate_vec_scaled(q, v, 2.0 / n2) } else { rotate_vec_any(&quat(&t), v) };
+    if n2 > 1e-290 && n2 < 1e290 || n2.is_nan() {
+        return rotate_vec_scaled(q, v, 2.0 / n2);
     }
-    rotate_vec_scaled(q, v, 2.0 / n2)
+    // |q|² over- or underflows: rescale first (rare, so the common path stays lean).
+    let t = quat(&tame(&row(q)));
+    rotate_vec_scaled(&t, v, 2.0 / t.norm_squared())
 }
 
 #[inline]

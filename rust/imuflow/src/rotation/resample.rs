@@ -27,7 +27,10 @@ pub fn resample(times: &[f64], q: &[Quat], new_times: &[f64]) -> Result<Vec<Quat
         return Err(Error::Value { arg: "times", msg: format!("expected at least 2 keys, got {n}.") });
     }
     if let Some(row) = times.iter().position(|t| !t.is_finite()) {
-        return Err(Error::Value { arg: "times", msg: format!("expected finite seconds, got {} in row {row}.", times[row]) });
+        return Err(Error::Value {
+            arg: "times",
+            msg: format!("expected finite seconds, got {} in row {row}.", times[row]),
+        });
     }
     if let Some(row) = (1..n).find(|&i| times[i] <= times[i - 1]) {
         return Err(Error::Timestamps { arg: "times", row });
@@ -50,7 +53,8 @@ pub fn resample(times: &[f64], q: &[Quat], new_times: &[f64]) -> Result<Vec<Quat
         });
     }
     // Rotation vectors of each interval, once.
-    let delta: Vec<_> = (0..n - 1).map(|i| log_rotvec(&(quat(&keys[i]).conjugate() * quat(&keys[i + 1])))).collect();
+    let delta: Vec<_> =
+        (0..n - 1).map(|i| log_rotvec(&(quat(&keys[i]).conjugate() * quat(&keys[i + 1])))).collect();
     Ok(new_times
         .iter()
         .map(|&t| {

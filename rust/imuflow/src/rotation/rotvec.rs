@@ -10,7 +10,11 @@ use nalgebra::Vector3;
 
 /// Rotation vectors to unit quaternions (w ≥ 0 for angles up to π).
 pub fn from_rotvec(v: &[Vec3]) -> Result<Vec<Quat>> {
-    map_rows(&[Input::new("rotvec", v)], |i| row(&exp_rotvec(&Vector3::from(v[i]))), overflow("rotvec", "the angle"))
+    map_rows(
+        &[Input::new("rotvec", v)],
+        |i| row(&exp_rotvec(&Vector3::from(v[i]))),
+        overflow("rotvec", "the angle"),
+    )
 }
 
 /// Quaternions (normalised first) to rotation vectors with angle in [0, π].

@@ -141,7 +141,6 @@ pub fn overlapping_adev(
     Ok((out, m.iter().map(|&m| n + 1 - 2 * m).collect()))
 }
 
-
 /// `σ²` of flicker (bias-instability) noise per `B²` (IEEE Std 952-1997): `2 ln 2 / π`.
 pub const FLICKER: f64 = 2.0 * std::f64::consts::LN_2 / std::f64::consts::PI;
 
@@ -162,7 +161,10 @@ pub fn edf(n: usize, m: usize, alpha: i32) -> f64 {
             let b = (2.0 * m + 1.0) * (big_n - 1.0) / 4.0;
             (a.ln() * b.ln()).sqrt().exp()
         }
-        0 => (3.0 * (big_n - 1.0) / (2.0 * m) - 2.0 * (big_n - 2.0) / big_n) * (4.0 * m * m / (4.0 * m * m + 5.0)),
+        0 => {
+            (3.0 * (big_n - 1.0) / (2.0 * m) - 2.0 * (big_n - 2.0) / big_n)
+                * (4.0 * m * m / (4.0 * m * m + 5.0))
+        }
         -1 if m == 1.0 => 2.0 * (big_n - 2.0) / (2.3 * big_n - 4.9),
         -1 => 5.0 * big_n * big_n / (4.0 * m * (big_n + 3.0 * m)),
         _ => {
@@ -254,7 +256,11 @@ pub fn chi2_ppf(p: f64, nu: f64) -> f64 {
     }
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if cdf(mid) < p { lo = mid } else { hi = mid }
+        if cdf(mid) < p {
+            lo = mid
+        } else {
+            hi = mid
+        }
         if hi - lo <= 1e-15 * hi {
             break;
         }
@@ -304,7 +310,10 @@ pub fn fit_noise(n: usize, m: &[usize], rate: f64, avar: &[f64]) -> Result<Noise
         return Err(Error::Length { args: ("taus", "avar"), got: (m.len(), avar.len()) });
     }
     if !(rate.is_finite() && rate > 0.0) {
-        return Err(Error::Value { arg: "rate", msg: format!("expected a positive number of Hz, got {rate}.") });
+        return Err(Error::Value {
+            arg: "rate",
+            msg: format!("expected a positive number of Hz, got {rate}."),
+        });
     }
     let top = n.saturating_sub(1) / 2;
     if let Some(&bad) = m.iter().find(|&&m| m == 0 || m > top) {
@@ -365,7 +374,8 @@ pub fn fit_noise(n: usize, m: &[usize], rate: f64, avar: &[f64]) -> Result<Noise
     }
     // Terms are square roots of the coefficients; their errors by the delta method.
     let terms = x.map(|c| (c * scale).sqrt());
-    let std = [0, 1, 2].map(|k| if x[k] > 0.0 { 0.5 * (cov[k] * scale * scale).sqrt() / terms[k] } else { 0.0 });
+    let std =
+        [0, 1, 2].map(|k| if x[k] > 0.0 { 0.5 * (cov[k] * scale * scale).sqrt() / terms[k] } else { 0.0 });
     Ok(NoiseFit { terms, std, edf: nu })
 }
 
@@ -426,7 +436,11 @@ mod tests {
     #[test]
     fn chi2_quantiles_match_tables() {
         // scipy.stats.chi2.ppf
-        for (p, nu, want) in [(0.5, 1.0, 0.454_936_423_119_572_7), (0.975, 10.0, 20.483_177_350_807_39), (0.025, 3.5, 0.338_873_384_302_770_8)] {
+        for (p, nu, want) in [
+            (0.5, 1.0, 0.454_936_423_119_572_7),
+            (0.975, 10.0, 20.483_177_350_807_39),
+            (0.025, 3.5, 0.338_873_384_302_770_8),
+        ] {
             let got = chi2_ppf(p, nu);
             assert!((got - want).abs() < 1e-9 * want.max(1.0), "{p} {nu}: {got}");
         }

@@ -132,14 +132,24 @@ pub fn accelerometer(means: &[Vec3], gravity: f64) -> Result<AccCalibration> {
             ),
         });
     }
+    if !(gravity.is_finite() && gravity > 0.0) {
+        return Err(Error::Value {
+            arg: "gravity",
+            msg: format!("expected a positive finite magnitude, got {gravity}."),
+        });
+    }
     if let Some(k) = means.iter().position(|r| !r.iter().all(|v| v.is_finite())) {
         return Err(Error::NonFinite { arg: "positions", row: k });
     }
+    // The fit is scale-free: it runs in units of `gravity` (so 1e300 m/s² readings with a
+    // matching gravity fit like 9.81), and the bias is scaled back.
+    let means: Vec<Vec3> = means.iter().map(|r| r.map(|v| v / gravity)).collect();
+    let (unit, gravity) = (gravity, 1.0);
     let mut p = SVector::<f64, 6>::zeros(); // b (3), s (3)
     for _ in 0..100 {
         let mut jtj = SMatrix::<f64, 6, 6>::zeros();
         let mut jtr = SVector::<f64, 6>::zeros();
-        for a in means {
+        for a in &means {
             let u = Vector3::from_fn(|j, _| (a[j] - p[j]) / (1.0 + p[3 + j]));
             let nu = u.norm();
             let r = nu - gravity;
@@ -169,10 +179,11 @@ pub fn accelerometer(means: &[Vec3], gravity: f64) -> Result<AccCalibration> {
         .sum::<f64>()
         / means.len() as f64)
         .sqrt();
-    if !p.iter().all(|x| x.is_finite()) {
+    if !(p.iter().all(|x| x.is_finite()) && rms.is_finite()) {
         return Err(Error::Value { arg: "positions", msg: "the fit did not converge.".into() });
     }
-    Ok(AccCalibration { bias: [p[0], p[1], p[2]], scale: [p[3], p[4], p[5]], rms })
+    let b = [p[0] * unit, p[1] * unit, p[2] * unit];
+    Ok(AccCalibration { bias: b, scale: [p[3], p[4], p[5]], rms: rms * unit })
 }
 
 /// Magnetometer hard and soft iron from an ellipsoid fit.

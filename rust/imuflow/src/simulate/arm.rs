@@ -266,6 +266,12 @@ pub fn arm_motion(settings: &ArmSettings) -> Result<ArmMotion> {
     // The size before anything is allocated (the poses too grow with the repetitions).
     let moves = (s.repetitions as f64 * pattern.len() as f64 + 1.0) * move_time;
     let size = ((2.0 * s.rest + moves) * rate).round();
+    if size < 2.0 {
+        return Err(Error::Value {
+            arg: "rate",
+            msg: format!("gives {size} samples at {rate} Hz; expected at least 2."),
+        });
+    }
     if !(size <= super::motion::MAX_SAMPLES as f64) {
         return Err(Error::Value {
             arg: "repetitions",

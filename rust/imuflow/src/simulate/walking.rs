@@ -112,7 +112,8 @@ pub fn walking(s: &WalkSettings) -> Result<Walk> {
     }
     // The size in floating point first: a rounded count cast to usize saturates, and a product
     // of counts could wrap, which would allocate something else than was asked for.
-    let size = 2.0 * (s.rest * s.rate).round() + s.strides as f64 * (s.stride_time * s.rate).round().max(2.0) + 1.0;
+    let size =
+        2.0 * (s.rest * s.rate).round() + s.strides as f64 * (s.stride_time * s.rate).round().max(2.0) + 1.0;
     if !(size <= super::motion::MAX_SAMPLES as f64) {
         return Err(Error::Value {
             arg: "strides",
