@@ -60,7 +60,9 @@ def test_settings_have_their_types() -> None:
         filters.ComplementaryFilter(tau=1.0)
     with pytest.raises(ImuflowError, match="`beta` must be 0 or a number from 1e-12 to 1e12, got inf"):
         filters.Madgwick(beta=np.inf)
-    with pytest.raises(ImuflowError, match=r"`gyr_noise` must be a positive number from 1e-12 to 1e12, got 0\.0"):
+    with pytest.raises(
+        ImuflowError, match=r"`gyr_noise` must be a positive number from 1e-12 to 1e12, got 0\.0"
+    ):
         filters.KalmanFilter(gyr_noise=0.0)
 
 

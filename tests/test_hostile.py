@@ -26,7 +26,9 @@ M = np.tile([20.0, 5.0, -40.0], (60, 1))
 
 def _in_child(code: str, timeout: float = 60.0) -> str:
     """Runs ``code`` in a fresh interpreter; returns its stdout (fails on a crash or a hang)."""
-    src = "import numpy as np, imuflow\nfrom imuflow import simulate, sensors, rotation\n" + textwrap.dedent(code)
+    src = "import numpy as np, imuflow\nfrom imuflow import simulate, sensors, rotation\n" + textwrap.dedent(
+        code
+    )
     try:
         r = subprocess.run([sys.executable, "-c", src], capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -183,7 +185,9 @@ def test_messages_blame_the_right_argument() -> None:
     _raises_naming("weights", rotation.mean, [[1.0, 0, 0, 0], [0, 1.0, 0, 0]], weights=[1.0])
     msg = _raises_naming("weights", rotation.mean, [[1.0, 0, 0, 0], [0, 1.0, 0, 0]], weights=[1.0])
     assert "length 1" not in msg
-    _raises_naming("gravity", sensors.accelerometer_calibration, np.eye(3)[[0, 0, 1, 1, 2, 2]] * 9.81, gravity=-1.0)
+    _raises_naming(
+        "gravity", sensors.accelerometer_calibration, np.eye(3)[[0, 0, 1, 1, 2, 2]] * 9.81, gravity=-1.0
+    )
     _raises_naming("q", rotation.mean, np.zeros((0, 4)))
     # A product that truly overflows names `p` (was "Invalid `input`: internal error ...").
     msg = _raises_naming("p", rotation.multiply, BIG * 1e8, BIG * 1e8)
@@ -206,7 +210,10 @@ def test_streaming_equals_one_shot(first: int) -> None:
     f = imuflow.ComplementaryFilter(rest_detection=True)
     whole = f.run(G, A, M, rate=100.0)
     s = imuflow.ComplementaryFilter(rest_detection=True)
-    parts = [s.update(G[:first], A[:first], M[:first], rate=100.0), s.update(G[first:], A[first:], M[first:], rate=100.0)]
+    parts = [
+        s.update(G[:first], A[:first], M[:first], rate=100.0),
+        s.update(G[first:], A[first:], M[first:], rate=100.0),
+    ]
     np.testing.assert_array_equal(np.concatenate([p.quat for p in parts]), whole.quat)
     np.testing.assert_array_equal(np.concatenate([p.gap for p in parts]), whole.gap)
 

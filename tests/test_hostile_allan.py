@@ -46,7 +46,7 @@ def test_edf_and_confidence_intervals_match_allantools() -> None:
     want = [max(allantools.edf_simple(n + 1, mi, 0), 1.0) for mi in m]
     np.testing.assert_allclose(fit.edf[:, 0], want, rtol=1e-12)
     lo, hi = a.confidence_interval()
-    for i, mi in enumerate(m):
+    for i, _mi in enumerate(m):
         wl, wh = allantools.confidence_interval(a.adev[i, 0], want[i])
         assert abs(lo[i, 0] - wl) < 1e-9 * wl and abs(hi[i, 0] - wh) < 1e-9 * wh
     assert np.all(lo <= a.adev) and np.all(a.adev <= hi)

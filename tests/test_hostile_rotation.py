@@ -53,7 +53,9 @@ def test_align_vectors_with_an_infinite_weight_or_one_pair_matches_scipy(n: int)
     assert _same_rotation(ours.quat, rot.from_scipy(theirs), 1e-9)
     assert abs(ours.rssd - rssd) < 1e-9
     # The primary pair is aligned exactly.
-    np.testing.assert_allclose(rot.rotate(ours.quat, b[0]) / np.linalg.norm(b[0]), a[0] / np.linalg.norm(a[0]), atol=1e-12)
+    np.testing.assert_allclose(
+        rot.rotate(ours.quat, b[0]) / np.linalg.norm(b[0]), a[0] / np.linalg.norm(a[0]), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("v", [[1.0, 0, 0], [0, 0, 1.0], [0.3, -0.2, 0.9]])
@@ -120,7 +122,9 @@ def test_approx_equal_matches_scipy() -> None:
 def test_from_matrix_projects_within_atol_and_refuses_beyond() -> None:
     m = 0.5 * rot.rz(90, degrees=True)
     # The case: was a 67.4° rotation with a large atol.
-    np.testing.assert_allclose(rot.to_rotvec(rot.from_matrix(m, atol=10.0), degrees=True), [0, 0, 90], atol=1e-9)
+    np.testing.assert_allclose(
+        rot.to_rotvec(rot.from_matrix(m, atol=10.0), degrees=True), [0, 0, 90], atol=1e-9
+    )
     with pytest.raises(NotOrthonormalError, match="`matrix`"):
         rot.from_matrix(m)
     # As scipy's from_matrix for noisy and sheared matrices.

@@ -417,7 +417,9 @@ def pose_segments(pose: str | Mapping[str, ArrayLike] = "n", side: str = "right"
             raise ImuflowError(f'Expected `pose` to be "n", "t" or joint angles per joint, got {pose!r}.')
         angles: Mapping[str, ArrayLike] = N_POSE if p == "n" else T_POSE
     elif not isinstance(pose, Mapping):
-        raise DTypeError(f'Expected `pose` to be "n", "t" or joint angles per joint, got {type(pose).__name__}.')
+        raise DTypeError(
+            f'Expected `pose` to be "n", "t" or joint angles per joint, got {type(pose).__name__}.'
+        )
     else:
         angles = pose
         bad = set(angles) - set(JOINTS)
@@ -851,7 +853,11 @@ def sparc(speed: ArrayLike, rate: float, *, max_frequency: float = 10.0, thresho
     -1.41
     """
     s, _ = as_scalars(speed, "speed")
-    return float(_core.kin_sparc(s, as_real(rate, "rate"), as_real(max_frequency, "max_frequency"), as_real(threshold, "threshold")))
+    return float(
+        _core.kin_sparc(
+            s, as_real(rate, "rate"), as_real(max_frequency, "max_frequency"), as_real(threshold, "threshold")
+        )
+    )
 
 
 def ldlj(velocity: ArrayLike, rate: float) -> float:

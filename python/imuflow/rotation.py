@@ -489,4 +489,3 @@ def approx_equal(p: ArrayLike, q: ArrayLike, atol: float = 1e-8, degrees: bool =
     tol = as_real(atol, "atol")
     out = _core.rot_approx_equal(a, b, float(np.deg2rad(tol)) if degrees else tol)
     return bool(out[0]) if sa and sb else out
-

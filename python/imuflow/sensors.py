@@ -123,7 +123,9 @@ class AllanDeviation:
         terms, std, edf = _core.sens_allan_fit(self.samples, m, self.rate, np.ascontiguousarray(self.adev))
         return NoiseTerms(terms[0], terms[1], terms[2], std=std, edf=edf)
 
-    def confidence_interval(self, ci: float = 0.6826894921370859, edf: ArrayLike | None = None) -> tuple[F64, F64]:
+    def confidence_interval(
+        self, ci: float = 0.6826894921370859, edf: ArrayLike | None = None
+    ) -> tuple[F64, F64]:
         """The ``ci`` confidence interval ``(low, high)`` of each deviation, (T, K) each, from
         χ² quantiles with ``edf`` degrees of freedom (NIST SP 1065 eq. 45, as allantools'
         ``confidence_interval``); ``edf`` defaults to the fitted noise mix's (:meth:`noise`).
@@ -135,8 +137,9 @@ class AllanDeviation:
         >>> bool(np.all(lo < a.adev) and np.all(a.adev < hi))
         True
         """
-        nu = self.noise().edf if edf is None else as_float(edf, "edf")
-        nu = np.ascontiguousarray(np.broadcast_to(nu, self.adev.shape), dtype=np.float64)
+        given = self.noise().edf if edf is None else as_float(edf, "edf")
+        assert given is not None  # noise() always fills edf
+        nu = np.ascontiguousarray(np.broadcast_to(given, self.adev.shape), dtype=np.float64)
         lo, hi = _core.sens_allan_ci(np.ascontiguousarray(self.adev), nu, as_real(ci, "ci"))
         return lo.reshape(self.adev.shape), hi.reshape(self.adev.shape)
 
@@ -235,7 +238,9 @@ def allan_deviation(
     if not m:
         raise ImuflowError(f"Expected `data` to have at least 3 samples for an Allan deviation, got {n}.")
     dev, terms = _core.sens_adev(x, as_real(rate, "rate"), m)
-    return AllanDeviation(np.asarray(m) / as_real(rate, "rate"), dev, terms.astype(np.int64), as_real(rate, "rate"))
+    return AllanDeviation(
+        np.asarray(m) / as_real(rate, "rate"), dev, terms.astype(np.int64), as_real(rate, "rate")
+    )
 
 
 def _replace(x: Any, key: str, fn: Any) -> Any:
@@ -310,7 +315,9 @@ def gyro_bias(
             f"Expected `window` ({window} s) to be at most the record ({len(g)} samples at {rate} Hz)."
         )
     w = max(1, round(window * rate))
-    bias, std, _, n = _core.sens_gyro_bias(g, a, w, as_real(threshold, "threshold"), as_real(acc_threshold, "acc_threshold"))
+    bias, std, _, n = _core.sens_gyro_bias(
+        g, a, w, as_real(threshold, "threshold"), as_real(acc_threshold, "acc_threshold")
+    )
     return GyroCalibration(bias[0], std[0], int(n))
 
 

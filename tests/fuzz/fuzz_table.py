@@ -12,7 +12,7 @@ import inspect
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -41,9 +41,15 @@ class Fixtures:
         self.rec = simulate.simulate(self.motion, seed=1)
         self.still = simulate.simulate(simulate.stationary(4.0, 50.0), seed=2)
         self.walk = position.simulate_walk(2, 100.0, rest=1.0)
-        self.walk_rec = simulate.simulate(self.walk.motion, simulate.ImuErrors.ideal() if hasattr(simulate.ImuErrors, "ideal") else None, seed=3)
+        self.walk_rec = simulate.simulate(
+            self.walk.motion,
+            simulate.ImuErrors.ideal() if hasattr(simulate.ImuErrors, "ideal") else None,
+            seed=3,
+        )
         self.arm = kinematics.simulate_arm("reach", repetitions=1, rate=50.0, rest=1.0)
-        self.six = np.array([[0, 0, 9.81], [0, 0, -9.81], [0, 9.81, 0], [0, -9.81, 0], [9.81, 0, 0], [-9.81, 0, 0.0]])
+        self.six = np.array(
+            [[0, 0, 9.81], [0, 0, -9.81], [0, 9.81, 0], [0, -9.81, 0], [9.81, 0, 0], [-9.81, 0, 0.0]]
+        )
         self.speed = np.abs(np.sin(np.linspace(0, np.pi, 200)))
         self.pos = np.cumsum(rng.normal(0, 0.01, (n, 3)), axis=0)
 
@@ -66,7 +72,9 @@ class Entry:
         return params[: len(args)] + list(kwargs)
 
 
-def call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> tuple[Callable[..., Any], list[Any], dict[str, Any]]:
+def call(
+    fn: Callable[..., Any], *args: Any, **kwargs: Any
+) -> tuple[Callable[..., Any], list[Any], dict[str, Any]]:
     return fn, list(args), kwargs
 
 
@@ -96,12 +104,15 @@ TABLE: dict[str, Entry] = {
     "rotation.to_euler": Entry(lambda f: call(rotation.to_euler, f.q, "xyz", False, True)),
     "rotation.from_rotvec": Entry(lambda f: call(rotation.from_rotvec, f.v, False), quat_out=""),
     "rotation.to_rotvec": Entry(lambda f: call(rotation.to_rotvec, f.q, False)),
-    "rotation.from_axis_angle": Entry(lambda f: call(rotation.from_axis_angle, f.v, f.ang, False), quat_out=""),
+    "rotation.from_axis_angle": Entry(
+        lambda f: call(rotation.from_axis_angle, f.v, f.ang, False), quat_out=""
+    ),
     "rotation.to_axis_angle": Entry(lambda f: call(rotation.to_axis_angle, f.q, False)),
     "rotation.to_scipy": Entry(lambda f: call(rotation.to_scipy, f.q)),
     "rotation.from_scipy": Entry(lambda f: call(rotation.from_scipy, rotation.to_scipy(f.q)), quat_out=""),
     "rotation.align_vectors": Entry(
-        lambda f: call(rotation.align_vectors, f.v, rotation.rotate(f.q[0], f.v), np.ones(f.n)), quat_out=r"\.quat"
+        lambda f: call(rotation.align_vectors, f.v, rotation.rotate(f.q[0], f.v), np.ones(f.n)),
+        quat_out=r"\.quat",
     ),
     "rotation.resample": Entry(lambda f: call(rotation.resample, f.t, f.q, f.t[1:-1] + 0.004), quat_out=""),
     "rotation.approx_equal": Entry(lambda f: call(rotation.approx_equal, f.q, f.q2, 1e-8, False)),
@@ -110,7 +121,9 @@ TABLE: dict[str, Entry] = {
     "orientation.heading_from_mag": Entry(
         lambda f: call(orientation.heading_from_mag, f.m, f.ang * 0.1, f.ang * 0.05, "ENU")
     ),
-    "orientation.from_accel_mag": Entry(lambda f: call(orientation.from_accel_mag, f.a, f.m, "NED"), quat_out=""),
+    "orientation.from_accel_mag": Entry(
+        lambda f: call(orientation.from_accel_mag, f.a, f.m, "NED"), quat_out=""
+    ),
     # ---- metrics
     "metrics.error_quat": Entry(lambda f: call(metrics.error_quat, f.q, f.q2), quat_out=""),
     "metrics.total_error": Entry(lambda f: call(metrics.total_error, f.q, f.q2, False)),
@@ -119,73 +132,142 @@ TABLE: dict[str, Entry] = {
     "metrics.error_series": Entry(lambda f: call(metrics.error_series, f.q, f.q2, False)),
     "metrics.euler_errors": Entry(lambda f: call(metrics.euler_errors, f.q, f.q2, "ZYX", False, True)),
     "metrics.heading_offset": Entry(lambda f: call(metrics.heading_offset, f.q, f.q2, np.ones(f.n, bool))),
-    "metrics.remove_heading_offset": Entry(lambda f: call(metrics.remove_heading_offset, f.q, f.q2), quat_out=r"\[0\]"),
+    "metrics.remove_heading_offset": Entry(
+        lambda f: call(metrics.remove_heading_offset, f.q, f.q2), quat_out=r"\[0\]"
+    ),
     "metrics.broad_errors": Entry(lambda f: call(metrics.broad_errors, f.q, f.q2, np.ones(f.n, bool))),
     "metrics.scored_errors": Entry(lambda f: call(metrics.scored_errors, f.q, f.q2, remove_heading=True)),
     "metrics.rmse": Entry(lambda f: call(metrics.rmse, f.ang)),
     "metrics.statistic": Entry(lambda f: call(metrics.statistic, f.ang, "rmse")),
     "metrics.check_statistic": Entry(lambda f: call(metrics.check_statistic, "p90")),
     "metrics.percentiles": Entry(lambda f: call(metrics.percentiles, np.abs(f.ang), (50.0, 90.0))),
-    "metrics.group_means": Entry(lambda f: call(metrics.group_means, {"a": 1.0, "b": 2.0}, {"g": ["a", "b"]})),
+    "metrics.group_means": Entry(
+        lambda f: call(metrics.group_means, {"a": 1.0, "b": 2.0}, {"g": ["a", "b"]})
+    ),
     # ---- sensors
     "sensors.allan_deviation": Entry(lambda f: call(sensors.allan_deviation, f.g, 100.0, per_decade=5)),
-    "sensors.gyro_bias": Entry(lambda f: call(sensors.gyro_bias, f.still.gyr, 50.0, window=0.5, threshold=0.05)),
-    "sensors.accelerometer_calibration": Entry(lambda f: call(sensors.accelerometer_calibration, f.six, 9.81)),
-    "sensors.magnetometer_calibration": Entry(lambda f: call(sensors.magnetometer_calibration, f.v * 40.0, 40.0)),
+    "sensors.gyro_bias": Entry(
+        lambda f: call(sensors.gyro_bias, f.still.gyr, 50.0, window=0.5, threshold=0.05)
+    ),
+    "sensors.accelerometer_calibration": Entry(
+        lambda f: call(sensors.accelerometer_calibration, f.six, 9.81)
+    ),
+    "sensors.magnetometer_calibration": Entry(
+        lambda f: call(sensors.magnetometer_calibration, f.v * 40.0, 40.0)
+    ),
     "sensors.check_sensor": Entry(
         lambda f: call(sensors.check_sensor, sensors.Datasheet(acc_range=16.0), session=600.0, max_rate=8.7),
     ),
     # ---- simulate
-    "simulate.stationary": Entry(lambda f: call(simulate.stationary, 1.0, 50.0, quat=f.q[0], pos=f.v[0]), quat_out=r"\.quat"),
+    "simulate.stationary": Entry(
+        lambda f: call(simulate.stationary, 1.0, 50.0, quat=f.q[0], pos=f.v[0]), quat_out=r"\.quat"
+    ),
     "simulate.seed_fig8": Entry(
         lambda f: call(simulate.seed_fig8, 10.0, 50.0, amplitude=1.0, period=4.0, rest=1.0, initial=f.q[0]),
         quat_out=r"\.quat",
     ),
     "simulate.random_motion": Entry(
-        lambda f: call(simulate.random_motion, 1.0, 50.0, seed=3, peak_rate=3.0, peak_acc=5.0, bandwidth=2.0, components=4),
+        lambda f: call(
+            simulate.random_motion,
+            1.0,
+            50.0,
+            seed=3,
+            peak_rate=3.0,
+            peak_acc=5.0,
+            bandwidth=2.0,
+            components=4,
+        ),
         quat_out=r"\.quat",
     ),
-    "simulate.concatenate": Entry(lambda f: call(simulate.concatenate, f.motion, f.motion, name="x"), quat_out=r"\.quat"),
+    "simulate.concatenate": Entry(
+        lambda f: call(simulate.concatenate, f.motion, f.motion, name="x"), quat_out=r"\.quat"
+    ),
     "simulate.ideal": Entry(lambda f: call(simulate.ideal, f.motion, frame="ENU", gravity=9.81)),
-    "simulate.simulate": Entry(lambda f: call(simulate.simulate, f.motion, None, seed=4, gravity=9.81), quat_out=r"\.quat"),
+    "simulate.simulate": Entry(
+        lambda f: call(simulate.simulate, f.motion, None, seed=4, gravity=9.81), quat_out=r"\.quat"
+    ),
     "simulate.from_motion": Entry(
         lambda f: call(simulate.from_motion, f.motion.quat, f.motion.pos, 50.0, seed=5, gravity=9.81),
         quat_out=r"\.quat",
     ),
     # ---- filters (constructors with a setting, and run)
     "ComplementaryFilter": Entry(
-        lambda f: call(lambda gyr, acc, mag, rate, tau_acc: imuflow.ComplementaryFilter(tau_acc=tau_acc).run(
-            gyr, acc, mag, rate=rate), f.g, f.a, f.m, 100.0, 3.0),
+        lambda f: call(
+            lambda gyr, acc, mag, rate, tau_acc: imuflow.ComplementaryFilter(tau_acc=tau_acc).run(
+                gyr, acc, mag, rate=rate
+            ),
+            f.g,
+            f.a,
+            f.m,
+            100.0,
+            3.0,
+        ),
         quat_out=r"\.quat",
     ),
     "EulerComplementaryFilter": Entry(
-        lambda f: call(lambda gyr, acc, mag, dt: imuflow.EulerComplementaryFilter().run(gyr, acc, mag, dt=dt),
-                       f.g, f.a, f.m, 0.01),
+        lambda f: call(
+            lambda gyr, acc, mag, dt: imuflow.EulerComplementaryFilter().run(gyr, acc, mag, dt=dt),
+            f.g,
+            f.a,
+            f.m,
+            0.01,
+        ),
         quat_out=r"\.quat",
     ),
     "GyroIntegrator": Entry(
-        lambda f: call(lambda gyr, acc, timestamps: imuflow.GyroIntegrator().run(gyr, acc, timestamps=timestamps),
-                       f.g, f.a, f.t),
+        lambda f: call(
+            lambda gyr, acc, timestamps: imuflow.GyroIntegrator().run(gyr, acc, timestamps=timestamps),
+            f.g,
+            f.a,
+            f.t,
+        ),
         quat_out=r"\.quat",
     ),
     "KalmanFilter": Entry(
-        lambda f: call(lambda gyr, acc, mag, rate, gyr_noise: imuflow.KalmanFilter(gyr_noise=gyr_noise).run(
-            gyr, acc, mag, rate=rate), f.g, f.a, f.m, 100.0, 0.005),
+        lambda f: call(
+            lambda gyr, acc, mag, rate, gyr_noise: imuflow.KalmanFilter(gyr_noise=gyr_noise).run(
+                gyr, acc, mag, rate=rate
+            ),
+            f.g,
+            f.a,
+            f.m,
+            100.0,
+            0.005,
+        ),
         quat_out=r"\.quat",
     ),
     "Madgwick": Entry(
-        lambda f: call(lambda gyr, acc, rate, beta: imuflow.Madgwick(beta=beta).run(gyr, acc, rate=rate),
-                       f.g, f.a, 100.0, 0.1),
+        lambda f: call(
+            lambda gyr, acc, rate, beta: imuflow.Madgwick(beta=beta).run(gyr, acc, rate=rate),
+            f.g,
+            f.a,
+            100.0,
+            0.1,
+        ),
         quat_out=r"\.quat",
     ),
     "Mahony": Entry(
-        lambda f: call(lambda gyr, acc, mag, q0, kp: imuflow.Mahony(kp=kp).run(gyr, acc, mag, rate=100.0, q0=q0),
-                       f.g, f.a, f.m, f.q[0], 0.3),
+        lambda f: call(
+            lambda gyr, acc, mag, q0, kp: imuflow.Mahony(kp=kp).run(gyr, acc, mag, rate=100.0, q0=q0),
+            f.g,
+            f.a,
+            f.m,
+            f.q[0],
+            0.3,
+        ),
         quat_out=r"\.quat",
     ),
     "OfflineEstimator": Entry(
-        lambda f: call(lambda gyr, acc, mag, rate, tau_acc: imuflow.OfflineEstimator(tau_acc=tau_acc).run(
-            gyr, acc, mag, rate=rate), f.g, f.a, f.m, 100.0, 1.5),
+        lambda f: call(
+            lambda gyr, acc, mag, rate, tau_acc: imuflow.OfflineEstimator(tau_acc=tau_acc).run(
+                gyr, acc, mag, rate=rate
+            ),
+            f.g,
+            f.a,
+            f.m,
+            100.0,
+            1.5,
+        ),
         quat_out=r"\.quat",
     ),
     "run_many": Entry(lambda f: call(imuflow.run_many, imuflow.ComplementaryFilter(), [f.rec, f.rec])),
@@ -210,16 +292,26 @@ TABLE: dict[str, Entry] = {
     "kinematics.path_length": Entry(lambda f: call(kinematics.path_length, f.pos)),
     "kinematics.reach_extent": Entry(lambda f: call(kinematics.reach_extent, f.pos, f.v[0])),
     "kinematics.ldlj": Entry(lambda f: call(kinematics.ldlj, np.tile(f.speed[:, None], (1, 3)), 100.0)),
-    "kinematics.sparc": Entry(lambda f: call(kinematics.sparc, f.speed, 100.0, max_frequency=10.0, threshold=0.05)),
-    "kinematics.movement_time": Entry(lambda f: call(kinematics.movement_time, f.speed, 100.0, fraction=0.05)),
+    "kinematics.sparc": Entry(
+        lambda f: call(kinematics.sparc, f.speed, 100.0, max_frequency=10.0, threshold=0.05)
+    ),
+    "kinematics.movement_time": Entry(
+        lambda f: call(kinematics.movement_time, f.speed, 100.0, fraction=0.05)
+    ),
     "kinematics.repetitions": Entry(lambda f: call(kinematics.repetitions, f.speed, prominence=0.1)),
-    "kinematics.upright_trunk": Entry(lambda f: call(kinematics.upright_trunk, np.array([0.0, 1.0, 0.0])), quat_out=""),
+    "kinematics.upright_trunk": Entry(
+        lambda f: call(kinematics.upright_trunk, np.array([0.0, 1.0, 0.0])), quat_out=""
+    ),
     "kinematics.pose_segments": Entry(lambda f: call(kinematics.pose_segments, "t", side="left")),
-    "kinematics.joint_angles": Entry(lambda f: call(kinematics.joint_angles, "elbow", f.q, f.q2, side="right")),
+    "kinematics.joint_angles": Entry(
+        lambda f: call(kinematics.joint_angles, "elbow", f.q, f.q2, side="right")
+    ),
     "kinematics.segment_from_angles": Entry(
         lambda f: call(kinematics.segment_from_angles, "elbow", f.q, f.v * 0.3, side="right"), quat_out=""
     ),
-    "kinematics.hinge_axis": Entry(lambda f: call(kinematics.hinge_axis, f.g * 10, f.g[::-1] * 10, min_rate=0.2)),
+    "kinematics.hinge_axis": Entry(
+        lambda f: call(kinematics.hinge_axis, f.g * 10, f.g[::-1] * 10, min_rate=0.2)
+    ),
     "kinematics.simulate_arm": Entry(
         lambda f: call(kinematics.simulate_arm, "reach", repetitions=1, rate=50.0, rest=1.0, move_time=1.0)
     ),
@@ -229,34 +321,104 @@ TABLE: dict[str, Entry] = {
 #: Public names the fuzzer does not call, with the reason (each is reviewed; shrink this list).
 NOT_CALLED: dict[str, str] = {
     # Classes of results, settings and errors: built by the functions above (and fuzzed there).
-    **{n: "a result, settings or error class" for n in (
-        "FilterResult", "FilterState", "Estimator", "SettingValue", "FILTERS", "GAP_FACTOR",
-        "BroadErrors", "ErrorSeries", "ScoredErrors", "STATISTICS",
-        "AccelerometerCalibration", "AllanDeviation", "Check", "Datasheet", "GyroCalibration",
-        "MagnetometerCalibration", "NoiseTerms", "SelectionReport",
-        "Disturbance", "IdealSignals", "ImuErrors", "MagneticField", "Motion", "SensorErrors",
-        "Detection", "Detector", "EskfSettings", "Strides", "TrackResult", "Walk",
-        "ArmKinematics", "ArmModel", "ArmPositions", "ArmSimulation", "Calibration", "Heading",
-        "HingeAxis", "JointAngles", "RangeOfMotion", "Repetition", "TaskMetrics",
-        "DEFAULT_GIMBAL_TOL", "JOINTS", "SEGMENTS", "Alignment",
-        "BroadDataset", "Dataset", "DatasetError", "DatasetReader", "InMemoryDataset", "ENV_DIR",
-        "DTypeError", "FileFormatError", "ImuflowError", "NonFiniteError", "NotOrthonormalError",
-        "SequenceError", "ShapeError", "TimestampError", "ZeroNormError",
-        "__version__",
-    )},
+    **{
+        n: "a result, settings or error class"
+        for n in (
+            "FilterResult",
+            "FilterState",
+            "Estimator",
+            "SettingValue",
+            "FILTERS",
+            "GAP_FACTOR",
+            "BroadErrors",
+            "ErrorSeries",
+            "ScoredErrors",
+            "STATISTICS",
+            "AccelerometerCalibration",
+            "AllanDeviation",
+            "Check",
+            "Datasheet",
+            "GyroCalibration",
+            "MagnetometerCalibration",
+            "NoiseTerms",
+            "SelectionReport",
+            "Disturbance",
+            "IdealSignals",
+            "ImuErrors",
+            "MagneticField",
+            "Motion",
+            "SensorErrors",
+            "Detection",
+            "Detector",
+            "EskfSettings",
+            "Strides",
+            "TrackResult",
+            "Walk",
+            "ArmKinematics",
+            "ArmModel",
+            "ArmPositions",
+            "ArmSimulation",
+            "Calibration",
+            "Heading",
+            "HingeAxis",
+            "JointAngles",
+            "RangeOfMotion",
+            "Repetition",
+            "TaskMetrics",
+            "DEFAULT_GIMBAL_TOL",
+            "JOINTS",
+            "SEGMENTS",
+            "Alignment",
+            "BroadDataset",
+            "Dataset",
+            "DatasetError",
+            "DatasetReader",
+            "InMemoryDataset",
+            "ENV_DIR",
+            "DTypeError",
+            "FileFormatError",
+            "ImuflowError",
+            "NonFiniteError",
+            "NotOrthonormalError",
+            "SequenceError",
+            "ShapeError",
+            "TimestampError",
+            "ZeroNormError",
+            "__version__",
+        )
+    },
     **{n: "a constant" for n in ("ENV_CACHE", "READERS", "DPS", "G", "UG")},
     # Whole-dataset functions: fuzzed with broken files in test_fuzz.py::test_hostile_files.
-    **{n: "reads files: hostile files in test_hostile_files" for n in (
-        "read_broad_file", "load_broad", "load_broad_trial", "open_dataset", "broad_dir",
-        "available_datasets", "clear_cache", "set_cache_size",
-    )},
+    **{
+        n: "reads files: hostile files in test_hostile_files"
+        for n in (
+            "read_broad_file",
+            "load_broad",
+            "load_broad_trial",
+            "open_dataset",
+            "broad_dir",
+            "available_datasets",
+            "clear_cache",
+            "set_cache_size",
+        )
+    },
     # Need fixture objects of their own (a calibration, arm kinematics); covered by
     # tests/test_kinematics.py; not yet in this table.
-    **{n: "needs kinematics fixtures (not yet fuzzed)" for n in (
-        "arm_kinematics", "calibrate_functional", "calibrate_static", "forward_kinematics",
-        "orientations", "planar_kinematics", "range_of_motion", "relative_heading", "still_window",
-        "task_metrics",
-    )},
+    **{
+        n: "needs kinematics fixtures (not yet fuzzed)"
+        for n in (
+            "arm_kinematics",
+            "calibrate_functional",
+            "calibrate_static",
+            "forward_kinematics",
+            "orientations",
+            "planar_kinematics",
+            "range_of_motion",
+            "relative_heading",
+            "still_window",
+            "task_metrics",
+        )
+    },
     "set_simd": "changes a process-wide switch (tested in tests/test_filters.py)",
     "simd_level": "no arguments",
 }

@@ -84,10 +84,24 @@ def hostile_value(base: Any, kind: str, where: int = 0) -> Any:
     if isinstance(base, np.ndarray):
         return _hostile_array(base, kind, where)
     if isinstance(base, (bool, np.bool_)):
-        return {"none": None, "int0": 0, "int1": 1, "string": "yes", "np_bool": np.bool_(not base), "float": 1.0}[kind]
+        return {
+            "none": None,
+            "int0": 0,
+            "int1": 1,
+            "string": "yes",
+            "np_bool": np.bool_(not base),
+            "float": 1.0,
+        }[kind]
     if isinstance(base, str):
-        return {"empty": "", "junk": "no-such-name", "long": "Z" * 10_000, "none": None, "int": 5,
-                "upper": base.upper() + "X", "bytes": base.encode()}[kind]
+        return {
+            "empty": "",
+            "junk": "no-such-name",
+            "long": "Z" * 10_000,
+            "none": None,
+            "int": 5,
+            "upper": base.upper() + "X",
+            "bytes": base.encode(),
+        }[kind]
     if isinstance(base, (int, float, np.integer, np.floating)):
         integral = isinstance(base, (int, np.integer))
         table = {
@@ -136,8 +150,15 @@ def _hostile_array(x: np.ndarray, kind: str, where: int) -> Any:
     if kind == "empty_2d":
         return np.zeros((0, 0))
     if kind in ("nan", "inf", "neg_inf", "big", "neg_big", "tiny", "zero_elem"):
-        v = {"nan": math.nan, "inf": math.inf, "neg_inf": -math.inf, "big": 1e300, "neg_big": -1e300,
-             "tiny": 1e-300, "zero_elem": 0.0}[kind]
+        v = {
+            "nan": math.nan,
+            "inf": math.inf,
+            "neg_inf": -math.inf,
+            "big": 1e300,
+            "neg_big": -1e300,
+            "tiny": 1e-300,
+            "zero_elem": 0.0,
+        }[kind]
         return with_value(v)
     if kind == "scale_big":
         return x * 1e300
@@ -243,11 +264,14 @@ def _snapshot(x: Any) -> Any:
 
 def _same(a: Any, b: Any) -> bool:
     if isinstance(a, np.ndarray):
-        return isinstance(b, np.ndarray) and a.shape == b.shape and a.dtype == b.dtype and (
-            np.array_equal(a, b, equal_nan=a.dtype.kind in "fc")
+        return (
+            isinstance(b, np.ndarray)
+            and a.shape == b.shape
+            and a.dtype == b.dtype
+            and (np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
         )
     if isinstance(a, list):
-        return isinstance(b, list) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+        return isinstance(b, list) and len(a) == len(b) and all(map(_same, a, b))
     return True
 
 
@@ -288,12 +312,12 @@ def verdict(spec: dict[str, Any], fixtures: Any, table: dict[str, Any]) -> dict[
         if "internal error" in msg:
             out["problems"].append(f"internal error: {msg}")
         return out
-    except Exception as e:  # noqa: BLE001 - the point: anything else is a finding
+    except Exception as e:
         out["raised"] = f"{type(e).__name__}: {e}"
         tb = traceback.format_exc().splitlines()[-6:]
         out["problems"].append(f"not an ImuflowError: {type(e).__name__}: {e} | {' / '.join(tb)}")
         return out
-    for v, b in zip(inputs, before):
+    for v, b in zip(inputs, before, strict=False):
         if not _same(b, v):
             out["problems"].append("an input was mutated")
     arrays = _arrays_in(res)
@@ -310,7 +334,9 @@ def verdict(spec: dict[str, Any], fixtures: Any, table: dict[str, Any]) -> dict[
                 rows = rows[np.isfinite(rows).all(axis=1)]
                 n = np.linalg.norm(rows, axis=1)
                 if rows.size and not np.all(np.abs(n - 1) < 1e-9):
-                    out["problems"].append(f"non-unit quaternion in {path}: norms {n[np.abs(n - 1) >= 1e-9][:3]}")
+                    out["problems"].append(
+                        f"non-unit quaternion in {path}: norms {n[np.abs(n - 1) >= 1e-9][:3]}"
+                    )
     out["returned"] = type(res).__name__
     return out
 
@@ -357,7 +383,6 @@ KNOWN = {
 def serve(conn: Any) -> None:
     """The worker loop: specs in, verdicts out, until ``None``."""
     import os
-
     import sys
 
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -374,5 +399,5 @@ def serve(conn: Any) -> None:
             return
         try:
             conn.send(verdict(spec, fixtures, tbl.TABLE))
-        except Exception as e:  # noqa: BLE001 - a broken table entry, reported as such
+        except Exception as e:
             conn.send({"key": spec.get("key"), "problems": [f"harness error: {type(e).__name__}: {e}"]})

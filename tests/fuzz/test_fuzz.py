@@ -27,7 +27,6 @@ from typing import Any
 
 import fuzz_table
 import fuzz_worker
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -105,8 +104,11 @@ def public_names() -> set[str]:
 
 def covered(name: str) -> bool:
     short = name.split(".")[-1]
-    return name in fuzz_table.TABLE or short in fuzz_table.TABLE or short in fuzz_table.NOT_CALLED or (
-        name in fuzz_table.NOT_CALLED
+    return (
+        name in fuzz_table.TABLE
+        or short in fuzz_table.TABLE
+        or short in fuzz_table.NOT_CALLED
+        or (name in fuzz_table.NOT_CALLED)
     )
 
 
@@ -169,8 +171,13 @@ def test_hostile_arguments(key: str, worker: Worker) -> None:
         pytest.skip("no argument to mutate")
     found: list[str] = []
 
-    @settings(max_examples=EXAMPLES, derandomize=True, deadline=None, database=None,
-              suppress_health_check=list(HealthCheck))
+    @settings(
+        max_examples=EXAMPLES,
+        derandomize=True,
+        deadline=None,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
     @given(st.data())
     def run(data: st.DataObject) -> None:
         slot = data.draw(st.sampled_from(slots), label="argument")

@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 
 type In<'py> = PyReadonlyArrayDyn<'py, f64>;
 type Arr<'py> = Bound<'py, PyArray2<f64>>;
+type Vec1<'py> = Bound<'py, PyArray1<f64>>;
 
 #[pyfunction]
 fn sens_allan_m(n: usize, per_decade: i64) -> PyResult<Vec<usize>> {
@@ -67,7 +68,7 @@ fn sens_allan_ci<'py>(
     adev: In<'py>,
     edf: In<'py>,
     ci: f64,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<(Vec1<'py>, Vec1<'py>)> {
     let (d, e) = (flat(&adev, "adev")?, flat(&edf, "edf")?);
     let out = run(py, || {
         if d.len() != e.len() {

@@ -158,7 +158,7 @@ impl TimeBase {
                 for i in 1..n {
                     d[i] = t[i] - t[i - 1];
                 }
-                if let Some(row) = d.iter().position(|x| !(*x <= MAX_INTERVAL)) {
+                if let Some(row) = d.iter().position(|x| *x > MAX_INTERVAL) {
                     return Err(too_long("timestamps", &format!("an interval before row {row} of"), d[row]));
                 }
                 if n > 0 {
@@ -172,7 +172,7 @@ impl TimeBase {
                                 ),
                             });
                         }
-                        Some(l) if !(t[0] - l <= MAX_INTERVAL) => {
+                        Some(l) if t[0] - l > MAX_INTERVAL => {
                             return Err(too_long("timestamps", "an interval before row 0 of", t[0] - l));
                         }
                         Some(l) => d[0] = t[0] - l,

@@ -21,7 +21,7 @@ use crate::fastmath::atan2;
 use crate::filters::Dt;
 use crate::filters::strapdown;
 use crate::orientation::tilt_quat;
-use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row, unit};
+use crate::rotation::quaternion::{Quat, Vec3, direction, quat, rotate_vec, row, unit};
 use nalgebra::{Quaternion, Vector3};
 use std::f64::consts::{PI, TAU};
 
@@ -99,7 +99,12 @@ pub fn orientation(r: &Recording<'_>, s: &Smoothing) -> Result<(Vec<Quat>, Vec<b
     smoother.smooth_into(&acc_i, 3, &w, &mut smoothed)?;
     for (qk, g) in q.iter_mut().zip(smoothed.chunks_exact(3)) {
         let g = Vector3::new(g[0], g[1], g[2]);
-        let g = if g.iter().all(|x| x.is_finite()) { g } else { Vector3::z() };
+        // Its direction by a scaled norm (a 1e-300 m/s² reading's |g|² underflows to 0).
+        let g = if g.iter().all(|x| x.is_finite()) {
+            direction(&g).map_or(Vector3::z(), |(d, _)| d)
+        } else {
+            Vector3::z()
+        };
         *qk = row(&(tilt_quat(&g) * quat(qk)));
     }
     // 3. The heading (without a usable field reading, the tilt-corrected frame as it is).

@@ -104,7 +104,7 @@ pub fn align_vectors(a: &[Vec3], b: &[Vec3], weights: Option<&[f64]>) -> Result<
         Some(w) => w,
         None => &ones,
     };
-    if let Some(row) = w.iter().position(|x| !(*x >= 0.0)) {
+    if let Some(row) = w.iter().position(|x| x.is_nan() || *x < 0.0) {
         return Err(Error::Value {
             arg: "weights",
             msg: format!("expected non-negative weights, got {} in row {row}.", w[row]),
@@ -228,7 +228,7 @@ fn shortest_arc(from: &Vector3<f64>, to: &Vector3<f64>) -> Quaternion<f64> {
 /// Whether each pair of rotations is within `atol` rad (`q ≡ −q`) — scipy's
 /// `Rotation.approx_equal`. NaN rows compare unequal.
 pub fn approx_equal(p: &[Quat], q: &[Quat], atol: f64) -> Result<Vec<bool>> {
-    if !(atol >= 0.0) {
+    if atol.is_nan() || atol < 0.0 {
         return Err(Error::Value {
             arg: "atol",
             msg: format!("expected a non-negative angle (rad), got {atol}."),

@@ -183,7 +183,7 @@ pub fn to_euler(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rotation::quaternion::angle_between;
+    use crate::rotation::quaternion::{angle_between, quat};
     use proptest::prelude::*;
 
     const ALL: [&str; 12] =

@@ -159,7 +159,7 @@ pub fn to_matrix(q: &[Quat]) -> Result<Vec<Mat3>> {
 /// assert!(from_matrix(&[[2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]], 1e-9).is_err());
 /// ```
 pub fn from_matrix(m: &[Mat3], atol: f64) -> Result<Vec<Quat>> {
-    if !(atol >= 0.0) {
+    if atol.is_nan() || atol < 0.0 {
         return Err(Error::Value {
             arg: "atol",
             msg: format!("expected a non-negative tolerance (or infinity to skip the check), got {atol}."),

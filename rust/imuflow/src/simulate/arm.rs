@@ -272,7 +272,7 @@ pub fn arm_motion(settings: &ArmSettings) -> Result<ArmMotion> {
             msg: format!("gives {size} samples at {rate} Hz; expected at least 2."),
         });
     }
-    if !(size <= super::motion::MAX_SAMPLES as f64) {
+    if size.is_nan() || size > super::motion::MAX_SAMPLES as f64 {
         return Err(Error::Value {
             arg: "repetitions",
             msg: format!(

@@ -114,7 +114,7 @@ pub fn walking(s: &WalkSettings) -> Result<Walk> {
     // of counts could wrap, which would allocate something else than was asked for.
     let size =
         2.0 * (s.rest * s.rate).round() + s.strides as f64 * (s.stride_time * s.rate).round().max(2.0) + 1.0;
-    if !(size <= super::motion::MAX_SAMPLES as f64) {
+    if size.is_nan() || size > super::motion::MAX_SAMPLES as f64 {
         return Err(Error::Value {
             arg: "strides",
             msg: format!(
