@@ -742,7 +742,7 @@ def test_field_thresholds_refuse_infinity_and_accept_a_wide_tolerance(kind: str)
     # Regression: infinite thresholds were accepted and rejected every reading (cos(inf) = NaN).
     cls = filters.KalmanFilter if kind == "kalman" else filters.ComplementaryFilter
     for name in ("mag_norm_th", "mag_dip_th"):
-        with pytest.raises(ImuflowError, match=f"`{name}` must be a finite"):
+        with pytest.raises(ImuflowError, match=f"`{name}` must be 0 or a number from 1e-12 to 1e12"):
             cls(**{name: np.inf})
     # No practical limit on the norm and the dip: in an undisturbed recording no reading is
     # rejected, and the Kalman filter matches its reference.

@@ -284,7 +284,7 @@ def from_matrix(matrix: ArrayLike, atol: float = 1e-6) -> F64:
 
     >>> from_matrix(np.eye(3))
     array([1., 0., 0., 0.])
-    >>> to_rotvec(from_matrix(0.5 * rz(90, degrees=True), atol=np.inf), degrees=True).round(9)
+    >>> to_rotvec(from_matrix(0.5 * rz(90, degrees=True), atol=np.inf), degrees=True).round(9) + 0.0
     array([ 0.,  0., 90.])
     """
     a, single = as_rows(matrix, "matrix", M)
@@ -449,7 +449,7 @@ def align_vectors(a: ArrayLike, b: ArrayLike, weights: ArrayLike | None = None) 
     >>> b = np.eye(3)[:2]                      # x and y of the sensor
     >>> a = rotate(from_rotvec([0, 0, 0.5]), b)  # ... seen in the global frame
     >>> r = align_vectors(a, b)
-    >>> to_rotvec(r.quat).round(12), r.rssd < 1e-12
+    >>> to_rotvec(r.quat).round(12) + 0.0, r.rssd < 1e-12
     (array([0. , 0. , 0.5]), True)
     """
     (aa, _), (bb, _) = as_rows(a, "a", V), as_rows(b, "b", V)
@@ -467,7 +467,7 @@ def resample(times: ArrayLike, q: ArrayLike, new_times: ArrayLike) -> F64:
     intervals next to them NaN; NaN new times give NaN rows.
 
     >>> q = from_rotvec([[0, 0, 0], [0, 0, 1.0]])
-    >>> to_rotvec(resample([0.0, 2.0], q, [0.5, 1.0])).round(12)
+    >>> to_rotvec(resample([0.0, 2.0], q, [0.5, 1.0])).round(12) + 0.0
     array([[0.  , 0.  , 0.25],
            [0.  , 0.  , 0.5 ]])
     """

@@ -89,9 +89,9 @@ impl Filter for Madgwick {
         // Gyroscope step first (Madgwick's first-order integration), then the gradient step
         // evaluated at the prediction for this sample's time: evaluating it at the previous
         // estimate, as the usual code does, lags by one sample (an error of ω·dt in rotation).
-        let q = renorm(self.q + self.q * pure(gyr) * (0.5 * dt));
-        let q = if q.coords.iter().all(|x| x.is_finite()) {
-            q
+        let step = self.q + self.q * pure(gyr) * (0.5 * dt);
+        let q = if step.norm_squared() < 1e290 {
+            renorm(step)
         } else {
             // ω·dt beyond ~1e300 overflows the sum: the same step as q ⊗ unit(1, ω·dt/2).
             let inc = Quaternion::from_parts(1.0, gyr * (0.5 * dt));
