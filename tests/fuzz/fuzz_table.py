@@ -388,7 +388,7 @@ NOT_CALLED: dict[str, str] = {
         )
     },
     **{n: "a constant" for n in ("ENV_CACHE", "READERS", "DPS", "G", "UG")},
-    # Whole-dataset functions: fuzzed with broken files in test_fuzz.py::test_hostile_files.
+    # Whole-dataset functions: not fuzzed here yet (broken files: tests/test_datasets.py).
     **{
         n: "reads files: hostile files in test_hostile_files"
         for n in (
