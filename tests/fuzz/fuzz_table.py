@@ -390,7 +390,7 @@ NOT_CALLED: dict[str, str] = {
     **{n: "a constant" for n in ("ENV_CACHE", "READERS", "DPS", "G", "UG")},
     # Whole-dataset functions: not fuzzed here yet (broken files: tests/test_datasets.py).
     **{
-        n: "reads files: hostile files in test_hostile_files"
+        n: "reads files: not fuzzed yet (broken files: tests/test_datasets.py)"
         for n in (
             "read_broad_file",
             "load_broad",
