@@ -4,6 +4,7 @@
 //! `imuflow` crate. The Python package (`python/imuflow`) checks shapes and dtypes and hands
 //! C-contiguous float64 arrays to these functions.
 
+mod align;
 #[cfg(target_os = "linux")]
 mod alloc;
 mod convert;
@@ -55,6 +56,7 @@ fn simd_level() -> (&'static str, &'static str) {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     rotation::register(m)?;
+    align::register(m)?;
     simulate::register(m)?;
     sensors::register(m)?;
     filters::register(m)?;

@@ -5,4 +5,4 @@ pub mod allan;
 pub mod calibration;
 pub mod plausibility;
 
-pub use allan::{allan_m, overlapping_adev};
+pub use allan::{NoiseFit, allan_m, chi2_ppf, confidence_interval, edf, fit_noise, overlapping_adev};
