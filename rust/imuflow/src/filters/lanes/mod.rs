@@ -493,6 +493,8 @@ pub fn run_many<F: Filter>(template: &F, jobs: &[Job<'_>], frame: Frame) -> (Vec
                 quat: Vec::with_capacity(j.len()),
                 bias: Vec::with_capacity(j.len()),
                 flags: Vec::with_capacity(j.len()),
+                // No filter with a lane kernel reports sigma (the Kalman filter runs single).
+                sigma: Vec::new(),
             })
             .collect();
         let inf = F::lanes(&mut fs, &js, frame, &mut |l, _, q, b, f| {
