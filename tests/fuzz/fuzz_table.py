@@ -101,6 +101,9 @@ TABLE: dict[str, Entry] = {
     "rotation.to_matrix": Entry(lambda f: call(rotation.to_matrix, f.q)),
     "rotation.from_matrix": Entry(lambda f: call(rotation.from_matrix, f.mat, 1e-6), quat_out=""),
     "rotation.from_euler": Entry(lambda f: call(rotation.from_euler, "ZYX", f.v, False), quat_out=""),
+    "rotation.singularity_distance": Entry(
+        lambda f: call(rotation.singularity_distance, rotation.to_euler(f.q, "ZYX"), "ZYX")
+    ),
     "rotation.to_euler": Entry(lambda f: call(rotation.to_euler, f.q, "xyz", False, True)),
     "rotation.from_rotvec": Entry(lambda f: call(rotation.from_rotvec, f.v, False), quat_out=""),
     "rotation.to_rotvec": Entry(lambda f: call(rotation.to_rotvec, f.q, False)),
@@ -419,7 +422,24 @@ NOT_CALLED: dict[str, str] = {
             "task_metrics",
         )
     },
-    "set_simd": "changes a process-wide switch (tested in tests/test_filters.py)",
+    "set_simd": "changes a process-wide switch (tested in the core's simd.rs and tests/test_lanes.py)",
+    # Warnings are raised by the readers, never called.
+    **{n: "a warning class" for n in ("GapWarning", "ImuflowWarning", "TimestampWarning", "UnitWarning")},
+    "StackedResult": "a result class",
+    # Folder-level orchestration over files (tests/test_batch.py covers bad files and dead workers);
+    # hostile-file fuzzing of the readers is not in this table yet.
+    **{
+        n: "batch orchestration over files: not fuzzed yet (bad files: tests/test_batch.py)"
+        for n in (
+            "batch.BatchReport",
+            "batch.Job",
+            "batch.Outcome",
+            "batch.collect",
+            "batch.plan",
+            "batch.run_batch",
+            "batch.run_job",
+        )
+    },
     "simd_level": "no arguments",
 }
 

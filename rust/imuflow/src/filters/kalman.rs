@@ -595,7 +595,9 @@ impl Filter for Kalman {
         let n21 = p21 - p22 * bt;
         // White noise plus the rate-proportional error (scale factor, misalignment).
         let (sg, sr) = (s.gyr_noise, s.gyr_rate_noise);
-        let qg = (sg * sg + sr * sr * w.norm_squared()) * dt;
+        // Capped at π² rad² (no attitude information left), so absurd rates (|ω| ≳ 1e150,
+        // where |ω|² overflows) keep P finite instead of poisoning it with inf.
+        let qg = ((sg * sg + sr * sr * w.norm_squared()) * dt).min(std::f64::consts::PI.powi(2));
         for j in 0..3 {
             for i in j..3 {
                 let d = p21.column(i).dot(&bt.column(j)) + bt.column(i).dot(&n21.column(j));
