@@ -365,8 +365,6 @@ NAN_OK = {
 #: failure of the contract, listed so that the suite stays green on everything else; the list
 #: is printed by the tests. Shrink it.
 KNOWN = {
-    r"KalmanFilter\(acc ← (big|neg_big|scale_big)\)": "Kalman with |acc| ≳ 1e154 gives NaN: in "
-    "filters/kalman.rs (owned by another helper; reported)",
     r"(kinematics\.(ldlj|sparc|reach_extent)|position\.(distance|position_errors|summary|track|detect)"
     r"|sensors\.allan_deviation|simulate\.from_motion)\(\w+ ← (big|neg_big|scale_big|tiny)\): non-finite": (
         "positions, velocities, rates or readings beyond ~1e150 (or a 1e-300 rate) overflow "
