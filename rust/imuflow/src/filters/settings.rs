@@ -332,11 +332,20 @@ mod tests {
         for (k, v, msg) in [
             ("on", Value::Float(1.0), "`on` must be a bool, got 1.0."),
             ("tau", Value::Bool(true), "`tau` must be a float, got True."),
-            ("tau", Value::Float(-1.0), "`tau` must be a finite positive number, got -1.0."),
-            ("tau", Value::Float(f64::INFINITY), "`tau` must be a finite positive number, got inf."),
+            ("tau", Value::Float(-1.0), "`tau` must be a positive number from 1e-12 to 1e12, got -1.0."),
+            (
+                "tau",
+                Value::Float(f64::INFINITY),
+                "`tau` must be a positive number from 1e-12 to 1e12, got inf.",
+            ),
+            ("tau", Value::Float(1e300), "`tau` must be a positive number from 1e-12 to 1e12, got 1e300."),
             ("order", Value::Int(4), "`order` must be 1, 2 or 3, got 4."),
             ("order", Value::Int(-1), "`order` must be an int, got -1."),
-            ("gate", Value::Float(0.0), "`gate` must be None (off) or a finite positive number, got 0.0."),
+            (
+                "gate",
+                Value::Float(0.0),
+                "`gate` must be None (off) or a positive number from 1e-12 to 1e12, got 0.0.",
+            ),
         ] {
             let e = d.clone().set(k, v).unwrap_err();
             assert_eq!(e.to_string(), format!("Invalid `settings`: {msg}"));
