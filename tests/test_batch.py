@@ -3,6 +3,7 @@ chunked streaming equal to one-shot, a process pool and a real Dask cluster with
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import signal
@@ -125,7 +126,9 @@ def test_timestamps_streamed_from_a_result_file(tmp_path: Path) -> None:
     run_batch(src, tmp_path / "parts", filter=f, jobs=1, chunk=100)
     one = read_result(tmp_path / "one" / "irregular.csv")
     assert read_result(tmp_path / "parts" / "irregular.csv") == one
-    assert one.result == f.run(rec)
+    # Result files keep no σ yet (FilterResult.sigma): everything else equals one run.
+    assert one.result.sigma is None
+    assert one.result == dataclasses.replace(f.run(rec), sigma=None)
 
 
 def test_the_offline_estimator_reads_whole_recordings(folder: Path, tmp_path: Path) -> None:

@@ -34,6 +34,9 @@ def recordings(k: int = 5) -> list[imuflow.Recording]:
 
 
 def same(a: filters.FilterResult, b: filters.FilterResult) -> bool:
+    # A StackedResult keeps no σ yet (the Kalman filter's FilterResult.sigma): compare the rest.
+    if a.sigma is None:
+        b = dataclasses.replace(b, sigma=None)
     return a.quat.tobytes() == b.quat.tobytes() and a.bias.tobytes() == b.bias.tobytes() and a == b
 
 

@@ -71,9 +71,9 @@ def test_statistic_against_numpy() -> None:
 
 @pytest.mark.parametrize("stat", ["median", "p", "p101", "p-1", "px", "", "RMSE"])
 def test_unknown_statistics_are_refused(stat: str) -> None:
-    with pytest.raises(ImuflowError, match="statistic"):
+    with pytest.raises(ImuflowError, match="Expected `stat` to be"):
         me.check_statistic(stat)
-    with pytest.raises(ImuflowError, match="statistic"):
+    with pytest.raises(ImuflowError, match="Expected `stat` to be"):
         me.statistic([1.0], stat)
 
 
