@@ -71,8 +71,37 @@ GAP_FACTOR: float = _core.GAP_FACTOR
 SettingValue = float | int | bool | None
 
 
+class _Flags:
+    """The diagnostic bits of ``flags`` decoded on access (and the length of ``quat``), shared
+    by :class:`FilterResult` and :class:`StackedResult`."""
+
+    quat: F64
+    flags: NDArray[np.uint8]
+
+    # The flags are decoded only when asked for: with many short recordings, or one long one,
+    # four decodes per run cost more than a few percent of the filter itself.
+    @property
+    def rest(self) -> _B:
+        return (self.flags & _REST) != 0
+
+    @property
+    def acc_rejected(self) -> _B:
+        return (self.flags & _ACC) != 0
+
+    @property
+    def mag_rejected(self) -> _B:
+        return (self.flags & _MAG) != 0
+
+    @property
+    def gyr_missing(self) -> _B:
+        return (self.flags & _GYR) != 0
+
+    def __len__(self) -> int:
+        return len(self.quat)
+
+
 @dataclass(eq=False)
-class FilterResult:
+class FilterResult(_Flags):
     """The output of a filter run: orientation plus per-sample diagnostics.
 
     Attributes
@@ -107,27 +136,6 @@ class FilterResult:
     gap: _B
     frame: str = "ENU"
     sigma: F64 | None = None
-
-    # The flags are decoded only when asked for: with many short recordings, or one long one,
-    # four decodes per run cost more than a few percent of the filter itself.
-    @property
-    def rest(self) -> _B:
-        return (self.flags & _REST) != 0
-
-    @property
-    def acc_rejected(self) -> _B:
-        return (self.flags & _ACC) != 0
-
-    @property
-    def mag_rejected(self) -> _B:
-        return (self.flags & _MAG) != 0
-
-    @property
-    def gyr_missing(self) -> _B:
-        return (self.flags & _GYR) != 0
-
-    def __len__(self) -> int:
-        return len(self.quat)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, FilterResult):
@@ -173,7 +181,7 @@ class FilterState:
 
 
 @dataclass(eq=False)
-class StackedResult:
+class StackedResult(_Flags):
     """The output of :meth:`ComplementaryFilter.run_stacked` (any causal filter): ``R`` windows
     of ``N`` samples, each run from the filter's initial state.
 
@@ -209,25 +217,6 @@ class StackedResult:
     def ok(self) -> _B:
         """``(R,)``: whether each window ran."""
         return np.array([e is None for e in self.errors], dtype=bool)
-
-    @property
-    def rest(self) -> _B:
-        return (self.flags & _REST) != 0
-
-    @property
-    def acc_rejected(self) -> _B:
-        return (self.flags & _ACC) != 0
-
-    @property
-    def mag_rejected(self) -> _B:
-        return (self.flags & _MAG) != 0
-
-    @property
-    def gyr_missing(self) -> _B:
-        return (self.flags & _GYR) != 0
-
-    def __len__(self) -> int:
-        return len(self.quat)
 
     def window(self, i: int) -> FilterResult:
         """Window ``i`` as a :class:`FilterResult` (its exception is raised if it failed)."""
