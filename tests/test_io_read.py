@@ -21,7 +21,15 @@ from conftest import broad_path
 
 from imuflow import io
 from imuflow.cli import main
-from imuflow.errors import FileFormatError, GapWarning, ImuflowWarning, TimestampWarning, UnitWarning
+from imuflow.errors import (
+    FileFormatError,
+    GapWarning,
+    ImuflowWarning,
+    MissingDataWarning,
+    TimestampWarning,
+    TruncatedWarning,
+    UnitWarning,
+)
 from imuflow.recording import Recording
 
 G = 9.80665
@@ -123,8 +131,10 @@ def test_csv_empty_cells_are_missing_values(tmp_path: Path) -> None:
     rows = [f"{i / 100},0.1,0.2,0.3,0,0,9.81" for i in range(50)]
     rows[7] = "0.07,,,,0,0,9.81"
     p.write_text("t,gx,gy,gz,ax,ay,az\n" + "\n".join(rows))
-    rec = io.read(p)
+    with pytest.warns(MissingDataWarning, match=r"gaps\.csv: 1 gyroscope rows of 50 have empty or NaN"):
+        rec = io.read(p)
     assert np.isnan(rec.gyr[7]).all() and np.isfinite(rec.gyr[8]).all()
+    assert rec.meta["missing"] == {"gyr": 1, "acc": 0}
     # comment and blank lines among the data are skipped
     rows[7] = "0.07,0.1,0.2,0.3,0,0,9.81"
     p.write_text("t,gx,gy,gz,ax,ay,az\n" + "\n".join(rows[:20]) + "\n# paused\n\n" + "\n".join(rows[20:]))
@@ -159,6 +169,49 @@ def test_csv_errors_name_the_file_and_the_column(tmp_path: Path) -> None:
     (tmp_path / "x.bin").write_bytes(b"\x00\x01garbage")
     with pytest.raises(FileFormatError, match=r"Cannot tell the format of .*x\.bin"):
         io.read(tmp_path / "x.bin")
+
+
+@pytest.mark.parametrize(
+    ("cell", "message"),
+    [
+        ("abc", r"h\.csv', line 22, column 'gy': 'abc' is not a number"),
+        ("1.0.2", r"h\.csv', line 22, column 'gy': '1\.0\.2' is not a number"),
+        ("inf", r"h\.csv', line 22, column 'gy': an infinite value"),
+        ("-Infinity", r"h\.csv', line 22, column 'gy': an infinite value"),
+    ],
+)
+def test_csv_text_and_infinite_cells_are_errors_naming_file_line_and_column(
+    tmp_path: Path, cell: str, message: str
+) -> None:
+    rows = [f"{i / 100},0.01,0.02,0.0,0.1,0.2,9.8" for i in range(60)]
+    rows[20] = rows[20].replace("0.02", cell, 1)
+    p = tmp_path / "h.csv"
+    p.write_text("time,gx,gy,gz,ax,ay,az\n" + "\n".join(rows) + "\n")
+    with pytest.raises(FileFormatError, match=message):
+        io.read(p)
+    # the command line: exit 1 and the same message, no result written
+    assert main(["info", str(p)]) == 1
+    assert main(["run", str(p), "--out", str(tmp_path / "out.csv")]) == 1
+    assert not (tmp_path / "out.csv").exists()
+
+
+def test_csv_short_lines_and_binary_files(tmp_path: Path) -> None:
+    rows = [f"{i / 100},0.01,0.02,0.0,0.1,0.2,9.8" for i in range(60)]
+    cut = tmp_path / "cut.csv"
+    cut.write_text("time,gx,gy,gz,ax,ay,az\n" + "\n".join(rows)[:-9])  # the last line cut off
+    with pytest.warns(TruncatedWarning, match=r"cut\.csv', line 61: the last line has 5 of 7 cells"):
+        assert len(io.read(cut)) == 59
+    mid = tmp_path / "mid.csv"
+    mid.write_text("time,gx,gy,gz,ax,ay,az\n" + "\n".join([*rows[:10], "0.1,0,0", *rows[11:]]))
+    with pytest.raises(FileFormatError, match=r"mid\.csv', line 12: 3 cells, the header has 7"):
+        io.read(mid)
+    noise = tmp_path / "noise.csv"
+    noise.write_bytes(np.random.default_rng(0).bytes(3000))
+    with pytest.raises(FileFormatError, match=r"noise\.csv' is not a text file"):
+        io.read(noise)
+    latin = tmp_path / "latin.csv"
+    latin.write_bytes("time,gx (°/s),gy,gz,ax,ay,az\n".encode("latin-1") + "\n".join(rows).encode())
+    assert len(io.read(latin, units={"gyr": "deg/s"})) == 60
 
 
 # --------------------------------------------------------------------------------------------

@@ -45,6 +45,15 @@ class GapWarning(ImuflowWarning):
     """Gaps in a recording's timestamps (lost packets): reported, never filled."""
 
 
+class MissingDataWarning(ImuflowWarning):
+    """Empty or ``nan`` cells in a file: read as missing rows (NaN), counted in the message and in
+    ``recording.meta["missing"]``."""
+
+
+class TruncatedWarning(ImuflowWarning):
+    """A file whose last line or record was cut off while it was written: that part was dropped."""
+
+
 def _guard_core() -> None:
     """Argument conversion errors of the binding (pyo3 raises ``TypeError``/``OverflowError``
     before any imuflow code runs, e.g. ``duration=None`` or ``seed=-1``) become imuflow errors
@@ -92,12 +101,14 @@ __all__ = [
     "GapWarning",
     "ImuflowError",
     "ImuflowWarning",
+    "MissingDataWarning",
     "NonFiniteError",
     "NotOrthonormalError",
     "SequenceError",
     "ShapeError",
     "TimestampError",
     "TimestampWarning",
+    "TruncatedWarning",
     "UnitWarning",
     "ZeroNormError",
 ]

@@ -424,7 +424,17 @@ NOT_CALLED: dict[str, str] = {
     },
     "set_simd": "changes a process-wide switch (tested in the core's simd.rs and tests/test_lanes.py)",
     # Warnings are raised by the readers, never called.
-    **{n: "a warning class" for n in ("GapWarning", "ImuflowWarning", "TimestampWarning", "UnitWarning")},
+    **{
+        n: "a warning class"
+        for n in (
+            "GapWarning",
+            "ImuflowWarning",
+            "MissingDataWarning",
+            "TimestampWarning",
+            "TruncatedWarning",
+            "UnitWarning",
+        )
+    },
     "StackedResult": "a result class",
     # Folder-level orchestration over files (tests/test_batch.py covers bad files and dead workers);
     # hostile-file fuzzing of the readers is not in this table yet.

@@ -10,6 +10,7 @@ module turns their findings into warnings naming the file and its columns, and i
   field), ``meta["units"]`` (declared units, canonical names), ``meta["units_guessed"]``;
 * ``meta["dropped"]``: ``{"repeated": r, "backwards": b}`` rows dropped by the timestamp policy;
 * ``meta["gaps"]``: one ``{"row", "start", "interval", "missing"}`` per gap (kept rows, s);
+* ``meta["missing"]``: rows with an empty or NaN cell, per field (a :class:`MissingDataWarning`);
 * ``meta["warnings"]``: the text of every warning issued while reading.
 """
 
@@ -25,7 +26,14 @@ from typing import Any
 import numpy as np
 
 from imuflow import _core
-from imuflow.errors import FileFormatError, GapWarning, ImuflowError, TimestampWarning, UnitWarning
+from imuflow.errors import (
+    FileFormatError,
+    GapWarning,
+    ImuflowError,
+    MissingDataWarning,
+    TimestampWarning,
+    UnitWarning,
+)
 from imuflow.recording import Recording
 
 #: The computing units every reader converts to.
@@ -118,6 +126,13 @@ def build(
             raise FileFormatError(
                 f"{file}: expected columns {cols} to form an (N, {width}) array, got {a.shape}."
             )
+        if np.isinf(a).any():
+            row, col = (int(i) for i in np.argwhere(np.isinf(a))[0])
+            name_ = list(columns.get(k, [k] * width))[col] if len(columns.get(k, [])) == width else k
+            raise FileFormatError(
+                f"{file}: an infinite value in column {name_} of data row {row} (0-based); imuflow "
+                "reads finite numbers (NaN marks a missing value)."
+            )
         if k in ("gyr", "acc", "mag"):
             u, factor = unit(k, units.get(k, SI[k]), f"{file}: columns {cols}")
             declared[k] = u
@@ -141,8 +156,16 @@ def build(
             raise FileFormatError(f"{file}: `valid` has {len(valid)} entries, the data {n} rows.")
     if rate is not None:
         rate = positive_rate(rate)
+    missing = {k: int(np.isnan(a).any(axis=1).sum()) for k, a in out.items() if k in ("gyr", "acc", "mag")}
+    if any(missing.values()):
+        counts = ", ".join(f"{m} {_WHAT[k]} rows" for k, m in missing.items() if m)
+        note(
+            f"{file}: {counts} of {n} have empty or NaN cells: read as missing data (NaN rows; filters "
+            "hold or skip them and flag them).",
+            MissingDataWarning,
+        )
 
-    extra: dict[str, Any] = {"dropped": {"repeated": 0, "backwards": 0}, "gaps": []}
+    extra: dict[str, Any] = {"dropped": {"repeated": 0, "backwards": 0}, "gaps": [], "missing": missing}
     t = None
     if timestamps is not None:
         t = numbers(timestamps, f"{file}: column {time_column}").reshape(-1)

@@ -16,7 +16,9 @@
   ``rate`` (Hz) when the file has no timestamps (``time=False`` ignores a time column).
 * ``delimiter`` (default: tab for ``.tsv``, else guessed from the header among ``, ; tab``
   and spaces); lines starting with ``#``, ``//`` or ``%`` are comments; the first other line
-  is the header. An empty or non-numeric cell is a missing value (NaN).
+  is the header. An empty cell or ``nan`` is a missing value (NaN); a cell that is not a number
+  or is infinite, and a line with too few cells, is an error naming the file, line and column
+  (a short last line, from a recording cut off, is dropped with a warning).
 
 Readers of named exports (x-io, Xsens, gaitmap) reuse :func:`read_table` and :func:`find_columns`.
 
@@ -32,14 +34,15 @@ Readers of named exports (x-io, Xsens, gaitmap) reuse :func:`read_table` and :fu
 
 from __future__ import annotations
 
+import itertools
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from imuflow.errors import FileFormatError
+from imuflow.errors import FileFormatError, TruncatedWarning
 from imuflow.io import _common
 from imuflow.recording import Recording
 
@@ -88,10 +91,20 @@ def find_columns(header: Sequence[str]) -> tuple[dict[str, list[int]], int | Non
 
 def _lines(path: Path) -> list[str]:
     try:
-        with open(path, encoding="utf-8-sig", errors="replace") as f:
-            return f.read().splitlines()
+        raw = path.read_bytes()
     except OSError as e:
         raise FileFormatError(f"Cannot read {str(path)!r}: {e.strerror}.") from None
+    nul = raw.find(0)
+    if nul >= 0:
+        raise FileFormatError(
+            f"{str(path)!r} is not a text file (a NUL byte at offset {nul}); pass `format` if it is a "
+            "binary format imuflow reads."
+        )
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")  # a header with a '°' or 'µ' from an older export
+    return text.splitlines()
 
 
 def _delimiter(path: Path, header: str, delimiter: str | None) -> str | None:
@@ -105,15 +118,29 @@ def _delimiter(path: Path, header: str, delimiter: str | None) -> str | None:
     return None  # runs of whitespace
 
 
+class Table(NamedTuple):
+    """A delimited file split into its parts."""
+
+    heads: list[list[str]]
+    """The header rows, split into cells."""
+    comments: list[str]
+    """The comment lines before the header."""
+    data: list[str]
+    """The lines after the header."""
+    delimiter: str | None
+    """The delimiter (None: runs of whitespace)."""
+    first_line: int
+    """The 1-based line number of ``data[0]`` in the file (for messages)."""
+
+
 def read_table(
     path: Path,
     *,
     delimiter: str | None = None,
     comments: Sequence[str] = COMMENTS,
     header_rows: int = 1,
-) -> tuple[list[list[str]], list[str], list[str], str | None]:
-    """The header rows (split), the comment lines and the data lines of a delimited file, and
-    the delimiter (None: whitespace)."""
+) -> Table:
+    """The header rows (split), the comment lines and the data lines of a delimited file."""
     lines = _lines(path)
     starts = tuple(comments)
     start = next(
@@ -128,40 +155,90 @@ def read_table(
     heads = [
         [c.strip().strip('"') for c in (row.split(d) if d else row.split())] for row in body[:header_rows]
     ]
-    return heads, comment_lines, body[header_rows:], d
+    return Table(heads, comment_lines, body[header_rows:], d, start + header_rows + 1)
 
 
 def parse(
     path: Path,
-    data: list[str],
-    delimiter: str | None,
+    table: Table,
     cols: Sequence[int],
-    width: int,
     comments: Sequence[str] = COMMENTS,
 ) -> np.ndarray:
-    """The numbers in columns ``cols`` of the data lines (NaN for empty or non-numeric cells;
-    blank and comment lines skipped)."""
+    """The numbers in columns ``cols`` of the data lines of ``table``.
+
+    Blank and comment lines are skipped; an empty cell or ``nan`` is a missing value (NaN). A
+    cell that is not a number, an infinity, or a line with fewer cells than the header is a
+    :class:`FileFormatError` naming the file, the line and the column, except a short last line
+    (a recording cut off while it was written), which is dropped with a warning.
+    """
+    header = table.heads[-1]
+    width = len(header)
     if max(cols, default=0) >= width:
         raise FileFormatError(f"{str(path)!r}: column {max(cols)} does not exist (the header has {width}).")
+    data, d = table.data, table.delimiter
     out = None
     try:
         out = np.loadtxt(
-            data, delimiter=delimiter, usecols=list(cols), ndmin=2, dtype=np.float64, comments=list(comments)
+            data, delimiter=d, usecols=list(cols), ndmin=2, dtype=np.float64, comments=list(comments)
         )
     except ValueError:
-        pass  # empty or text cells: the slower parser reads them as missing values
-    if out is None:
-        data = [line for line in data if line.strip() and not line.lstrip().startswith(tuple(comments))]
-        if data:
-            try:
-                out = np.genfromtxt(
-                    data, delimiter=delimiter, usecols=list(cols), dtype=np.float64, invalid_raise=False
-                ).reshape(-1, len(cols))
-            except ValueError as e:
-                raise FileFormatError(f"Cannot parse the numbers of {str(path)!r}: {e}") from None
+        out = _parse_cells(path, table, cols, comments)  # empty or text cells, short lines: found one by one
     if out is None or not len(out):
         raise FileFormatError(f"{str(path)!r} has a header but no data rows.")
+    if np.isinf(out).any():
+        row, k = np.argwhere(np.isinf(out))[0]
+        line = _line_of(table, int(row), comments)
+        raise FileFormatError(
+            f"{str(path)!r}, line {line}, column {header[cols[k]]!r}: an infinite value "
+            f"({out[row, k]}); imuflow reads finite numbers (an empty cell or nan marks a missing value)."
+        )
     return out
+
+
+def _data_lines(table: Table, comments: Sequence[str]) -> Iterator[tuple[int, str]]:
+    starts = tuple(comments)
+    for i, line in enumerate(table.data):
+        s = line.strip()
+        if s and not s.startswith(starts):
+            yield table.first_line + i, s
+
+
+def _line_of(table: Table, row: int, comments: Sequence[str]) -> int:
+    return next(itertools.islice(_data_lines(table, comments), row, None))[0]
+
+
+def _parse_cells(path: Path, table: Table, cols: Sequence[int], comments: Sequence[str]) -> np.ndarray:
+    header, d = table.heads[-1], table.delimiter
+    width = len(header)
+    lines = list(_data_lines(table, comments))
+    out = np.empty((len(lines), len(cols)))
+    kept = 0
+    for r, (number, s) in enumerate(lines):
+        cells = s.split(d) if d else s.split()
+        if len(cells) < width:
+            if r == len(lines) - 1 and r > 0:
+                _common.warn(
+                    f"{str(path)!r}, line {number}: the last line has {len(cells)} of {width} cells (the "
+                    "file was cut off?): dropped.",
+                    TruncatedWarning,
+                )
+                break
+            raise FileFormatError(
+                f"{str(path)!r}, line {number}: {len(cells)} cells, the header has {width} ({header})."
+            )
+        for k, c in enumerate(cols):
+            cell = cells[c].strip().strip('"')
+            if not cell:
+                out[kept, k] = np.nan
+                continue
+            try:
+                out[kept, k] = float(cell)
+            except ValueError:
+                raise FileFormatError(
+                    f"{str(path)!r}, line {number}, column {header[c]!r}: {cell!r} is not a number."
+                ) from None
+        kept += 1
+    return out[:kept]
 
 
 def _index(path: Path, header: list[str], c: Any, field: str) -> int:
@@ -195,7 +272,8 @@ def read_all(
     fmt: str = "csv",
 ) -> list[Recording]:
     """The one recording of a delimited file (see the module docs for the options)."""
-    (header,), _, data, d = read_table(path, delimiter=delimiter)
+    table = read_table(path, delimiter=delimiter)
+    (header,) = table.heads
     auto, auto_time = find_columns(header)
     if columns is None:
         cols = auto
@@ -234,11 +312,11 @@ def read_all(
     if tcol is not None and rate is not None and time is None:
         tcol = None  # an explicit rate wins over a guessed time column
     order = [c for f in cols for c in cols[f]] + ([tcol] if tcol is not None else [])
-    table = parse(path, data, d, order, len(header))
+    values = parse(path, table, order)
     fields: dict[str, Any] = {}
     k = 0
     for f, cs in cols.items():
-        fields[f] = table[:, k : k + len(cs)]
+        fields[f] = values[:, k : k + len(cs)]
         k += len(cs)
     declared: dict[str, str] = {}
     given = dict(units or {})
@@ -262,7 +340,7 @@ def read_all(
             fields=fields,
             units=declared,
             columns={f: [header[c] for c in cs] for f, cs in cols.items()},
-            timestamps=table[:, -1] if tcol is not None else None,
+            timestamps=values[:, -1] if tcol is not None else None,
             time_unit=tu,
             time_column=header[tcol] if tcol is not None else "time",
             rate=rate,

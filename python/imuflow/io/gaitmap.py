@@ -60,7 +60,8 @@ def read_all(
     if rate is None:
         raise FileFormatError(f"{str(path)!r}: gaitmap CSV files carry no sampling rate; pass `rate` (Hz).")
     rate = _common.positive_rate(rate)
-    (sensors, axes), _, data, d = delimited.read_table(path, delimiter=",", header_rows=2)
+    table = delimited.read_table(path, delimiter=",", header_rows=2)
+    sensors, axes = table.heads
     if len(sensors) != len(axes):
         raise FileFormatError(
             f"{str(path)!r}: the two header rows have {len(sensors)} and {len(axes)} columns."
@@ -78,12 +79,12 @@ def read_all(
                 raise FileFormatError(f"{str(path)!r}: sensor {s!r} lacks some of the columns {list(ax)}.")
         wanted[s] = cols
     flat = [0] + [i for cols in wanted.values() for idx in cols.values() for i in idx]
-    table = delimited.parse(path, data, d, flat, len(axes))
-    index = table[:, 0]
+    values = delimited.parse(path, table, flat)
+    index = values[:, 0]
     where = {c: k for k, c in enumerate(flat)}
     out = []
     for s, cols in wanted.items():
-        fields = {f: table[:, [where[i] for i in idx]] for f, idx in cols.items()}
+        fields = {f: values[:, [where[i] for i in idx]] for f, idx in cols.items()}
         out.append(
             _common.build(
                 path,

@@ -1,7 +1,10 @@
 """imuflow's own lossless format: a NumPy ``.npz`` archive of one :class:`Recording`.
 
 Every array field is stored as itself; ``name``, ``rate`` and ``meta`` go in a JSON member, so a
-written file reads back to an equal recording (``meta`` must then hold JSON values and arrays).
+written file reads back to an equal recording (``meta`` holds JSON values, arrays, and imuflow's
+own value classes such as :class:`~imuflow.simulate.MagneticField`). Archives are uncompressed by
+default: zlib makes them about a third smaller and many times slower to write and read (a batch's
+bottleneck); ``write(path, rec, compress=True)`` when disk space matters more.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from imuflow.errors import FileFormatError
+from imuflow.io.results import _from_json, _to_json
 from imuflow.recording import Recording
 
 _ARRAYS = ("gyr", "acc", "mag", "timestamps", "quat", "pos", "valid")
@@ -46,26 +50,29 @@ def read_all(path: Path) -> list[Recording]:
             if head.get("format") != _MAGIC:
                 raise FileFormatError(f"{str(path)!r} is not an imuflow recording ({head.get('format')!r}).")
             arrays = {k: z[k] for k in _ARRAYS if k in z.files}
-            meta = dict(head.get("meta", {}))
+            meta = dict(_from_json(head.get("meta", {})))
             meta.update({k[5:]: z[k] for k in z.files if k.startswith("meta.")})
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as e:
         raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
     return [Recording(**arrays, rate=head.get("rate"), name=head.get("name", ""), meta=meta)]
 
 
-def write(path: Path, rec: Recording) -> None:
+def write(path: Path, rec: Recording, *, compress: bool = False) -> None:
+    """Writes ``rec``; uncompressed by default (``compress=True``: zlib, ≈ 3× smaller, far slower)."""
+    if not isinstance(compress, bool):
+        raise FileFormatError(f"Expected `compress` to be a bool, got {compress!r}.")
     if not isinstance(rec, Recording):
         raise FileFormatError(
             f"Expected `obj` to be a Recording for the npz format, got {type(rec).__name__}."
         )
     plain, meta_arrays = _meta_arrays(rec.meta)
-    try:
-        head = json.dumps({"format": _MAGIC, "name": rec.name, "rate": rec.rate, "meta": plain})
-    except TypeError as e:
-        raise FileFormatError(f"Expected `obj.meta` to hold JSON values or arrays: {e}") from None
+    head = json.dumps(
+        {"format": _MAGIC, "name": rec.name, "rate": rec.rate, "meta": _to_json(plain, "obj.meta")}
+    )
     arrays: dict[str, Any] = {k: getattr(rec, k) for k in _ARRAYS if getattr(rec, k) is not None}
+    save = np.savez_compressed if compress else np.savez
     with open(path, "wb") as fh:
-        np.savez_compressed(fh, _imuflow=np.array(head), **arrays, **meta_arrays)
+        save(fh, _imuflow=np.array(head), **arrays, **meta_arrays)
 
 
 def _member(z: zipfile.ZipFile, name: str, path: Path) -> tuple[Any, tuple[int, ...], np.dtype[Any]]:
@@ -101,7 +108,7 @@ def chunks(path: Path, size: int) -> Iterator[Recording]:
             raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
         if head.get("format") != _MAGIC:
             raise FileFormatError(f"{str(path)!r} is not an imuflow recording ({head.get('format')!r}).")
-        meta = dict(head.get("meta", {}))
+        meta = dict(_from_json(head.get("meta", {})))
         for k in z.namelist():
             if k.startswith("meta."):
                 with z.open(k) as fh:

@@ -42,6 +42,8 @@ True
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -219,13 +221,19 @@ def describe(filter: Any) -> dict[str, Any]:
 
 # ----- JSON values with arrays ---------------------------------------------------------------
 def _to_json(x: Any, where: str) -> Any:
+    if dataclasses.is_dataclass(x) and not isinstance(x, type) and type(x).__module__.startswith("imuflow."):
+        kind = f"{type(x).__module__}:{type(x).__qualname__}"
+        values = {f.name: _to_json(getattr(x, f.name), f"{where}.{f.name}") for f in fields(x)}
+        return {"__dataclass__": kind, "fields": values}
     if isinstance(x, np.ndarray):
         if x.dtype.kind not in "biuf":
             raise FileFormatError(f"Expected `{where}` to hold numeric arrays, got dtype {x.dtype}.")
         return {"__ndarray__": x.tolist(), "dtype": str(x.dtype), "shape": list(x.shape)}
     if isinstance(x, dict):
         return {str(k): _to_json(v, f"{where}[{k!r}]") for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
+    if isinstance(x, tuple):
+        return {"__tuple__": [_to_json(v, where) for v in x]}
+    if isinstance(x, list):
         return [_to_json(v, where) for v in x]
     if isinstance(x, np.generic):
         return x.item()
@@ -240,6 +248,17 @@ def _to_json(x: Any, where: str) -> Any:
 
 def _from_json(x: Any) -> Any:
     if isinstance(x, dict):
+        if "__dataclass__" in x:  # one of imuflow's own value classes (e.g. simulate.MagneticField)
+            module, _, name = str(x["__dataclass__"]).partition(":")
+            values = {k: _from_json(v) for k, v in x.get("fields", {}).items()}
+            if module.startswith("imuflow."):
+                import importlib
+
+                with contextlib.suppress(ImportError, AttributeError, TypeError, ValueError):
+                    return getattr(importlib.import_module(module), name)(**values)
+            return values
+        if "__tuple__" in x:
+            return tuple(_from_json(v) for v in x["__tuple__"])
         if "__ndarray__" in x:
             return np.array(x["__ndarray__"], dtype=x["dtype"]).reshape(x["shape"])
         if "__float__" in x:

@@ -83,7 +83,8 @@ def read_all(
     name: str | None = None,
 ) -> list[Recording]:
     """The recording of an MT Manager text export (see the module docs)."""
-    (header,), comments, data, d = delimited.read_table(path, comments=("//",))
+    table = delimited.read_table(path, comments=("//",))
+    (header,), comments = table.heads, table.comments
     if "Acc_X" not in header or "Gyr_X" not in header:
         raise FileFormatError(
             f"{str(path)!r} is not an Xsens MT Manager export: no Acc_X/Gyr_X columns in the header {header}."
@@ -105,22 +106,22 @@ def read_all(
             )
     clock = next((c for c in ("SampleTimeFine", "PacketCounter") if c in header), None)
     order = [i for idx in cols.values() for i in idx] + ([header.index(clock)] if clock else [])
-    table = delimited.parse(path, data, d, order, len(header))
+    values = delimited.parse(path, table, order)
     fields: dict[str, Any] = {}
     k = 0
     for f, idx in cols.items():
-        fields[f] = table[:, k : k + len(idx)]
+        fields[f] = values[:, k : k + len(idx)]
         k += len(idx)
     ts = None
     regular = False
     if clock == "SampleTimeFine":
-        ts = unwrap(table[:, -1], _FINE_WRAP) * float(tick)
+        ts = unwrap(values[:, -1], _FINE_WRAP) * float(tick)
     elif clock == "PacketCounter":
         if rate is None:
             raise FileFormatError(
                 f"{str(path)!r} has no '// Update Rate' line and no SampleTimeFine; pass `rate` (Hz)."
             )
-        ts = unwrap(table[:, -1], _COUNTER_WRAP) / rate
+        ts = unwrap(values[:, -1], _COUNTER_WRAP) / rate
         regular = True
     elif rate is None:
         raise FileFormatError(
