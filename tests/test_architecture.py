@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import imuflow
+import imuflow.cli
 from imuflow import evaluate as ev
 from imuflow.filters import FILTERS
 
@@ -129,7 +130,7 @@ def test_modules_import_in_either_order_in_a_fresh_interpreter(order: list[str])
 SUBMODULES = [
     *sorted(
         m.name
-        for pkg in (imuflow.evaluate, imuflow.datasets)
+        for pkg in (imuflow.evaluate, imuflow.datasets, imuflow.cli)
         for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + ".")
     ),
     "imuflow.cli",
@@ -177,7 +178,7 @@ def test_every_registered_filter_is_evaluated_by_name() -> None:
 def test_cli_accepts_exactly_the_registered_and_peer_names() -> None:
     import argparse
 
-    from imuflow.cli import _filter_name
+    from imuflow.cli._common import filter_name as _filter_name
 
     for n in [*FILTERS, *ev.PEERS]:
         assert _filter_name(n) == n and _filter_name(f"{n}:6d") == f"{n}:6d"

@@ -66,17 +66,23 @@ def test_outputs_equal_a_one_shot_run_and_failures_are_rows(folder: Path, tmp_pa
     assert "FileFormatError" in next(o.error for o in report.failed if o.source.name == "broken.npz")
     table = report.table()
     assert "4 done, 0 skipped (output exists), 2 failed" in table and "broken.npz" in table
-    assert sorted(p.name for p in out.iterdir()) == [f"rec{i}.csv" for i in range(4)]
+    assert _outputs(out) == [f"rec{i}.csv" for i in range(4)]
+    assert (out / ".imuflow-failed.json").is_file()  # the journal of failures (a dot file)
     for i in range(4):
         src = folder / f"rec{i}.npz"
         assert read_result(out / f"rec{i}.csv") == _expected(io.read(src), f, src)
     assert _no_temporaries(out)
 
 
+def _outputs(out: Path) -> list[str]:
+    """The result files and folders in ``out`` (not the journal or other dot files)."""
+    return sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+
+
 def test_resumable_and_nothing_overwritten_without_overwrite(folder: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     run_batch(folder, out, jobs=1)
-    stamps = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    stamps = {n: (out / n).stat().st_mtime_ns for n in _outputs(out)}
     (out / "rec1.csv").unlink()  # as if the first run had been killed before this one
     again = run_batch(folder, out, jobs=1)
     assert {o.source.name: o.status for o in again.outcomes if o.status != "failed"} == {
@@ -93,8 +99,8 @@ def test_a_process_pool_writes_the_same_files(folder: Path, tmp_path: Path) -> N
     run_batch(folder, one, jobs=1)
     report = run_batch(folder, two, jobs=2, out_format="result-csv")
     assert report.count("done") == 4 and report.count("failed") == 2
-    for p in one.iterdir():
-        assert (two / p.name).read_bytes() == p.read_bytes()
+    for name in _outputs(one):
+        assert (two / name).read_bytes() == (one / name).read_bytes()
 
 
 @pytest.mark.parametrize("fmt", ["result-csv", "result-hdf5", "result-parquet"])
@@ -149,7 +155,7 @@ def test_a_failure_mid_stream_leaves_no_partial_output(tmp_path: Path) -> None:
     out = tmp_path / "out"
     report = run_batch([src], out, jobs=1, chunk=128)
     assert report.outcomes[0].status == "failed"
-    assert list(out.iterdir()) == []
+    assert _outputs(out) == [] and _no_temporaries(out)
 
 
 def test_several_sensors_in_one_file_give_a_folder(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
@@ -164,11 +170,13 @@ def test_several_sensors_in_one_file_give_a_folder(monkeypatch: pytest.MonkeyPat
     (tmp_path / "in" / "s.pair").write_text("two sensors")
     report = run_batch(tmp_path / "in", tmp_path / "out", jobs=1)
     assert report.ok and report.outcomes[0].recordings == 2
-    assert sorted(p.name for p in (tmp_path / "out" / "s.csv").iterdir()) == [
+    # a folder named after the input, without a result suffix
+    assert report.outcomes[0].output == tmp_path / "out" / "s"
+    assert sorted(p.name for p in (tmp_path / "out" / "s").iterdir()) == [
         "left_wrist.csv",
         "right_wrist.csv",
     ]
-    got = read_result(tmp_path / "out" / "s.csv" / "left_wrist.csv")
+    got = read_result(tmp_path / "out" / "s" / "left_wrist.csv")
     assert got.recording == recs[0]
     assert run_batch(tmp_path / "in", tmp_path / "out", jobs=1).outcomes[0].status == "skipped"
     assert _no_temporaries(tmp_path / "out")

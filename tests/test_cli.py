@@ -225,6 +225,13 @@ def test_batch_exit_codes_summary_and_resume(tmp_path: Path, capsys) -> None:
     assert main(["batch", str(d), "--out", str(out), "--jobs", "1", "--set", "tau_acc=2"]) == 1
     text = capsys.readouterr().out
     assert "3 input(s): 2 done, 0 skipped (output exists), 1 failed" in text and "bad.npz" in text
+    # a rerun reports the failure again without retrying it; --retry-failed retries it
+    assert main(["batch", str(d), "--out", str(out), "--jobs", "1", "--set", "tau_acc=2"]) == 1
+    text = capsys.readouterr().out
+    assert "in an earlier run; --retry-failed tries again" in text and "2 skipped" in text
+    argv = ["batch", str(d), "--out", str(out), "--jobs", "1", "--set", "tau_acc=2", "--retry-failed"]
+    assert main(argv) == 1
+    assert "earlier run" not in capsys.readouterr().out
     (d / "bad.npz").unlink()
     assert main(["batch", str(d / "*.npz"), "--out", str(out), "--jobs", "1", "--all"]) == 0
     text = capsys.readouterr().out

@@ -1,4 +1,5 @@
-"""Bulk offline reprocessing: one filter over a folder of recordings, on one machine or a Dask cluster.
+"""Bulk offline reprocessing: orientation or positions for a folder of recordings, on one machine
+or a Dask cluster.
 
 :func:`run_batch` (and ``imuflow batch DIR|GLOB --out DIR``) reads every recording
 (:func:`imuflow.io.read_all`, any format in :data:`imuflow.io.FORMATS`), runs one filter on it
@@ -10,7 +11,12 @@ orchestrates only; the filters are the core's.
   by a rename, without replacing an existing file unless ``overwrite``: a killed run never
   leaves a partial output, and a task run twice (a Dask retry) publishes once.
 * **Failures are rows, not crashes.** A file that cannot be read or processed is reported in the
-  :class:`BatchReport` (and the command's summary table); the others carry on.
+  :class:`BatchReport` (and the command's summary table); the others carry on. Failures are kept
+  in a journal in the output folder: a rerun reports them again without retrying them while the
+  input and the settings are unchanged (``retry_failed=True``, ``--retry-failed`` to retry).
+* **Products.** ``product="orientation"`` (the filter) or ``"position"``
+  (:func:`imuflow.position.track`: positions, velocity, stance samples, the stride table). A
+  file of several sensors gives a folder named after it (``session/``), one result per sensor.
 * **Bounded memory.** Causal filters stream: the input is read in chunks of ``chunk`` samples
   (:func:`imuflow.io.read_chunks`: npz and the result formats never load more than a chunk),
   each chunk goes through :meth:`~imuflow.filters.ComplementaryFilter.update` (the state and
@@ -80,6 +86,51 @@ class Job:
     signals: bool = True
     chunk: int = CHUNK
     overwrite: bool = False
+    #: Options of :func:`imuflow.io.read_all` (``rate``, ``units``, ``sensors``, ...).
+    read: dict[str, Any] = field(default_factory=dict)
+    #: What is computed: ``"orientation"`` (the filter) or ``"position"``
+    #: (:func:`imuflow.position.track`, with ``track`` its keyword arguments).
+    product: str = "orientation"
+    track: dict[str, Any] = field(default_factory=dict)
+
+
+#: What a batch can compute per recording.
+PRODUCTS = ("orientation", "position")
+
+
+def position_result(rec: Any, job: Job) -> tuple[Any, Any]:
+    """The result file of :func:`imuflow.position.track` on one recording (positions, velocity,
+    zero-velocity samples, the stride table and the tracker's findings in ``meta``), and the
+    :class:`~imuflow.position.TrackResult`; with ``method="dedrift"`` the orientation comes from
+    ``job.filter``."""
+    import dataclasses
+
+    import numpy as np
+
+    from imuflow import position
+    from imuflow.io.results import ResultFile
+
+    opts = dict(job.track)
+    res = None
+    if opts.get("method") == "dedrift" and "quat" not in opts:
+        res = job.filter.copy().run(rec)
+        opts["quat"] = res.quat
+    tr = position.track(
+        rec.gyr, rec.acc, rec.mag, rate=rec.rate, timestamps=None if rec.rate else rec.time, **opts
+    )
+    strides = {f.name: np.asarray(getattr(tr.strides, f.name)) for f in dataclasses.fields(tr.strides)}
+    settings: dict[str, Any] = {"product": "position"}
+    for k, v in opts.items():
+        if k == "quat":
+            settings["orientation"] = _describe(job.filter)
+        elif dataclasses.is_dataclass(v) and not isinstance(v, type):
+            settings[k] = dataclasses.asdict(v)
+        else:
+            settings[k] = v
+    meta = {"source": str(job.source), "strides": strides, "track": dict(tr.info)}
+    rf = ResultFile.of(rec, res, track=tr, signals=job.signals, meta=meta)
+    rf.settings = settings
+    return rf, tr
 
 
 @dataclass
@@ -285,33 +336,35 @@ def run_job(job: Job) -> Outcome:
 
     t0 = time.perf_counter()
     out = Outcome(job.source, job.output, "done")
-    if job.output.exists() and not job.overwrite:
+    if _finished(job.output) and not job.overwrite:
         out.status = "skipped"
         return out
     tmp = _tmp_name(job.output)
+    target = job.output
     try:
         job.output.parent.mkdir(parents=True, exist_ok=True)
         fmt = io.FORMATS[job.format or io.guess_format(job.source)]
-        causal = not isinstance(job.filter, OfflineEstimator)
-        if fmt.chunks is not None and causal:
+        causal = not isinstance(job.filter, OfflineEstimator) and job.product == "orientation"
+        if fmt.chunks is not None and causal and not job.read:
             out.samples = _stream(job, tmp, fmt.chunks(job.source, job.chunk))
             out.recordings = 1
         else:
-            recs = fmt.read_all(job.source)
+            recs = fmt.read_all(job.source, **job.read)
             if not recs:
                 raise ImuflowError(f"The file {str(job.source)!r} holds no recording.")
             if len(recs) == 1:
-                chunks = io.slice_recording(recs[0], job.chunk) if causal else [recs[0]]
-                out.samples = _stream(job, tmp, chunks)
-            else:  # several sensors: a folder of one result per sensor
+                out.samples = _one(job, tmp, recs[0], causal)
+            else:  # several sensors: a folder named after the input, one result per sensor
+                target = folder_of(job.output)
+                tmp = _tmp_name(target)
                 tmp.mkdir()
                 names = _sensor_names([r.name for r in recs])
                 suffix = OUT_SUFFIX[job.out_format]
                 for name, rec in zip(names, recs, strict=True):
-                    chunks = io.slice_recording(rec, job.chunk) if causal else [rec]
-                    out.samples += _stream(job, tmp / f"{name}{suffix}", chunks)
+                    out.samples += _one(job, tmp / f"{name}{suffix}", rec, causal)
             out.recordings = len(recs)
-        if not _publish(tmp, job.output, job.overwrite):
+        out.output = target
+        if not _publish(tmp, target, job.overwrite):
             out.status = "skipped"
     except Exception as e:  # a bad file is a row of the report, never the end of the batch
         out.status, out.error = "failed", f"{type(e).__name__}: {e}"
@@ -319,6 +372,30 @@ def run_job(job: Job) -> Outcome:
         _remove(tmp)
     out.seconds = time.perf_counter() - t0
     return out
+
+
+def _one(job: Job, path: Path, rec: Any, causal: bool) -> int:
+    """One recording's product written to ``path``; returns its samples."""
+    from imuflow import io
+    from imuflow.io.results import write_result
+
+    if job.product == "position":
+        rf = position_result(rec, job)[0]
+        write_result(
+            path, rf, format=job.out_format, orientation=job.orientation, seq=job.seq, degrees=job.degrees
+        )
+        return len(rec)
+    return _stream(job, path, io.slice_recording(rec, job.chunk) if causal else [rec])
+
+
+def folder_of(output: Path) -> Path:
+    """Where the results of a file of several sensors go: a folder named like the output file
+    without its suffix (``session.csv`` → ``session/``)."""
+    return output.with_suffix("")
+
+
+def _finished(output: Path) -> bool:
+    return output.exists() or folder_of(output).is_dir()
 
 
 def _sensor_names(names: list[str]) -> list[str]:
@@ -433,6 +510,10 @@ def run_batch(
     retries: int = 1,
     chunk: int = CHUNK,
     progress: bool | None = None,
+    read: dict[str, Any] | None = None,
+    product: str = "orientation",
+    track: dict[str, Any] | None = None,
+    retry_failed: bool = False,
 ) -> BatchReport:
     """Runs ``filter`` (default :class:`~imuflow.filters.ComplementaryFilter()`) over every
     recording of ``inputs`` and writes one result per input into ``out_dir``.
@@ -459,6 +540,17 @@ def run_batch(
         Samples per chunk for causal filters (memory bound), default :data:`CHUNK`.
     progress : bool, optional
         A progress bar (tqdm) on stderr; default: when stderr is a terminal.
+    read : dict, optional
+        Options of :func:`imuflow.io.read_all` for every input (``rate`` for files without
+        timestamps, ``units``, ...).
+    product : {"orientation", "position"}
+        What is computed: the filter's orientation (default), or positions by
+        :func:`imuflow.position.track` (keyword arguments ``track``; ``filter`` then gives the
+        orientation of ``method="dedrift"``).
+    retry_failed : bool
+        Inputs that failed in an earlier run into the same ``out_dir`` (its journal,
+        ``.imuflow-failed.json``) are reported again without a new attempt, unless the input or
+        the settings changed since; ``retry_failed=True`` tries them again.
     """
     from imuflow.filters import ComplementaryFilter, OfflineEstimator, _Filter
     from imuflow.io.results import _check_orientation
@@ -477,13 +569,35 @@ def run_batch(
 
     if format is not None and format not in FORMATS:
         raise ImuflowError(f"Expected `format` to be one of {formats()}, got {format!r}.")
+    if product not in PRODUCTS:
+        raise ImuflowError(f"Expected `product` to be one of {list(PRODUCTS)}, got {product!r}.")
+    for name, opts in (("read", read), ("track", track)):
+        if opts is not None and not isinstance(opts, dict):
+            raise ImuflowError(f"Expected `{name}` to be a dict of options, got {type(opts).__name__}.")
+    if not isinstance(retry_failed, bool):
+        raise ImuflowError(f"Expected `retry_failed` to be a bool, got {retry_failed!r}.")
     out = Path(os.fspath(out_dir))
     files, base = collect(inputs, format)
     out_abs = out.resolve()
     files = [f for f in files if out_abs not in f.resolve().parents]  # never our own outputs
     pairs = plan(files, base, out, out_format)
     job_list = [
-        Job(src, dst, filter, format, out_format, orientation, seq, degrees, signals, chunk, overwrite)
+        Job(
+            src,
+            dst,
+            filter,
+            format,
+            out_format,
+            orientation,
+            seq,
+            degrees,
+            signals,
+            chunk,
+            overwrite,
+            dict(read or {}),
+            product,
+            dict(track or {}),
+        )
         for src, dst in pairs
     ]
     out.mkdir(parents=True, exist_ok=True)
@@ -500,10 +614,21 @@ def run_batch(
             bar.update(1)
 
     # Finished inputs are skipped here already, so they cost neither a process nor a task.
-    todo = [i for i, j in enumerate(job_list) if overwrite or not j.output.exists()]
-    outcomes: dict[int, Outcome] = {
-        i: Outcome(j.source, j.output, "skipped") for i, j in enumerate(job_list) if i not in set(todo)
-    }
+    journal = _Journal(out)
+    outcomes: dict[int, Outcome] = {}
+    todo = []
+    for i, j in enumerate(job_list):
+        if not overwrite and _finished(j.output):
+            outcomes[i] = Outcome(j.source, j.output, "skipped")
+        elif not retry_failed and (before := journal.failed_before(j)) is not None:
+            outcomes[i] = Outcome(
+                j.source,
+                j.output,
+                "failed",
+                error=f"{before} (in an earlier run; --retry-failed tries again)",
+            )
+        else:
+            todo.append(i)
     if bar is not None:
         bar.update(len(outcomes))
     pending = [job_list[i] for i in todo]
@@ -529,9 +654,83 @@ def run_batch(
             bar.close()
         if own_client is not None:
             own_client.close()
-        _sweep([j.output for j in job_list])
+        _sweep([p for j in job_list for p in (j.output, folder_of(j.output))])
     outcomes.update(zip(todo, results, strict=True))
+    journal.record([(job_list[i], outcomes[i]) for i in todo])
     return BatchReport([outcomes[i] for i in range(len(job_list))], time.perf_counter() - t0)
+
+
+class _Journal:
+    """The failures of earlier runs into one output folder, so that a rerun does not retry them
+    (a failure stands while the input file and the job's settings are unchanged)."""
+
+    NAME = ".imuflow-failed.json"
+
+    def __init__(self, out: Path) -> None:
+        import json
+
+        self.path = out / self.NAME
+        try:
+            self.entries: dict[str, Any] = json.loads(self.path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            self.entries = {}
+
+    @staticmethod
+    def _key(job: Job) -> str:
+        import hashlib
+        import json
+
+        what = {
+            "product": job.product,
+            "filter": _describe(job.filter),
+            "format": job.format,
+            "out_format": job.out_format,
+            "read": job.read,
+            "track": job.track,
+        }
+        return hashlib.sha256(json.dumps(what, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+
+    @staticmethod
+    def _stamp(p: Path) -> list[int]:
+        try:
+            st = p.stat()
+        except OSError:
+            return []
+        return [st.st_size, st.st_mtime_ns]
+
+    def failed_before(self, job: Job) -> str | None:
+        e = self.entries.get(str(job.source.resolve()))
+        if e and e.get("key") == self._key(job) and e.get("stamp") == self._stamp(job.source):
+            return str(e.get("error", "failed"))
+        return None
+
+    def record(self, done: list[tuple[Job, Outcome]]) -> None:
+        import json
+
+        changed = False
+        for job, o in done:
+            src = str(job.source.resolve())
+            if o.status == "failed":
+                self.entries[src] = {
+                    "error": o.error,
+                    "key": self._key(job),
+                    "stamp": self._stamp(job.source),
+                }
+                changed = True
+            elif self.entries.pop(src, None) is not None:
+                changed = True
+        for gone in [k for k in self.entries if not os.path.exists(k)]:
+            del self.entries[gone]
+            changed = True
+        if not changed:
+            return
+        with contextlib.suppress(OSError):  # the journal only saves time; a read-only folder loses it
+            if not self.entries:
+                self.path.unlink(missing_ok=True)
+                return
+            tmp = _tmp_name(self.path)
+            tmp.write_text(json.dumps(self.entries, indent=1), encoding="utf-8")
+            os.replace(tmp, self.path)
 
 
 def _bar(total: int, progress: bool | None) -> Any:

@@ -588,11 +588,17 @@ def run_report(
                 "rows": int(result.acc_rejected.sum()),
                 "share (%)": 100.0 * result.acc_rejected.sum() / n,
             },
-            {
-                "diagnostic": "magnetometer correction skipped",
-                "rows": int(result.mag_rejected.sum()),
-                "share (%)": 100.0 * result.mag_rejected.sum() / n,
-            },
+            *(
+                [
+                    {
+                        "diagnostic": "magnetometer correction skipped",
+                        "rows": int(result.mag_rejected.sum()),
+                        "share (%)": 100.0 * result.mag_rejected.sum() / n,
+                    }
+                ]
+                if recording.mag is not None  # a 6D run has no magnetometer to speak of
+                else []
+            ),
             {
                 "diagnostic": "gyroscope missing (held)",
                 "rows": int(result.gyr_missing.sum()),
@@ -658,3 +664,84 @@ def run_report(
     sections += list(extra)
     head = title or f"imuflow run: {recording.name or 'recording'}"
     return write_html(Path(out_dir) / "report.html", head, sections, subtitle=f"{name} on {len(q)} samples.")
+
+
+def track_report(
+    recording: Any,
+    track: Any,
+    out_dir: str | os.PathLike[str],
+    *,
+    settings: Any = None,
+    figures: bool = True,
+    title: str | None = None,
+) -> Path:
+    """``out_dir/report.html``: the positions of one recording (:func:`imuflow.position.track`)
+    on a self-contained page.
+
+    The recording, the tracker's settings, the summary (path length, strides, zero-velocity share,
+    the distance from start to end, and — when the recording has a reference ``pos`` — the errors
+    against it after the heading is aligned), the trajectory from above and the height over time
+    with the stance phases (:func:`imuflow.plot.trajectory`, the reference dashed), and the stride
+    table. ``track`` is a :class:`~imuflow.position.TrackResult`.
+
+    >>> import tempfile
+    >>> from imuflow import position
+    >>> walk = position.simulate_walk(strides=4, rate=100.0)
+    >>> rec = walk.ideal()
+    >>> tr = position.track(rec.gyr, rec.acc, rate=100.0)
+    >>> page = track_report(rec, tr, tempfile.mkdtemp(), figures=False)
+    >>> "strides" in page.read_text(encoding="utf-8")
+    True
+    """
+    from imuflow import position
+
+    pos = np.asarray(track.pos)
+    if len(pos) != len(recording):
+        raise ImuflowError(
+            f"Expected the track to have {len(recording)} rows like the recording, got {len(pos)}."
+        )
+    st = track.strides
+    n = len(st)
+    summary: list[dict[str, Any]] = [
+        {"item": "path length (m)", "value": position.distance(pos)},
+        {"item": "strides", "value": n},
+        {"item": "mean stride length (m)", "value": float(np.nanmean(st.length)) if n else None},
+        {"item": "zero-velocity samples (%)", "value": 100.0 * float(np.mean(track.zupt))},
+        {"item": "start to end, horizontal (m)", "value": float(np.hypot(*(pos[-1, :2] - pos[0, :2])))},
+    ]
+    for k, v in dict(track.info).items():
+        summary.append({"item": k.replace("_", " "), "value": v})
+    content: list[Any] = [Table(summary)]
+    if recording.pos is not None:
+        errs = position.summary(pos, recording.pos)
+        content.append(Table([{"error": k, "value": v} for k, v in errs.items()], "Against the reference"))
+    why = _no_figures(figures)
+    sections = [
+        Section("Recording", [Table(_recording_rows(recording))]),
+        Section(
+            "Tracker", [Table([{"setting": k, "value": str(v)} for k, v in dict(settings or {}).items()])]
+        ),
+        Section("Summary", content),
+    ]
+    if why is None:
+        from imuflow import plot
+
+        fig = plot.trajectory(track, reference=recording.pos)
+        sections.append(Section("Trajectory", ["From above, and the height over time.", fig]))
+    else:
+        sections.append(Section("Trajectory", [why]))
+    rows = [
+        {
+            "stride": i,
+            "start (s)": float(track.time[st.start[i]]),
+            "duration (s)": float(st.duration[i]),
+            "length (m)": float(st.length[i]),
+            "speed (m/s)": float(st.speed[i]),
+            "clearance (m)": float(st.clearance[i]),
+            "height change (m)": float(st.height_change[i]),
+        }
+        for i in range(n)
+    ]
+    sections.append(Section("Strides", [Table(rows)] if rows else ["No stride was found."]))
+    head = title or f"imuflow track: {recording.name or 'recording'}"
+    return write_html(Path(out_dir) / "report.html", head, sections, subtitle=f"{len(pos)} samples.")

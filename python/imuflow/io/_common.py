@@ -156,16 +156,16 @@ def build(
             raise FileFormatError(f"{file}: `valid` has {len(valid)} entries, the data {n} rows.")
     if rate is not None:
         rate = positive_rate(rate)
-    missing = {k: int(np.isnan(a).any(axis=1).sum()) for k, a in out.items() if k in ("gyr", "acc", "mag")}
-    if any(missing.values()):
-        counts = ", ".join(f"{m} {_WHAT[k]} rows" for k, m in missing.items() if m)
+    nan_rows = {k: int(np.isnan(a).any(axis=1).sum()) for k, a in out.items() if k in ("gyr", "acc", "mag")}
+    if any(nan_rows.values()):
+        counts = ", ".join(f"{m} {_WHAT[k]} rows" for k, m in nan_rows.items() if m)
         note(
             f"{file}: {counts} of {n} have empty or NaN cells: read as missing data (NaN rows; filters "
             "hold or skip them and flag them).",
             MissingDataWarning,
         )
 
-    extra: dict[str, Any] = {"dropped": {"repeated": 0, "backwards": 0}, "gaps": [], "missing": missing}
+    extra: dict[str, Any] = {"dropped": {"repeated": 0, "backwards": 0}, "gaps": [], "missing": nan_rows}
     t = None
     if timestamps is not None:
         t = numbers(timestamps, f"{file}: column {time_column}").reshape(-1)

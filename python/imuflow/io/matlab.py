@@ -8,7 +8,10 @@ Layouts read:
   ``upper_arm_left.acc`` …, a shared ``t``);
 * ``gyr`` and ``acc`` as top-level variables: one recording named after the file;
 * a BROAD trial (``imu_gyr``, ``imu_acc``, ``sampling_rate``): read as :mod:`imuflow.io.broad`
-  (so ``guess_format`` names a BROAD ``.mat`` file ``mat``; its recording says ``broad``).
+  (so ``guess_format`` names a BROAD ``.mat`` file ``mat``; its recording says ``broad``);
+* PyShoe's foot-mounted trials (``imu`` (N, 6): accelerometer then gyroscope, ``ts``, and the
+  VICON position ``gt``, its mirrored y negated into ``pos``; Wagstaff et al., IEEE Sensors J.
+  2020): one recording named after the file.
 
 Time: a ``t``/``time``/``timestamps`` vector (seconds; ``time_unit=`` otherwise) in the struct or
 at the top level, else a rate (``rate``/``fs``/``sampling_rate``/``freq``, Hz) in the struct or at
@@ -142,6 +145,8 @@ def read_all(
         from imuflow.io import broad
 
         return broad.read_all(path)
+    if "imu" in top and "ts" in top and not _sensors(top):
+        return [_pyshoe(path, top, units)]
     found = _sensors(top)
     if not found and "gyr" in top and "acc" in top:
         found = [(path.stem, top)]
@@ -183,6 +188,30 @@ def read_all(
             )
         )
     return out
+
+
+def _pyshoe(path: Path, top: dict[str, Any], units: dict[str, str] | None) -> Recording:
+    """PyShoe's layout (Wagstaff et al. 2020, the University of Toronto foot-mounted inertial
+    navigation dataset): ``imu`` (N, 6) specific force (m/s²) then angular rate (rad/s), ``ts``
+    (N,) seconds, and ``gt`` (N, 3) the VICON foot position, m, in a mirrored frame: its y is
+    negated here, so ``pos`` is in a right-handed z-up frame (the IMU's own z points down)."""
+    where = f"{path}: imu"
+    imu = _rows(top["imu"], 6, where)
+    fields: dict[str, Any] = {"acc": imu[:, :3], "gyr": imu[:, 3:]}
+    if "gt" in top:
+        fields["pos"] = _rows(top["gt"], 3, f"{path}: gt") * np.array([1.0, -1.0, 1.0])
+    declared = {"gyr": "rad/s", "acc": "m/s^2", **(units or {})}
+    return _common.build(
+        path,
+        "mat",
+        name=path.stem,
+        fields=fields,
+        units={k: declared[k] for k in ("gyr", "acc")},
+        columns={"acc": ["imu[:, 0:3]"], "gyr": ["imu[:, 3:6]"], "pos": ["gt (y negated)"]},
+        timestamps=_common.numbers(top["ts"], f"{path}: ts").reshape(-1),
+        time_column="ts",
+        meta={"layout": "pyshoe"},
+    )
 
 
 def _format() -> Any:

@@ -1,0 +1,279 @@
+"""What every command shares: usage errors, value parsing, the reader options (``--format``,
+``--sensor``, ``--rate``, ``--units``, ``--option``, declared once for ``info``, ``run``, ``track``,
+``batch`` and ``allan``), the filter options (``--filter``, ``--set``, ``--frame``) and the
+atomic writing of an output file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+class Usage(Exception):
+    """A usage error found after parsing (exit status 2)."""
+
+
+def parse_values(text: str) -> list[Any]:
+    """``1,2,3`` or ``log:LOW:HIGH:N`` or ``lin:LOW:HIGH:N`` → a list of values.
+
+    Comma lists become ints, floats, booleans (``true``/``false``) or strings.
+
+    >>> parse_values("log:1:100:3"), parse_values("1,2.5,true,x")
+    ([1.0, 10.0, 100.0], [1, 2.5, True, 'x'])
+    """
+    import numpy as np
+
+    if text.startswith(("log:", "lin:")):
+        kind, *nums = text.split(":")
+        try:
+            lo, hi, n = float(nums[0]), float(nums[1]), int(nums[2])
+            if len(nums) != 3 or n < 1 or (kind == "log" and not (lo > 0 and hi > 0)):
+                raise ValueError
+        except (ValueError, IndexError):
+            raise Usage(
+                f"expected {kind}:LOW:HIGH:COUNT with numbers (positive for log), got {text!r}"
+            ) from None
+        vals = np.geomspace(lo, hi, n) if kind == "log" else np.linspace(lo, hi, n)
+        return [float(v) for v in vals]
+    out: list[Any] = []
+    for tok in text.split(","):
+        tok = tok.strip()
+        if tok.lower() in ("true", "false"):
+            out.append(tok.lower() == "true")
+            continue
+        try:
+            out.append(int(tok))
+        except ValueError:
+            try:
+                out.append(float(tok))
+            except ValueError:
+                out.append(tok)
+    return out
+
+
+def filter_name(text: str) -> str:
+    """An argparse type: a filter name known to imuflow or the peers, with ``:6d``/``:9d``."""
+    from imuflow.evaluate import specs
+    from imuflow.evaluate.errors import EvaluationError
+
+    try:
+        base, _ = specs.split_name(text)
+    except EvaluationError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    known = [*specs.peers.PEERS, *specs.imuflow_filters()]
+    if base not in known:
+        raise argparse.ArgumentTypeError(f"unknown filter {text!r} (choose from {', '.join(known)})")
+    return text
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+# ----- reading a file -------------------------------------------------------------------------
+def reader_options(p: argparse.ArgumentParser, *, sensor: bool = True) -> None:
+    """``--format``, ``--sensor``, ``--rate``, ``--units``, ``--option``: how a file is read."""
+    from imuflow.io import formats
+
+    g = p.add_argument_group("reading the input")
+    g.add_argument(
+        "--format",
+        choices=formats(),
+        metavar="NAME",
+        help=f"input format ({', '.join(formats())}; default: guessed)",
+    )
+    if sensor:
+        g.add_argument("--sensor", metavar="NAME", help="the sensor to use, in a file of several")
+    g.add_argument(
+        "--rate",
+        type=positive_float,
+        metavar="HZ",
+        help="sampling rate, for files without timestamps (gaitmap)",
+    )
+    g.add_argument(
+        "--units",
+        action="append",
+        default=[],
+        metavar="FIELD=UNIT",
+        help="declared unit of gyr, acc or mag, e.g. gyr=deg/s (repeatable)",
+    )
+    g.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any other reader option, e.g. delimiter=';' or time_unit=ms (repeatable)",
+    )
+
+
+def read_options(a: argparse.Namespace) -> dict[str, Any]:
+    """The keyword arguments of :func:`imuflow.io.read_all` that :func:`reader_options` gave."""
+    opts: dict[str, Any] = {}
+    for text in a.option:
+        key, sep, value = text.partition("=")
+        if not sep or not key:
+            raise Usage(f"--option expects KEY=VALUE, got {text!r}")
+        vals = parse_values(value) if value else [""]
+        opts[key] = vals[0] if len(vals) == 1 else vals
+    units = {}
+    for text in a.units:
+        key, sep, value = text.partition("=")
+        if not sep or key not in ("gyr", "acc", "mag"):
+            raise Usage(f"--units expects gyr=UNIT, acc=UNIT or mag=UNIT, got {text!r}")
+        units[key] = value
+    if units:
+        opts["units"] = units
+    if a.rate is not None:
+        opts["rate"] = a.rate
+    return opts
+
+
+def read_one(a: argparse.Namespace) -> Any:
+    """The recording a command's FILE (and ``--sensor``) names, read with the reader options."""
+    from imuflow import io
+
+    return io.read(a.file, format=a.format, sensor=a.sensor, **read_options(a))
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number above zero."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+# ----- the orientation filter --------------------------------------------------------------------
+def filter_options(p: argparse.ArgumentParser, *, default: str = "complementary") -> None:
+    """``--filter``, ``--set``, ``--frame``."""
+    from imuflow.filters import FILTERS
+
+    g = p.add_argument_group("orientation filter")
+    g.add_argument(
+        "--filter",
+        default=default,
+        choices=sorted(FILTERS),
+        metavar="NAME",
+        help=f"the estimator ({', '.join(sorted(FILTERS))}; default {default})",
+    )
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a setting of the filter, typed as declared (e.g. tau_acc=2.5, rest_detection=false, "
+        "acc_gate=none); repeatable",
+    )
+    g.add_argument("--frame", default="ENU", choices=["ENU", "NED", "NWU"], help="global frame (default ENU)")
+
+
+def make_filter(a: argparse.Namespace) -> Any:
+    """The filter named by --filter with the --set values, typed by the filter's declared fields."""
+    from imuflow import _core
+    from imuflow.errors import ImuflowError
+    from imuflow.filters import FILTERS, OfflineEstimator
+
+    cls: Any = FILTERS[a.filter]
+    fields = {f[0]: f[1] for f in (_core.Offline if cls is OfflineEstimator else cls._core_class).fields()}
+    settings: dict[str, Any] = {}
+    for item in a.set:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise Usage(f"--set expects KEY=VALUE, got {item!r}")
+        if key not in fields:
+            raise Usage(f"{a.filter} has no setting {key!r} (settings: {', '.join(fields) or 'none'})")
+        vals = parse_values(text)
+        if len(vals) != 1:
+            raise Usage(f"--set {key} expects one value, got {text!r}")
+        v = vals[0]
+        kind = fields[key]
+        if isinstance(v, str) and v.lower() in ("none", "off") and "None" in kind:
+            v = None
+        elif kind.startswith("float") and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        settings[key] = v
+    try:
+        return cls(frame=a.frame, **settings)
+    except ImuflowError as e:
+        raise Usage(str(e)) from None
+
+
+# ----- writing a result ---------------------------------------------------------------------------
+def output_options(p: argparse.ArgumentParser) -> None:
+    """How a result file holds the orientation, and whether it carries the input signals."""
+    g = p.add_argument_group("result files")
+    g.add_argument(
+        "--orientation",
+        default="quat",
+        choices=["quat", "matrix", "euler"],
+        help="orientation columns: quaternion (default), rotation matrix or Euler angles",
+    )
+    g.add_argument(
+        "--seq", default="ZYX", help="Euler sequence, scipy's names (default ZYX: yaw, pitch, roll)"
+    )
+    g.add_argument(
+        "--degrees", action="store_true", help="Euler and joint angles in degrees (default radians)"
+    )
+    g.add_argument(
+        "--no-signals", action="store_true", help="leave the input signals out of the result file (smaller)"
+    )
+
+
+def check_output_options(a: argparse.Namespace) -> None:
+    from imuflow.errors import ImuflowError
+    from imuflow.io.results import _check_orientation
+
+    try:
+        _check_orientation(a.orientation, a.seq)
+    except ImuflowError as e:
+        raise Usage(str(e)) from None
+
+
+def result_format(path: Path) -> str:
+    """The result format a file name asks for (``--out x.parquet``)."""
+    from imuflow.io.results import FORMATS
+
+    for name, f in FORMATS.items():
+        if path.suffix.lower() in f.suffixes:
+            return name
+    raise Usage(f"--out {path}: expected a .csv, .parquet or .h5 file name")
+
+
+def check_out(a: argparse.Namespace) -> None:
+    """``--out`` is a result file name that may be written (exists only with ``--overwrite``)."""
+    if a.out is None:
+        return
+    result_format(a.out)
+    if a.out.exists() and not a.overwrite:
+        raise Usage(f"{a.out} exists (pass --overwrite to replace it)")
+
+
+def write_out(a: argparse.Namespace, rf: Any) -> None:
+    """Writes ``rf`` to ``--out`` under a temporary name, then publishes it atomically."""
+    from imuflow.batch import _publish, _remove, _tmp_name
+    from imuflow.io.results import write_result
+
+    tmp = _tmp_name(a.out)
+    try:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        write_result(
+            tmp, rf, format=result_format(a.out), orientation=a.orientation, seq=a.seq, degrees=a.degrees
+        )
+        if not _publish(tmp, a.out, a.overwrite):
+            raise Usage(f"{a.out} appeared meanwhile (pass --overwrite to replace it)")
+    finally:
+        _remove(tmp)
+    print("wrote", a.out)

@@ -1,0 +1,120 @@
+"""``imuflow run FILE``: one orientation filter over one recording, the result written to a file
+(:mod:`imuflow.io.results`) or summarised."""
+
+from __future__ import annotations
+
+import argparse
+import textwrap
+import time
+from pathlib import Path
+from typing import Any
+
+from imuflow.cli._common import (
+    Usage,
+    check_out,
+    check_output_options,
+    filter_options,
+    make_filter,
+    output_options,
+    read_one,
+    reader_options,
+    write_out,
+)
+
+EXAMPLES = """examples:
+  imuflow run walk.npz --out walk.csv
+  imuflow run trial.h5 --filter kalman --set acc_gate=2.0 --out trial.parquet --orientation euler --degrees
+  imuflow run trial.npz --filter offline --set tau_mag=12 --out trial.h5
+  imuflow run imu_sample.csv --sensor left_sensor --rate 204.8 --out left.parquet
+
+exit status: 0 ok; 1 the file could not be read, processed or written; 2 usage error.
+"""
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    run = sub.add_parser(
+        "run",
+        help="run an orientation filter over one recording and write the result",
+        description=textwrap.fill(
+            "Read the recording in FILE, run an orientation filter on it and write the orientation, "
+            "bias, rest/rejection flags and gaps (and the input signals) to --out (.csv, .parquet or "
+            ".h5, read back by imuflow.io.read_result). Without --out, print a summary.",
+            width=88,
+        ),
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("file", type=Path, metavar="FILE", help="the recording")
+    run.add_argument("--out", type=Path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
+    run.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    run.add_argument(
+        "--plot", type=Path, metavar="FILE", help="also save a figure of the orientation (needs matplotlib)"
+    )
+    run.add_argument(
+        "--report",
+        type=Path,
+        metavar="DIR",
+        help="also write a self-contained HTML page of the run (DIR/report.html; figures need matplotlib)",
+    )
+    reader_options(run)
+    filter_options(run)
+    output_options(run)
+    return run
+
+
+def summary(rec: Any, res: Any, f: Any, elapsed: float, source: Path) -> list[str]:
+    """Two lines on a run: the recording, then the final orientation and the diagnostics (the
+    magnetometer's only when there is one)."""
+    import numpy as np
+
+    yaw, pitch, roll = np.degrees(res.euler("ZYX")[-1])
+    ninedof = rec.mag is not None
+    span = rec.time[-1] - rec.time[0] if len(rec) else 0.0
+    diag = [f"rest {res.rest.mean():.0%}", f"acc rejected {res.acc_rejected.mean():.0%}"]
+    if ninedof:
+        diag.append(f"mag rejected {res.mag_rejected.mean():.0%}")
+    diag.append(f"gaps {int(res.gap.sum())}")
+    return [
+        f"{source}: {len(rec)} samples, {span:.1f} s at {rec.nominal_rate:g} Hz, "
+        f"{'9D' if ninedof else '6D'}, {f!r}",
+        f"  final yaw/pitch/roll {yaw:.2f}/{pitch:.2f}/{roll:.2f}°, {', '.join(diag)}; final bias "
+        f"{np.degrees(res.bias[-1]).round(3).tolist()} °/s; {elapsed:.2f} s",
+    ]
+
+
+def run(a: argparse.Namespace) -> int:
+    """``imuflow run``: one recording through one filter, to a file or a summary."""
+    from imuflow.errors import ImuflowError
+    from imuflow.io.results import ResultFile, describe
+
+    f = make_filter(a)
+    check_output_options(a)
+    check_out(a)
+    plot: Any = None
+    if a.plot is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:
+            raise Usage("--plot needs matplotlib (pip install 'imuflow[plot]')")
+        from imuflow import plot
+    t0 = time.perf_counter()
+    rec = read_one(a)
+    try:
+        res = f.run(rec)
+    except ImuflowError as e:
+        raise type(e)(f"{a.file}: {e}") from None
+    elapsed = time.perf_counter() - t0
+    rf = ResultFile.of(rec, res, signals=not a.no_signals, meta={"source": str(a.file)})
+    rf.settings = describe(f)
+    print("\n".join(summary(rec, res, f, elapsed, a.file)))
+    if a.out is not None:
+        write_out(a, rf)
+    if plot is not None:
+        fig = plot.orientation(res, rec, seq=a.seq)  # Euler angles with gimbal-lock rows shaded
+        plot.save(fig, a.plot)
+        print("wrote", a.plot)
+    if a.report is not None:
+        from imuflow.report import run_report
+
+        print("wrote", run_report(rec, res, a.report, filter=f, seq=a.seq))
+    return 0
