@@ -207,9 +207,22 @@ def test_module_examples_run() -> None:
         assert r.failed == 0, f"{r.failed} of {r.attempted} examples failed in {m.__name__}"
 
 
-def test_csv_without_pyarrow_is_lossless_too(full: ResultFile, tmp_path: Path, monkeypatch) -> None:
-    from imuflow.io import results
+def test_csv_text_is_shortest_round_trip() -> None:
+    from imuflow import _core
 
-    monkeypatch.setattr(results, "_arrow_csv", lambda: None)
-    write_result(tmp_path / "plain.csv", full)
-    assert read_result(tmp_path / "plain.csv") == full
+    rng = np.random.default_rng(3)
+    table = np.concatenate(
+        [
+            rng.normal(size=(500, 4)) * 10.0 ** rng.integers(-300, 300, (500, 4)),
+            [[0.0, -0.0, 5e-324, np.finfo(float).max], [np.nan, np.inf, -np.inf, 0.1]],
+        ]
+    )
+    text = _core.io_csv_rows(np.ascontiguousarray(table)).decode()
+    cells = [row.split(",") for row in text.splitlines()]
+    back = np.array([[float(c) for c in row] for row in cells])
+    assert np.array_equal(back.view(np.int64)[~np.isnan(back)], table.view(np.int64)[~np.isnan(table)])
+    assert cells[-1] == ["NaN", "inf", "-inf", "0.1"]
+    # no longer than Python's own shortest form (repr), value by value
+    assert all(len(c) <= len(repr(float(c))) + 2 for row in cells for c in row)
+    with pytest.raises(ImuflowError, match="table"):
+        _core.io_csv_rows(np.zeros(6))

@@ -16,8 +16,8 @@ The three containers hold the same columns and the same JSON header (format, ver
 orientation representation, columns, settings, metadata):
 
 * CSV: a first line ``# imuflow.result/1 {json}``, then a header row and one row per sample;
-  floats in their shortest round-trip form (pyarrow's writer when installed, else ``repr``),
-  so a CSV file is lossless too;
+  floats in their shortest round-trip form (written by the core, Ryu), so a CSV file is
+  lossless too;
 * Parquet (pyarrow): one column per name, the header in the schema metadata (``imuflow``);
 * HDF5 (h5py): one dataset per block (``gyr`` ``(N, 3)``, ``orientation``, ``bias`` …) with its
   column names in the attribute ``columns``, the header in the root attribute ``imuflow``.
@@ -518,34 +518,19 @@ def _floats(b: _Block) -> NDArray[np.float64]:
     return b.data.astype(np.float64) if b.data.dtype == bool else b.data
 
 
-def _arrow_csv() -> Any:
-    """pyarrow's CSV writer, or None: it formats doubles in their shortest round-trip text like
-    Python's repr(), ~5x faster."""
-    try:
-        import pyarrow as pa
-        import pyarrow.csv as pcsv
-    except ImportError:
-        return None
-    return pa, pcsv
-
-
 class _CsvSink:
     def __init__(self, path: Path, head: dict[str, Any], blocks: list[_Block]) -> None:
         self.fh = open(path, "wb")  # closed in close()
         self.fh.write(f"# {MAGIC} {json.dumps(head, allow_nan=False)}\n".encode())
         self.fh.write((",".join(c for b in blocks for c in b.columns) + "\n").encode())
-        self.arrow = _arrow_csv()
 
     def write(self, blocks: list[_Block]) -> None:
+        from imuflow import _core
+
+        # The core writes each double in its shortest round-trip text (Ryu), so a CSV file is
+        # lossless; the GIL is released while it formats.
         table = np.concatenate([_floats(b) for b in blocks], axis=1)
-        if self.arrow is not None:
-            pa, pcsv = self.arrow
-            cols = [pa.array(np.ascontiguousarray(table[:, i])) for i in range(table.shape[1])]
-            t = pa.Table.from_arrays(cols, names=[f"c{i}" for i in range(len(cols))])
-            pcsv.write_csv(t, self.fh, pcsv.WriteOptions(include_header=False))
-            return
-        # repr() is Python's shortest round-trip form: the text reads back to the same doubles.
-        self.fh.write("".join(",".join(map(repr, row)) + "\n" for row in table.tolist()).encode())
+        self.fh.write(_core.io_csv_rows(np.ascontiguousarray(table)))
 
     def close(self) -> None:
         self.fh.close()
@@ -573,6 +558,10 @@ class _ParquetSink:
         self.writer.close()
 
 
+#: Rows per HDF5 chunk: appends of any size, a few hundred kB per chunk.
+_H5_CHUNK = 8192
+
+
 class _Hdf5Sink:
     def __init__(self, path: Path, head: dict[str, Any], blocks: list[_Block]) -> None:
         h5py = _h5py()
@@ -580,8 +569,9 @@ class _Hdf5Sink:
         self.f.attrs["imuflow"] = json.dumps(head, allow_nan=False)
         for b in blocks:
             k = len(b.columns)
+            # h5py's guessed chunks for an empty, growing dataset are tiny (~4× slower writes)
             d = self.f.create_dataset(
-                b.name, shape=(0, k), maxshape=(None, k), dtype=b.data.dtype, chunks=True
+                b.name, shape=(0, k), maxshape=(None, k), dtype=b.data.dtype, chunks=(_H5_CHUNK, k)
             )
             d.attrs["columns"] = b.columns
 

@@ -1,9 +1,11 @@
-//! Bindings of `imuflow::sensors::plausibility`: unit names and factors, unit checks, gaps.
+//! Bindings of `imuflow::sensors::plausibility` (unit names and factors, unit checks, gaps) and
+//! of `imuflow::text` (the rows of CSV result files).
 
 use crate::convert::{flat, rows, run};
 use imuflow::sensors::plausibility as pl;
-use numpy::{PyArray1, PyReadonlyArrayDyn};
+use numpy::{PyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::PyBytes;
 
 type In<'py> = PyReadonlyArrayDyn<'py, f64>;
 
@@ -65,6 +67,20 @@ fn io_gap_factor() -> f64 {
     imuflow::filters::GAP_FACTOR
 }
 
+/// The CSV text (UTF-8 bytes) of a C-contiguous (N, K) float64 table: shortest round-trip values.
+#[pyfunction]
+fn io_csv_rows<'py>(py: Python<'py>, table: In<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    let shape = table.shape().to_vec();
+    if shape.len() != 2 {
+        return Err(crate::errors::ShapeError::new_err(format!(
+            "Expected `table` to have shape (N, K), got {shape:?}."
+        )));
+    }
+    let t = flat(&table, "table")?;
+    let text = run(py, || imuflow::text::csv_rows(t, shape[1]))?;
+    Ok(PyBytes::new(py, &text))
+}
+
 fn run_now<T>(f: impl FnOnce() -> imuflow::Result<T>) -> PyResult<T> {
     f().map_err(crate::errors::to_py)
 }
@@ -75,5 +91,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(io_gaps, m)?)?;
     m.add_function(wrap_pyfunction!(io_limits, m)?)?;
     m.add_function(wrap_pyfunction!(io_gap_factor, m)?)?;
+    m.add_function(wrap_pyfunction!(io_csv_rows, m)?)?;
     Ok(())
 }

@@ -27,6 +27,7 @@ pub mod rotation;
 pub mod sensors;
 pub mod simd;
 pub mod simulate;
+pub mod text;
 
 pub use batch::{num_threads, set_num_threads};
 pub use error::{Error, Result};

@@ -1,0 +1,101 @@
+//! Decimal text of sample tables: the rows of imuflow's CSV result files.
+//!
+//! Every value is written in the shortest form that reads back to the same double (U. Adams,
+//! "Ryū: fast float-to-string conversion", PLDI 2018, through the `ryu` crate), so a CSV result
+//! file is lossless: `0.1`, `1e-300`, `NaN`, `inf`. Rows are cut into blocks formatted on the
+//! core's thread pool and joined in order, so the text is the same for any thread count.
+
+use crate::batch::{num_threads, pool};
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+
+/// Rows per block formatted by one thread.
+const BLOCK: usize = 4096;
+
+/// The CSV text of a row-major table of `columns` values per row: values separated by `,`, each
+/// row ended by `\n`.
+///
+/// ```
+/// let text = imuflow::text::csv_rows(&[0.1, 1.0, f64::NAN, -2.5e-300], 2).unwrap();
+/// assert_eq!(String::from_utf8(text).unwrap(), "0.1,1.0\nNaN,-2.5e-300\n");
+/// ```
+pub fn csv_rows(table: &[f64], columns: usize) -> Result<Vec<u8>> {
+    if columns == 0 {
+        return Err(Error::Value { arg: "table", msg: "at least one column expected, got 0".into() });
+    }
+    if !table.len().is_multiple_of(columns) {
+        return Err(Error::Value {
+            arg: "table",
+            msg: format!("whole rows of {columns} values expected, got {} values", table.len()),
+        });
+    }
+    let block = BLOCK * columns;
+    if table.len() <= block || num_threads() == 1 {
+        let mut out = Vec::with_capacity(table.len() * 20);
+        format_block(table, columns, &mut out);
+        return Ok(out);
+    }
+    let parts: Vec<Vec<u8>> = pool().install(|| {
+        table
+            .par_chunks(block)
+            .map(|rows| {
+                let mut out = Vec::with_capacity(rows.len() * 20);
+                format_block(rows, columns, &mut out);
+                out
+            })
+            .collect()
+    });
+    Ok(parts.concat())
+}
+
+fn format_block(rows: &[f64], columns: usize, out: &mut Vec<u8>) {
+    let mut buf = ryu::Buffer::new();
+    for row in rows.chunks_exact(columns) {
+        for (k, &v) in row.iter().enumerate() {
+            if k > 0 {
+                out.push(b',');
+            }
+            out.extend_from_slice(buf.format(v).as_bytes());
+        }
+        out.push(b'\n');
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_read_back_bit_for_bit() {
+        let mut x = 0x1234_5678_9abc_def0_u64;
+        let mut table = vec![0.0, -0.0, f64::MIN_POSITIVE, f64::MAX, 5e-324, 1.0 / 3.0, f64::INFINITY];
+        for _ in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = f64::from_bits(x);
+            table.push(if v.is_nan() { 0.5 } else { v });
+        }
+        table.truncate(table.len() / 3 * 3);
+        let text = String::from_utf8(csv_rows(&table, 3).unwrap()).unwrap();
+        let back: Vec<f64> = text.lines().flat_map(|l| l.split(',')).map(|c| c.parse().unwrap()).collect();
+        assert_eq!(back.len(), table.len());
+        for (a, b) in table.iter().zip(&back) {
+            assert_eq!(a.to_bits(), b.to_bits(), "{a} → {b}");
+        }
+    }
+
+    #[test]
+    fn blocks_join_in_order_and_shapes_are_checked() {
+        let table: Vec<f64> = (0..3 * (2 * BLOCK + 17)).map(|i| i as f64 * 0.25).collect();
+        let one = {
+            let mut out = Vec::new();
+            format_block(&table, 3, &mut out);
+            out
+        };
+        assert_eq!(csv_rows(&table, 3).unwrap(), one);
+        assert!(csv_rows(&table[..5], 3).is_err());
+        assert!(csv_rows(&table, 0).is_err());
+        assert_eq!(csv_rows(&[], 4).unwrap(), b"");
+    }
+}
