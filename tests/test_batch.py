@@ -328,3 +328,114 @@ def test_streaming_keeps_memory_bounded(long_npz: Path, tmp_path: Path, chunk: i
         assert peak < 8e6, f"peak {peak / 1e6:.1f} MB"
     else:
         assert peak > 15e6, f"peak {peak / 1e6:.1f} MB"
+
+
+def test_external_scheduler_and_workers_with_one_killed_by_pid(tmp_path: Path) -> None:
+    """``imuflow batch --scheduler tcp://…`` against a real ``dask scheduler`` and two ``dask worker``
+    processes on 127.0.0.1 (no nanny: the PID is the worker), one SIGKILLed mid-batch: every
+    output exists once and equals the in-process run bit for bit."""
+    pytest.importorskip("distributed")
+    import json
+    import subprocess
+    import sys
+    import threading
+
+    from imuflow.cli import main
+
+    src = tmp_path / "in"
+    src.mkdir()
+    base = _sim(300.0, 6, "base")
+    n = 10
+    io.write(src / "r00.npz", Recording(gyr=base.gyr, acc=base.acc, mag=base.mag, rate=100.0, name="r"))
+    for i in range(1, n):
+        shutil.copy(src / "r00.npz", src / f"r{i:02d}.npz")
+    file = tmp_path / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "distributed.cli.dask_scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(file),
+            ],
+            env=env,
+            **quiet,
+        )
+    ]
+    try:
+        deadline = time.monotonic() + 60
+        while not file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert file.exists(), "the scheduler did not start"
+        address = json.loads(file.read_text())["address"]
+        for _ in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "distributed.cli.dask_worker",
+                        "--scheduler-file",
+                        str(file),
+                        "--nthreads",
+                        "1",
+                        "--no-nanny",
+                        "--no-dashboard",
+                        "--host",
+                        "127.0.0.1",
+                    ],
+                    env=env,
+                    **quiet,
+                )
+            )
+        import distributed
+
+        with distributed.Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+        out = tmp_path / "out"
+        victim = procs[2]
+
+        def kill_when_two_are_done() -> None:
+            end = time.monotonic() + 120
+            while time.monotonic() < end:
+                if out.is_dir() and len(list(out.glob("*.h5"))) >= 2:
+                    os.kill(victim.pid, signal.SIGKILL)
+                    return
+                time.sleep(0.02)
+
+        t = threading.Thread(target=kill_when_two_are_done)
+        t.start()
+        argv = [
+            "batch",
+            str(src),
+            "--out",
+            str(out),
+            "--scheduler",
+            address,
+            "--out-format",
+            "result-hdf5",
+            "-q",
+        ]
+        status = main(argv)
+        t.join()
+        assert victim.wait(timeout=10) == -signal.SIGKILL, "the worker was not killed: nothing was tested"
+        assert status == 0
+        assert sorted(p.name for p in out.iterdir()) == [f"r{i:02d}.h5" for i in range(n)]
+        assert _no_temporaries(out)
+        local = tmp_path / "local"
+        run_batch(src, local, jobs=1, out_format="result-hdf5")
+        for i in range(n):
+            assert read_result(out / f"r{i:02d}.h5") == read_result(local / f"r{i:02d}.h5")
+    finally:
+        for p in procs[::-1]:
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=30)
