@@ -92,8 +92,10 @@ def test_run_report_embeds_figures(tmp_path: Path, sim) -> None:
     text = page.read_text(encoding="utf-8")
     assert_self_contained(text)
     pngs = embedded_pngs(text)
-    assert len(pngs) == 2  # orientation, error against the reference
-    for data in pngs:
+    assert len(pngs) == 3  # signals and diagnostics, orientation, error against the reference
+    sizes = [png_pixels(data).shape[:2] for data in pngs]
+    assert sizes[0] == (750, 900)  # signals: three panels, figsize (9, 7.5) at 100 dpi
+    for data in pngs[1:]:
         px = png_pixels(data)
         assert px.shape[:2] == (650, 900)  # figsize (9, 6.5) at 100 dpi
         assert len(np.unique(px[..., :3].reshape(-1, 3), axis=0)) > 20
@@ -130,7 +132,8 @@ def test_the_page_renders_in_a_headless_browser(tmp_path: Path, sim) -> None:
     page = report.run_report(sim, f.run(sim), tmp_path / "r", filter=f)
     dom = run_browser(page, tmp_path, "--dump-dom")
     assert dom.returncode == 0, dom.stderr[-2000:]
-    assert dom.stdout.count("<img") == 2 and "<h2>Orientation</h2>" in dom.stdout
+    assert dom.stdout.count("<img") == 3 and "<h2>Orientation</h2>" in dom.stdout
+    assert "<h2>Signals and diagnostics</h2>" in dom.stdout
     shot = tmp_path / "shot.png"
     out = run_browser(page, tmp_path, f"--screenshot={shot}", "--window-size=1200,3600")
     assert out.returncode == 0 and shot.is_file(), out.stderr[-2000:]

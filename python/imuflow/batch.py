@@ -40,10 +40,11 @@ orchestrates only; the filters are the core's.
 >>> report = run_batch(src, out, jobs=1)
 >>> [(o.source.name, o.status) for o in report.outcomes]
 [('a.npz', 'done'), ('b.npz', 'done'), ('broken.npz', 'failed')]
->>> sorted(p.name for p in out.iterdir())
-['a.csv', 'b.csv']
->>> [o.status for o in run_batch(src, out, jobs=1).outcomes]  # resumed: nothing to do again
-['skipped', 'skipped', 'failed']
+>>> sorted(p.name for p in out.iterdir())  # and the journal of failures
+['.imuflow-failed.json', 'a.csv', 'b.csv']
+>>> again = run_batch(src, out, jobs=1)  # resumed: nothing to do again
+>>> [o.status for o in again.outcomes], "earlier run" in again.outcomes[2].error
+(['skipped', 'skipped', 'failed'], True)
 """
 
 from __future__ import annotations

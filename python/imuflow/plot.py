@@ -219,6 +219,73 @@ def orientation(
     return fig
 
 
+def signals(
+    recording: Recording,
+    result: Any = None,
+    *,
+    title: str | None = None,
+) -> Figure:
+    """The raw signals and a filter's diagnostics on one time axis: the gyroscope (°/s), the
+    accelerometer (m/s²) and, when there is one, the magnetometer, one panel each with its three
+    axes and its norm; with a :class:`~imuflow.filters.FilterResult` the rows where it found
+    rest, skipped the accelerometer or magnetometer correction, held a missing gyroscope row or
+    saw a gap are shaded on the panel they concern (rest and gaps on the gyroscope's).
+
+    >>> from imuflow import simulate
+    >>> import imuflow
+    >>> rec = simulate.simulate(simulate.random_motion(4.0, 50.0, seed=2), seed=2)
+    >>> fig = signals(rec, imuflow.ComplementaryFilter().run(rec))
+    >>> [ax.get_ylabel() for ax in fig.axes]
+    ['gyroscope (°/s)', 'accelerometer (m/s²)', 'magnetometer (µT)']
+    >>> close(fig)
+    """
+    plt = pyplot()
+    t, xlabel = _time(len(recording), recording, None)
+    panels: list[tuple[str, F64, list[tuple[str, str, str]]]] = [
+        (
+            "gyroscope (°/s)",
+            np.degrees(recording.gyr),
+            [("rest", _STANCE_COLOUR, "rest"), ("gap", "#ef9a9a", "gap")],
+        ),
+        (
+            "accelerometer (m/s²)",
+            np.asarray(recording.acc),
+            [("acc_rejected", "#ffe0b2", "correction skipped")],
+        ),
+    ]
+    if recording.mag is not None:
+        panels.append(
+            (
+                "magnetometer (µT)",
+                np.asarray(recording.mag),
+                [("mag_rejected", "#e1bee7", "correction skipped")],
+            )
+        )
+    if result is not None:
+        panels[0][2].append(("gyr_missing", "#e0e0e0", "missing, held"))
+    fig, axes = plt.subplots(
+        len(panels), 1, figsize=(9.0, 2.3 * len(panels) + 0.6), sharex=True, layout="constrained"
+    )
+    for ax, (label, x, flags) in zip(np.atleast_1d(axes), panels, strict=True):
+        for k, axis in enumerate("xyz"):
+            ax.plot(t, x[:, k], lw=0.7, label=axis)
+        ax.plot(t, np.linalg.norm(x, axis=1), lw=0.9, color="k", label="norm")
+        if result is not None:
+            for name, colour, what in flags:
+                mask = getattr(result, name, None)
+                if mask is not None and np.any(mask):
+                    _shade(ax, t, mask, colour, f"{what} ({int(np.sum(mask))} rows)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="x-small", loc="upper right", ncols=3)
+    first = np.atleast_1d(axes)[0]
+    first.set_title(
+        title or f"Signals{' and diagnostics' if result is not None else ''}: {recording.name or 'recording'}"
+    )
+    np.atleast_1d(axes)[-1].set_xlabel(xlabel)
+    return fig
+
+
 def error(
     results: Any,
     recording: Recording,

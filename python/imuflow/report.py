@@ -615,6 +615,19 @@ def run_report(
             )
         )
         sections.append(Section("Diagnostics", content))
+    if why is None and hasattr(result, "flags"):
+        from imuflow import plot
+
+        sections.append(
+            Section(
+                "Signals and diagnostics",
+                [
+                    "The raw signals on one time axis with the rows where the filter found rest, "
+                    "skipped a correction, held a missing gyroscope row or saw a gap.",
+                    plot.signals(recording, result),
+                ],
+            )
+        )
     ang = rotation.to_euler(q, seq, suppress_warnings=True)
     near = int(np.sum(rotation.singularity_distance(ang, seq) <= tol))
     orient: list[Any] = [
