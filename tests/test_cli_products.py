@@ -145,3 +145,40 @@ def test_pyshoe_shared_trials() -> None:
     rec = io.read(files[0])
     assert rec.pos is not None and rec.acc[:50, 2].mean() < -9.0  # at rest, z down
     assert dataclasses.is_dataclass(rec)
+
+
+def test_hostile_files_are_summary_rows_and_leave_no_output(tmp_path: Path, capsys) -> None:
+    """A folder of hostile files with two good ones: every bad file is a failed row naming it and
+    its problem, exit status 1, no partial output; the good files' results are intact."""
+    d = tmp_path / "in"
+    d.mkdir()
+    rows = [f"{i / 100},0.01,0.02,0.0,0.1,0.2,9.8" for i in range(300)]
+    head = "time,gx,gy,gz,ax,ay,az\n"
+    (d / "good1.csv").write_text(head + "\n".join(rows) + "\n")
+    (d / "good2.csv").write_text(head + "\n".join(rows[:200]) + "\n")
+    bad = {
+        "empty.csv": "",
+        "header_only.csv": head,
+        "text.csv": head + "\n".join([*rows[:20], rows[20].replace("0.02", "abc"), *rows[21:]]),
+        "inf.csv": head + "\n".join([*rows[:20], rows[20].replace("0.02", "inf"), *rows[21:]]),
+        "short_middle.csv": head + "\n".join([*rows[:20], "0.2,0,0", *rows[21:]]),
+    }
+    for name, text in bad.items():
+        (d / name).write_text(text)
+    (d / "random.csv").write_bytes(np.random.default_rng(1).bytes(4096))
+    (d / "misnamed.npz").write_text(head + "\n".join(rows))  # text under an archive's name
+    (d / "truncated.npz").write_bytes(b"PK\x03\x04" + b"\x00" * 50)
+    out = tmp_path / "out"
+    assert main(["batch", str(d), "--out", str(out), "--jobs", "1", "-q"]) == 1
+    table = capsys.readouterr().out
+    assert "10 input(s): 2 done, 0 skipped (output exists), 8 failed" in table
+    for name in [*bad, "random.csv", "misnamed.npz", "truncated.npz"]:
+        line = next(ln for ln in table.splitlines() if ln.startswith(str(d / name)))
+        assert "failed" in line and ("FileFormatError" in line or "Error" in line), line
+    assert "'abc' is not a number" in table and "infinite value" in table and "3 cells" in table
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["good1.csv", "good2.csv"]
+    assert len(read_result(out / "good1.csv")) == 300 and len(read_result(out / "good2.csv")) == 200
+    assert not [p for p in out.rglob("*") if ".imuflow-tmp-" in p.name]
+    for name in ("text.csv", "random.csv"):
+        assert main(["info", str(d / name)]) == 1
+        assert name in capsys.readouterr().err
