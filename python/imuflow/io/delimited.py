@@ -176,6 +176,8 @@ def parse(
     if max(cols, default=0) >= width:
         raise FileFormatError(f"{str(path)!r}: column {max(cols)} does not exist (the header has {width}).")
     data, d = table.data, table.delimiter
+    if next(_data_lines(table, comments), None) is None:
+        raise FileFormatError(f"{str(path)!r} has a header but no data rows.")
     out = None
     try:
         out = np.loadtxt(
