@@ -23,6 +23,11 @@ class DTypeError(ImuflowError, TypeError):
     """An array whose values are not real numbers (complex, strings, objects)."""
 
 
+class ArgumentError(ImuflowError, TypeError):
+    """A call with an argument that does not exist, or given by position where it is taken by
+    keyword only (e.g. a filter's settings): the message names the argument and the choices."""
+
+
 class FileFormatError(ImuflowError):
     """A file that cannot be read or written in the format asked for (or guessed): its name is
     in the message."""
@@ -96,6 +101,7 @@ def _guard_core() -> None:
 
 
 __all__ = [
+    "ArgumentError",
     "DTypeError",
     "FileFormatError",
     "GapWarning",

@@ -57,7 +57,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core
 from imuflow._arrays import F64, as_float, as_rows
-from imuflow.errors import ImuflowError, ShapeError
+from imuflow.errors import ArgumentError, ImuflowError, ShapeError
 from imuflow.recording import Recording
 
 _B = NDArray[np.bool_]
@@ -220,6 +220,9 @@ class StackedResult(_Flags):
 
     def window(self, i: int) -> FilterResult:
         """Window ``i`` as a :class:`FilterResult` (its exception is raised if it failed)."""
+        from imuflow._arrays import as_int
+
+        i = as_int(i, "i", -len(self.errors), len(self.errors) - 1)
         e = self.errors[i]
         if e is not None:
             raise e
@@ -279,6 +282,38 @@ def _number(x: Any, name: str) -> float:
         raise ImuflowError(f"Expected `{name}` to be a number, got {x!r}.") from None
 
 
+def _checked_settings(cls: type) -> None:
+    """Makes ``cls(...)`` refuse a positional value or an unknown keyword with an
+    :class:`~imuflow.errors.ArgumentError` naming ``settings``, the same for every estimator
+    (Python's own signature error would name neither the setting nor the choices)."""
+    import functools
+    import inspect
+
+    init = cls.__dict__.get("__init__")
+    if init is None:
+        return
+    sig = inspect.signature(init)
+    names = [p.name for p in sig.parameters.values() if p.kind is inspect.Parameter.KEYWORD_ONLY]
+
+    @functools.wraps(init)
+    def checked(self: Any, *args: Any, **kwargs: Any) -> None:
+        if args:
+            raise ArgumentError(
+                f"Expected `settings` of {cls.__name__} by keyword ({', '.join(names)}), got "
+                f"{len(args)} positional value(s) {args!r:.60}."
+            )
+        try:
+            sig.bind(self, **kwargs)
+        except TypeError:
+            unknown = sorted(set(kwargs) - set(names))
+            raise ArgumentError(
+                f"Expected `settings` of {cls.__name__} among {', '.join(names)}, got {', '.join(unknown)}."
+            ) from None
+        init(self, **kwargs)
+
+    cls.__init__ = checked  # type: ignore[misc]
+
+
 def _result(out: tuple[Any, ...], frame: str) -> FilterResult:
     quat, bias, flags, gap, sigma = out
     return FilterResult(quat=quat, bias=bias, flags=flags, gap=gap, frame=frame, sigma=sigma)
@@ -300,6 +335,7 @@ class _Filter:
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         cls.name = cls._core_class.NAME
+        _checked_settings(cls)
 
     @classmethod
     def _wrap(cls, core: Any) -> Any:
@@ -980,6 +1016,9 @@ FILTERS: dict[str, type[_Filter] | type[OfflineEstimator]] = {
 Estimator = _Filter | OfflineEstimator
 
 
+_checked_settings(OfflineEstimator)
+
+
 def run_many(
     filter: _Filter | OfflineEstimator, recordings: Iterable[Recording]
 ) -> list[FilterResult | ImuflowError]:
@@ -1007,6 +1046,11 @@ def run_many(
     """
     if not isinstance(filter, (_Filter, OfflineEstimator)):
         raise ImuflowError(f"Expected `filter` to be an imuflow filter, got {filter!r}.")
+    if isinstance(recordings, (str, bytes, Recording)) or not isinstance(recordings, Iterable):
+        raise ImuflowError(
+            "Expected `recordings` to be a list (or other iterable) of Recordings, got "
+            f"{type(recordings).__name__}."
+        )
     core: Any = filter._core
     if isinstance(filter, _Filter):
         core = filter._core.copy()

@@ -249,7 +249,10 @@ def rmse(err: ArrayLike, valid: ArrayLike | None = None) -> float:
     m = _mask(len(x), None if valid is None else np.asarray(valid, dtype=bool))
     x = x[m]
     x = x[np.isfinite(x)]
-    return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
+    if not len(x):
+        return float("nan")
+    scale = float(np.max(np.abs(x)))  # scaled, so errors near 1e300 do not overflow when squared
+    return scale * float(np.sqrt(np.mean((x / scale) ** 2))) if scale > 0 else 0.0
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from imuflow._arrays import F64, as_float, as_rows
+from imuflow._arrays import F64, as_float, as_real, as_rows
 from imuflow.errors import ImuflowError, ShapeError, TimestampError
 
 
@@ -75,7 +75,7 @@ class Recording:
         if (self.rate is None) == (self.timestamps is None):
             raise ImuflowError("Give exactly one of `rate` (Hz) and `timestamps` (s).")
         if self.rate is not None:
-            self.rate = float(self.rate)
+            self.rate = as_real(self.rate, "rate")
             if not np.isfinite(self.rate) or self.rate <= 0:
                 raise ImuflowError(f"Expected `rate` to be a positive number of Hz, got {self.rate}.")
         else:

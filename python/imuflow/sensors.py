@@ -506,7 +506,12 @@ def check_sensor(
         ok = None if value is None else bool(value >= lo)
         checks.append(Check(name, value, req, ok, source))
 
+    if not isinstance(sheet, Datasheet):
+        raise ImuflowError(f"Expected `sheet` to be a sensors.Datasheet, got {type(sheet).__name__}.")
     max_rate, g = as_real(max_rate, "max_rate"), as_real(g, "g")
+    for arg, x in (("max_rate", max_rate), ("g", g)):
+        if not (np.isfinite(x) and x > 0):
+            raise ImuflowError(f"Expected `{arg}` to be a positive number, got {x!r}.")
     check("acc_range", sheet.acc_range, 5 * g, "≥ 5 g", "seed §II.1: ±5 g is enough for the upper limb")
     for name, v in (("acc_bandwidth", sheet.acc_bandwidth), ("gyr_bandwidth", sheet.gyr_bandwidth)):
         check(name, v, 30.0, "≥ 30 Hz", "seed §II.1: 30–60 Hz is adequate for human motion")
@@ -516,6 +521,8 @@ def check_sensor(
         "gyr_range", sheet.gyr_range, max_rate, f"≥ {np.degrees(max_rate):g} °/s", "assumption (`max_rate`)"
     )
     t = as_real(session, "session")
+    if not (np.isfinite(t) and 0 <= t <= 1e9):
+        raise ImuflowError(f"Expected `session` to be a duration from 0 to 1e9 s, got {t!r}.")
     arw = (sheet.gyr_noise_density or 0.0) * np.sqrt(t)
     bi = (sheet.gyr_bias_stability or 0.0) * t
     b = (sheet.gyr_bias or 0.0) * t

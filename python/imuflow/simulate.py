@@ -83,6 +83,20 @@ def _vec(x: ArrayLike, name: str, n: int) -> tuple[float, ...]:
     return tuple(float(v) for v in a)
 
 
+_SCALAR_ERRORS = (
+    "bias_sd",
+    "bias_instability",
+    "bias_tau",
+    "random_walk",
+    "noise_density",
+    "scale_sd",
+    "misalignment_sd",
+    "range",
+    "resolution",
+    "bandwidth",
+)
+
+
 @dataclass
 class SensorErrors:
     """Error settings of one sensor triad, in the sensor's unit ("unit": rad/s, m/s² or field unit).
@@ -140,6 +154,18 @@ class SensorErrors:
     range: float = np.inf
     resolution: float = 0.0
     bandwidth: float = np.inf
+
+    def __post_init__(self) -> None:
+        # Checked where they are given, so a bad one is named (the core checks the ranges).
+        for name in _SCALAR_ERRORS:
+            setattr(self, name, as_real(getattr(self, name), name))
+        for name in ("bias", "scale"):
+            if as_rows(getattr(self, name), name, (3,))[0].shape != (1, 3):
+                shape = np.shape(getattr(self, name))
+                raise ShapeError(f"Expected `{name}` to have shape (3,), got {shape}.")
+        if as_float(self.misalignment, "misalignment").shape != (3, 3):
+            shape = np.shape(self.misalignment)
+            raise ShapeError(f"Expected `misalignment` to have shape (3, 3), got {shape}.")
 
     @classmethod
     def mems_gyroscope(cls) -> SensorErrors:
@@ -492,6 +518,10 @@ def ideal(
     >>> s.acc[0], s.mag[0]  # up is −z in NED; the field points north
     (array([ 0.  ,  0.  , -9.81]), array([50.,  0.,  0.]))
     """
+    if not isinstance(motion, Motion):
+        raise ImuflowError(f"Expected `motion` to be a simulate.Motion, got {type(motion).__name__}.")
+    if field is not None and not isinstance(field, MagneticField):
+        raise ImuflowError(f"Expected `field` to be a simulate.MagneticField, got {type(field).__name__}.")
     f = (field or MagneticField())._tuple()
     g, a, m = _core.sim_ideal(
         motion.quat, motion.pos, motion.acc, motion.next_quat, motion.rate, _frame(frame), gravity, f

@@ -378,6 +378,7 @@ NOT_CALLED: dict[str, str] = {
             "DatasetReader",
             "InMemoryDataset",
             "ENV_DIR",
+            "ArgumentError",
             "DTypeError",
             "FileFormatError",
             "ImuflowError",

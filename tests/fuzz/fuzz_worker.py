@@ -370,8 +370,6 @@ KNOWN = {
         "positions, velocities, rates or readings beyond ~1e150 (or a 1e-300 rate) overflow "
         "squared norms to inf: physically meaningless magnitudes, to be refused in the core"
     ),
-    r"sensors\.check_sensor\(session ← (neg|neg_big)\)": "a negative session gives NaN drift "
-    "(√ of a negative time): to be refused",
     r"sensors\.magnetometer_calibration\(strength ← big\)": "strength 1e300 overflows the rms",
     r"simulate\.random_motion\(bandwidth ← tiny\)": "a 1e-300 Hz bandwidth overflows the "
     "position amplitude a/(2πf)²: to be bounded in the core",

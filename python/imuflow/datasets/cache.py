@@ -86,8 +86,8 @@ def set_cache_size(max_bytes: int) -> None:
     >>> set_cache_size(512 * 2**20)
     >>> set_cache_size(2**30)
     """
-    if max_bytes < 0:
-        raise DatasetError(f"Expected `max_bytes` to be >= 0, got {max_bytes}.")
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) or max_bytes < 0:
+        raise DatasetError(f"Expected `max_bytes` to be a whole number of bytes >= 0, got {max_bytes!r}.")
     _CACHE.resize(int(max_bytes))
 
 

@@ -133,6 +133,13 @@ pub fn tilt_quat(a: &Vector3<f64>) -> Quaternion<f64> {
     // q ∝ (|a| + a_z, a_y, −a_x, 0), the half-angle form of the axis a × ẑ; its squared norm is
     // 2|a|(|a| + a_z): two square roots and one division (this sits in the filters' hot loop).
     let r = a.norm();
+    if (r > 0.0 && r < 1e-150) || r > 1e150 {
+        // 2|a|(|a| + a_z) would under- or overflow: the same direction at a unit scale.
+        let m = a.amax();
+        if m.is_finite() {
+            return tilt_quat(&(a / m));
+        }
+    }
     let w = r + a.z;
     let s = 1.0 / (2.0 * r * w).sqrt();
     if w > 1e-12 * r {

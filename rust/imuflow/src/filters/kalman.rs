@@ -66,8 +66,8 @@ use super::rest::{RestDetector, RestThresholds};
 use super::settings::{Settings, any, at_least_one, non_negative, off_or_non_negative, positive};
 use super::state::{checked, unit_state};
 use super::{
-    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, MAG_REJECTED, REST, exp_tiny, field_parts, gain,
-    initial, low_pass, mul_renorm, unit_factor,
+    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, MAG_REJECTED, MAX_READING, REST, exp_tiny,
+    field_parts, gain, initial, low_pass, mul_renorm, unit_factor,
 };
 use crate::error::Result;
 use crate::fastmath;
@@ -409,7 +409,8 @@ impl Kalman {
     /// of this step so far (to which its own is added).
     fn acc_update(&mut self, acc: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
         let n2 = acc.norm_squared();
-        if n2.is_nan() || n2 <= 0.0 {
+        // A reading beyond MAX_READING would overflow once rotated: no direction to use.
+        if n2.is_nan() || n2 <= 0.0 || acc.amax() > MAX_READING {
             return false;
         }
         let s = &self.settings;

@@ -56,6 +56,10 @@ use crate::error::Result;
 use crate::orientation::Frame;
 use nalgebra::{Quaternion, Vector3};
 
+/// The largest magnitude of a reading whose direction the corrections use: beyond it a rotated
+/// vector can overflow, so such an accelerometer or magnetometer row counts as missing.
+pub const MAX_READING: f64 = 1e300;
+
 /// Flag bit: the sample was detected as rest.
 pub const REST: u8 = 1;
 /// Flag bit: the accelerometer correction was skipped (missing or gated).

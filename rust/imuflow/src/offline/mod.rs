@@ -29,7 +29,8 @@ pub use orientation::{Recording, Smoothing};
 use crate::error::{Error, Result};
 use crate::filters::settings::{Settings, non_negative, positive};
 use crate::filters::{
-    Chunk, Complementary, Dt, Filter, Job, Kalman, MAG_REJECTED, Output, REST, Samples, TimeBase, run,
+    Chunk, Complementary, Dt, Filter, Job, Kalman, MAG_REJECTED, MAX_READING, Output, REST, Samples,
+    TimeBase, run,
 };
 use crate::orientation::Frame;
 use crate::rotation::quaternion::{Vec3, quat, row};
@@ -107,7 +108,8 @@ pub struct Offline {
 
 /// Rows that are finite and not all zero.
 fn usable(rows: &[Vec3]) -> Vec<bool> {
-    rows.iter().map(|r| r.iter().all(|x| x.is_finite()) && r.iter().any(|&x| x != 0.0)).collect()
+    // Beyond MAX_READING a reading overflows once rotated: it gives no direction (like NaN).
+    rows.iter().map(|r| r.iter().all(|x| x.abs() <= MAX_READING) && r.iter().any(|&x| x != 0.0)).collect()
 }
 
 /// `numpy.interp`: `y`, known at the increasing abscissas `xk`, at each of `x` (held beyond the

@@ -65,6 +65,11 @@ pub fn gyro_bias(
     threshold: f64,
     acc_threshold: f64,
 ) -> Result<GyroBias> {
+    if let Some(a) = acc
+        && a.len() != gyr.len()
+    {
+        return Err(Error::Length { args: ("gyr", "acc"), got: (gyr.len(), a.len()) });
+    }
     let g = finite_rows(gyr, "gyr")?;
     let w = window.max(1);
     if g.len() < 2 * w {
