@@ -439,3 +439,64 @@ def test_external_scheduler_and_workers_with_one_killed_by_pid(tmp_path: Path) -
             if p.poll() is None:
                 p.kill()
             p.wait(timeout=30)
+
+
+@pytest.fixture()
+def small_device(tmp_path: Path):  # type: ignore[no-untyped-def]
+    """A 3 MB tmpfs (a full file system on demand); skipped where mounting is not allowed."""
+    import subprocess
+
+    mnt = tmp_path / "dev"
+    mnt.mkdir()
+    ok = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True)
+    if ok.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {ok.stderr.decode().strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+@pytest.mark.parametrize("fmt", ["result-csv", "result-hdf5", "result-parquet"])
+def test_a_full_file_system_fails_by_name_and_leaves_nothing_half_written(
+    small_device: Path, tmp_path: Path, fmt: str
+) -> None:
+    pytest.importorskip("h5py" if fmt == "result-hdf5" else "pyarrow")
+    src = tmp_path / "in"
+    src.mkdir()
+    for i in range(10):
+        r = _sim(30.0, i, f"r{i}")  # 3000 samples, ~0.5–1.5 MB of output each
+        io.write(src / f"r{i}.npz", Recording(gyr=r.gyr, acc=r.acc, mag=r.mag, rate=100.0, name=r.name))
+    out = small_device / "out"
+    report = run_batch(src, out, jobs=1, out_format=fmt, signals=True)
+    done = [o for o in report.outcomes if o.status == "done"]
+    failed = report.failed
+    assert done and failed, report.table(all_rows=True)  # some fit, the rest do not
+    for o in failed:
+        assert str(o.output) in o.error and "space" in o.error.lower(), o.error
+    assert _no_temporaries(out)
+    for o in done:  # the outputs that were written are whole
+        assert len(read_result(o.output)) == 3000
+
+
+def test_a_read_only_output_folder_fails_by_name(tmp_path: Path) -> None:
+    import subprocess
+
+    mnt = tmp_path / "ro"
+    mnt.mkdir()
+    ok = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(mnt)], capture_output=True)
+    if ok.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {ok.stderr.decode().strip()}")
+    try:
+        src = tmp_path / "in"
+        src.mkdir()
+        r = _sim(5.0, 1, "r")
+        io.write(src / "r.npz", Recording(gyr=r.gyr, acc=r.acc, rate=100.0))
+        from imuflow.cli import main
+
+        assert main(["run", str(src / "r.npz"), "--out", str(mnt / "r.csv")]) == 1
+        assert not list(mnt.iterdir())
+        with pytest.raises(ImuflowError, match=r"output folder .*ro/out.*Read-only"):
+            run_batch(src, mnt / "out", jobs=1)
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)

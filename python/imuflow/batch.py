@@ -295,10 +295,12 @@ def _publish(tmp: Path, output: Path, overwrite: bool) -> bool:
 
 
 def _remove(p: Path) -> None:
+    """Removes a temporary file or folder if it is there (cleanup never hides the real error)."""
     if p.is_dir():
         shutil.rmtree(p, ignore_errors=True)
-    else:
-        p.unlink(missing_ok=True)
+    elif os.path.lexists(p):
+        with contextlib.suppress(OSError):
+            p.unlink()
 
 
 def _describe(f: Any) -> dict[str, Any]:
@@ -367,8 +369,10 @@ def run_job(job: Job) -> Outcome:
         out.output = target
         if not _publish(tmp, target, job.overwrite):
             out.status = "skipped"
+    except OSError as e:  # the output's folder or device: name the output, not a temporary file
+        out.status, out.error = "failed", f"{type(e).__name__}: cannot write {target}: {e.strerror or e}"
     except Exception as e:  # a bad file is a row of the report, never the end of the batch
-        out.status, out.error = "failed", f"{type(e).__name__}: {e}"
+        out.status, out.error = "failed", f"{type(e).__name__}: {e}".replace(str(tmp), str(target))
     finally:
         _remove(tmp)
     out.seconds = time.perf_counter() - t0
@@ -601,7 +605,10 @@ def run_batch(
         )
         for src, dst in pairs
     ]
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ImuflowError(f"Cannot create the output folder {str(out)!r}: {e.strerror or e}.") from None
     bar = _bar(len(job_list), progress)
 
     failures = 0

@@ -264,6 +264,7 @@ def check_out(a: argparse.Namespace) -> None:
 def write_out(a: argparse.Namespace, rf: Any) -> None:
     """Writes ``rf`` to ``--out`` under a temporary name, then publishes it atomically."""
     from imuflow.batch import _publish, _remove, _tmp_name
+    from imuflow.errors import FileFormatError
     from imuflow.io.results import write_result
 
     tmp = _tmp_name(a.out)
@@ -274,6 +275,10 @@ def write_out(a: argparse.Namespace, rf: Any) -> None:
         )
         if not _publish(tmp, a.out, a.overwrite):
             raise Usage(f"{a.out} appeared meanwhile (pass --overwrite to replace it)")
+    except OSError as e:
+        raise FileFormatError(f"Cannot write {a.out}: {e.strerror or e}.") from None
+    except FileFormatError as e:  # name the output, not its temporary file
+        raise FileFormatError(str(e).replace(str(tmp), str(a.out))) from None
     finally:
         _remove(tmp)
     print("wrote", a.out)

@@ -484,6 +484,7 @@ class ResultWriter:
 
     def append(self, rf: ResultFile) -> None:
         blocks = _blocks(rf, self.orientation, self.seq, self.degrees, start=self.rows)
+        _ensure_space(self.path, len(rf) * sum(len(b.columns) for b in blocks) * _BYTES[self.kind])
         if self._sink is None:
             head = _header(rf, blocks, self.orientation, self.seq, self.degrees)
             self._sink = _SINKS[self.kind](self.path, head, blocks)
@@ -512,6 +513,29 @@ class ResultWriter:
                 self._sink.close()
             finally:
                 self.path.unlink(missing_ok=True)
+
+
+#: Bytes a value takes at most in each container (CSV: a 17-digit double and its comma).
+_BYTES = {"csv": 26, "parquet": 9, "hdf5": 8}
+#: Room left on the device beyond an estimate of what a write needs.
+_SPARE = 1 << 20
+
+
+def _ensure_space(path: Path, nbytes: int) -> None:
+    """Refuses a write that cannot fit on the device, before it starts: a full file system
+    otherwise fails mid-file (and h5py can crash the process while it unwinds)."""
+    try:
+        st = os.statvfs(path.parent)
+    except (OSError, AttributeError):  # no statvfs (Windows) or no folder: the write will say
+        return
+    if st.f_flag & getattr(os, "ST_RDONLY", 1):
+        raise FileFormatError(f"Cannot write {str(path)!r}: its file system is read-only.")
+    free = st.f_bavail * st.f_frsize
+    if nbytes + _SPARE > free:
+        raise FileFormatError(
+            f"Not enough space to write {str(path)!r}: about {(nbytes + _SPARE) / 1e6:.1f} MB needed, "
+            f"{free / 1e6:.1f} MB free on its device."
+        )
 
 
 def _floats(b: _Block) -> NDArray[np.float64]:
