@@ -218,13 +218,9 @@ def test_streaming_equals_one_shot(first: int) -> None:
     np.testing.assert_array_equal(np.concatenate([p.gap for p in parts]), whole.gap)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known, not fixed: the nominal period is the median interval of the first chunk that "
-    "has one, so a spacing change at a chunk boundary flags gaps that one run (median of the "
-    "whole record) does not; quaternions are equal",
-)
 def test_streaming_with_a_spacing_change_at_the_boundary() -> None:
+    # The nominal period depends on earlier samples only (the median of the first intervals), so
+    # the gap flags of chunks are those of one run, wherever the spacing changes.
     t = np.concatenate([np.arange(30) * 0.01, 0.29 + np.arange(1, 31) * 0.05])
     whole = imuflow.ComplementaryFilter().run(G, A, M, timestamps=t)
     s = imuflow.ComplementaryFilter()
@@ -232,6 +228,7 @@ def test_streaming_with_a_spacing_change_at_the_boundary() -> None:
     p2 = s.update(G[30:], A[30:], M[30:], timestamps=t[30:])
     np.testing.assert_array_equal(np.concatenate([p1.quat, p2.quat]), whole.quat)
     np.testing.assert_array_equal(np.concatenate([p1.gap, p2.gap]), whole.gap)
+    assert whole.gap[31:].all()  # 50 Hz after 100 Hz: every later interval is 5 nominal periods
 
 
 # ---- accepted though invalid / refused though valid ------------------------------------------

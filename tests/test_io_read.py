@@ -358,9 +358,11 @@ def test_xio_short_walk(walking: Path) -> None:
     assert rec.meta["units_guessed"] == {"gyr": "deg/s", "acc": "g"}
     assert abs(rec.nominal_rate - 400) < 5 and rec.meta["dropped"] == {"repeated": 205, "backwards": 0}
     assert abs(rec.time[-1] - rec.time[0] - 41.6) < 0.2
-    # real packet loss: intervals over 3 periods (≤ 5 periods here), reported and kept as they are
+    # real packet loss: intervals over 3 periods (≤ 5 periods here), reported and kept as they are;
+    # the nominal period is the median of the first 15 intervals (the filters' causal time base),
+    # here 8e-7 below the whole file's median, so two intervals of 3.000 periods count too
     gaps = rec.meta["gaps"]
-    assert len(gaps) == 39 and max(g["interval"] for g in gaps) < 6 / rec.nominal_rate
+    assert len(gaps) == 41 and max(g["interval"] for g in gaps) < 6 / rec.nominal_rate
     np.testing.assert_array_equal(
         np.diff(rec.timestamps)[[g["row"] - 1 for g in gaps]], [g["interval"] for g in gaps]
     )

@@ -1,11 +1,14 @@
 //! The time base of a stream of chunks: sample spacing from a rate, a period, per-sample
 //! intervals or timestamps; the nominal period; gaps; continuation across chunks.
 //!
-//! A recording fed in chunks must give the same spacing as in one call, so the time base is
-//! state: the last timestamp (the next chunk's first interval is measured from it) and the
-//! nominal period (the median positive interval of the first chunk that has one), against which
-//! an interval longer than [`GAP_FACTOR`] periods is flagged as a gap. A gap is integrated over
-//! with the rate held; the flag says the orientation there rests on that assumption.
+//! A recording fed in chunks must give the same spacing and the same gap flags as in one call,
+//! so the time base is state: the last timestamp (the next chunk's first interval is measured
+//! from it) and the nominal period, against which an interval longer than [`GAP_FACTOR`]
+//! periods is flagged as a gap. The nominal period depends on earlier samples only: the median
+//! of the positive intervals seen so far, until [`NOMINAL_WINDOW`] of them have been seen, then
+//! fixed (a rate or a period fixes it at once). So a chunk boundary changes nothing. A gap is
+//! integrated over with the rate held; the flag says the orientation there rests on that
+//! assumption.
 
 use super::Dt;
 use super::state::Pack;
@@ -13,6 +16,10 @@ use crate::error::{Error, Result};
 
 /// Intervals longer than this many nominal periods are flagged as gaps.
 pub const GAP_FACTOR: f64 = 3.0;
+
+/// The number of first positive intervals whose median is the nominal period (odd: a middle
+/// value; up to 7 of them may be gaps or jitter without moving it).
+pub const NOMINAL_WINDOW: usize = 15;
 
 /// The longest sample spacing accepted (s, ~32 years): a longer one is a unit error (a rate
 /// of 1e-300 Hz, timestamps ×1e300), refused rather than integrated into NaN. Nanosecond
@@ -84,8 +91,12 @@ impl Timed {
 pub struct TimeBase {
     /// The last timestamp seen (s), if the chunks so far had timestamps.
     pub last_time: Option<f64>,
-    /// The nominal sampling period (s), once known.
+    /// The nominal sampling period (s), once fixed.
     pub nominal: Option<f64>,
+    /// The first positive intervals (s) while the nominal period is not fixed yet.
+    first: [f64; NOMINAL_WINDOW],
+    /// How many of `first` are filled.
+    seen: usize,
 }
 
 impl TimeBase {
@@ -184,14 +195,31 @@ impl TimeBase {
                 d
             }
         };
-        let nominal = self.nominal.or_else(|| median_positive(&dt));
-        let gap = match nominal {
-            Some(p) => dt.iter().map(|&d| d > GAP_FACTOR * p).collect(),
-            None => vec![false; n],
-        };
-        self.last_time = last;
-        self.nominal = nominal;
+        let mut gap = Vec::with_capacity(n);
+        let mut state = *self;
+        for &d in &dt {
+            let nominal = state.observe(d);
+            gap.push(nominal.is_some_and(|p| d > GAP_FACTOR * p));
+        }
+        *self = TimeBase { last_time: last, ..state };
         Ok(Timed { dt, gap })
+    }
+
+    /// Takes in one interval; returns the nominal period it is judged against (`None` before
+    /// any positive interval).
+    fn observe(&mut self, d: f64) -> Option<f64> {
+        if let Some(p) = self.nominal {
+            return Some(p);
+        }
+        if d > 0.0 {
+            self.first[self.seen] = d;
+            self.seen += 1;
+        }
+        let m = median_positive(&self.first[..self.seen]);
+        if self.seen == NOMINAL_WINDOW {
+            self.nominal = m;
+        }
+        m
     }
 
     fn fixed(&mut self, n: usize, period: f64) -> Timed {
@@ -216,17 +244,22 @@ fn median_positive(d: &[f64]) -> Option<f64> {
     Some(lo + (hi - lo) * 0.5)
 }
 
-/// Packed as `[has last time, last time, has nominal, nominal]`.
+/// Packed as `[has last time, last time, has nominal, nominal, seen, first…]`.
 impl Pack for TimeBase {
-    const LEN: usize = 4;
+    const LEN: usize = 5 + NOMINAL_WINDOW;
     fn pack(&self, out: &mut Vec<f64>) {
         for v in [self.last_time, self.nominal] {
             out.extend_from_slice(&[f64::from(u8::from(v.is_some())), v.unwrap_or(0.0)]);
         }
+        out.push(self.seen as f64);
+        out.extend_from_slice(&self.first);
     }
     fn unpack(s: &mut &[f64]) -> Self {
-        let [a, b, c, d] = <[f64; 4]>::unpack(s);
-        TimeBase { last_time: (a != 0.0).then_some(b), nominal: (c != 0.0).then_some(d) }
+        let [a, b, c, d, k] = <[f64; 5]>::unpack(s);
+        let first = <[f64; NOMINAL_WINDOW]>::unpack(s);
+        // A count outside 0..=NOMINAL_WINDOW (a state edited by hand) is clamped, never indexed.
+        let seen = if k.is_finite() { k.clamp(0.0, NOMINAL_WINDOW as f64) as usize } else { 0 };
+        TimeBase { last_time: (a != 0.0).then_some(b), nominal: (c != 0.0).then_some(d), first, seen }
     }
 }
 
@@ -243,14 +276,35 @@ mod tests {
         let mut dt = chunked.next(4, Spacing::Timestamps(&t[..4])).unwrap().dt;
         dt.extend(chunked.next(6, Spacing::Timestamps(&t[4..])).unwrap().dt);
         assert_eq!(dt, one.dt);
-        // The nominal period is the first chunk's median interval, here the same up to rounding.
-        assert_eq!(whole.last_time, chunked.last_time);
-        assert!((whole.nominal.unwrap() - chunked.nominal.unwrap()).abs() < 1e-15);
+        // The nominal period depends on earlier samples only: the same state either way.
+        assert_eq!(whole, chunked);
         assert_eq!(one.gap, (0..10).map(|i| i == 6).collect::<Vec<_>>());
         // Going back at a chunk boundary is refused and leaves the state as it was.
         let before = chunked;
         assert!(chunked.next(1, Spacing::Timestamps(&[0.0])).is_err());
         assert_eq!(chunked, before);
+    }
+
+    #[test]
+    fn gap_flags_do_not_depend_on_where_chunks_end() {
+        // 100 Hz with jitter, a spacing change to 50 Hz halfway and gaps: every cut gives the
+        // flags and the state of one call (the nominal period was fixed by the first chunk).
+        let mut t = vec![0.0];
+        for i in 1..200 {
+            let d = if i < 100 { 0.01 } else { 0.02 } * (1.0 + 0.05 * ((i * 7919) % 13) as f64 / 13.0);
+            let d = if i % 37 == 0 { 5.0 * d } else { d };
+            t.push(t[i - 1] + d);
+        }
+        let mut whole = TimeBase::default();
+        let one = whole.next(t.len(), Spacing::Timestamps(&t)).unwrap();
+        assert!(one.gap.iter().filter(|&&g| g).count() >= 5);
+        for cut in [2, 3, 7, 14, 15, 16, 40, 101, 199] {
+            let mut tb = TimeBase::default();
+            let mut gap = tb.next(cut, Spacing::Timestamps(&t[..cut])).unwrap().gap;
+            gap.extend(tb.next(t.len() - cut, Spacing::Timestamps(&t[cut..])).unwrap().gap);
+            assert_eq!(gap, one.gap, "cut at {cut}");
+            assert_eq!(tb, whole, "cut at {cut}");
+        }
     }
 
     #[test]
