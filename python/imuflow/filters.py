@@ -32,7 +32,8 @@ Missing data: a NaN accelerometer or magnetometer row skips only that correction
 ``acc_rejected`` / ``mag_rejected``); a NaN gyroscope row holds the orientation (``gyr_missing``).
 The output is always a finite unit quaternion. Infinite values raise
 :class:`~imuflow.errors.NonFiniteError`; non-increasing timestamps raise
-:class:`~imuflow.errors.TimestampError`. Intervals longer than ``GAP_FACTOR`` nominal periods are
+:class:`~imuflow.errors.TimestampError`. Intervals longer than ``GAP_FACTOR`` nominal periods (the
+median of the first 15 intervals, so chunks fed to ``update`` flag what one ``run`` flags) are
 integrated over (constant rate assumed) and flagged in ``gap``.
 
 Accuracy on the 11 BROAD trials of the development set (mean total RMSE, default settings,
