@@ -731,3 +731,44 @@ def test_info_on_gaitmap(walking: Path, capsys) -> None:
     assert "sensors   2: left_sensor, right_sensor" in out and "204.8 Hz (fixed rate)" in out
     assert main(["info", str(p)]) == 1
     assert "pass `rate`" in capsys.readouterr().err
+
+
+def test_csv_read_in_blocks_equals_the_whole_file(tmp_path: Path) -> None:
+    """Blocks of a delimited file (read_chunks) are the whole file cut: same values, same rows
+    dropped (a repeated time at a block boundary too), the same gaps with file-wide rows, each
+    warning once; a filter's update over the blocks equals one run; imuflow run streams it."""
+    import imuflow
+
+    m = motion(3000)
+    t = m["t"].copy()
+    t[1000] = t[999]  # repeated exactly at the boundary of 1000-row blocks (row 999 ends block 1)
+    t[1500:] += 0.05  # a gap inside a block
+    t[2000:] += 0.05  # a gap exactly at a boundary
+    p = write_csv(
+        tmp_path / "long.csv", ["time", "gx", "gy", "gz", "ax", "ay", "az"], [t, m["gyr"], m["acc"]]
+    )
+    with warnings.catch_warnings(record=True) as w_whole:
+        warnings.simplefilter("always")
+        whole = io.read(p)
+    with warnings.catch_warnings(record=True) as w_parts:
+        warnings.simplefilter("always")
+        parts = list(io.read_chunks(p, 1000))
+    assert len(parts) == 3 and sum(len(c) for c in parts) == len(whole) == 2999
+    for k in ("gyr", "acc", "timestamps"):
+        np.testing.assert_array_equal(np.concatenate([getattr(c, k) for c in parts]), getattr(whole, k))
+    assert [g for c in parts for g in c.meta["gaps"]] == whole.meta["gaps"] and len(whole.meta["gaps"]) == 2
+    assert sum(c.meta["dropped"]["repeated"] for c in parts) == 1
+    assert sorted(type(w.message).__name__ for w in w_parts) == sorted(
+        type(w.message).__name__ for w in w_whole
+    )
+    f, s = imuflow.ComplementaryFilter(), imuflow.ComplementaryFilter()
+    one = f.run(whole)
+    streamed = [s.update(c) for c in parts]
+    for k in ("quat", "bias", "flags", "gap"):
+        np.testing.assert_array_equal(np.concatenate([getattr(r, k) for r in streamed]), getattr(one, k))
+    out = tmp_path / "long.h5"
+    pytest.importorskip("h5py")
+    assert main(["run", str(p), "--out", str(out)]) == 0
+    got = io.read_result(out)
+    np.testing.assert_array_equal(got.result.quat, one.quat)
+    np.testing.assert_array_equal(got.result.gap, one.gap)

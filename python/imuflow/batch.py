@@ -309,8 +309,9 @@ def _describe(f: Any) -> dict[str, Any]:
     return describe(f)
 
 
-def _stream(job: Job, tmp: Path, recs: Iterable[Any]) -> int:
-    """Runs the filter over chunks of one recording, appending each to ``tmp``."""
+def _stream(job: Job, tmp: Path, recs: Iterable[Any], seen: Callable[[Any, Any], None] | None = None) -> int:
+    """Runs the filter over chunks of one recording, appending each to ``tmp``; ``seen(chunk,
+    result)`` is called on each (the command line's summary)."""
     from imuflow.filters import OfflineEstimator
     from imuflow.io.results import ResultFile, open_writer
 
@@ -328,6 +329,8 @@ def _stream(job: Job, tmp: Path, recs: Iterable[Any]) -> int:
             rf = ResultFile.of(rec, res, signals=job.signals, meta={"source": str(job.source)})
             rf.settings = settings
             w.append(rf)
+            if seen is not None:
+                seen(rec, res)
             n += len(rec)
     return n
 
@@ -348,8 +351,8 @@ def run_job(job: Job) -> Outcome:
         job.output.parent.mkdir(parents=True, exist_ok=True)
         fmt = io.FORMATS[job.format or io.guess_format(job.source)]
         causal = not isinstance(job.filter, OfflineEstimator) and job.product == "orientation"
-        if fmt.chunks is not None and causal and not job.read:
-            out.samples = _stream(job, tmp, fmt.chunks(job.source, job.chunk))
+        if fmt.chunks is not None and causal and (fmt.chunk_options or not job.read):
+            out.samples = _stream(job, tmp, fmt.chunks(job.source, job.chunk, **job.read))
             out.recordings = 1
         else:
             recs = fmt.read_all(job.source, **job.read)

@@ -261,18 +261,16 @@ def check_out(a: argparse.Namespace) -> None:
         raise Usage(f"{a.out} exists (pass --overwrite to replace it)")
 
 
-def write_out(a: argparse.Namespace, rf: Any) -> None:
-    """Writes ``rf`` to ``--out`` under a temporary name, then publishes it atomically."""
+def publish_out(a: argparse.Namespace, write: Any) -> None:
+    """Calls ``write(tmp)`` for a temporary name next to ``--out``, then publishes it atomically
+    (never a partial ``--out``; errors name ``--out``, not the temporary file)."""
     from imuflow.batch import _publish, _remove, _tmp_name
     from imuflow.errors import FileFormatError
-    from imuflow.io.results import write_result
 
     tmp = _tmp_name(a.out)
     try:
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        write_result(
-            tmp, rf, format=result_format(a.out), orientation=a.orientation, seq=a.seq, degrees=a.degrees
-        )
+        write(tmp)
         if not _publish(tmp, a.out, a.overwrite):
             raise Usage(f"{a.out} appeared meanwhile (pass --overwrite to replace it)")
     except OSError as e:
@@ -281,4 +279,17 @@ def write_out(a: argparse.Namespace, rf: Any) -> None:
         raise FileFormatError(str(e).replace(str(tmp), str(a.out))) from None
     finally:
         _remove(tmp)
+
+
+def write_out(a: argparse.Namespace, rf: Any) -> None:
+    """Writes ``rf`` to ``--out`` (see :func:`publish_out`)."""
+    from imuflow.io.results import write_result
+
+    fmt = result_format(a.out)
+    publish_out(
+        a,
+        lambda tmp: write_result(
+            tmp, rf, format=fmt, orientation=a.orientation, seq=a.seq, degrees=a.degrees
+        ),
+    )
     print("wrote", a.out)

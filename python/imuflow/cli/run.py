@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import textwrap
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -16,8 +17,11 @@ from imuflow.cli._common import (
     filter_options,
     make_filter,
     output_options,
+    publish_out,
     read_one,
+    read_options,
     reader_options,
+    result_format,
     write_out,
 )
 
@@ -62,29 +66,54 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     return run
 
 
-def summary(rec: Any, res: Any, f: Any, elapsed: float, source: Path) -> list[str]:
-    """Two lines on a run: the recording, then the final orientation and the diagnostics (the
-    magnetometer's only when there is one)."""
-    import numpy as np
+@dataclass
+class Tally:
+    """What the summary of a run says, gathered chunk by chunk (a streamed run never holds the
+    whole result)."""
 
-    yaw, pitch, roll = np.degrees(res.euler("ZYX")[-1])
-    ninedof = rec.mag is not None
-    span = rec.time[-1] - rec.time[0] if len(rec) else 0.0
-    diag = [f"rest {res.rest.mean():.0%}", f"acc rejected {res.acc_rejected.mean():.0%}"]
-    if ninedof:
-        diag.append(f"mag rejected {res.mag_rejected.mean():.0%}")
-    diag.append(f"gaps {int(res.gap.sum())}")
-    return [
-        f"{source}: {len(rec)} samples, {span:.1f} s at {rec.nominal_rate:g} Hz, "
-        f"{'9D' if ninedof else '6D'}, {f!r}",
-        f"  final yaw/pitch/roll {yaw:.2f}/{pitch:.2f}/{roll:.2f}°, {', '.join(diag)}; final bias "
-        f"{np.degrees(res.bias[-1]).round(3).tolist()} °/s; {elapsed:.2f} s",
-    ]
+    samples: int = 0
+    start: float = 0.0
+    end: float = 0.0
+    rate: float = 0.0
+    ninedof: bool = False
+    counts: dict[str, int] = field(default_factory=dict)
+    last: Any = None
+
+    def add(self, rec: Any, res: Any) -> None:
+        import numpy as np
+
+        if not self.samples:
+            self.start, self.rate, self.ninedof = float(rec.time[0]), rec.nominal_rate, rec.mag is not None
+        self.samples += len(rec)
+        self.end = float(rec.time[-1])
+        for k in ("rest", "acc_rejected", "mag_rejected", "gap"):
+            self.counts[k] = self.counts.get(k, 0) + int(np.sum(getattr(res, k)))
+        self.last = res
+
+    def lines(self, f: Any, elapsed: float, source: Path) -> list[str]:
+        """Two lines: the recording, then the final orientation and the diagnostics (the
+        magnetometer's only when there is one)."""
+        import numpy as np
+
+        res, n = self.last, max(self.samples, 1)
+        yaw, pitch, roll = np.degrees(res.euler("ZYX")[-1])
+        share = {k: v / n for k, v in self.counts.items()}
+        diag = [f"rest {share['rest']:.0%}", f"acc rejected {share['acc_rejected']:.0%}"]
+        if self.ninedof:
+            diag.append(f"mag rejected {share['mag_rejected']:.0%}")
+        diag.append(f"gaps {self.counts['gap']}")
+        return [
+            f"{source}: {self.samples} samples, {self.end - self.start:.1f} s at {self.rate:g} Hz, "
+            f"{'9D' if self.ninedof else '6D'}, {f!r}",
+            f"  final yaw/pitch/roll {yaw:.2f}/{pitch:.2f}/{roll:.2f}°, {', '.join(diag)}; final bias "
+            f"{np.degrees(res.bias[-1]).round(3).tolist()} °/s; {elapsed:.2f} s",
+        ]
 
 
 def run(a: argparse.Namespace) -> int:
     """``imuflow run``: one recording through one filter, to a file or a summary."""
     from imuflow.errors import ImuflowError
+    from imuflow.filters import OfflineEstimator
     from imuflow.io.results import ResultFile, describe
 
     f = make_filter(a)
@@ -98,15 +127,34 @@ def run(a: argparse.Namespace) -> int:
             raise Usage("--plot needs matplotlib (pip install 'imuflow[plot]')")
         from imuflow import plot
     t0 = time.perf_counter()
+    tally = Tally()
+    if a.out is not None and plot is None and a.report is None and not isinstance(f, OfflineEstimator):
+        # Streamed: the file is read, filtered and written chunk by chunk (bounded memory for a
+        # day-long recording), the same result as one run (the filters' update continues it).
+        from imuflow import io
+        from imuflow.batch import CHUNK, Job, _stream
+
+        read = read_options(a)
+        job = Job(a.file, a.out, f, a.format, result_format(a.out), a.orientation, a.seq, a.degrees,
+                  not a.no_signals, CHUNK, a.overwrite, read)  # fmt: skip
+        chunks = io.read_chunks(a.file, CHUNK, format=a.format, sensor=a.sensor, **read)
+        try:
+            publish_out(a, lambda tmp: _stream(job, tmp, chunks, tally.add))
+        except ImuflowError as e:
+            raise type(e)(str(e) if str(a.file) in str(e) else f"{a.file}: {e}") from None
+        print("\n".join(tally.lines(f, time.perf_counter() - t0, a.file)))
+        print("wrote", a.out)
+        return 0
     rec = read_one(a)
     try:
         res = f.run(rec)
     except ImuflowError as e:
         raise type(e)(f"{a.file}: {e}") from None
     elapsed = time.perf_counter() - t0
+    tally.add(rec, res)
     rf = ResultFile.of(rec, res, signals=not a.no_signals, meta={"source": str(a.file)})
     rf.settings = describe(f)
-    print("\n".join(summary(rec, res, f, elapsed, a.file)))
+    print("\n".join(tally.lines(f, elapsed, a.file)))
     if a.out is not None:
         write_out(a, rf)
     if plot is not None:

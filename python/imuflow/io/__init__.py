@@ -68,8 +68,9 @@ class Format:
     never raises); ``read_all(path, **options)`` returns every recording in the file;
     ``write(path, obj, **options)`` writes a recording or a result, when the format has a writer;
     ``chunks(path, size)`` yields the file's one recording as consecutive recordings of at most
-    ``size`` samples without reading it whole, when the format can. ``signed`` formats mark
-    their files (a magic header): a file their ``sniff`` rejects is never theirs by suffix.
+    ``size`` samples without reading it whole, when the format can (with the reader's options
+    too when ``chunk_options``). ``signed`` formats mark their files (a magic header): a file
+    their ``sniff`` rejects is never theirs by suffix.
     """
 
     name: str
@@ -80,6 +81,7 @@ class Format:
     doc: str = ""
     chunks: Callable[..., Iterator[Recording]] | None = None
     signed: bool = False
+    chunk_options: bool = False
 
 
 def _registry() -> dict[str, Format]:
@@ -191,8 +193,8 @@ def read_chunks(
 ) -> Iterator[Recording]:
     """The recording in ``path`` as consecutive recordings of at most ``size`` samples.
 
-    Formats that can (``Format.chunks``: npz, the result formats) never hold more than one
-    chunk in memory; others are read whole and then cut. Chunks on a regular grid keep ``rate``
+    Formats that can (``Format.chunks``: npz, the result formats, delimited text) never hold
+    more than one chunk in memory; others are read whole and then cut. Chunks on a regular grid keep ``rate``
     (each chunk's ``time`` starts at 0); timestamped chunks keep their timestamps, so a filter's
     :meth:`~imuflow.filters.ComplementaryFilter.update` over the chunks continues its time base.
 
@@ -208,8 +210,8 @@ def read_chunks(
         raise FileFormatError(f"Expected `size` to be a positive integer, got {size!r}.")
     p = _path(path)
     f = _format(format, p)
-    if f.chunks is not None and sensor is None and not options:
-        yield from f.chunks(p, size)
+    if f.chunks is not None and sensor is None and (f.chunk_options or not options):
+        yield from f.chunks(p, size, **options)
         return
     rec = read(p, format=format, sensor=sensor, **options)
     yield from slice_recording(rec, size)

@@ -20,6 +20,8 @@ import os
 import sys
 import warnings
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from dataclasses import field as dc_field
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +81,21 @@ def positive_rate(rate: Any) -> float:
     return r
 
 
+@dataclass
+class Carry:
+    """What a streamed reading (:func:`imuflow.io.read_chunks`) carries from one block of a file to
+    the next, so the blocks are read as the whole file would be: the last kept timestamp (a row
+    that does not come after it is dropped, and the interval from it is checked for a gap), the
+    nominal period of the first block, the rows kept so far (gap rows count from the file's
+    start), the units found in the first block, and the warnings issued (each kind once)."""
+
+    last_time: float | None = None
+    nominal: float | None = None
+    rows: int = 0
+    guessed: dict[str, str | None] | None = None
+    warned: set[type[Warning]] = dc_field(default_factory=set)
+
+
 def build(
     path: Path,
     fmt: str,
@@ -94,6 +111,7 @@ def build(
     regular: bool = False,
     valid: Any = None,
     meta: Mapping[str, Any] | None = None,
+    carry: Carry | None = None,
 ) -> Recording:
     """The :class:`Recording` of one sensor of a file.
 
@@ -108,7 +126,10 @@ def build(
 
     def note(message: str, category: type[Warning]) -> None:
         issued.append(message)
-        warn(message, category)
+        if carry is None or category not in carry.warned:
+            warn(message, category)
+        if carry is not None:
+            carry.warned.add(category)
 
     for k in ("gyr", "acc"):
         if k not in fields or fields[k] is None:
@@ -137,10 +158,13 @@ def build(
             u, factor = unit(k, units.get(k, SI[k]), f"{file}: columns {cols}")
             declared[k] = u
             a = np.ascontiguousarray(a)
-            stat, ok, guess = _core.io_check_units(k, a, u)
-            guessed[k] = guess
-            if not ok:
-                note(unit_message(file, k, cols, u, stat, guess), UnitWarning)
+            if carry is not None and carry.guessed is not None:  # judged on the first block
+                guessed[k] = carry.guessed.get(k)
+            else:
+                stat, ok, guess = _core.io_check_units(k, a, u)
+                guessed[k] = guess
+                if not ok:
+                    note(unit_message(file, k, cols, u, stat, guess), UnitWarning)
             if factor != 0.0 and factor != 1.0:
                 a = a * factor
         out[k] = a
@@ -176,8 +200,13 @@ def build(
             raise FileFormatError(f"{file}: column {time_column} has a non-finite time in data row {row}.")
         _, factor = unit("time", time_unit, f"{file}: column {time_column}")
         t = np.ascontiguousarray(t * factor)
-        source, repeated, backwards = _core.pos_repair_timestamps(t)
-        keep = source == np.arange(n)
+        before = None if carry is None else carry.last_time
+        if before is not None:  # the previous block's last time comes first, and is kept
+            source, repeated, backwards = _core.pos_repair_timestamps(np.concatenate([[before], t]))
+            keep = (source == np.arange(n + 1))[1:]
+        else:
+            source, repeated, backwards = _core.pos_repair_timestamps(t)
+            keep = source == np.arange(n)
         if repeated or backwards:
             note(
                 f"{file}: {repeated + backwards} timestamps in column {time_column} do not increase "
@@ -189,7 +218,15 @@ def build(
             out = {k: a[keep] for k, a in out.items()}
             valid = None if valid is None else valid[keep]
         extra["dropped"] = {"repeated": int(repeated), "backwards": int(backwards)}
-        rows, starts, intervals, missing, nominal = _core.io_gaps(t)
+        offset = 0 if carry is None else carry.rows
+        rows, starts, intervals, missing, nominal = _core.io_gaps(
+            t, before, None if carry is None else carry.nominal
+        )
+        rows = rows + offset
+        if carry is not None and len(t):
+            carry.last_time, carry.rows = float(t[-1]), carry.rows + len(t)
+            if carry.nominal is None and np.isfinite(nominal):
+                carry.nominal = float(nominal)
         extra["gaps"] = [
             {"row": int(r), "start": float(s), "interval": float(d), "missing": int(m)}
             for r, s, d, m in zip(rows, starts, intervals, missing, strict=True)
@@ -206,6 +243,8 @@ def build(
             )
     elif rate is None:
         raise FileFormatError(f"{file}: the file gives no timestamps; pass `rate` (Hz).")
+    if carry is not None and carry.guessed is None:
+        carry.guessed = dict(guessed)
 
     info: dict[str, Any] = {
         "format": fmt,

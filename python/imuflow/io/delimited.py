@@ -37,6 +37,7 @@ from __future__ import annotations
 import itertools
 import re
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -131,6 +132,8 @@ class Table(NamedTuple):
     """The delimiter (None: runs of whitespace)."""
     first_line: int
     """The 1-based line number of ``data[0]`` in the file (for messages)."""
+    ends_file: bool = True
+    """Whether ``data`` runs to the end of the file (only then is a short last line a cut-off)."""
 
 
 def read_table(
@@ -218,7 +221,7 @@ def _parse_cells(path: Path, table: Table, cols: Sequence[int], comments: Sequen
     for r, (number, s) in enumerate(lines):
         cells = s.split(d) if d else s.split()
         if len(cells) < width:
-            if r == len(lines) - 1 and r > 0:
+            if r == len(lines) - 1 and r > 0 and table.ends_file:
                 _common.warn(
                     f"{str(path)!r}, line {number}: the last line has {len(cells)} of {width} cells (the "
                     "file was cut off?): dropped.",
@@ -261,21 +264,58 @@ def _index(path: Path, header: list[str], c: Any, field: str) -> int:
     raise FileFormatError(f"{str(path)!r} has no column {c!r} (for `{field}`); its columns are {header}.")
 
 
-def read_all(
+@dataclass(frozen=True)
+class _Plan:
+    """Which columns of a delimited file hold what, in which units (from the header and the
+    options), so that the whole file and each streamed block are read alike."""
+
+    header: list[str]
+    cols: dict[str, list[int]]
+    tcol: int | None
+    declared: dict[str, str]
+    time_unit: str
+    rate: float | None
+    name: str
+    fmt: str
+
+    @property
+    def order(self) -> list[int]:
+        return [c for f in self.cols for c in self.cols[f]] + ([self.tcol] if self.tcol is not None else [])
+
+    def build(self, path: Path, values: np.ndarray, carry: _common.Carry | None = None) -> Recording:
+        fields: dict[str, Any] = {}
+        k = 0
+        for f, cs in self.cols.items():
+            fields[f] = values[:, k : k + len(cs)]
+            k += len(cs)
+        h = self.header
+        return _common.build(
+            path,
+            self.fmt,
+            name=self.name,
+            fields=fields,
+            units=self.declared,
+            columns={f: [h[c] for c in cs] for f, cs in self.cols.items()},
+            timestamps=values[:, -1] if self.tcol is not None else None,
+            time_unit=self.time_unit,
+            time_column=h[self.tcol] if self.tcol is not None else "time",
+            rate=self.rate,
+            carry=carry,
+        )
+
+
+def _plan(
     path: Path,
+    header: list[str],
     *,
-    columns: Mapping[str, Sequence[str | int]] | None = None,
-    units: Mapping[str, str] | None = None,
-    time: str | int | bool | None = None,
-    time_unit: str | None = None,
-    rate: float | None = None,
-    delimiter: str | None = None,
-    name: str | None = None,
-    fmt: str = "csv",
-) -> list[Recording]:
-    """The one recording of a delimited file (see the module docs for the options)."""
-    table = read_table(path, delimiter=delimiter)
-    (header,) = table.heads
+    columns: Mapping[str, Sequence[str | int]] | None,
+    units: Mapping[str, str] | None,
+    time: str | int | bool | None,
+    time_unit: str | None,
+    rate: float | None,
+    name: str | None,
+    fmt: str,
+) -> _Plan:
     auto, auto_time = find_columns(header)
     if columns is None:
         cols = auto
@@ -313,13 +353,6 @@ def read_all(
         )
     if tcol is not None and rate is not None and time is None:
         tcol = None  # an explicit rate wins over a guessed time column
-    order = [c for f in cols for c in cols[f]] + ([tcol] if tcol is not None else [])
-    values = parse(path, table, order)
-    fields: dict[str, Any] = {}
-    k = 0
-    for f, cs in cols.items():
-        fields[f] = values[:, k : k + len(cs)]
-        k += len(cs)
     declared: dict[str, str] = {}
     given = dict(units or {})
     for f in ("gyr", "acc", "mag"):
@@ -334,20 +367,118 @@ def read_all(
     tu = time_unit
     if tu is None:
         tu = (split_unit(header[tcol])[1] if tcol is not None else None) or "s"
-    return [
-        _common.build(
-            path,
-            fmt,
-            name=name or path.stem,
-            fields=fields,
-            units=declared,
-            columns={f: [header[c] for c in cs] for f, cs in cols.items()},
-            timestamps=values[:, -1] if tcol is not None else None,
-            time_unit=tu,
-            time_column=header[tcol] if tcol is not None else "time",
-            rate=rate,
+    return _Plan(header, cols, tcol, declared, tu, rate, name or path.stem, fmt)
+
+
+def read_all(
+    path: Path,
+    *,
+    columns: Mapping[str, Sequence[str | int]] | None = None,
+    units: Mapping[str, str] | None = None,
+    time: str | int | bool | None = None,
+    time_unit: str | None = None,
+    rate: float | None = None,
+    delimiter: str | None = None,
+    name: str | None = None,
+    fmt: str = "csv",
+) -> list[Recording]:
+    """The one recording of a delimited file (see the module docs for the options)."""
+    table = read_table(path, delimiter=delimiter)
+    (header,) = table.heads
+    plan = _plan(
+        path,
+        header,
+        columns=columns,
+        units=units,
+        time=time,
+        time_unit=time_unit,
+        rate=rate,
+        name=name,
+        fmt=fmt,
+    )
+    return [plan.build(path, parse(path, table, plan.order))]
+
+
+def chunks(
+    path: Path,
+    size: int,
+    *,
+    columns: Mapping[str, Sequence[str | int]] | None = None,
+    units: Mapping[str, str] | None = None,
+    time: str | int | bool | None = None,
+    time_unit: str | None = None,
+    rate: float | None = None,
+    delimiter: str | None = None,
+    name: str | None = None,
+    fmt: str = "csv",
+) -> Iterator[Recording]:
+    """The recording of a delimited file as consecutive recordings of at most ``size`` rows,
+    reading ``size`` lines at a time (memory holds one block, never the file): the same checks,
+    units and timestamp policy as :func:`read_all`, carried across the blocks (a row whose time
+    repeats the previous block's last is dropped too; each warning is issued once)."""
+    lines = _stream_lines(path)
+    head: list[str] = []
+    first = 1
+    for at, line in lines:
+        s = line.strip()
+        if s and not s.startswith(COMMENTS):
+            head, first = [line], at + 1
+            break
+    if not head:
+        raise FileFormatError(f"{str(path)!r} has no header row (and no data).")
+    d = _delimiter(path, head[0], delimiter)
+    header = [c.strip().strip('"') for c in (head[0].split(d) if d else head[0].split())]
+    plan = _plan(
+        path,
+        header,
+        columns=columns,
+        units=units,
+        time=time,
+        time_unit=time_unit,
+        rate=rate,
+        name=name,
+        fmt=fmt,
+    )
+    carry = _common.Carry()
+    block: list[str] = []
+    any_rows = False
+    for number, line in lines:
+        if len(block) == size:  # a full block with more to come: its last line is not a cut-off
+            t = Table([header], [], block, d, first, ends_file=False)
+            if next(_data_lines(t, COMMENTS), None) is not None:
+                any_rows = True
+                yield plan.build(path, parse(path, t, plan.order), carry)
+            block, first = [], number
+        block.append(line)
+    last = Table([header], [], block, d, first)
+    if next(_data_lines(last, COMMENTS), None) is not None:
+        yield plan.build(path, parse(path, last, plan.order), carry)
+    elif not any_rows:
+        raise FileFormatError(f"{str(path)!r} has a header but no data rows.")
+
+
+def _stream_lines(path: Path) -> Iterator[tuple[int, str]]:
+    """``(line number, line)`` of a text file, read lazily (refused if it holds a NUL byte in
+    its first 64 kB, as :func:`_lines` refuses one anywhere)."""
+    try:
+        with open(path, "rb") as fb:
+            start = fb.read(1 << 16)
+    except OSError as e:
+        raise FileFormatError(f"Cannot read {str(path)!r}: {e.strerror}.") from None
+    nul = start.find(0)
+    if nul >= 0:
+        raise FileFormatError(
+            f"{str(path)!r} is not a text file (a NUL byte at offset {nul}); pass `format` if it is a "
+            "binary format imuflow reads."
         )
-    ]
+    try:
+        start.decode("utf-8-sig")
+        encoding = "utf-8-sig"
+    except UnicodeDecodeError as e:
+        encoding = "utf-8-sig" if e.start > len(start) - 4 else "latin-1"  # a character cut at 64 kB
+    with open(path, encoding=encoding, errors="replace", newline=None) as f:
+        for i, line in enumerate(f, start=1):
+            yield i, line.rstrip("\r\n")
 
 
 def _sniff(path: Path) -> bool:
@@ -364,6 +495,8 @@ def _format() -> Any:
         read_all,
         None,
         doc="delimited text with a column mapping",
+        chunks=chunks,
+        chunk_options=True,
     )
 
 

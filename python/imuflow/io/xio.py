@@ -24,6 +24,7 @@ whose timestamp is not larger than the last kept one are dropped, with a
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +53,17 @@ def _sniff(path: Path) -> bool:
 
 def read_all(path: Path, *, units: dict[str, str] | None = None, name: str | None = None) -> list[Recording]:
     """The recording of an x-io CSV export (see the module docs)."""
+    return delimited.read_all(path, **_options(path, units, name))
+
+
+def chunks(
+    path: Path, size: int, *, units: dict[str, str] | None = None, name: str | None = None
+) -> Iterator[Recording]:
+    """The recording of an x-io CSV export in blocks of ``size`` rows (:func:`delimited.chunks`)."""
+    return delimited.chunks(path, size, **_options(path, units, name))
+
+
+def _options(path: Path, units: dict[str, str] | None, name: str | None) -> dict[str, Any]:
     from imuflow.errors import FileFormatError
 
     h = _header(path)
@@ -63,13 +75,22 @@ def read_all(path: Path, *, units: dict[str, str] | None = None, name: str | Non
     columns: dict[str, Any] = {"gyr": list(_GYR), "acc": list(_ACC)}
     if all(c in h for c in _MAG):
         columns["mag"] = list(_MAG)
-    return delimited.read_all(path, columns=columns, units=units, time=0, delimiter=",", name=name, fmt="xio")
+    return {"columns": columns, "units": units, "time": 0, "delimiter": ",", "name": name, "fmt": "xio"}
 
 
 def _format() -> Any:
     from imuflow.io import Format
 
-    return Format("xio", (), _sniff, read_all, None, doc="x-io NGIMU / x-IMU3 CSV export")
+    return Format(
+        "xio",
+        (),
+        _sniff,
+        read_all,
+        None,
+        doc="x-io NGIMU / x-IMU3 CSV export",
+        chunks=chunks,
+        chunk_options=True,
+    )
 
 
 FORMAT = _format()

@@ -31,12 +31,16 @@ fn io_check_units<'py>(
     Ok((c.statistic, c.plausible, c.guess))
 }
 
-/// Gaps of increasing timestamps: (rows, start times, intervals, missing samples, nominal period).
+/// Gaps of increasing timestamps: (rows, start times, intervals, missing samples, nominal period);
+/// for a block of a longer series, the previous block's `last_time` and the `nominal` period.
 #[pyfunction]
+#[pyo3(signature = (timestamps, last_time=None, nominal=None))]
 #[allow(clippy::type_complexity)]
 fn io_gaps<'py>(
     py: Python<'py>,
     timestamps: In<'py>,
+    last_time: Option<f64>,
+    nominal: Option<f64>,
 ) -> PyResult<(
     Bound<'py, PyArray1<i64>>,
     Bound<'py, PyArray1<f64>>,
@@ -45,7 +49,7 @@ fn io_gaps<'py>(
     f64,
 )> {
     let t = flat(&timestamps, "timestamps")?;
-    let (g, nominal) = run(py, || pl::gaps(t))?;
+    let (g, nominal) = run(py, || pl::gaps_after(t, last_time, nominal))?;
     Ok((
         PyArray1::from_vec(py, g.iter().map(|x| x.row as i64).collect()),
         PyArray1::from_vec(py, g.iter().map(|x| x.start).collect()),

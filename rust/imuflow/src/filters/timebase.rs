@@ -100,6 +100,12 @@ pub struct TimeBase {
 }
 
 impl TimeBase {
+    /// A time base continuing after `last_time`, with a `nominal` period already fixed (or
+    /// none yet): for a series read in blocks.
+    pub fn continuing(last_time: Option<f64>, nominal: Option<f64>) -> Self {
+        TimeBase { last_time, nominal, ..TimeBase::default() }
+    }
+
     /// The spacing of the next `n` samples; the state moves on only when the chunk is valid.
     pub fn next(&mut self, n: usize, spacing: Spacing<'_>) -> Result<Timed> {
         let mut last = self.last_time;
@@ -203,6 +209,12 @@ impl TimeBase {
         }
         *self = TimeBase { last_time: last, ..state };
         Ok(Timed { dt, gap })
+    }
+
+    /// The nominal period now: fixed, or the median of the positive intervals seen so far
+    /// (`None` before any).
+    pub fn period(&self) -> Option<f64> {
+        self.nominal.or_else(|| median_positive(&self.first[..self.seen]))
     }
 
     /// Takes in one interval; returns the nominal period it is judged against (`None` before

@@ -202,22 +202,37 @@ pub struct Gap {
 /// longer than [`GAP_FACTOR`](crate::filters::GAP_FACTOR) nominal periods), and the nominal period (NaN for fewer than two
 /// samples).
 pub fn gaps(ts: &[f64]) -> Result<(Vec<Gap>, f64)> {
-    let mut base = TimeBase::default();
+    gaps_after(ts, None, None)
+}
+
+/// [`gaps`] of one block of a longer series read in pieces: `last_time` is the previous block's
+/// last timestamp (the interval from it to `ts[0]` is checked too), `nominal` the period found
+/// in the blocks before (fixed from the first block on, so a block's gaps do not depend on where
+/// it was cut).
+pub fn gaps_after(ts: &[f64], last_time: Option<f64>, nominal: Option<f64>) -> Result<(Vec<Gap>, f64)> {
+    let mut base = TimeBase::continuing(last_time, nominal);
     let timed = base.next(ts.len(), Spacing::Timestamps(ts))?;
-    let nominal = if ts.len() < 2 { f64::NAN } else { base.nominal.unwrap_or(f64::NAN) };
+    let nominal = if ts.len() + usize::from(last_time.is_some()) < 2 {
+        f64::NAN
+    } else {
+        base.period().unwrap_or(f64::NAN)
+    };
     let out = timed
         .gap
         .iter()
         .enumerate()
-        .filter(|&(_, &g)| g)
-        .map(|(row, _)| {
-            let interval = timed.dt[row];
-            Gap {
-                row,
-                start: ts[row - 1],
-                interval,
-                missing: ((interval / nominal).round() as usize).saturating_sub(1),
-            }
+        .filter_map(|(row, &g)| {
+            // Row 0 of a first block has no interval before it (its own is the next one's).
+            let start = if row > 0 { ts[row - 1] } else { last_time? };
+            g.then(|| {
+                let interval = timed.dt[row];
+                Gap {
+                    row,
+                    start,
+                    interval,
+                    missing: ((interval / nominal).round() as usize).saturating_sub(1),
+                }
+            })
         })
         .collect();
     Ok((out, nominal))
