@@ -162,6 +162,8 @@ class Detection:
     mask: NDArray[np.bool_]
     #: (N,) test statistic (units of the detector; NaN where the window has no finite sample).
     stat: F64
+    #: (N,) threshold the statistic was compared with (it varies with ``"adaptive"`` only).
+    threshold: F64
     #: Window length in samples.
     window: int
 
@@ -181,7 +183,13 @@ class Detector:
     * ``"ared"``: RMS angular rate (rad/s) ``< gyr_threshold``;
     * ``"amvd"``: RMS deviation of ``a`` from ``ā`` (m/s²) ``< acc_var_threshold``;
     * ``"mag"``: RMS of ``‖a‖ − g`` (m/s²) ``< acc_mag_threshold``;
-    * ``"combined"``: ARED, AMVD and MAG all below threshold; ``T = max(T_i/threshold_i)``.
+    * ``"combined"``: ARED, AMVD and MAG all below threshold; ``T = max(T_i/threshold_i)``;
+    * ``"adaptive"`` (default): the SHOE statistic against a threshold that follows the gait,
+      ``γ_n = clamp(ratio · min T over stride_window s centred on n, gamma_min, gamma_max)``:
+      each stride's quietest samples (its stance) set the threshold, so running, whose stance
+      never gets as still as walking's, still gets its zero-velocity updates (after the
+      adaptive ZUPT of Wagstaff, Peretroukhin & Kelly 2017/2020, which switches the SHOE
+      threshold by gait). Constants chosen by leave-one-session-out on the PyShoe trials.
 
     Zero-velocity runs shorter than ``min_duration`` s are discarded.
 
@@ -193,7 +201,7 @@ class Detector:
     True
     """
 
-    kind: str = "shoe"
+    kind: str = "adaptive"
     window: float = _DET_DEFAULTS[0]
     sigma_acc: float = _DET_DEFAULTS[1]
     sigma_gyr: float = _DET_DEFAULTS[2]
@@ -203,10 +211,13 @@ class Detector:
     acc_mag_threshold: float = _DET_DEFAULTS[6]
     gravity: float = _DET_DEFAULTS[7]
     min_duration: float = _DET_DEFAULTS[8]
+    ratio: float = _DET_DEFAULTS[9]
+    stride_window: float = _DET_DEFAULTS[10]
+    gamma_min: float = _DET_DEFAULTS[11]
+    gamma_max: float = _DET_DEFAULTS[12]
 
-    def _args(self) -> tuple[float, float, float, float, float, float, float, float, float]:
-        v = [float(getattr(self, f.name)) for f in fields(self)[1:]]
-        return (v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8])
+    def _args(self) -> list[float]:
+        return [as_real(getattr(self, f.name), f.name) for f in fields(self)[1:]]
 
     def detect(
         self,
@@ -219,8 +230,8 @@ class Detector:
         """Runs the detector on ``gyr`` (rad/s) and ``acc`` (m/s²)."""
         g, a = _series(gyr, "gyr"), _series(acc, "acc")
         r, ts = _time(rate, timestamps)
-        mask, stat, w = _core.pos_detect(g, a, r, ts, str(self.kind), self._args())
-        return Detection(mask, stat, int(w))
+        mask, stat, thr, w = _core.pos_detect(g, a, r, ts, str(self.kind), self._args())
+        return Detection(mask, stat, thr, int(w))
 
 
 def detect(
@@ -229,7 +240,7 @@ def detect(
     *,
     rate: float | None = None,
     timestamps: ArrayLike | None = None,
-    kind: str = "shoe",
+    kind: str = "adaptive",
     **settings: float,
 ) -> Detection:
     """Zero-velocity detection: ``Detector(kind=kind, **settings).detect(...)``.

@@ -11,6 +11,7 @@ use pyo3::prelude::*;
 type In<'py> = PyReadonlyArrayDyn<'py, f64>;
 type Arr<'py> = Bound<'py, PyArray2<f64>>;
 type Mask<'py> = Bound<'py, PyArray1<bool>>;
+type Series<'py> = Bound<'py, PyArray1<f64>>;
 
 fn err<T>(r: imuflow::Result<T>) -> PyResult<T> {
     r.map_err(crate::errors::to_py)
@@ -59,29 +60,37 @@ fn pos_integrate<'py>(
     Ok((to_array(py, v)?, to_array(py, p)?))
 }
 
-/// Detector settings in one tuple: (window, sigma_acc, sigma_gyr, gamma, gyr_threshold,
-/// acc_var_threshold, acc_mag_threshold, gravity, min_duration).
-type DetArgs = (f64, f64, f64, f64, f64, f64, f64, f64, f64);
+/// Detector settings in one list: (window, sigma_acc, sigma_gyr, gamma, gyr_threshold,
+/// acc_var_threshold, acc_mag_threshold, gravity, min_duration, ratio, stride_window, gamma_min,
+/// gamma_max).
+type DetArgs = Vec<f64>;
 
 fn detector(kind: &str, d: DetArgs) -> PyResult<Detector> {
+    if d.len() != 13 {
+        return Err(crate::errors::ShapeError::new_err("Expected 13 detector settings."));
+    }
     Ok(Detector {
         kind: err(DetectorKind::parse(kind))?,
-        window: d.0,
-        sigma_acc: d.1,
-        sigma_gyr: d.2,
-        gamma: d.3,
-        gyr_threshold: d.4,
-        acc_var_threshold: d.5,
-        acc_mag_threshold: d.6,
-        gravity: d.7,
-        min_duration: d.8,
+        window: d[0],
+        sigma_acc: d[1],
+        sigma_gyr: d[2],
+        gamma: d[3],
+        gyr_threshold: d[4],
+        acc_var_threshold: d[5],
+        acc_mag_threshold: d[6],
+        gravity: d[7],
+        min_duration: d[8],
+        ratio: d[9],
+        stride_window: d[10],
+        gamma_min: d[11],
+        gamma_max: d[12],
     })
 }
 
 #[pyfunction]
 fn pos_detector_defaults() -> DetArgs {
     let d = Detector::default();
-    (
+    vec![
         d.window,
         d.sigma_acc,
         d.sigma_gyr,
@@ -91,7 +100,11 @@ fn pos_detector_defaults() -> DetArgs {
         d.acc_mag_threshold,
         d.gravity,
         d.min_duration,
-    )
+        d.ratio,
+        d.stride_window,
+        d.gamma_min,
+        d.gamma_max,
+    ]
 }
 
 #[pyfunction]
@@ -104,7 +117,7 @@ fn pos_detect<'py>(
     timestamps: Option<In<'py>>,
     kind: &str,
     settings: DetArgs,
-) -> PyResult<(Mask<'py>, Bound<'py, PyArray1<f64>>, usize)> {
+) -> PyResult<(Mask<'py>, Series<'py>, Series<'py>, usize)> {
     let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
     let ts = match &timestamps {
         Some(t) => Some(flat(t, "timestamps")?),
@@ -115,7 +128,12 @@ fn pos_detect<'py>(
         let t = pos::times(rate, ts, a.len())?;
         pos::detect(g, a, &t, &d)
     })?;
-    Ok((PyArray1::from_vec(py, r.mask), PyArray1::from_vec(py, r.stat), r.window))
+    Ok((
+        PyArray1::from_vec(py, r.mask),
+        PyArray1::from_vec(py, r.stat),
+        PyArray1::from_vec(py, r.threshold),
+        r.window,
+    ))
 }
 
 #[pyfunction]

@@ -13,6 +13,17 @@
 //! * **MAG** (acceleration magnitude): `T = √((1/W) Σ (‖a_k‖ − g)²)`, m/s².
 //! * **Combined**: ARED, AMVD and MAG together; `T = max(T_i / threshold_i)`, zero velocity when
 //!   `T < 1` (every test agrees).
+//! * **Adaptive** (the default): the SHOE statistic with a threshold that follows the gait, in
+//!   the spirit of the adaptive zero-velocity detection of Wagstaff, Peretroukhin & Kelly
+//!   ("Improving foot-mounted inertial navigation through real-time motion classification",
+//!   IPIN 2017; IEEE Sensors J. 2020), which picks a larger SHOE threshold for running than for
+//!   walking. Here the threshold is set by the signal instead of a classifier:
+//!   `γ_n = clamp(r · min_{|j−n| ≤ L/2} T_j, γ_min, γ_max)`, the lowest statistic over a stride
+//!   window `L` (every stride has its stance, the quietest part of it) times a ratio `r`. Slow
+//!   walking has its stance minima near the noise floor, so `γ_min` (OpenShoe's order) applies;
+//!   running lifts the minima by decades, and the threshold follows, up to `γ_max` (the largest
+//!   physical thresholds `σ_ω√γ_max`, `σ_a√γ_max` a foot in stance can show). The constants are
+//!   chosen by leave-one-session-out evaluation on the PyShoe trials (`docs/position.md`).
 //!
 //! The ARED, AMVD and MAG statistics are root-mean-square values so that their thresholds are
 //! physical. Window sums slide by one sample and are recomputed from scratch every 1024 samples
@@ -34,6 +45,8 @@ pub enum DetectorKind {
     Mag,
     /// ARED, AMVD and MAG all below their thresholds.
     Combined,
+    /// The SHOE statistic with a threshold following the per-stride minimum.
+    Adaptive,
 }
 
 impl DetectorKind {
@@ -45,9 +58,12 @@ impl DetectorKind {
             "amvd" => Ok(Self::Amvd),
             "mag" => Ok(Self::Mag),
             "combined" => Ok(Self::Combined),
+            "adaptive" => Ok(Self::Adaptive),
             _ => Err(Error::Value {
                 arg: "kind",
-                msg: format!("expected \"shoe\", \"ared\", \"amvd\", \"mag\" or \"combined\", got {s:?}."),
+                msg: format!(
+                    "expected \"adaptive\", \"shoe\", \"ared\", \"amvd\", \"mag\" or \"combined\", got {s:?}."
+                ),
             }),
         }
     }
@@ -76,12 +92,20 @@ pub struct Detector {
     pub gravity: f64,
     /// Zero-velocity runs shorter than this are discarded, s (0 keeps all).
     pub min_duration: f64,
+    /// Adaptive: threshold over the window's lowest SHOE statistic (default 2).
+    pub ratio: f64,
+    /// Adaptive: the window of the lowest statistic, s (default 1.5, about a slow stride).
+    pub stride_window: f64,
+    /// Adaptive: lowest threshold (SHOE units, default 10⁴).
+    pub gamma_min: f64,
+    /// Adaptive: highest threshold (SHOE units, default 10⁶: 1.7 rad/s, 10 m/s²).
+    pub gamma_max: f64,
 }
 
 impl Default for Detector {
     fn default() -> Self {
         Detector {
-            kind: DetectorKind::Shoe,
+            kind: DetectorKind::Adaptive,
             window: 0.05,
             // OpenShoe's SHOE settings: thresholds σ_a√γ = 1.73 m/s² and σ_ω√γ = 0.30 rad/s.
             sigma_acc: 0.01,
@@ -92,6 +116,10 @@ impl Default for Detector {
             acc_mag_threshold: 1.0,
             gravity: 9.81,
             min_duration: 0.0,
+            ratio: 2.0,
+            stride_window: 1.5,
+            gamma_min: 1e4,
+            gamma_max: 1e6,
         }
     }
 }
@@ -108,6 +136,10 @@ impl Detector {
             ("acc_var_threshold", self.acc_var_threshold),
             ("acc_mag_threshold", self.acc_mag_threshold),
             ("gravity", self.gravity),
+            ("ratio", self.ratio),
+            ("stride_window", self.stride_window),
+            ("gamma_min", self.gamma_min),
+            ("gamma_max", self.gamma_max),
         ];
         for (arg, x) in pos {
             if !(x.is_finite() && x > 0.0) {
@@ -116,6 +148,12 @@ impl Detector {
                     msg: format!("expected a positive finite number, got {x}."),
                 });
             }
+        }
+        if self.gamma_max < self.gamma_min {
+            return Err(Error::Value {
+                arg: "gamma_max",
+                msg: format!("expected at least gamma_min ({}), got {}.", self.gamma_min, self.gamma_max),
+            });
         }
         if !(self.min_duration.is_finite() && self.min_duration >= 0.0) {
             return Err(Error::Value {
@@ -153,6 +191,8 @@ pub struct Detection {
     pub mask: Vec<bool>,
     /// The test statistic per sample (NaN where the window holds no finite sample).
     pub stat: Vec<f64>,
+    /// The threshold per sample (constant but for the adaptive detector; 1 for the combined).
+    pub threshold: Vec<f64>,
     /// The window in samples.
     pub window: usize,
 }
@@ -230,12 +270,46 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
         (lo, hi) = (l, h);
         stat.push(statistic(&s, d, g));
     }
-    let one = if d.kind == DetectorKind::Combined { 1.0 } else { threshold(d) };
-    let mut mask: Vec<bool> = stat.iter().map(|&x| x < one).collect();
+    let thr = match d.kind {
+        DetectorKind::Adaptive => {
+            let l = ((d.stride_window / median_interval(t).max(f64::MIN_POSITIVE)).round() as usize).max(1);
+            let mut m = sliding_min(&stat, l / 2);
+            m.iter_mut().for_each(|x| *x = (d.ratio * *x).clamp(d.gamma_min, d.gamma_max));
+            m
+        }
+        _ => vec![threshold(d); n],
+    };
+    let mut mask: Vec<bool> = stat.iter().zip(&thr).map(|(&x, &g)| x < g).collect();
     if d.min_duration > 0.0 {
         drop_short_runs(&mut mask, t, d.min_duration);
     }
-    Ok(Detection { mask, stat, window: w })
+    Ok(Detection { mask, stat, threshold: thr, window: w })
+}
+
+/// `min_{|j−k| ≤ h} x_j` for every `k` (NaN left out; +∞ where all are NaN), O(n) with a
+/// monotonic queue of indices (van Herk / Gil–Werman style sliding minimum).
+pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
+    let n = x.len();
+    let key = |k: usize| if x[k].is_nan() { f64::INFINITY } else { x[k] };
+    let mut q = std::collections::VecDeque::with_capacity(2 * h + 2);
+    let mut out = Vec::with_capacity(n);
+    let mut next = 0;
+    for k in 0..n {
+        let hi = (k + h).min(n - 1);
+        while next <= hi {
+            let v = key(next);
+            while q.back().is_some_and(|&b| key(b) >= v) {
+                q.pop_back();
+            }
+            q.push_back(next);
+            next += 1;
+        }
+        while q.front().is_some_and(|&f| f + h < k) {
+            q.pop_front();
+        }
+        out.push(q.front().map_or(f64::INFINITY, |&f| key(f)));
+    }
+    out
 }
 
 /// The threshold a statistic is compared with.
@@ -246,6 +320,7 @@ fn threshold(d: &Detector) -> f64 {
         DetectorKind::Amvd => d.acc_var_threshold,
         DetectorKind::Mag => d.acc_mag_threshold,
         DetectorKind::Combined => 1.0,
+        DetectorKind::Adaptive => d.gamma_min,
     }
 }
 
@@ -260,7 +335,7 @@ fn statistic(s: &Sums, d: &Detector, g: f64) -> f64 {
     let amvd = || (s.aa / c - (na / c) * (na / c)).max(0.0).sqrt();
     let mag = || (s.m.max(0.0) / c).sqrt();
     match d.kind {
-        DetectorKind::Shoe => {
+        DetectorKind::Shoe | DetectorKind::Adaptive => {
             let acc = (s.aa - 2.0 * g * na + c * g * g).max(0.0);
             (acc / (d.sigma_acc * d.sigma_acc) + s.ww.max(0.0) / (d.sigma_gyr * d.sigma_gyr)) / c
         }
@@ -306,7 +381,7 @@ mod tests {
             acc[k] = [5.0, 0.0, 9.81];
             gyr[k] = [0.0, 2.0, 0.0];
         }
-        for kind in ["shoe", "ared", "amvd", "mag", "combined"] {
+        for kind in ["adaptive", "shoe", "ared", "amvd", "mag", "combined"] {
             let d = Detector { kind: DetectorKind::parse(kind).unwrap(), ..Default::default() };
             let r = detect(&gyr, &acc, &t, &d).unwrap();
             assert!(r.mask[50] && r.mask[250], "{kind}");
@@ -323,7 +398,7 @@ mod tests {
         let acc: Vec<Vec3> =
             (0..n).map(|k| [(k as f64 * 0.1).sin(), 0.3, 9.8 + (k as f64 * 0.07).cos()]).collect();
         let gyr: Vec<Vec3> = (0..n).map(|k| [(k as f64 * 0.05).sin(), 0.1, 0.0]).collect();
-        let d = Detector::default();
+        let d = Detector { kind: DetectorKind::Shoe, ..Default::default() };
         let r = detect(&gyr, &acc, &t, &d).unwrap();
         let w = r.window;
         for k in [0usize, 5, 1023, 1500, 2999] {
@@ -335,5 +410,40 @@ mod tests {
             let direct = statistic(&s, &d, d.gravity);
             assert!((direct - r.stat[k]).abs() <= 1e-9 * direct.abs().max(1.0));
         }
+    }
+
+    #[test]
+    fn sliding_min_matches_direct_min() {
+        let x: Vec<f64> =
+            (0..200).map(|k| if k % 37 == 5 { f64::NAN } else { ((k * 7919) % 101) as f64 }).collect();
+        for h in [0usize, 1, 3, 10, 250] {
+            let m = sliding_min(&x, h);
+            for k in 0..x.len() {
+                let direct = x[k.saturating_sub(h)..=(k + h).min(x.len() - 1)]
+                    .iter()
+                    .filter(|v| !v.is_nan())
+                    .fold(f64::INFINITY, |a, &b| a.min(b));
+                assert_eq!(m[k], direct, "h {h} k {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn adaptive_threshold_follows_a_high_floor_and_stays_in_its_bounds() {
+        // A "running" foot: stances whose quietest samples still turn at 0.8 rad/s.
+        let n = 2000;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 200.0).collect();
+        let acc = vec![[0.0, 0.0, 9.81]; n];
+        let gyr: Vec<Vec3> = (0..n)
+            .map(|k| [0.0, 0.8 + 6.0 * (std::f64::consts::PI * t[k] / 0.7).sin().powi(2), 0.0])
+            .collect();
+        let shoe =
+            detect(&gyr, &acc, &t, &Detector { kind: DetectorKind::Shoe, ..Default::default() }).unwrap();
+        assert!(!shoe.mask.iter().any(|&z| z));
+        let d = Detector::default();
+        let r = detect(&gyr, &acc, &t, &d).unwrap();
+        assert!(r.mask.iter().any(|&z| z) && r.mask.iter().filter(|&&z| z).count() < n / 3);
+        assert!(r.threshold.iter().all(|&g| (d.gamma_min..=d.gamma_max).contains(&g)));
+        assert_eq!(r.stat, shoe.stat);
     }
 }
