@@ -96,10 +96,13 @@ def figures(armse: Iterable[float]) -> str:
 
 def table(trials: list[Trial], rows: list[tuple[float, float, Any]], label: str) -> None:
     print(f"\n{label}")
-    print(f"  {'trial':22s} {'ARMSE m':>8s} {'final %':>8s} {'oracle':>7s} {'zupt %':>7s} {'strides':>7s}")
+    head = ("ARMSE m", "final %", "oracle", "zupt %", "strides", "unaided %")
+    print(f"  {'trial':22s} " + " ".join(f"{h:>8s}" for h in head))
     for t, (a, f, res) in zip(trials, rows, strict=True):
-        z = 100.0 * float(np.mean(res.zupt))
-        print(f"  {t['name']:22s} {a:8.3f} {f:8.2f} {t['oracle']:7.3f} {z:7.1f} {len(res.strides):7d}")
+        z, u = 100.0 * float(np.mean(res.zupt)), 100.0 * float(np.mean(res.unaided))
+        print(
+            f"  {t['name']:22s} {a:8.3f} {f:8.2f} {t['oracle']:8.3f} {z:7.1f} {len(res.strides):7d} {u:9.1f}"
+        )
     print(f"  ARMSE: {figures(r[0] for r in rows)}")
     print(f"  final error: median {np.median([r[1] for r in rows]):.2f} % of path")
 

@@ -542,9 +542,10 @@ def pos_track(
     acc_range: float | None,
     gyr_range: float | None,
     init_window: float,
+    max_unaided: float,
 ) -> tuple[
     tuple[_F, _F, _F, NDArray[np.bool_], _F],
-    tuple[_F, _F, _F],
+    tuple[_F, _F, _F, NDArray[np.bool_]],
     tuple[int, int, int, int, int, bool],
 ]: ...
 def pos_align_heading(est: _F, reference: _F) -> tuple[float, _F]: ...

@@ -286,6 +286,11 @@ class EskfSettings:
         Initial attitude uncertainty, rad.
     init_vel_sd : float
         Initial velocity uncertainty, m/s.
+    unaided_noise : float
+        Where no stance has been found for longer than ``max_unaided`` (see :func:`track`): a
+        pseudo-measurement ``v = 0`` whose information over each second equals one measurement
+        with this standard deviation, m/s. It keeps the velocity error bounded (the position
+        error grows linearly, not cubically) until the next stance.
     """
 
     acc_noise: float = _ESKF_DEFAULTS[0]
@@ -302,6 +307,7 @@ class EskfSettings:
     init_tilt_sd: float = _ESKF_DEFAULTS[10]
     init_heading_sd: float = _ESKF_DEFAULTS[11]
     init_vel_sd: float = _ESKF_DEFAULTS[12]
+    unaided_noise: float = _ESKF_DEFAULTS[14]
 
     def _args(self, gravity: float) -> tuple[float, ...]:
         nan = float("nan")
@@ -320,6 +326,7 @@ class EskfSettings:
             float(self.init_heading_sd),
             float(self.init_vel_sd),
             as_real(gravity, "gravity"),
+            float(self.unaided_noise),
         )
 
 
@@ -365,8 +372,13 @@ class TrackResult:
     time: F64
     #: The strides.
     strides: Strides
+    #: (N,) bool: samples in a run without any zero-velocity sample longer than
+    #: ``max_unaided`` s — their position is not aided by stance (only bounded by the
+    #: velocity pseudo-measurement), so treat it as unreliable.
+    unaided: NDArray[np.bool_]
     #: What was done about bad input: dropped repeated / backward rows, missing, saturated
-    #: rows, gaps (intervals over 5 median intervals), and whether any rest was found.
+    #: rows, gaps (intervals over 5 median intervals), whether any rest was found, and the
+    #: ``unaided_spans`` as (start, end) times in s.
     info: dict[str, Any] = field(default_factory=dict)
 
 
@@ -405,6 +417,7 @@ def track(
     acc_range: float | None = None,
     gyr_range: float | None = None,
     init_window: float = 1.0,
+    max_unaided: float = 2.0,
 ) -> TrackResult:
     """Position of an IMU that is still from time to time (foot-mounted, hand-held).
 
@@ -447,6 +460,12 @@ def track(
         Sensor ranges (m/s², rad/s): saturated samples are never zero-velocity samples.
     init_window : float
         Longest part of the first zero-velocity phase averaged for the initial attitude, s.
+    max_unaided : float
+        Longest time without a zero-velocity sample a moving foot shows, s (a slow stride lasts
+        about 1.5 s). Longer runs are flagged in ``result.unaided`` with a warning giving their
+        time spans, and get the velocity pseudo-measurement ``eskf.unaided_noise`` from this
+        time into the run on (the causal filter knows only then). A recording without any
+        stance is flagged whole.
 
     Examples
     --------
@@ -468,7 +487,7 @@ def track(
             raise ShapeError(f"Expected `zupt` to have shape (N,), got {z.shape}.")
     qq = None if q0 is None else as_rows(q0, "q0", (4,))[0]
     qs = None if quat is None else as_rows(quat, "quat", (4,))[0]
-    (pos, vel, quat, zu, stat), (sd, t, st), counts = _core.pos_track(
+    (pos, vel, quat, zu, stat), (sd, t, st, unaided), counts = _core.pos_track(
         g,
         a,
         m,
@@ -486,6 +505,7 @@ def track(
         None if acc_range is None else as_real(acc_range, "acc_range"),
         None if gyr_range is None else as_real(gyr_range, "gyr_range"),
         as_real(init_window, "init_window"),
+        as_real(max_unaided, "max_unaided"),
     )
     repeated, backwards, missing, saturated, gaps, rest = counts
     if repeated or backwards:
@@ -498,9 +518,18 @@ def track(
         warnings.warn(f"{saturated} saturated samples: never used as zero-velocity samples.", stacklevel=2)
     if gaps:
         warnings.warn(f"{gaps} gaps longer than 5 sample intervals: integrated across.", stacklevel=2)
+    spans = _spans(unaided, t)
     if not rest:
         warnings.warn(
-            "No zero-velocity sample found: the position is unaided strapdown integration and drifts.",
+            "No zero-velocity sample found: the position is unaided strapdown integration, bounded "
+            "only by the velocity pseudo-measurement; it is not a track (result.unaided is all True).",
+            stacklevel=2,
+        )
+    elif spans:
+        shown = ", ".join(f"{a:.2f}–{b:.2f} s" for a, b in spans[:5]) + (" …" if len(spans) > 5 else "")
+        warnings.warn(
+            f"No zero-velocity sample for longer than {max_unaided:g} s in {len(spans)} span(s) "
+            f"({shown}): the position there is not aided by stance (result.unaided).",
             stacklevel=2,
         )
     strides = Strides(
@@ -519,8 +548,18 @@ def track(
         "saturated": saturated,
         "gaps": gaps,
         "rest_found": rest,
+        "unaided_spans": spans,
     }
-    return TrackResult(pos, vel, quat, zu, stat, sd, t, strides, info)
+    return TrackResult(pos, vel, quat, zu, stat, sd, t, strides, unaided, info)
+
+
+def _spans(flag: NDArray[np.bool_], t: F64) -> list[tuple[float, float]]:
+    """The (start, end) times of the runs of ``True`` in ``flag``."""
+    d = np.diff(np.r_[0, flag.astype(np.int8), 0])
+    return [
+        (float(t[a]), float(t[b - 1]))
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+    ]
 
 
 def align_heading(pos: ArrayLike, reference: ArrayLike) -> tuple[float, F64]:

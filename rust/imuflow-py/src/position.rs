@@ -149,7 +149,7 @@ fn pos_repair_timestamps<'py>(
 
 /// Filter settings in one tuple: (acc_noise, gyr_noise, acc_bias_walk, gyr_bias_walk,
 /// acc_bias_sd, gyr_bias_sd, zupt_noise, zaru_noise, level_noise, heading_noise, init_tilt_sd,
-/// init_heading_sd, init_vel_sd, gravity); bias walks, level and heading noise NaN for off.
+/// init_heading_sd, init_vel_sd, gravity, unaided_noise); bias walks, level and heading noise NaN for off.
 type EskfArgs = Vec<f64>;
 
 #[pyfunction]
@@ -171,6 +171,7 @@ fn pos_eskf_defaults() -> EskfArgs {
         e.init_attitude_sd.1,
         e.init_vel_sd,
         e.gravity,
+        e.unaided_noise,
     ]
 }
 
@@ -180,12 +181,12 @@ fn opt(x: f64) -> Option<f64> {
 
 type TrackOut<'py> = (
     (Arr<'py>, Arr<'py>, Arr<'py>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<f64>>),
-    (Arr<'py>, Bound<'py, PyArray1<f64>>, Arr<'py>),
+    (Arr<'py>, Bound<'py, PyArray1<f64>>, Arr<'py>, Mask<'py>),
     (usize, usize, usize, usize, usize, bool),
 );
 
 #[pyfunction]
-#[pyo3(signature = (gyr, acc, mag, rate, timestamps, zupt, q0, quat, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window))]
+#[pyo3(signature = (gyr, acc, mag, rate, timestamps, zupt, q0, quat, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided))]
 fn pos_track<'py>(
     py: Python<'py>,
     gyr: In<'py>,
@@ -205,6 +206,7 @@ fn pos_track<'py>(
     acc_range: Option<f64>,
     gyr_range: Option<f64>,
     init_window: f64,
+    max_unaided: f64,
 ) -> PyResult<TrackOut<'py>> {
     let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
     let m = match &mag {
@@ -231,8 +233,8 @@ fn pos_track<'py>(
         ),
         None => None,
     };
-    if eskf.len() != 14 {
-        return Err(crate::errors::ShapeError::new_err("Expected 14 filter settings."));
+    if eskf.len() != 15 {
+        return Err(crate::errors::ShapeError::new_err("Expected 15 filter settings."));
     }
     let qs = match &quat {
         Some(q) => Some(rows::<4>(q, "quat")?),
@@ -253,6 +255,7 @@ fn pos_track<'py>(
         init_attitude_sd: (eskf[10], eskf[11]),
         init_vel_sd: eskf[12],
         gravity: eskf[13],
+        unaided_noise: eskf[14],
     };
     let s = TrackSettings {
         detector: detector(kind, det)?,
@@ -263,6 +266,7 @@ fn pos_track<'py>(
         acc_range,
         gyr_range,
         init_window,
+        max_unaided,
     };
     let r = run(py, || pos::track(g, a, m, rate, ts, z, q0, qs, &s))?;
     let st: Vec<[f64; 7]> = r
@@ -278,7 +282,12 @@ fn pos_track<'py>(
             PyArray1::from_vec(py, r.zupt),
             PyArray1::from_vec(py, r.stat),
         ),
-        (to_array(py, r.pos_sd)?, PyArray1::from_vec(py, r.t), to_array(py, st)?),
+        (
+            to_array(py, r.pos_sd)?,
+            PyArray1::from_vec(py, r.t),
+            to_array(py, st)?,
+            PyArray1::from_vec(py, r.unaided),
+        ),
         (r.dropped.0, r.dropped.1, r.missing, r.saturated, r.gaps, r.rest_found),
     ))
 }

@@ -56,6 +56,11 @@ pub struct EskfSettings {
     pub init_vel_sd: f64,
     /// Gravity, m/s² (up is +z: the filter works in ENU).
     pub gravity: f64,
+    /// Where zero-velocity updates lapse ([`Inputs::unaided`]): a pseudo-measurement `v = 0`
+    /// whose information over each second equals one measurement of this standard deviation,
+    /// m/s (per sample, variance `σ²·(1 s)/δt`). It bounds the velocity error — and the position
+    /// error to linear growth — when no stance is found.
+    pub unaided_noise: f64,
 }
 
 impl Default for EskfSettings {
@@ -72,6 +77,7 @@ impl Default for EskfSettings {
             init_attitude_sd: (0.02, 1e-3),
             init_vel_sd: 0.01,
             gravity: 9.81,
+            unaided_noise: 1.0,
         }
     }
 }
@@ -88,6 +94,7 @@ impl EskfSettings {
             ("init_attitude_sd", self.init_attitude_sd.1),
             ("init_vel_sd", self.init_vel_sd),
             ("gravity", self.gravity),
+            ("unaided_noise", self.unaided_noise),
             ("acc_bias_sd", self.bias_sd.0),
             ("gyr_bias_sd", self.bias_sd.1),
         ];
@@ -140,6 +147,9 @@ pub struct Inputs<'a> {
     pub t: &'a [f64],
     /// Zero-velocity mask.
     pub zupt: &'a [bool],
+    /// Samples where zero-velocity updates have lapsed for too long (the velocity
+    /// pseudo-measurement of [`EskfSettings::unaided_noise`] applies there).
+    pub unaided: &'a [bool],
 }
 
 /// The filter's output: one state per sample.
@@ -474,6 +484,13 @@ fn run_n<const N: usize>(
         }
         if inp.zupt[k] {
             updates(&mut x, &mut p, inp, k, s, mag_ref);
+        } else if inp.unaided[k] && k > 0 {
+            let rv = s.unaided_noise * s.unaided_noise / (inp.t[k] - inp.t[k - 1]).max(1e-9);
+            let mut dx = SVector::<f64, N>::zeros();
+            for i in 0..3 {
+                unit_update(&mut p, &mut dx, 3 + i, -x.v[i], rv);
+            }
+            inject(&mut x, &dx);
         }
         states.push(x);
         pos_sd.push([p[(0, 0)].max(0.0).sqrt(), p[(1, 1)].max(0.0).sqrt(), p[(2, 2)].max(0.0).sqrt()]);

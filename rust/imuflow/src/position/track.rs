@@ -57,6 +57,11 @@ pub struct TrackSettings {
     pub gyr_range: Option<f64>,
     /// Longest initial-attitude window, s (from the start of the first zero-velocity phase).
     pub init_window: f64,
+    /// Longest time without a zero-velocity sample that a moving foot can show, s (default 2:
+    /// a slow stride lasts 1.5 s, its swing under 1 s). Longer runs are flagged
+    /// ([`Track::unaided`]) and, from this time on, get the velocity pseudo-measurement of
+    /// [`EskfSettings::unaided_noise`].
+    pub max_unaided: f64,
 }
 
 impl Default for TrackSettings {
@@ -70,6 +75,7 @@ impl Default for TrackSettings {
             acc_range: None,
             gyr_range: None,
             init_window: 1.0,
+            max_unaided: 2.0,
         }
     }
 }
@@ -103,6 +109,32 @@ pub struct Track {
     pub gaps: usize,
     /// Whether any zero-velocity sample was found.
     pub rest_found: bool,
+    /// Samples of a run without zero-velocity samples longer than `max_unaided`: the position
+    /// there is not aided by stance (bounded by the pseudo-measurement only).
+    pub unaided: Vec<bool>,
+}
+
+/// Runs of `false` in `mask` lasting more than `max` s: `(flag over the whole run, causal flag
+/// from `max` s into the run on)`.
+pub fn unaided(mask: &[bool], t: &[f64], max: f64) -> (Vec<bool>, Vec<bool>) {
+    let n = mask.len();
+    let (mut whole, mut causal) = (vec![false; n], vec![false; n]);
+    let mut k = 0;
+    while k < n {
+        if mask[k] {
+            k += 1;
+            continue;
+        }
+        let s = k;
+        while k < n && !mask[k] {
+            causal[k] = t[k] - t[s] > max;
+            k += 1;
+        }
+        if causal[k - 1] {
+            whole[s..k].iter_mut().for_each(|u| *u = true);
+        }
+    }
+    (whole, causal)
 }
 
 fn saturated(x: &[Vec3], range: Option<f64>, arg: &'static str) -> Result<Vec<bool>> {
@@ -145,6 +177,12 @@ pub fn track(
 ) -> Result<Track> {
     s.detector.check()?;
     s.eskf.check()?;
+    if !(s.max_unaided.is_finite() && s.max_unaided > 0.0) {
+        return Err(Error::Value {
+            arg: "max_unaided",
+            msg: format!("expected a positive number of seconds, got {}.", s.max_unaided),
+        });
+    }
     if !(s.init_window.is_finite() && s.init_window > 0.0) {
         return Err(Error::Value {
             arg: "init_window",
@@ -237,7 +275,8 @@ pub fn track(
         }
         None => initial_attitude(&af, mag_u, &mask, &t, s.init_window, det.window)?,
     };
-    let inp = Inputs { gyr: &gf, acc: &af, mag: mag_u, t: &t, zupt: &mask };
+    let (flag, lapsed) = unaided(&mask, &t, s.max_unaided);
+    let inp = Inputs { gyr: &gf, acc: &af, mag: mag_u, t: &t, zupt: &mask, unaided: &lapsed };
     let smooth = s.smooth && s.method == Method::Eskf;
     let out = eskf::run(&inp, q0, &s.eskf, smooth)?;
     let mut states = out.states;
@@ -308,6 +347,7 @@ pub fn track(
         saturated: sat_a.iter().zip(&sat_g).filter(|(a, b)| **a || **b).count(),
         gaps,
         rest_found,
+        unaided: idx.iter().map(|&j| flag[j]).collect(),
     })
 }
 
