@@ -55,9 +55,19 @@ def load_trials() -> list[Trial]:
                 "ts": np.asarray(m["ts"], dtype=float),
                 "gt": gt - gt[0],
                 "oracle": float(np.asarray(m["trial_error"])[0]),
+                # strides between the stances VICON shows (its zero-velocity labels)
+                "vicon_strides": stances(np.asarray(m["zv_vicon_opt"]).astype(bool), np.asarray(m["ts"])) - 1,
             }
         )
     return out
+
+
+def stances(z: np.ndarray, t: np.ndarray, min_swing: float = 0.15) -> int:
+    """Zero-velocity phases of a mask, those less than ``min_swing`` s apart counted as one (the
+    rule of the stride table)."""
+    d = np.diff(np.r_[0, z.astype(np.int8), 0])
+    s, e = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
+    return int(1 + np.sum(t[s[1:]] - t[e[:-1]] >= min_swing)) if len(s) else 0
 
 
 def score(pos: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
@@ -96,15 +106,18 @@ def figures(armse: Iterable[float]) -> str:
 
 def table(trials: list[Trial], rows: list[tuple[float, float, Any]], label: str) -> None:
     print(f"\n{label}")
-    head = ("ARMSE m", "final %", "oracle", "zupt %", "strides", "unaided %")
+    head = ("ARMSE m", "final %", "oracle", "zupt %", "strides", "VICON", "unaided %")
     print(f"  {'trial':22s} " + " ".join(f"{h:>8s}" for h in head))
     for t, (a, f, res) in zip(trials, rows, strict=True):
         z, u = 100.0 * float(np.mean(res.zupt)), 100.0 * float(np.mean(res.unaided))
+        cells = (a, f, t["oracle"], z, len(res.strides), t["vicon_strides"], u)
         print(
-            f"  {t['name']:22s} {a:8.3f} {f:8.2f} {t['oracle']:8.3f} {z:7.1f} {len(res.strides):7d} {u:9.1f}"
+            f"  {t['name']:22s} " + " ".join(f"{c:8d}" if isinstance(c, int) else f"{c:8.3f}" for c in cells)
         )
     print(f"  ARMSE: {figures(r[0] for r in rows)}")
     print(f"  final error: median {np.median([r[1] for r in rows]):.2f} % of path")
+    off = [len(r[2].strides) - t["vicon_strides"] for t, r in zip(trials, rows, strict=True)]
+    print(f"  strides minus VICON's: {off} ({sum(abs(o) <= 1 for o in off)} of {len(off)} within ±1)")
 
 
 def loso(

@@ -325,9 +325,12 @@ def test_broad_translation_with_breaks() -> None:
 
     gyr, acc, opt, rate = b["imu_gyr"], b["imu_acc"], b["opt_pos"], b["rate"]
     q = imuflow.ComplementaryFilter().run(gyr, acc, rate=rate).quat
-    res = position.track(
-        gyr, acc, rate=rate, method="dedrift", quat=q, detector=position.Detector(min_duration=1.0)
-    )
+    # The movements between the rests last 20–30 s: flagged as unaided by any stance.
+    with pytest.warns(UserWarning, match="not aided by stance"):
+        res = position.track(
+            gyr, acc, rate=rate, method="dedrift", quat=q, detector=position.Detector(min_duration=1.0)
+        )
+    assert len(res.info["unaided_spans"]) == 4
     lin = position.remove_gravity(q, acc)
     ratios = []
     z = res.zupt

@@ -5,6 +5,11 @@
 //! (start border) or start (end border), so that standing still before or after walking does not
 //! count as stride time. The foot does not move within a phase, so the stride length does not
 //! depend on this choice.
+//!
+//! Phases separated by less than [`MIN_SWING`] are one stance: no foot swings that fast (a
+//! sprinter's swing lasts about 0.3 s), while a detector flickering at the ends of a stance, or
+//! missing and saturated rows inside one (never zero-velocity samples), would otherwise split it
+//! into extra strides.
 
 use nalgebra::Vector3;
 
@@ -27,6 +32,22 @@ pub struct Stride {
     pub height_change: f64,
 }
 
+/// The shortest swing between two stances, s.
+pub const MIN_SWING: f64 = 0.15;
+
+/// The zero-velocity phases `(first, last)` of a mask, those less than `min_gap` s apart (times
+/// `t`) merged.
+pub fn stances(zupt: &[bool], t: &[f64], min_gap: f64) -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = Vec::new();
+    for (s, e) in phases(zupt) {
+        match out.last_mut() {
+            Some(last) if t[s] - t[last.1] < min_gap => last.1 = e,
+            _ => out.push((s, e)),
+        }
+    }
+    out
+}
+
 /// The zero-velocity phases `(first, last)` of a mask.
 pub fn phases(zupt: &[bool]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
@@ -47,7 +68,7 @@ pub fn phases(zupt: &[bool]) -> Vec<(usize, usize)> {
 
 /// The strides of a trajectory `pos` (m, z up) with its zero-velocity mask and times (s).
 pub fn strides(pos: &[Vector3<f64>], zupt: &[bool], t: &[f64]) -> Vec<Stride> {
-    let ph = phases(zupt);
+    let ph = stances(zupt, t, MIN_SWING);
     if ph.len() < 2 {
         return Vec::new();
     }

@@ -1,0 +1,171 @@
+"""Position on gait the defaults were not shaped on: the adaptive stance detector, and the
+outcome when no stance is found (flag, warning with the time span, bounded estimate)."""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imuflow import errors, position
+from imuflow import simulate as sim
+
+sys.path.insert(0, str(Path(__file__).parent))
+import walking_data as W
+
+
+def _pyshoe(name: str) -> dict[str, np.ndarray] | None:
+    d = W.walking_dir()
+    f = None if d is None else d / "pyshoe_vicon" / f"{name}.mat"
+    if f is None or not f.is_file():
+        return None
+    import scipy.io as sio
+
+    m = sio.loadmat(f, squeeze_me=True)
+    imu = np.asarray(m["imu"], dtype=float)
+    return {"acc": imu[:, :3].copy(), "gyr": imu[:, 3:6].copy(), "ts": np.asarray(m["ts"], dtype=float)}
+
+
+def _running_foot(n: int = 4000, rate: float = 200.0, floor: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+    """A foot whose quietest samples still turn at ``floor`` rad/s (as in running)."""
+    t = np.arange(n) / rate
+    gyr = np.zeros((n, 3))
+    gyr[:, 1] = floor + 6.0 * np.sin(np.pi * t / 0.7) ** 2
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    return gyr, acc
+
+
+def test_adaptive_is_the_default_and_shoe_stays_as_published() -> None:
+    assert position.Detector().kind == "adaptive"
+    gyr, acc = _running_foot()
+    a = position.detect(gyr, acc, rate=200.0)
+    s = position.detect(gyr, acc, rate=200.0, kind="shoe")
+    # same statistic; the fixed threshold is the published γ, the adaptive one stays in bounds
+    np.testing.assert_array_equal(a.stat, s.stat)
+    assert np.all(s.threshold == position.Detector().gamma)
+    np.testing.assert_array_equal(s.mask, s.stat < position.Detector().gamma)
+    d = position.Detector()
+    assert np.all((a.threshold >= d.gamma_min) & (a.threshold <= d.gamma_max))
+    assert not s.mask.any() and 0 < a.mask.mean() < 0.4
+
+
+def test_adaptive_threshold_is_ratio_times_the_window_minimum() -> None:
+    from scipy.ndimage import minimum_filter1d
+
+    gyr, acc = _running_foot(floor=0.3)
+    d = position.Detector(ratio=3.0, stride_window=1.0, gamma_min=1e3, gamma_max=1e7)
+    r = d.detect(gyr, acc, rate=200.0)
+    ref = np.clip(3.0 * minimum_filter1d(r.stat, 2 * 100 + 1, mode="nearest"), 1e3, 1e7)
+    np.testing.assert_allclose(r.threshold, ref, rtol=1e-12)
+    np.testing.assert_array_equal(r.mask, r.stat < r.threshold)
+
+
+def test_adaptive_settings_are_checked() -> None:
+    gyr, acc = _running_foot(100)
+    with pytest.raises(errors.ImuflowError, match="gamma_max"):
+        position.detect(gyr, acc, rate=200.0, gamma_min=1e6, gamma_max=1e5)
+    with pytest.raises(errors.ImuflowError, match="ratio"):
+        position.detect(gyr, acc, rate=200.0, ratio=0.0)
+    with pytest.raises(errors.ImuflowError, match="stride_window"):
+        position.detect(gyr, acc, rate=200.0, stride_window=float("nan"))
+
+
+def test_a_stance_gap_is_flagged_warned_and_bounded() -> None:
+    walk = position.simulate_walk(strides=12, rate=200.0)
+    rec = sim.simulate(walk.motion, sim.ImuErrors(), seed=3)
+    z = walk.stance.copy()
+    t = np.arange(len(z)) / 200.0
+    gap = (t > 5.0) & (t < 10.0)
+    z[gap] = False  # the detector "misses" four stances
+    with pytest.warns(UserWarning, match=r"longer than 2 s in 1 span\(s\) \(4\.\d\d–(9|10)\.\d\d s\)"):
+        res = position.track(rec.gyr, rec.acc, rate=200.0, zupt=z)
+    assert res.unaided[gap].all() and not res.unaided[t < 4.0].any() and not res.unaided[t > 11.0].any()
+    (a, b), *rest = res.info["unaided_spans"]
+    assert not rest and 4.0 < a < 5.0 and 9.9 <= b < 10.6
+    # bounded: with the pseudo-measurement switched (almost) off, the same gap drifts further
+    off = position.EskfSettings(unaided_noise=1e6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        loose = position.track(rec.gyr, rec.acc, rate=200.0, zupt=z, eskf=off, smooth=False)
+        held = position.track(rec.gyr, rec.acc, rate=200.0, zupt=z, smooth=False)
+    e_h = np.abs(held.pos - walk.motion.pos)[gap].max()
+    e_l = np.abs(loose.pos - walk.motion.pos)[gap].max()
+    assert np.isfinite(held.pos).all() and e_h < e_l
+
+
+def _wrist(turn: float) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(1)
+    n, rate = 3000, 100.0
+    t = np.arange(n) / rate
+    gyr = np.column_stack([2.5 * np.sin(2 * t), 3.0 * np.cos(1.3 * t), turn + np.sin(t)])
+    gyr += rng.normal(0, 0.05, gyr.shape)
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1)) + np.column_stack([4 * np.sin(3 * t), 3 * np.cos(2 * t), 0 * t])
+    return gyr, acc
+
+
+def test_no_stance_at_all_is_a_clear_outcome() -> None:
+    gyr, acc = _wrist(turn=3.0)  # a wrist waving, never below 2 rad/s
+    with pytest.warns(UserWarning, match="No zero-velocity sample found"):
+        res = position.track(gyr, acc, rate=100.0)
+    assert not res.info["rest_found"] and res.unaided.all() and not res.zupt.any()
+    assert np.isfinite(res.pos).all()
+    assert len(res.strides) == 0
+
+
+def test_a_wrist_passed_to_the_foot_tracker_is_flagged() -> None:
+    # slower waving: its quietest instants may pass for a stance, but the long spans between
+    # them are flagged (no periodic stance), never an unflagged track
+    gyr, acc = _wrist(turn=1.0)
+    with pytest.warns(UserWarning, match="not aided by stance"):
+        res = position.track(gyr, acc, rate=100.0)
+    assert res.unaided.mean() > 0.5 and np.isfinite(res.pos).all()
+
+
+def test_nan_rows_inside_a_stance_and_saturated_rows_stay_finite() -> None:
+    walk = position.simulate_walk(strides=6, rate=200.0)
+    rec = walk.ideal()
+    gyr, acc = rec.gyr.copy(), rec.acc.copy()
+    k = int(np.flatnonzero(walk.stance)[500])
+    gyr[k : k + 5] = np.nan  # missing rows in a stance
+    acc[k + 2] = np.nan
+    j = int(np.flatnonzero(walk.stance)[800])
+    gyr[j : j + 5] = 8.0  # saturated rows (at an 8 rad/s range) inside another stance
+    with pytest.warns(UserWarning):
+        res = position.track(gyr, acc, rate=200.0, gyr_range=8.0)
+    assert np.isfinite(res.pos).all() and not res.zupt[k : k + 5].any() and not res.zupt[j : j + 5].any()
+    assert res.info["missing"] == 5 and res.info["saturated"] == 5
+    assert len(res.strides) == 6  # the interrupted stances are not split into extra strides
+    np.testing.assert_allclose(res.strides.length, 1.4, atol=0.03)
+
+
+def test_a_foot_at_50_hz_still_tracks() -> None:
+    # 50 Hz: the 0.05 s window is 3 samples, the stride window 75; the walk is still tracked
+    walk = position.simulate_walk(strides=8, rate=50.0)
+    rec = sim.simulate(walk.motion, sim.ImuErrors(), seed=2)
+    res = position.track(rec.gyr, rec.acc, rate=50.0)
+    assert not res.unaided.any()
+    assert len(res.strides) == 8
+    assert np.linalg.norm(res.pos[-1, :2] - walk.motion.pos[-1, :2]) < 0.05 * position.distance(
+        walk.motion.pos
+    )
+
+
+@pytest.mark.parametrize("name", ["2017-11-27-11-19-16", "2017-12-15-18-03-05"])
+def test_pyshoe_running_with_defaults(name: str) -> None:
+    d = _pyshoe(name)
+    if d is None:
+        pytest.skip("PyShoe VICON data not found ($IMUFLOW_WALKING_DIR/pyshoe_vicon)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no span without stance on a running foot
+        res = position.track(d["gyr"], d["acc"], timestamps=d["ts"])
+    assert not res.unaided.any() and len(res.strides) > 20
+    # initial attitude from the first still window, with the sensor's z pointing down
+    up = position.remove_gravity(res.quat[:50], d["acc"][:50])
+    assert np.abs(up.mean(0)).max() < 0.3
+    # the fixed OpenShoe SHOE misses those stances: flagged and warned, never silent
+    with pytest.warns(UserWarning, match="not aided by stance"):
+        s = position.track(d["gyr"], d["acc"], timestamps=d["ts"], detector=position.Detector(kind="shoe"))
+    assert s.unaided.mean() > 0.5
