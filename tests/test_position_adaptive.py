@@ -169,3 +169,30 @@ def test_pyshoe_running_with_defaults(name: str) -> None:
     with pytest.warns(UserWarning, match="not aided by stance"):
         s = position.track(d["gyr"], d["acc"], timestamps=d["ts"], detector=position.Detector(kind="shoe"))
     assert s.unaided.mean() > 0.5
+
+
+def test_track_many_is_each_own_call_and_reports_the_bad_one() -> None:
+    import imuflow
+    from imuflow.recording import Recording
+
+    recs = []
+    for seed, rate in ((1, 100.0), (2, 200.0), (3, 400.0)):
+        walk = position.simulate_walk(strides=5, rate=rate, turn=0.1)
+        r = sim.simulate(walk.motion, sim.ImuErrors(), seed=seed)
+        recs.append(Recording(gyr=r.gyr, acc=r.acc, rate=rate))
+    bad = Recording(gyr=np.full_like(recs[0].gyr, np.inf), acc=recs[0].acc, rate=100.0)
+    ts = Recording(gyr=recs[1].gyr, acc=recs[1].acc, timestamps=np.arange(len(recs[1].acc)) / 200.0)
+    imuflow.set_num_threads(2)
+    try:
+        out = position.track_many([recs[0], bad, recs[1], ts, recs[2]], smooth=False)
+    finally:
+        imuflow.set_num_threads(0)
+    assert isinstance(out[1], errors.NonFiniteError) and "gyr" in str(out[1])
+    for got, rec in zip([out[0], out[2], out[3], out[4]], [recs[0], recs[1], ts, recs[2]], strict=True):
+        assert isinstance(got, position.TrackResult)
+        one = position.track(rec.gyr, rec.acc, rate=rec.rate, timestamps=rec.timestamps, smooth=False)
+        np.testing.assert_array_equal(got.pos, one.pos)
+        np.testing.assert_array_equal(got.unaided, one.unaided)
+        np.testing.assert_array_equal(got.strides.length, one.strides.length)
+    with pytest.raises(errors.ImuflowError, match="zupt"):
+        position.track_many(recs, zupt=np.ones(10, bool))

@@ -548,6 +548,19 @@ def pos_track(
     tuple[_F, _F, _F, NDArray[np.bool_]],
     tuple[int, int, int, int, int, bool],
 ]: ...
+def pos_track_many(
+    jobs: list[Any],
+    kind: str,
+    det: _DetArgs,
+    eskf: list[float] | tuple[float, ...],
+    method: str,
+    smooth: bool,
+    frame: str,
+    acc_range: float | None,
+    gyr_range: float | None,
+    init_window: float,
+    max_unaided: float,
+) -> list[Any]: ...
 def pos_align_heading(est: _F, reference: _F) -> tuple[float, _F]: ...
 def pos_position_errors(est: _F, reference: _F) -> _F: ...
 def pos_distance(pos: _F) -> float: ...

@@ -32,7 +32,9 @@ True
 
 from __future__ import annotations
 
+import inspect
 import warnings
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -41,7 +43,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core
 from imuflow._arrays import F64, as_float, as_int, as_real, as_rows, as_scalars, shaped
-from imuflow.errors import ShapeError
+from imuflow.errors import ImuflowError, ShapeError
+from imuflow.recording import Recording
 from imuflow.simulate import Motion
 
 __all__ = [
@@ -62,6 +65,7 @@ __all__ = [
     "simulate_walk",
     "summary",
     "track",
+    "track_many",
 ]
 
 
@@ -473,7 +477,7 @@ def track(
     >>> rec = walk.ideal()
     >>> res = track(rec.gyr, rec.acc, rate=100.0)
     >>> len(res.strides), round(float(res.strides.length.mean()), 2)  # simulated: 1.4 m
-    (6, 1.39)
+    (6, 1.4)
     """
     g, a = _series(gyr, "gyr"), _series(acc, "acc")
     m = None if mag is None else _series(mag, "mag")
@@ -487,7 +491,7 @@ def track(
             raise ShapeError(f"Expected `zupt` to have shape (N,), got {z.shape}.")
     qq = None if q0 is None else as_rows(q0, "q0", (4,))[0]
     qs = None if quat is None else as_rows(quat, "quat", (4,))[0]
-    (pos, vel, quat, zu, stat), (sd, t, st, unaided), counts = _core.pos_track(
+    raw = _core.pos_track(
         g,
         a,
         m,
@@ -496,6 +500,25 @@ def track(
         z,
         qq,
         qs,
+        *_settings(det, es, gravity, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided),
+    )
+    return _result(raw, max_unaided, 3)
+
+
+def _settings(
+    det: Detector,
+    es: EskfSettings,
+    gravity: float,
+    method: str,
+    smooth: bool,
+    frame: str,
+    acc_range: float | None,
+    gyr_range: float | None,
+    init_window: float,
+    max_unaided: float,
+) -> tuple[Any, ...]:
+    """The settings arguments of ``_core.pos_track`` / ``pos_track_many``."""
+    return (
         str(det.kind),
         det._args(),
         es._args(as_real(gravity, "gravity")),
@@ -507,30 +530,39 @@ def track(
         as_real(init_window, "init_window"),
         as_real(max_unaided, "max_unaided"),
     )
+
+
+def _result(raw: Any, max_unaided: float, stacklevel: int) -> TrackResult:
+    """A :class:`TrackResult` from the core's outputs, with the warnings of :func:`track`."""
+    (pos, vel, quat, zu, stat), (sd, t, st, unaided), counts = raw
     repeated, backwards, missing, saturated, gaps, rest = counts
     if repeated or backwards:
         warnings.warn(
             f"{repeated + backwards} timestamps do not increase ({repeated} repeated, {backwards} going "
             "back): those rows were dropped and take the estimate of the row before.",
-            stacklevel=2,
+            stacklevel=stacklevel,
         )
     if saturated:
-        warnings.warn(f"{saturated} saturated samples: never used as zero-velocity samples.", stacklevel=2)
+        warnings.warn(
+            f"{saturated} saturated samples: never used as zero-velocity samples.", stacklevel=stacklevel
+        )
     if gaps:
-        warnings.warn(f"{gaps} gaps longer than 5 sample intervals: integrated across.", stacklevel=2)
+        warnings.warn(
+            f"{gaps} gaps longer than 5 sample intervals: integrated across.", stacklevel=stacklevel
+        )
     spans = _spans(unaided, t)
     if not rest:
         warnings.warn(
             "No zero-velocity sample found: the position is unaided strapdown integration, bounded "
             "only by the velocity pseudo-measurement; it is not a track (result.unaided is all True).",
-            stacklevel=2,
+            stacklevel=stacklevel,
         )
     elif spans:
         shown = ", ".join(f"{a:.2f}–{b:.2f} s" for a, b in spans[:5]) + (" …" if len(spans) > 5 else "")
         warnings.warn(
             f"No zero-velocity sample for longer than {max_unaided:g} s in {len(spans)} span(s) "
             f"({shown}): the position there is not aided by stance (result.unaided).",
-            stacklevel=2,
+            stacklevel=stacklevel,
         )
     strides = Strides(
         st[:, 0].astype(np.int64),
@@ -551,6 +583,65 @@ def track(
         "unaided_spans": spans,
     }
     return TrackResult(pos, vel, quat, zu, stat, sd, t, strides, unaided, info)
+
+
+def track_many(recordings: Iterable[Recording], **settings: Any) -> list[TrackResult | ImuflowError]:
+    """:func:`track` of many recordings with the same keyword settings, in parallel.
+
+    The recordings (:class:`imuflow.recording.Recording`: ``gyr``, ``acc``, ``mag``, ``rate`` or
+    ``timestamps``) run on imuflow's Rust thread pool with the GIL released (one thread per core
+    unless set otherwise with :func:`imuflow.set_num_threads`); each result is exactly its own
+    :func:`track` call's, warnings included. A recording that cannot be tracked gives its
+    exception object in its place, without losing the others. ``zupt``, ``q0`` and ``quat``,
+    which belong to one recording, are not accepted.
+
+    Examples
+    --------
+    >>> from imuflow.recording import Recording
+    >>> rec = simulate_walk(strides=3, rate=100.0).ideal()
+    >>> good = Recording(gyr=rec.gyr, acc=rec.acc, rate=100.0)
+    >>> bad = Recording(gyr=rec.gyr * np.inf, acc=rec.acc, rate=100.0)
+    >>> [type(r).__name__ for r in track_many([good, bad, good])]
+    ['TrackResult', 'NonFiniteError', 'TrackResult']
+    """
+    # the defaults are track's own (declared once, in its signature)
+    shared = {
+        p.name: p.default
+        for p in inspect.signature(track).parameters.values()
+        if p.kind is p.KEYWORD_ONLY and p.name not in ("rate", "timestamps", "zupt", "q0", "quat")
+    }
+    extra = sorted(set(settings) - set(shared))
+    if extra:
+        raise ImuflowError(f"track_many takes the settings of track only, got {', '.join(map(repr, extra))}.")
+    kw: dict[str, Any] = {**shared, **settings}
+    det = Detector() if kw["detector"] is None else kw["detector"]
+    es = EskfSettings() if kw["eskf"] is None else kw["eskf"]
+    args = _settings(
+        det,
+        es,
+        kw["gravity"],
+        kw["method"],
+        kw["smooth"],
+        kw["frame"],
+        kw["acc_range"],
+        kw["gyr_range"],
+        kw["init_window"],
+        kw["max_unaided"],
+    )
+    jobs: list[Any] = []
+    slots: list[int | ImuflowError] = []
+    for rec in recordings:
+        if isinstance(rec, Recording):
+            slots.append(len(jobs))
+            jobs.append((rec.gyr, rec.acc, rec.mag, rec.rate, rec.timestamps))
+        else:
+            slots.append(ImuflowError(f"Expected `recordings` to hold Recordings, got {type(rec).__name__}."))
+    raw = _core.pos_track_many(jobs, *args)
+    out: list[TrackResult | ImuflowError] = []
+    for slot in slots:
+        r: Any = raw[slot] if isinstance(slot, int) else slot
+        out.append(r if isinstance(r, ImuflowError) else _result(r, kw["max_unaided"], 2))
+    return out
 
 
 def _spans(flag: NDArray[np.bool_], t: F64) -> list[tuple[float, float]]:

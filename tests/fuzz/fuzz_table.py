@@ -291,6 +291,7 @@ TABLE: dict[str, Entry] = {
         quat_out=r"\.quat",
     ),
     "position.track": Entry(lambda f: call(position.track, f.walk_rec.gyr, f.walk_rec.acc, rate=100.0)),
+    "position.track_many": Entry(lambda f: call(position.track_many, [f.rec, f.rec])),
     # ---- kinematics
     "kinematics.path_length": Entry(lambda f: call(kinematics.path_length, f.pos)),
     "kinematics.reach_extent": Entry(lambda f: call(kinematics.reach_extent, f.pos, f.v[0])),

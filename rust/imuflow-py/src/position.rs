@@ -233,13 +233,31 @@ fn pos_track<'py>(
         ),
         None => None,
     };
-    if eskf.len() != 15 {
-        return Err(crate::errors::ShapeError::new_err("Expected 15 filter settings."));
-    }
     let qs = match &quat {
         Some(q) => Some(rows::<4>(q, "quat")?),
         None => None,
     };
+    let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
+    let r = run(py, || pos::track(g, a, m, rate, ts, z, q0, qs, &s))?;
+    track_out(py, r)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn settings(
+    kind: &str,
+    det: DetArgs,
+    eskf: EskfArgs,
+    method: &str,
+    smooth: bool,
+    frame: &str,
+    acc_range: Option<f64>,
+    gyr_range: Option<f64>,
+    init_window: f64,
+    max_unaided: f64,
+) -> PyResult<TrackSettings> {
+    if eskf.len() != 15 {
+        return Err(crate::errors::ShapeError::new_err("Expected 15 filter settings."));
+    }
     let e = EskfSettings {
         acc_noise: eskf[0],
         gyr_noise: eskf[1],
@@ -257,7 +275,7 @@ fn pos_track<'py>(
         gravity: eskf[13],
         unaided_noise: eskf[14],
     };
-    let s = TrackSettings {
+    Ok(TrackSettings {
         detector: detector(kind, det)?,
         eskf: e,
         method: err(Method::parse(method))?,
@@ -267,8 +285,10 @@ fn pos_track<'py>(
         gyr_range,
         init_window,
         max_unaided,
-    };
-    let r = run(py, || pos::track(g, a, m, rate, ts, z, q0, qs, &s))?;
+    })
+}
+
+fn track_out<'py>(py: Python<'py>, r: pos::Track) -> PyResult<TrackOut<'py>> {
     let st: Vec<[f64; 7]> = r
         .strides
         .iter()
@@ -290,6 +310,59 @@ fn pos_track<'py>(
         ),
         (r.dropped.0, r.dropped.1, r.missing, r.saturated, r.gaps, r.rest_found),
     ))
+}
+
+/// One recording of `pos_track_many`: (gyr, acc, mag, rate, timestamps).
+type Job<'py> = (In<'py>, In<'py>, Option<In<'py>>, Option<f64>, Option<In<'py>>);
+
+/// `pos_track` of each recording on the core's thread pool: one item per job, its outputs or
+/// its exception (a job whose arrays cannot be read too), in order.
+#[pyfunction]
+#[pyo3(signature = (jobs, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided))]
+#[allow(clippy::too_many_arguments)]
+fn pos_track_many<'py>(
+    py: Python<'py>,
+    jobs: Vec<Bound<'py, PyAny>>,
+    kind: &str,
+    det: DetArgs,
+    eskf: EskfArgs,
+    method: &str,
+    smooth: bool,
+    frame: &str,
+    acc_range: Option<f64>,
+    gyr_range: Option<f64>,
+    init_window: f64,
+    max_unaided: f64,
+) -> PyResult<Vec<Py<PyAny>>> {
+    let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
+    let held: Vec<PyResult<Job<'py>>> = jobs.iter().map(|j| j.extract::<Job<'py>>()).collect();
+    let recs: Vec<PyResult<pos::Recording<'_>>> = held
+        .iter()
+        .map(|j| {
+            let (g, a, m, rate, ts) = j.as_ref().map_err(|e| e.clone_ref(py))?;
+            Ok(pos::Recording {
+                gyr: rows::<3>(g, "gyr")?,
+                acc: rows::<3>(a, "acc")?,
+                mag: m.as_ref().map(|m| rows::<3>(m, "mag")).transpose()?,
+                rate: *rate,
+                timestamps: ts.as_ref().map(|t| flat(t, "timestamps")).transpose()?,
+            })
+        })
+        .collect();
+    let ok: Vec<pos::Recording<'_>> = recs.iter().filter_map(|r| r.as_ref().ok().copied()).collect();
+    let mut results = run(py, || Ok(pos::track_many(&ok, &s)))?.into_iter();
+    let mut out = Vec::with_capacity(recs.len());
+    for r in recs {
+        out.push(match r {
+            Err(e) => e.into_value(py).into_any(),
+            Ok(_) => match results.next() {
+                Some(Ok(t)) => track_out(py, t)?.into_pyobject(py)?.into_any().unbind(),
+                Some(Err(e)) => crate::errors::to_py(e).into_value(py).into_any(),
+                None => unreachable!("one result per readable recording"),
+            },
+        });
+    }
+    Ok(out)
 }
 
 #[pyfunction]
@@ -350,6 +423,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pos_repair_timestamps, m)?)?;
     m.add_function(wrap_pyfunction!(pos_eskf_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(pos_track, m)?)?;
+    m.add_function(wrap_pyfunction!(pos_track_many, m)?)?;
     m.add_function(wrap_pyfunction!(pos_align_heading, m)?)?;
     m.add_function(wrap_pyfunction!(pos_position_errors, m)?)?;
     m.add_function(wrap_pyfunction!(pos_distance, m)?)?;

@@ -30,7 +30,7 @@ pub mod zupt;
 pub use gravity::remove_gravity;
 pub use integrate::integrate;
 pub use time::{Repair, repair_timestamps, times};
-pub use track::{Method, Track, TrackSettings, track};
+pub use track::{Method, Recording, Track, TrackSettings, track, track_many};
 pub use zupt::{Detection, Detector, DetectorKind, detect};
 
 use crate::error::{Error, Result};

@@ -351,6 +351,29 @@ pub fn track(
     })
 }
 
+/// One recording for [`track_many`]: `gyr` rad/s, `acc` m/s², optional `mag`, and `rate` Hz or
+/// `timestamps` s.
+#[derive(Clone, Copy, Debug)]
+pub struct Recording<'a> {
+    /// Angular rate rows, rad/s.
+    pub gyr: &'a [Vec3],
+    /// Specific force rows, m/s².
+    pub acc: &'a [Vec3],
+    /// Magnetometer rows (any unit).
+    pub mag: Option<&'a [Vec3]>,
+    /// Sampling rate, Hz.
+    pub rate: Option<f64>,
+    /// Sample times, s.
+    pub timestamps: Option<&'a [f64]>,
+}
+
+/// [`track`] of each recording with the same settings, on the shared thread pool
+/// ([`crate::batch::each`]): results in order, each exactly its own call's, a bad recording's
+/// error in its place.
+pub fn track_many(recordings: &[Recording<'_>], s: &TrackSettings) -> Vec<Result<Track>> {
+    crate::batch::each(recordings, |r| track(r.gyr, r.acc, r.mag, r.rate, r.timestamps, None, None, None, s))
+}
+
 /// Orientation (sensor → ENU) from the mean specific force (and field) over the first
 /// zero-velocity phase, at most `window` s of it; without any, over the first `w` samples.
 pub fn initial_attitude(
