@@ -45,7 +45,7 @@ def speed(n: int, repeat: int) -> None:
     m = len(acc)
     imuflow.set_num_threads(1)
     print(f"speed on a simulated walk, {m} samples at {rate:.0f} Hz (one thread)")
-    for kind in ("shoe", "ared", "amvd", "mag", "combined"):
+    for kind in ("adaptive", "shoe", "ared", "amvd", "mag", "combined"):
         d = position.Detector(kind=kind)
         t = best(lambda d=d: d.detect(gyr, acc, rate=rate), repeat)
         print(f"  detector {kind:9s} {t / m * 1e9:8.1f} ns/sample")

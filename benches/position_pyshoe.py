@@ -163,7 +163,7 @@ def main() -> None:
         grid = [
             {"ratio": r, "stride_window": w, "gamma_min": g0, "gamma_max": g1}
             for r, w, g0, g1 in itertools.product(
-                (1.5, 2.0, 3.0, 5.0), (1.0, 1.5, 2.0), (1e4, 3e4), (5e5, 1e6, 2e6)
+                (1.5, 2.0, 3.0, 5.0), (1.0, 1.5, 2.0), (3e3, 1e4, 3e4), (5e5, 1e6, 2e6)
             )
         ]
         loso(trials, grid, lambda g: {"detector": position.Detector(kind="adaptive", **g)})
