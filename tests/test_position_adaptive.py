@@ -196,3 +196,15 @@ def test_track_many_is_each_own_call_and_reports_the_bad_one() -> None:
         np.testing.assert_array_equal(got.strides.length, one.strides.length)
     with pytest.raises(errors.ImuflowError, match="zupt"):
         position.track_many(recs, zupt=np.ones(10, bool))
+
+
+@pytest.mark.parametrize("mount", [[180.0, 0.0, 0.0], [0.0, 90.0, 0.0], [30.0, -120.0, 45.0]])
+def test_initial_attitude_from_the_first_still_window_whatever_the_mounting(mount: list[float]) -> None:
+    from scipy.spatial.transform import Rotation
+
+    walk = position.simulate_walk(strides=6, rate=200.0, turn=0.1)
+    rec = walk.ideal()
+    r = Rotation.from_euler("xyz", mount, degrees=True).inv()  # e.g. z down (PyShoe's mounting)
+    res = position.track(r.apply(rec.gyr), r.apply(rec.acc), rate=200.0)
+    e = position.position_errors(res.pos, walk.motion.pos)
+    assert e.max() < 0.02 and not res.unaided.any() and len(res.strides) == 6
