@@ -286,30 +286,27 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
     Ok(Detection { mask, stat, threshold: thr, window: w })
 }
 
-/// `min_{|j−k| ≤ h} x_j` for every `k` (NaN left out; +∞ where all are NaN), O(n) with a
-/// monotonic queue of indices (van Herk / Gil–Werman style sliding minimum).
+/// `min_{|j−k| ≤ h} x_j` for every `k` (NaN left out; +∞ where all are NaN), O(n) whatever
+/// `h`: van Herk (1992) / Gil & Werman (1993) — over blocks of `m = 2h + 1` samples of the
+/// +∞-padded series, prefix minima `g` and suffix minima `r`, and the window starting at `i`
+/// is `min(r_i, g_{i+m−1})`; three passes without branches on the data.
 pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
     let n = x.len();
-    let key = |k: usize| if x[k].is_nan() { f64::INFINITY } else { x[k] };
-    let mut q = std::collections::VecDeque::with_capacity(2 * h + 2);
-    let mut out = Vec::with_capacity(n);
-    let mut next = 0;
-    for k in 0..n {
-        let hi = (k + h).min(n - 1);
-        while next <= hi {
-            let v = key(next);
-            while q.back().is_some_and(|&b| key(b) >= v) {
-                q.pop_back();
-            }
-            q.push_back(next);
-            next += 1;
-        }
-        while q.front().is_some_and(|&f| f + h < k) {
-            q.pop_front();
-        }
-        out.push(q.front().map_or(f64::INFINITY, |&f| key(f)));
+    let m = 2 * h + 1;
+    let len = n + 2 * h;
+    let at = |i: usize| if i < h || i >= h + n { f64::INFINITY } else { x[i - h] };
+    let key = |v: f64| if v.is_nan() { f64::INFINITY } else { v };
+    let mut g = Vec::with_capacity(len);
+    for i in 0..len {
+        let v = key(at(i));
+        g.push(if i % m == 0 { v } else { v.min(g[i - 1]) });
     }
-    out
+    let mut r = vec![f64::INFINITY; len];
+    for i in (0..len).rev() {
+        let v = key(at(i));
+        r[i] = if i % m == m - 1 || i + 1 == len { v } else { v.min(r[i + 1]) };
+    }
+    (0..n).map(|k| r[k].min(g[k + m - 1])).collect()
 }
 
 /// The threshold a statistic is compared with.
