@@ -412,3 +412,37 @@ pub fn initial_attitude(
     }
     Ok(tilt_quat(&a))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unaided_flags_whole_long_runs_and_causally_from_max_on() {
+        let t: Vec<f64> = (0..40).map(|k| k as f64 * 0.1).collect();
+        let mut mask = vec![true; 40];
+        mask[5..10].iter_mut().for_each(|z| *z = false); // 0.4 s: short
+        mask[15..38].iter_mut().for_each(|z| *z = false); // 2.2 s: long
+        let (whole, causal) = unaided(&mask, &t, 1.0);
+        assert!(!whole[..15].iter().any(|&u| u) && whole[15..38].iter().all(|&u| u));
+        assert!(!whole[38..].iter().any(|&u| u));
+        // causal: from more than 1 s after the run's first sample on
+        assert!(!causal[..26].iter().any(|&u| u) && causal[26..38].iter().all(|&u| u));
+    }
+
+    #[test]
+    fn track_many_is_each_own_call() {
+        let n = 600;
+        let acc: Vec<Vec3> = (0..n).map(|k| [0.1 * (k as f64 * 0.05).sin(), 0.0, 9.81]).collect();
+        let gyr: Vec<Vec3> = (0..n).map(|k| [0.0, 0.5 * (k as f64 * 0.03).cos(), 0.0]).collect();
+        let bad = vec![[f64::INFINITY; 3]; n];
+        let s = TrackSettings { smooth: false, ..Default::default() };
+        let r = Recording { gyr: &gyr, acc: &acc, mag: None, rate: Some(100.0), timestamps: None };
+        let out = track_many(&[r, Recording { gyr: &bad, ..r }, r], &s);
+        let one = track(&gyr, &acc, None, Some(100.0), None, None, None, None, &s).unwrap();
+        assert!(out[1].is_err());
+        for o in [&out[0], &out[2]] {
+            assert_eq!(o.as_ref().unwrap().pos, one.pos);
+        }
+    }
+}
