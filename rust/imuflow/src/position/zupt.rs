@@ -292,6 +292,7 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
 /// is `min(r_i, g_{i+m−1})`; three passes without branches on the data.
 pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
     let n = x.len();
+    let h = h.min(n); // a wider window is the whole series (and 2h + 1 cannot overflow)
     let m = 2 * h + 1;
     let len = n + 2 * h;
     let at = |i: usize| if i < h || i >= h + n { f64::INFINITY } else { x[i - h] };
@@ -413,10 +414,10 @@ mod tests {
     fn sliding_min_matches_direct_min() {
         let x: Vec<f64> =
             (0..200).map(|k| if k % 37 == 5 { f64::NAN } else { ((k * 7919) % 101) as f64 }).collect();
-        for h in [0usize, 1, 3, 10, 250] {
+        for h in [0usize, 1, 3, 10, 250, usize::MAX / 2, usize::MAX] {
             let m = sliding_min(&x, h);
             for k in 0..x.len() {
-                let direct = x[k.saturating_sub(h)..=(k + h).min(x.len() - 1)]
+                let direct = x[k.saturating_sub(h)..=k.saturating_add(h).min(x.len() - 1)]
                     .iter()
                     .filter(|v| !v.is_nan())
                     .fold(f64::INFINITY, |a, &b| a.min(b));
