@@ -32,7 +32,9 @@ True
 
 from __future__ import annotations
 
+import inspect
 import warnings
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -41,7 +43,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core
 from imuflow._arrays import F64, as_float, as_int, as_real, as_rows, as_scalars, shaped
-from imuflow.errors import ShapeError
+from imuflow.errors import ImuflowError, ShapeError
+from imuflow.recording import Recording
 from imuflow.simulate import Motion
 
 __all__ = [
@@ -62,6 +65,7 @@ __all__ = [
     "simulate_walk",
     "summary",
     "track",
+    "track_many",
 ]
 
 
@@ -162,6 +166,8 @@ class Detection:
     mask: NDArray[np.bool_]
     #: (N,) test statistic (units of the detector; NaN where the window has no finite sample).
     stat: F64
+    #: (N,) threshold the statistic was compared with (it varies with ``"adaptive"`` only).
+    threshold: F64
     #: Window length in samples.
     window: int
 
@@ -181,7 +187,13 @@ class Detector:
     * ``"ared"``: RMS angular rate (rad/s) ``< gyr_threshold``;
     * ``"amvd"``: RMS deviation of ``a`` from ``ā`` (m/s²) ``< acc_var_threshold``;
     * ``"mag"``: RMS of ``‖a‖ − g`` (m/s²) ``< acc_mag_threshold``;
-    * ``"combined"``: ARED, AMVD and MAG all below threshold; ``T = max(T_i/threshold_i)``.
+    * ``"combined"``: ARED, AMVD and MAG all below threshold; ``T = max(T_i/threshold_i)``;
+    * ``"adaptive"`` (default): the SHOE statistic against a threshold that follows the gait,
+      ``γ_n = clamp(ratio · min T over stride_window s centred on n, gamma_min, gamma_max)``:
+      each stride's quietest samples (its stance) set the threshold, so running, whose stance
+      never gets as still as walking's, still gets its zero-velocity updates (after the
+      adaptive ZUPT of Wagstaff, Peretroukhin & Kelly 2017/2020, which switches the SHOE
+      threshold by gait). Constants chosen by leave-one-session-out on the PyShoe trials.
 
     Zero-velocity runs shorter than ``min_duration`` s are discarded.
 
@@ -193,7 +205,7 @@ class Detector:
     True
     """
 
-    kind: str = "shoe"
+    kind: str = "adaptive"
     window: float = _DET_DEFAULTS[0]
     sigma_acc: float = _DET_DEFAULTS[1]
     sigma_gyr: float = _DET_DEFAULTS[2]
@@ -203,10 +215,13 @@ class Detector:
     acc_mag_threshold: float = _DET_DEFAULTS[6]
     gravity: float = _DET_DEFAULTS[7]
     min_duration: float = _DET_DEFAULTS[8]
+    ratio: float = _DET_DEFAULTS[9]
+    stride_window: float = _DET_DEFAULTS[10]
+    gamma_min: float = _DET_DEFAULTS[11]
+    gamma_max: float = _DET_DEFAULTS[12]
 
-    def _args(self) -> tuple[float, float, float, float, float, float, float, float, float]:
-        v = [float(getattr(self, f.name)) for f in fields(self)[1:]]
-        return (v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8])
+    def _args(self) -> list[float]:
+        return [as_real(getattr(self, f.name), f.name) for f in fields(self)[1:]]
 
     def detect(
         self,
@@ -219,8 +234,8 @@ class Detector:
         """Runs the detector on ``gyr`` (rad/s) and ``acc`` (m/s²)."""
         g, a = _series(gyr, "gyr"), _series(acc, "acc")
         r, ts = _time(rate, timestamps)
-        mask, stat, w = _core.pos_detect(g, a, r, ts, str(self.kind), self._args())
-        return Detection(mask, stat, int(w))
+        mask, stat, thr, w = _core.pos_detect(g, a, r, ts, str(self.kind), self._args())
+        return Detection(mask, stat, thr, int(w))
 
 
 def detect(
@@ -229,7 +244,7 @@ def detect(
     *,
     rate: float | None = None,
     timestamps: ArrayLike | None = None,
-    kind: str = "shoe",
+    kind: str = "adaptive",
     **settings: float,
 ) -> Detection:
     """Zero-velocity detection: ``Detector(kind=kind, **settings).detect(...)``.
@@ -275,6 +290,11 @@ class EskfSettings:
         Initial attitude uncertainty, rad.
     init_vel_sd : float
         Initial velocity uncertainty, m/s.
+    unaided_noise : float
+        Where no stance has been found for longer than ``max_unaided`` (see :func:`track`): a
+        pseudo-measurement ``v = 0`` whose information over each second equals one measurement
+        with this standard deviation, m/s. It keeps the velocity error bounded (the position
+        error grows linearly, not cubically) until the next stance.
     """
 
     acc_noise: float = _ESKF_DEFAULTS[0]
@@ -291,6 +311,7 @@ class EskfSettings:
     init_tilt_sd: float = _ESKF_DEFAULTS[10]
     init_heading_sd: float = _ESKF_DEFAULTS[11]
     init_vel_sd: float = _ESKF_DEFAULTS[12]
+    unaided_noise: float = _ESKF_DEFAULTS[14]
 
     def _args(self, gravity: float) -> tuple[float, ...]:
         nan = float("nan")
@@ -309,6 +330,7 @@ class EskfSettings:
             float(self.init_heading_sd),
             float(self.init_vel_sd),
             as_real(gravity, "gravity"),
+            float(self.unaided_noise),
         )
 
 
@@ -354,8 +376,13 @@ class TrackResult:
     time: F64
     #: The strides.
     strides: Strides
+    #: (N,) bool: samples in a run without any zero-velocity sample longer than
+    #: ``max_unaided`` s — their position is not aided by stance (only bounded by the
+    #: velocity pseudo-measurement), so treat it as unreliable.
+    unaided: NDArray[np.bool_]
     #: What was done about bad input: dropped repeated / backward rows, missing, saturated
-    #: rows, gaps (intervals over 5 median intervals), and whether any rest was found.
+    #: rows, gaps (intervals over 5 median intervals), whether any rest was found, and the
+    #: ``unaided_spans`` as (start, end) times in s.
     info: dict[str, Any] = field(default_factory=dict)
 
 
@@ -394,6 +421,7 @@ def track(
     acc_range: float | None = None,
     gyr_range: float | None = None,
     init_window: float = 1.0,
+    max_unaided: float = 2.0,
 ) -> TrackResult:
     """Position of an IMU that is still from time to time (foot-mounted, hand-held).
 
@@ -436,6 +464,12 @@ def track(
         Sensor ranges (m/s², rad/s): saturated samples are never zero-velocity samples.
     init_window : float
         Longest part of the first zero-velocity phase averaged for the initial attitude, s.
+    max_unaided : float
+        Longest time without a zero-velocity sample a moving foot shows, s (a slow stride lasts
+        about 1.5 s). Longer runs are flagged in ``result.unaided`` with a warning giving their
+        time spans, and get the velocity pseudo-measurement ``eskf.unaided_noise`` from this
+        time into the run on (the causal filter knows only then). A recording without any
+        stance is flagged whole.
 
     Examples
     --------
@@ -443,7 +477,7 @@ def track(
     >>> rec = walk.ideal()
     >>> res = track(rec.gyr, rec.acc, rate=100.0)
     >>> len(res.strides), round(float(res.strides.length.mean()), 2)  # simulated: 1.4 m
-    (6, 1.39)
+    (6, 1.4)
     """
     g, a = _series(gyr, "gyr"), _series(acc, "acc")
     m = None if mag is None else _series(mag, "mag")
@@ -457,7 +491,7 @@ def track(
             raise ShapeError(f"Expected `zupt` to have shape (N,), got {z.shape}.")
     qq = None if q0 is None else as_rows(q0, "q0", (4,))[0]
     qs = None if quat is None else as_rows(quat, "quat", (4,))[0]
-    (pos, vel, quat, zu, stat), (sd, t, st), counts = _core.pos_track(
+    raw = _core.pos_track(
         g,
         a,
         m,
@@ -466,6 +500,25 @@ def track(
         z,
         qq,
         qs,
+        *_settings(det, es, gravity, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided),
+    )
+    return _result(raw, max_unaided, 3)
+
+
+def _settings(
+    det: Detector,
+    es: EskfSettings,
+    gravity: float,
+    method: str,
+    smooth: bool,
+    frame: str,
+    acc_range: float | None,
+    gyr_range: float | None,
+    init_window: float,
+    max_unaided: float,
+) -> tuple[Any, ...]:
+    """The settings arguments of ``_core.pos_track`` / ``pos_track_many``."""
+    return (
         str(det.kind),
         det._args(),
         es._args(as_real(gravity, "gravity")),
@@ -475,22 +528,41 @@ def track(
         None if acc_range is None else as_real(acc_range, "acc_range"),
         None if gyr_range is None else as_real(gyr_range, "gyr_range"),
         as_real(init_window, "init_window"),
+        as_real(max_unaided, "max_unaided"),
     )
+
+
+def _result(raw: Any, max_unaided: float, stacklevel: int) -> TrackResult:
+    """A :class:`TrackResult` from the core's outputs, with the warnings of :func:`track`."""
+    (pos, vel, quat, zu, stat), (sd, t, st, unaided), counts = raw
     repeated, backwards, missing, saturated, gaps, rest = counts
     if repeated or backwards:
         warnings.warn(
             f"{repeated + backwards} timestamps do not increase ({repeated} repeated, {backwards} going "
             "back): those rows were dropped and take the estimate of the row before.",
-            stacklevel=2,
+            stacklevel=stacklevel,
         )
     if saturated:
-        warnings.warn(f"{saturated} saturated samples: never used as zero-velocity samples.", stacklevel=2)
+        warnings.warn(
+            f"{saturated} saturated samples: never used as zero-velocity samples.", stacklevel=stacklevel
+        )
     if gaps:
-        warnings.warn(f"{gaps} gaps longer than 5 sample intervals: integrated across.", stacklevel=2)
+        warnings.warn(
+            f"{gaps} gaps longer than 5 sample intervals: integrated across.", stacklevel=stacklevel
+        )
+    spans = _spans(unaided, t)
     if not rest:
         warnings.warn(
-            "No zero-velocity sample found: the position is unaided strapdown integration and drifts.",
-            stacklevel=2,
+            "No zero-velocity sample found: the position is unaided strapdown integration, bounded "
+            "only by the velocity pseudo-measurement; it is not a track (result.unaided is all True).",
+            stacklevel=stacklevel,
+        )
+    elif spans:
+        shown = ", ".join(f"{a:.2f}–{b:.2f} s" for a, b in spans[:5]) + (" …" if len(spans) > 5 else "")
+        warnings.warn(
+            f"No zero-velocity sample for longer than {max_unaided:g} s in {len(spans)} span(s) "
+            f"({shown}): the position there is not aided by stance (result.unaided).",
+            stacklevel=stacklevel,
         )
     strides = Strides(
         st[:, 0].astype(np.int64),
@@ -508,8 +580,77 @@ def track(
         "saturated": saturated,
         "gaps": gaps,
         "rest_found": rest,
+        "unaided_spans": spans,
     }
-    return TrackResult(pos, vel, quat, zu, stat, sd, t, strides, info)
+    return TrackResult(pos, vel, quat, zu, stat, sd, t, strides, unaided, info)
+
+
+def track_many(recordings: Iterable[Recording], **settings: Any) -> list[TrackResult | ImuflowError]:
+    """:func:`track` of many recordings with the same keyword settings, in parallel.
+
+    The recordings (:class:`imuflow.recording.Recording`: ``gyr``, ``acc``, ``mag``, ``rate`` or
+    ``timestamps``) run on imuflow's Rust thread pool with the GIL released (one thread per core
+    unless set otherwise with :func:`imuflow.set_num_threads`); each result is exactly its own
+    :func:`track` call's, warnings included. A recording that cannot be tracked gives its
+    exception object in its place, without losing the others. ``zupt``, ``q0`` and ``quat``,
+    which belong to one recording, are not accepted.
+
+    Examples
+    --------
+    >>> from imuflow.recording import Recording
+    >>> rec = simulate_walk(strides=3, rate=100.0).ideal()
+    >>> good = Recording(gyr=rec.gyr, acc=rec.acc, rate=100.0)
+    >>> bad = Recording(gyr=rec.gyr * np.inf, acc=rec.acc, rate=100.0)
+    >>> [type(r).__name__ for r in track_many([good, bad, good])]
+    ['TrackResult', 'NonFiniteError', 'TrackResult']
+    """
+    # the defaults are track's own (declared once, in its signature)
+    shared = {
+        p.name: p.default
+        for p in inspect.signature(track).parameters.values()
+        if p.kind is p.KEYWORD_ONLY and p.name not in ("rate", "timestamps", "zupt", "q0", "quat")
+    }
+    extra = sorted(set(settings) - set(shared))
+    if extra:
+        raise ImuflowError(f"track_many takes the settings of track only, got {', '.join(map(repr, extra))}.")
+    kw: dict[str, Any] = {**shared, **settings}
+    det = Detector() if kw["detector"] is None else kw["detector"]
+    es = EskfSettings() if kw["eskf"] is None else kw["eskf"]
+    args = _settings(
+        det,
+        es,
+        kw["gravity"],
+        kw["method"],
+        kw["smooth"],
+        kw["frame"],
+        kw["acc_range"],
+        kw["gyr_range"],
+        kw["init_window"],
+        kw["max_unaided"],
+    )
+    jobs: list[Any] = []
+    slots: list[int | ImuflowError] = []
+    for rec in recordings:
+        if isinstance(rec, Recording):
+            slots.append(len(jobs))
+            jobs.append((rec.gyr, rec.acc, rec.mag, rec.rate, rec.timestamps))
+        else:
+            slots.append(ImuflowError(f"Expected `recordings` to hold Recordings, got {type(rec).__name__}."))
+    raw = _core.pos_track_many(jobs, *args)
+    out: list[TrackResult | ImuflowError] = []
+    for slot in slots:
+        r: Any = raw[slot] if isinstance(slot, int) else slot
+        out.append(r if isinstance(r, ImuflowError) else _result(r, kw["max_unaided"], 2))
+    return out
+
+
+def _spans(flag: NDArray[np.bool_], t: F64) -> list[tuple[float, float]]:
+    """The (start, end) times of the runs of ``True`` in ``flag``."""
+    d = np.diff(np.r_[0, flag.astype(np.int8), 0])
+    return [
+        (float(t[a]), float(t[b - 1]))
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+    ]
 
 
 def align_heading(pos: ArrayLike, reference: ArrayLike) -> tuple[float, F64]:

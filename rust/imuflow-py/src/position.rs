@@ -11,6 +11,7 @@ use pyo3::prelude::*;
 type In<'py> = PyReadonlyArrayDyn<'py, f64>;
 type Arr<'py> = Bound<'py, PyArray2<f64>>;
 type Mask<'py> = Bound<'py, PyArray1<bool>>;
+type Series<'py> = Bound<'py, PyArray1<f64>>;
 
 fn err<T>(r: imuflow::Result<T>) -> PyResult<T> {
     r.map_err(crate::errors::to_py)
@@ -59,29 +60,37 @@ fn pos_integrate<'py>(
     Ok((to_array(py, v)?, to_array(py, p)?))
 }
 
-/// Detector settings in one tuple: (window, sigma_acc, sigma_gyr, gamma, gyr_threshold,
-/// acc_var_threshold, acc_mag_threshold, gravity, min_duration).
-type DetArgs = (f64, f64, f64, f64, f64, f64, f64, f64, f64);
+/// Detector settings in one list: (window, sigma_acc, sigma_gyr, gamma, gyr_threshold,
+/// acc_var_threshold, acc_mag_threshold, gravity, min_duration, ratio, stride_window, gamma_min,
+/// gamma_max).
+type DetArgs = Vec<f64>;
 
 fn detector(kind: &str, d: DetArgs) -> PyResult<Detector> {
+    if d.len() != 13 {
+        return Err(crate::errors::ShapeError::new_err("Expected 13 detector settings."));
+    }
     Ok(Detector {
         kind: err(DetectorKind::parse(kind))?,
-        window: d.0,
-        sigma_acc: d.1,
-        sigma_gyr: d.2,
-        gamma: d.3,
-        gyr_threshold: d.4,
-        acc_var_threshold: d.5,
-        acc_mag_threshold: d.6,
-        gravity: d.7,
-        min_duration: d.8,
+        window: d[0],
+        sigma_acc: d[1],
+        sigma_gyr: d[2],
+        gamma: d[3],
+        gyr_threshold: d[4],
+        acc_var_threshold: d[5],
+        acc_mag_threshold: d[6],
+        gravity: d[7],
+        min_duration: d[8],
+        ratio: d[9],
+        stride_window: d[10],
+        gamma_min: d[11],
+        gamma_max: d[12],
     })
 }
 
 #[pyfunction]
 fn pos_detector_defaults() -> DetArgs {
     let d = Detector::default();
-    (
+    vec![
         d.window,
         d.sigma_acc,
         d.sigma_gyr,
@@ -91,7 +100,11 @@ fn pos_detector_defaults() -> DetArgs {
         d.acc_mag_threshold,
         d.gravity,
         d.min_duration,
-    )
+        d.ratio,
+        d.stride_window,
+        d.gamma_min,
+        d.gamma_max,
+    ]
 }
 
 #[pyfunction]
@@ -104,7 +117,7 @@ fn pos_detect<'py>(
     timestamps: Option<In<'py>>,
     kind: &str,
     settings: DetArgs,
-) -> PyResult<(Mask<'py>, Bound<'py, PyArray1<f64>>, usize)> {
+) -> PyResult<(Mask<'py>, Series<'py>, Series<'py>, usize)> {
     let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
     let ts = match &timestamps {
         Some(t) => Some(flat(t, "timestamps")?),
@@ -115,7 +128,12 @@ fn pos_detect<'py>(
         let t = pos::times(rate, ts, a.len())?;
         pos::detect(g, a, &t, &d)
     })?;
-    Ok((PyArray1::from_vec(py, r.mask), PyArray1::from_vec(py, r.stat), r.window))
+    Ok((
+        PyArray1::from_vec(py, r.mask),
+        PyArray1::from_vec(py, r.stat),
+        PyArray1::from_vec(py, r.threshold),
+        r.window,
+    ))
 }
 
 #[pyfunction]
@@ -131,7 +149,7 @@ fn pos_repair_timestamps<'py>(
 
 /// Filter settings in one tuple: (acc_noise, gyr_noise, acc_bias_walk, gyr_bias_walk,
 /// acc_bias_sd, gyr_bias_sd, zupt_noise, zaru_noise, level_noise, heading_noise, init_tilt_sd,
-/// init_heading_sd, init_vel_sd, gravity); bias walks, level and heading noise NaN for off.
+/// init_heading_sd, init_vel_sd, gravity, unaided_noise); bias walks, level and heading noise NaN for off.
 type EskfArgs = Vec<f64>;
 
 #[pyfunction]
@@ -153,6 +171,7 @@ fn pos_eskf_defaults() -> EskfArgs {
         e.init_attitude_sd.1,
         e.init_vel_sd,
         e.gravity,
+        e.unaided_noise,
     ]
 }
 
@@ -162,12 +181,12 @@ fn opt(x: f64) -> Option<f64> {
 
 type TrackOut<'py> = (
     (Arr<'py>, Arr<'py>, Arr<'py>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<f64>>),
-    (Arr<'py>, Bound<'py, PyArray1<f64>>, Arr<'py>),
+    (Arr<'py>, Bound<'py, PyArray1<f64>>, Arr<'py>, Mask<'py>),
     (usize, usize, usize, usize, usize, bool),
 );
 
 #[pyfunction]
-#[pyo3(signature = (gyr, acc, mag, rate, timestamps, zupt, q0, quat, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window))]
+#[pyo3(signature = (gyr, acc, mag, rate, timestamps, zupt, q0, quat, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided))]
 fn pos_track<'py>(
     py: Python<'py>,
     gyr: In<'py>,
@@ -187,6 +206,7 @@ fn pos_track<'py>(
     acc_range: Option<f64>,
     gyr_range: Option<f64>,
     init_window: f64,
+    max_unaided: f64,
 ) -> PyResult<TrackOut<'py>> {
     let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
     let m = match &mag {
@@ -213,13 +233,31 @@ fn pos_track<'py>(
         ),
         None => None,
     };
-    if eskf.len() != 14 {
-        return Err(crate::errors::ShapeError::new_err("Expected 14 filter settings."));
-    }
     let qs = match &quat {
         Some(q) => Some(rows::<4>(q, "quat")?),
         None => None,
     };
+    let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
+    let r = run(py, || pos::track(g, a, m, rate, ts, z, q0, qs, &s))?;
+    track_out(py, r)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn settings(
+    kind: &str,
+    det: DetArgs,
+    eskf: EskfArgs,
+    method: &str,
+    smooth: bool,
+    frame: &str,
+    acc_range: Option<f64>,
+    gyr_range: Option<f64>,
+    init_window: f64,
+    max_unaided: f64,
+) -> PyResult<TrackSettings> {
+    if eskf.len() != 15 {
+        return Err(crate::errors::ShapeError::new_err("Expected 15 filter settings."));
+    }
     let e = EskfSettings {
         acc_noise: eskf[0],
         gyr_noise: eskf[1],
@@ -235,8 +273,9 @@ fn pos_track<'py>(
         init_attitude_sd: (eskf[10], eskf[11]),
         init_vel_sd: eskf[12],
         gravity: eskf[13],
+        unaided_noise: eskf[14],
     };
-    let s = TrackSettings {
+    Ok(TrackSettings {
         detector: detector(kind, det)?,
         eskf: e,
         method: err(Method::parse(method))?,
@@ -245,8 +284,11 @@ fn pos_track<'py>(
         acc_range,
         gyr_range,
         init_window,
-    };
-    let r = run(py, || pos::track(g, a, m, rate, ts, z, q0, qs, &s))?;
+        max_unaided,
+    })
+}
+
+fn track_out<'py>(py: Python<'py>, r: pos::Track) -> PyResult<TrackOut<'py>> {
     let st: Vec<[f64; 7]> = r
         .strides
         .iter()
@@ -260,9 +302,67 @@ fn pos_track<'py>(
             PyArray1::from_vec(py, r.zupt),
             PyArray1::from_vec(py, r.stat),
         ),
-        (to_array(py, r.pos_sd)?, PyArray1::from_vec(py, r.t), to_array(py, st)?),
+        (
+            to_array(py, r.pos_sd)?,
+            PyArray1::from_vec(py, r.t),
+            to_array(py, st)?,
+            PyArray1::from_vec(py, r.unaided),
+        ),
         (r.dropped.0, r.dropped.1, r.missing, r.saturated, r.gaps, r.rest_found),
     ))
+}
+
+/// One recording of `pos_track_many`: (gyr, acc, mag, rate, timestamps).
+type Job<'py> = (In<'py>, In<'py>, Option<In<'py>>, Option<f64>, Option<In<'py>>);
+
+/// `pos_track` of each recording on the core's thread pool: one item per job, its outputs or
+/// its exception (a job whose arrays cannot be read too), in order.
+#[pyfunction]
+#[pyo3(signature = (jobs, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided))]
+#[allow(clippy::too_many_arguments)]
+fn pos_track_many<'py>(
+    py: Python<'py>,
+    jobs: Vec<Bound<'py, PyAny>>,
+    kind: &str,
+    det: DetArgs,
+    eskf: EskfArgs,
+    method: &str,
+    smooth: bool,
+    frame: &str,
+    acc_range: Option<f64>,
+    gyr_range: Option<f64>,
+    init_window: f64,
+    max_unaided: f64,
+) -> PyResult<Vec<Py<PyAny>>> {
+    let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
+    let held: Vec<PyResult<Job<'py>>> = jobs.iter().map(|j| j.extract::<Job<'py>>()).collect();
+    let recs: Vec<PyResult<pos::Recording<'_>>> = held
+        .iter()
+        .map(|j| {
+            let (g, a, m, rate, ts) = j.as_ref().map_err(|e| e.clone_ref(py))?;
+            Ok(pos::Recording {
+                gyr: rows::<3>(g, "gyr")?,
+                acc: rows::<3>(a, "acc")?,
+                mag: m.as_ref().map(|m| rows::<3>(m, "mag")).transpose()?,
+                rate: *rate,
+                timestamps: ts.as_ref().map(|t| flat(t, "timestamps")).transpose()?,
+            })
+        })
+        .collect();
+    let ok: Vec<pos::Recording<'_>> = recs.iter().filter_map(|r| r.as_ref().ok().copied()).collect();
+    let mut results = run(py, || Ok(pos::track_many(&ok, &s)))?.into_iter();
+    let mut out = Vec::with_capacity(recs.len());
+    for r in recs {
+        out.push(match r {
+            Err(e) => e.into_value(py).into_any(),
+            Ok(_) => match results.next() {
+                Some(Ok(t)) => track_out(py, t)?.into_pyobject(py)?.into_any().unbind(),
+                Some(Err(e)) => crate::errors::to_py(e).into_value(py).into_any(),
+                None => unreachable!("one result per readable recording"),
+            },
+        });
+    }
+    Ok(out)
 }
 
 #[pyfunction]
@@ -323,6 +423,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pos_repair_timestamps, m)?)?;
     m.add_function(wrap_pyfunction!(pos_eskf_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(pos_track, m)?)?;
+    m.add_function(wrap_pyfunction!(pos_track_many, m)?)?;
     m.add_function(wrap_pyfunction!(pos_align_heading, m)?)?;
     m.add_function(wrap_pyfunction!(pos_position_errors, m)?)?;
     m.add_function(wrap_pyfunction!(pos_distance, m)?)?;

@@ -57,6 +57,11 @@ pub struct TrackSettings {
     pub gyr_range: Option<f64>,
     /// Longest initial-attitude window, s (from the start of the first zero-velocity phase).
     pub init_window: f64,
+    /// Longest time without a zero-velocity sample that a moving foot can show, s (default 2:
+    /// a slow stride lasts 1.5 s, its swing under 1 s). Longer runs are flagged
+    /// ([`Track::unaided`]) and, from this time on, get the velocity pseudo-measurement of
+    /// [`EskfSettings::unaided_noise`].
+    pub max_unaided: f64,
 }
 
 impl Default for TrackSettings {
@@ -70,6 +75,7 @@ impl Default for TrackSettings {
             acc_range: None,
             gyr_range: None,
             init_window: 1.0,
+            max_unaided: 2.0,
         }
     }
 }
@@ -103,6 +109,32 @@ pub struct Track {
     pub gaps: usize,
     /// Whether any zero-velocity sample was found.
     pub rest_found: bool,
+    /// Samples of a run without zero-velocity samples longer than `max_unaided`: the position
+    /// there is not aided by stance (bounded by the pseudo-measurement only).
+    pub unaided: Vec<bool>,
+}
+
+/// Runs of `false` in `mask` lasting more than `max` s: `(flag over the whole run, causal flag
+/// from `max` s into the run on)`.
+pub fn unaided(mask: &[bool], t: &[f64], max: f64) -> (Vec<bool>, Vec<bool>) {
+    let n = mask.len();
+    let (mut whole, mut causal) = (vec![false; n], vec![false; n]);
+    let mut k = 0;
+    while k < n {
+        if mask[k] {
+            k += 1;
+            continue;
+        }
+        let s = k;
+        while k < n && !mask[k] {
+            causal[k] = t[k] - t[s] > max;
+            k += 1;
+        }
+        if causal[k - 1] {
+            whole[s..k].iter_mut().for_each(|u| *u = true);
+        }
+    }
+    (whole, causal)
 }
 
 fn saturated(x: &[Vec3], range: Option<f64>, arg: &'static str) -> Result<Vec<bool>> {
@@ -145,6 +177,12 @@ pub fn track(
 ) -> Result<Track> {
     s.detector.check()?;
     s.eskf.check()?;
+    if !(s.max_unaided.is_finite() && s.max_unaided > 0.0) {
+        return Err(Error::Value {
+            arg: "max_unaided",
+            msg: format!("expected a positive number of seconds, got {}.", s.max_unaided),
+        });
+    }
     if !(s.init_window.is_finite() && s.init_window > 0.0) {
         return Err(Error::Value {
             arg: "init_window",
@@ -237,7 +275,8 @@ pub fn track(
         }
         None => initial_attitude(&af, mag_u, &mask, &t, s.init_window, det.window)?,
     };
-    let inp = Inputs { gyr: &gf, acc: &af, mag: mag_u, t: &t, zupt: &mask };
+    let (flag, lapsed) = unaided(&mask, &t, s.max_unaided);
+    let inp = Inputs { gyr: &gf, acc: &af, mag: mag_u, t: &t, zupt: &mask, unaided: &lapsed };
     let smooth = s.smooth && s.method == Method::Eskf;
     let out = eskf::run(&inp, q0, &s.eskf, smooth)?;
     let mut states = out.states;
@@ -308,7 +347,31 @@ pub fn track(
         saturated: sat_a.iter().zip(&sat_g).filter(|(a, b)| **a || **b).count(),
         gaps,
         rest_found,
+        unaided: idx.iter().map(|&j| flag[j]).collect(),
     })
+}
+
+/// One recording for [`track_many`]: `gyr` rad/s, `acc` m/s², optional `mag`, and `rate` Hz or
+/// `timestamps` s.
+#[derive(Clone, Copy, Debug)]
+pub struct Recording<'a> {
+    /// Angular rate rows, rad/s.
+    pub gyr: &'a [Vec3],
+    /// Specific force rows, m/s².
+    pub acc: &'a [Vec3],
+    /// Magnetometer rows (any unit).
+    pub mag: Option<&'a [Vec3]>,
+    /// Sampling rate, Hz.
+    pub rate: Option<f64>,
+    /// Sample times, s.
+    pub timestamps: Option<&'a [f64]>,
+}
+
+/// [`track`] of each recording with the same settings, on the shared thread pool
+/// ([`crate::batch::each`]): results in order, each exactly its own call's, a bad recording's
+/// error in its place.
+pub fn track_many(recordings: &[Recording<'_>], s: &TrackSettings) -> Vec<Result<Track>> {
+    crate::batch::each(recordings, |r| track(r.gyr, r.acc, r.mag, r.rate, r.timestamps, None, None, None, s))
 }
 
 /// Orientation (sensor → ENU) from the mean specific force (and field) over the first
@@ -348,4 +411,38 @@ pub fn initial_attitude(
         }
     }
     Ok(tilt_quat(&a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unaided_flags_whole_long_runs_and_causally_from_max_on() {
+        let t: Vec<f64> = (0..40).map(|k| k as f64 * 0.1).collect();
+        let mut mask = vec![true; 40];
+        mask[5..10].iter_mut().for_each(|z| *z = false); // 0.4 s: short
+        mask[15..38].iter_mut().for_each(|z| *z = false); // 2.2 s: long
+        let (whole, causal) = unaided(&mask, &t, 1.0);
+        assert!(!whole[..15].iter().any(|&u| u) && whole[15..38].iter().all(|&u| u));
+        assert!(!whole[38..].iter().any(|&u| u));
+        // causal: from more than 1 s after the run's first sample on
+        assert!(!causal[..26].iter().any(|&u| u) && causal[26..38].iter().all(|&u| u));
+    }
+
+    #[test]
+    fn track_many_is_each_own_call() {
+        let n = 600;
+        let acc: Vec<Vec3> = (0..n).map(|k| [0.1 * (k as f64 * 0.05).sin(), 0.0, 9.81]).collect();
+        let gyr: Vec<Vec3> = (0..n).map(|k| [0.0, 0.5 * (k as f64 * 0.03).cos(), 0.0]).collect();
+        let bad = vec![[f64::INFINITY; 3]; n];
+        let s = TrackSettings { smooth: false, ..Default::default() };
+        let r = Recording { gyr: &gyr, acc: &acc, mag: None, rate: Some(100.0), timestamps: None };
+        let out = track_many(&[r, Recording { gyr: &bad, ..r }, r], &s);
+        let one = track(&gyr, &acc, None, Some(100.0), None, None, None, None, &s).unwrap();
+        assert!(out[1].is_err());
+        for o in [&out[0], &out[2]] {
+            assert_eq!(o.as_ref().unwrap().pos, one.pos);
+        }
+    }
 }
