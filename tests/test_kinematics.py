@@ -349,3 +349,14 @@ def test_fullbody_pipeline_runs_with_plausible_ranges(side):
         ya = R.rotate(R.conjugate(cal.mounts[seg]), [0.0, 1.0, 0.0])
         yb = R.rotate(R.conjugate(mq), [0.0, 1.0, 0.0])
         assert np.degrees(np.arccos(np.clip(ya @ yb, -1, 1))) < 25.0, seg
+
+
+@pytest.mark.parametrize("name", ["model", "angles", "calibration", "metrics", "simulation"])
+def test_docstring_examples_of_the_package_modules(name):
+    import doctest
+    import importlib
+
+    module = importlib.import_module(f"imuflow.kinematics.{name}")
+    flags = doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS
+    result = doctest.testmod(module, optionflags=flags, extraglobs={"np": np})
+    assert result.attempted > 0 and result.failed == 0, (name, result)

@@ -1,0 +1,234 @@
+"""Joint angles and positions along the chain: ISB angles (:func:`joint_angles`), their
+inverse, forward kinematics and :func:`arm_kinematics` — faces over the core's
+``kinematics::joints`` and ``kinematics::chain``."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from imuflow import _core, rotation  # noqa: F401  (rotation: docstring examples)
+from imuflow._arrays import F64, as_real, as_rows, as_scalars
+from imuflow.errors import ImuflowError, ShapeError
+from imuflow.kinematics.model import (
+    _B,
+    _ID,
+    DEFAULT_GIMBAL_TOL,
+    JOINTS,
+    SEGMENTS,
+    ArmModel,
+    _joint,
+    _quats,
+    _side,
+)
+
+
+@dataclass
+class JointAngles:
+    """ISB angles of one joint over time.
+
+    Attributes
+    ----------
+    joint : str
+        ``"shoulder"``, ``"elbow"`` or ``"wrist"``.
+    side : str
+        ``"right"`` or ``"left"``.
+    angles : (N, 3) float64
+        Angles in rad, in the order of :data:`JOINTS` ``[joint]``; NaN rows where a segment is missing.
+    gimbal : (N,) bool
+        Rows within the tolerance of the singularity: the first and third angle are ill-defined
+        (for the shoulder at rest: the plane of elevation; its whole rotation about ``Y`` is
+        then in the axial rotation).
+    missing : (N,) bool
+        Rows where a segment's orientation was missing (NaN).
+    """
+
+    joint: str
+    side: str
+    angles: F64
+    gimbal: _B
+    missing: _B
+
+    @property
+    def names(self) -> tuple[str, str, str]:
+        """Names of the three angles."""
+        return JOINTS[self.joint]
+
+    def __getitem__(self, name: str) -> F64:
+        """One angle by name, rad: ``ja["flexion"]``."""
+        try:
+            return self.angles[:, self.names.index(name)]
+        except ValueError:
+            raise ImuflowError(f"Expected one of {self.names} for the {self.joint}, got {name!r}.") from None
+
+    def degrees(self) -> F64:
+        """``angles`` in degrees."""
+        return np.degrees(self.angles)
+
+    def __len__(self) -> int:
+        return len(self.angles)
+
+
+def joint_angles(
+    joint: str,
+    proximal: ArrayLike,
+    distal: ArrayLike,
+    *,
+    side: str = "right",
+    gimbal_tol: float = DEFAULT_GIMBAL_TOL,
+) -> JointAngles:
+    """ISB angles of ``joint`` from the global orientations ``(N, 4)`` (or ``(4,)``, which
+    broadcasts: a fixed trunk) of its proximal and distal segments' anatomical frames.
+
+    The joint rotation is ``q_proximal* ⊗ q_distal`` (mirrored for a left arm), decomposed as
+    the module docs say; ``gimbal_tol`` (rad) sets the flag.
+
+    >>> from scipy.spatial.transform import Rotation
+    >>> r = Rotation.from_euler("ZXY", [80, -5, 40], degrees=True).as_quat(scalar_first=True)
+    >>> ja = joint_angles("elbow", _ID, r)
+    >>> np.round(ja.degrees(), 9)
+    array([[80., -5., 40.]])
+    >>> joint_angles("shoulder", _ID, _ID).gimbal  # arm at rest: plane of elevation undefined
+    array([ True])
+    """
+    j, s = _joint(joint), _side(side)
+    p, d = _quats(proximal, "proximal"), _quats(distal, "distal")
+    a, g, m = _core.kin_joint_angles(j, s, p, d, as_real(gimbal_tol, "gimbal_tol"))
+    return JointAngles(j, s, a, g, m)
+
+
+def segment_from_angles(
+    joint: str, proximal: ArrayLike, angles: ArrayLike, *, side: str = "right", degrees: bool = False
+) -> F64:
+    """The distal segment's global orientation ``(N, 4)`` from the proximal one's and the
+    joint's ISB angles ``(N, 3)`` (the inverse of :func:`joint_angles`).
+
+    >>> q = segment_from_angles("elbow", _ID, [90.0, 0.0, 0.0], degrees=True)
+    >>> np.round(rotation.rotate(q, [0.0, -1.0, 0.0]), 12) + 0.0  # the forearm points forward
+    array([[1., 0., 0.]])
+    """
+    a, _ = as_rows(angles, "angles", (3,))
+    if degrees:
+        a = np.radians(a)
+    return _core.kin_distal_from_angles(_joint(joint), _side(side), _quats(proximal, "proximal"), a)
+
+
+@dataclass
+class ArmPositions:
+    """Joint positions over time, m.
+
+    ``elbow``, ``wrist``, ``hand``: relative to the shoulder, global frame (the seed's shoulder
+    reference frame). ``elbow_trunk``, ``wrist_trunk``, ``hand_trunk``: in the trunk's frame
+    (X anterior, Y up, Z right) relative to its origin (the seed's trunk reference frame). All
+    ``(N, 3)``; ``hand`` is the wrist when no hand segment is given.
+    """
+
+    elbow: F64
+    wrist: F64
+    hand: F64
+    elbow_trunk: F64
+    wrist_trunk: F64
+    hand_trunk: F64
+
+
+def forward_kinematics(
+    model: ArmModel,
+    trunk: ArrayLike,
+    upper_arm: ArrayLike,
+    forearm: ArrayLike,
+    hand: ArrayLike | None = None,
+) -> ArmPositions:
+    """Elbow, wrist and hand positions from the segments' global orientations (seed §V.2):
+    each segment hangs from its proximal joint along its ``−Y`` axis, ``p_elbow =
+    R_upper_arm·(0, −L_upper_arm, 0)``, and so on. A ``(4,)`` orientation broadcasts.
+
+    >>> p = forward_kinematics(ArmModel(), _ID, _ID, _ID)
+    >>> p.wrist, p.wrist_trunk  # hanging: 0.55 m below the shoulder
+    (array([[ 0.  , -0.55,  0.  ]]), array([[ 0.  , -0.2 ,  0.18]]))
+    """
+    h = None if hand is None else _quats(hand, "hand")
+    out = _core.kin_forward(
+        _quats(trunk, "trunk"),
+        _quats(upper_arm, "upper_arm"),
+        _quats(forearm, "forearm"),
+        h,
+        model.lengths,
+        model.shoulder_position,
+    )
+    return ArmPositions(*out)
+
+
+def planar_kinematics(
+    model: ArmModel, shoulder: ArrayLike, elbow: ArrayLike, wrist: ArrayLike | None = None
+) -> tuple[F64, F64, F64]:
+    """The seed's planar chain: elbow, wrist and hand ``(N, 2)`` positions ``(x anterior, y
+    up)`` relative to the shoulder from the flexion angles (rad, 0 = hanging) of the shoulder,
+    elbow and wrist: ``p_elbow = L₁(sin θ₁, −cos θ₁)``,
+    ``p_wrist = p_elbow + L₂(sin(θ₁+θ₂), −cos(θ₁+θ₂))``.
+
+    >>> e, w, h = planar_kinematics(ArmModel(hand=0.0), np.pi / 2, np.pi / 2)
+    >>> np.round(w, 12)  # upper arm forward, forearm up
+    array([[0.3 , 0.25]])
+    """
+    s, _ = as_scalars(shoulder, "shoulder")
+    e, _ = as_scalars(elbow, "elbow")
+    w = None if wrist is None else as_scalars(wrist, "wrist")[0]
+    a, b, c = _core.kin_planar(s, e, w, model.lengths)
+    return a, b, c
+
+
+@dataclass
+class ArmKinematics:
+    """Joint angles and positions of one arm.
+
+    ``shoulder``, ``elbow``: :class:`JointAngles`; ``wrist``: one too when a hand segment was
+    given, else ``None``; ``positions``: :class:`ArmPositions`; ``segments``: the anatomical
+    frames' global orientations used.
+    """
+
+    shoulder: JointAngles
+    elbow: JointAngles
+    wrist: JointAngles | None
+    positions: ArmPositions
+    segments: dict[str, F64]
+
+
+def arm_kinematics(
+    segments: Mapping[str, ArrayLike],
+    model: ArmModel | None = None,
+    *,
+    gimbal_tol: float = DEFAULT_GIMBAL_TOL,
+) -> ArmKinematics:
+    """Joint angles and positions from segment orientations: ``segments`` maps
+    ``"upper_arm"``, ``"forearm"`` and optionally ``"trunk"`` (absent: a fixed upright trunk
+    with the identity orientation) and ``"hand"`` to global orientations of the anatomical
+    frames (``(N, 4)``, all of one length, or ``(4,)``).
+
+    >>> k = arm_kinematics({"upper_arm": _ID, "forearm": _ID, "hand": _ID})
+    >>> k.elbow.angles + 0.0, k.positions.hand_trunk
+    (array([[0., 0., 0.]]), array([[ 0.  , -0.3 ,  0.18]]))
+    """
+    model = model or ArmModel()
+    missing = [k for k in ("upper_arm", "forearm") if k not in segments]
+    if missing:
+        raise ImuflowError(f"Expected `segments` to have {missing}; got {sorted(segments)}.")
+    unknown = set(segments) - set(SEGMENTS)
+    if unknown:
+        raise ImuflowError(f"Unknown segments {sorted(unknown)}; expected some of {SEGMENTS}.")
+    seg = {k: _quats(v, k) for k, v in segments.items()}
+    lengths = {k: len(v) for k, v in seg.items() if len(v) != 1}
+    if len(set(lengths.values())) > 1:
+        raise ShapeError(
+            f"Expected the segments to cover the same samples (one length, or a single row), got {lengths}."
+        )
+    trunk = seg.get("trunk", _ID[None, :])
+    s = model.side
+    sh = joint_angles("shoulder", trunk, seg["upper_arm"], side=s, gimbal_tol=gimbal_tol)
+    el = joint_angles("elbow", seg["upper_arm"], seg["forearm"], side=s, gimbal_tol=gimbal_tol)
+    hand = seg.get("hand")
+    wr = None if hand is None else joint_angles("wrist", seg["forearm"], hand, side=s, gimbal_tol=gimbal_tol)
+    pos = forward_kinematics(model, trunk, seg["upper_arm"], seg["forearm"], hand)
+    return ArmKinematics(sh, el, wr, pos, seg)

@@ -1,0 +1,346 @@
+"""Sensor-to-segment calibration: static poses, the hinge axis (Seel et al. 2014), the
+relative heading (Laidig et al. 2019) and the filters' orientations per sensor — a face over
+the core's ``kinematics::calibration``."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from imuflow import _core, rotation
+from imuflow._arrays import F64, as_float, as_real, as_rows
+from imuflow.errors import DTypeError, ImuflowError, ShapeError
+from imuflow.kinematics.angles import joint_angles, segment_from_angles
+from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, _quats, _side
+from imuflow.kinematics.simulation import simulate_arm  # noqa: F401  (docstring examples)
+from imuflow.recording import Recording
+
+N_POSE = {"shoulder": (0.0, 0.0, 0.0), "elbow": (0.0, 0.0, float(np.pi / 2)), "wrist": (0.0, 0.0, 0.0)}
+"""The N-pose: arms hanging, elbows extended, thumbs forward (pronation 90°)."""
+T_POSE = {
+    "shoulder": (0.0, float(np.pi / 2), 0.0),
+    "elbow": (0.0, 0.0, float(np.pi / 2)),
+    "wrist": (0.0, 0.0, 0.0),
+}
+"""The T-pose: arms abducted to horizontal, elbows extended, palms down."""
+
+
+def pose_segments(pose: str | Mapping[str, ArrayLike] = "n", side: str = "right") -> dict[str, F64]:
+    """Each segment's orientation relative to the trunk's anatomical frame in a pose:
+    ``"n"`` (:data:`N_POSE`), ``"t"`` (:data:`T_POSE`) or joint angles (rad) per joint
+    (``{"shoulder": (plane, elevation, axial), "elbow": ..., "wrist": ...}``; a joint left
+    out is at zero).
+
+    >>> np.round(pose_segments("t")["upper_arm"], 6)
+    array([ 0.707107, -0.707107,  0.      ,  0.      ])
+    """
+    if isinstance(pose, str):
+        p = pose.lower()
+        if p not in ("n", "t"):
+            raise ImuflowError(f'Expected `pose` to be "n", "t" or joint angles per joint, got {pose!r}.')
+        angles: Mapping[str, ArrayLike] = N_POSE if p == "n" else T_POSE
+    elif not isinstance(pose, Mapping):
+        raise DTypeError(
+            f'Expected `pose` to be "n", "t" or joint angles per joint, got {type(pose).__name__}.'
+        )
+    else:
+        angles = pose
+        bad = set(angles) - set(JOINTS)
+        if bad:
+            raise ImuflowError(f"Unknown joints in `pose`: {sorted(bad)}; expected some of {list(JOINTS)}.")
+    s = _side(side)
+    out = {"trunk": _ID.copy()}
+    prox = _ID
+    for seg, joint in (("upper_arm", "shoulder"), ("forearm", "elbow"), ("hand", "wrist")):
+        a = angles.get(joint, (0.0, 0.0, 0.0))
+        prox = segment_from_angles(joint, prox, np.reshape(as_float(a, f"pose[{joint!r}]"), (1, 3)), side=s)[
+            0
+        ]
+        out[seg] = prox
+    return out
+
+
+def upright_trunk(forward: ArrayLike) -> F64:
+    """The upright trunk frame facing the horizontal part of ``forward`` (global, ENU).
+
+    >>> np.round(rotation.rotate(upright_trunk([1.0, 0.0, 0.0]), [0.0, 0.0, 1.0]), 12)  # Z: right
+    array([ 0., -1.,  0.])
+    """
+    return _core.kin_upright(as_float(forward, "forward").ravel())[0]
+
+
+@dataclass
+class HingeAxis:
+    """A hinge axis in two sensors' frames (:func:`hinge_axis`): unit ``j1``, ``j2`` (3,),
+    residual ``rms`` (rad/s), ``observability`` (0–1) and the ``samples`` used."""
+
+    j1: F64
+    j2: F64
+    rms: float
+    observability: float
+    samples: int
+
+
+@dataclass
+class Calibration:
+    """Mountings (sensor → segment) per segment and how they were found.
+
+    Attributes
+    ----------
+    mounts : dict of (4,)
+        ``m`` per segment: ``q_segment = q_sensor ⊗ m*``.
+    spread : dict of float
+        The orientation spread (rad) of each sensor over the still window.
+    forward : (3,)
+        The facing direction used (global).
+    method : str
+        ``"static"`` or ``"functional"``.
+    hinge : HingeAxis or None
+        The elbow's hinge fit (functional calibration).
+    """
+
+    mounts: dict[str, F64]
+    spread: dict[str, float]
+    forward: F64
+    method: str = "static"
+    hinge: HingeAxis | None = None
+    pose: dict[str, F64] = field(default_factory=dict)
+
+    def segments(self, sensors: Mapping[str, ArrayLike]) -> dict[str, F64]:
+        """Segment orientations ``q_sensor ⊗ m*`` from sensor orientations (each ``(N, 4)``)."""
+        out = {}
+        for k, q in sensors.items():
+            if k not in self.mounts:
+                continue
+            out[k] = rotation.multiply(_quats(q, k), rotation.conjugate(self.mounts[k]))
+        return out
+
+
+def still_window(recordings: Mapping[str, Recording] | Sequence[Recording], duration: float = 1.0) -> slice:
+    """The stillest ``duration``-second window common to all recordings (the smallest largest
+    mean angular-rate norm), e.g. for a calibration pose.
+
+    >>> sim = simulate_arm("reach", seed=0)
+    >>> w = still_window(sim.recordings)
+    >>> bool(np.ptp(sim.joints["hand"][w], axis=0).max() < 1e-12)  # the arm is at rest
+    True
+    """
+    recs = list(recordings.values()) if isinstance(recordings, Mapping) else list(recordings)
+    if not recs:
+        raise ImuflowError("Expected at least one recording.")
+    _same_grid(recordings if isinstance(recordings, Mapping) else {str(i): r for i, r in enumerate(recs)})
+    rate = recs[0].nominal_rate
+    n = max(1, round(as_real(duration, "duration") * rate))
+    start, _ = _core.kin_stillest_window([r.gyr for r in recs], n)
+    return slice(start, start + n)
+
+
+def calibrate_static(
+    orientations: Mapping[str, ArrayLike],
+    window: slice,
+    *,
+    pose: str | Mapping[str, ArrayLike] = "n",
+    side: str = "right",
+    forward: ArrayLike | None = None,
+    trunk_axis: ArrayLike | None = None,
+    max_spread: float = float(np.radians(2.0)),
+) -> Calibration:
+    """Mountings from a still pose (see :mod:`imuflow.kinematics.calibration` in the core).
+
+    ``orientations`` maps segment names (:data:`SEGMENTS`) to their sensors' global orientations
+    ``(N, 4)`` (from a filter, :func:`orientations`); ``window`` selects the still pose's rows;
+    ``pose`` is the pose (:func:`pose_segments`). The facing direction is ``forward`` (global),
+    or the trunk sensor's axis ``trunk_axis`` (sensor frame) that points anterior. The trunk is
+    assumed upright in the pose. Each sensor must stay within ``max_spread`` (rad) of its mean
+    over the window, else the pose was not still and an error names the sensor.
+
+    Every sensor's heading is aligned to the trunk's by this: in the pose, all segment frames
+    face ``forward``. With magnetometer-free orientations the alignment holds as long as the
+    filters' headings do not drift apart (see :func:`relative_heading`).
+    """
+    if forward is None and trunk_axis is None:
+        raise ImuflowError(
+            "Give `forward` (the global facing direction) or `trunk_axis` (the trunk sensor's anterior axis)."
+        )
+    names = [k for k in SEGMENTS if k in orientations]
+    unknown = set(orientations) - set(SEGMENTS)
+    if unknown:
+        raise ImuflowError(f"Unknown segments {sorted(unknown)}; expected some of {SEGMENTS}.")
+    means, spread = [], {}
+    for k in names:
+        q = _quats(orientations[k], k)[window]
+        try:
+            m, sp = _core.kin_still_mean(q, as_real(max_spread, "max_spread"))
+        except ImuflowError as e:
+            raise type(e)(f"Sensor `{k}`: {e}") from None
+        means.append(m[0])
+        spread[k] = sp
+    mean = dict(zip(names, means, strict=True))
+    if forward is None:
+        assert trunk_axis is not None
+        if "trunk" not in mean:
+            raise ImuflowError("`trunk_axis` needs a trunk sensor in `orientations`.")
+        fwd = rotation.rotate(mean["trunk"], as_float(trunk_axis, "trunk_axis").ravel())
+    else:
+        fwd = as_float(forward, "forward").ravel()
+    ps = pose_segments(pose, side)
+    mounts = _core.kin_static_pose(np.array(means), np.array([ps[k] for k in names]), fwd)
+    return Calibration(dict(zip(names, mounts, strict=True)), spread, fwd, "static", None, ps)
+
+
+def hinge_axis(gyr1: ArrayLike, gyr2: ArrayLike, *, min_rate: float = 0.2) -> HingeAxis:
+    """A hinge joint's axis in both sensors' frames from their gyroscopes (Seel, Raisch &
+    Schauer, Sensors 2014): ``‖ω₁ × j₁‖ = ‖ω₂ × j₂‖`` at every sample, solved by Gauss–Newton
+    on the unit spheres from several starts. Rows where both rates are below ``min_rate``
+    (rad/s) are left out. The signs of ``j1`` and ``j2`` are not determined. The movement must
+    rotate both segments about other axes too; otherwise an error says the axis is unobservable.
+
+    >>> from imuflow.simulate import ImuErrors
+    >>> sim = simulate_arm("elbow_flexion", errors=ImuErrors.ideal())
+    >>> r = sim.recordings
+    >>> h = hinge_axis(r["upper_arm"].gyr, r["forearm"].gyr)
+    >>> bool(abs(h.j1[2]) > 0.999)  # the flexion axis is the upper arm's Z (ideal mounting)
+    True
+    """
+    a, _ = as_rows(gyr1, "gyr1", (3,))
+    b, _ = as_rows(gyr2, "gyr2", (3,))
+    j1, j2, rms, obs, n = _core.kin_hinge_axis(a, b, as_real(min_rate, "min_rate"))
+    return HingeAxis(j1[0], j2[0], rms, obs, n)
+
+
+def calibrate_functional(
+    static: Calibration,
+    recordings: Mapping[str, Recording],
+    window: slice,
+    movement: slice | None = None,
+    *,
+    pronation: float | None = None,
+    min_rate: float = 0.2,
+) -> Calibration:
+    """Refines the upper arm's and forearm's mountings functionally: each segment's ``Y`` axis
+    from its accelerometer during the still N-pose ``window`` (the segments hang vertically),
+    the rotation about it from the elbow's flexion axis (:func:`hinge_axis` over ``movement``,
+    default all rows, of the upper-arm and forearm gyroscopes), signed like ``static``'s. No
+    heading is involved. The other segments keep ``static``'s mountings. The gyroscopes' biases
+    are taken as their means over ``window``.
+
+    The flexion axis is the upper arm's ``Z``; in the forearm's frame it is ``Ry(−p)·Z`` for
+    the forearm's pronation ``p`` during the movement: ``pronation`` (rad), by default the
+    pose's (90° in the N-pose: flex the elbow with the thumb up). The movement must flex the
+    elbow without pronating, while the upper arm moves too (``hinge_axis`` refuses otherwise).
+    The pose of ``static`` must have the upper arm and forearm vertical (the N-pose).
+
+    >>> sim = simulate_arm("elbow_flexion", mount_error=np.radians(30), seed=3)
+    >>> rec = sim.recordings
+    >>> q = {k: r.quat for k, r in rec.items()}
+    >>> cal = calibrate_functional(calibrate_static(q, sim.still, forward=[1, 0, 0]), rec, sim.still)
+    >>> err = rotation.angle_between(cal.mounts["forearm"], sim.mounts["forearm"])
+    >>> bool(np.degrees(err) < 2.0)
+    True
+    """
+    for seg in ("upper_arm", "forearm"):
+        if seg not in static.mounts or seg not in recordings:
+            raise ImuflowError(f"Functional calibration needs the `{seg}` sensor.")
+        y = rotation.rotate(static.pose.get(seg, _ID), [0.0, 1.0, 0.0])
+        if y[1] < np.cos(np.radians(5.0)):
+            raise ImuflowError(f"Functional calibration needs a pose with the `{seg}` vertical (the N-pose).")
+    if pronation is None:
+        rel = rotation.multiply(rotation.conjugate(static.pose["upper_arm"]), static.pose["forearm"])
+        pronation = float(joint_angles("elbow", _ID, rel).angles[0, 2])
+    mv = movement if movement is not None else slice(None)
+    ua, fa = recordings["upper_arm"], recordings["forearm"]
+    # The gyroscope biases from the still pose: the hinge fit is sensitive to them when the
+    # upper arm turns slowly.
+    b1, b2 = (np.nanmean(r.gyr[window], axis=0) for r in (ua, fa))
+    h = hinge_axis(ua.gyr[mv] - b1, fa.gyr[mv] - b2, min_rate=min_rate)
+    p = as_real(pronation, "pronation")
+    # The flexion axis in each segment's frame, and the turn about Y from the axes' frame to it.
+    axis = {"upper_arm": np.array([0.0, 0.0, 1.0]), "forearm": np.array([-np.sin(p), 0.0, np.cos(p)])}
+    turn = {"upper_arm": _ID, "forearm": np.array([np.cos(p / 2), 0.0, -np.sin(p / 2), 0.0])}
+    mounts = dict(static.mounts)
+    for seg, j in (("upper_arm", h.j1), ("forearm", h.j2)):
+        y = np.nanmean(recordings[seg].acc[window], axis=0)
+        ref = rotation.rotate(rotation.conjugate(static.mounts[seg]), axis[seg])
+        z = j if float(np.dot(j, ref)) >= 0 else -j
+        mounts[seg] = rotation.multiply(turn[seg], _core.kin_mount_from_axes(y, z)[0])
+    return Calibration(mounts, static.spread, static.forward, "functional", h, static.pose)
+
+
+@dataclass
+class Heading:
+    """A heading offset between two sensors' reference frames (:func:`relative_heading`).
+
+    ``delta`` (rad): ``Rz(delta) ⊗ q2`` is in sensor 1's reference; ``rms``: the constraint's
+    residual; ``excitation``: its sensitivity to ``delta`` (below 0.1: poorly determined, e.g.
+    the elbow's axes stayed near vertical); ``samples`` used."""
+
+    delta: float
+    rms: float
+    excitation: float
+    samples: int
+
+    def apply(self, q2: ArrayLike) -> F64:
+        """``Rz(delta) ⊗ q2``: sensor 2's orientations in sensor 1's heading."""
+        rz = np.array([np.cos(self.delta / 2), 0.0, 0.0, np.sin(self.delta / 2)])
+        return rotation.multiply(rz, _quats(q2, "q2"))
+
+
+def relative_heading(
+    q_upper_arm: ArrayLike,
+    q_forearm: ArrayLike,
+    calibration: Calibration,
+    *,
+    carrying_angle: float = 0.0,
+) -> Heading:
+    """Magnetometer-free heading of the forearm sensor's reference frame against the upper
+    arm's, from the elbow's 2-DoF constraint (Laidig, Lehmann, Bégin & Seel, IEEE EMBC 2019):
+    the flexion axis (upper arm ``Z``) and the pronation axis (forearm ``Y``) keep a constant
+    angle, ``(q₁ j₁)·Rz(δ)(q₂ j₂) = sin(carrying_angle)``; ``δ`` is fitted as one constant over
+    the rows given (pass windows to follow a drift). The axes come from ``calibration``.
+
+    Rating: the constraint leaves ``δ`` unobservable while both axes are vertical and is weak
+    when the elbow moves little; ``Heading.excitation`` reports it. On the simulated tasks with
+    MEMS errors it recovers a 6D filter's heading offset to about 1–2° (``tests/test_kinematics.py``).
+    """
+    j1 = rotation.rotate(rotation.conjugate(calibration.mounts["upper_arm"]), [0.0, 0.0, 1.0])
+    j2 = rotation.rotate(rotation.conjugate(calibration.mounts["forearm"]), [0.0, 1.0, 0.0])
+    d, rms, ex, n = _core.kin_relative_heading(
+        _quats(q_upper_arm, "q_upper_arm"),
+        _quats(q_forearm, "q_forearm"),
+        j1,
+        j2,
+        float(np.sin(carrying_angle)),
+    )
+    return Heading(d, rms, ex, n)
+
+
+def _same_grid(recordings: Mapping[str, Recording]) -> None:
+    """The chain pairs samples row by row: every sensor must have one rate and one length."""
+    rates = {k: r.nominal_rate for k, r in recordings.items()}
+    if len({round(v, 9) for v in rates.values()}) > 1:
+        raise ImuflowError(f"Expected all sensors at one sampling rate, got {rates} Hz; resample them first.")
+    lengths = {k: len(r) for k, r in recordings.items()}
+    if len(set(lengths.values())) > 1:
+        raise ShapeError(f"Expected all sensors to cover the same samples, got lengths {lengths}.")
+
+
+def orientations(recordings: Mapping[str, Recording], filter: Any = None) -> dict[str, F64]:
+    """Each sensor's orientation by ``filter`` (default: ``ComplementaryFilter()``), all in
+    parallel (:func:`imuflow.run_many`); the first failure raises, naming the sensor. All
+    recordings must share one rate and length (else an error: resample them first)."""
+    from imuflow.filters import ComplementaryFilter, run_many
+
+    f = filter if filter is not None else ComplementaryFilter()
+    names = list(recordings)
+    _same_grid(recordings)
+    results = run_many(f, [recordings[k] for k in names])
+    out = {}
+    for k, r in zip(names, results, strict=True):
+        if isinstance(r, Exception):
+            raise type(r)(f"Sensor `{k}`: {r}")
+        out[k] = r.quat
+    return out
