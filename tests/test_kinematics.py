@@ -360,3 +360,40 @@ def test_docstring_examples_of_the_package_modules(name):
     flags = doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS
     result = doctest.testmod(module, optionflags=flags, extraglobs={"np": np})
     assert result.attempted > 0 and result.failed == 0, (name, result)
+
+
+def test_calibrate_falls_back_to_static_with_a_warning_when_the_elbow_does_not_move():
+    sim = K.simulate_arm("reach", repetitions=1, errors=ImuErrors.ideal(), seed=2)
+    w = sim.still  # only the still N-pose
+    still = {
+        k: imuflow.recording.Recording(gyr=r.gyr[w], acc=r.acc[w], rate=sim.rate, name=k)
+        for k, r in sim.recordings.items()
+    }
+    q = {k: r.quat[w] for k, r in sim.recordings.items()}
+    with pytest.warns(imuflow.errors.ImuflowWarning, match="static calibration only"):
+        cal = K.calibrate(still, q, side="right", forward=[1.0, 0.0, 0.0])
+    assert cal.method == "static" and cal.notes
+
+
+def test_calibrate_one_source_for_the_side():
+    sim = K.simulate_arm("reach", repetitions=1, errors=ImuErrors.ideal(), seed=2)
+    q = {k: r.quat for k, r in sim.recordings.items()}
+    with pytest.raises(ImuflowError, match=r"model\.side"):
+        K.calibrate(sim.recordings, q, side="left", model=K.ArmModel(side="right"), forward=[1.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_fullbody_functional_elbow_axis_reduces_the_hyperextension(side):
+    rec = fullbody_recordings(side)
+    q = K.orientations(rec)
+    still = K.still_window(rec, 1.0)
+    static = K.calibrate_static(q, still, side=side, trunk_axis=[0.0, 0.0, -1.0], max_spread=np.radians(3.0))
+    cal = K.calibrate(rec, q, side=side, trunk_axis=[0.0, 0.0, -1.0])
+    assert cal.method == "static+functional", cal.notes
+    model = K.ArmModel(side=side)
+    p1 = [
+        np.degrees(np.nanpercentile(K.arm_kinematics(c.segments(q), model).elbow["flexion"], 1))
+        for c in (static, cal)
+    ]
+    # Measured: static −22° / −25°, functional −13° / −14° (issue 26's target −10° is not met yet).
+    assert p1[1] > p1[0] + 5.0 and p1[1] > -16.0, p1

@@ -312,6 +312,9 @@ TABLE: dict[str, Entry] = {
     "kinematics.segment_from_angles": Entry(
         lambda f: call(kinematics.segment_from_angles, "elbow", f.q, f.v * 0.3, side="right"), quat_out=""
     ),
+    "kinematics.elbow_axis": Entry(
+        lambda f: call(kinematics.elbow_axis, f.q, f.q2, f.v[0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
+    ),
     "kinematics.hinge_axis": Entry(
         lambda f: call(kinematics.hinge_axis, f.g * 10, f.g[::-1] * 10, min_rate=0.2)
     ),
@@ -362,6 +365,7 @@ NOT_CALLED: dict[str, str] = {
             "ArmPositions",
             "ArmSimulation",
             "Calibration",
+            "ElbowAxis",
             "Heading",
             "HingeAxis",
             "JointAngles",
@@ -411,6 +415,7 @@ NOT_CALLED: dict[str, str] = {
         n: "needs kinematics fixtures (not yet fuzzed)"
         for n in (
             "arm_kinematics",
+            "calibrate",
             "calibrate_functional",
             "calibrate_static",
             "forward_kinematics",

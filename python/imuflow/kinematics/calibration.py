@@ -4,6 +4,7 @@ the core's ``kinematics::calibration``."""
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -13,9 +14,9 @@ from numpy.typing import ArrayLike
 
 from imuflow import _core, rotation
 from imuflow._arrays import F64, as_float, as_real, as_rows
-from imuflow.errors import DTypeError, ImuflowError, ShapeError
+from imuflow.errors import DTypeError, ImuflowError, ImuflowWarning, ShapeError
 from imuflow.kinematics.angles import joint_angles, segment_from_angles
-from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, _quats, _side
+from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, ArmModel, _quats, _side
 from imuflow.kinematics.simulation import simulate_arm  # noqa: F401  (docstring examples)
 from imuflow.recording import Recording
 
@@ -98,9 +99,20 @@ class Calibration:
     forward : (3,)
         The facing direction used (global).
     method : str
-        ``"static"`` or ``"functional"``.
+        ``"static"``, ``"functional"`` (:func:`calibrate_functional`) or ``"static+functional"``
+        (:func:`calibrate`: the joints' axes from the movement, the zero from the pose).
     hinge : HingeAxis or None
         The elbow's hinge fit (functional calibration).
+    pose : dict of (4,)
+        The pose's segment orientations relative to the trunk.
+    headings : dict of float
+        Per segment, a heading correction ``h`` (rad) of its sensor's reference frame (rotation
+        about global ``z``): ``q_segment = Rz(h) ⊗ q_sensor ⊗ m*``. 0 (absent) for a static
+        calibration, which absorbs the heading in the mounting.
+    axes : dict of ElbowAxis
+        The functional fits used, per joint (``"elbow"``: :func:`elbow_axis`).
+    notes : list of str
+        What :func:`calibrate` did and why (a fallback, a poor movement).
     """
 
     mounts: dict[str, F64]
@@ -109,15 +121,197 @@ class Calibration:
     method: str = "static"
     hinge: HingeAxis | None = None
     pose: dict[str, F64] = field(default_factory=dict)
+    headings: dict[str, float] = field(default_factory=dict)
+    axes: dict[str, ElbowAxis] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     def segments(self, sensors: Mapping[str, ArrayLike]) -> dict[str, F64]:
-        """Segment orientations ``q_sensor ⊗ m*`` from sensor orientations (each ``(N, 4)``)."""
+        """Segment orientations ``Rz(h) ⊗ q_sensor ⊗ m*`` from sensor orientations (each ``(N, 4)``)."""
         out = {}
         for k, q in sensors.items():
             if k not in self.mounts:
                 continue
-            out[k] = rotation.multiply(_quats(q, k), rotation.conjugate(self.mounts[k]))
+            qs = _quats(q, k)
+            h = self.headings.get(k, 0.0)
+            if h:
+                qs = rotation.multiply(_rz(h), qs)
+            out[k] = rotation.multiply(qs, rotation.conjugate(self.mounts[k]))
         return out
+
+
+def _rz(angle: float) -> F64:
+    return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
+
+
+@dataclass
+class ElbowAxis:
+    """The elbow's flexion axis and the forearm sensor's relative heading (:func:`elbow_axis`).
+
+    ``axis`` (3,): the flexion axis in the upper-arm sensor's frame; ``rms``: the forearm long
+    axis' RMS distance from the plane perpendicular to it (sine); ``observability`` (0–1) of the
+    plane; ``samples`` used; ``delta`` (rad): ``Rz(delta) ⊗ q_forearm`` is in the upper-arm
+    sensor's reference; ``heading_contrast`` (0–1): how sharply the movement fixes ``delta``."""
+
+    axis: F64
+    rms: float
+    observability: float
+    samples: int
+    delta: float
+    heading_contrast: float
+
+
+def elbow_axis(
+    q_upper_arm: ArrayLike,
+    q_forearm: ArrayLike,
+    j2: ArrayLike,
+    reference: ArrayLike,
+    reference_long: ArrayLike,
+    *,
+    min_angle: float = float(np.radians(20.0)),
+    delta_range: tuple[float, float] = (0.0, float(np.pi)),
+) -> ElbowAxis:
+    """The elbow's flexion axis (upper-arm sensor frame) and the forearm sensor's heading offset
+    from two sensors' 6D orientations ``(N, 4)`` over a free movement (the core's
+    ``kinematics::calibration::elbow_axis``: the 2-DoF elbow keeps the forearm's long axis
+    ``j2`` (forearm sensor frame) perpendicular to the flexion axis, Laidig, Müller & Seel
+    2017). ``reference``, ``reference_long``: the upper arm's expected flexion and long axes in
+    its sensor frame (e.g. a static pose's), for the sign and to leave out rows within
+    ``min_angle`` of extension; ``delta`` is searched in ``delta_range`` ``(centre,
+    half-width)`` rad (the cost has spurious minima far from the right heading on real arms).
+    An error when the movement does not determine them.
+    """
+    a, rms, obs, n, d, c = _core.kin_elbow_axis(
+        _quats(q_upper_arm, "q_upper_arm"),
+        _quats(q_forearm, "q_forearm"),
+        as_float(j2, "j2").ravel(),
+        as_float(reference, "reference").ravel(),
+        as_float(reference_long, "reference_long").ravel(),
+        as_real(min_angle, "min_angle"),
+        (as_real(delta_range[0], "delta_range"), as_real(delta_range[1], "delta_range")),
+    )
+    return ElbowAxis(np.array(a), rms, obs, n, d, c)
+
+
+def _axis(m: F64, v: list[float]) -> F64:
+    """A segment axis in its sensor's frame from the mounting ``m``."""
+    return rotation.rotate(rotation.conjugate(m), v)
+
+
+def calibrate(
+    recordings: Mapping[str, Recording] | Sequence[Recording],
+    orientations: Mapping[str, ArrayLike],
+    *,
+    side: str | None = None,
+    model: ArmModel | None = None,
+    window: slice | None = None,
+    pose: str | Mapping[str, ArrayLike] = "n",
+    forward: ArrayLike | None = None,
+    trunk_axis: ArrayLike | None = None,
+    max_spread: float = float(np.radians(3.0)),
+    min_angle: float = float(np.radians(20.0)),
+    max_heading: float = float(np.radians(45.0)),
+) -> Calibration:
+    """Calibrates an arm from a recording that has a still pose and, where it has one, free
+    movement: the static pose (:func:`calibrate_static`, on ``window``, default the stillest
+    second) gives every segment's long axis and the zero of every joint; when the elbow moves
+    enough, its flexion axis and the forearm sensor's heading come from the movement
+    (:func:`elbow_axis`), which a still pose cannot see (``method="static+functional"``).
+    Otherwise a warning says why and the static calibration is returned (``method="static"``);
+    ``notes`` says what was done, with the fit's residuals.
+
+    The heading corrections (``Calibration.headings``) put the forearm and hand sensors in the
+    upper-arm sensor's reference (6D filters each have their own heading), and the arm's
+    heading so that the pose's humeral rotation is zero, as in the static pose.
+
+    ``max_heading`` (rad) bounds how far the forearm's heading may move from the one the
+    static pose implies. The side comes from ``model`` when given (``side`` must then agree),
+    else from ``side`` (default ``"right"``).
+    """
+    s = _one_side(side, model)
+    recs = _as_mapping(recordings, "recordings")
+    _same_grid(recs)
+    w = window if window is not None else still_window(recs, 1.0)
+    static = calibrate_static(
+        orientations, w, pose=pose, side=s, forward=forward, trunk_axis=trunk_axis, max_spread=max_spread
+    )
+    if not ("upper_arm" in static.mounts and "forearm" in static.mounts):
+        static.notes.append("static: no upper arm and forearm pair for a functional elbow axis")
+        return static
+    m = static.mounts
+    q = {k: _quats(orientations[k], k) for k in static.mounts}
+    y1, z1 = _axis(m["upper_arm"], [0.0, 1.0, 0.0]), _axis(m["upper_arm"], [0.0, 0.0, 1.0])
+    j2 = _axis(m["forearm"], [0.0, 1.0, 0.0])
+    try:
+        # The heading the static pose's axes imply over the movement, within ±max_heading.
+        d0 = relative_heading(q["upper_arm"], q["forearm"], static)
+        span = (d0.delta, as_real(max_heading, "max_heading"))
+        ax = elbow_axis(q["upper_arm"], q["forearm"], j2, z1, y1, min_angle=min_angle, delta_range=span)
+    except ImuflowError as e:
+        msg = f"static calibration only: the elbow's functional axis could not be found ({e})"
+        warnings.warn(msg, ImuflowWarning, stacklevel=2)
+        static.notes.append(msg)
+        return static
+    mounts = dict(m)
+    mounts["upper_arm"] = _core.kin_mount_from_axes(y1, ax.axis)[0]
+    # The pose's mean orientations (the static calibration checked they are still).
+    mean = {k: _core.kin_still_mean(q[k][w], np.pi)[0][0] for k in q}
+    # The arm's heading: the pose's flexion axis along the static pose's (zero humeral rotation).
+    zt = rotation.rotate(
+        rotation.multiply(mean["upper_arm"], rotation.conjugate(m["upper_arm"])), [0.0, 0.0, 1.0]
+    )
+    zn = rotation.rotate(
+        rotation.multiply(mean["upper_arm"], rotation.conjugate(mounts["upper_arm"])), [0.0, 0.0, 1.0]
+    )
+    h = float(np.arctan2(zt[1], zt[0]) - np.arctan2(zn[1], zn[0]))
+    headings = {"upper_arm": h, "forearm": h + ax.delta}
+    seg_pose = {
+        "upper_arm": rotation.multiply(
+            rotation.multiply(_rz(h), mean["upper_arm"]), rotation.conjugate(mounts["upper_arm"])
+        )
+    }
+    p = static.pose
+    # Distal segments: in the pose relative to their proximal one (the zero of the joint).
+    for prox, dist in (("upper_arm", "forearm"), ("forearm", "hand")):
+        if dist not in q:
+            continue
+        headings.setdefault(dist, headings[prox])
+        target = rotation.multiply(seg_pose[prox], rotation.multiply(rotation.conjugate(p[prox]), p[dist]))
+        sensor = rotation.multiply(_rz(headings[dist]), mean[dist])
+        mounts[dist] = rotation.multiply(rotation.conjugate(target), sensor)
+        seg_pose[dist] = target
+    moved = np.degrees(np.arccos(np.clip(ax.axis @ z1, -1.0, 1.0)))
+    note = (
+        f"static+functional: elbow flexion axis {moved:.1f}° from the static pose's, plane residual "
+        f"{np.degrees(np.arcsin(min(ax.rms, 1.0))):.1f}°, observability {ax.observability:.2f}, forearm "
+        f"heading {np.degrees(ax.delta):.1f}° (contrast {ax.heading_contrast:.2f}), {ax.samples} samples"
+    )
+    return Calibration(
+        mounts, static.spread, static.forward, "static+functional", None, p, headings, {"elbow": ax}, [note]
+    )
+
+
+def _one_side(side: str | None, model: ArmModel | None) -> str:
+    """One source for the side: the model's, which ``side`` may repeat but not contradict."""
+    if model is None:
+        return _side(side if side is not None else "right")
+    if side is not None and _side(side) != model.side:
+        raise ImuflowError(f"`side` is {side!r} but `model.side` is {model.side!r}: give one of them.")
+    return model.side
+
+
+def _as_mapping(recordings: Mapping[str, Recording] | Sequence[Recording], name: str) -> dict[str, Recording]:
+    """Recordings by segment name; a list (e.g. from :func:`imuflow.io.read_all`) is keyed by
+    each recording's ``name``, which must then be a segment name."""
+    if isinstance(recordings, Mapping):
+        return dict(recordings)
+    out = {}
+    for r in recordings:
+        if not isinstance(r, Recording):
+            raise DTypeError(
+                f"Expected `{name}` to map segment names to Recordings, got a {type(r).__name__} in it."
+            )
+        out[str(r.name)] = r
+    return out
 
 
 def still_window(recordings: Mapping[str, Recording] | Sequence[Recording], duration: float = 1.0) -> slice:

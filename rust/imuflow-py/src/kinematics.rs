@@ -160,6 +160,39 @@ fn kin_relative_heading<'py>(
 }
 
 #[pyfunction]
+fn kin_flexion_axis<'py>(
+    py: Python<'py>,
+    v: In<'py>,
+    reference: In<'py>,
+    reference_long: In<'py>,
+    min_angle: f64,
+) -> PyResult<([f64; 3], f64, f64, usize)> {
+    let v = rows::<3>(&v, "v")?;
+    let (r, l) = (one::<3>(&reference, "reference")?, one::<3>(&reference_long, "reference_long")?);
+    let f = run(py, || cal::flexion_axis(v, &r, &l, min_angle))?;
+    Ok((f.axis, f.rms, f.observability, f.samples))
+}
+
+#[pyfunction]
+#[allow(clippy::too_many_arguments)] // the core function's arguments, one by one
+fn kin_elbow_axis<'py>(
+    py: Python<'py>,
+    q1: In<'py>,
+    q2: In<'py>,
+    j2: In<'py>,
+    reference: In<'py>,
+    reference_long: In<'py>,
+    min_angle: f64,
+    delta_range: (f64, f64),
+) -> PyResult<([f64; 3], f64, f64, usize, f64, f64)> {
+    let (a, b) = (rows::<4>(&q1, "q_upper_arm")?, rows::<4>(&q2, "q_forearm")?);
+    let j2 = one::<3>(&j2, "j2")?;
+    let (r, l) = (one::<3>(&reference, "reference")?, one::<3>(&reference_long, "reference_long")?);
+    let e = run(py, || cal::elbow_axis(a, b, &j2, &r, &l, min_angle, delta_range))?;
+    Ok((e.axis.axis, e.axis.rms, e.axis.observability, e.axis.samples, e.delta, e.heading_contrast))
+}
+
+#[pyfunction]
 fn kin_sparc(py: Python<'_>, speed: In<'_>, rate: f64, max_frequency: f64, threshold: f64) -> PyResult<f64> {
     let s = flat(&speed, "speed")?;
     run(py, || metrics::sparc(s, rate, max_frequency, threshold))
@@ -273,6 +306,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kin_mount_from_axes, m)?)?;
     m.add_function(wrap_pyfunction!(kin_hinge_axis, m)?)?;
     m.add_function(wrap_pyfunction!(kin_relative_heading, m)?)?;
+    m.add_function(wrap_pyfunction!(kin_flexion_axis, m)?)?;
+    m.add_function(wrap_pyfunction!(kin_elbow_axis, m)?)?;
     m.add_function(wrap_pyfunction!(kin_sparc, m)?)?;
     m.add_function(wrap_pyfunction!(kin_ldlj, m)?)?;
     m.add_function(wrap_pyfunction!(kin_path_length, m)?)?;

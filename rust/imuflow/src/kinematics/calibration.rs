@@ -389,6 +389,209 @@ pub fn hinge_axis(gyr1: &[Vec3], gyr2: &[Vec3], min_rate: f64) -> Result<HingeAx
     })
 }
 
+/// A flexion axis from the distal segment's long axis over a movement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FlexionAxis {
+    /// The unit axis, in the frame the directions were given in (sign as the reference's).
+    pub axis: Vec3,
+    /// RMS of the directions' component along the axis (the sine of their distance from the plane).
+    pub rms: f64,
+    /// Observability: √(middle / largest eigenvalue) of the directions' second moment (0: the
+    /// distal segment never left one direction; refused below [`MIN_OBSERVABILITY`]).
+    pub observability: f64,
+    /// Samples used.
+    pub samples: usize,
+}
+
+/// The flexion axis of a joint whose distal segment's long axis moves in a plane of the
+/// proximal segment (the elbow: the forearm's long axis stays perpendicular to the flexion
+/// axis, `v·j = sin κ ≈ 0`, whatever the pronation): the normal of the plane through the
+/// origin that best fits the distal long axis `v` expressed in the proximal frame — the
+/// eigenvector of `Σ v vᵀ` with the smallest eigenvalue (the planar case of the functional
+/// axis methods, e.g. Laidig, Müller & Seel 2017's constraint `j₁ ⟂ j₂` with the pronation axis
+/// known). Rows whose `v` is within `min_angle` (rad) of `reference_long` (the proximal long
+/// axis: the joint extended, where the plane is not seen) are left out, as are NaN rows. The
+/// sign follows `reference`. An error when the distal segment never moves out of one direction.
+pub fn flexion_axis(
+    v: &[Vec3],
+    reference: &Vec3,
+    reference_long: &Vec3,
+    min_angle: f64,
+) -> Result<FlexionAxis> {
+    let r = Vector3::from(*reference);
+    let l = Vector3::from(*reference_long);
+    for (arg, x) in [("reference", &r), ("reference_long", &l)] {
+        if !(x.norm().is_finite() && x.norm() > 0.0) {
+            return Err(Error::ZeroNorm { arg, row: 0 });
+        }
+    }
+    let l = l.normalize();
+    let cos_min = min_angle.cos();
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut n = 0usize;
+    for (k, x) in v.iter().enumerate() {
+        if x.iter().any(|a| a.is_infinite()) {
+            return Err(Error::NonFinite { arg: "v", row: k });
+        }
+        let x = Vector3::from(*x);
+        let nx = x.norm();
+        if !(nx.is_finite() && nx > 0.0) {
+            continue;
+        }
+        let x = x / nx;
+        if x.dot(&l) > cos_min {
+            continue;
+        }
+        m += x * x.transpose();
+        n += 1;
+    }
+    if n < 10 {
+        return Err(Error::Value {
+            arg: "v",
+            msg: format!(
+                "expected at least 10 samples with the joint flexed by more than {:.0}°, got {n}: flex the joint.",
+                min_angle.to_degrees()
+            ),
+        });
+    }
+    let e = (m / n as f64).symmetric_eigen();
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|a, b| e.eigenvalues[*a].total_cmp(&e.eigenvalues[*b]));
+    let (lo, mid, hi) = (e.eigenvalues[idx[0]], e.eigenvalues[idx[1]], e.eigenvalues[idx[2]]);
+    let obs = if hi > 0.0 { (mid.max(0.0) / hi).sqrt() } else { 0.0 };
+    if obs < MIN_OBSERVABILITY {
+        return Err(Error::Value {
+            arg: "v",
+            msg: format!(
+                "the movement leaves the flexion axis unobservable (observability {obs:.3} < {MIN_OBSERVABILITY}): \
+                 flex the joint through a range of angles."
+            ),
+        });
+    }
+    let mut a: Vector3<f64> = e.eigenvectors.column(idx[0]).into_owned();
+    if a.dot(&r) < 0.0 {
+        a = -a;
+    }
+    Ok(FlexionAxis { axis: a.into(), rms: lo.max(0.0).sqrt(), observability: obs, samples: n })
+}
+
+/// The elbow's flexion axis and the forearm sensor's relative heading, fitted together.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ElbowAxis {
+    /// The flexion axis in the upper-arm sensor's frame (as [`FlexionAxis`]).
+    pub axis: FlexionAxis,
+    /// `δ` (rad, in [−π, π)): `Rz(δ) ⊗ q_forearm` is in the upper-arm sensor's reference.
+    pub delta: f64,
+    /// How sharply the movement fixes `δ`: 1 − (best residual / median residual over all
+    /// headings); near 0 the heading is not determined (refused below [`MIN_OBSERVABILITY`]).
+    pub heading_contrast: f64,
+}
+
+/// The elbow's flexion axis `j₁` (upper-arm sensor frame, from `q1` = `q_upper_arm`) together with the heading offset `δ`
+/// of the forearm sensor's reference, from 6D orientations over a free movement: the 2-DoF
+/// elbow keeps the forearm's long (pronation) axis `j₂` perpendicular to the flexion axis
+/// (Laidig, Müller & Seel 2017; Laidig et al. 2019), `j₁·(q₁* Rz(δ) q₂ j₂) = 0`. For each `δ`
+/// the best `j₁` is [`flexion_axis`]'s plane normal; `δ` minimises its residual (a 0.5° grid,
+/// then golden-section search), so both come from one least-squares cost. `j2` is the forearm's
+/// long axis in its sensor frame (e.g. the accelerometer's direction in a hanging pose),
+/// `reference` and `reference_long` the upper arm's expected flexion and long axes (from a
+/// static pose: signs, and rows near extension left out, see [`flexion_axis`]). `δ` is searched
+/// in `delta_range = (centre, half_width)` (rad): on real arms the cost has spurious minima far
+/// from the heading a static pose implies, so the caller bounds it (`(0, π)`: anywhere).
+pub fn elbow_axis(
+    q1: &[Quat],
+    q2: &[Quat],
+    j2: &Vec3,
+    reference: &Vec3,
+    reference_long: &Vec3,
+    min_angle: f64,
+    delta_range: (f64, f64),
+) -> Result<ElbowAxis> {
+    let (centre, half) = delta_range;
+    if !(centre.is_finite() && half.is_finite() && half > 0.0) {
+        return Err(Error::Value {
+            arg: "delta_range",
+            msg: format!("expected a finite centre and a positive half-width, got ({centre}, {half})."),
+        });
+    }
+    if q1.len() != q2.len() {
+        return Err(Error::Length { args: ("q_upper_arm", "q_forearm"), got: (q1.len(), q2.len()) });
+    }
+    let a2 = Vector3::from(*j2);
+    if !(a2.norm().is_finite() && a2.norm() > 0.0) {
+        return Err(Error::ZeroNorm { arg: "j2", row: 0 });
+    }
+    let a2 = a2.normalize();
+    // Per row, the forearm axis in the upper-arm sensor frame is R1ᵀ Rz(δ) u with u = R2 j2.
+    let mut rows = Vec::with_capacity(q1.len());
+    for (k, (p, q)) in q1.iter().zip(q2).enumerate() {
+        if p.iter().any(|x| x.is_infinite()) {
+            return Err(Error::NonFinite { arg: "q_upper_arm", row: k });
+        }
+        if q.iter().any(|x| x.is_infinite()) {
+            return Err(Error::NonFinite { arg: "q_forearm", row: k });
+        }
+        if !(p.iter().chain(q.iter()).all(|x| x.is_finite())) {
+            continue;
+        }
+        let (a, b) = (unit(&quat(p)), unit(&quat(q)));
+        if !(a.w.is_finite() && b.w.is_finite()) {
+            return Err(Error::ZeroNorm {
+                arg: if a.w.is_finite() { "q_forearm" } else { "q_upper_arm" },
+                row: k,
+            });
+        }
+        rows.push((a.conjugate(), rotate_vec(&b, &a2)));
+    }
+    let directions = |d: f64| -> Vec<Vec3> {
+        let (s, c) = d.sin_cos();
+        rows.iter()
+            .map(|(r1, u)| rotate_vec(r1, &Vector3::new(c * u.x - s * u.y, s * u.x + c * u.y, u.z)).into())
+            .collect()
+    };
+    let fit = |d: f64| flexion_axis(&directions(d), reference, reference_long, min_angle);
+    let score = |d: f64| fit(d).map(|f| f.rms).unwrap_or(f64::INFINITY);
+    if rows.len() < 10 {
+        return Err(Error::Value {
+            arg: "q_upper_arm",
+            msg: format!("expected at least 10 samples with both sensors, got {}.", rows.len()),
+        });
+    }
+    let half = half.min(PI);
+    let steps = ((2.0 * half) / (PI / 360.0)).ceil().max(2.0) as usize;
+    let grid: Vec<(f64, f64)> = (0..=steps)
+        .map(|i| centre - half + 2.0 * half * i as f64 / steps as f64)
+        .map(|d| (d, score(d)))
+        .collect();
+    let Some(&(d0, _)) = grid.iter().min_by(|a, b| a.1.total_cmp(&b.1)) else { unreachable!("a grid") };
+    let (mut lo, mut hi) = (d0 - PI / 360.0, d0 + PI / 360.0);
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..40 {
+        let (x1, x2) = (hi - g * (hi - lo), lo + g * (hi - lo));
+        if score(x1) < score(x2) { hi = x2 } else { lo = x1 }
+    }
+    let d = 0.5 * (lo + hi);
+    // Too few flexed rows or no plane: the movement is at fault, named as the forearm's.
+    let axis = fit(d).map_err(|e| match e {
+        Error::Value { arg: "v", msg } => Error::Value { arg: "q_forearm", msg },
+        e => e,
+    })?;
+    let mut finite: Vec<f64> = grid.iter().map(|x| x.1).filter(|x| x.is_finite()).collect();
+    finite.sort_by(f64::total_cmp);
+    let median = finite.get(finite.len() / 2).copied().unwrap_or(f64::INFINITY);
+    let contrast = if median.is_finite() && median > 0.0 { 1.0 - axis.rms / median } else { 0.0 };
+    if contrast < MIN_OBSERVABILITY {
+        return Err(Error::Value {
+            arg: "q_upper_arm",
+            msg: format!(
+                "the movement leaves the forearm's heading unobservable (contrast {contrast:.3} < {MIN_OBSERVABILITY}): \
+                 flex the elbow with the upper arm in several directions."
+            ),
+        });
+    }
+    Ok(ElbowAxis { axis, delta: (d + PI).rem_euclid(2.0 * PI) - PI, heading_contrast: contrast })
+}
+
 /// The heading offset between two sensors' reference frames.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Heading {
@@ -532,5 +735,48 @@ mod tests {
         let g1 = vec![[0.0, 0.0, 0.001]; 100];
         let g2: Vec<Vec3> = (0..100).map(|k| [0.0, 0.0, (k as f64 * 0.1).sin() + 0.001]).collect();
         assert!(matches!(hinge_axis(&g1, &g2, 0.0), Err(Error::Value { arg: "gyr1", .. })));
+    }
+    #[test]
+    fn flexion_axis_is_the_plane_normal() {
+        let j = Vector3::new(0.3, -0.2, 0.9).normalize();
+        let (u, w) = tangent(&j);
+        let v: Vec<Vec3> =
+            (0..200).map(|k| (u * (k as f64 * 0.01).cos() + w * (k as f64 * 0.01).sin()).into()).collect();
+        let f = flexion_axis(&v, &[0.0, 0.0, 1.0], &u.into(), 0.1).unwrap();
+        assert!(Vector3::from(f.axis).dot(&j) > 1.0 - 1e-12 && f.rms < 1e-7, "{f:?}");
+        let fixed = vec![<[f64; 3]>::from(w); 50];
+        assert!(flexion_axis(&fixed, &[0.0, 0.0, 1.0], &u.into(), 0.1).is_err());
+    }
+    #[test]
+    fn elbow_axis_recovers_the_axis_and_the_heading() {
+        let m1 = unit(&quat(&[0.8, 0.3, -0.4, 0.3]));
+        let m2 = unit(&quat(&[0.5, -0.5, 0.4, 0.6]));
+        let delta = 1.2;
+        let off = from_axis_angle_unit(&Vector3::z(), -delta);
+        let (mut q1, mut q2) = (vec![], vec![]);
+        for k in 0..1500 {
+            let t = k as f64 * 0.01;
+            let ua = quat(&rotation_of(
+                Joint::Shoulder,
+                Side::Right,
+                &[0.7 * (0.3 * t).sin(), 0.8 + 0.6 * (0.45 * t).sin(), 0.4 * (0.2 * t).cos()],
+            ));
+            let fa = ua
+                * quat(&rotation_of(
+                    Joint::Elbow,
+                    Side::Right,
+                    &[1.0 + 0.9 * (0.7 * t).sin(), 0.0, (1.1 * t).cos()],
+                ));
+            q1.push(row(&(ua * m1)));
+            q2.push(row(&(off * fa * m2)));
+        }
+        let z1 = rotate_vec(&m1.conjugate(), &Vector3::z());
+        let y1 = rotate_vec(&m1.conjugate(), &Vector3::y());
+        let y2 = rotate_vec(&m2.conjugate(), &Vector3::y());
+        let tilt = from_axis_angle_unit(&Vector3::new(1.0, 1.0, 0.0).normalize(), 0.35);
+        let e = elbow_axis(&q1, &q2, &y2.into(), &rotate_vec(&tilt, &z1).into(), &y1.into(), 0.2, (0.0, PI))
+            .unwrap();
+        assert!(Vector3::from(e.axis.axis).dot(&z1) > 1.0 - 1e-9, "{e:?}");
+        assert!((e.delta - delta).abs() < 1e-6 && e.heading_contrast > 0.5, "{e:?}");
     }
 }
