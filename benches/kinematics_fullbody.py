@@ -1,7 +1,7 @@
 """The upper-limb chain on the real 16-IMU full-body recording (``../shared/data/fullbody/``,
 qmt's example data, 100 Hz, no magnetometer): issue 26's real-data targets.
 
-Run: ``python benches/kinematics_fullbody.py [--method static|auto|both] [--filter offline|complementary]``.
+Run: ``python benches/kinematics_fullbody.py [--method static|auto|both] [--filter complementary|offline]``.
 
 Trunk = ``upper_back``; 6D orientations of every sensor from the library's filters (default
 the ``OfflineEstimator``, no magnetometer); the calibration (``static``: ``calibrate_static`` in
@@ -97,7 +97,7 @@ def run(side: str, method: str, filt: str) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--method", choices=["static", "auto", "both"], default="both")
-    ap.add_argument("--filter", choices=["offline", "complementary"], default="offline")
+    ap.add_argument("--filter", choices=["offline", "complementary"], default="complementary")
     args = ap.parse_args()
     if not MAT.exists():
         print(f"full-body recording not found at {MAT} (set IMUFLOW_FULLBODY)")

@@ -397,3 +397,72 @@ def test_fullbody_functional_elbow_axis_reduces_the_hyperextension(side):
     ]
     # Measured: static −22° / −25°, functional −13° / −14° (issue 26's target −10° is not met yet).
     assert p1[1] > p1[0] + 5.0 and p1[1] > -16.0, p1
+
+
+def _six_d(sim):
+    """The simulated recordings without their magnetometers: 6D orientations, each filter with
+    its own heading."""
+    return {
+        k: imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate, name=k)
+        for k, r in sim.recordings.items()
+    }
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_calibrate_recovers_the_elbow_from_6d_orientations(seed):
+    # 30° mounting errors, MEMS errors, trunk sway; no magnetometer, so the static pose alone
+    # turns each sensor's arbitrary heading into a wrong mounting (elbow errors of 45–117°).
+    sim = K.simulate_arm("reach", mount_error=np.radians(30), trunk_sway=0.1, heading=0.7, seed=seed)
+    rec = _six_d(sim)
+    q = K.orientations(rec)
+    fwd = [np.cos(0.7), np.sin(0.7), 0.0]
+    static = K.calibrate_static(q, sim.still, forward=fwd, max_spread=np.radians(3.0))
+    cal = K.calibrate(rec, q, forward=fwd, window=sim.still)
+    assert cal.method == "static+functional" and "elbow" in cal.axes
+    truth_z = R.rotate(R.conjugate(sim.mounts["upper_arm"]), [0.0, 0.0, 1.0])
+    assert np.degrees(np.arccos(cal.axes["elbow"].axis @ truth_z)) < 2.0  # measured 1.1–1.2°
+    rmse = []
+    for c in (static, cal):
+        kin = K.arm_kinematics(c.segments(q), sim.model)
+        ok = ~kin.elbow.gimbal
+        err = np.degrees(wrap(kin.elbow.angles[ok] - sim.angles["elbow"][ok]))
+        rmse.append(np.sqrt(np.mean(err**2, axis=0)))
+    assert rmse[0][0] > 30.0  # static: 117° / 45° flexion RMSE
+    assert np.all(rmse[1] < 4.0), rmse[1]  # measured ≤ 3.3°
+
+
+@pytest.mark.parametrize(
+    "angles", [[0.0, 180.0, 0.0], [30.0, 180.0, 20.0], [45.0, 180.0, -30.0], [0.0, 0.0, 40.0]]
+)
+def test_shoulder_at_exactly_0_or_180_elevation_rebuilds(angles):
+    q = K.segment_from_angles("shoulder", [1.0, 0.0, 0.0, 0.0], angles, degrees=True)
+    ja = K.joint_angles("shoulder", [1.0, 0.0, 0.0, 0.0], q)
+    assert ja.gimbal[0]
+    assert abs(ja.degrees()[0, 1] - angles[1]) < 1e-9  # 180° reads +180°, not −180°
+    back = K.segment_from_angles("shoulder", [1.0, 0.0, 0.0, 0.0], ja.angles)
+    assert R.angle_between(q, back)[0] < 1e-12
+
+
+def test_orientations_accept_a_list_of_named_recordings():
+    sim = K.simulate_arm("reach", repetitions=1, rate=50.0, rest=1.0, seed=4)
+    recs = [
+        imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate, name=k)
+        for k, r in sim.recordings.items()
+    ]
+    as_list = K.orientations(recs)
+    as_map = K.orientations({r.name: r for r in recs})
+    assert sorted(as_list) == sorted(K.SEGMENTS)
+    assert all(np.array_equal(as_list[k], as_map[k]) for k in as_map)
+    with pytest.raises(imuflow.errors.DTypeError, match="recordings"):
+        K.orientations([recs[0].gyr])
+
+
+def test_calibrate_static_takes_the_side_from_the_model():
+    model = K.ArmModel(side="left")
+    sim = K.simulate_arm("pronation", model=model, repetitions=1, errors=ImuErrors.ideal(), seed=5)
+    q = {k: r.quat for k, r in sim.recordings.items()}
+    cal = K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0], model=model)
+    kin = K.arm_kinematics(cal.segments(q), model)
+    assert np.abs(wrap(kin.elbow.angles - sim.angles["elbow"])).max() < 1e-6  # pronation right, not 180° off
+    with pytest.raises(ImuflowError, match=r"model\.side"):
+        K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0], model=model, side="right")

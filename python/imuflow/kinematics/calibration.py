@@ -209,7 +209,7 @@ def calibrate(
     trunk_axis: ArrayLike | None = None,
     max_spread: float = float(np.radians(3.0)),
     min_angle: float = float(np.radians(20.0)),
-    max_heading: float = float(np.radians(45.0)),
+    max_heading: float = float(np.radians(90.0)),
 ) -> Calibration:
     """Calibrates an arm from a recording that has a still pose and, where it has one, free
     movement: the static pose (:func:`calibrate_static`, on ``window``, default the stillest
@@ -338,10 +338,11 @@ def calibrate_static(
     window: slice,
     *,
     pose: str | Mapping[str, ArrayLike] = "n",
-    side: str = "right",
+    side: str | None = None,
     forward: ArrayLike | None = None,
     trunk_axis: ArrayLike | None = None,
     max_spread: float = float(np.radians(2.0)),
+    model: ArmModel | None = None,
 ) -> Calibration:
     """Mountings from a still pose (see :mod:`imuflow.kinematics.calibration` in the core).
 
@@ -355,7 +356,12 @@ def calibrate_static(
     Every sensor's heading is aligned to the trunk's by this: in the pose, all segment frames
     face ``forward``. With magnetometer-free orientations the alignment holds as long as the
     filters' headings do not drift apart (see :func:`relative_heading`).
+
+    The side comes from ``model`` when given (``side`` may repeat it but not contradict it),
+    else from ``side`` (default ``"right"``): one source, so a left arm's pronation cannot come
+    out 180° off silently.
     """
+    side = _one_side(side, model)
     if forward is None and trunk_axis is None:
         raise ImuflowError(
             "Give `forward` (the global facing direction) or `trunk_axis` (the trunk sensor's anterior axis)."
@@ -522,10 +528,13 @@ def _same_grid(recordings: Mapping[str, Recording]) -> None:
         raise ShapeError(f"Expected all sensors to cover the same samples, got lengths {lengths}.")
 
 
-def orientations(recordings: Mapping[str, Recording], filter: Any = None) -> dict[str, F64]:
+def orientations(recordings: Mapping[str, Recording] | Sequence[Recording], filter: Any = None) -> dict[str, F64]:
     """Each sensor's orientation by ``filter`` (default: ``ComplementaryFilter()``), all in
     parallel (:func:`imuflow.run_many`); the first failure raises, naming the sensor. All
-    recordings must share one rate and length (else an error: resample them first)."""
+    recordings must share one rate and length (else an error: resample them first).
+    ``recordings`` maps segment names to recordings, or is a list of them (as
+    :func:`imuflow.io.read_all` returns) keyed by each one's ``name``."""
+    recordings = _as_mapping(recordings, "recordings")
     from imuflow.filters import ComplementaryFilter, run_many
 
     f = filter if filter is not None else ComplementaryFilter()

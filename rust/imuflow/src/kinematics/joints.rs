@@ -112,10 +112,15 @@ pub fn angles_of(joint: Joint, r: &Quat) -> [f64; 3] {
         Joint::Shoulder => {
             // scipy's branch has the middle angle in [0, π]; ISB's has it in [−π, 0]:
             // Ry(a)·Rx(b)·Ry(c) = Ry(a + π)·Rx(−b)·Ry(c − π).
-            if a[2] == 0.0 && (a[1] <= crate::rotation::euler::GIMBAL_TOL) {
+            let tol = crate::rotation::euler::GIMBAL_TOL;
+            if a[2] == 0.0 && a[1].abs() <= tol {
                 // Exactly singular (the method returned the whole Y rotation as the first
                 // angle): no plane of elevation, the axial rotation is all of it.
                 [0.0, a[1], a[0]]
+            } else if a[2] == 0.0 && a[1].abs() >= PI - tol {
+                // Exactly singular at 180° elevation (the middle angle may come as −π):
+                // Ry(a)·Rx(±π) = Rx(π)·Ry(−a), so plane 0, elevation π, axial −a.
+                [0.0, PI, wrap(-a[0])]
             } else {
                 [wrap(a[0] + PI), a[1], wrap(a[2] - PI)]
             }
