@@ -528,7 +528,9 @@ def _same_grid(recordings: Mapping[str, Recording]) -> None:
         raise ShapeError(f"Expected all sensors to cover the same samples, got lengths {lengths}.")
 
 
-def orientations(recordings: Mapping[str, Recording] | Sequence[Recording], filter: Any = None) -> dict[str, F64]:
+def orientations(
+    recordings: Mapping[str, Recording] | Sequence[Recording], filter: Any = None
+) -> dict[str, F64]:
     """Each sensor's orientation by ``filter`` (default: ``ComplementaryFilter()``), all in
     parallel (:func:`imuflow.run_many`); the first failure raises, naming the sensor. All
     recordings must share one rate and length (else an error: resample them first).
