@@ -466,3 +466,19 @@ def test_calibrate_static_takes_the_side_from_the_model():
     assert np.abs(wrap(kin.elbow.angles - sim.angles["elbow"])).max() < 1e-6  # pronation right, not 180° off
     with pytest.raises(ImuflowError, match=r"model\.side"):
         K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0], model=model, side="right")
+
+
+def test_a_missing_forearm_row_keeps_the_elbow_and_no_hand_segment_puts_the_hand_at_the_wrist():
+    sim = K.simulate_arm("reach", repetitions=1, errors=ImuErrors.ideal(), seed=6)
+    seg = {k: sim.segments[k].copy() for k in ("trunk", "upper_arm", "forearm")}
+    seg["forearm"][10] = np.nan
+    kin = K.arm_kinematics(seg, sim.model)
+    p = kin.positions
+    assert np.isfinite(p.elbow[10]).all() and np.isfinite(p.elbow_trunk[10]).all()
+    assert np.isnan(p.wrist[10]).all() and np.isnan(p.hand_trunk[10]).all()
+    assert kin.elbow.missing[10] and not kin.shoulder.missing[10]
+    ok = np.arange(len(p.hand)) != 10
+    assert np.array_equal(p.hand[ok], p.wrist[ok])  # no hand segment: the hand is the wrist
+    seg["trunk"][20] = np.nan
+    p = K.arm_kinematics(seg, sim.model).positions
+    assert np.isfinite(p.wrist[20]).all() and np.isnan(p.wrist_trunk[20]).all()

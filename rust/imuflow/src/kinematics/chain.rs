@@ -68,7 +68,8 @@ pub struct Positions {
 /// Forward kinematics (see the module docs). `trunk`, `upper_arm`, `forearm` and `hand` are
 /// global orientations of the segments' anatomical frames; a single row broadcasts (a fixed
 /// trunk), `hand = None` puts the hand at the wrist. `shoulder` is the shoulder's position in
-/// the trunk frame, m. NaN rows give NaN positions.
+/// the trunk frame, m. A NaN (missing) segment row makes NaN only the positions that depend on
+/// it (a missing forearm leaves the elbow defined).
 ///
 /// ```
 /// use imuflow::kinematics::chain::{Lengths, forward};
@@ -90,6 +91,8 @@ pub fn forward(
         return Err(Error::NonFinite { arg: "shoulder", row: 0 });
     }
     let ident = [[1.0, 0.0, 0.0, 0.0]];
+    // Without a hand segment the hand is at the wrist (not hanging from it, whatever the forearm does).
+    let hand_len = if hand.is_some() { lengths.hand } else { 0.0 };
     let hand = hand.unwrap_or(&ident);
     let inp = [
         Input::new("trunk", trunk),
@@ -107,28 +110,32 @@ pub fn forward(
     };
     let s = Vector3::from(shoulder);
     // One kernel computes all six outputs (18 values) for each row.
-    let out = map_rows(
-        &inp,
-        |i| {
-            let e = down(&at(upper_arm, i), lengths.upper_arm);
-            let w = e + down(&at(forearm, i), lengths.forearm);
-            let h = w + down(&at(hand, i), lengths.hand);
-            let t = unit(&quat(&at(trunk, i))).conjugate();
-            let (et, wt, ht) = (s + rotate_vec(&t, &e), s + rotate_vec(&t, &w), s + rotate_vec(&t, &h));
-            let mut o = [0.0; 18];
-            for (k, v) in [e, w, h, et, wt, ht].iter().enumerate() {
-                o[3 * k..3 * k + 3].copy_from_slice(v.as_slice());
-            }
-            o
-        },
-        |i| {
-            let names = ["trunk", "upper_arm", "forearm", "hand"];
-            let segs = [trunk, upper_arm, forearm, hand];
-            let k = (0..4).find(|&k| quat(&at(segs[k], i)).norm() == 0.0).unwrap_or(0);
-            Error::ZeroNorm { arg: names[k], row: i }
-        },
-    )?;
+    let kernel = |i: usize| {
+        let e = down(&at(upper_arm, i), lengths.upper_arm);
+        let w = e + down(&at(forearm, i), lengths.forearm);
+        let h = w + down(&at(hand, i), hand_len);
+        let t = unit(&quat(&at(trunk, i))).conjugate();
+        let (et, wt, ht) = (s + rotate_vec(&t, &e), s + rotate_vec(&t, &w), s + rotate_vec(&t, &h));
+        let mut o = [0.0; 18];
+        for (k, v) in [e, w, h, et, wt, ht].iter().enumerate() {
+            o[3 * k..3 * k + 3].copy_from_slice(v.as_slice());
+        }
+        o
+    };
+    let mut out = map_rows(&inp, kernel, |i| {
+        let names = ["trunk", "upper_arm", "forearm", "hand"];
+        let segs = [trunk, upper_arm, forearm, hand];
+        let k = (0..4).find(|&k| quat(&at(segs[k], i)).norm() == 0.0).unwrap_or(0);
+        Error::ZeroNorm { arg: names[k], row: i }
+    })?;
     debug_assert_eq!(out.len(), n);
+    // A missing (NaN) segment row blanks the whole batch row; keep what is still defined: the
+    // elbow needs only the upper arm, the wrist the forearm too, the trunk-frame ones the trunk.
+    for (i, o) in out.iter_mut().enumerate() {
+        if o[0].is_nan() {
+            *o = kernel(i).map(|x| if x.is_finite() { x } else { f64::NAN });
+        }
+    }
     let col = |k: usize| out.iter().map(|o| [o[3 * k], o[3 * k + 1], o[3 * k + 2]]).collect::<Vec<_>>();
     Ok(Positions { shoulder_relative: [col(0), col(1), col(2)], trunk_relative: [col(3), col(4), col(5)] })
 }
