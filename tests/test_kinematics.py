@@ -482,3 +482,16 @@ def test_a_missing_forearm_row_keeps_the_elbow_and_no_hand_segment_puts_the_hand
     seg["trunk"][20] = np.nan
     p = K.arm_kinematics(seg, sim.model).positions
     assert np.isfinite(p.wrist[20]).all() and np.isnan(p.wrist_trunk[20]).all()
+
+
+def test_without_a_trunk_sensor_the_trunk_is_upright_and_the_n_pose_reads_elevation_0():
+    sim = K.simulate_arm("reach", repetitions=1, heading=0.7, errors=ImuErrors.ideal(), seed=7)
+    q = {k: r.quat for k, r in sim.recordings.items() if k != "trunk"}
+    cal = K.calibrate_static(q, sim.still, forward=[np.cos(0.7), np.sin(0.7), 0.0])
+    seg = cal.segments(q)
+    assert seg["trunk"].shape == (4,)
+    kin = K.arm_kinematics(seg, sim.model)
+    assert np.abs(kin.shoulder["elevation"][sim.still]).max() < 1e-9
+    # The calibration's facing direction: the shoulder angles agree with the truth (no trunk sway).
+    err = wrap(kin.shoulder.angles - sim.angles["shoulder"])[~kin.shoulder.gimbal]
+    assert np.abs(err).max() < 1e-6

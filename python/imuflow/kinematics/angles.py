@@ -15,7 +15,7 @@ from imuflow._arrays import F64, as_real, as_rows, as_scalars
 from imuflow.errors import ImuflowError, ShapeError
 from imuflow.kinematics.model import (
     _B,
-    _ID,
+    _ID,  # noqa: F401  (docstring examples)
     DEFAULT_GIMBAL_TOL,
     JOINTS,
     SEGMENTS,
@@ -203,13 +203,16 @@ def arm_kinematics(
     gimbal_tol: float = DEFAULT_GIMBAL_TOL,
 ) -> ArmKinematics:
     """Joint angles and positions from segment orientations: ``segments`` maps
-    ``"upper_arm"``, ``"forearm"`` and optionally ``"trunk"`` (absent: a fixed upright trunk
-    with the identity orientation) and ``"hand"`` to global orientations of the anatomical
-    frames (``(N, 4)``, all of one length, or ``(4,)``).
+    ``"upper_arm"``, ``"forearm"`` and optionally ``"trunk"`` and ``"hand"`` to global
+    orientations of the anatomical frames (``(N, 4)``, all of one length, or ``(4,)``).
+    Without a trunk the reference trunk is fixed and upright in the global frame (ENU, its
+    ``Y`` along ``z``), facing global ``x`` (:class:`Calibration.segments` adds the trunk
+    facing the calibration's direction instead), so arms hanging read shoulder elevation 0.
 
-    >>> k = arm_kinematics({"upper_arm": _ID, "forearm": _ID, "hand": _ID})
-    >>> k.elbow.angles + 0.0, k.positions.hand_trunk
-    (array([[0., 0., 0.]]), array([[ 0.  , -0.3 ,  0.18]]))
+    >>> hang = _core.kin_upright(np.array([1.0, 0.0, 0.0]))[0]  # a segment hanging, facing x
+    >>> k = arm_kinematics({"upper_arm": hang, "forearm": hang, "hand": hang})
+    >>> float(k.shoulder.angles[0, 1]), k.elbow.angles + 0.0, np.round(k.positions.hand_trunk, 12) + 0.0
+    (0.0, array([[0., 0., 0.]]), array([[ 0.  , -0.3 ,  0.18]]))
     """
     model = model or ArmModel()
     missing = [k for k in ("upper_arm", "forearm") if k not in segments]
@@ -224,7 +227,7 @@ def arm_kinematics(
         raise ShapeError(
             f"Expected the segments to cover the same samples (one length, or a single row), got {lengths}."
         )
-    trunk = seg.get("trunk", _ID[None, :])
+    trunk = seg["trunk"] if "trunk" in seg else _core.kin_upright(np.array([1.0, 0.0, 0.0]))
     s = model.side
     sh = joint_angles("shoulder", trunk, seg["upper_arm"], side=s, gimbal_tol=gimbal_tol)
     el = joint_angles("elbow", seg["upper_arm"], seg["forearm"], side=s, gimbal_tol=gimbal_tol)

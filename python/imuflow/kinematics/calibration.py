@@ -126,8 +126,12 @@ class Calibration:
     notes: list[str] = field(default_factory=list)
 
     def segments(self, sensors: Mapping[str, ArrayLike]) -> dict[str, F64]:
-        """Segment orientations ``Rz(h) ⊗ q_sensor ⊗ m*`` from sensor orientations (each ``(N, 4)``)."""
-        out = {}
+        """Segment orientations ``Rz(h) ⊗ q_sensor ⊗ m*`` from sensor orientations (each
+        ``(N, 4)``). Without a trunk sensor, ``"trunk"`` is the upright trunk facing
+        ``forward`` (``(4,)``, fixed), the frame the pose was calibrated in."""
+        out: dict[str, F64] = {}
+        if "trunk" not in self.mounts and "trunk" not in sensors:
+            out["trunk"] = upright_trunk(self.forward)
         for k, q in sensors.items():
             if k not in self.mounts:
                 continue
