@@ -495,3 +495,20 @@ def test_without_a_trunk_sensor_the_trunk_is_upright_and_the_n_pose_reads_elevat
     # The calibration's facing direction: the shoulder angles agree with the truth (no trunk sway).
     err = wrap(kin.shoulder.angles - sim.angles["shoulder"])[~kin.shoulder.gimbal]
     assert np.abs(err).max() < 1e-6
+
+
+def test_calibrate_refuses_recordings_of_different_rates_and_warns_without_a_forearm():
+    sim = K.simulate_arm("reach", repetitions=1, errors=ImuErrors.ideal(), seed=8)
+    q = {k: r.quat for k, r in sim.recordings.items()}
+    rec = dict(sim.recordings)
+    r = rec["forearm"]
+    rec["forearm"] = imuflow.recording.Recording(
+        gyr=r.gyr, acc=r.acc, rate=2 * r.nominal_rate, name="forearm"
+    )
+    with pytest.raises(ImuflowError, match="resample"):
+        K.calibrate(rec, q, forward=[1.0, 0.0, 0.0])
+    q.pop("forearm")
+    rec.pop("forearm")
+    with pytest.warns(imuflow.errors.ImuflowWarning, match="no upper arm and forearm"):
+        cal = K.calibrate(rec, q, forward=[1.0, 0.0, 0.0], window=sim.still)
+    assert cal.method == "static" and "forearm" not in cal.mounts

@@ -239,7 +239,9 @@ def calibrate(
         orientations, w, pose=pose, side=s, forward=forward, trunk_axis=trunk_axis, max_spread=max_spread
     )
     if not ("upper_arm" in static.mounts and "forearm" in static.mounts):
-        static.notes.append("static: no upper arm and forearm pair for a functional elbow axis")
+        msg = "static calibration only: no upper arm and forearm pair for a functional elbow axis"
+        warnings.warn(msg, ImuflowWarning, stacklevel=2)
+        static.notes.append(msg)
         return static
     m = static.mounts
     q = {k: _quats(orientations[k], k) for k in static.mounts}
