@@ -512,3 +512,49 @@ def test_calibrate_refuses_recordings_of_different_rates_and_warns_without_a_for
     with pytest.warns(imuflow.errors.ImuflowWarning, match="no upper arm and forearm"):
         cal = K.calibrate(rec, q, forward=[1.0, 0.0, 0.0], window=sim.still)
     assert cal.method == "static" and "forearm" not in cal.mounts
+
+
+def _hinge_chain(n_segments, seed, errors):
+    """A chain of ``n_segments`` rigid segments linked by hinges (each about its proximal
+    segment's z), the base swinging freely; one sensor per segment, mounted at random, each
+    simulated with ``errors``. Returns the recordings, the true hinge angles and mountings."""
+    from imuflow import simulate as S
+
+    rng = np.random.default_rng(seed)
+    rate, t = 100.0, np.arange(0, 40.0, 0.01)
+    base = R.multiply(
+        R.from_axis_angle([0.0, 0.0, 1.0], 0.6 * np.sin(0.21 * t)),
+        R.from_axis_angle([1.0, 0.3, 0.0] / np.linalg.norm([1.0, 0.3, 0.0]), 0.7 * np.sin(0.33 * t + 1.0)),
+    )
+    angles, segs = [], [base]
+    for _ in range(n_segments - 1):
+        f = rng.uniform(0.3, 0.9)
+        th = rng.uniform(0.5, 1.0) * np.sin(f * t + rng.uniform(0, 6)) + rng.uniform(-0.5, 0.5)
+        angles.append(th)
+        segs.append(R.multiply(segs[-1], R.from_axis_angle([0.0, 0.0, 1.0], th)))
+    mounts = R.from_rotvec(rng.uniform(-1.0, 1.0, size=(n_segments, 3)))
+    recs = []
+    for k, s in enumerate(segs):
+        q = R.multiply(s, mounts[k])
+        pos = np.zeros((len(t), 3))
+        recs.append(S.simulate(S.Motion(q, pos, rate, name=f"s{k}"), errors, seed=seed * 10 + k))
+    return recs, angles, mounts
+
+
+@pytest.mark.parametrize("n_segments", [3, 4, 5])
+def test_hinge_angles_of_a_chain_from_6d_orientations(n_segments):
+    # MEMS errors, 6D offline orientations (each sensor its own drifting heading), the hinge
+    # axes known in the sensor frames (the mountings); the heading from the hinge constraint.
+    recs, angles, mounts = _hinge_chain(n_segments, seed=n_segments, errors=None)
+    six = [imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate) for r in recs]
+    q = [r.quat for r in imuflow.run_many(imuflow.OfflineEstimator(), six)]
+    for k, truth in enumerate(angles):
+        j1 = R.rotate(R.conjugate(mounts[k]), [0.0, 0.0, 1.0])
+        j2 = R.rotate(R.conjugate(mounts[k + 1]), [0.0, 0.0, -1.0])  # the sign is found
+        rmse = []
+        for window in (None, 1000):  # one heading; one per ±10 s
+            h = K.hinge_angle(q[k], q[k + 1], j1, j2, heading_window=window)
+            assert h.flipped
+            rmse.append(np.sqrt(np.mean(np.degrees(wrap(h.angle - (truth - truth[0]))) ** 2)))
+        # Measured (seeds 3, 4, 5): one heading 1.3–11.9°, windowed 0.4–5.2°.
+        assert rmse[0] < 12.5 and rmse[1] < 6.0, (k, rmse)

@@ -502,6 +502,9 @@ def kin_elbow_axis(
     min_angle: float,
     delta_range: tuple[float, float],
 ) -> tuple[tuple[float, float, float], float, float, int, float, float]: ...
+def kin_hinge_angle(
+    q1: _F, q2: _F, j1: _F, j2: _F, zero: tuple[int, int], window: int | None
+) -> tuple[_F, float, bool, float, float]: ...
 def kin_relative_heading(
     q1: _F, q2: _F, j1: _F, j2: _F, cos_angle: float
 ) -> tuple[float, float, float, int]: ...

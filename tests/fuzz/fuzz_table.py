@@ -315,6 +315,9 @@ TABLE: dict[str, Entry] = {
     "kinematics.elbow_axis": Entry(
         lambda f: call(kinematics.elbow_axis, f.q, f.q2, f.v[0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
     ),
+    "kinematics.hinge_angle": Entry(
+        lambda f: call(kinematics.hinge_angle, f.q, f.q2, f.v[0], f.v[1], heading_window=5)
+    ),
     "kinematics.hinge_axis": Entry(
         lambda f: call(kinematics.hinge_axis, f.g * 10, f.g[::-1] * 10, min_rate=0.2)
     ),
@@ -367,6 +370,7 @@ NOT_CALLED: dict[str, str] = {
             "Calibration",
             "ElbowAxis",
             "Heading",
+            "HingeAngle",
             "HingeAxis",
             "JointAngles",
             "RangeOfMotion",

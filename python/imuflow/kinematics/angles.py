@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imuflow import _core, rotation  # noqa: F401  (rotation: docstring examples)
-from imuflow._arrays import F64, as_real, as_rows, as_scalars
+from imuflow._arrays import F64, as_float, as_int, as_real, as_rows, as_scalars
 from imuflow.errors import ImuflowError, ShapeError
 from imuflow.kinematics.model import (
     _B,
@@ -235,3 +235,65 @@ def arm_kinematics(
     wr = None if hand is None else joint_angles("wrist", seg["forearm"], hand, side=s, gimbal_tol=gimbal_tol)
     pos = forward_kinematics(model, trunk, seg["upper_arm"], seg["forearm"], hand)
     return ArmKinematics(sh, el, wr, pos, seg)
+
+
+@dataclass
+class HingeAngle:
+    """A hinge joint's angle (:func:`hinge_angle`).
+
+    ``angle`` (N,): rad, 0 at the zero rows, positive about ``j1``, NaN where a sensor is
+    missing; ``delta`` (rad): the distal sensor's reference heading against the proximal one's
+    (``Rz(delta) ⊗ q_distal``), from the hinge constraint; ``flipped``: ``j2`` pointed against
+    ``j1`` and was turned; ``excitation`` (0–1): the axis' mean horizontal length (0: always
+    vertical, ``delta`` undetermined); ``rms`` (rad): the axes' disagreement after ``delta``."""
+
+    angle: F64
+    delta: float
+    flipped: bool
+    excitation: float
+    rms: float
+
+
+def hinge_angle(
+    q_proximal: ArrayLike,
+    q_distal: ArrayLike,
+    j1: ArrayLike,
+    j2: ArrayLike,
+    *,
+    zero: slice = slice(0, 1),
+    heading_window: int | None = None,
+) -> HingeAngle:
+    """The angle of any hinge (1-DoF) joint — a knee, a finger joint, a robot's revolute joint —
+    from its two sensors' orientations ``(N, 4)`` (6D ones suffice: each may have its own
+    heading) and the hinge axis in each sensor's frame (e.g. :func:`hinge_axis`, whose signs
+    need not agree). The heading between the references comes from the hinge constraint (the
+    axis is one line in both, least squares over all rows); the angle is measured from its
+    mean over the rows ``zero`` (default: the first). ``heading_window`` (rows): fit the heading
+    per row over the rows within this many of it instead, to follow 6D filters whose headings
+    drift apart. The core's ``kinematics::joints::hinge_angle``.
+
+    >>> from imuflow import rotation
+    >>> t = np.linspace(0.0, 2.0, 201)
+    >>> thigh = rotation.from_axis_angle([1.0, 0.0, 0.0], 0.5 * np.sin(t))
+    >>> knee = np.radians(60.0) * (1 - np.cos(3 * t)) / 2
+    >>> shank = rotation.multiply(thigh, rotation.from_axis_angle([0.0, 1.0, 0.0], knee))
+    >>> shank6d = rotation.multiply([np.cos(0.4), 0.0, 0.0, np.sin(0.4)], shank)  # its own heading
+    >>> h = hinge_angle(thigh, shank6d, [0.0, 1.0, 0.0], [0.0, -1.0, 0.0])
+    >>> bool(np.abs(h.angle - knee).max() < 1e-9), round(float(h.delta), 6), h.flipped
+    (True, -0.8, True)
+    """
+    a, _ = as_rows(q_proximal, "q_proximal", (4,))
+    if not isinstance(zero, slice):
+        raise ImuflowError(f"Expected `zero` to be a slice of rows, got {type(zero).__name__}.")
+    start, stop, step = zero.indices(len(a))
+    if step != 1:
+        raise ImuflowError(f"Expected `zero` to be a contiguous slice of rows, got step {step}.")
+    angle, d, flipped, ex, rms = _core.kin_hinge_angle(
+        a,
+        _quats(q_distal, "q_distal"),
+        as_float(j1, "j1").ravel(),
+        as_float(j2, "j2").ravel(),
+        (start, stop),
+        None if heading_window is None else as_int(heading_window, "heading_window", 1),
+    )
+    return HingeAngle(angle, d, flipped, ex, rms)

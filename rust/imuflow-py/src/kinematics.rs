@@ -193,6 +193,23 @@ fn kin_elbow_axis<'py>(
 }
 
 #[pyfunction]
+#[allow(clippy::type_complexity)] // the binding's flat tuple, named in the Python face
+fn kin_hinge_angle<'py>(
+    py: Python<'py>,
+    q1: In<'py>,
+    q2: In<'py>,
+    j1: In<'py>,
+    j2: In<'py>,
+    zero: (usize, usize),
+    window: Option<usize>,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, bool, f64, f64)> {
+    let (a, b) = (rows::<4>(&q1, "q_proximal")?, rows::<4>(&q2, "q_distal")?);
+    let (j1, j2) = (one::<3>(&j1, "j1")?, one::<3>(&j2, "j2")?);
+    let h = run(py, || joints::hinge_angle(a, b, &j1, &j2, zero.0..zero.1, window))?;
+    Ok((PyArray1::from_vec(py, h.angle), h.delta, h.flipped, h.excitation, h.rms))
+}
+
+#[pyfunction]
 fn kin_sparc(py: Python<'_>, speed: In<'_>, rate: f64, max_frequency: f64, threshold: f64) -> PyResult<f64> {
     let s = flat(&speed, "speed")?;
     run(py, || metrics::sparc(s, rate, max_frequency, threshold))
@@ -308,6 +325,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kin_relative_heading, m)?)?;
     m.add_function(wrap_pyfunction!(kin_flexion_axis, m)?)?;
     m.add_function(wrap_pyfunction!(kin_elbow_axis, m)?)?;
+    m.add_function(wrap_pyfunction!(kin_hinge_angle, m)?)?;
     m.add_function(wrap_pyfunction!(kin_sparc, m)?)?;
     m.add_function(wrap_pyfunction!(kin_ldlj, m)?)?;
     m.add_function(wrap_pyfunction!(kin_path_length, m)?)?;

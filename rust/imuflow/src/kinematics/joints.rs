@@ -245,6 +245,172 @@ pub fn distal_from_angles(
     )
 }
 
+/// A hinge (1-DoF) joint's angle over time, with the heading between the sensors' references.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Hinge {
+    /// The angle (rad, in (−π, π]) per row, 0 at the zero rows; NaN where a sensor is missing.
+    pub angle: Vec<f64>,
+    /// `δ` (rad): `Rz(δ) ⊗ q₂` is in sensor 1's reference (ENU, rotation about global z).
+    pub delta: f64,
+    /// Whether `j2` was flipped to point as `j1` does.
+    pub flipped: bool,
+    /// How well the rows fix `δ`: the mean horizontal length of the axis (0: always vertical).
+    pub excitation: f64,
+    /// RMS angle (rad) between the two sensors' axes in the common reference after `δ`.
+    pub rms: f64,
+}
+
+/// The angle of a hinge joint from the two sensors' orientations (6D ones suffice) and the
+/// hinge axis in each sensor's frame (e.g. from [`crate::kinematics::calibration::hinge_axis`],
+/// Seel, Raisch & Schauer 2014). The heading offset of sensor 2's reference is taken from the
+/// hinge constraint (Laidig, Seel et al. 2017: the axis is one line in both, `q₁ j₁ = Rz(δ) q₂ j₂`,
+/// `q1`/`q2` the proximal/distal sensor, named `q_proximal`/`q_distal` in errors):
+/// the least-squares `δ` over all rows, in closed form. The angle is the rotation about the
+/// axis from a vector `x₁ ⟂ j₁` of sensor 1 to `x₂ ⟂ j₂` of sensor 2, positive about `j₁`,
+/// measured from its mean over the rows `zero` (the joint's zero pose). NaN rows stay NaN.
+/// `window = Some(w)`: `δ` is instead fitted per row over the rows within `w` of it (the same
+/// closed form on running sums), following a drift of the references' relative heading; the
+/// reported `delta` is then the whole recording's.
+pub fn hinge_angle(
+    q1: &[Quat],
+    q2: &[Quat],
+    j1: &crate::rotation::quaternion::Vec3,
+    j2: &crate::rotation::quaternion::Vec3,
+    zero: std::ops::Range<usize>,
+    window: Option<usize>,
+) -> Result<Hinge> {
+    use crate::rotation::quaternion::{quat, rotate_vec, unit};
+    use nalgebra::Vector3;
+    if q1.len() != q2.len() {
+        return Err(Error::Length { args: ("q_proximal", "q_distal"), got: (q1.len(), q2.len()) });
+    }
+    let (a1, a2) = (Vector3::from(*j1), Vector3::from(*j2));
+    for (arg, v) in [("j1", &a1), ("j2", &a2)] {
+        if !(v.norm().is_finite() && v.norm() > 0.0) {
+            return Err(Error::ZeroNorm { arg, row: 0 });
+        }
+    }
+    let (a1, a2) = (a1.normalize(), a2.normalize());
+    if zero.start >= zero.end || zero.end > q1.len() {
+        return Err(Error::Value {
+            arg: "zero",
+            msg: format!("expected a non-empty range of rows within 0..{}, got {zero:?}.", q1.len()),
+        });
+    }
+    let mut rot = Vec::with_capacity(q1.len());
+    for (k, (p, q)) in q1.iter().zip(q2).enumerate() {
+        for (arg, x) in [("q_proximal", p), ("q_distal", q)] {
+            if x.iter().any(|v| v.is_infinite()) {
+                return Err(Error::NonFinite { arg, row: k });
+            }
+        }
+        if !(p.iter().chain(q.iter()).all(|v| v.is_finite())) {
+            rot.push(None);
+            continue;
+        }
+        let (a, b) = (unit(&quat(p)), unit(&quat(q)));
+        if !(a.w.is_finite() && b.w.is_finite()) {
+            return Err(Error::ZeroNorm {
+                arg: if a.w.is_finite() { "q_distal" } else { "q_proximal" },
+                row: k,
+            });
+        }
+        rot.push(Some((a, b)));
+    }
+    // δ maximising Σ (q₁j₁)·Rz(δ)(q₂j₂), for j2 and −j2: atan2 of the summed cross and dot terms.
+    let best = |sign: f64| {
+        let (mut c, mut s, mut z, mut h, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
+        for (a, b) in rot.iter().flatten() {
+            let u = rotate_vec(a, &a1);
+            let v = rotate_vec(b, &(a2 * sign));
+            c += u.x * v.x + u.y * v.y;
+            s += u.y * v.x - u.x * v.y;
+            z += u.z * v.z;
+            h += (u.x * u.x + u.y * u.y).sqrt();
+            n += 1;
+        }
+        let d = s.atan2(c);
+        ((c * c + s * s).sqrt() + z, d, h / n.max(1) as f64, n)
+    };
+    let (fit_p, fit_m) = (best(1.0), best(-1.0));
+    let flipped = fit_m.0 > fit_p.0;
+    let (score, delta, excitation, n) = if flipped { fit_m } else { fit_p };
+    if n < 2 {
+        return Err(Error::Value {
+            arg: "q_proximal",
+            msg: format!("expected at least 2 rows with both sensors, got {n}."),
+        });
+    }
+    let a2 = if flipped { -a2 } else { a2 };
+    let rms = (2.0 * (1.0 - (score / n as f64).min(1.0))).sqrt(); // chord → angle (small angles)
+    // Per-row δ over a moving window: prefix sums of the same cross and dot terms.
+    let deltas: Option<Vec<f64>> = window.map(|w| {
+        let mut pc = vec![0.0; rot.len() + 1];
+        let mut ps = vec![0.0; rot.len() + 1];
+        for (k, r) in rot.iter().enumerate() {
+            let (c, s) = match r {
+                Some((a, b)) => {
+                    let u = rotate_vec(a, &a1);
+                    let v = rotate_vec(b, &a2);
+                    (u.x * v.x + u.y * v.y, u.y * v.x - u.x * v.y)
+                }
+                None => (0.0, 0.0),
+            };
+            pc[k + 1] = pc[k] + c;
+            ps[k + 1] = ps[k] + s;
+        }
+        (0..rot.len())
+            .map(|k| {
+                let (lo, hi) = (k.saturating_sub(w), (k + w + 1).min(rot.len()));
+                let (c, s) = (pc[hi] - pc[lo], ps[hi] - ps[lo]);
+                if c == 0.0 && s == 0.0 { delta } else { s.atan2(c) }
+            })
+            .collect()
+    });
+    let rz_of = |d: f64| crate::rotation::quaternion::from_axis_angle_unit(&Vector3::z(), d);
+    let rz = rz_of(delta);
+    let perp = |j: &Vector3<f64>| {
+        let a = if j.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        (a - j * j.dot(&a)).normalize()
+    };
+    let (x1, x2) = (perp(&a1), perp(&a2));
+    let raw: Vec<f64> = rot
+        .iter()
+        .enumerate()
+        .map(|(k, r)| match r {
+            None => f64::NAN,
+            Some((a, b)) => {
+                let j = rotate_vec(a, &a1);
+                let u = rotate_vec(a, &x1);
+                let rk = deltas.as_ref().map_or(rz, |d| rz_of(d[k]));
+                let v = rotate_vec(&(rk * b), &x2);
+                let v = v - j * j.dot(&v);
+                u.cross(&v).dot(&j).atan2(u.dot(&v))
+            }
+        })
+        .collect();
+    // The zero: the circular mean over the zero rows.
+    let (sz, cz) = raw[zero.clone()]
+        .iter()
+        .filter(|x| x.is_finite())
+        .fold((0.0, 0.0), |(s, c), x| (s + x.sin(), c + x.cos()));
+    if sz == 0.0 && cz == 0.0 {
+        return Err(Error::Value {
+            arg: "q_proximal",
+            msg: "expected a row with both sensors among the zero rows (`zero`).".into(),
+        });
+    }
+    let z0 = sz.atan2(cz);
+    let angle = raw
+        .iter()
+        .map(|x| {
+            let d = x - z0;
+            d - 2.0 * PI * ((d + PI) / (2.0 * PI)).floor()
+        })
+        .collect();
+    Ok(Hinge { angle, delta, flipped, excitation, rms })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -333,5 +499,42 @@ mod tests {
             joint_angles(Joint::Elbow, Side::Left, &[[1.0, 0.0, 0.0, 0.0]], &[[1.0, 0.0, 0.0, 0.0]], -1.0)
                 .is_err()
         );
+    }
+    #[test]
+    fn hinge_angle_of_a_simulated_chain_with_6d_headings() {
+        use crate::rotation::quaternion::{from_axis_angle_unit, quat, rotate_vec, row, unit};
+        use nalgebra::Vector3;
+        // Three segments, two hinges (axes along each proximal segment's z); each sensor's
+        // reference has its own heading and each sensor its own mounting.
+        let m =
+            [[0.9, 0.1, -0.3, 0.3], [0.6, -0.5, 0.4, 0.5], [0.7, 0.2, 0.2, -0.66]].map(|q| unit(&quat(&q)));
+        let off = [0.0, 1.1, -2.0].map(|d: f64| from_axis_angle_unit(&Vector3::z(), d));
+        let mut q: [Vec<Quat>; 3] = [vec![], vec![], vec![]];
+        let mut truth = [vec![], vec![]];
+        for k in 0..800 {
+            let t = k as f64 * 0.01;
+            let base = from_axis_angle_unit(
+                &Vector3::new(0.3 * t.sin(), 1.0, 0.2).normalize(),
+                0.8 * (0.5 * t).sin(),
+            );
+            let th = [0.9 * (1.3 * t).sin(), 0.6 * (0.7 * t).cos() - 0.6];
+            let s1 = base * from_axis_angle_unit(&Vector3::z(), th[0]);
+            let s2 = s1 * from_axis_angle_unit(&Vector3::z(), th[1]);
+            for (i, s) in [base, s1, s2].iter().enumerate() {
+                q[i].push(row(&(off[i] * s * m[i])));
+            }
+            truth[0].push(th[0]);
+            truth[1].push(th[1]);
+        }
+        for (i, tr) in truth.iter().enumerate() {
+            let j1 = rotate_vec(&m[i].conjugate(), &Vector3::z());
+            let j2 = rotate_vec(&m[i + 1].conjugate(), &(-Vector3::z())); // signs are not known
+            let h = hinge_angle(&q[i], &q[i + 1], &j1.into(), &j2.into(), 0..1, None).unwrap();
+            assert!(h.flipped && h.rms < 1e-6, "{h:?}");
+            for (k, a) in h.angle.iter().enumerate() {
+                let want = tr[k] - tr[0];
+                assert!((a - want).abs() < 1e-9, "joint {i} row {k}: {a} vs {want}");
+            }
+        }
     }
 }
