@@ -349,3 +349,212 @@ def test_fullbody_pipeline_runs_with_plausible_ranges(side):
         ya = R.rotate(R.conjugate(cal.mounts[seg]), [0.0, 1.0, 0.0])
         yb = R.rotate(R.conjugate(mq), [0.0, 1.0, 0.0])
         assert np.degrees(np.arccos(np.clip(ya @ yb, -1, 1))) < 25.0, seg
+
+
+@pytest.mark.parametrize("name", ["model", "angles", "calibration", "metrics", "simulation"])
+def test_docstring_examples_of_the_package_modules(name):
+    import doctest
+    import importlib
+
+    module = importlib.import_module(f"imuflow.kinematics.{name}")
+    flags = doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS
+    result = doctest.testmod(module, optionflags=flags, extraglobs={"np": np})
+    assert result.attempted > 0 and result.failed == 0, (name, result)
+
+
+def test_calibrate_falls_back_to_static_with_a_warning_when_the_elbow_does_not_move():
+    sim = K.simulate_arm("reach", repetitions=1, errors=ImuErrors.ideal(), seed=2)
+    w = sim.still  # only the still N-pose
+    still = {
+        k: imuflow.recording.Recording(gyr=r.gyr[w], acc=r.acc[w], rate=sim.rate, name=k)
+        for k, r in sim.recordings.items()
+    }
+    q = {k: r.quat[w] for k, r in sim.recordings.items()}
+    with pytest.warns(imuflow.errors.ImuflowWarning, match="static calibration only"):
+        cal = K.calibrate(still, q, side="right", forward=[1.0, 0.0, 0.0])
+    assert cal.method == "static" and cal.notes
+
+
+def test_calibrate_one_source_for_the_side():
+    sim = K.simulate_arm("reach", repetitions=1, errors=ImuErrors.ideal(), seed=2)
+    q = {k: r.quat for k, r in sim.recordings.items()}
+    with pytest.raises(ImuflowError, match=r"model\.side"):
+        K.calibrate(sim.recordings, q, side="left", model=K.ArmModel(side="right"), forward=[1.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_fullbody_functional_elbow_axis_reduces_the_hyperextension(side):
+    rec = fullbody_recordings(side)
+    q = K.orientations(rec)
+    still = K.still_window(rec, 1.0)
+    static = K.calibrate_static(q, still, side=side, trunk_axis=[0.0, 0.0, -1.0], max_spread=np.radians(3.0))
+    cal = K.calibrate(rec, q, side=side, trunk_axis=[0.0, 0.0, -1.0])
+    assert cal.method == "static+functional", cal.notes
+    model = K.ArmModel(side=side)
+    p1 = [
+        np.degrees(np.nanpercentile(K.arm_kinematics(c.segments(q), model).elbow["flexion"], 1))
+        for c in (static, cal)
+    ]
+    # Measured: static −22° / −25°, functional −13° / −14° (issue 26's target −10° is not met yet).
+    assert p1[1] > p1[0] + 5.0 and p1[1] > -16.0, p1
+
+
+def _six_d(sim):
+    """The simulated recordings without their magnetometers: 6D orientations, each filter with
+    its own heading."""
+    return {
+        k: imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate, name=k)
+        for k, r in sim.recordings.items()
+    }
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_calibrate_recovers_the_elbow_from_6d_orientations(seed):
+    # 30° mounting errors, MEMS errors, trunk sway; no magnetometer, so the static pose alone
+    # turns each sensor's arbitrary heading into a wrong mounting (elbow errors of 45–117°).
+    sim = K.simulate_arm("reach", mount_error=np.radians(30), trunk_sway=0.1, heading=0.7, seed=seed)
+    rec = _six_d(sim)
+    q = K.orientations(rec)
+    fwd = [np.cos(0.7), np.sin(0.7), 0.0]
+    static = K.calibrate_static(q, sim.still, forward=fwd, max_spread=np.radians(3.0))
+    cal = K.calibrate(rec, q, forward=fwd, window=sim.still)
+    assert cal.method == "static+functional" and "elbow" in cal.axes
+    truth_z = R.rotate(R.conjugate(sim.mounts["upper_arm"]), [0.0, 0.0, 1.0])
+    assert np.degrees(np.arccos(cal.axes["elbow"].axis @ truth_z)) < 2.0  # measured 1.1–1.2°
+    rmse = []
+    for c in (static, cal):
+        kin = K.arm_kinematics(c.segments(q), sim.model)
+        ok = ~kin.elbow.gimbal
+        err = np.degrees(wrap(kin.elbow.angles[ok] - sim.angles["elbow"][ok]))
+        rmse.append(np.sqrt(np.mean(err**2, axis=0)))
+    assert rmse[0][0] > 30.0  # static: 117° / 45° flexion RMSE
+    assert np.all(rmse[1] < 4.0), rmse[1]  # measured ≤ 3.3°
+
+
+@pytest.mark.parametrize(
+    "angles", [[0.0, 180.0, 0.0], [30.0, 180.0, 20.0], [45.0, 180.0, -30.0], [0.0, 0.0, 40.0]]
+)
+def test_shoulder_at_exactly_0_or_180_elevation_rebuilds(angles):
+    q = K.segment_from_angles("shoulder", [1.0, 0.0, 0.0, 0.0], angles, degrees=True)
+    ja = K.joint_angles("shoulder", [1.0, 0.0, 0.0, 0.0], q)
+    assert ja.gimbal[0]
+    assert abs(ja.degrees()[0, 1] - angles[1]) < 1e-9  # 180° reads +180°, not −180°
+    back = K.segment_from_angles("shoulder", [1.0, 0.0, 0.0, 0.0], ja.angles)
+    assert R.angle_between(q, back)[0] < 1e-12
+
+
+def test_orientations_accept_a_list_of_named_recordings():
+    sim = K.simulate_arm("reach", repetitions=1, rate=50.0, rest=1.0, seed=4)
+    recs = [
+        imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate, name=k)
+        for k, r in sim.recordings.items()
+    ]
+    as_list = K.orientations(recs)
+    as_map = K.orientations({r.name: r for r in recs})
+    assert sorted(as_list) == sorted(K.SEGMENTS)
+    assert all(np.array_equal(as_list[k], as_map[k]) for k in as_map)
+    with pytest.raises(imuflow.errors.DTypeError, match="recordings"):
+        K.orientations([recs[0].gyr])
+
+
+def test_calibrate_static_takes_the_side_from_the_model():
+    model = K.ArmModel(side="left")
+    sim = K.simulate_arm("pronation", model=model, repetitions=1, errors=ImuErrors.ideal(), seed=5)
+    q = {k: r.quat for k, r in sim.recordings.items()}
+    cal = K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0], model=model)
+    kin = K.arm_kinematics(cal.segments(q), model)
+    assert np.abs(wrap(kin.elbow.angles - sim.angles["elbow"])).max() < 1e-6  # pronation right, not 180° off
+    with pytest.raises(ImuflowError, match=r"model\.side"):
+        K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0], model=model, side="right")
+
+
+def test_a_missing_forearm_row_keeps_the_elbow_and_no_hand_segment_puts_the_hand_at_the_wrist():
+    sim = K.simulate_arm("reach", repetitions=1, errors=ImuErrors.ideal(), seed=6)
+    seg = {k: sim.segments[k].copy() for k in ("trunk", "upper_arm", "forearm")}
+    seg["forearm"][10] = np.nan
+    kin = K.arm_kinematics(seg, sim.model)
+    p = kin.positions
+    assert np.isfinite(p.elbow[10]).all() and np.isfinite(p.elbow_trunk[10]).all()
+    assert np.isnan(p.wrist[10]).all() and np.isnan(p.hand_trunk[10]).all()
+    assert kin.elbow.missing[10] and not kin.shoulder.missing[10]
+    ok = np.arange(len(p.hand)) != 10
+    assert np.array_equal(p.hand[ok], p.wrist[ok])  # no hand segment: the hand is the wrist
+    seg["trunk"][20] = np.nan
+    p = K.arm_kinematics(seg, sim.model).positions
+    assert np.isfinite(p.wrist[20]).all() and np.isnan(p.wrist_trunk[20]).all()
+
+
+def test_without_a_trunk_sensor_the_trunk_is_upright_and_the_n_pose_reads_elevation_0():
+    sim = K.simulate_arm("reach", repetitions=1, heading=0.7, errors=ImuErrors.ideal(), seed=7)
+    q = {k: r.quat for k, r in sim.recordings.items() if k != "trunk"}
+    cal = K.calibrate_static(q, sim.still, forward=[np.cos(0.7), np.sin(0.7), 0.0])
+    seg = cal.segments(q)
+    assert seg["trunk"].shape == (4,)
+    kin = K.arm_kinematics(seg, sim.model)
+    assert np.abs(kin.shoulder["elevation"][sim.still]).max() < 1e-9
+    # The calibration's facing direction: the shoulder angles agree with the truth (no trunk sway).
+    err = wrap(kin.shoulder.angles - sim.angles["shoulder"])[~kin.shoulder.gimbal]
+    assert np.abs(err).max() < 1e-6
+
+
+def test_calibrate_refuses_recordings_of_different_rates_and_warns_without_a_forearm():
+    sim = K.simulate_arm("reach", repetitions=1, errors=ImuErrors.ideal(), seed=8)
+    q = {k: r.quat for k, r in sim.recordings.items()}
+    rec = dict(sim.recordings)
+    r = rec["forearm"]
+    rec["forearm"] = imuflow.recording.Recording(
+        gyr=r.gyr, acc=r.acc, rate=2 * r.nominal_rate, name="forearm"
+    )
+    with pytest.raises(ImuflowError, match="resample"):
+        K.calibrate(rec, q, forward=[1.0, 0.0, 0.0])
+    q.pop("forearm")
+    rec.pop("forearm")
+    with pytest.warns(imuflow.errors.ImuflowWarning, match="no upper arm and forearm"):
+        cal = K.calibrate(rec, q, forward=[1.0, 0.0, 0.0], window=sim.still)
+    assert cal.method == "static" and "forearm" not in cal.mounts
+
+
+def _hinge_chain(n_segments, seed, errors):
+    """A chain of ``n_segments`` rigid segments linked by hinges (each about its proximal
+    segment's z), the base swinging freely; one sensor per segment, mounted at random, each
+    simulated with ``errors``. Returns the recordings, the true hinge angles and mountings."""
+    from imuflow import simulate as S
+
+    rng = np.random.default_rng(seed)
+    rate, t = 100.0, np.arange(0, 40.0, 0.01)
+    base = R.multiply(
+        R.from_axis_angle([0.0, 0.0, 1.0], 0.6 * np.sin(0.21 * t)),
+        R.from_axis_angle([1.0, 0.3, 0.0] / np.linalg.norm([1.0, 0.3, 0.0]), 0.7 * np.sin(0.33 * t + 1.0)),
+    )
+    angles, segs = [], [base]
+    for _ in range(n_segments - 1):
+        f = rng.uniform(0.3, 0.9)
+        th = rng.uniform(0.5, 1.0) * np.sin(f * t + rng.uniform(0, 6)) + rng.uniform(-0.5, 0.5)
+        angles.append(th)
+        segs.append(R.multiply(segs[-1], R.from_axis_angle([0.0, 0.0, 1.0], th)))
+    mounts = R.from_rotvec(rng.uniform(-1.0, 1.0, size=(n_segments, 3)))
+    recs = []
+    for k, s in enumerate(segs):
+        q = R.multiply(s, mounts[k])
+        pos = np.zeros((len(t), 3))
+        recs.append(S.simulate(S.Motion(q, pos, rate, name=f"s{k}"), errors, seed=seed * 10 + k))
+    return recs, angles, mounts
+
+
+@pytest.mark.parametrize("n_segments", [3, 4, 5])
+def test_hinge_angles_of_a_chain_from_6d_orientations(n_segments):
+    # MEMS errors, 6D offline orientations (each sensor its own drifting heading), the hinge
+    # axes known in the sensor frames (the mountings); the heading from the hinge constraint.
+    recs, angles, mounts = _hinge_chain(n_segments, seed=n_segments, errors=None)
+    six = [imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate) for r in recs]
+    q = [r.quat for r in imuflow.run_many(imuflow.OfflineEstimator(), six)]
+    for k, truth in enumerate(angles):
+        j1 = R.rotate(R.conjugate(mounts[k]), [0.0, 0.0, 1.0])
+        j2 = R.rotate(R.conjugate(mounts[k + 1]), [0.0, 0.0, -1.0])  # the sign is found
+        rmse = []
+        for window in (None, 1000):  # one heading; one per ±10 s
+            h = K.hinge_angle(q[k], q[k + 1], j1, j2, heading_window=window)
+            assert h.flipped
+            rmse.append(np.sqrt(np.mean(np.degrees(wrap(h.angle - (truth - truth[0]))) ** 2)))
+        # Measured (seeds 3, 4, 5): one heading 1.3–11.9°, windowed 0.4–5.2°.
+        assert rmse[0] < 12.5 and rmse[1] < 6.0, (k, rmse)
