@@ -5,7 +5,7 @@ Writes (once, cached in ``--data``) a simulated ``--hours``-hour 100 Hz 9D recor
 errors) as a CSV file (the core's shortest round-trip text) and as an imuflow Parquet recording,
 then runs ``python -m imuflow run FILE --out OUT.h5`` on each in a child process (the command
 streams causal filters chunk by chunk: ``imuflow.io.read_chunks`` → ``update`` → the result
-writer) and reports the child's peak RSS (``getrusage``) and wall time; the output's quaternions
+writer) and reports the child's peak RSS (``VmHWM``, Linux) and wall time; the output's quaternions
 are compared bit for bit with ``ComplementaryFilter().run`` on the whole recording in memory.
 
 Never part of the tests; asserts nothing.
@@ -65,11 +65,13 @@ def make(folder: Path, hours: float) -> tuple[Path, Path]:
 def run_child(src: Path, out: Path) -> tuple[float, float]:
     """Wall seconds and peak RSS (MB) of ``imuflow run`` in a child process."""
     out.unlink(missing_ok=True)
+    # VmHWM, the peak of this process image (getrusage's ru_maxrss would carry the forking
+    # parent's peak across exec).
     code = (
-        "import resource, sys\n"
+        "import sys\n"
         "from imuflow.cli import main\n"
         f"status = main(['run', {str(src)!r}, '--out', {str(out)!r}])\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "print(next(l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')))\n"
         "sys.exit(status)\n"
     )
     t0 = time.perf_counter()

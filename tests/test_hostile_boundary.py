@@ -88,3 +88,26 @@ def test_extreme_finite_readings_give_finite_unit_quaternions(
         q = FILTERS[name]().run(g, a, m, rate=100.0).quat
     assert np.isfinite(q).all()
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+
+
+def test_allan_deviation_scales_with_the_data_and_ignores_the_rate_extremes() -> None:
+    x = np.random.default_rng(0).normal(size=(2000, 3))
+    ref = sensors.allan_deviation(x, 100.0)
+    for scale in (1e300, 1e-300):
+        dev = sensors.allan_deviation(x * scale, 100.0)
+        np.testing.assert_allclose(dev.adev, ref.adev * scale, rtol=1e-12)
+        terms = dev.noise()
+        for k in ("random_walk", "bias_instability", "rate_random_walk"):
+            np.testing.assert_allclose(getattr(terms, k), getattr(ref.noise(), k) * scale, rtol=1e-9, atol=0)
+    fast = sensors.allan_deviation(x, 1e300)
+    assert np.isfinite(fast.adev).all() and np.isfinite(fast.noise().random_walk).all()
+
+
+def test_magnetometer_calibration_of_a_huge_field_and_a_too_slow_motion() -> None:
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=(400, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    cal = sensors.magnetometer_calibration(u * 50.0 + 3.0, strength=1e300)
+    assert np.isfinite(cal.rms) and cal.rms < 1e290
+    with pytest.raises(ImuflowError, match="`bandwidth`"):
+        simulate.random_motion(10.0, 100.0, bandwidth=1e-300)

@@ -366,13 +366,10 @@ NAN_OK = {
 #: is printed by the tests. Shrink it.
 KNOWN = {
     r"(kinematics\.(ldlj|sparc|reach_extent)|position\.(distance|position_errors|summary|track|detect)"
-    r"|sensors\.allan_deviation|simulate\.from_motion)\(\w+ ← (big|neg_big|scale_big|tiny)\): non-finite": (
+    r"|simulate\.from_motion)\(\w+ ← (big|neg_big|scale_big|tiny)\): non-finite": (
         "positions, velocities, rates or readings beyond ~1e150 (or a 1e-300 rate) overflow "
         "squared norms to inf: physically meaningless magnitudes, to be refused in the core"
     ),
-    r"sensors\.magnetometer_calibration\(strength ← big\)": "strength 1e300 overflows the rms",
-    r"simulate\.random_motion\(bandwidth ← tiny\)": "a 1e-300 Hz bandwidth overflows the "
-    "position amplitude a/(2πf)²: to be bounded in the core",
 }
 
 

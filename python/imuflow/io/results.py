@@ -576,12 +576,16 @@ class _ParquetSink:
         arrays = [
             self.pa.array(np.ascontiguousarray(b.data[:, i])) for b in blocks for i in range(len(b.columns))
         ]
-        self.writer.write_table(self.pa.Table.from_arrays(arrays, schema=self.schema))
+        # Bounded row groups: a reader streams a long file group by group (one group is read whole).
+        table = self.pa.Table.from_arrays(arrays, schema=self.schema)
+        self.writer.write_table(table, row_group_size=_PARQUET_GROUP)
 
     def close(self) -> None:
         self.writer.close()
 
 
+#: Rows per Parquet row group (a few MB): what a streamed read holds at once.
+_PARQUET_GROUP = 1 << 16
 #: Rows per HDF5 chunk: appends of any size, a few hundred kB per chunk.
 _H5_CHUNK = 8192
 

@@ -46,8 +46,8 @@ fn sens_allan_fit<'py>(
     let fits = run(py, || {
         (0..width)
             .map(|c| {
-                let var: Vec<f64> = (0..t).map(|i| d[i * width + c] * d[i * width + c]).collect();
-                allan::fit_noise(n, &m, rate, &var)
+                let dev: Vec<f64> = (0..t).map(|i| d[i * width + c]).collect();
+                allan::fit_noise_adev(n, &m, rate, &dev)
             })
             .collect::<imuflow::Result<Vec<_>>>()
     })?;

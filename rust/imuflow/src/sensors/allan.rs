@@ -77,15 +77,20 @@ pub fn overlapping_adev(
             msg: format!("averaging factor {bad} is outside 1..={top} for {n} samples."),
         });
     }
-    let dt = 1.0 / rate;
     let mut out = vec![0.0; m.len() * width];
     let mut phase = vec![0.0; n + 1];
     for c in 0..width {
-        let mean = (0..n).map(|k| data[k * width + c]).sum::<f64>() / n as f64;
+        // σ(τ) is linear in the data and free of the sample period (the phase and τ both carry
+        // it): computed on the data over a power of two near its largest value, in sample units,
+        // it neither overflows for readings near 1e300 nor for a rate of 1e300 Hz (exact
+        // scaling, so ordinary data gives the same value to rounding).
+        let big = (0..n).map(|k| data[k * width + c].abs()).fold(0.0, f64::max);
+        let scale = if big > 0.0 { 2f64.powi(big.log2().round() as i32) } else { 1.0 };
+        let mean = (0..n).map(|k| data[k * width + c] / scale).sum::<f64>() / n as f64;
         let mut acc = 0.0;
         for k in 0..n {
             phase[k] = acc;
-            acc += (data[k * width + c] - mean) * dt;
+            acc += data[k * width + c] / scale - mean;
         }
         phase[n] = acc;
         let x = &phase;
@@ -131,8 +136,8 @@ pub fn overlapping_adev(
             starts.iter().map(run).fold(zero(), add)
         };
         let dev = m.iter().zip(&sums).map(|(&m, s)| {
-            let tau = m as f64 * dt;
-            (s / (2.0 * tau * tau * (n + 1 - 2 * m) as f64)).sqrt()
+            let tau = m as f64; // in samples: the period cancels (see above)
+            scale * (s / (2.0 * tau * tau * (n + 1 - 2 * m) as f64)).sqrt()
         });
         for (i, d) in dev.enumerate() {
             out[i * width + c] = d;
@@ -292,6 +297,18 @@ pub struct NoiseFit {
     pub std: [f64; 3],
     /// The degrees of freedom of each averaging time at the fitted noise mixture.
     pub edf: Vec<f64>,
+}
+
+/// [`fit_noise`] of Allan *deviations*: fitted on the deviations over a power of two near their
+/// largest (the terms scale with the data), so deviations near 1e300 do not overflow when
+/// squared; the terms and their standard errors come back in the data's unit.
+pub fn fit_noise_adev(n: usize, m: &[usize], rate: f64, adev: &[f64]) -> Result<NoiseFit> {
+    let big = adev.iter().copied().filter(|v| v.is_finite()).fold(0.0, f64::max);
+    let scale = if big > 0.0 { 2f64.powi(big.log2().round() as i32) } else { 1.0 };
+    let var: Vec<f64> = adev.iter().map(|d| (d / scale) * (d / scale)).collect();
+    let mut fit = fit_noise(n, m, rate, &var)?;
+    fit.terms.iter_mut().chain(fit.std.iter_mut()).for_each(|x| *x *= scale);
+    Ok(fit)
 }
 
 /// Reweighting passes of [`fit_noise`] (it converges in a handful).

@@ -269,8 +269,10 @@ pub fn magnetometer(mag: &[Vec3], radius: Option<f64>) -> Result<MagCalibration>
         });
     }
     let w = unit_w * r;
-    let rms =
-        (m.iter().map(|x| ((w * (Vector3::from(*x) - hard)).norm() - r).powi(2)).sum::<f64>() / n).sqrt();
+    // Relative to r inside the sum, so a field strength near 1e300 does not overflow squared.
+    let rms = r
+        * (m.iter().map(|x| ((unit_w * (Vector3::from(*x) - hard)).norm() - 1.0).powi(2)).sum::<f64>() / n)
+            .sqrt();
     let wt = w.transpose(); // column-major storage: the transpose's slice is row-major.
     let mut correction = [0.0; 9];
     correction.copy_from_slice(wt.as_slice());

@@ -223,6 +223,10 @@ impl Sines {
     }
 }
 
+/// The slowest motion bandwidth simulated (Hz, a period of ~12 days): below it the position
+/// amplitudes of the accelerations overflow.
+pub const MIN_BANDWIDTH: f64 = 1e-6;
+
 /// A smooth random 3D motion, deterministic per `seed`.
 ///
 /// The body angular rate is a sum of `components` sinusoids per axis with frequencies drawn in
@@ -245,6 +249,15 @@ pub fn random_motion(
     let peak_rate = non_negative("peak_rate", peak_rate)?;
     let peak_acc = non_negative("peak_acc", peak_acc)?;
     let bandwidth = positive("bandwidth", bandwidth)?;
+    if bandwidth < MIN_BANDWIDTH {
+        return Err(Error::Value {
+            arg: "bandwidth",
+            msg: format!(
+                "expected at least {MIN_BANDWIDTH:e} Hz (the positions of slower motions, a/(2πf)², \
+                 overflow), got {bandwidth} Hz."
+            ),
+        });
+    }
     if bandwidth >= 0.5 * rate {
         return Err(Error::Value {
             arg: "bandwidth",
