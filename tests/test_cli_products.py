@@ -182,3 +182,61 @@ def test_hostile_files_are_summary_rows_and_leave_no_output(tmp_path: Path, caps
     for name in ("text.csv", "random.csv"):
         assert main(["info", str(d / name)]) == 1
         assert name in capsys.readouterr().err
+
+
+def test_kinematics_command_on_a_simulated_session(tmp_path: Path, capsys) -> None:
+    """``imuflow kinematics`` on a .mat of four simulated sensors (structs named like the
+    full-body recording): the same angles as the library's pipeline, a result file with the
+    joints and positions, the report page; a missing segment is a usage error naming it."""
+    scipy_io = pytest.importorskip("scipy.io")
+    from imuflow import kinematics as K
+
+    sim = K.simulate_arm("reach", repetitions=2, seed=3, heading=0.7)
+    fwd = [float(np.cos(0.7)), float(np.sin(0.7)), 0.0]
+    names = {
+        "trunk": "upper_back",
+        "upper_arm": "upper_arm_right",
+        "forearm": "forearm_right",
+        "hand": "hand_right",
+    }
+    mat = {names[k]: {"gyr": r.gyr, "acc": r.acc} for k, r in sim.recordings.items()}
+    mat["t"] = sim.recordings["upper_arm"].time
+    p = tmp_path / "arm.mat"
+    scipy_io.savemat(p, mat)
+    out, page = tmp_path / "arm.h5", tmp_path / "page"
+    pytest.importorskip("h5py")
+    assert main(["kinematics", str(p)]) == 2  # a trunk sensor needs its forward direction
+    assert "--trunk-axis" in capsys.readouterr().err
+    argv = [
+        "kinematics",
+        str(p),
+        "--forward",
+        ",".join(map(str, fwd)),
+        "--out",
+        str(out),
+        "--report",
+        str(page),
+    ]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "right arm" in text and "upper_arm=upper_arm_right" in text and "calibration" in text
+    got = read_result(out)
+    assert sorted(got.joints) == ["right_elbow", "right_shoulder", "right_wrist"]
+    assert {"elbow", "wrist", "hand"} <= set(got.points)
+    # the library's own pipeline on the same file gives the same elbow angles
+    recs = {k: io.read(p, sensor=v) for k, v in names.items()}
+    import dataclasses as dc
+
+    recs = {k: dc.replace(r, mag=None) for k, r in recs.items()}
+    q = K.orientations(recs)
+    cal = K.calibrate(recs, q, model=K.ArmModel(side="right"), forward=fwd)
+    want = K.arm_kinematics(cal.segments(q), K.ArmModel(side="right"))
+    np.testing.assert_array_equal(got.joints["right_elbow"].angles, want.elbow.angles)
+    assert "Range of motion" in (page / "report.html").read_text(encoding="utf-8")
+    # a file without a forearm: a usage error naming what is missing
+    del mat["forearm_right"]
+    scipy_io.savemat(tmp_path / "noforearm.mat", mat)
+    assert main(["kinematics", str(tmp_path / "noforearm.mat"), "--forward", "1,0,0"]) == 2
+    assert "no sensor found for forearm" in capsys.readouterr().err
+    assert main(["kinematics", str(p), "--map", "forearm=nope", "--forward", "1,0,0"]) == 2
+    assert "has no sensor 'nope'" in capsys.readouterr().err

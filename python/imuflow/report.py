@@ -758,3 +758,85 @@ def track_report(
     sections.append(Section("Strides", [Table(rows)] if rows else ["No stride was found."]))
     head = title or f"imuflow track: {recording.name or 'recording'}"
     return write_html(Path(out_dir) / "report.html", head, sections, subtitle=f"{len(pos)} samples.")
+
+
+def kinematics_report(
+    kinematics: Any,
+    out_dir: str | os.PathLike[str],
+    *,
+    rate: float | None = None,
+    calibration: Any = None,
+    figures: bool = True,
+    title: str | None = None,
+) -> Path:
+    """``out_dir/report.html``: an arm's joint angles (:func:`imuflow.kinematics.arm_kinematics`)
+    on a self-contained page: how it was calibrated (method, notes, each segment's mounting), the
+    range of motion of every ISB angle (gimbal-flagged rows left out of the first and third), the
+    angles over time with their ranges (:func:`imuflow.plot.joint_angles`), and the reach of the
+    hand from the shoulder.
+
+    >>> import tempfile
+    >>> from imuflow import kinematics
+    >>> sim = kinematics.simulate_arm("elbow_flexion", repetitions=1)
+    >>> kin = kinematics.arm_kinematics(sim.segments, sim.model)
+    >>> page = kinematics_report(kin, tempfile.mkdtemp(), rate=sim.rate, figures=False)
+    >>> "flexion" in page.read_text(encoding="utf-8")
+    True
+    """
+    from imuflow import kinematics as K
+
+    joints = [j for j in (kinematics.shoulder, kinematics.elbow, kinematics.wrist) if j is not None]
+    rows = []
+    for j in joints:
+        rom = K.range_of_motion(j)
+        for k, name in enumerate(j.names):
+            rows.append(
+                {
+                    "joint": f"{j.side} {j.joint}",
+                    "angle": name,
+                    "min (°)": float(np.degrees(rom.minimum[k])),
+                    "max (°)": float(np.degrees(rom.maximum[k])),
+                    "range (°)": float(np.degrees(rom.range[k])),
+                }
+            )
+    sections = []
+    if calibration is not None:
+        cal_rows = [{"item": "method", "value": calibration.method}]
+        cal_rows += [{"item": "note", "value": n} for n in calibration.notes]
+        mounts = [
+            {"segment": k, "mounting (w, x, y, z)": ", ".join(f"{v:.3f}" for v in np.asarray(m))}
+            for k, m in calibration.mounts.items()
+        ]
+        sections.append(
+            Section("Calibration", [Table(cal_rows), Table(mounts, "Sensor-to-segment mountings")])
+        )
+    sections.append(Section("Range of motion", [Table(rows)]))
+    why = _no_figures(figures)
+    if why is None:
+        from imuflow import plot
+
+        sections.append(Section("Joint angles", [plot.joint_angles(kinematics, rate)]))
+    else:
+        sections.append(Section("Joint angles", [why]))
+    reach = np.linalg.norm(np.asarray(kinematics.positions.hand), axis=1)
+    sections.append(
+        Section(
+            "Hand",
+            [
+                Table(
+                    [
+                        {"item": "largest reach from the shoulder (m)", "value": float(np.nanmax(reach))},
+                        {
+                            "item": "path length of the hand (m)",
+                            "value": K.path_length(kinematics.positions.hand),
+                        },
+                    ]
+                )
+            ],
+        )
+    )
+    n = len(kinematics.elbow.angles)
+    head = title or "imuflow kinematics"
+    return write_html(
+        Path(out_dir) / "report.html", f"imuflow kinematics: {head}", sections, subtitle=f"{n} samples."
+    )

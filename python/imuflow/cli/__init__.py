@@ -17,6 +17,8 @@ Commands:
   (:mod:`imuflow.io.results`).
 * ``imuflow track FILE``: positions by dead reckoning with zero-velocity updates (seed §V.3,
   :func:`imuflow.position.track`), and the stride table.
+* ``imuflow kinematics FILE``: the upper-limb chain of a multi-sensor recording (seed §V.2):
+  calibration, ISB joint angles, elbow/wrist/hand positions (:mod:`imuflow.kinematics`).
 * ``imuflow batch DIR|GLOB --out DIR``: orientation or positions (``--product``) for a folder, on
   all cores or a Dask cluster (:mod:`imuflow.batch`).
 
@@ -39,7 +41,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from imuflow.cli import allan, batch, evaluate, info, run, track
+from imuflow.cli import allan, batch, evaluate, info, kinematics, run, track
 from imuflow.cli._common import Usage, parse_values
 
 __all__ = ["main", "parse_values"]
@@ -51,6 +53,7 @@ COMMANDS: dict[str, Any] = {
     "info": info,
     "run": run,
     "track": track,
+    "kinematics": kinematics,
     "batch": batch,
 }
 
