@@ -77,6 +77,31 @@ def positive_int(text: str) -> int:
     return v
 
 
+# ----- a command that turns one file into a result -------------------------------------------------
+def product_parser(sub: Any, name: str, *, help: str, description: str, epilog: str, file: str) -> Any:
+    """The parser of a command that reads FILE and writes ``--out`` (and ``--report``): ``run``,
+    ``track`` and ``kinematics`` share these four arguments and the layout of their help."""
+    import textwrap
+
+    p = sub.add_parser(
+        name,
+        help=help,
+        description=textwrap.fill(description, width=88),
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("file", type=Path, metavar="FILE", help=file)
+    p.add_argument("--out", type=Path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
+    p.add_argument("--overwrite", action="store_true", help="replace the outputs if they exist")
+    p.add_argument(
+        "--report",
+        type=Path,
+        metavar="DIR",
+        help="also write a self-contained HTML page, DIR/report.html (figures need matplotlib)",
+    )
+    return p
+
+
 # ----- reading a file -------------------------------------------------------------------------
 def reader_options(p: argparse.ArgumentParser, *, sensor: bool = True) -> None:
     """``--format``, ``--sensor``, ``--rate``, ``--units``, ``--option``: how a file is read."""

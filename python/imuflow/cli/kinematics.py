@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import textwrap
 import time
-from pathlib import Path
 from typing import Any
 
 from imuflow.cli._common import (
@@ -19,6 +17,7 @@ from imuflow.cli._common import (
     filter_options,
     make_filter,
     output_options,
+    product_parser,
     read_options,
     reader_options,
     write_out,
@@ -45,25 +44,17 @@ NAMES = {
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    p = sub.add_parser(
+    p = product_parser(
+        sub,
         "kinematics",
         help="upper-limb joint angles and positions from a multi-sensor recording",
-        description=textwrap.fill(
-            "Read the sensors of FILE, estimate each one's orientation, calibrate the sensor-to-segment "
-            "mountings (imuflow.kinematics.calibrate: the stillest second's pose, plus the elbow's "
-            "flexion axis and the forearm's heading from the movement when the elbow moves enough), "
-            "then write the ISB shoulder, elbow and wrist angles and the elbow, wrist and hand "
-            "positions to --out.",
-            width=88,
-        ),
+        description="Read the sensors of FILE, estimate each one's orientation, calibrate the "
+        "sensor-to-segment mountings (imuflow.kinematics.calibrate: the stillest second's pose, plus the elbow's "
+        "flexion axis and the forearm's heading from the movement when the elbow moves enough), "
+        "then write the ISB shoulder, elbow and wrist angles and the elbow, wrist and hand "
+        "positions to --out.",
         epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("file", type=Path, metavar="FILE", help="a recording of several sensors")
-    p.add_argument("--out", type=Path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
-    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
-    p.add_argument(
-        "--report", type=Path, metavar="DIR", help="also write DIR/report.html (figures need matplotlib)"
+        file="a recording of several sensors",
     )
     g = p.add_argument_group("the arm")
     g.add_argument("--side", choices=["right", "left"], default="right", help="the arm (default right)")

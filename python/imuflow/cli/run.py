@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import textwrap
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +16,7 @@ from imuflow.cli._common import (
     filter_options,
     make_filter,
     output_options,
+    product_parser,
     publish_out,
     read_one,
     read_options,
@@ -36,29 +36,18 @@ exit status: 0 ok; 1 the file could not be read, processed or written; 2 usage e
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    run = sub.add_parser(
+    run = product_parser(
+        sub,
         "run",
         help="run an orientation filter over one recording and write the result",
-        description=textwrap.fill(
-            "Read the recording in FILE, run an orientation filter on it and write the orientation, "
-            "bias, rest/rejection flags and gaps (and the input signals) to --out (.csv, .parquet or "
-            ".h5, read back by imuflow.io.read_result). Without --out, print a summary.",
-            width=88,
-        ),
+        description="Read the recording in FILE, run an orientation filter on it and write the orientation, "
+        "bias, rest/rejection flags and gaps (and the input signals) to --out (.csv, .parquet or "
+        ".h5, read back by imuflow.io.read_result). Without --out, print a summary.",
         epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        file="the recording",
     )
-    run.add_argument("file", type=Path, metavar="FILE", help="the recording")
-    run.add_argument("--out", type=Path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
-    run.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     run.add_argument(
         "--plot", type=Path, metavar="FILE", help="also save a figure of the orientation (needs matplotlib)"
-    )
-    run.add_argument(
-        "--report",
-        type=Path,
-        metavar="DIR",
-        help="also write a self-contained HTML page of the run (DIR/report.html; figures need matplotlib)",
     )
     reader_options(run)
     filter_options(run)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import textwrap
 import time
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ from imuflow.cli._common import (
     make_filter,
     output_options,
     parse_values,
+    product_parser,
     read_one,
     reader_options,
     write_out,
@@ -34,27 +34,19 @@ exit status: 0 ok; 1 the file could not be read, processed or written; 2 usage e
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    p = sub.add_parser(
+    p = product_parser(
+        sub,
         "track",
         help="positions by dead reckoning with zero-velocity updates, and the stride table",
-        description=textwrap.fill(
-            "Read the recording in FILE and track its position (imuflow.position.track): strapdown "
-            "integration with an error-state Kalman filter updated at zero-velocity samples and an RTS "
-            "smoother (--method eskf, the default; --causal for the forward filter alone), or rest-to-"
-            "rest velocity de-drift with an orientation filter's attitude (--method dedrift). Writes "
-            "positions, velocity and the stance samples to --out, the stride table to --strides.",
-            width=88,
-        ),
+        description="Read the recording in FILE and track its position (imuflow.position.track): strapdown "
+        "integration with an error-state Kalman filter updated at zero-velocity samples and an RTS "
+        "smoother (--method eskf, the default; --causal for the forward filter alone), or rest-to-"
+        "rest velocity de-drift with an orientation filter's attitude (--method dedrift). Writes "
+        "positions, velocity and the stance samples to --out, the stride table to --strides.",
         epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        file="the recording",
     )
-    p.add_argument("file", type=Path, metavar="FILE", help="the recording")
-    p.add_argument("--out", type=Path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
-    p.add_argument("--overwrite", action="store_true", help="replace --out and --strides if they exist")
     p.add_argument("--strides", type=Path, metavar="FILE", help="write the stride table (CSV)")
-    p.add_argument(
-        "--report", type=Path, metavar="DIR", help="also write DIR/report.html (figures need matplotlib)"
-    )
     track_options(p)
     reader_options(p)
     filter_options(p)
