@@ -50,9 +50,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="upper-limb joint angles and positions from a multi-sensor recording",
         description="Read the sensors of FILE, estimate each one's orientation, calibrate the "
         "sensor-to-segment mountings (imuflow.kinematics.calibrate: the stillest second's pose, "
-        "plus the elbow's flexion axis and the forearm's heading from the movement when the elbow moves enough), "
-        "then write the ISB shoulder, elbow and wrist angles and the elbow, wrist and hand "
-        "positions to --out.",
+        "plus the elbow's flexion axis and the forearm's heading from the movement when the "
+        "elbow moves enough), then write the ISB shoulder, elbow and wrist angles and the elbow, "
+        "wrist and hand positions to --out.",
         epilog=EXAMPLES,
         file="a recording of several sensors",
     )
