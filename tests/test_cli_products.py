@@ -233,10 +233,28 @@ def test_kinematics_command_on_a_simulated_session(tmp_path: Path, capsys) -> No
     want = K.arm_kinematics(cal.segments(q), K.ArmModel(side="right"))
     np.testing.assert_array_equal(got.joints["right_elbow"].angles, want.elbow.angles)
     assert "Range of motion" in (page / "report.html").read_text(encoding="utf-8")
+    # the same as a batch product: one result per file of several sensors, equal to the command's
+    argv = [
+        "batch",
+        str(p),
+        "--product",
+        "arm",
+        "--forward",
+        ",".join(map(str, fwd)),
+        "--out",
+        str(tmp_path / "b"),
+    ]
+    assert main([*argv, "--jobs", "1", "--out-format", "result-hdf5"]) == 0
+    capsys.readouterr()
+    np.testing.assert_array_equal(
+        read_result(tmp_path / "b" / "arm.h5").joints["right_elbow"].angles, got.joints["right_elbow"].angles
+    )
+    assert main(["batch", str(p), "--out", str(tmp_path / "c"), "--side", "left"]) == 2  # arm options alone
+    assert "go with --product arm" in capsys.readouterr().err
     # a file without a forearm: a usage error naming what is missing
     del mat["forearm_right"]
     scipy_io.savemat(tmp_path / "noforearm.mat", mat)
     assert main(["kinematics", str(tmp_path / "noforearm.mat"), "--forward", "1,0,0"]) == 2
-    assert "no sensor found for forearm" in capsys.readouterr().err
+    assert "No sensor found for forearm" in capsys.readouterr().err
     assert main(["kinematics", str(p), "--map", "forearm=nope", "--forward", "1,0,0"]) == 2
     assert "has no sensor 'nope'" in capsys.readouterr().err

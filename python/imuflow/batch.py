@@ -93,10 +93,88 @@ class Job:
     #: (:func:`imuflow.position.track`, with ``track`` its keyword arguments).
     product: str = "orientation"
     track: dict[str, Any] = field(default_factory=dict)
+    #: With ``product="arm"``: the options of :func:`arm_result`.
+    arm: dict[str, Any] = field(default_factory=dict)
 
 
 #: What a batch can compute per recording.
-PRODUCTS = ("orientation", "position")
+PRODUCTS = ("orientation", "position", "arm")
+
+#: Sensor names tried for each segment of an arm when the job's ``map`` does not name it.
+SEGMENT_NAMES = {
+    "trunk": ("trunk", "upper_back", "thorax", "sternum", "torso", "chest"),
+    "upper_arm": ("upper_arm_{side}", "{side}_upper_arm", "upperarm_{side}", "upper_arm"),
+    "forearm": ("forearm_{side}", "{side}_forearm", "lower_arm_{side}", "forearm"),
+    "hand": ("hand_{side}", "{side}_hand", "hand"),
+}
+
+
+def segment_map(names: Sequence[str], side: str, given: dict[str, str] | None = None) -> dict[str, str]:
+    """Segment → sensor name for one arm: ``given`` first, then by the names of
+    :data:`SEGMENT_NAMES`; an error naming what is missing when there is no upper arm or forearm."""
+    out = dict(given or {})
+    for seg, sensor in out.items():
+        if seg not in SEGMENT_NAMES:
+            raise ImuflowError(f"Expected the segments of `map` among {list(SEGMENT_NAMES)}, got {seg!r}.")
+        if sensor not in names:
+            raise ImuflowError(f"The file has no sensor {sensor!r} (for {seg}); it has {', '.join(names)}.")
+    low = {n.lower(): n for n in names}
+    for seg, patterns in SEGMENT_NAMES.items():
+        if seg not in out:
+            hit = next((low[x.format(side=side)] for x in patterns if x.format(side=side) in low), None)
+            if hit is not None:
+                out[seg] = hit
+    missing = [s for s in ("upper_arm", "forearm") if s not in out]
+    if missing:
+        raise ImuflowError(
+            f"No sensor found for {', '.join(missing)} ({side} arm); the file has {', '.join(names)}: "
+            "name them (`map`, --map SEGMENT=SENSOR)."
+        )
+    return out
+
+
+def arm_result(recs: Sequence[Any], job: Job) -> tuple[Any, Any, Any]:
+    """One arm of a multi-sensor recording (``job.arm``: ``side``, ``map``, ``method``
+    ``"auto"``/``"static"``, ``trunk_axis`` or ``forward``, ``nine_d``): each sensor's orientation
+    by ``job.filter`` (6D unless ``nine_d``), :func:`imuflow.kinematics.calibrate` (or the static
+    pose alone), ISB angles and positions. Returns the result file, the
+    :class:`~imuflow.kinematics.ArmKinematics` and the :class:`~imuflow.kinematics.Calibration`."""
+    import dataclasses
+
+    from imuflow import kinematics as K
+    from imuflow.io.results import ResultFile
+
+    opts = dict(job.arm)
+    side = str(opts.get("side", "right"))
+    by_name = {r.name: r for r in recs}
+    seg = segment_map(list(by_name), side, opts.get("map"))
+    axis, forward = opts.get("trunk_axis"), opts.get("forward")
+    if "trunk" in seg and axis is None and forward is None:
+        raise ImuflowError(
+            f"The trunk sensor {seg['trunk']!r} needs `trunk_axis` (its axis pointing forward out of the "
+            "chest, in its own frame; --trunk-axis) or `forward` (the global direction the subject faces)."
+        )
+    chosen = {s: by_name[n] for s, n in seg.items()}
+    if not opts.get("nine_d", False):  # 6D: calibrate finds the sensors' relative headings
+        chosen = {s: dataclasses.replace(r, mag=None) for s, r in chosen.items()}
+    model = K.ArmModel(side=side)
+    q = K.orientations(chosen, job.filter)
+    if opts.get("method", "auto") == "static":
+        cal = K.calibrate_static(
+            q, K.still_window(chosen, 1.0), model=model, trunk_axis=axis, forward=forward
+        )
+    else:
+        cal = K.calibrate(chosen, q, model=model, trunk_axis=axis, forward=forward)
+    kin = K.arm_kinematics(cal.segments(q), model)
+    meta = {
+        "source": str(job.source),
+        "side": side,
+        "sensors": seg,
+        "calibration": {"method": cal.method, "notes": list(cal.notes), "mounts": dict(cal.mounts)},
+    }
+    rf = ResultFile.of(chosen["upper_arm"], None, joints=kin, signals=False, meta=meta)
+    rf.settings = {"product": "arm", "orientation": _describe(job.filter), **{k: v for k, v in opts.items()}}
+    return rf, kin, cal
 
 
 def position_result(rec: Any, job: Job) -> tuple[Any, Any]:
@@ -358,7 +436,14 @@ def run_job(job: Job) -> Outcome:
             recs = fmt.read_all(job.source, **job.read)
             if not recs:
                 raise ImuflowError(f"The file {str(job.source)!r} holds no recording.")
-            if len(recs) == 1:
+            if job.product == "arm":  # one result for the file: the arm of its sensors
+                from imuflow.io.results import write_result
+
+                rf = arm_result(recs, job)[0]
+                write_result(tmp, rf, format=job.out_format, orientation=job.orientation, seq=job.seq,
+                             degrees=job.degrees)  # fmt: skip
+                out.samples, out.recordings = len(rf), len(recs)
+            elif len(recs) == 1:
                 out.samples = _one(job, tmp, recs[0], causal)
             else:  # several sensors: a folder named after the input, one result per sensor
                 target = folder_of(job.output)
@@ -521,6 +606,7 @@ def run_batch(
     read: dict[str, Any] | None = None,
     product: str = "orientation",
     track: dict[str, Any] | None = None,
+    arm: dict[str, Any] | None = None,
     retry_failed: bool = False,
 ) -> BatchReport:
     """Runs ``filter`` (default :class:`~imuflow.filters.ComplementaryFilter()`) over every
@@ -551,10 +637,12 @@ def run_batch(
     read : dict, optional
         Options of :func:`imuflow.io.read_all` for every input (``rate`` for files without
         timestamps, ``units``, ...).
-    product : {"orientation", "position"}
-        What is computed: the filter's orientation (default), or positions by
+    product : {"orientation", "position", "arm"}
+        What is computed: the filter's orientation (default), positions by
         :func:`imuflow.position.track` (keyword arguments ``track``; ``filter`` then gives the
-        orientation of ``method="dedrift"``).
+        orientation of ``method="dedrift"``), or one arm's joint angles and positions from a
+        file of several sensors (:func:`arm_result`, options ``arm``; ``filter`` gives each
+        sensor's orientation).
     retry_failed : bool
         Inputs that failed in an earlier run into the same ``out_dir`` (its journal,
         ``.imuflow-failed.json``) are reported again without a new attempt, unless the input or
@@ -579,7 +667,7 @@ def run_batch(
         raise ImuflowError(f"Expected `format` to be one of {formats()}, got {format!r}.")
     if product not in PRODUCTS:
         raise ImuflowError(f"Expected `product` to be one of {list(PRODUCTS)}, got {product!r}.")
-    for name, opts in (("read", read), ("track", track)):
+    for name, opts in (("read", read), ("track", track), ("arm", arm)):
         if opts is not None and not isinstance(opts, dict):
             raise ImuflowError(f"Expected `{name}` to be a dict of options, got {type(opts).__name__}.")
     if not isinstance(retry_failed, bool):
@@ -605,6 +693,7 @@ def run_batch(
             dict(read or {}),
             product,
             dict(track or {}),
+            dict(arm or {}),
         )
         for src, dst in pairs
     ]
@@ -698,6 +787,7 @@ class _Journal:
             "out_format": job.out_format,
             "read": job.read,
             "track": job.track,
+            "arm": job.arm,
         }
         return hashlib.sha256(json.dumps(what, sort_keys=True, default=repr).encode()).hexdigest()[:16]
 

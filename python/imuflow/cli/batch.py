@@ -19,12 +19,14 @@ from imuflow.cli._common import (
     read_options,
     reader_options,
 )
+from imuflow.cli.kinematics import arm_kwargs, arm_options
 from imuflow.cli.track import track_kwargs, track_options
 
 EXAMPLES = """examples:
   imuflow batch recordings/ --out results/
   imuflow batch 'site-*/**/*.npz' --out results/ --jobs 8 --out-format result-parquet
   imuflow batch walks/ --product position --out tracks/ --out-format result-hdf5
+  imuflow batch sessions/ --product arm --side left --trunk-axis 0,0,-1 --out arms/
   imuflow batch gaitmap/ --rate 204.8 --out results/
   imuflow batch /shared/recordings --out /shared/results --scheduler tcp://head-node:8786
 
@@ -68,7 +70,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--product",
         default="orientation",
         choices=list(PRODUCTS),
-        help="what to compute: orientation (default) or position (imuflow track)",
+        help="what to compute: orientation (default), position (imuflow track) or arm (imuflow "
+        "kinematics: one result per file of several sensors)",
     )
     batch.add_argument(
         "--out-format",
@@ -100,6 +103,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     reader_options(batch, sensor=False)
     filter_options(batch)
     track_options(batch)
+    arm_options(batch)
     output_options(batch)
     return batch
 
@@ -110,8 +114,11 @@ def run(a: argparse.Namespace) -> int:
 
     f = make_filter(a)
     check_output_options(a)
-    if a.product != "position" and (a.track_set or a.causal or a.method != "eskf"):
-        raise Usage("--method, --causal and --track-set go with --product position")
+    if a.product != "position" and (a.track_set or a.causal or a.track_method != "eskf"):
+        raise Usage("--track-method, --causal and --track-set go with --product position")
+    arm_given = a.map or a.trunk_axis or a.forward or a.nine_d or a.method != "auto" or a.side != "right"
+    if a.product != "arm" and arm_given:
+        raise Usage("--side, --map, --trunk-axis, --forward, --nine-d and --method go with --product arm")
     report = run_batch(
         a.inputs,
         a.out,
@@ -130,6 +137,7 @@ def run(a: argparse.Namespace) -> int:
         read=read_options(a),
         product=a.product,
         track=track_kwargs(a) if a.product == "position" else None,
+        arm=arm_kwargs(a) if a.product == "arm" else None,
         retry_failed=a.retry_failed,
     )
     if not report.outcomes:

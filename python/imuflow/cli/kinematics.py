@@ -6,7 +6,6 @@ and hand positions, written to a result file."""
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from typing import Any
 
@@ -17,6 +16,7 @@ from imuflow.cli._common import (
     filter_options,
     make_filter,
     output_options,
+    parse_values,
     product_parser,
     read_options,
     reader_options,
@@ -34,14 +34,6 @@ magnetometer: indoor fields turn neighbouring sensors' headings apart); --nine-d
 exit status: 0 ok; 1 the file could not be read, calibrated or written; 2 usage error.
 """
 
-#: Sensor names tried for each segment when --map does not name it ({side} filled in).
-NAMES = {
-    "trunk": ("trunk", "upper_back", "thorax", "sternum", "torso", "chest"),
-    "upper_arm": ("upper_arm_{side}", "{side}_upper_arm", "upperarm_{side}", "upper_arm"),
-    "forearm": ("forearm_{side}", "{side}_forearm", "lower_arm_{side}", "forearm"),
-    "hand": ("hand_{side}", "{side}_hand", "hand"),
-}
-
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     p = product_parser(
@@ -56,6 +48,15 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         epilog=EXAMPLES,
         file="a recording of several sensors",
     )
+    arm_options(p)
+    reader_options(p, sensor=False)
+    filter_options(p)
+    output_options(p)
+    return p
+
+
+def arm_options(p: argparse.ArgumentParser) -> None:
+    """``--side``, ``--map``, ``--method``, ``--trunk-axis``, ``--forward``, ``--nine-d``."""
     g = p.add_argument_group("the arm")
     g.add_argument("--side", choices=["right", "left"], default="right", help="the arm (default right)")
     g.add_argument(
@@ -84,51 +85,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="instead of --trunk-axis: the global direction the subject faces in the still pose",
     )
     g.add_argument("--nine-d", action="store_true", help="use the magnetometer in the orientations")
-    reader_options(p, sensor=False)
-    filter_options(p)
-    output_options(p)
-    return p
 
 
-def segment_map(a: argparse.Namespace, names: list[str]) -> dict[str, str]:
-    """Segment → sensor name, from --map and then by the names of :data:`NAMES`."""
-    given: dict[str, str] = {}
-    for item in (x for m in a.map for x in m.split(",") if x):
-        seg, sep, sensor = item.partition("=")
-        if not sep or seg not in NAMES:
-            raise Usage(f"--map expects SEGMENT=SENSOR with SEGMENT one of {', '.join(NAMES)}, got {item!r}")
-        if sensor not in names:
-            raise Usage(f"--map {item}: the file has no sensor {sensor!r} (it has {', '.join(names)})")
-        given[seg] = sensor
-    low = {n.lower(): n for n in names}
-    for seg, patterns in NAMES.items():
-        if seg in given:
-            continue
-        hit = next((low[x.format(side=a.side)] for x in patterns if x.format(side=a.side) in low), None)
-        if hit is not None:
-            given[seg] = hit
-    missing = [s for s in ("upper_arm", "forearm") if s not in given]
-    if missing:
-        raise Usage(
-            f"no sensor found for {', '.join(missing)} ({a.side} arm); the file has {', '.join(names)}: "
-            "pass --map SEGMENT=SENSOR"
-        )
-    return given
-
-
-def run(a: argparse.Namespace) -> int:
-    """``imuflow kinematics``: one arm of a recording, to a file or a summary."""
-    import numpy as np
-
-    from imuflow import io
-    from imuflow import kinematics as K
-    from imuflow.cli._common import parse_values
-    from imuflow.errors import ImuflowError
-    from imuflow.io.results import ResultFile, describe
-
-    f = make_filter(a)
-    check_output_options(a)
-    check_out(a)
+def arm_kwargs(a: argparse.Namespace) -> dict[str, Any]:
+    """The options of :func:`imuflow.batch.arm_result` that :func:`arm_options` gave."""
+    from imuflow.batch import SEGMENT_NAMES
 
     def vector(text: str | None, option: str) -> list[float] | None:
         if text is None:
@@ -141,39 +102,47 @@ def run(a: argparse.Namespace) -> int:
     axis, forward = vector(a.trunk_axis, "--trunk-axis"), vector(a.forward, "--forward")
     if axis is not None and forward is not None:
         raise Usage("give --trunk-axis or --forward, not both")
+    given: dict[str, str] = {}
+    for item in (x for m in a.map for x in m.split(",") if x):
+        seg, sep, sensor = item.partition("=")
+        if not sep or seg not in SEGMENT_NAMES:
+            names = ", ".join(SEGMENT_NAMES)
+            raise Usage(f"--map expects SEGMENT=SENSOR with SEGMENT one of {names}, got {item!r}")
+        given[seg] = sensor
+    return {
+        "side": a.side,
+        "map": given,
+        "method": a.method,
+        "trunk_axis": axis,
+        "forward": forward,
+        "nine_d": bool(a.nine_d),
+    }
+
+
+def run(a: argparse.Namespace) -> int:
+    """``imuflow kinematics``: one arm of a recording, to a file or a summary."""
+    import numpy as np
+
+    from imuflow import io
+    from imuflow.batch import Job, arm_result
+    from imuflow.errors import ImuflowError
+
+    f = make_filter(a)
+    check_output_options(a)
+    check_out(a)
+    opts = arm_kwargs(a)
     t0 = time.perf_counter()
     recs = io.read_all(a.file, format=a.format, **read_options(a))
-    by_name = {r.name: r for r in recs}
-    seg = segment_map(a, list(by_name))
-    if "trunk" in seg and axis is None and forward is None:
-        raise Usage(
-            f"the trunk sensor {seg['trunk']!r} needs --trunk-axis (its axis pointing forward out of the "
-            "chest, in its own frame) or --forward (the global direction the subject faces)"
-        )
-    chosen = {s: by_name[n] for s, n in seg.items()}
-    if not a.nine_d:  # 6D: each sensor's heading is its own; calibrate finds the relative ones
-        chosen = {s: dataclasses.replace(r, mag=None) for s, r in chosen.items()}
-    model = K.ArmModel(side=a.side)
+    job = Job(a.file, a.out or a.file, f, product="arm", arm=opts)
     try:
-        q = K.orientations(chosen, f)
-        if a.method == "static":
-            w = K.still_window(chosen, 1.0)
-            cal = K.calibrate_static(q, w, model=model, trunk_axis=axis, forward=forward)
-        else:
-            cal = K.calibrate(chosen, q, model=model, trunk_axis=axis, forward=forward)
-        kin = K.arm_kinematics(cal.segments(q), model)
+        rf, kin, cal = arm_result(recs, job)
     except ImuflowError as e:
+        if any(k in str(e) for k in ("needs `trunk_axis`", "No sensor found", "has no sensor")):
+            raise Usage(str(e)) from None  # what the options must say
         raise type(e)(f"{a.file}: {e}") from None
     elapsed = time.perf_counter() - t0
-    first = chosen["upper_arm"]
-    meta = {
-        "source": str(a.file),
-        "side": a.side,
-        "sensors": seg,
-        "calibration": {"method": cal.method, "notes": list(cal.notes), "mounts": dict(cal.mounts)},
-    }
-    rf = ResultFile.of(first, None, joints=kin, signals=False, meta=meta)
-    rf.settings = {"product": "arm", "orientation": describe(f), "nine_d": a.nine_d, "method": a.method}
+    seg = rf.meta["sensors"]
+    first = next(r for r in recs if r.name == seg["upper_arm"])
     deg = np.degrees
     flex = deg(kin.elbow["flexion"])
     print(
@@ -192,8 +161,6 @@ def run(a: argparse.Namespace) -> int:
     if a.report is not None:
         from imuflow.report import kinematics_report
 
-        print(
-            "wrote",
-            kinematics_report(kin, a.report, rate=first.nominal_rate, calibration=cal, title=str(a.file)),
-        )
+        page = kinematics_report(kin, a.report, rate=first.nominal_rate, calibration=cal, title=str(a.file))
+        print("wrote", page)
     return 0

@@ -47,18 +47,23 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         file="the recording",
     )
     p.add_argument("--strides", type=Path, metavar="FILE", help="write the stride table (CSV)")
-    track_options(p)
+    track_options(p, short=True)
     reader_options(p)
     filter_options(p)
     output_options(p)
     return p
 
 
-def track_options(p: argparse.ArgumentParser) -> None:
-    """``--method``, ``--causal``, ``--set detector.X=…`` / ``--set eskf.X=…`` / ``--set X=…``."""
+def track_options(p: argparse.ArgumentParser, *, short: bool = False) -> None:
+    """``--track-method`` (``--method`` with ``short``, in ``imuflow track``), ``--causal``,
+    ``--track-set detector.X=…`` / ``eskf.X=…`` / ``X=…``."""
     g = p.add_argument_group("position")
     g.add_argument(
-        "--method", default="eskf", choices=["eskf", "dedrift"], help="eskf (default) or dedrift (hand-held)"
+        *(("--method",) if short else ("--track-method",)),
+        dest="track_method",
+        default="eskf",
+        choices=["eskf", "dedrift"],
+        help="eskf (default) or dedrift (hand-held)",
     )
     g.add_argument("--causal", action="store_true", help="the forward filter only, no smoothing")
     g.add_argument(
@@ -110,7 +115,7 @@ def track_kwargs(a: argparse.Namespace) -> dict[str, Any]:
             if group not in allowed - {"detector", "eskf", "method", "smooth"}:
                 raise Usage(f"--track-set {key}: not a setting of position.track")
             plain[group] = float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-    out: dict[str, Any] = {"method": a.method, "smooth": not a.causal, **plain}
+    out: dict[str, Any] = {"method": a.track_method, "smooth": not a.causal, **plain}
     try:
         for group, values in groups.items():
             if values:
