@@ -75,9 +75,109 @@ pub fn atan(x: f64) -> f64 {
     atan_pos(x.abs()).copysign(x)
 }
 
+/// Branch-free `atan2(y, x)` for finite input, for loops over blocks of rows that
+/// [`crate::simd::dispatch`] vectorises. The octant is reduced with selects
+/// (`t = min(|x|,|y|)/max(|x|,|y|)` in [0, 1], then Cephes' `(t−1)/(t+1)` above 0.66, computed
+/// as one division of the selected numerator and denominator), the same rational function as
+/// [`atan2`] follows, and the quadrant is restored with selects. Relative error ≤ 4 ε against
+/// the standard library (tested over 10⁶ points of all magnitudes and quadrants); signed zeros
+/// and the axes give exactly what `f64::atan2` gives.
+#[inline(always)]
+pub fn atan2_lane<const FMA: bool>(y: f64, x: f64) -> f64 {
+    use crate::simd::fmadd;
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay > ax;
+    let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
+    let middle = num > 0.66 * den;
+    let (n, d) = if middle { (num - den, num + den) } else { (num, den) };
+    // 0/0 only for x = y = 0, where the answer is the signed zero or π below.
+    let r = if d == 0.0 { 0.0 } else { n / d };
+    let z = r * r;
+    let p = fmadd::<FMA>(
+        fmadd::<FMA>(
+            fmadd::<FMA>(
+                fmadd::<FMA>(-8.750_608_600_031_904e-1, z, -1.615_753_718_733_365e1),
+                z,
+                -7.500_855_792_314_705e1,
+            ),
+            z,
+            -1.228_866_684_490_136e2,
+        ),
+        z,
+        -6.485_021_904_942_025e1,
+    );
+    let q = fmadd::<FMA>(
+        fmadd::<FMA>(
+            fmadd::<FMA>(
+                fmadd::<FMA>(z + 2.485_846_490_142_306e1, z, 1.650_270_098_316_988_6e2),
+                z,
+                4.328_810_604_912_903e2,
+            ),
+            z,
+            4.853_903_996_359_137e2,
+        ),
+        z,
+        1.945_506_571_482_614e2,
+    );
+    let mut a = fmadd::<FMA>(r, z * p / q, r);
+    if middle {
+        a += FRAC_PI_4 + 0.5 * MOREBITS;
+    }
+    if swap {
+        a = (FRAC_PI_2 - a) + MOREBITS;
+    }
+    if x.is_sign_negative() {
+        a = (PI - a) + 2.0 * MOREBITS;
+    }
+    a.copysign(y)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lane_atan2_matches_std_over_a_million_points() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let m = (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
+            m * 10f64.powi(((state & 0x1f) as i32) - 16)
+        };
+        let mut worst: [f64; 2] = [0.0; 2];
+        for _ in 0..1_000_000 {
+            let (y, x) = (next(), next());
+            let std = y.atan2(x);
+            for (k, ours) in [atan2_lane::<false>(y, x), atan2_lane::<true>(y, x)].into_iter().enumerate() {
+                worst[k] = worst[k].max((ours - std).abs() / std.abs().max(f64::MIN_POSITIVE));
+            }
+        }
+        assert!(worst[0] <= 4.0 * f64::EPSILON && worst[1] <= 4.0 * f64::EPSILON, "worst relative {worst:?}");
+        for (y, x) in [
+            (0.0, 1.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (-0.0, 1.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (0.0, 0.0),
+            (-0.0, -0.0),
+            (0.0, -0.0),
+            (1.0, 1.0),
+            (-1.0, -1.0),
+            (2.0, -2.0),
+        ] {
+            for ours in [atan2_lane::<false>(y, x), atan2_lane::<true>(y, x)] {
+                assert!(
+                    (ours - f64::atan2(y, x)).abs() <= 2.0 * f64::EPSILON * f64::atan2(y, x).abs(),
+                    "{y} {x}"
+                );
+                assert_eq!(ours.is_sign_negative(), f64::atan2(y, x).is_sign_negative(), "{y} {x}");
+            }
+        }
+    }
 
     #[test]
     fn matches_std_atan2_to_a_few_ulp() {

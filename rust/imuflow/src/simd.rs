@@ -107,6 +107,43 @@ pub fn set_level(wanted: Level) -> Level {
     l
 }
 
+/// A hot loop compiled once per instruction set: [`dispatch`] runs it with `FMA = true` inside an
+/// AVX2+FMA `#[target_feature]` function where the CPU allows (and [`level`] permits), else with
+/// `FMA = false` for the architecture's baseline vectors. The whole loop must live in `run` (and
+/// its helpers be `#[inline(always)]`), so that the feature covers it and values stay in registers.
+pub trait Kernel {
+    /// What the loop returns.
+    type Output;
+    /// The loop; `FMA` says whether fused multiply-adds are native (see [`fmadd`]).
+    fn run<const FMA: bool>(self) -> Self::Output;
+}
+
+/// Runs `k` on the best path allowed: the only place in the crate that enters a
+/// `#[target_feature]` function for the rotation kernels.
+#[allow(unsafe_code)] // Calling a `target_feature` function; the feature is checked first.
+#[inline]
+pub fn dispatch<K: Kernel>(k: K) -> K::Output {
+    #[cfg(target_arch = "x86_64")]
+    if level() >= Level::Avx2 {
+        // SAFETY: `level` never exceeds `detected`, which checked AVX2 and FMA on this CPU.
+        return unsafe { run_avx2(k) };
+    }
+    k.run::<false>()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn run_avx2<K: Kernel>(k: K) -> K::Output {
+    k.run::<true>()
+}
+
+/// `a·b + c`: one fused instruction on the FMA path, a multiply and an add elsewhere (where
+/// `mul_add` would call the slow software `fma`).
+#[inline(always)]
+pub fn fmadd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

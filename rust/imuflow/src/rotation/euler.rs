@@ -184,6 +184,17 @@ pub fn from_euler(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>> {
 /// assert_eq!(locked, 1); // the second row sits at pitch 90°
 /// ```
 pub fn to_euler(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
+    if crate::simd::level() > crate::simd::Level::Scalar {
+        if let Some(done) = to_euler_blocks(seq, q) {
+            return Ok(done);
+        }
+        // A non-finite or zero row: the reference path below reports it as the API says.
+    }
+    to_euler_rows(seq, q)
+}
+
+/// The reference path, one row at a time (`IMUFLOW_SIMD=scalar`, and input with bad rows).
+pub fn to_euler_rows(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
     let out = map_rows(
         &[Input::new("q", q)],
         |i| {
@@ -195,6 +206,174 @@ pub fn to_euler(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
     )?;
     let locked = out.iter().filter(|a| is_gimbal_locked(seq, a)).count();
     Ok((out, locked))
+}
+
+/// Rows per parallel task of the block path.
+const PAR_ROWS: usize = 1 << 14;
+
+/// The block path: `None` when some row is not finite or has zero norm (the caller then takes
+/// the reference path, which reports it).
+fn to_euler_blocks(seq: &Sequence, q: &[Quat]) -> Option<(Vec<[f64; 3]>, usize)> {
+    let plan = Plan::new(seq);
+    let n = q.len();
+    let (out, locked) = if crate::batch::num_threads() > 1 && n >= 2 * PAR_ROWS {
+        use rayon::prelude::*;
+        let parts: Vec<_> = crate::batch::pool().install(|| {
+            q.par_chunks(PAR_ROWS).map(|c| crate::simd::dispatch(EulerBlocks { plan, q: c })).collect()
+        });
+        let mut out = Vec::with_capacity(n);
+        let mut locked = 0;
+        for (o, l) in parts {
+            out.extend_from_slice(&o);
+            locked += l?;
+        }
+        (out, locked)
+    } else {
+        let (o, l) = crate::simd::dispatch(EulerBlocks { plan, q });
+        (o, l?)
+    };
+    Some((out, locked))
+}
+
+/// What [`euler_from_quat`] derives from the sequence, once per call.
+#[derive(Clone, Copy)]
+struct Plan {
+    i: usize,
+    j: usize,
+    k: usize,
+    sign: f64,
+    proper: bool,
+    extrinsic: bool,
+    first: usize,
+    third: usize,
+}
+
+impl Plan {
+    fn new(seq: &Sequence) -> Plan {
+        let [mut i, j, mut k] = seq.axes;
+        if !seq.extrinsic {
+            std::mem::swap(&mut i, &mut k);
+        }
+        let proper = i == k;
+        if proper {
+            k = 3 - i - j;
+        }
+        let sign = ((i as i32 - j as i32) * (j as i32 - k as i32) * (k as i32 - i as i32) / 2) as f64;
+        let (first, third) = if seq.extrinsic { (0, 2) } else { (2, 0) };
+        Plan { i, j, k, sign, proper, extrinsic: seq.extrinsic, first, third }
+    }
+
+    /// [`euler_from_quat`] and [`is_gimbal_locked`] of one row with the branches written as
+    /// selects and [`crate::fastmath::atan2_lane`]: called on the four rows of a block in one
+    /// loop, which the compiler turns into 4-wide vector code.
+    #[inline(always)]
+    fn row<const FMA: bool>(&self, q: &Quat) -> ([f64; 3], bool) {
+        use crate::fastmath::atan2_lane;
+        use crate::simd::fmadd;
+        let (w, v) = (q[0], [q[1], q[2], q[3]]);
+        let (a, b, c, d) = if self.proper {
+            (w, v[self.i], v[self.j], v[self.k] * self.sign)
+        } else {
+            (
+                w - v[self.j],
+                v[self.i] + v[self.k] * self.sign,
+                v[self.j] + w,
+                v[self.k] * self.sign - v[self.i],
+            )
+        };
+        let cd = fmadd::<FMA>(c, c, d * d).sqrt();
+        let ab = fmadd::<FMA>(a, a, b * b).sqrt();
+        let mid = 2.0 * atan2_lane::<FMA>(cd, ab);
+        let half_sum = atan2_lane::<FMA>(b, a);
+        let half_diff = atan2_lane::<FMA>(d, c);
+        let near_zero = mid.abs() <= GIMBAL_TOL;
+        let locked = near_zero | ((mid - PI).abs() <= GIMBAL_TOL);
+        let lock_value = if near_zero {
+            2.0 * half_sum
+        } else {
+            2.0 * half_diff * if self.extrinsic { -1.0 } else { 1.0 }
+        };
+        let mut out = [0.0, mid, 0.0];
+        out[self.first] = half_sum - half_diff;
+        out[self.third] = half_sum + half_diff;
+        out[0] = if locked { lock_value } else { out[0] };
+        out[2] = if locked { 0.0 } else { out[2] };
+        if !self.proper {
+            out[self.third] *= self.sign;
+            out[1] -= FRAC_PI_2;
+        }
+        let out = out.map(wrap);
+        // As `is_gimbal_locked(seq, &out)`, on the result still in registers.
+        let m = out[1].abs();
+        let dist = if self.proper { m.min(PI - m) } else { (FRAC_PI_2 - m).abs() };
+        (out, dist <= GIMBAL_TOL)
+    }
+}
+
+/// [`to_euler`] over blocks of 4 rows, for [`crate::simd::dispatch`].
+struct EulerBlocks<'a> {
+    plan: Plan,
+    q: &'a [Quat],
+}
+
+/// |q|² inside this range needs no rescaling (as [`tame`]).
+#[inline(always)]
+fn tame_enough(q: &Quat) -> bool {
+    let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    n2 > 1e-290 && n2 < 1e290
+}
+
+impl crate::simd::Kernel for EulerBlocks<'_> {
+    /// The angles, and the number of locked rows (`None` on a non-finite or zero row).
+    type Output = (Vec<[f64; 3]>, Option<usize>);
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Self::Output {
+        let (plan, q) = (self.plan, self.q);
+        let (blocks, rest) = q.as_chunks::<4>();
+        let mut out: Vec<[[f64; 3]; 4]> = Vec::with_capacity(q.len().div_ceil(4));
+        let mut locked = 0usize;
+        let mut rare = false;
+        let block = |b: &[Quat; 4], locked: &mut usize, rare: &mut bool| {
+            let mut o = [[0.0; 3]; 4];
+            let mut l = [false; 4];
+            let mut ok = true;
+            for r in 0..4 {
+                (o[r], l[r]) = plan.row::<FMA>(&b[r]);
+                ok &= tame_enough(&b[r]);
+            }
+            *locked += l.iter().map(|x| usize::from(*x)).sum::<usize>();
+            *rare |= !ok;
+            o
+        };
+        out.extend(blocks.iter().map(|b| block(b, &mut locked, &mut rare)));
+        if !rest.is_empty() {
+            let mut o = [[0.0; 3]; 4];
+            for (r, x) in rest.iter().enumerate() {
+                let l;
+                (o[r], l) = plan.row::<FMA>(x);
+                locked += usize::from(l);
+                rare |= !tame_enough(x);
+            }
+            out.push(o);
+        }
+        let mut out = out.into_flattened();
+        out.truncate(q.len());
+        if rare {
+            // Tiny or huge norms (rescaled, as the reference path does), zero or non-finite rows.
+            locked = 0;
+            for (o, x) in out.iter_mut().zip(q) {
+                let t = tame(x);
+                if !t.iter().all(|v| v.is_finite()) || t.iter().all(|v| *v == 0.0) {
+                    return (out, None);
+                }
+                let l;
+                (*o, l) = plan.row::<FMA>(&t);
+                locked += usize::from(l);
+            }
+        }
+        (out, Some(locked))
+    }
 }
 
 #[cfg(test)]
@@ -246,6 +425,81 @@ mod tests {
         assert_eq!(a[0][2], 0.0);
         let back = quat_from_euler(&seq, &a[0]);
         assert!(angle_between(&[q], &[back]).unwrap()[0] < 1e-7);
+    }
+
+    /// Random rows of many norms, gimbal-locked rows of both kinds, and a length that leaves a
+    /// partial block.
+    fn awkward_rows(seq: &Sequence) -> Vec<Quat> {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut q: Vec<Quat> = (0..20_003).map(|_| [next(), next(), next(), next()]).collect();
+        let mid = if seq.is_proper() { [0.0, PI] } else { [FRAC_PI_2, -FRAC_PI_2] };
+        for (k, m) in mid.iter().enumerate() {
+            q[k * 7 + 1] = quat_from_euler(seq, &[0.3, *m, -1.2]);
+            q[k * 7 + 2] = quat_from_euler(seq, &[0.3, m + 1e-8, -1.2]);
+        }
+        q[5] = [1e-200, 3e-200, 0.0, -1e-201];
+        q[6] = [1e200, 3e200, 0.0, -1e201];
+        q[9] = [0.0, 0.0, 0.0, 1.0];
+        q
+    }
+
+    #[test]
+    fn block_path_matches_the_reference_rows_on_every_sequence() {
+        use crate::simd::Kernel;
+        for name in ALL.iter().flat_map(|s| [s.to_string(), s.to_uppercase()]) {
+            let seq = Sequence::parse(&name).unwrap();
+            let q = awkward_rows(&seq);
+            let (want, want_locked) = to_euler_rows(&seq, &q).unwrap();
+            let plan = Plan::new(&seq);
+            let runs = [
+                EulerBlocks { plan, q: &q }.run::<false>(),
+                EulerBlocks { plan, q: &q }.run::<true>(),
+                crate::simd::dispatch(EulerBlocks { plan, q: &q }),
+            ];
+            for (got, got_locked) in runs {
+                assert_eq!(got_locked, Some(want_locked), "{name}");
+                assert_eq!(got.len(), want.len());
+                for (r, (g, w)) in got.iter().zip(&want).enumerate() {
+                    for k in 0..3 {
+                        // Angles of ±π may come out on either end of [−π, π) from rounding.
+                        let d = (g[k] - w[k]).abs();
+                        assert!(
+                            d <= 1e-14 || (d - 2.0 * PI).abs() <= 1e-14,
+                            "{name} row {r}: {g:?} vs {w:?}"
+                        );
+                    }
+                }
+            }
+            // The parallel path (two parts or more) gives the same rows.
+            let big: Vec<Quat> = q.iter().cycle().take(3 * PAR_ROWS + 5).copied().collect();
+            let (a, la) = to_euler_rows(&seq, &big).unwrap();
+            crate::batch::set_num_threads(2);
+            let (b, lb) = to_euler_blocks(&seq, &big).unwrap();
+            crate::batch::set_num_threads(0);
+            assert_eq!(la, lb);
+            assert!(a.iter().zip(&b).all(|(x, y)| (0..3).all(|k| {
+                let d = (x[k] - y[k]).abs();
+                d <= 1e-14 || (d - 2.0 * PI).abs() <= 1e-14
+            })));
+        }
+    }
+
+    #[test]
+    fn block_path_hands_bad_rows_to_the_reference() {
+        let seq = Sequence::parse("ZYX").unwrap();
+        let mut q = vec![[1.0, 0.0, 0.0, 0.0]; 9];
+        q[4] = [0.0; 4];
+        assert!(to_euler_blocks(&seq, &q).is_none());
+        assert!(matches!(to_euler(&seq, &q), Err(Error::ZeroNorm { row: 4, .. })));
+        q[4] = [f64::NAN; 4];
+        let (a, _) = to_euler(&seq, &q).unwrap();
+        assert!(a[4][0].is_nan() && a[3][0] == 0.0);
     }
 
     proptest! {
