@@ -6,6 +6,7 @@
 //! last place, checked against the standard library in the tests below; it avoids the slow
 //! correctly-rounded paths of the system libm and is about twice as fast.
 
+use crate::simd::F4;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
 /// `π/2 = FRAC_PI_2 + MOREBITS` to double-double precision.
@@ -75,61 +76,42 @@ pub fn atan(x: f64) -> f64 {
     atan_pos(x.abs()).copysign(x)
 }
 
-/// Branch-free `atan2(y, x)` for finite input, for loops over blocks of rows that
-/// [`crate::simd::dispatch`] vectorises. The octant is reduced with selects
+/// Branch-free `atan2(y, x)` on four lanes, for loops over blocks of rows that
+/// [`crate::simd::dispatch`] compiles per instruction set. The octant is reduced with selects
 /// (`t = min(|x|,|y|)/max(|x|,|y|)` in [0, 1], then Cephes' `(t−1)/(t+1)` above 0.66, computed
 /// as one division of the selected numerator and denominator), the same rational function as
 /// [`atan2`] follows, and the quadrant is restored with selects. Relative error ≤ 4 ε against
 /// the standard library (tested over 10⁶ points of all magnitudes and quadrants); signed zeros
-/// and the axes give exactly what `f64::atan2` gives.
+/// and the axes give what `f64::atan2` gives. Finite input only.
 #[inline(always)]
-pub fn atan2_lane<const FMA: bool>(y: f64, x: f64) -> f64 {
-    use crate::simd::fmadd;
+pub fn atan2_f4<const FMA: bool>(y: F4, x: F4) -> F4 {
     let (ax, ay) = (x.abs(), y.abs());
-    let swap = ay > ax;
-    let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
-    let middle = num > 0.66 * den;
-    let (n, d) = if middle { (num - den, num + den) } else { (num, den) };
+    let swap = ax.lt(ay);
+    let (num, den) = (swap.select(ax, ay), swap.select(ay, ax));
+    let middle = (F4::splat(0.66) * den).lt(num);
+    let (n, d) = (middle.select(num - den, num), middle.select(num + den, den));
     // 0/0 only for x = y = 0, where the answer is the signed zero or π below.
-    let r = if d == 0.0 { 0.0 } else { n / d };
+    let r = d.eq(F4::splat(0.0)).select(F4::splat(0.0), n / d);
     let z = r * r;
-    let p = fmadd::<FMA>(
-        fmadd::<FMA>(
-            fmadd::<FMA>(
-                fmadd::<FMA>(-8.750_608_600_031_904e-1, z, -1.615_753_718_733_365e1),
-                z,
-                -7.500_855_792_314_705e1,
-            ),
-            z,
-            -1.228_866_684_490_136e2,
-        ),
-        z,
-        -6.485_021_904_942_025e1,
-    );
-    let q = fmadd::<FMA>(
-        fmadd::<FMA>(
-            fmadd::<FMA>(
-                fmadd::<FMA>(z + 2.485_846_490_142_306e1, z, 1.650_270_098_316_988_6e2),
-                z,
-                4.328_810_604_912_903e2,
-            ),
-            z,
-            4.853_903_996_359_137e2,
-        ),
-        z,
-        1.945_506_571_482_614e2,
-    );
-    let mut a = fmadd::<FMA>(r, z * p / q, r);
-    if middle {
-        a += FRAC_PI_4 + 0.5 * MOREBITS;
-    }
-    if swap {
-        a = (FRAC_PI_2 - a) + MOREBITS;
-    }
-    if x.is_sign_negative() {
-        a = (PI - a) + 2.0 * MOREBITS;
-    }
+    let c = F4::splat;
+    let p = c(-8.750_608_600_031_904e-1).fmadd::<FMA>(z, c(-1.615_753_718_733_365e1));
+    let p = p.fmadd::<FMA>(z, c(-7.500_855_792_314_705e1));
+    let p = p.fmadd::<FMA>(z, c(-1.228_866_684_490_136e2));
+    let p = p.fmadd::<FMA>(z, c(-6.485_021_904_942_025e1));
+    let q = (z + c(2.485_846_490_142_306e1)).fmadd::<FMA>(z, c(1.650_270_098_316_988_6e2));
+    let q = q.fmadd::<FMA>(z, c(4.328_810_604_912_903e2));
+    let q = q.fmadd::<FMA>(z, c(4.853_903_996_359_137e2));
+    let q = q.fmadd::<FMA>(z, c(1.945_506_571_482_614e2));
+    let a = r.fmadd::<FMA>(z * p / q, r);
+    let a = middle.select(a + c(FRAC_PI_4 + 0.5 * MOREBITS), a);
+    let a = swap.select((c(FRAC_PI_2) - a) + c(MOREBITS), a);
+    let a = x.negative().select((c(PI) - a) + c(2.0 * MOREBITS), a);
     a.copysign(y)
+}
+
+/// One lane of [`atan2_f4`] (for tests and single values).
+pub fn atan2_lane<const FMA: bool>(y: f64, x: f64) -> f64 {
+    atan2_f4::<FMA>(F4::splat(y), F4::splat(x)).0[0]
 }
 
 #[cfg(test)]

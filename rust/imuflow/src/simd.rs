@@ -144,6 +144,126 @@ pub fn fmadd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
     if FMA { a.mul_add(b, c) } else { a * b + c }
 }
 
+/// Four `f64` lanes (structure of arrays: one value of each of 4 rows). Every operation is a
+/// loop over the lanes with no branch, which the compiler turns into one `ymm` instruction on
+/// the AVX2 path and two `xmm` instructions on the SSE2 baseline.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct F4(pub [f64; 4]);
+
+/// A lane mask: all bits set (true) or clear.
+#[derive(Clone, Copy, Debug)]
+pub struct M4(pub [u64; 4]);
+
+macro_rules! lanes {
+    ($f:expr) => {{
+        let f = $f;
+        [f(0), f(1), f(2), f(3)]
+    }};
+}
+
+impl F4 {
+    /// Every lane `x`.
+    #[inline(always)]
+    pub fn splat(x: f64) -> F4 {
+        F4([x; 4])
+    }
+    /// Lane-wise `|x|`.
+    #[inline(always)]
+    pub fn abs(self) -> F4 {
+        F4(lanes!(|i: usize| f64::from_bits(self.0[i].to_bits() & !(1u64 << 63))))
+    }
+    /// Lane-wise square root.
+    #[inline(always)]
+    pub fn sqrt(self) -> F4 {
+        F4(lanes!(|i: usize| self.0[i].sqrt()))
+    }
+    /// `self·b + c` (fused where the path has FMA).
+    #[inline(always)]
+    pub fn fmadd<const FMA: bool>(self, b: F4, c: F4) -> F4 {
+        F4(lanes!(|i: usize| fmadd::<FMA>(self.0[i], b.0[i], c.0[i])))
+    }
+    /// Lane-wise minimum (`b` where either is NaN).
+    #[inline(always)]
+    pub fn min(self, b: F4) -> F4 {
+        F4(lanes!(|i: usize| if self.0[i] < b.0[i] { self.0[i] } else { b.0[i] }))
+    }
+    /// Lane-wise `self < b`.
+    #[inline(always)]
+    pub fn lt(self, b: F4) -> M4 {
+        M4(lanes!(|i: usize| if self.0[i] < b.0[i] { !0u64 } else { 0 }))
+    }
+    /// Lane-wise `self <= b`.
+    #[inline(always)]
+    pub fn le(self, b: F4) -> M4 {
+        M4(lanes!(|i: usize| if self.0[i] <= b.0[i] { !0u64 } else { 0 }))
+    }
+    /// Lane-wise `self == b`.
+    #[inline(always)]
+    pub fn eq(self, b: F4) -> M4 {
+        M4(lanes!(|i: usize| if self.0[i] == b.0[i] { !0u64 } else { 0 }))
+    }
+    /// Lanes whose sign bit is set (−0.0 included).
+    #[inline(always)]
+    pub fn negative(self) -> M4 {
+        M4(lanes!(|i: usize| ((self.0[i].to_bits() as i64) >> 63) as u64))
+    }
+    /// `|self|` with the sign of `s`.
+    #[inline(always)]
+    pub fn copysign(self, s: F4) -> F4 {
+        const SIGN: u64 = 1 << 63;
+        F4(lanes!(|i: usize| f64::from_bits((self.0[i].to_bits() & !SIGN) | (s.0[i].to_bits() & SIGN))))
+    }
+}
+
+impl M4 {
+    /// `a` where the mask is set, else `b` (bitwise, no branch).
+    #[inline(always)]
+    pub fn select(self, a: F4, b: F4) -> F4 {
+        F4(lanes!(|i: usize| f64::from_bits(
+            (a.0[i].to_bits() & self.0[i]) | (b.0[i].to_bits() & !self.0[i])
+        )))
+    }
+    /// Lane-wise or.
+    #[inline(always)]
+    pub fn or(self, b: M4) -> M4 {
+        M4(lanes!(|i: usize| self.0[i] | b.0[i]))
+    }
+    /// Lane-wise and.
+    #[inline(always)]
+    pub fn and(self, b: M4) -> M4 {
+        M4(lanes!(|i: usize| self.0[i] & b.0[i]))
+    }
+    /// How many lanes are set.
+    #[inline(always)]
+    pub fn count(self) -> usize {
+        self.0.iter().map(|m| (m & 1) as usize).sum()
+    }
+}
+
+macro_rules! binop {
+    ($tr:ident, $m:ident, $op:tt) => {
+        impl std::ops::$tr for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $m(self, b: F4) -> F4 {
+                F4(lanes!(|i: usize| self.0[i] $op b.0[i]))
+            }
+        }
+    };
+}
+binop!(Add, add, +);
+binop!(Sub, sub, -);
+binop!(Mul, mul, *);
+binop!(Div, div, /);
+
+impl std::ops::Neg for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn neg(self) -> F4 {
+        F4(lanes!(|i: usize| -self.0[i]))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,6 +13,7 @@ use super::quaternion::{Quat, row, tame};
 use crate::batch::{Input, map_rows, never_invalid};
 use crate::error::{Error, Result};
 use crate::fastmath::atan2;
+use crate::simd::{F4, M4};
 use nalgebra::Quaternion;
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -263,51 +264,54 @@ impl Plan {
         Plan { i, j, k, sign, proper, extrinsic: seq.extrinsic, first, third }
     }
 
-    /// [`euler_from_quat`] and [`is_gimbal_locked`] of one row with the branches written as
-    /// selects and [`crate::fastmath::atan2_lane`]: called on the four rows of a block in one
-    /// loop, which the compiler turns into 4-wide vector code.
+    /// [`euler_from_quat`] and [`is_gimbal_locked`] of four rows at once, the branches written
+    /// as selects on [`F4`] lanes (structure of arrays) with [`crate::fastmath::atan2_f4`].
     #[inline(always)]
-    fn row<const FMA: bool>(&self, q: &Quat) -> ([f64; 3], bool) {
-        use crate::fastmath::atan2_lane;
-        use crate::simd::fmadd;
-        let (w, v) = (q[0], [q[1], q[2], q[3]]);
+    fn block<const FMA: bool>(&self, b: &[Quat; 4]) -> ([[f64; 3]; 4], M4) {
+        use crate::fastmath::atan2_f4;
+        let col = |k: usize| F4([b[0][k], b[1][k], b[2][k], b[3][k]]);
+        let (w, v) = (col(0), [col(1), col(2), col(3)]);
+        let sign = F4::splat(self.sign);
         let (a, b, c, d) = if self.proper {
-            (w, v[self.i], v[self.j], v[self.k] * self.sign)
+            (w, v[self.i], v[self.j], v[self.k] * sign)
         } else {
-            (
-                w - v[self.j],
-                v[self.i] + v[self.k] * self.sign,
-                v[self.j] + w,
-                v[self.k] * self.sign - v[self.i],
-            )
+            (w - v[self.j], v[self.i] + v[self.k] * sign, v[self.j] + w, v[self.k] * sign - v[self.i])
         };
-        let cd = fmadd::<FMA>(c, c, d * d).sqrt();
-        let ab = fmadd::<FMA>(a, a, b * b).sqrt();
-        let mid = 2.0 * atan2_lane::<FMA>(cd, ab);
-        let half_sum = atan2_lane::<FMA>(b, a);
-        let half_diff = atan2_lane::<FMA>(d, c);
-        let near_zero = mid.abs() <= GIMBAL_TOL;
-        let locked = near_zero | ((mid - PI).abs() <= GIMBAL_TOL);
-        let lock_value = if near_zero {
-            2.0 * half_sum
-        } else {
-            2.0 * half_diff * if self.extrinsic { -1.0 } else { 1.0 }
-        };
-        let mut out = [0.0, mid, 0.0];
+        let cd = c.fmadd::<FMA>(c, d * d).sqrt();
+        let ab = a.fmadd::<FMA>(a, b * b).sqrt();
+        let two = F4::splat(2.0);
+        let tol = F4::splat(GIMBAL_TOL);
+        let mid = two * atan2_f4::<FMA>(cd, ab);
+        let half_sum = atan2_f4::<FMA>(b, a);
+        let half_diff = atan2_f4::<FMA>(d, c);
+        let near_zero = mid.abs().le(tol);
+        let locked = near_zero.or((mid - F4::splat(PI)).abs().le(tol));
+        let flip = F4::splat(if self.extrinsic { -2.0 } else { 2.0 });
+        let lock_value = near_zero.select(two * half_sum, flip * half_diff);
+        let mut out = [F4::splat(0.0), mid, F4::splat(0.0)];
         out[self.first] = half_sum - half_diff;
         out[self.third] = half_sum + half_diff;
-        out[0] = if locked { lock_value } else { out[0] };
-        out[2] = if locked { 0.0 } else { out[2] };
+        out[0] = locked.select(lock_value, out[0]);
+        out[2] = locked.select(F4::splat(0.0), out[2]);
         if !self.proper {
-            out[self.third] *= self.sign;
-            out[1] -= FRAC_PI_2;
+            out[self.third] = out[self.third] * sign;
+            out[1] = out[1] - F4::splat(FRAC_PI_2);
         }
-        let out = out.map(wrap);
+        let out = out.map(wrap_f4);
         // As `is_gimbal_locked(seq, &out)`, on the result still in registers.
         let m = out[1].abs();
-        let dist = if self.proper { m.min(PI - m) } else { (FRAC_PI_2 - m).abs() };
-        (out, dist <= GIMBAL_TOL)
+        let dist = if self.proper { m.min(F4::splat(PI) - m) } else { (F4::splat(FRAC_PI_2) - m).abs() };
+        let rows = [0, 1, 2, 3].map(|r| [out[0].0[r], out[1].0[r], out[2].0[r]]);
+        (rows, dist.le(tol))
     }
+}
+
+/// [`wrap`] on four lanes, with selects.
+#[inline(always)]
+fn wrap_f4(x: F4) -> F4 {
+    let tau = F4::splat(2.0 * PI);
+    let x = x.lt(F4::splat(-PI)).select(x + tau, x);
+    F4::splat(PI).le(x).select(x - tau, x)
 }
 
 /// [`to_euler`] over blocks of 4 rows, for [`crate::simd::dispatch`].
@@ -334,27 +338,20 @@ impl crate::simd::Kernel for EulerBlocks<'_> {
         let mut out: Vec<[[f64; 3]; 4]> = Vec::with_capacity(q.len().div_ceil(4));
         let mut locked = 0usize;
         let mut rare = false;
-        let block = |b: &[Quat; 4], locked: &mut usize, rare: &mut bool| {
-            let mut o = [[0.0; 3]; 4];
-            let mut l = [false; 4];
-            let mut ok = true;
-            for r in 0..4 {
-                (o[r], l[r]) = plan.row::<FMA>(&b[r]);
-                ok &= tame_enough(&b[r]);
-            }
-            *locked += l.iter().map(|x| usize::from(*x)).sum::<usize>();
-            *rare |= !ok;
-            o
-        };
-        out.extend(blocks.iter().map(|b| block(b, &mut locked, &mut rare)));
+        // A plain loop, not `extend(map(..))`: the iterator's `fold` was not inlined into the
+        // `target_feature` function, so it ran without AVX2 and called the software `fma`.
+        for b in blocks {
+            let (o, l) = plan.block::<FMA>(b);
+            locked += l.count();
+            rare |= !b.iter().all(tame_enough);
+            out.push(o);
+        }
         if !rest.is_empty() {
-            let mut o = [[0.0; 3]; 4];
-            for (r, x) in rest.iter().enumerate() {
-                let l;
-                (o[r], l) = plan.row::<FMA>(x);
-                locked += usize::from(l);
-                rare |= !tame_enough(x);
-            }
+            let mut b = [[1.0, 0.0, 0.0, 0.0]; 4];
+            b[..rest.len()].copy_from_slice(rest);
+            let (o, l) = plan.block::<FMA>(&b);
+            locked += l.0[..rest.len()].iter().filter(|m| **m != 0).count();
+            rare |= !rest.iter().all(tame_enough);
             out.push(o);
         }
         let mut out = out.into_flattened();
@@ -367,9 +364,9 @@ impl crate::simd::Kernel for EulerBlocks<'_> {
                 if !t.iter().all(|v| v.is_finite()) || t.iter().all(|v| *v == 0.0) {
                     return (out, None);
                 }
-                let l;
-                (*o, l) = plan.row::<FMA>(&t);
-                locked += usize::from(l);
+                let (r, l) = plan.block::<FMA>(&[t; 4]);
+                *o = r[0];
+                locked += usize::from(l.0[0] != 0);
             }
         }
         (out, Some(locked))
