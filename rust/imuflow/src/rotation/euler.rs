@@ -185,11 +185,11 @@ pub fn from_euler(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>> {
 /// assert_eq!(locked, 1); // the second row sits at pitch 90°
 /// ```
 pub fn to_euler(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize)> {
-    if crate::simd::level() > crate::simd::Level::Scalar {
-        if let Some(done) = to_euler_blocks(seq, q) {
-            return Ok(done);
-        }
-        // A non-finite or zero row: the reference path below reports it as the API says.
+    // A non-finite or zero row makes the block path give up: the reference path reports it.
+    if crate::simd::level() > crate::simd::Level::Scalar
+        && let Some(done) = to_euler_blocks(seq, q)
+    {
+        return Ok(done);
     }
     to_euler_rows(seq, q)
 }
