@@ -8,6 +8,7 @@ Never run by the test suite; nothing here asserts a time.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -88,6 +89,9 @@ def main(n: int = 1_000_000, markdown: bool = False) -> None:
         cases = [(c[0], c[1], c[2], peers.get(c[0]), c[4]) for c in cases]
 
     print(f"N = {n:,} rotations, single thread (imuflow.num_threads() = {imuflow.num_threads()})")
+    print(f"SIMD level {imuflow.simd_level()} (in use, best on this CPU); load {os.getloadavg()[0]:.2f}")
+    if os.getloadavg()[0] >= 1.2:
+        print("WARNING: load >= 1.2: the timings below are noise; only ratios in this process mean anything")
     cols = ("imuflow", "scipy", "np-quat", "vs scipy", "vs np-q", "mem floor")
     head = f"{'operation':<20}" + "".join(f"{c:>10}" for c in cols)
     if markdown:
@@ -107,6 +111,14 @@ def main(n: int = 1_000_000, markdown: bool = False) -> None:
         else:
             print(f"{name:<20}{t:>9.1f}n{ts:>9.1f}n{tq:>9.1f}n{ts / t:>9.1f}x{tq / t:>9.1f}x{floor:>9.1f}n")
 
+    print(f"\nSIMD path vs the per-row reference (imuflow.set_simd), same process, load {os.getloadavg()[0]:.2f}:")
+    for name, ours, *_ in cases:
+        t_auto = best_ns(ours, n)
+        imuflow.set_simd("scalar")
+        t_ref = best_ns(ours, n)
+        imuflow.set_simd("auto")
+        print(f"  {name:<20} {imuflow.simd_level()[0]} {t_auto:6.1f} ns   scalar {t_ref:6.1f} ns   {t_ref / t_auto:4.2f}x")
+
     print("\nMulti-threaded path (imuflow.set_num_threads), same N:")
     for name, ours, *_ in cases:
         t1 = best_ns(ours, n)
@@ -114,6 +126,7 @@ def main(n: int = 1_000_000, markdown: bool = False) -> None:
         t2 = best_ns(ours, n)
         imuflow.set_num_threads(1)
         print(f"  {name:<20} 1 thread {t1:6.1f} ns   2 threads {t2:6.1f} ns   scaling {t1 / t2:4.2f}x")
+    print(f"load at the end {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":
