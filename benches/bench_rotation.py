@@ -111,13 +111,15 @@ def main(n: int = 1_000_000, markdown: bool = False) -> None:
         else:
             print(f"{name:<20}{t:>9.1f}n{ts:>9.1f}n{tq:>9.1f}n{ts / t:>9.1f}x{tq / t:>9.1f}x{floor:>9.1f}n")
 
-    print(f"\nSIMD path vs the per-row reference (imuflow.set_simd), same process, load {os.getloadavg()[0]:.2f}:")
+    load = os.getloadavg()[0]
+    print(f"\nSIMD path vs the per-row reference (imuflow.set_simd), same process, load {load:.2f}:")
     for name, ours, *_ in cases:
         t_auto = best_ns(ours, n)
         imuflow.set_simd("scalar")
         t_ref = best_ns(ours, n)
         imuflow.set_simd("auto")
-        print(f"  {name:<20} {imuflow.simd_level()[0]} {t_auto:6.1f} ns   scalar {t_ref:6.1f} ns   {t_ref / t_auto:4.2f}x")
+        level = imuflow.simd_level()[0]
+        print(f"  {name:<20} {level} {t_auto:6.1f} ns   scalar {t_ref:6.1f} ns   {t_ref / t_auto:4.2f}x")
 
     print("\nMulti-threaded path (imuflow.set_num_threads), same N:")
     for name, ours, *_ in cases:
