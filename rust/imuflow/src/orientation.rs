@@ -126,20 +126,27 @@ pub fn heading_one(m: &Vec3, roll: f64, pitch: f64, frame: Frame) -> f64 {
     }
 }
 
+/// `2^(1023 − e)` for the biased exponent `e` of `m` (clamped to the normal range): the power of
+/// two that scales `m` into [1, 2) (into [2, 4) above 2¹⁰²³, whose inverse is not normal) — bit
+/// operations only, no branch.
+#[inline(always)]
+fn pow2_unit_scale(m: f64) -> f64 {
+    let e = ((m.to_bits() >> 52) & 0x7ff).clamp(1, 2045);
+    f64::from_bits((2046 - e) << 52)
+}
+
 /// The shortest rotation taking the direction of `a` to +z (a unit vector is not required).
 /// For `a` pointing straight down, a half turn about x.
 #[inline]
 pub fn tilt_quat(a: &Vector3<f64>) -> Quaternion<f64> {
     // q ∝ (|a| + a_z, a_y, −a_x, 0), the half-angle form of the axis a × ẑ; its squared norm is
     // 2|a|(|a| + a_z): two square roots and one division (this sits in the filters' hot loop).
+    // Scaled first by the power of two that brings its largest component into [1, 2), so
+    // 2|a|(|a| + a_z) neither under- nor overflows (|a| = 1e-158 or 1e300). Branch-free, so the
+    // filters' block loops still vectorise, and exact: for ordinary readings the quaternion is
+    // the same to the last bit as without it.
+    let a = &(a * pow2_unit_scale(a.amax()));
     let r = a.norm();
-    if (r > 0.0 && r < 1e-150) || r > 1e150 {
-        // 2|a|(|a| + a_z) would under- or overflow: the same direction at a unit scale.
-        let m = a.amax();
-        if m.is_finite() {
-            return tilt_quat(&(a / m));
-        }
-    }
     let w = r + a.z;
     let s = 1.0 / (2.0 * r * w).sqrt();
     if w > 1e-12 * r {
