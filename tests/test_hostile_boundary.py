@@ -111,3 +111,13 @@ def test_magnetometer_calibration_of_a_huge_field_and_a_too_slow_motion() -> Non
     assert np.isfinite(cal.rms) and cal.rms < 1e290
     with pytest.raises(ImuflowError, match="`bandwidth`"):
         simulate.random_motion(10.0, 100.0, bandwidth=1e-300)
+
+
+def test_from_motion_refuses_motions_whose_derivatives_overflow() -> None:
+    m = simulate.random_motion(2.0, 50.0, seed=1)
+    with pytest.raises(ImuflowError, match=r"`pos`.*beyond the float range"):
+        simulate.from_motion(m.quat, m.pos * 1.7e308, 50.0, seed=5)
+    with pytest.raises(ImuflowError, match=r"`rate`.*1e300 Hz"):
+        simulate.from_motion(m.quat, m.pos, 1e300, seed=5)
+    rec = simulate.from_motion(m.quat, m.pos * 1e-300, 50.0, seed=5)  # tiny positions are fine
+    assert np.isfinite(rec.acc).all() and np.isfinite(rec.gyr).all()

@@ -99,6 +99,33 @@ pub fn ideal<'a>(
     } else {
         (gyr(), (acc(), mag()))
     };
+    // Finite inputs whose derivatives leave the float range (positions near 1e300, a rate whose
+    // square overflows): refused, naming what to change, rather than signals of inf and NaN.
+    let beyond = |v: &[Vec3]| v.iter().position(|r| !r.iter().all(|x| x.is_finite()));
+    let hz = if motion.rate < 1e6 { format!("{}", motion.rate) } else { format!("{:e}", motion.rate) };
+    if let Some(k) = beyond(&gyr) {
+        return Err(Error::Value {
+            arg: "rate",
+            msg: format!(
+                "the orientations at {hz} Hz give an angular rate beyond the float range in row {k}."
+            ),
+        });
+    }
+    if let Some(k) = beyond(&acc) {
+        // From positions, the second differences scale with the rate squared.
+        let arg = match motion.acc {
+            Some(_) => "acc",
+            None if !(motion.rate * motion.rate).is_finite() => "rate",
+            None => "pos",
+        };
+        return Err(Error::Value {
+            arg,
+            msg: format!(
+                "the motion at {hz} Hz gives a specific force beyond the float range in row {k} \
+                 (accelerations of physical motions stay far below)."
+            ),
+        });
+    }
     Ok(Ideal { gyr, acc, mag })
 }
 
