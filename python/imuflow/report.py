@@ -836,7 +836,5 @@ def kinematics_report(
         )
     )
     n = len(kinematics.elbow.angles)
-    head = title or "imuflow kinematics"
-    return write_html(
-        Path(out_dir) / "report.html", f"imuflow kinematics: {head}", sections, subtitle=f"{n} samples."
-    )
+    head = f"imuflow kinematics: {title}" if title else "imuflow kinematics"
+    return write_html(Path(out_dir) / "report.html", head, sections, subtitle=f"{n} samples.")

@@ -95,17 +95,27 @@ def _lines(path: Path) -> list[str]:
         raw = path.read_bytes()
     except OSError as e:
         raise FileFormatError(f"Cannot read {str(path)!r}: {e.strerror}.") from None
+    _refuse_binary(path, raw)
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")  # a header with a '°' or 'µ' from an older export
+    return text.splitlines()
+
+
+def _refuse_binary(path: Path, raw: bytes) -> None:
+    """A NUL byte in ``raw`` (the file or its start): not a text file."""
     nul = raw.find(0)
     if nul >= 0:
         raise FileFormatError(
             f"{str(path)!r} is not a text file (a NUL byte at offset {nul}); pass `format` if it is a "
             "binary format imuflow reads."
         )
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")  # a header with a '°' or 'µ' from an older export
-    return text.splitlines()
+
+
+def _cells(row: str, delimiter: str | None) -> list[str]:
+    """The cells of a header row, unquoted (``delimiter`` None: runs of whitespace)."""
+    return [c.strip().strip('"') for c in (row.split(delimiter) if delimiter else row.split())]
 
 
 def _delimiter(path: Path, header: str, delimiter: str | None) -> str | None:
@@ -155,9 +165,7 @@ def read_table(
     if len(body) < header_rows:
         raise FileFormatError(f"{str(path)!r} has no header row (and no data).")
     d = _delimiter(path, body[0], delimiter)
-    heads = [
-        [c.strip().strip('"') for c in (row.split(d) if d else row.split())] for row in body[:header_rows]
-    ]
+    heads = [_cells(row, d) for row in body[:header_rows]]
     return Table(heads, comment_lines, body[header_rows:], d, start + header_rows + 1)
 
 
@@ -427,7 +435,7 @@ def chunks(
     if not head:
         raise FileFormatError(f"{str(path)!r} has no header row (and no data).")
     d = _delimiter(path, head[0], delimiter)
-    header = [c.strip().strip('"') for c in (head[0].split(d) if d else head[0].split())]
+    header = _cells(head[0], d)
     plan = _plan(
         path,
         header,
@@ -465,12 +473,7 @@ def _stream_lines(path: Path) -> Iterator[tuple[int, str]]:
             start = fb.read(1 << 16)
     except OSError as e:
         raise FileFormatError(f"Cannot read {str(path)!r}: {e.strerror}.") from None
-    nul = start.find(0)
-    if nul >= 0:
-        raise FileFormatError(
-            f"{str(path)!r} is not a text file (a NUL byte at offset {nul}); pass `format` if it is a "
-            "binary format imuflow reads."
-        )
+    _refuse_binary(path, start)
     try:
         start.decode("utf-8-sig")
         encoding = "utf-8-sig"
