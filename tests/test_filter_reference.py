@@ -561,6 +561,8 @@ def ref_kalman(
     rest=True,
     rest_gyr_noise=0.001,
     acc_gate=np.inf,
+    mag_gate=3.0,
+    tau_mag_gate=1.0,
     sigma_out=None,
 ):
     """The model documented in kalman.rs (Markley 2003; Solà 2017 §7; Sabatini 2006/2011;
@@ -586,7 +588,9 @@ def ref_kalman(
         low-pass ``mag_ref_tau``), ``z = atan2(m_x, m_y)``, ``H = [−m_z m_x/h², −m_z m_y/h², 1,
         0, 0, 0]`` (the tilt error's tan(dip) share), ``R = (σ_m² + |H_tilt|² σ_ab²)
         max(τ_m, dt)/dt`` (``σ_ab`` the unobservable accelerometer bias's tilt),
-        ``Π = diag(0, 0, 1, 1, 1, 1)`` (never the tilt).
+        ``Π = diag(0, 0, 1, 1, 1, 1)`` (never the tilt); and rejected while the residual of the
+        field's horizontal direction low-pass filtered with ``tau_mag_gate`` (every reading,
+        before the norm/dip test) exceeds ``mag_gate · √(H P Hᵀ + σ_m²)`` (the innovation gate).
     Start: TRIAD, ``P = diag(0.05², 0.05², 0.5², σ_b0² I)`` (without the field, variance 1
     about the sensor's z axis), ``a_lp = R a``; ``q0``: ``P = diag(0.01² I, σ_b0² I)``,
     ``a_lp = g ẑ``. ``sigma_out``, a list, receives each sample's ``(√(P₀₀ + P₁₁ + 2σ_ab²),
@@ -602,6 +606,7 @@ def ref_kalman(
     g, lin = gravity, 0.0
     lp1 = lp = np.array([0.0, 0.0, gravity])
     start, det, ref = q0 is not None, RestDetector(bias_clip=bias_clip), None
+    gate_dir = np.array([0.0, 1.0])
     for k in range(n):
         h = dt[k]
         m = mag[k] if mag is not None and usable(mag[k]) else None
@@ -618,6 +623,7 @@ def ref_kalman(
             if m is not None:
                 mg = qrot(q, m)
                 ref = np.array([np.hypot(mg[0], mg[1]), mg[2]])
+            gate_dir = np.array([0.0, 1.0])
         elif not finite(gyr[k]):
             pass  # hold (nor is the covariance propagated)
         else:
@@ -652,12 +658,16 @@ def ref_kalman(
                 mg = rot @ m
                 mg = mg + np.cross(dx[:3], mg)
                 cur = np.array([np.hypot(mg[0], mg[1]), mg[2]])
+                h2 = mg[0] ** 2 + mg[1] ** 2
+                if h2 >= 1e-12 * (mg @ mg):
+                    gate_dir = gate_dir + gain(h, tau_mag_gate) * (mg[:2] / np.sqrt(h2) - gate_dir)
                 ref = cur if ref is None else ref
-                if field_close(cur, ref, mag_norm_th, mag_dip_th):
-                    ref = ref + gain(h, mag_ref_tau) * (cur - ref)
-                    h2 = mg[0] ** 2 + mg[1] ** 2
-                    if h2 >= 1e-12 * (mg @ mg):
-                        hm = np.array([[-mg[2] * mg[0] / h2, -mg[2] * mg[1] / h2, 1.0, 0, 0, 0]])
+                if field_close(cur, ref, mag_norm_th, mag_dip_th) and h2 >= 1e-12 * (mg @ mg):
+                    hm = np.array([[-mg[2] * mg[0] / h2, -mg[2] * mg[1] / h2, 1.0, 0, 0, 0]])
+                    hph = (hm @ p @ hm.T)[0, 0]
+                    psi_lp = np.arctan2(gate_dir[0], gate_dir[1])
+                    if mag_gate is None or psi_lp**2 <= mag_gate**2 * (hph + mag_noise**2):
+                        ref = ref + gain(h, mag_ref_tau) * (cur - ref)
                         ht = hm[0, :2] @ hm[0, :2]
                         rm = np.array([[(mag_noise**2 + ht * acc_bias**2) * max(tau_mag, h) / h]])
                         proj = np.diag([0.0, 0, 1, 1, 1, 1])

@@ -4,7 +4,9 @@ bias and flag arrays of 64 runs (8 filter set-ups × 9D/6D × ENU/NED × rate/ti
 
 Only Madgwick's differ, by a deliberate fix (the paper's gradient, see
 ``test_filter_reference.py``), and the KalmanFilter's, redesigned in issue 12 (its hashes were
-remade then). The inputs come from an integer generator, so they are the same
+remade then). The heading gates of issue 25 are off in the pinned set-ups (the old outputs, bit
+for bit, with the gate off); ``cf_gate`` and ``kalman_gate`` (the defaults) were pinned when
+the gates were added. The inputs come from an integer generator, so they are the same
 bits everywhere; the outputs go through the platform's ``exp``/``sin``/``cos``, so the hashes are
 checked where they were made (x86-64 Linux) and skipped elsewhere.
 """
@@ -50,6 +52,22 @@ HASHES = {
     "cf_norest/NED/6d/timestamps": "9486f68f180d7d50",
     "cf_norest/NED/9d/rate": "2f06413aa142f3a8",
     "cf_norest/NED/9d/timestamps": "41539ee37f87b4af",
+    "cf_gate/ENU/9d/rate": "79529f3f3f03ed27",
+    "cf_gate/ENU/9d/timestamps": "e04fd1579de9393f",
+    "cf_gate/ENU/6d/rate": "c68509080b1bd80a",
+    "cf_gate/ENU/6d/timestamps": "44efd2d178b6a6e1",
+    "cf_gate/NED/9d/rate": "cfc30dee2c2dbbd5",
+    "cf_gate/NED/9d/timestamps": "7345725bd9a03b56",
+    "cf_gate/NED/6d/rate": "6f679ed8c3953b2a",
+    "cf_gate/NED/6d/timestamps": "6fb1955c91cafd12",
+    "kalman_gate/ENU/9d/rate": "46b5ba496e10a722",
+    "kalman_gate/ENU/9d/timestamps": "c597db76ff84d529",
+    "kalman_gate/ENU/6d/rate": "87fd87c3c3143464",
+    "kalman_gate/ENU/6d/timestamps": "e35a81f541976ded",
+    "kalman_gate/NED/9d/rate": "ab08d23c9ecb5eba",
+    "kalman_gate/NED/9d/timestamps": "dfe84fc988f193c4",
+    "kalman_gate/NED/6d/rate": "7322542e42c57bea",
+    "kalman_gate/NED/6d/timestamps": "1714739543b98d85",
     "euler/ENU/6d/rate": "6adf4831cc8c502d",
     "euler/ENU/6d/timestamps": "4ba0c60845cdb574",
     "euler/ENU/9d/rate": "20d78f0f706daafa",
@@ -125,13 +143,19 @@ def digest(res: filters.FilterResult) -> str:
 
 MAKE = {
     "gyro": lambda fr: filters.GyroIntegrator(frame=fr),
-    "cf": lambda fr: filters.ComplementaryFilter(frame=fr),
-    "cf_motion": lambda fr: filters.ComplementaryFilter(frame=fr, tau_bias_motion=30.0),
-    "cf_norest": lambda fr: filters.ComplementaryFilter(frame=fr, rest_detection=False),
+    "cf": lambda fr: filters.ComplementaryFilter(frame=fr, mag_heading_gate=None),
+    "cf_motion": lambda fr: filters.ComplementaryFilter(
+        frame=fr, tau_bias_motion=30.0, mag_heading_gate=None
+    ),
+    "cf_norest": lambda fr: filters.ComplementaryFilter(
+        frame=fr, rest_detection=False, mag_heading_gate=None
+    ),
+    "cf_gate": lambda fr: filters.ComplementaryFilter(frame=fr),
     "madgwick": lambda fr: filters.Madgwick(frame=fr, beta=0.05),
     "mahony": lambda fr: filters.Mahony(frame=fr, kp=0.5, ki=0.01),
     "euler": lambda fr: filters.EulerComplementaryFilter(frame=fr),
-    "kalman": lambda fr: filters.KalmanFilter(frame=fr),
+    "kalman": lambda fr: filters.KalmanFilter(frame=fr, mag_gate=None),
+    "kalman_gate": lambda fr: filters.KalmanFilter(frame=fr),
 }
 
 

@@ -594,7 +594,10 @@ class ComplementaryFilter(_Filter):
         estimation at rest (2 s; in motion too with ``tau_bias_motion`` — off by default, as
         linear accelerations leak into it and it raised the error on BROAD); rejection of
         magnetometer readings whose norm (±10 %) or dip (±10°) departs from the learned field,
-        with a new field adopted after 20 s of consistent readings in motion.
+        with a new field adopted after 20 s of consistent readings in motion, and of readings
+        whose direction, averaged over 1 s, turns more than 20° from the current heading
+        (``mag_heading_gate``: a field turned by a nearby structure keeps its norm and dip; the
+        gate widens at 0.3°/s plus 1 % of the rotation while it rejects).
     acc_gate : float or None
         Skip tilt corrections when ``| |a| − 9.81 |`` exceeds this (m/s²); default ``None``
         (off), as the low-pass filter in the inertial frame already averages linear
@@ -605,7 +608,8 @@ class ComplementaryFilter(_Filter):
         ``rest_min_t``, ``tau_rest``, ``tau_bias_rest``, ``tau_bias_motion`` (float or None),
         ``bias_clip``, ``gravity``, ``mag_norm_th``, ``mag_dip_th``, ``tau_mag_current``,
         ``tau_mag_ref``, ``mag_new_time``, ``mag_new_min_gyr``, ``mag_min_undisturbed``,
-        ``mag_max_rejection``, ``mag_rejection_factor``.
+        ``mag_max_rejection``, ``mag_rejection_factor``, ``mag_heading_gate`` (float or None),
+        ``tau_mag_gate``, ``mag_gate_drift``, ``mag_gate_rate``.
 
     Examples
     --------
@@ -791,7 +795,11 @@ class KalmanFilter(_Filter):
         ``rest_gyr_noise`` (rad/s/√Hz, default 0.001: the gyroscope's white noise at rest),
         ``rest_th_gyr`` (rad/s), ``rest_th_acc`` (m/s²), ``rest_min_t``, ``tau_rest`` (s),
         ``bias_init`` (rad/s), ``bias_clip`` (rad/s), ``gravity`` (m/s², until learned),
-        ``mag_norm_th``, ``mag_dip_th`` (rad), ``tau_mag_ref`` (s).
+        ``mag_norm_th``, ``mag_dip_th`` (rad), ``tau_mag_ref`` (s), ``mag_gate`` (float or
+        None, default 3: the innovation gate — readings are rejected while the heading residual
+        of the field's direction averaged over ``tau_mag_gate`` s, default 1, exceeds this many
+        standard deviations of the predicted heading; a field turned by a nearby structure keeps
+        its norm and dip).
 
     Examples
     --------

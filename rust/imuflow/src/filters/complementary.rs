@@ -101,6 +101,23 @@ crate::settings! {
         mag_max_rejection: f64 = 60.0, non_negative;
         /// Factor by which `tau_mag` grows when the field is used despite a disturbance, default 2.
         mag_rejection_factor: f64 = 2.0, at_least_one;
+        /// With `mag_rejection`: while the field's horizontal direction, low-pass filtered with
+        /// `tau_mag_gate`, disagrees with the current heading by more than this (rad), readings
+        /// are rejected whatever their norm and dip (an innovation gate), or `None`: off.
+        /// Default 20°. It acts once `tau_mag` s of readings have set the heading.
+        mag_heading_gate: Option<f64> = Some(20.0 * DEG), off_or_non_negative;
+        /// Time constant of the direction the gate compares (s), default 1: a field that turns
+        /// and stays turned is gated; readings scattered about the heading (an offset turning
+        /// with the sensor) average out and are used.
+        tau_mag_gate: f64 = 1.0, non_negative;
+        /// How fast the gate widens while readings are rejected: the heading drift of a
+        /// gyroscope whose bias has been estimated at rest (rad/s), default 0.1°/s (before the
+        /// first rest, with `bias_estimation`, it widens at `bias_clip`); it narrows
+        /// `mag_rejection_factor` times as fast while readings inside it are used.
+        mag_gate_drift: f64 = 0.1 * DEG, non_negative;
+        /// And a share of the rotation rate (scale-factor errors of rotations in one sense),
+        /// default 0: rotations back and forth cancel theirs.
+        mag_gate_rate: f64 = 0.0, non_negative;
     }
 }
 
@@ -116,6 +133,9 @@ struct Gains {
     bias_rest: f64,
     current: f64,
     reference: f64,
+    /// `cos(mag_heading_gate)` (−1 without a gate: nothing is beyond it).
+    gate_cos: f64,
+    gate: f64,
 }
 
 /// The quaternion complementary filter (see the module docs).
@@ -143,10 +163,19 @@ pub struct Complementary {
     mag_cand_t: f64,
     mag_undisturbed_t: f64,
     mag_reject_t: f64,
+    /// How far the heading gate has widened (rad).
+    mag_gate_slack: f64,
+    /// The field's horizontal direction in the frame of q6, low-pass filtered with `tau_mag_gate`.
+    mag_gate_lp: [f64; 2],
+    /// Time of readings used, up to `tau_mag` (s): the gate acts from then on.
+    mag_used_t: f64,
     /// The field's horizontal unit direction in the frame of `q_acc ⊗ q_gyr`, low-pass filtered
     /// (its length drops below 1 where directions vary; only its direction is used).
     mag_lp: [f64; 2],
     initialised: bool,
+    /// Whether the bias has been estimated at rest (until then the heading gate widens at
+    /// `bias_clip`).
+    rested: bool,
 }
 
 crate::state! {
@@ -176,12 +205,30 @@ crate::state! {
         mag_undisturbed_t: f64,
         /// How long the field has been rejected, s.
         mag_reject_t: f64,
+        /// How far the heading gate has widened, rad.
+        mag_gate_slack: f64,
+        /// The field's horizontal direction in the frame of q6, low-pass filtered for the gate.
+        mag_gate_lp: [f64; 2],
+        /// Time of readings used, up to `tau_mag`, s.
+        mag_used_t: f64,
         /// The field's horizontal unit direction in the frame of `q_acc ⊗ q_gyr`, low-pass filtered.
         mag_lp: [f64; 2],
         /// Whether the filter was initialised (from the first samples or an orientation).
         initialised: bool,
+        /// Whether the bias has been estimated at rest.
+        rested: bool,
         /// Steps since `q_gyr` was last renormalised.
         steps: f64,
+    }
+}
+
+/// `cos` of the heading gate widened by `slack` (−1, nothing beyond it, without a gate or
+/// past π).
+#[inline]
+fn gate_cos(gate: Option<f64>, slack: f64) -> f64 {
+    match gate {
+        Some(g) if g + slack < std::f64::consts::PI => (g + slack).cos(),
+        _ => -1.0,
     }
 }
 
@@ -323,8 +370,12 @@ impl Complementary {
             mag_cand_t: 0.0,
             mag_undisturbed_t: 0.0,
             mag_reject_t: 0.0,
+            mag_gate_slack: 0.0,
+            mag_gate_lp: [0.0, 1.0],
+            mag_used_t: 0.0,
             mag_lp: [0.0, 1.0],
             initialised: false,
+            rested: false,
         }
     }
 
@@ -343,6 +394,8 @@ impl Complementary {
             bias_rest: gain(dt, s.tau_bias_rest),
             current: gain(dt, s.tau_mag_current),
             reference: gain(dt, s.tau_mag_ref),
+            gate_cos: gate_cos(s.mag_heading_gate, 0.0),
+            gate: gain(dt, s.tau_mag_gate),
         };
     }
 
@@ -384,9 +437,55 @@ impl Complementary {
     }
 
     /// The magnetic-disturbance logic for one field reading (`cur` = its horizontal and vertical
-    /// parts in the frame of q6): the heading gain to use, or `None` to reject the reading.
+    /// parts in the frame of q6, `dir` its horizontal unit direction there; `lp` the filtered
+    /// direction so far): the heading gain to use, or `None` to reject the reading.
     #[inline(always)]
     fn mag_gain(
+        &mut self,
+        g: &Gains,
+        tol: &FieldTolerance,
+        (cur, dir, lp): ([f64; 2], [f64; 2], [f64; 2]),
+        gyr2: f64,
+        dt: f64,
+    ) -> Option<f64> {
+        let k = self.mag_field_gain(g, tol, cur, gyr2, dt);
+        let s = &self.settings;
+        let d = &mut self.mag_gate_lp;
+        *d = [low_pass(d[0], dir[0], g.gate), low_pass(d[1], dir[1], g.gate)];
+        // (used, inside the gate without its widening)
+        let (used, inside) = match k {
+            // The innovation gate, once readings have set the heading.
+            Some(_) if s.mag_rejection && self.mag_used_t >= s.tau_mag => {
+                let (n2, m2) = (lp[0] * lp[0] + lp[1] * lp[1], d[0] * d[0] + d[1] * d[1]);
+                let (dot, nm) = (lp[0] * d[0] + lp[1] * d[1], (n2 * m2).sqrt());
+                let inside = dot >= g.gate_cos * nm;
+                let slack = self.mag_gate_slack;
+                (inside || (slack > 0.0 && dot >= gate_cos(s.mag_heading_gate, slack) * nm), inside)
+            }
+            Some(_) => (true, true),
+            None => (false, false),
+        };
+        // The gate widens as the heading may drift while readings are rejected; it narrows
+        // `mag_rejection_factor` times as fast while readings inside it confirm the heading, and
+        // holds while a reading is used only thanks to its widening (the heading converging).
+        let drift = if s.bias_estimation && !self.rested { s.bias_clip } else { s.mag_gate_drift };
+        let widen = (drift + s.mag_gate_rate * gyr2.sqrt()) * dt;
+        if used {
+            if inside {
+                self.mag_gate_slack = (self.mag_gate_slack - s.mag_rejection_factor * widen).max(0.0);
+            }
+            self.mag_used_t = (self.mag_used_t + dt).min(s.tau_mag);
+            k
+        } else {
+            self.mag_gate_slack += widen;
+            None
+        }
+    }
+
+    /// [`Complementary::mag_gain`] without the heading gate: the norm and dip tests, the
+    /// reference's refinement and replacement, and the first readings' gain.
+    #[inline(always)]
+    fn mag_field_gain(
         &mut self,
         g: &Gains,
         tol: &FieldTolerance,
@@ -601,12 +700,14 @@ impl Complementary {
         let mut lp = self.mag_lp;
         for k in 0..n {
             if GYR_ALL || b.flags[k] & GYR_MISSING == 0 {
+                self.rested |= b.flags[k] & REST != 0;
                 let h = b.field[2][k];
                 let usable = with_mag && b.ok[k] & MAG_OK != 0 && h > 0.0;
                 let kg = if usable {
                     let g = v3(&b.gyr, k);
                     let (gains, dt) = if FIXED { (&fixed, fixed.dt) } else { (&b.gains[k], b.dt[k]) };
-                    self.mag_gain(gains, &tol, [h, b.field[3][k]], g.norm_squared(), dt)
+                    let dir = [b.field[0][k], b.field[1][k]];
+                    self.mag_gain(gains, &tol, ([h, b.field[3][k]], dir, lp), g.norm_squared(), dt)
                 } else {
                     None
                 };
@@ -821,8 +922,12 @@ impl Filter for Complementary {
             mag_cand_t: self.mag_cand_t,
             mag_undisturbed_t: self.mag_undisturbed_t,
             mag_reject_t: self.mag_reject_t,
+            mag_gate_slack: self.mag_gate_slack,
+            mag_gate_lp: self.mag_gate_lp,
+            mag_used_t: self.mag_used_t,
             mag_lp: self.mag_lp,
             initialised: self.initialised,
+            rested: self.rested,
             steps: self.steps,
         }
     }
@@ -841,8 +946,12 @@ impl Filter for Complementary {
         self.mag_cand_t = s.mag_cand_t;
         self.mag_undisturbed_t = s.mag_undisturbed_t;
         self.mag_reject_t = s.mag_reject_t;
+        self.mag_gate_slack = s.mag_gate_slack;
+        self.mag_gate_lp = s.mag_gate_lp;
+        self.mag_used_t = s.mag_used_t;
         self.mag_lp = s.mag_lp;
         self.initialised = s.initialised;
+        self.rested = s.rested;
         self.steps = s.steps;
         Ok(())
     }
@@ -868,8 +977,12 @@ pub struct ComplementaryLanes {
     mag_cand_t: V,
     mag_undisturbed_t: V,
     mag_reject_t: V,
+    mag_gate_slack: V,
+    mag_gate_lp: [V; 2],
+    mag_used_t: V,
     mag_lp: [V; 2],
     initialised: M,
+    rested: M,
     /// The output of the last sample, `Rz(δ) ⊗ q6`.
     out: Quaternion<V>,
 }
@@ -907,6 +1020,13 @@ pub struct ComplementaryParams {
     mag_new_min_gyr: V,
     mag_new_time: V,
     mag_max_rejection: V,
+    g_gate_cos: V,
+    g_gate: V,
+    tau_mag: V,
+    /// `mag_heading_gate`, ∞ without a gate.
+    mag_heading_gate: V,
+    mag_gate_drift: V,
+    mag_gate_rate: V,
 }
 
 /// `low_pass` lane-wise: `x·(1 − k) + u·k`.
@@ -1031,8 +1151,12 @@ impl LaneKernel for Complementary {
             mag_cand_t: v(&|c| c.mag_cand_t),
             mag_undisturbed_t: v(&|c| c.mag_undisturbed_t),
             mag_reject_t: v(&|c| c.mag_reject_t),
+            mag_gate_slack: v(&|c| c.mag_gate_slack),
+            mag_gate_lp: [v(&|c| c.mag_gate_lp[0]), v(&|c| c.mag_gate_lp[1])],
+            mag_used_t: v(&|c| c.mag_used_t),
             mag_lp: [v(&|c| c.mag_lp[0]), v(&|c| c.mag_lp[1])],
             initialised: b(&|c| c.initialised),
+            rested: b(&|c| c.rested),
             out: lanes::pack_quat(|l| f[l].quat()),
         };
         let mut c = ComplementaryParams {
@@ -1064,6 +1188,12 @@ impl LaneKernel for Complementary {
             mag_new_min_gyr: v(&|c| c.settings.mag_new_min_gyr),
             mag_new_time: v(&|c| c.settings.mag_new_time),
             mag_max_rejection: v(&|c| c.settings.mag_max_rejection),
+            g_gate_cos: v(&|c| c.gains.gate_cos),
+            g_gate: v(&|c| c.gains.gate),
+            tau_mag: v(&|c| c.settings.tau_mag),
+            mag_heading_gate: v(&|c| c.settings.mag_heading_gate.unwrap_or(f64::INFINITY)),
+            mag_gate_drift: v(&|c| c.settings.mag_gate_drift),
+            mag_gate_rate: v(&|c| c.settings.mag_gate_rate),
         };
         for (l, x) in f.iter().enumerate() {
             Self::repack(&mut p, &mut c, l, x);
@@ -1088,8 +1218,12 @@ impl LaneKernel for Complementary {
         c.mag_cand_t = p.mag_cand_t.0[l];
         c.mag_undisturbed_t = p.mag_undisturbed_t.0[l];
         c.mag_reject_t = p.mag_reject_t.0[l];
+        c.mag_gate_slack = p.mag_gate_slack.0[l];
+        c.mag_gate_lp = [p.mag_gate_lp[0].0[l], p.mag_gate_lp[1].0[l]];
+        c.mag_used_t = p.mag_used_t.0[l];
         c.mag_lp = [p.mag_lp[0].0[l], p.mag_lp[1].0[l]];
         c.initialised = p.initialised.0[l];
+        c.rested = p.rested.0[l];
         c.gains = Gains {
             dt: k.g_dt.0[l],
             acc: k.g_acc.0[l],
@@ -1099,6 +1233,8 @@ impl LaneKernel for Complementary {
             bias_rest: k.g_bias_rest.0[l],
             current: k.g_current.0[l],
             reference: k.g_reference.0[l],
+            gate_cos: k.g_gate_cos.0[l],
+            gate: k.g_gate.0[l],
         };
     }
 
@@ -1118,16 +1254,21 @@ impl LaneKernel for Complementary {
             p.mag_cur[i].0[l] = c.mag_cur[i];
             p.mag_cand[i].0[l] = c.mag_cand[i];
             p.mag_lp[i].0[l] = c.mag_lp[i];
+            p.mag_gate_lp[i].0[l] = c.mag_gate_lp[i];
         }
         p.mag_cand_t.0[l] = c.mag_cand_t;
         p.mag_undisturbed_t.0[l] = c.mag_undisturbed_t;
         p.mag_reject_t.0[l] = c.mag_reject_t;
+        p.mag_gate_slack.0[l] = c.mag_gate_slack;
+        p.mag_used_t.0[l] = c.mag_used_t;
         p.initialised.0[l] = c.initialised;
+        p.rested.0[l] = c.rested;
         lanes::set_quat(&mut p.out, l, &c.quat());
         let g = &c.gains;
         (k.g_dt.0[l], k.g_acc.0[l], k.g_mag.0[l], k.g_mag_slow.0[l]) = (g.dt, g.acc, g.mag, g.mag_slow);
         (k.g_rest.0[l], k.g_bias_rest.0[l], k.g_current.0[l], k.g_reference.0[l]) =
             (g.rest, g.bias_rest, g.current, g.reference);
+        (k.g_gate_cos.0[l], k.g_gate.0[l]) = (g.gate_cos, g.gate);
     }
 
     /// [`Complementary::update`] (a block of one sample) in its common case: initialised, the
@@ -1257,6 +1398,32 @@ impl LaneKernel for Complementary {
                 // without rejection: the plain gain, no state of the logic changes
                 let k = lanes::select(rej, k, c.g_mag);
                 let rejected = lanes::and(rej, reject);
+                // the heading gate, once readings have set the heading
+                let d =
+                    [lp_v(p.mag_gate_lp[0], field[0], c.g_gate), lp_v(p.mag_gate_lp[1], field[1], c.g_gate)];
+                p.mag_gate_lp = d;
+                let lp = p.mag_lp;
+                let (n2, m2) = (lp[0] * lp[0] + lp[1] * lp[1], d[0] * d[0] + d[1] * d[1]);
+                let (dot, nm) = (lp[0] * d[0] + lp[1] * d[1], lanes::sqrt(n2 * m2));
+                let slack = p.mag_gate_slack;
+                let wide = lanes::pack_f64(|l| gate_cos(Some(c.mag_heading_gate.0[l]), slack.0[l]));
+                let inside = ge(dot, c.g_gate_cos * nm);
+                let pass = or(inside, lanes::and(lanes::gt(slack, z), ge(dot, wide * nm)));
+                let ready = lanes::and(rej, ge(p.mag_used_t, c.tau_mag));
+                let rejected = or(rejected, lanes::and(ready, not(pass)));
+                // `inside` as the scalar path has it (true where the gate does not act)
+                let inside = or(not(ready), inside);
+                p.rested = or(p.rested, rest);
+                let drift = lanes::select(
+                    lanes::and(c.bias_estimation, not(p.rested)),
+                    c.bias_clip,
+                    c.mag_gate_drift,
+                );
+                let widen = (drift + c.mag_gate_rate * lanes::sqrt(g.norm_squared())) * dt;
+                let narrowed = lanes::select(inside, max_v(slack - c.mag_rejection_factor * widen, z), slack);
+                p.mag_gate_slack = lanes::select(rejected, slack + widen, narrowed);
+                let used_t = lanes::pack_f64(|l| (p.mag_used_t.0[l] + dt.0[l]).min(c.tau_mag.0[l]));
+                p.mag_used_t = lanes::select(rejected, p.mag_used_t, used_t);
                 p.mag_ref = sel2(rej, n_ref, p.mag_ref);
                 p.mag_cur = sel2(rej, n_cur, p.mag_cur);
                 p.mag_cand = sel2(rej, n_cand, p.mag_cand);
@@ -1334,6 +1501,34 @@ mod tests {
     }
 
     #[test]
+    fn heading_gate_rejects_a_turned_field_and_uses_a_scattered_one() {
+        // A field turned 60° for 30 s with its norm and dip unchanged (only the gate can see
+        // it; see `filters::gate_tests`). What leaks in before the gate's 1 s direction crosses
+        // 20° (≈ 0.4 s of a 60° error at tau_mag 9 s) is the ~3° bound. The gyroscope is known
+        // to be right (no bias estimation): the gate widens at 0.1°/s.
+        use crate::filters::gate_tests::{SCATTERED, TURNED, turning_in_a_field};
+        let run = |gate: Option<f64>, turn: &dyn Fn(usize) -> f64| {
+            let s = ComplementarySettings {
+                mag_heading_gate: gate,
+                bias_estimation: false,
+                ..Default::default()
+            };
+            turning_in_a_field(&mut Complementary::new(s), turn)
+        };
+        let (gated, rejected) = run(Some(20f64.to_radians()), &TURNED);
+        let (plain, _) = run(None, &TURNED);
+        assert!(gated < 4.0 && rejected > 2900, "gated: {gated}°, {rejected} rejected");
+        assert!(plain > 40.0, "without the gate: {plain}°");
+        // Readings scattered ±40° about the true direction (alternating) average out: used.
+        let (err, rejected) = run(Some(20f64.to_radians()), &SCATTERED);
+        assert!(err < 1.0 && rejected == 0, "scattered: {err}°, {rejected} rejected");
+        // With bias estimation but no rest yet, the bias may be anything up to `bias_clip`
+        // (2°/s): the gate widens that fast and the turned field is used within ~20 s.
+        let (_, rejected) = turning_in_a_field(&mut Complementary::default(), &TURNED);
+        assert!((1000..2900).contains(&rejected), "unrested: {rejected} rejected");
+    }
+
+    #[test]
     fn update_per_sample_equals_blocked_run() {
         // `update` is a block of one sample: the same numbers as the blocked driver, also with
         // missing rows and with the bias corrected in motion (which runs blocks of one).
@@ -1378,7 +1573,7 @@ mod tests {
             f.update(&g, &a, Some(&m), 0.01);
         }
         let s = f.state();
-        assert_eq!(crate::filters::state::to_values(&s).len(), 35);
+        assert_eq!(crate::filters::state::to_values(&s).len(), 40);
         let mut h = Complementary::default();
         h.set_state(&s).unwrap();
         assert_eq!(h.state(), s);

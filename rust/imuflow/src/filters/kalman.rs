@@ -63,7 +63,9 @@
 //! deviations of the tilt (`√(P₀₀ + P₁₁ + 2σ_ab²)`) and heading (`√P₂₂`) errors.
 
 use super::rest::{RestDetector, RestThresholds};
-use super::settings::{Settings, any, at_least_one, non_negative, off_or_non_negative, positive};
+use super::settings::{
+    Settings, any, at_least_one, non_negative, off_or_non_negative, off_or_positive, positive,
+};
 use super::state::{checked, unit_state};
 use super::{
     ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, MAG_REJECTED, MAX_READING, REST, exp_tiny,
@@ -119,6 +121,13 @@ crate::settings! {
         mag_dip_th: f64 = 10f64.to_radians(), non_negative;
         /// Time constant of the learned field reference (s), default 20.
         tau_mag_ref: f64 = 20.0, non_negative;
+        /// Innovation gate: readings are rejected while the heading residual of the field's
+        /// direction low-pass filtered with `tau_mag_gate` exceeds this many standard deviations
+        /// of the predicted heading (`√(H P Hᵀ + mag_noise²)`), or `None`: off. Default 3.
+        mag_gate: Option<f64> = Some(3.0), off_or_positive;
+        /// Time constant of the direction the gate tests (s), default 1: a field turned for a
+        /// while is gated, readings scattered about the heading average out.
+        tau_mag_gate: f64 = 1.0, non_negative;
         /// Skip the accelerometer update when `| |a| − g |` exceeds this (m/s²), or `None`, the
         /// default: off (the low-pass filter averages linear accelerations out).
         acc_gate: Option<f64> = None, off_or_non_negative;
@@ -161,6 +170,8 @@ crate::state! {
         initialised: bool,
         /// The rest detector.
         rest: RestDetector,
+        /// The field's horizontal direction in the reference frame, low-pass filtered for the gate.
+        mag_gate_dir: [f64; 2],
     }
 }
 
@@ -181,6 +192,7 @@ pub struct Kalman {
     mag_ref: [f64; 2],
     initialised: bool,
     rest: RestDetector,
+    mag_gate_dir: [f64; 2],
     gains: Gains,
 }
 
@@ -188,9 +200,9 @@ pub struct Kalman {
 /// (`exp_m1` per sample was ~5 % of the update, and divisions are slow).
 #[derive(Clone, Debug)]
 struct Gains {
-    /// `[dt, tau_rest, tau_mag_ref, mag_norm_th, mag_dip_th, tau_acc, tau_mag]` they were
-    /// computed for.
-    key: [f64; 7],
+    /// `[dt, tau_rest, tau_mag_ref, mag_norm_th, mag_dip_th, tau_acc, tau_mag, tau_mag_gate]`
+    /// they were computed for.
+    key: [f64; 8],
     /// `1/dt` (the measurement noise variances are densities over `dt`).
     inv_dt: f64,
     /// `max(tau_acc, dt)/dt`: readings per correlation time of the accelerometer's error.
@@ -202,6 +214,7 @@ struct Gains {
     rest: f64,
     mag_ref: f64,
     field: FieldTolerance,
+    gate: f64,
 }
 
 /// The rotation matrix of the unit `q` (`matrix_of`, built in place).
@@ -284,8 +297,9 @@ impl Kalman {
             mag_ref: [0.0; 2],
             initialised: false,
             rest: RestDetector::default(),
+            mag_gate_dir: [0.0, 1.0],
             gains: Gains {
-                key: [f64::NAN; 7],
+                key: [f64::NAN; 8],
                 inv_dt: 0.0,
                 acc_corr: 0.0,
                 mag_corr: 0.0,
@@ -293,6 +307,7 @@ impl Kalman {
                 rest: 0.0,
                 mag_ref: 0.0,
                 field: FieldTolerance::new(0.0, 0.0),
+                gate: 0.0,
             },
         };
         k.reset_covariance(0.05);
@@ -356,7 +371,16 @@ impl Kalman {
 
     fn update_gains(&mut self, dt: f64) {
         let s = &self.settings;
-        let key = [dt, s.tau_rest, s.tau_mag_ref, s.mag_norm_th, s.mag_dip_th, s.tau_acc, s.tau_mag];
+        let key = [
+            dt,
+            s.tau_rest,
+            s.tau_mag_ref,
+            s.mag_norm_th,
+            s.mag_dip_th,
+            s.tau_acc,
+            s.tau_mag,
+            s.tau_mag_gate,
+        ];
         if self.gains.key != key {
             let inv_dt = 1.0 / dt.max(1e-9);
             self.gains = Gains {
@@ -368,6 +392,7 @@ impl Kalman {
                 rest: gain(dt, s.tau_rest),
                 mag_ref: gain(dt, s.tau_mag_ref),
                 field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
+                gate: gain(dt, s.tau_mag_gate),
             };
         }
     }
@@ -487,15 +512,17 @@ impl Kalman {
         if n2.is_nan() || n2 <= 0.0 {
             return false;
         }
+        let h2 = m.x * m.x + m.y * m.y;
+        if h2 >= 1e-12 * n2 {
+            let (inv, kg, d) = (1.0 / h2.sqrt(), self.gains.gate, self.mag_gate_dir);
+            self.mag_gate_dir = [low_pass(d[0], m.x * inv, kg), low_pass(d[1], m.y * inv, kg)];
+        }
         if self.mag_ref == [0.0, 0.0] {
             self.mag_ref = cur;
         }
         if !self.gains.field.close(cur, self.mag_ref) {
             return false;
         }
-        let kr = self.gains.mag_ref;
-        self.mag_ref = [low_pass(self.mag_ref[0], cur[0], kr), low_pass(self.mag_ref[1], cur[1], kr)];
-        let h2 = m.x * m.x + m.y * m.y;
         if h2 < 1e-12 * n2 {
             return false;
         }
@@ -508,7 +535,19 @@ impl Kalman {
         let (sm, sb) = (self.settings.mag_noise, self.settings.acc_bias);
         let r = (sm * sm + (hx * hx + hy * hy) * sb * sb) * self.gains.mag_corr;
         let c = column(&self.p, 0) * hx + column(&self.p, 1) * hy + column(&self.p, 2);
-        let sv = hx * c[0] + hy * c[1] + c[2] + r;
+        let hph = hx * c[0] + hy * c[1] + c[2];
+        if let Some(n) = self.settings.mag_gate {
+            // The innovation gate on the filtered direction's residual (the field's norm and dip
+            // may be right while its direction is turned).
+            let d = self.mag_gate_dir;
+            let psi_lp = fastmath::atan2(d[0], d[1]);
+            if psi_lp * psi_lp > n * n * (hph + sm * sm) {
+                return false;
+            }
+        }
+        let kr = self.gains.mag_ref;
+        self.mag_ref = [low_pass(self.mag_ref[0], cur[0], kr), low_pass(self.mag_ref[1], cur[1], kr)];
+        let sv = hph + r;
         let k = 1.0 / sv;
         let k0 = c * k;
         // The magnetometer may only turn the estimate about the vertical: the tilt rows of the
@@ -544,7 +583,7 @@ impl Filter for Kalman {
         settings.validate()?;
         self.settings = settings;
         // The gains were derived from the old settings.
-        self.gains.key = [f64::NAN; 7];
+        self.gains.key = [f64::NAN; 8];
         Ok(())
     }
 
@@ -574,6 +613,7 @@ impl Filter for Kalman {
                 let mr = rotate_vec(&q, m);
                 self.mag_ref = field_parts(&mr);
             }
+            self.mag_gate_dir = [0.0, 1.0];
             return if mag.is_some() { 0 } else { MAG_REJECTED };
         }
         if !gyr.iter().all(|x| x.is_finite()) {
@@ -650,6 +690,7 @@ impl Filter for Kalman {
         self.reset_covariance(0.01);
         self.acc_lp = Vector3::new(0.0, 0.0, self.g);
         self.acc_lp1 = self.acc_lp;
+        self.mag_gate_dir = [0.0, 1.0];
     }
 
     fn state(&self) -> KalmanState {
@@ -666,6 +707,7 @@ impl Filter for Kalman {
             mag_ref: self.mag_ref,
             initialised: self.initialised,
             rest: self.rest.clone(),
+            mag_gate_dir: self.mag_gate_dir,
         }
     }
 
@@ -681,6 +723,7 @@ impl Filter for Kalman {
         self.mag_ref = s.mag_ref;
         self.initialised = s.initialised;
         self.rest = s.rest.clone();
+        self.mag_gate_dir = s.mag_gate_dir;
         Ok(())
     }
 }
@@ -746,6 +789,25 @@ mod tests {
         let b = k.settings.acc_bias;
         assert!((s[0] - (2.0 * 0.05f64.powi(2) + 2.0 * b * b).sqrt()).abs() < 1e-15);
         assert_eq!(Filter::sigma(&k), Some(s));
+    }
+
+    #[test]
+    fn innovation_gate_rejects_a_turned_field_and_uses_a_scattered_one() {
+        // See `filters::gate_tests` and the complementary filter's test of the same name. The
+        // gyroscope is known to be right (bias_init 0.001 rad/s): the predicted heading's variance
+        // grows slowly while readings are rejected. (With the default 0.01 rad/s, 0.6°/s, its 3σ
+        // passes 60° after ~25 s of rejection: the gate reopens as the covariance says it must.)
+        use crate::filters::gate_tests::{SCATTERED, TURNED, turning_in_a_field};
+        let run = |gate: Option<f64>, turn: &dyn Fn(usize) -> f64| {
+            let s = KalmanSettings { mag_gate: gate, bias_init: 0.001, ..Default::default() };
+            turning_in_a_field(&mut Kalman::new(s), turn)
+        };
+        let (gated, rejected) = run(Some(3.0), &TURNED);
+        let (plain, _) = run(None, &TURNED);
+        assert!(gated < 6.0 && rejected > 2500, "gated: {gated}°, {rejected} rejected");
+        assert!(plain > 30.0, "without the gate: {plain}°");
+        let (err, rejected) = run(Some(3.0), &SCATTERED);
+        assert!(err < 2.0 && rejected == 0, "scattered: {err}°, {rejected} rejected");
     }
 
     #[test]

@@ -172,3 +172,42 @@ pub trait Filter: Clone + Send + Sync {
         }
     }
 }
+
+/// A level sensor turning about z in a field whose direction a test turns (the heading gates).
+#[cfg(test)]
+pub(crate) mod gate_tests {
+    use super::Filter;
+    use super::MAG_REJECTED;
+    use crate::rotation::quaternion::rotate_vec;
+    use nalgebra::Vector3;
+
+    /// The field turned 60° about the vertical for samples 2000..5000.
+    pub(crate) const TURNED: fn(usize) -> f64 =
+        |i| if (2000..5000).contains(&i) { 60f64.to_radians() } else { 0.0 };
+    /// The field turned ±40° on alternate samples (an offset scattered about the truth).
+    pub(crate) const SCATTERED: fn(usize) -> f64 =
+        |i| if i.is_multiple_of(2) { 40f64.to_radians() } else { -40f64.to_radians() };
+
+    /// 60 s at 100 Hz, level, turning about z at 0.2 rad/s (a perfect gyroscope), in a field of
+    /// norm 50 and dip 60° turned by `turn(i)` rad about the vertical (norm and dip unchanged):
+    /// the worst heading error (degrees) and the rejected readings over samples 2000..5000.
+    pub(crate) fn turning_in_a_field<F: Filter>(f: &mut F, turn: &dyn Fn(usize) -> f64) -> (f64, usize) {
+        let (dt, w) = (0.01, 0.2);
+        let (h, v) = (50.0 * 60f64.to_radians().cos(), 50.0 * 60f64.to_radians().sin());
+        let (acc, gyr) = (Vector3::new(0.0, 0.0, 9.81), Vector3::new(0.0, 0.0, w));
+        let (mut worst, mut rejected) = (0.0f64, 0usize);
+        for i in 0..6000 {
+            // the field in the frame of a sensor at heading ψ
+            let a = turn(i) - w * (i as f64 * dt);
+            let flags = f.update(&gyr, &acc, Some(&Vector3::new(-h * a.sin(), h * a.cos(), -v)), dt);
+            // the sensor's y axis in ENU: heading 0 = y north
+            let y = rotate_vec(&f.quat(), &Vector3::new(0.0, 1.0, 0.0));
+            let e = ((-y.x).atan2(y.y) - w * ((i + 1) as f64 * dt)).sin().asin().abs();
+            if (2000..5000).contains(&i) {
+                worst = worst.max(e);
+                rejected += usize::from(flags & MAG_REJECTED != 0);
+            }
+        }
+        (worst.to_degrees(), rejected)
+    }
+}

@@ -858,6 +858,16 @@ mod tests {
             ComplementarySettings { mag_norm_th: 0.01, mag_dip_th: 0.02, mag_new_time: 0.5, ..d.clone() },
             ComplementarySettings { rest_th_gyr: 1.0, rest_th_acc: 2.0, rest_min_t: 0.1, ..d.clone() },
             ComplementarySettings { mag_max_rejection: 0.3, bias_clip: 0.001, ..d.clone() },
+            // the heading gate: closing and widening on these scattered fields
+            ComplementarySettings {
+                tau_mag: 1.0,
+                mag_heading_gate: Some(0.05),
+                tau_mag_gate: 0.05,
+                mag_gate_drift: 0.5,
+                mag_gate_rate: 0.2,
+                ..d.clone()
+            },
+            ComplementarySettings { tau_mag: 0.5, mag_heading_gate: None, ..d.clone() },
             d.clone(),
         ]
         .into_iter()
