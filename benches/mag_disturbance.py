@@ -13,8 +13,9 @@ times, each 20–90 s long, of two kinds drawn at random:
 Scores (degrees, after the first 10 s): the orientation RMSE of each sensor (mean over
 sensors), and the RMSE of the relative orientation between neighbouring sensors
 (``q_i* ⊗ q_{i+1}``, what a joint angle is made of), mean and worst over pairs; each a mean over
-``--seeds`` rooms. Filters: ComplementaryFilter and KalmanFilter (9D, defaults, or ``--set``),
-vqf's VQF 9D. Asserts nothing.
+``--seeds`` rooms. Filters: ComplementaryFilter and KalmanFilter (9D, defaults, or ``--set`` /
+``--kset``), vqf's VQF 9D; offline: OfflineEstimator (defaults) and vqf's offlineVQF. Asserts
+nothing.
 
 Usage::
 
@@ -85,12 +86,12 @@ def room(seed: int, n: int, per_sensor: int, rate: float, length: float, kinds: 
     return recs
 
 
-def vqf_quat(rec: Recording) -> np.ndarray:
-    from vqf import VQF
+def vqf_quat(rec: Recording, offline: bool = False) -> np.ndarray:
+    from vqf import VQF, offlineVQF
 
-    r = VQF(1.0 / float(rec.rate)).updateBatch(
-        np.ascontiguousarray(rec.gyr), np.ascontiguousarray(rec.acc), np.ascontiguousarray(rec.mag)
-    )
+    g, a, m = (np.ascontiguousarray(x) for x in (rec.gyr, rec.acc, rec.mag))
+    ts = 1.0 / float(rec.rate)
+    r = offlineVQF(g, a, m, ts) if offline else VQF(ts).updateBatch(g, a, m)
     return np.asarray(r["quat9D"])
 
 
@@ -142,6 +143,10 @@ def main(argv: list[str] | None = None) -> None:
         "ComplementaryFilter 9D": cf,
         "KalmanFilter 9D": kf,
         "vqf VQF 9D": vqf_quat,
+        "OfflineEstimator 9D": lambda r: (
+            filters.OfflineEstimator().run(r.gyr, r.acc, r.mag, rate=r.rate).quat
+        ),
+        "vqf offlineVQF 9D": lambda r: vqf_quat(r, offline=True),
     }
     table = {k: [] for k in estimators}
     for seed in range(args.seeds):
