@@ -95,16 +95,9 @@ where
     };
     let mut out = Vec::with_capacity(n);
     let bad = if threads_for(n) == 1 {
-        let mut bad = false;
-        for s in (0..n).step_by(BLOCK) {
-            let e = (s + BLOCK).min(n);
-            // The closure is not redundant: through `map(&kernel)` the kernel was called, not
-            // inlined, per row (perf: 40 % of `multiply`); a push loop was no better.
-            #[allow(clippy::redundant_closure)]
-            out.extend((s..e).map(|i| kernel(i)));
-            bad |= block_bad(s, &out[s..e]);
-        }
-        bad
+        // Compiled once per instruction set (the kernel and the check inline into it): AVX2
+        // vectorises what the SSE2 baseline leaves scalar.
+        crate::simd::dispatch(Serial { n, kernel: &kernel, block_bad: &block_bad, out: &mut out })
     } else {
         pool().install(|| {
             (0..n).into_par_iter().with_min_len(CHUNK).map(&kernel).collect_into_vec(&mut out);
@@ -117,11 +110,51 @@ where
     Ok(out)
 }
 
-/// Whether any value is NaN or infinite (exponent bits all set), without branches.
+/// [`map_rows`]' single-threaded loop, for [`crate::simd::dispatch`]: the rows `0..n` pushed to
+/// `out` block by block, each block checked right after (still in cache); whether any was bad.
+struct Serial<'a, const O: usize, K, B> {
+    n: usize,
+    kernel: &'a K,
+    block_bad: &'a B,
+    out: &'a mut Vec<[f64; O]>,
+}
+
+impl<const O: usize, K, B> crate::simd::Kernel for Serial<'_, O, K, B>
+where
+    K: Fn(usize) -> [f64; O],
+    B: Fn(usize, &[[f64; O]]) -> bool,
+{
+    type Output = bool;
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> bool {
+        let (n, kernel, out) = (self.n, self.kernel, self.out);
+        // Each block is computed into a buffer and appended with one copy (in L1): a `push` per
+        // row kept the length in memory and checked the capacity (~6 instructions per row), and
+        // `extend` over a mapped range called a fold compiled without the target features.
+        let mut buf = [[0.0; O]; BLOCK];
+        let mut bad = false;
+        for s in (0..n).step_by(BLOCK) {
+            let rows = &mut buf[..(n - s).min(BLOCK)];
+            for (k, slot) in rows.iter_mut().enumerate() {
+                *slot = kernel(s + k);
+            }
+            bad |= (self.block_bad)(s, rows);
+            out.extend_from_slice(rows);
+        }
+        bad
+    }
+}
+
+/// Whether any value is NaN or infinite (exponent bits all set), without branches: the exponent
+/// bits plus one unit carry into the sign bit only when they are all set. Only an integer and, add
+/// and or per value, which vectorise on every level (a 64-bit compare needs SSE4.1: on the SSE2
+/// baseline the test `bits & EXP == EXP` stayed scalar, ~4 instructions per value).
 #[inline]
 fn any_non_finite(xs: &[f64]) -> bool {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
-    xs.iter().fold(0u64, |acc, x| acc | u64::from(x.to_bits() & EXP == EXP)) != 0
+    const ONE: u64 = 1 << 52;
+    xs.iter().fold(0u64, |acc, x| acc | (x.to_bits() & EXP).wrapping_add(ONE)) >> 63 != 0
 }
 
 /// Rows per block of the finiteness check (fits L1 together with its inputs).
@@ -226,6 +259,20 @@ pub fn each<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync + Send) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn non_finite_values_are_found_and_only_they() {
+        let finite = [0.0, -0.0, 1.0, -1.0, f64::MAX, f64::MIN, f64::MIN_POSITIVE, 5e-324, -5e-324, 1e308];
+        assert!(!any_non_finite(&finite));
+        for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for at in 0..finite.len() {
+                let mut xs = finite;
+                xs[at] = bad;
+                assert!(any_non_finite(&xs), "{bad} at {at}");
+            }
+        }
+        assert!(!any_non_finite(&[]));
+    }
 
     #[test]
     fn nan_rows_stay_in_their_rows_and_inf_is_an_error() {

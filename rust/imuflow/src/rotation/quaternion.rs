@@ -157,7 +157,26 @@ fn check_unit(arg: &'static str) -> impl Fn(usize) -> Error {
 /// ```
 pub fn multiply(p: &[Quat], q: &[Quat]) -> Result<Vec<Quat>> {
     let inp = [Input::new("p", p), Input::new("q", q)];
-    map_rows(&inp, |i| row(&(quat(&at(p, i)) * quat(&at(q, i)))), overflow("p", "the product of `p` and `q`"))
+    let bad = overflow("p", "the product of `p` and `q`");
+    if p.len() == q.len() {
+        // No broadcasting (the usual case): no test per row for a single row.
+        map_rows(&inp, |i| hamilton(&p[i], &q[i]), bad)
+    } else {
+        map_rows(&inp, |i| hamilton(&at(p, i), &at(q, i)), bad)
+    }
+}
+
+/// `p ⊗ q` of rows, written as `p_w·q + p_x·[−q_x, q_w, −q_z, q_y] + p_y·[−q_y, q_z, q_w, −q_x] +
+/// p_z·[−q_z, −q_y, q_x, q_w]`: four lanes of the same operations, which the compiler turns into
+/// whole-register multiplies, adds and shuffles, with each component summed in nalgebra's order
+/// (bit for bit its product: `a + x·(−b)` is `a − x·b` exactly).
+#[inline(always)]
+pub fn hamilton(p: &Quat, q: &Quat) -> Quat {
+    let [w, x, y, z] = *p;
+    let b = [-q[1], q[0], -q[3], q[2]];
+    let c = [-q[2], q[3], q[0], -q[1]];
+    let d = [-q[3], -q[2], q[1], q[0]];
+    std::array::from_fn(|k| w * q[k] + x * b[k] + y * c[k] + z * d[k])
 }
 
 /// `q*`, the conjugate.
