@@ -52,7 +52,9 @@ __all__ = [
     "Detector",
     "EskfSettings",
     "Strides",
+    "TrackChunk",
     "TrackResult",
+    "Tracker",
     "Walk",
     "align_heading",
     "average_rmse",
@@ -642,6 +644,191 @@ def track_many(recordings: Iterable[Recording], **settings: Any) -> list[TrackRe
         r: Any = raw[slot] if isinstance(slot, int) else slot
         out.append(r if isinstance(r, ImuflowError) else _result(r, kw["max_unaided"], 2))
     return out
+
+
+@dataclass(frozen=True)
+class TrackChunk:
+    """Estimates that became final in one :meth:`Tracker.update` (or :meth:`Tracker.finish`).
+
+    One row per input row, in input order, from input row ``first_row`` on (counted from the
+    tracker's first row); each equals the same row of ``track(..., smooth=False)`` over the
+    whole recording, bit for bit — but ``unaided``, which is the causal flag (see
+    :class:`Tracker`).
+    """
+
+    #: Input row of the first estimate (rows counted from the stream's start).
+    first_row: int
+    #: (M, 3) position, m.
+    pos: F64
+    #: (M, 3) velocity, m/s.
+    vel: F64
+    #: (M, 4) orientation, sensor → frame.
+    quat: F64
+    #: (M,) zero-velocity samples used.
+    zupt: NDArray[np.bool_]
+    #: (M,) the detector's statistic.
+    stat: F64
+    #: (M, 3) position standard deviation, m.
+    pos_sd: F64
+    #: (M,) sample times, s from the first sample.
+    time: F64
+    #: (M,) from ``max_unaided`` s into a run without zero-velocity sample on (the filter's
+    #: pseudo-measurement applies there).
+    unaided: NDArray[np.bool_]
+
+    def __len__(self) -> int:
+        return len(self.pos)
+
+
+class Tracker:
+    """Streaming :func:`track`: chunks in, positions out (the causal ESKF, ``smooth=False``).
+
+    Every estimate equals, bit for bit, the same row of one ``track(gyr, acc, rate=...,
+    smooth=False)`` (or ``timestamps=``) call over all the samples, wherever the chunks are cut
+    — inside a stance too. An estimate is returned once it is final: the detector looks
+    ahead (half its window, plus half the stride window for the adaptive detector, plus
+    ``detector.min_duration``), which is :attr:`delay` s; positions for samples up to
+    ``t − delay`` are final. Rows with missing (NaN) values wait for the next finite row (they
+    are interpolated), and nothing comes out before the initial attitude is known (the first
+    stance, up to ``init_window`` s of it). :meth:`finish` returns the rest, with the windows
+    shortened at the end as one call does.
+
+    The settings are :func:`track`'s (``method`` is ``"eskf"``; no ``mag``, ``zupt`` or
+    ``quat``). Timestamps that repeat or go back are dropped (with a warning, as in
+    :func:`track`), also across chunks. The window lengths come from the first 16 samples'
+    nominal period (so does :func:`track`). ``unaided`` is the causal flag (from
+    ``max_unaided`` s into a run without stance on); :func:`track` flags such runs whole. The
+    tracker pickles (settings and state): resumed in a new process it goes on exactly.
+
+    Examples
+    --------
+    >>> rec = simulate_walk(strides=4, rate=100.0).ideal()
+    >>> tr = Tracker(rate=100.0)
+    >>> parts = [tr.update(rec.gyr[k : k + 50], rec.acc[k : k + 50]) for k in range(0, len(rec.acc), 50)]
+    >>> parts.append(tr.finish())
+    >>> pos = np.concatenate([p.pos for p in parts])
+    >>> bool(np.array_equal(pos, track(rec.gyr, rec.acc, rate=100.0, smooth=False).pos))
+    True
+    """
+
+    def __init__(
+        self,
+        *,
+        rate: float | None = None,
+        detector: Detector | None = None,
+        eskf: EskfSettings | None = None,
+        q0: ArrayLike | None = None,
+        frame: str = "ENU",
+        gravity: float = 9.81,
+        acc_range: float | None = None,
+        gyr_range: float | None = None,
+        init_window: float = 1.0,
+        max_unaided: float = 2.0,
+    ) -> None:
+        self._kw: dict[str, Any] = {
+            "rate": rate,
+            "detector": detector,
+            "eskf": eskf,
+            "q0": None if q0 is None else as_rows(q0, "q0", (4,))[0],
+            "frame": frame,
+            "gravity": gravity,
+            "acc_range": acc_range,
+            "gyr_range": gyr_range,
+            "init_window": init_window,
+            "max_unaided": max_unaided,
+        }
+        self._core = self._make(self._kw)
+
+    @staticmethod
+    def _make(kw: dict[str, Any]) -> Any:
+        det = Detector() if kw["detector"] is None else kw["detector"]
+        es = EskfSettings() if kw["eskf"] is None else kw["eskf"]
+        st = _settings(
+            det,
+            es,
+            kw["gravity"],
+            "eskf",
+            False,
+            kw["frame"],
+            kw["acc_range"],
+            kw["gyr_range"],
+            kw["init_window"],
+            kw["max_unaided"],
+        )
+        kind, dargs, eargs, _method, _smooth, frame, acc_range, gyr_range, init_window, max_unaided = st
+        rate = None if kw["rate"] is None else as_real(kw["rate"], "rate")
+        return _core.PosTracker(
+            rate, kw["q0"], kind, dargs, eargs, frame, acc_range, gyr_range, init_window, max_unaided
+        )
+
+    @property
+    def delay(self) -> float | None:
+        """The output delay, s: estimates up to ``t − delay`` are final (``None`` until the
+        sample period is known, after 16 samples)."""
+        return self._core.delay  # type: ignore[no-any-return]
+
+    @property
+    def info(self) -> dict[str, Any]:
+        """Counts so far: repeated / backward rows dropped, missing, saturated rows and gaps
+        (over the rows returned), whether a zero-velocity sample was found, rows in and out."""
+        rep, back, miss, sat, gaps, rest, n_in, n_out = self._core.counts
+        return {
+            "repeated": rep,
+            "backwards": back,
+            "missing": miss,
+            "saturated": sat,
+            "gaps": gaps,
+            "rest_found": rest,
+            "rows_in": n_in,
+            "rows_out": n_out,
+        }
+
+    def update(self, gyr: ArrayLike, acc: ArrayLike, *, timestamps: ArrayLike | None = None) -> TrackChunk:
+        """Takes in a chunk (``gyr`` rad/s, ``acc`` m/s², (M, 3) or one (3,) row; ``timestamps`` s
+        when the tracker has no ``rate``) and returns the estimates that became final."""
+        g, a = as_rows(gyr, "gyr", (3,))[0], as_rows(acc, "acc", (3,))[0]
+        ts = None if timestamps is None else as_scalars(timestamps, "timestamps")[0]
+        before = self._core.counts
+        out = self._chunk(self._core.update(g, a, ts))
+        after = self._core.counts
+        dropped = (after[0] - before[0]) + (after[1] - before[1])
+        if dropped:
+            warnings.warn(
+                f"{dropped} timestamps do not increase ({after[0] - before[0]} repeated, "
+                f"{after[1] - before[1]} going back): those rows were dropped and take the estimate "
+                "of the row before.",
+                stacklevel=2,
+            )
+        return out
+
+    def finish(self) -> TrackChunk:
+        """The end of the recording: every estimate left. Warns as :func:`track` does when no
+        zero-velocity sample was found."""
+        out = self._chunk(self._core.finish())
+        if not self._core.counts[5]:
+            warnings.warn(
+                "No zero-velocity sample found: the position is unaided strapdown integration, "
+                "bounded only by the velocity pseudo-measurement; it is not a track.",
+                stacklevel=2,
+            )
+        return out
+
+    @staticmethod
+    def _chunk(raw: Any) -> TrackChunk:
+        first, (pos, vel, quat, zu, stat), (sd, t, unaided) = raw
+        return TrackChunk(int(first), pos, vel, quat, zu, stat, sd, t, unaided)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"settings": self._kw, "state": np.asarray(self._core.state())}
+
+    def __setstate__(self, st: dict[str, Any]) -> None:
+        self._kw = dict(st["settings"])
+        self._core = self._make(self._kw)
+        self._core.set_state(np.ascontiguousarray(st["state"], dtype=np.float64))
+
+    def __repr__(self) -> str:
+        i = self.info
+        return f"Tracker(rate={self._kw['rate']}, rows_in={i['rows_in']}, rows_out={i['rows_out']})"
 
 
 def _spans(flag: NDArray[np.bool_], t: F64) -> list[tuple[float, float]]:

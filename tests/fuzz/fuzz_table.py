@@ -78,6 +78,17 @@ def call(
     return fn, list(args), kwargs
 
 
+def track_stream(gyr: Any, acc: Any, **kw: Any) -> list[Any]:
+    """``position.Tracker`` over two chunks and its end (the fuzzed arguments go into them)."""
+    tr = position.Tracker(**kw)
+    if isinstance(gyr, np.ndarray) and isinstance(acc, np.ndarray) and gyr.ndim == acc.ndim == 2:
+        h = len(acc) // 2
+        parts = [tr.update(gyr[:h], acc[:h]), tr.update(gyr[h:], acc[h:])]
+    else:
+        parts = [tr.update(gyr, acc)]
+    return [*parts, tr.finish()]
+
+
 Q = r"(\[\d+\])?"  # a quaternion result (or one element of a tuple of them)
 
 TABLE: dict[str, Entry] = {
@@ -292,6 +303,9 @@ TABLE: dict[str, Entry] = {
     ),
     "position.track": Entry(lambda f: call(position.track, f.walk_rec.gyr, f.walk_rec.acc, rate=100.0)),
     "position.track_many": Entry(lambda f: call(position.track_many, [f.rec, f.rec])),
+    "position.Tracker": Entry(
+        lambda f: call(track_stream, f.walk_rec.gyr, f.walk_rec.acc, rate=100.0), quat_out=r"\[\d+\]\.quat"
+    ),
     # ---- kinematics
     "kinematics.path_length": Entry(lambda f: call(kinematics.path_length, f.pos)),
     "kinematics.reach_extent": Entry(lambda f: call(kinematics.reach_extent, f.pos, f.v[0])),
@@ -362,6 +376,7 @@ NOT_CALLED: dict[str, str] = {
             "Detector",
             "EskfSettings",
             "Strides",
+            "TrackChunk",
             "TrackResult",
             "Walk",
             "ArmKinematics",

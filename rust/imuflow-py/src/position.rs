@@ -365,6 +365,112 @@ fn pos_track_many<'py>(
     Ok(out)
 }
 
+type ChunkOut<'py> =
+    (usize, (Arr<'py>, Arr<'py>, Arr<'py>, Mask<'py>, Series<'py>), (Arr<'py>, Series<'py>, Mask<'py>));
+
+fn chunk_out<'py>(py: Python<'py>, c: pos::Chunk) -> PyResult<ChunkOut<'py>> {
+    Ok((
+        c.first_row,
+        (
+            to_array(py, c.pos)?,
+            to_array(py, c.vel)?,
+            to_array(py, c.quat)?,
+            PyArray1::from_vec(py, c.zupt),
+            PyArray1::from_vec(py, c.stat),
+        ),
+        (to_array(py, c.pos_sd)?, PyArray1::from_vec(py, c.t), PyArray1::from_vec(py, c.unaided)),
+    ))
+}
+
+/// The streaming tracker (`imuflow::position::Tracker`): chunks in, final estimates out.
+#[pyclass(module = "imuflow._core", name = "PosTracker")]
+struct PosTracker {
+    t: pos::Tracker,
+}
+
+#[pymethods]
+impl PosTracker {
+    #[new]
+    #[pyo3(signature = (rate, q0, kind, det, eskf, frame, acc_range, gyr_range, init_window, max_unaided))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        rate: Option<f64>,
+        q0: Option<In<'_>>,
+        kind: &str,
+        det: DetArgs,
+        eskf: EskfArgs,
+        frame: &str,
+        acc_range: Option<f64>,
+        gyr_range: Option<f64>,
+        init_window: f64,
+        max_unaided: f64,
+    ) -> PyResult<Self> {
+        let s =
+            settings(kind, det, eskf, "eskf", false, frame, acc_range, gyr_range, init_window, max_unaided)?;
+        let q0 = match &q0 {
+            Some(q) => Some(
+                rows::<4>(q, "q0")?
+                    .first()
+                    .copied()
+                    .ok_or_else(|| crate::errors::ShapeError::new_err("Expected `q0` to have 4 values."))?,
+            ),
+            None => None,
+        };
+        Ok(PosTracker { t: err(pos::Tracker::new(&s, rate, q0))? })
+    }
+
+    /// Takes in a chunk; returns `(first_row, (pos, vel, quat, zupt, stat), (pos_sd, t, unaided))`
+    /// of the estimates that became final.
+    #[pyo3(signature = (gyr, acc, timestamps=None))]
+    fn update<'py>(
+        &mut self,
+        py: Python<'py>,
+        gyr: In<'py>,
+        acc: In<'py>,
+        timestamps: Option<In<'py>>,
+    ) -> PyResult<ChunkOut<'py>> {
+        let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
+        let ts = match &timestamps {
+            Some(t) => Some(flat(t, "timestamps")?),
+            None => None,
+        };
+        let tr = &mut self.t;
+        let c = run(py, || tr.update(g, a, ts))?;
+        chunk_out(py, c)
+    }
+
+    /// The end of the recording: every estimate left.
+    fn finish<'py>(&mut self, py: Python<'py>) -> PyResult<ChunkOut<'py>> {
+        let tr = &mut self.t;
+        let c = run(py, || tr.finish())?;
+        chunk_out(py, c)
+    }
+
+    /// The state as numbers (the settings are not part of it).
+    fn state<'py>(&self, py: Python<'py>) -> Series<'py> {
+        PyArray1::from_vec(py, self.t.state())
+    }
+
+    /// Restores a state read with `state` from a tracker of the same settings.
+    fn set_state(&mut self, values: In<'_>) -> PyResult<()> {
+        err(self.t.set_state(flat(&values, "state")?))
+    }
+
+    /// The output delay, s (None until the sample period is known).
+    #[getter]
+    fn delay(&self) -> Option<f64> {
+        self.t.delay()
+    }
+
+    /// `(repeated, backwards, missing, saturated, gaps, rest_found, rows_in, rows_out)`.
+    #[getter]
+    fn counts(&self) -> (usize, usize, usize, usize, usize, bool, usize, usize) {
+        let [a, b, c, d, e] = self.t.counts();
+        let (i, o) = self.t.rows();
+        (a, b, c, d, e, self.t.rest_found(), i, o)
+    }
+}
+
 #[pyfunction]
 fn pos_align_heading<'py>(py: Python<'py>, est: In<'py>, reference: In<'py>) -> PyResult<(f64, Arr<'py>)> {
     let (e, r) = (rows::<3>(&est, "pos")?, rows::<3>(&reference, "reference")?);
@@ -428,5 +534,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pos_position_errors, m)?)?;
     m.add_function(wrap_pyfunction!(pos_distance, m)?)?;
     m.add_function(wrap_pyfunction!(sim_walking, m)?)?;
+    m.add_class::<PosTracker>()?;
     Ok(())
 }

@@ -390,8 +390,8 @@ pub fn run(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings, smooth: bool
 fn updates<const N: usize>(
     x: &mut State,
     p: &mut SMatrix<f64, N, N>,
-    inp: &Inputs<'_>,
-    k: usize,
+    gyr: &Vector3<f64>,
+    mag: Option<&[f64; 3]>,
     s: &EskfSettings,
     mag_ref: Option<Vector3<f64>>,
 ) {
@@ -404,32 +404,112 @@ fn updates<const N: usize>(
         // At rest the gyroscope reads its bias: ω − b_g = δb_g.
         let rz = s.zaru_noise * s.zaru_noise;
         for i in 0..3 {
-            unit_update(p, &mut dx, 12 + i, inp.gyr[k][i] - x.bg[i], rz);
+            unit_update(p, &mut dx, 12 + i, gyr[i] - x.bg[i], rz);
         }
     }
     if let Some(sd) = s.level {
         unit_update(p, &mut dx, 2, -x.p.z, sd * sd);
     }
-    if let (Some(sd), Some(mag), Some(r)) = (s.heading, inp.mag, mag_ref) {
-        let m = mag[k];
-        if m.iter().all(|v| v.is_finite()) {
-            let mg = rotate_vec(&x.q, &Vector3::from(m));
-            let mh2 = mg.x * mg.x + mg.y * mg.y;
-            if mh2 > 1e-6 * mg.norm_squared() {
-                // Azimuth error of the horizontal field against the reference direction; its
-                // Jacobian in δθ includes the coupling of tilt errors through the dip.
-                let e = mg.y.atan2(mg.x) - r.y.atan2(r.x);
-                let e =
-                    (e + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-                let mut h = SVector::<f64, N>::zeros();
-                h[6] = -mg.z * mg.x / mh2;
-                h[7] = -mg.z * mg.y / mh2;
-                h[8] = 1.0;
-                scalar_update(p, &mut dx, &h, -e, sd * sd);
-            }
+    if let (Some(sd), Some(&m), Some(r)) = (s.heading, mag, mag_ref)
+        && m.iter().all(|v| v.is_finite())
+    {
+        let mg = rotate_vec(&x.q, &Vector3::from(m));
+        let mh2 = mg.x * mg.x + mg.y * mg.y;
+        if mh2 > 1e-6 * mg.norm_squared() {
+            // Azimuth error of the horizontal field against the reference direction; its
+            // Jacobian in δθ includes the coupling of tilt errors through the dip.
+            let e = mg.y.atan2(mg.x) - r.y.atan2(r.x);
+            let e = (e + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+            let mut h = SVector::<f64, N>::zeros();
+            h[6] = -mg.z * mg.x / mh2;
+            h[7] = -mg.z * mg.y / mh2;
+            h[8] = 1.0;
+            scalar_update(p, &mut dx, &h, -e, sd * sd);
         }
     }
     inject(x, &dx);
+}
+
+/// The forward filter as a step function over its state: the causal estimate, sample by
+/// sample, whether the samples come in one call ([`run`]) or in chunks
+/// ([`super::stream::Tracker`]).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Forward<const N: usize> {
+    /// The nominal state after the last sample.
+    pub x: State,
+    /// The error-state covariance after the last sample.
+    pub p: SMatrix<f64, N, N>,
+    /// The last sample's angular rate, specific force and time (none before the first).
+    pub prev: Option<(Vector3<f64>, Vector3<f64>, f64)>,
+    /// The heading aid's reference direction (the horizontal field at the start).
+    pub mag_ref: Option<Vector3<f64>>,
+}
+
+impl<const N: usize> Forward<N> {
+    /// At the origin, at rest, with orientation `q0` and the initial covariance of `s`.
+    pub fn new(q0: Quaternion<f64>, s: &EskfSettings) -> Self {
+        let x = State {
+            p: Vector3::zeros(),
+            v: Vector3::zeros(),
+            q: q0 / q0.norm(),
+            ba: Vector3::zeros(),
+            bg: Vector3::zeros(),
+        };
+        let mut p = SMatrix::<f64, N, N>::zeros();
+        let (tilt, yaw) = s.init_attitude_sd;
+        for i in 0..3 {
+            p[(3 + i, 3 + i)] = s.init_vel_sd * s.init_vel_sd;
+            p[(i, i)] = 1e-12;
+        }
+        p[(6, 6)] = tilt * tilt;
+        p[(7, 7)] = tilt * tilt;
+        p[(8, 8)] = yaw * yaw;
+        if N == 15 {
+            for i in 0..3 {
+                p[(9 + i, 9 + i)] = s.bias_sd.0 * s.bias_sd.0;
+                p[(12 + i, 12 + i)] = s.bias_sd.1 * s.bias_sd.1;
+            }
+        }
+        Forward { x, p, prev: None, mag_ref: None }
+    }
+
+    /// One sample: mechanisation from the previous one (none for the first), then the
+    /// zero-velocity updates (`zupt`) or, where they lapsed (`unaided`), the pseudo-measurement.
+    #[inline]
+    pub fn step(
+        &mut self,
+        gyr: &Vector3<f64>,
+        acc: &Vector3<f64>,
+        mag: Option<&[f64; 3]>,
+        t: f64,
+        zupt: bool,
+        unaided: bool,
+        s: &EskfSettings,
+    ) {
+        let prev = self.prev.replace((*gyr, *acc, t));
+        if let Some((g0, a0, t0)) = prev {
+            let dt = t - t0;
+            let (xn, f) = mech(&self.x, &g0, &a0, acc, dt, s.gravity);
+            self.p = transition::<N>(&self.x, &f, dt, s).propagate(&self.p);
+            self.x = xn;
+        }
+        if zupt {
+            updates(&mut self.x, &mut self.p, gyr, mag, s, self.mag_ref);
+        } else if let (true, Some((_, _, t0))) = (unaided, prev) {
+            let rv = s.unaided_noise * s.unaided_noise / (t - t0).max(1e-9);
+            let mut dx = SVector::<f64, N>::zeros();
+            for i in 0..3 {
+                unit_update(&mut self.p, &mut dx, 3 + i, -self.x.v[i], rv);
+            }
+            inject(&mut self.x, &dx);
+        }
+    }
+
+    /// Standard deviation of the position per axis, m.
+    pub fn pos_sd(&self) -> [f64; 3] {
+        let p = &self.p;
+        [p[(0, 0)].max(0.0).sqrt(), p[(1, 1)].max(0.0).sqrt(), p[(2, 2)].max(0.0).sqrt()]
+    }
 }
 
 fn run_n<const N: usize>(
@@ -446,56 +526,20 @@ fn run_n<const N: usize>(
     if n == 0 {
         return Ok(Output { states, pos_sd });
     }
-    let mut x = State {
-        p: Vector3::zeros(),
-        v: Vector3::zeros(),
-        q: q0 / q0.norm(),
-        ba: Vector3::zeros(),
-        bg: Vector3::zeros(),
-    };
-    let mut p = SMatrix::<f64, N, N>::zeros();
-    let (tilt, yaw) = s.init_attitude_sd;
-    for i in 0..3 {
-        p[(3 + i, 3 + i)] = s.init_vel_sd * s.init_vel_sd;
-        p[(i, i)] = 1e-12;
-    }
-    p[(6, 6)] = tilt * tilt;
-    p[(7, 7)] = tilt * tilt;
-    p[(8, 8)] = yaw * yaw;
-    if N == 15 {
-        for i in 0..3 {
-            p[(9 + i, 9 + i)] = s.bias_sd.0 * s.bias_sd.0;
-            p[(12 + i, 12 + i)] = s.bias_sd.1 * s.bias_sd.1;
-        }
-    }
+    let mut f = Forward::<N>::new(q0, s);
     // Heading reference: the horizontal field at the start, seen with the initial attitude.
-    let mag_ref = match (s.heading, inp.mag) {
+    f.mag_ref = match (s.heading, inp.mag) {
         (Some(_), Some(m)) => {
-            m.iter().find(|r| r.iter().all(|v| v.is_finite())).map(|r| rotate_vec(&x.q, &Vector3::from(*r)))
+            m.iter().find(|r| r.iter().all(|v| v.is_finite())).map(|r| rotate_vec(&f.x.q, &Vector3::from(*r)))
         }
         _ => None,
     };
     for k in 0..n {
-        if k > 0 {
-            let dt = inp.t[k] - inp.t[k - 1];
-            let (xn, f) = mech(&x, &inp.gyr[k - 1], &inp.acc[k - 1], &inp.acc[k], dt, g);
-            p = transition::<N>(&x, &f, dt, s).propagate(&p);
-            x = xn;
-        }
-        if inp.zupt[k] {
-            updates(&mut x, &mut p, inp, k, s, mag_ref);
-        } else if inp.unaided[k] && k > 0 {
-            let rv = s.unaided_noise * s.unaided_noise / (inp.t[k] - inp.t[k - 1]).max(1e-9);
-            let mut dx = SVector::<f64, N>::zeros();
-            for i in 0..3 {
-                unit_update(&mut p, &mut dx, 3 + i, -x.v[i], rv);
-            }
-            inject(&mut x, &dx);
-        }
-        states.push(x);
-        pos_sd.push([p[(0, 0)].max(0.0).sqrt(), p[(1, 1)].max(0.0).sqrt(), p[(2, 2)].max(0.0).sqrt()]);
+        f.step(&inp.gyr[k], &inp.acc[k], inp.mag.map(|m| &m[k]), inp.t[k], inp.zupt[k], inp.unaided[k], s);
+        states.push(f.x);
+        pos_sd.push(f.pos_sd());
         if smooth {
-            pack(&p, &mut store);
+            pack(&f.p, &mut store);
         }
     }
     if smooth {

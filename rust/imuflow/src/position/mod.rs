@@ -15,13 +15,15 @@
 //! * [`metrics`]: heading alignment, the PyShoe average RMSE (Wagstaff, Peretroukhin, Kelly
 //!   2017/2020), final and closure errors;
 //! * [`time`]: sample times, and the repair policy for timestamps that repeat or go back;
-//! * [`track`]: the whole pipeline.
+//! * [`track`]: the whole pipeline;
+//! * [`stream`]: its causal estimate from chunks of samples ([`Tracker`]).
 
 pub mod dedrift;
 pub mod eskf;
 pub mod gravity;
 pub mod integrate;
 pub mod metrics;
+pub mod stream;
 pub mod strides;
 pub mod time;
 pub mod track;
@@ -29,6 +31,7 @@ pub mod zupt;
 
 pub use gravity::remove_gravity;
 pub use integrate::integrate;
+pub use stream::{Chunk, Tracker};
 pub use time::{Repair, repair_timestamps, times};
 pub use track::{Method, Recording, Track, TrackSettings, track, track_many};
 pub use zupt::{Detection, Detector, DetectorKind, detect};
@@ -64,5 +67,11 @@ pub(crate) fn fill_missing(
     if at.len() == x.len() {
         return Ok((y, missing));
     }
-    Ok((crate::offline::interpolate(&at, &y, |k| t[k], x.len()), missing))
+    let mut out = crate::offline::interpolate(&at, &y, |k| t[k], x.len());
+    // The finite rows are their own values exactly (the interpolation's `y + 0·Δy` would turn
+    // a −0 into +0), so a stream that cannot know whether rows will go missing gets the same.
+    for (&k, v) in at.iter().zip(&y) {
+        out[k] = *v;
+    }
+    Ok((out, missing))
 }

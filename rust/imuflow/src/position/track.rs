@@ -8,7 +8,7 @@
 use super::eskf::{self, EskfSettings, Inputs};
 use super::strides::{Stride, strides};
 use super::time::{repair_timestamps, times};
-use super::zupt::{Detector, detect, median_interval};
+use super::zupt::{Detector, detect, nominal_period};
 use super::{dedrift, fill_missing};
 use crate::error::{Error, Result};
 use crate::orientation::{Frame, from_accel_mag_enu, tilt_quat};
@@ -137,14 +137,55 @@ pub fn unaided(mask: &[bool], t: &[f64], max: f64) -> (Vec<bool>, Vec<bool>) {
     (whole, causal)
 }
 
-fn saturated(x: &[Vec3], range: Option<f64>, arg: &'static str) -> Result<Vec<bool>> {
+/// Checks a sensor range (`None`, or positive and finite).
+pub(crate) fn check_range(range: Option<f64>, arg: &'static str) -> Result<()> {
     match range {
-        None => Ok(vec![false; x.len()]),
-        Some(r) if r.is_finite() && r > 0.0 => {
-            Ok(x.iter().map(|v| v.iter().any(|c| c.abs() >= r * (1.0 - 1e-9))).collect())
+        Some(r) if !(r.is_finite() && r > 0.0) => {
+            Err(Error::Value { arg, msg: format!("expected a positive finite range, got {r}.") })
         }
-        Some(r) => Err(Error::Value { arg, msg: format!("expected a positive finite range, got {r}.") }),
+        _ => Ok(()),
     }
+}
+
+/// Whether a row is at or beyond the sensor range (a checked one).
+#[inline]
+pub(crate) fn saturated_row(v: &Vec3, range: Option<f64>) -> bool {
+    range.is_some_and(|r| v.iter().any(|c| c.abs() >= r * (1.0 - 1e-9)))
+}
+
+fn saturated(x: &[Vec3], range: Option<f64>, arg: &'static str) -> Result<Vec<bool>> {
+    check_range(range, arg)?;
+    Ok(x.iter().map(|v| saturated_row(v, range)).collect())
+}
+
+/// A global-frame (ENU) vector in the output frame.
+#[inline]
+pub(crate) fn to_frame(frame: Frame, v: &Vector3<f64>) -> Vec3 {
+    match frame {
+        Frame::Enu => [v.x, v.y, v.z],
+        Frame::Ned => [v.y, v.x, -v.z],
+        Frame::Nwu => [v.y, -v.x, v.z],
+    }
+}
+
+/// Checks the settings every tracker shares (the detector's, the filter's and the times).
+pub(crate) fn check_settings(s: &TrackSettings) -> Result<()> {
+    s.detector.check()?;
+    s.eskf.check()?;
+    if !(s.max_unaided.is_finite() && s.max_unaided > 0.0) {
+        return Err(Error::Value {
+            arg: "max_unaided",
+            msg: format!("expected a positive number of seconds, got {}.", s.max_unaided),
+        });
+    }
+    if !(s.init_window.is_finite() && s.init_window > 0.0) {
+        return Err(Error::Value {
+            arg: "init_window",
+            msg: format!("expected a positive number of seconds, got {}.", s.init_window),
+        });
+    }
+    check_range(s.acc_range, "acc_range")?;
+    check_range(s.gyr_range, "gyr_range")
 }
 
 fn quat_norm(r: &Quat) -> f64 {
@@ -175,20 +216,7 @@ pub fn track(
     orientation: Option<&[Quat]>,
     s: &TrackSettings,
 ) -> Result<Track> {
-    s.detector.check()?;
-    s.eskf.check()?;
-    if !(s.max_unaided.is_finite() && s.max_unaided > 0.0) {
-        return Err(Error::Value {
-            arg: "max_unaided",
-            msg: format!("expected a positive number of seconds, got {}.", s.max_unaided),
-        });
-    }
-    if !(s.init_window.is_finite() && s.init_window > 0.0) {
-        return Err(Error::Value {
-            arg: "init_window",
-            msg: format!("expected a positive number of seconds, got {}.", s.init_window),
-        });
-    }
+    check_settings(s)?;
     let n = acc.len();
     if gyr.len() != n {
         return Err(Error::Length { args: ("gyr", "acc"), got: (gyr.len(), n) });
@@ -298,16 +326,10 @@ pub fn track(
     }
     let pos_enu: Vec<Vector3<f64>> = states.iter().map(|x| x.p).collect();
     let st = strides(&pos_enu, &mask, &t);
-    let dt = median_interval(&t);
+    let dt = nominal_period(&t);
     let gaps = t.windows(2).filter(|w| w[1] - w[0] > 5.0 * dt).count();
 
-    let conv = |v: &Vector3<f64>| -> Vec3 {
-        match s.frame {
-            Frame::Enu => [v.x, v.y, v.z],
-            Frame::Ned => [v.y, v.x, -v.z],
-            Frame::Nwu => [v.y, -v.x, v.z],
-        }
-    };
+    let conv = |v: &Vector3<f64>| to_frame(s.frame, v);
     // One output row per input row: a dropped row takes the estimate of its kept row.
     let idx: Vec<usize> = match &kept {
         Some(_) => {

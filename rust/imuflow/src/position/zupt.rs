@@ -30,6 +30,8 @@
 //! (at fixed sample indices), which bounds rounding drift at O(1) cost per sample.
 
 use crate::error::{Error, Result};
+use crate::filters::timebase::NOMINAL_WINDOW;
+use crate::filters::{Spacing, TimeBase};
 use crate::rotation::quaternion::Vec3;
 
 /// The test statistic of a detector.
@@ -164,24 +166,38 @@ impl Detector {
         Ok(())
     }
 
-    /// The window in samples for sample times `t` (median interval; at least 1).
+    /// The window in samples for sample times `t` (at the [`nominal_period`]; at least 1).
     pub fn samples(&self, t: &[f64]) -> usize {
-        let dt = median_interval(t);
+        self.window_samples(nominal_period(t))
+    }
+
+    /// The window in samples at sample period `dt` s (at least 1).
+    pub fn window_samples(&self, dt: f64) -> usize {
         if dt > 0.0 { ((self.window / dt).round() as usize).max(1) } else { 1 }
+    }
+
+    /// Whether the statistic needs the specific-force magnitude (MAG and the combined test).
+    pub(crate) fn needs_magnitude(&self) -> bool {
+        matches!(self.kind, DetectorKind::Mag | DetectorKind::Combined)
+    }
+
+    /// The adaptive detector's stride window in samples at sample period `dt` s (at least 1).
+    pub fn stride_samples(&self, dt: f64) -> usize {
+        ((self.stride_window / dt.max(f64::MIN_POSITIVE)).round() as usize).max(1)
     }
 }
 
-/// The median sample interval of times `t`, s (0 for fewer than two samples): of all intervals
-/// up to 4096 of them, else of 4096 evenly spread ones (O(1) in the recording's length).
-pub fn median_interval(t: &[f64]) -> f64 {
-    if t.len() < 2 {
-        return 0.0;
+/// The nominal sample period of times `t`, s: the filters' causal rule ([`TimeBase`]: the
+/// median of the first [`NOMINAL_WINDOW`] intervals), 0 for fewer than two samples. It depends
+/// on the first samples only, so a stream ([`super::stream::Tracker`]) knows the window lengths
+/// as soon as it has them, and they are those of one call over the whole recording.
+pub fn nominal_period(t: &[f64]) -> f64 {
+    let m = t.len().min(NOMINAL_WINDOW + 1);
+    let mut tb = TimeBase::default();
+    match tb.next(m, Spacing::Timestamps(&t[..m])) {
+        Ok(_) => tb.period().unwrap_or(0.0),
+        Err(_) => 0.0,
     }
-    let m = t.len() - 1;
-    let step = m.div_ceil(4096);
-    let mut d: Vec<f64> = (0..m).step_by(step).map(|k| t[k + 1] - t[k]).collect();
-    let m = d.len() / 2;
-    *d.select_nth_unstable_by(m, |a, b| a.total_cmp(b)).1
 }
 
 /// A detector's output.
@@ -197,20 +213,20 @@ pub struct Detection {
     pub window: usize,
 }
 
-#[derive(Clone, Copy, Default)]
-struct Sums {
-    c: f64,
-    a: [f64; 3],
-    aa: f64,
-    ww: f64,
-    m: f64,
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Sums {
+    pub(crate) c: f64,
+    pub(crate) a: [f64; 3],
+    pub(crate) aa: f64,
+    pub(crate) ww: f64,
+    pub(crate) m: f64,
 }
 
 impl Sums {
     /// Adds (`s = 1`) or removes (`s = −1`) one row; `mag`: also the magnitude term (a square
     /// root per row, needed by MAG and the combined test only).
     #[inline(always)]
-    fn add(&mut self, a: &Vec3, w: &Vec3, g: f64, s: f64, mag: bool) {
+    pub(crate) fn add(&mut self, a: &Vec3, w: &Vec3, g: f64, s: f64, mag: bool) {
         // Infinite values were rejected before, so the sum is NaN exactly when a value is.
         if (a[0] + a[1] + a[2] + w[0] + w[1] + w[2]).is_nan() {
             return;
@@ -244,11 +260,12 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
             return Err(Error::NonFinite { arg, row });
         }
     }
-    let w = d.samples(t);
+    let dt = nominal_period(t);
+    let w = d.window_samples(dt);
     let (back, ahead) = ((w - 1) / 2, w / 2);
     let g = d.gravity;
     let window = |k: usize| (k.saturating_sub(back), (k + ahead).min(n.saturating_sub(1)));
-    let mag = matches!(d.kind, DetectorKind::Mag | DetectorKind::Combined);
+    let mag = d.needs_magnitude();
     let mut stat = Vec::with_capacity(n);
     let mut s = Sums::default();
     let (mut lo, mut hi) = (0usize, 0usize);
@@ -272,8 +289,7 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
     }
     let thr = match d.kind {
         DetectorKind::Adaptive => {
-            let l = ((d.stride_window / median_interval(t).max(f64::MIN_POSITIVE)).round() as usize).max(1);
-            let mut m = sliding_min(&stat, l / 2);
+            let mut m = sliding_min(&stat, d.stride_samples(dt) / 2);
             m.iter_mut().for_each(|x| *x = (d.ratio * *x).clamp(d.gamma_min, d.gamma_max));
             m
         }
@@ -310,8 +326,8 @@ pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
     (0..n).map(|k| r[k].min(g[k + m - 1])).collect()
 }
 
-/// The threshold a statistic is compared with.
-fn threshold(d: &Detector) -> f64 {
+/// The threshold a statistic is compared with (the adaptive detector's floor).
+pub(crate) fn threshold(d: &Detector) -> f64 {
     match d.kind {
         DetectorKind::Shoe => d.gamma,
         DetectorKind::Ared => d.gyr_threshold,
@@ -323,7 +339,7 @@ fn threshold(d: &Detector) -> f64 {
 }
 
 #[inline]
-fn statistic(s: &Sums, d: &Detector, g: f64) -> f64 {
+pub(crate) fn statistic(s: &Sums, d: &Detector, g: f64) -> f64 {
     if s.c < 0.5 {
         return f64::NAN;
     }
