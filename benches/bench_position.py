@@ -1,7 +1,8 @@
 """Speed of the position pipeline, ns per sample, and the accuracy targets on the shared walks.
 
 Run: ``python benches/bench_position.py [--n 1000000] [--repeat 5]``. Prints the time per sample
-of each zero-velocity detector, the forward filter, the filter with the RTS smoother, and —
+of each zero-velocity detector, the forward filter, the streaming ``Tracker`` (chunks of 1000 and
+100 samples), the filter with the RTS smoother, and —
 when ``gaitmap`` is installed — gaitmap's ``RtsKalman`` on the same data in the same process
 (its first call, which includes numba's compilation, is shown apart). Then the accuracy on the
 x-io short walk (closure under each timestamp policy), gaitmap's two feet (final error, stride
@@ -12,6 +13,7 @@ movement segment), each skipped when its data is absent. Never part of the test 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import warnings
@@ -44,7 +46,10 @@ def speed(n: int, repeat: int) -> None:
     gyr, acc = rec.gyr, rec.acc
     m = len(acc)
     imuflow.set_num_threads(1)
-    print(f"speed on a simulated walk, {m} samples at {rate:.0f} Hz (one thread)")
+    print(
+        f"speed on a simulated walk, {m} samples at {rate:.0f} Hz (one thread), "
+        f"load average {os.getloadavg()[0]:.2f}"
+    )
     for kind in ("adaptive", "shoe", "ared", "amvd", "mag", "combined"):
         d = position.Detector(kind=kind)
         t = best(lambda d=d: d.detect(gyr, acc, rate=rate), repeat)
@@ -56,7 +61,17 @@ def speed(n: int, repeat: int) -> None:
     t_f = best(lambda: position.track(gyr, acc, rate=rate, smooth=False), repeat)
     t_s = best(lambda: position.track(gyr, acc, rate=rate), repeat)
     t_b = best(lambda: position.track(gyr, acc, rate=rate, eskf=position.EskfSettings(bias=True)), repeat)
+
+    def stream(chunk: int) -> None:
+        tr = position.Tracker(rate=rate)
+        for k in range(0, m, chunk):
+            tr.update(gyr[k : k + chunk], acc[k : k + chunk])
+        tr.finish()
+
+    t_t = best(lambda: stream(1000), repeat)
+    t_t1 = best(lambda: stream(100), max(1, repeat // 2))
     print(f"  track, forward filter    {t_f / m * 1e6:8.3f} µs/sample")
+    print(f"  Tracker, chunks of 1000  {t_t / m * 1e6:8.3f} µs/sample (chunks of 100: {t_t1 / m * 1e6:.3f})")
     print(f"  track, with RTS smoother {t_s / m * 1e6:8.3f} µs/sample")
     print(f"  track, 15 states + RTS   {t_b / m * 1e6:8.3f} µs/sample")
     try:
