@@ -24,8 +24,9 @@
 //! Smoothing: with `x⁺_k` the corrected state, `x⁻_{k+1}` the state mechanised from it and
 //! `P⁻_{k+1} = F P⁺_k Fᵀ + Q`, the backward pass is
 //! `x^s_k = x⁺_k ⊞ P⁺_k Fᵀ (P⁻_{k+1})⁻¹ (x^s_{k+1} ⊟ x⁻_{k+1})`, `x^s_{N−1} = x⁺_{N−1}`, where
-//! `⊟` takes position, velocity and bias differences and `δθ = log(q^s ⊗ q⁻*)`. Only `x⁺_k` and
-//! the upper triangle of `P⁺_k` are stored; `F`, `Q` and `x⁻_{k+1}` are recomputed exactly.
+//! `⊟` takes position, velocity and bias differences and `δθ = log(q^s ⊗ q⁻*)`. Only `x⁺_k`,
+//! `x⁻_{k+1}` with the step's mean specific force, and the upper triangle of `P⁺_k` are stored
+//! (512 bytes per sample with 9 states); `F`, `Q` and `P⁻_{k+1}` are recomputed.
 
 use crate::error::{Error, Result};
 use crate::rotation::quaternion::{exp_rotvec, log_rotvec, rotate_vec};
@@ -237,8 +238,14 @@ impl<const N: usize> Trans<N> {
         }
     }
 
-    /// `F P Fᵀ + Q = P + GP + (GP)ᵀ + G(GP)ᵀ + Q`, with the sparse blocks of `G` only.
+    /// `F P Fᵀ + Q = P + GP + (GP)ᵀ + G(GP)ᵀ + Q`, with the sparse blocks of `G` only (the
+    /// 9-state filter by its 3×3 blocks: [`Trans::propagate9`]).
     fn propagate(&self, p: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+        if N == 9 {
+            let mut o = *p;
+            self.propagate9(&mut o);
+            return o;
+        }
         let mut gp = SMatrix::<f64, N, N>::zeros();
         for c in 0..N {
             self.g_col(p, c, &mut gp);
@@ -262,6 +269,71 @@ impl<const N: usize> Trans<N> {
             out[(j, j)] += self.q[j];
         }
         out
+    }
+
+    /// `F P Fᵀ + Q` of the 9-state filter by blocks. With `P = [[A, B, C], [Bᵀ, D, E], [Cᵀ, Eᵀ, H]]`
+    /// (position, velocity, attitude) and `F = [[I, δt I, 0], [0, I, S], [0, 0, I]]`:
+    /// `P'pp = A + δt (B + Bᵀ) + δt² D`, `P'pθ = C + δt E`, `P'pv = B + δt D + P'pθ Sᵀ`,
+    /// `P'vθ = E + S H`, `P'vv = D + S Eᵀ + P'vθ Sᵀ`, `P'θθ = H` — four 3×3 products instead of
+    /// two 9×9 ones. Only the upper triangle of `P` is read and that of `P'` computed and
+    /// mirrored, so `P'` is exactly symmetric.
+    #[inline]
+    fn propagate9(&self, p: &mut SMatrix<f64, N, N>) {
+        type M3 = [[f64; 3]; 3];
+        let blk = |bi: usize, bj: usize| -> M3 {
+            let mut m = [[0.0; 3]; 3];
+            for (i, row) in m.iter_mut().enumerate() {
+                for (j, x) in row.iter_mut().enumerate() {
+                    *x = p[(3 * bi + i, 3 * bj + j)];
+                }
+            }
+            m
+        };
+        let (a, b, c, d, e, h) = (blk(0, 0), blk(0, 1), blk(0, 2), blk(1, 1), blk(1, 2), blk(2, 2));
+        let dt = self.dt;
+        let mut sm = [[0.0; 3]; 3];
+        for (i, row) in sm.iter_mut().enumerate() {
+            for (j, x) in row.iter_mut().enumerate() {
+                *x = self.s3[(i, j)];
+            }
+        }
+        // (X Sᵀ)(i, j) = Σ_k X(i, k) S(j, k); (S Y)(i, j) = Σ_k S(i, k) Y(k, j)
+        let xst = |x: &M3, i: usize, j: usize| x[i][0] * sm[j][0] + x[i][1] * sm[j][1] + x[i][2] * sm[j][2];
+        let (mut p_pt, mut p_vt) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+        for i in 0..3 {
+            for j in 0..3 {
+                p_pt[i][j] = c[i][j] + e[i][j] * dt;
+                p_vt[i][j] = e[i][j] + (sm[i][0] * h[0][j] + sm[i][1] * h[1][j] + sm[i][2] * h[2][j]);
+            }
+        }
+        // Every block was read above: the result can overwrite `p`.
+        let mut put = |r: usize, c: usize, v: f64| {
+            p[(r, c)] = v;
+            p[(c, r)] = v;
+        };
+        for i in 0..3 {
+            for j in 0..3 {
+                put(i, 3 + j, b[i][j] + d[i][j] * dt + xst(&p_pt, i, j));
+                put(i, 6 + j, p_pt[i][j]);
+                put(3 + i, 6 + j, p_vt[i][j]);
+            }
+            for j in i..3 {
+                put(i, j, a[i][j] + (b[i][j] + b[j][i]) * dt + d[i][j] * (dt * dt));
+                // S Eᵀ (i, j) = Σ_k S(i, k) E(j, k)
+                let se = sm[i][0] * e[j][0] + sm[i][1] * e[j][1] + sm[i][2] * e[j][2];
+                put(3 + i, 3 + j, d[i][j] + se + xst(&p_vt, i, j));
+                put(6 + i, 6 + j, h[i][j]);
+            }
+        }
+        for j in 0..N {
+            p[(j, j)] += self.q[j];
+        }
+    }
+
+    /// `P ← F P Fᵀ + Q` in place.
+    #[inline]
+    fn propagate_mut(&self, p: &mut SMatrix<f64, N, N>) {
+        if N == 9 { self.propagate9(p) } else { *p = self.propagate(p) }
     }
 
     /// `Fᵀ y`.
@@ -303,8 +375,8 @@ fn scalar_update<const N: usize>(
     *p = (*p + p.transpose()) * 0.5;
 }
 
-/// [`scalar_update`] for `H = e_j` (one state measured directly): `P − P_j P_jᵀ / S`, exactly
-/// symmetric by construction.
+/// [`scalar_update`] for `H = e_j` (one state measured directly): `P − P_j P_jᵀ / S` (symmetric
+/// up to rounding; the 9-state propagation takes the upper triangle).
 #[inline]
 fn unit_update<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
@@ -323,9 +395,21 @@ fn unit_update<const N: usize>(
     for i in 0..N {
         dx[i] += ph[i] * inv * innov;
     }
-    for c in 0..N {
-        for i in 0..N {
-            p[(i, c)] -= ph[i] * ph[c] * inv;
+    if N == 9 {
+        // One product per entry; the rounding asymmetry it leaves is dropped by the next
+        // propagation, which reads the upper triangle only.
+        for c in 0..N {
+            let f = ph[c] * inv;
+            for i in 0..N {
+                p[(i, c)] -= ph[i] * f;
+            }
+        }
+    } else {
+        // Exactly symmetric (ph_i ph_c = ph_c ph_i), for the 15-state propagation.
+        for c in 0..N {
+            for i in 0..N {
+                p[(i, c)] -= ph[i] * ph[c] * inv;
+            }
         }
     }
 }
@@ -475,6 +559,8 @@ impl<const N: usize> Forward<N> {
 
     /// One sample: mechanisation from the previous one (none for the first), then the
     /// zero-velocity updates (`zupt`) or, where they lapsed (`unaided`), the pseudo-measurement.
+    /// Returns the mechanised state before the updates and the mean global specific force of
+    /// the step (what the smoother's backward pass needs), none for the first sample.
     #[inline]
     pub fn step(
         &mut self,
@@ -485,13 +571,15 @@ impl<const N: usize> Forward<N> {
         zupt: bool,
         unaided: bool,
         s: &EskfSettings,
-    ) {
+    ) -> Option<(State, Vector3<f64>)> {
         let prev = self.prev.replace((*gyr, *acc, t));
+        let mut pred = None;
         if let Some((g0, a0, t0)) = prev {
             let dt = t - t0;
             let (xn, f) = mech(&self.x, &g0, &a0, acc, dt, s.gravity);
-            self.p = transition::<N>(&self.x, &f, dt, s).propagate(&self.p);
+            transition::<N>(&self.x, &f, dt, s).propagate_mut(&mut self.p);
             self.x = xn;
+            pred = Some((xn, f));
         }
         if zupt {
             updates(&mut self.x, &mut self.p, gyr, mag, s, self.mag_ref);
@@ -503,6 +591,7 @@ impl<const N: usize> Forward<N> {
             }
             inject(&mut self.x, &dx);
         }
+        pred
     }
 
     /// Standard deviation of the position per axis, m.
@@ -519,10 +608,10 @@ fn run_n<const N: usize>(
     smooth: bool,
 ) -> Result<Output> {
     let n = inp.acc.len();
-    let g = s.gravity;
     let mut states = Vec::with_capacity(n);
     let mut pos_sd = Vec::with_capacity(n);
     let mut store = Vec::with_capacity(if smooth { n * N * (N + 1) / 2 } else { 0 });
+    let mut pred = Vec::with_capacity(if smooth { n } else { 0 });
     if n == 0 {
         return Ok(Output { states, pos_sd });
     }
@@ -535,11 +624,20 @@ fn run_n<const N: usize>(
         _ => None,
     };
     for k in 0..n {
-        f.step(&inp.gyr[k], &inp.acc[k], inp.mag.map(|m| &m[k]), inp.t[k], inp.zupt[k], inp.unaided[k], s);
+        let p = f.step(
+            &inp.gyr[k],
+            &inp.acc[k],
+            inp.mag.map(|m| &m[k]),
+            inp.t[k],
+            inp.zupt[k],
+            inp.unaided[k],
+            s,
+        );
         states.push(f.x);
         pos_sd.push(f.pos_sd());
         if smooth {
             pack(&f.p, &mut store);
+            pred.extend(p);
         }
     }
     if smooth {
@@ -548,7 +646,8 @@ fn run_n<const N: usize>(
             let xk = states[k];
             let pk = unpack::<N>(&store[k * m..(k + 1) * m]);
             let dt = inp.t[k + 1] - inp.t[k];
-            let (xm, f) = mech(&xk, &inp.gyr[k], &inp.acc[k], &inp.acc[k + 1], dt, g);
+            // The forward pass's mechanisation from k to k + 1, exactly as recomputing it would give.
+            let (xm, f) = pred[k];
             let tr = transition::<N>(&xk, &f, dt, s);
             let pm = tr.propagate(&pk);
             let d = difference::<N>(&states[k + 1], &xm);

@@ -47,6 +47,9 @@ pub(crate) fn fill_missing(
     t: &[f64],
     arg: &'static str,
 ) -> Result<(Vec<Vector3<f64>>, Vec<bool>)> {
+    if x.iter().all(|r| r.iter().all(|v| v.is_finite())) {
+        return Ok((x.iter().map(|r| Vector3::from(*r)).collect(), vec![false; x.len()]));
+    }
     let mut missing = vec![false; x.len()];
     let mut at = Vec::new();
     let mut y = Vec::new();

@@ -634,11 +634,11 @@ impl Tracker {
             let gap = k > 0 && r.t - self.rows[k - 1 - self.base].t > 5.0 * dt;
             let (x, sd) = match self.fwd.as_mut().expect("initialised") {
                 Fwd::Nine(f) => {
-                    f.step(&r.gf, &r.af, None, r.t, r.mask, r.lapsed, es);
+                    let _ = f.step(&r.gf, &r.af, None, r.t, r.mask, r.lapsed, es);
                     (f.x, f.pos_sd())
                 }
                 Fwd::Fifteen(f) => {
-                    f.step(&r.gf, &r.af, None, r.t, r.mask, r.lapsed, es);
+                    let _ = f.step(&r.gf, &r.af, None, r.t, r.mask, r.lapsed, es);
                     (f.x, f.pos_sd())
                 }
             };

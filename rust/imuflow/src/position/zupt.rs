@@ -343,7 +343,8 @@ pub(crate) fn statistic(s: &Sums, d: &Detector, g: f64) -> f64 {
     if s.c < 0.5 {
         return f64::NAN;
     }
-    let c = s.c.round();
+    // The count is a sum of ±1: an exact integer (no rounding needed).
+    let c = s.c;
     let na = (s.a[0] * s.a[0] + s.a[1] * s.a[1] + s.a[2] * s.a[2]).sqrt();
     let ared = || (s.ww.max(0.0) / c).sqrt();
     let amvd = || (s.aa / c - (na / c) * (na / c)).max(0.0).sqrt();
