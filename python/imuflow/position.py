@@ -12,6 +12,7 @@ for foot-mounted (pedestrian) tracking, smoothing, and rest-to-rest drift remova
 * :func:`track` — strapdown mechanisation with an error-state Kalman filter and zero-velocity
   updates (Foxlin 2005; Nilsson et al., OpenShoe 2012), the Rauch–Tung–Striebel smoother
   (1965), or x-io Gait-Tracking's per-period linear velocity de-drift; strides;
+* :class:`Tracker` — :func:`track`'s causal estimate from chunks (streaming, pickles);
 * :func:`repair_timestamps` — the policy for timestamps that repeat or go back;
 * :func:`align_heading`, :func:`position_errors`, :func:`average_rmse`, :func:`distance`,
   :func:`summary` —
@@ -436,7 +437,8 @@ def track(
     * ``method="eskf"``: strapdown mechanisation with an error-state Kalman filter updated with
       zero velocity (position, velocity, attitude; bias states with ``eskf.bias``; level walking
       and magnetometer heading aid as options), followed by the Rauch–Tung–Striebel smoother
-      when ``smooth`` (offline; ``smooth=False`` is the causal forward filter);
+      when ``smooth`` (offline; ``smooth=False`` is the causal forward filter, which
+      :class:`Tracker` gives from chunks, bit for bit);
     * ``method="dedrift"``: the forward filter's attitude, with velocity integrated, held at zero
       in zero-velocity phases and de-drifted linearly over each moving period (x-io).
 
