@@ -305,25 +305,27 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
 /// `min_{|j−k| ≤ h} x_j` for every `k` (NaN left out; +∞ where all are NaN), O(n) whatever
 /// `h`: van Herk (1992) / Gil & Werman (1993) — over blocks of `m = 2h + 1` samples of the
 /// +∞-padded series, prefix minima `g` and suffix minima `r`, and the window starting at `i`
-/// is `min(r_i, g_{i+m−1})`; three passes without branches on the data.
+/// is `min(r_i, g_{i+m−1})`; block by block, without branches on the data.
 pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
     let n = x.len();
     let h = h.min(n); // a wider window is the whole series (and 2h + 1 cannot overflow)
     let m = 2 * h + 1;
-    let len = n + 2 * h;
-    let at = |i: usize| if i < h || i >= h + n { f64::INFINITY } else { x[i - h] };
-    let key = |v: f64| if v.is_nan() { f64::INFINITY } else { v };
-    let mut g = Vec::with_capacity(len);
-    for i in 0..len {
-        let v = key(at(i));
-        g.push(if i % m == 0 { v } else { v.min(g[i - 1]) });
+    let mut v = vec![f64::INFINITY; n + 2 * h];
+    for (o, &a) in v[h..h + n].iter_mut().zip(x) {
+        *o = if a.is_nan() { f64::INFINITY } else { a };
     }
-    let mut r = vec![f64::INFINITY; len];
-    for i in (0..len).rev() {
-        let v = key(at(i));
-        r[i] = if i % m == m - 1 || i + 1 == len { v } else { v.min(r[i + 1]) };
+    let mut g = v.clone();
+    for b in g.chunks_mut(m) {
+        for i in 1..b.len() {
+            b[i] = b[i].min(b[i - 1]);
+        }
     }
-    (0..n).map(|k| r[k].min(g[k + m - 1])).collect()
+    for b in v.chunks_mut(m) {
+        for i in (0..b.len() - 1).rev() {
+            b[i] = b[i].min(b[i + 1]);
+        }
+    }
+    (0..n).map(|k| v[k].min(g[k + m - 1])).collect()
 }
 
 /// The threshold a statistic is compared with (the adaptive detector's floor).
