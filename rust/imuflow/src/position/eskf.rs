@@ -297,13 +297,26 @@ impl<const N: usize> Trans<N> {
                 *x = self.s3[(i, j)];
             }
         }
+        // S is skew (zero diagonal): row i has its entries at the two other indices (in order,
+        // so the sums are those of the full products, the zero terms left out).
+        let other = |i: usize| -> (usize, usize) {
+            match i {
+                0 => (1, 2),
+                1 => (0, 2),
+                _ => (0, 1),
+            }
+        };
         // (X Sᵀ)(i, j) = Σ_k X(i, k) S(j, k); (S Y)(i, j) = Σ_k S(i, k) Y(k, j)
-        let xst = |x: &M3, i: usize, j: usize| x[i][0] * sm[j][0] + x[i][1] * sm[j][1] + x[i][2] * sm[j][2];
+        let xst = |x: &M3, i: usize, j: usize| {
+            let (u, w) = other(j);
+            x[i][u] * sm[j][u] + x[i][w] * sm[j][w]
+        };
         let (mut p_pt, mut p_vt) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
         for i in 0..3 {
+            let (u, w) = other(i);
             for j in 0..3 {
                 p_pt[i][j] = c[i][j] + e[i][j] * dt;
-                p_vt[i][j] = e[i][j] + (sm[i][0] * h[0][j] + sm[i][1] * h[1][j] + sm[i][2] * h[2][j]);
+                p_vt[i][j] = e[i][j] + (sm[i][u] * h[u][j] + sm[i][w] * h[w][j]);
             }
         }
         // Every block was read above: the result can overwrite `p`.
@@ -320,7 +333,8 @@ impl<const N: usize> Trans<N> {
             for j in i..3 {
                 put(i, j, a[i][j] + (b[i][j] + b[j][i]) * dt + d[i][j] * (dt * dt));
                 // S Eᵀ (i, j) = Σ_k S(i, k) E(j, k)
-                let se = sm[i][0] * e[j][0] + sm[i][1] * e[j][1] + sm[i][2] * e[j][2];
+                let (u, w) = other(i);
+                let se = sm[i][u] * e[j][u] + sm[i][w] * e[j][w];
                 put(3 + i, 3 + j, d[i][j] + se + xst(&p_vt, i, j));
                 put(6 + i, 6 + j, h[i][j]);
             }
