@@ -24,8 +24,9 @@
 //! Smoothing: with `x⁺_k` the corrected state, `x⁻_{k+1}` the state mechanised from it and
 //! `P⁻_{k+1} = F P⁺_k Fᵀ + Q`, the backward pass is
 //! `x^s_k = x⁺_k ⊞ P⁺_k Fᵀ (P⁻_{k+1})⁻¹ (x^s_{k+1} ⊟ x⁻_{k+1})`, `x^s_{N−1} = x⁺_{N−1}`, where
-//! `⊟` takes position, velocity and bias differences and `δθ = log(q^s ⊗ q⁻*)`. Only `x⁺_k` and
-//! the upper triangle of `P⁺_k` are stored; `F`, `Q` and `x⁻_{k+1}` are recomputed exactly.
+//! `⊟` takes position, velocity and bias differences and `δθ = log(q^s ⊗ q⁻*)`. Only `x⁺_k`,
+//! `x⁻_{k+1}` with the step's mean specific force, and the upper triangle of `P⁺_k` are stored
+//! (512 bytes per sample with 9 states); `F`, `Q` and `P⁻_{k+1}` are recomputed.
 
 use crate::error::{Error, Result};
 use crate::rotation::quaternion::{exp_rotvec, log_rotvec, rotate_vec};
@@ -237,8 +238,14 @@ impl<const N: usize> Trans<N> {
         }
     }
 
-    /// `F P Fᵀ + Q = P + GP + (GP)ᵀ + G(GP)ᵀ + Q`, with the sparse blocks of `G` only.
+    /// `F P Fᵀ + Q = P + GP + (GP)ᵀ + G(GP)ᵀ + Q`, with the sparse blocks of `G` only (the
+    /// 9-state filter by its 3×3 blocks: [`Trans::propagate9`]).
     fn propagate(&self, p: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+        if N == 9 {
+            let mut o = *p;
+            self.propagate9(&mut o);
+            return o;
+        }
         let mut gp = SMatrix::<f64, N, N>::zeros();
         for c in 0..N {
             self.g_col(p, c, &mut gp);
@@ -262,6 +269,85 @@ impl<const N: usize> Trans<N> {
             out[(j, j)] += self.q[j];
         }
         out
+    }
+
+    /// `F P Fᵀ + Q` of the 9-state filter by blocks. With `P = [[A, B, C], [Bᵀ, D, E], [Cᵀ, Eᵀ, H]]`
+    /// (position, velocity, attitude) and `F = [[I, δt I, 0], [0, I, S], [0, 0, I]]`:
+    /// `P'pp = A + δt (B + Bᵀ) + δt² D`, `P'pθ = C + δt E`, `P'pv = B + δt D + P'pθ Sᵀ`,
+    /// `P'vθ = E + S H`, `P'vv = D + S Eᵀ + P'vθ Sᵀ`, `P'θθ = H` — four 3×3 products instead of
+    /// two 9×9 ones. Only the upper triangle of `P` is read and that of `P'` computed and
+    /// mirrored, so `P'` is exactly symmetric.
+    #[inline]
+    fn propagate9(&self, p: &mut SMatrix<f64, N, N>) {
+        type M3 = [[f64; 3]; 3];
+        let blk = |bi: usize, bj: usize| -> M3 {
+            let mut m = [[0.0; 3]; 3];
+            for (i, row) in m.iter_mut().enumerate() {
+                for (j, x) in row.iter_mut().enumerate() {
+                    *x = p[(3 * bi + i, 3 * bj + j)];
+                }
+            }
+            m
+        };
+        let (a, b, c, d, e, h) = (blk(0, 0), blk(0, 1), blk(0, 2), blk(1, 1), blk(1, 2), blk(2, 2));
+        let dt = self.dt;
+        let mut sm = [[0.0; 3]; 3];
+        for (i, row) in sm.iter_mut().enumerate() {
+            for (j, x) in row.iter_mut().enumerate() {
+                *x = self.s3[(i, j)];
+            }
+        }
+        // S is skew (zero diagonal): row i has its entries at the two other indices (in order,
+        // so the sums are those of the full products, the zero terms left out).
+        let other = |i: usize| -> (usize, usize) {
+            match i {
+                0 => (1, 2),
+                1 => (0, 2),
+                _ => (0, 1),
+            }
+        };
+        // (X Sᵀ)(i, j) = Σ_k X(i, k) S(j, k); (S Y)(i, j) = Σ_k S(i, k) Y(k, j)
+        let xst = |x: &M3, i: usize, j: usize| {
+            let (u, w) = other(j);
+            x[i][u] * sm[j][u] + x[i][w] * sm[j][w]
+        };
+        let (mut p_pt, mut p_vt) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+        for i in 0..3 {
+            let (u, w) = other(i);
+            for j in 0..3 {
+                p_pt[i][j] = c[i][j] + e[i][j] * dt;
+                p_vt[i][j] = e[i][j] + (sm[i][u] * h[u][j] + sm[i][w] * h[w][j]);
+            }
+        }
+        // Every block was read above: the result can overwrite `p`.
+        let mut put = |r: usize, c: usize, v: f64| {
+            p[(r, c)] = v;
+            p[(c, r)] = v;
+        };
+        for i in 0..3 {
+            for j in 0..3 {
+                put(i, 3 + j, b[i][j] + d[i][j] * dt + xst(&p_pt, i, j));
+                put(i, 6 + j, p_pt[i][j]);
+                put(3 + i, 6 + j, p_vt[i][j]);
+            }
+            for j in i..3 {
+                put(i, j, a[i][j] + (b[i][j] + b[j][i]) * dt + d[i][j] * (dt * dt));
+                // S Eᵀ (i, j) = Σ_k S(i, k) E(j, k)
+                let (u, w) = other(i);
+                let se = sm[i][u] * e[j][u] + sm[i][w] * e[j][w];
+                put(3 + i, 3 + j, d[i][j] + se + xst(&p_vt, i, j));
+                put(6 + i, 6 + j, h[i][j]);
+            }
+        }
+        for j in 0..N {
+            p[(j, j)] += self.q[j];
+        }
+    }
+
+    /// `P ← F P Fᵀ + Q` in place.
+    #[inline]
+    fn propagate_mut(&self, p: &mut SMatrix<f64, N, N>) {
+        if N == 9 { self.propagate9(p) } else { *p = self.propagate(p) }
     }
 
     /// `Fᵀ y`.
@@ -303,8 +389,8 @@ fn scalar_update<const N: usize>(
     *p = (*p + p.transpose()) * 0.5;
 }
 
-/// [`scalar_update`] for `H = e_j` (one state measured directly): `P − P_j P_jᵀ / S`, exactly
-/// symmetric by construction.
+/// [`scalar_update`] for `H = e_j` (one state measured directly): `P − P_j P_jᵀ / S` (symmetric
+/// up to rounding; the 9-state propagation takes the upper triangle).
 #[inline]
 fn unit_update<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
@@ -323,9 +409,21 @@ fn unit_update<const N: usize>(
     for i in 0..N {
         dx[i] += ph[i] * inv * innov;
     }
-    for c in 0..N {
-        for i in 0..N {
-            p[(i, c)] -= ph[i] * ph[c] * inv;
+    if N == 9 {
+        // One product per entry; the rounding asymmetry it leaves is dropped by the next
+        // propagation, which reads the upper triangle only.
+        for c in 0..N {
+            let f = ph[c] * inv;
+            for i in 0..N {
+                p[(i, c)] -= ph[i] * f;
+            }
+        }
+    } else {
+        // Exactly symmetric (ph_i ph_c = ph_c ph_i), for the 15-state propagation.
+        for c in 0..N {
+            for i in 0..N {
+                p[(i, c)] -= ph[i] * ph[c] * inv;
+            }
         }
     }
 }
@@ -390,8 +488,8 @@ pub fn run(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings, smooth: bool
 fn updates<const N: usize>(
     x: &mut State,
     p: &mut SMatrix<f64, N, N>,
-    inp: &Inputs<'_>,
-    k: usize,
+    gyr: &Vector3<f64>,
+    mag: Option<&[f64; 3]>,
     s: &EskfSettings,
     mag_ref: Option<Vector3<f64>>,
 ) {
@@ -404,32 +502,117 @@ fn updates<const N: usize>(
         // At rest the gyroscope reads its bias: ω − b_g = δb_g.
         let rz = s.zaru_noise * s.zaru_noise;
         for i in 0..3 {
-            unit_update(p, &mut dx, 12 + i, inp.gyr[k][i] - x.bg[i], rz);
+            unit_update(p, &mut dx, 12 + i, gyr[i] - x.bg[i], rz);
         }
     }
     if let Some(sd) = s.level {
         unit_update(p, &mut dx, 2, -x.p.z, sd * sd);
     }
-    if let (Some(sd), Some(mag), Some(r)) = (s.heading, inp.mag, mag_ref) {
-        let m = mag[k];
-        if m.iter().all(|v| v.is_finite()) {
-            let mg = rotate_vec(&x.q, &Vector3::from(m));
-            let mh2 = mg.x * mg.x + mg.y * mg.y;
-            if mh2 > 1e-6 * mg.norm_squared() {
-                // Azimuth error of the horizontal field against the reference direction; its
-                // Jacobian in δθ includes the coupling of tilt errors through the dip.
-                let e = mg.y.atan2(mg.x) - r.y.atan2(r.x);
-                let e =
-                    (e + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-                let mut h = SVector::<f64, N>::zeros();
-                h[6] = -mg.z * mg.x / mh2;
-                h[7] = -mg.z * mg.y / mh2;
-                h[8] = 1.0;
-                scalar_update(p, &mut dx, &h, -e, sd * sd);
-            }
+    if let (Some(sd), Some(&m), Some(r)) = (s.heading, mag, mag_ref)
+        && m.iter().all(|v| v.is_finite())
+    {
+        let mg = rotate_vec(&x.q, &Vector3::from(m));
+        let mh2 = mg.x * mg.x + mg.y * mg.y;
+        if mh2 > 1e-6 * mg.norm_squared() {
+            // Azimuth error of the horizontal field against the reference direction; its
+            // Jacobian in δθ includes the coupling of tilt errors through the dip.
+            let e = mg.y.atan2(mg.x) - r.y.atan2(r.x);
+            let e = (e + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+            let mut h = SVector::<f64, N>::zeros();
+            h[6] = -mg.z * mg.x / mh2;
+            h[7] = -mg.z * mg.y / mh2;
+            h[8] = 1.0;
+            scalar_update(p, &mut dx, &h, -e, sd * sd);
         }
     }
     inject(x, &dx);
+}
+
+/// The forward filter as a step function over its state: the causal estimate, sample by
+/// sample, whether the samples come in one call ([`run`]) or in chunks
+/// ([`super::stream::Tracker`]).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Forward<const N: usize> {
+    /// The nominal state after the last sample.
+    pub x: State,
+    /// The error-state covariance after the last sample.
+    pub p: SMatrix<f64, N, N>,
+    /// The last sample's angular rate, specific force and time (none before the first).
+    pub prev: Option<(Vector3<f64>, Vector3<f64>, f64)>,
+    /// The heading aid's reference direction (the horizontal field at the start).
+    pub mag_ref: Option<Vector3<f64>>,
+}
+
+impl<const N: usize> Forward<N> {
+    /// At the origin, at rest, with orientation `q0` and the initial covariance of `s`.
+    pub fn new(q0: Quaternion<f64>, s: &EskfSettings) -> Self {
+        let x = State {
+            p: Vector3::zeros(),
+            v: Vector3::zeros(),
+            q: q0 / q0.norm(),
+            ba: Vector3::zeros(),
+            bg: Vector3::zeros(),
+        };
+        let mut p = SMatrix::<f64, N, N>::zeros();
+        let (tilt, yaw) = s.init_attitude_sd;
+        for i in 0..3 {
+            p[(3 + i, 3 + i)] = s.init_vel_sd * s.init_vel_sd;
+            p[(i, i)] = 1e-12;
+        }
+        p[(6, 6)] = tilt * tilt;
+        p[(7, 7)] = tilt * tilt;
+        p[(8, 8)] = yaw * yaw;
+        if N == 15 {
+            for i in 0..3 {
+                p[(9 + i, 9 + i)] = s.bias_sd.0 * s.bias_sd.0;
+                p[(12 + i, 12 + i)] = s.bias_sd.1 * s.bias_sd.1;
+            }
+        }
+        Forward { x, p, prev: None, mag_ref: None }
+    }
+
+    /// One sample: mechanisation from the previous one (none for the first), then the
+    /// zero-velocity updates (`zupt`) or, where they lapsed (`unaided`), the pseudo-measurement.
+    /// Returns the mechanised state before the updates and the mean global specific force of
+    /// the step (what the smoother's backward pass needs), none for the first sample.
+    #[inline]
+    pub fn step(
+        &mut self,
+        gyr: &Vector3<f64>,
+        acc: &Vector3<f64>,
+        mag: Option<&[f64; 3]>,
+        t: f64,
+        zupt: bool,
+        unaided: bool,
+        s: &EskfSettings,
+    ) -> Option<(State, Vector3<f64>)> {
+        let prev = self.prev.replace((*gyr, *acc, t));
+        let mut pred = None;
+        if let Some((g0, a0, t0)) = prev {
+            let dt = t - t0;
+            let (xn, f) = mech(&self.x, &g0, &a0, acc, dt, s.gravity);
+            transition::<N>(&self.x, &f, dt, s).propagate_mut(&mut self.p);
+            self.x = xn;
+            pred = Some((xn, f));
+        }
+        if zupt {
+            updates(&mut self.x, &mut self.p, gyr, mag, s, self.mag_ref);
+        } else if let (true, Some((_, _, t0))) = (unaided, prev) {
+            let rv = s.unaided_noise * s.unaided_noise / (t - t0).max(1e-9);
+            let mut dx = SVector::<f64, N>::zeros();
+            for i in 0..3 {
+                unit_update(&mut self.p, &mut dx, 3 + i, -self.x.v[i], rv);
+            }
+            inject(&mut self.x, &dx);
+        }
+        pred
+    }
+
+    /// Standard deviation of the position per axis, m.
+    pub fn pos_sd(&self) -> [f64; 3] {
+        let p = &self.p;
+        [p[(0, 0)].max(0.0).sqrt(), p[(1, 1)].max(0.0).sqrt(), p[(2, 2)].max(0.0).sqrt()]
+    }
 }
 
 fn run_n<const N: usize>(
@@ -439,63 +622,36 @@ fn run_n<const N: usize>(
     smooth: bool,
 ) -> Result<Output> {
     let n = inp.acc.len();
-    let g = s.gravity;
     let mut states = Vec::with_capacity(n);
     let mut pos_sd = Vec::with_capacity(n);
     let mut store = Vec::with_capacity(if smooth { n * N * (N + 1) / 2 } else { 0 });
+    let mut pred = Vec::with_capacity(if smooth { n } else { 0 });
     if n == 0 {
         return Ok(Output { states, pos_sd });
     }
-    let mut x = State {
-        p: Vector3::zeros(),
-        v: Vector3::zeros(),
-        q: q0 / q0.norm(),
-        ba: Vector3::zeros(),
-        bg: Vector3::zeros(),
-    };
-    let mut p = SMatrix::<f64, N, N>::zeros();
-    let (tilt, yaw) = s.init_attitude_sd;
-    for i in 0..3 {
-        p[(3 + i, 3 + i)] = s.init_vel_sd * s.init_vel_sd;
-        p[(i, i)] = 1e-12;
-    }
-    p[(6, 6)] = tilt * tilt;
-    p[(7, 7)] = tilt * tilt;
-    p[(8, 8)] = yaw * yaw;
-    if N == 15 {
-        for i in 0..3 {
-            p[(9 + i, 9 + i)] = s.bias_sd.0 * s.bias_sd.0;
-            p[(12 + i, 12 + i)] = s.bias_sd.1 * s.bias_sd.1;
-        }
-    }
+    let mut f = Forward::<N>::new(q0, s);
     // Heading reference: the horizontal field at the start, seen with the initial attitude.
-    let mag_ref = match (s.heading, inp.mag) {
+    f.mag_ref = match (s.heading, inp.mag) {
         (Some(_), Some(m)) => {
-            m.iter().find(|r| r.iter().all(|v| v.is_finite())).map(|r| rotate_vec(&x.q, &Vector3::from(*r)))
+            m.iter().find(|r| r.iter().all(|v| v.is_finite())).map(|r| rotate_vec(&f.x.q, &Vector3::from(*r)))
         }
         _ => None,
     };
     for k in 0..n {
-        if k > 0 {
-            let dt = inp.t[k] - inp.t[k - 1];
-            let (xn, f) = mech(&x, &inp.gyr[k - 1], &inp.acc[k - 1], &inp.acc[k], dt, g);
-            p = transition::<N>(&x, &f, dt, s).propagate(&p);
-            x = xn;
-        }
-        if inp.zupt[k] {
-            updates(&mut x, &mut p, inp, k, s, mag_ref);
-        } else if inp.unaided[k] && k > 0 {
-            let rv = s.unaided_noise * s.unaided_noise / (inp.t[k] - inp.t[k - 1]).max(1e-9);
-            let mut dx = SVector::<f64, N>::zeros();
-            for i in 0..3 {
-                unit_update(&mut p, &mut dx, 3 + i, -x.v[i], rv);
-            }
-            inject(&mut x, &dx);
-        }
-        states.push(x);
-        pos_sd.push([p[(0, 0)].max(0.0).sqrt(), p[(1, 1)].max(0.0).sqrt(), p[(2, 2)].max(0.0).sqrt()]);
+        let p = f.step(
+            &inp.gyr[k],
+            &inp.acc[k],
+            inp.mag.map(|m| &m[k]),
+            inp.t[k],
+            inp.zupt[k],
+            inp.unaided[k],
+            s,
+        );
+        states.push(f.x);
+        pos_sd.push(f.pos_sd());
         if smooth {
-            pack(&p, &mut store);
+            pack(&f.p, &mut store);
+            pred.extend(p);
         }
     }
     if smooth {
@@ -504,7 +660,8 @@ fn run_n<const N: usize>(
             let xk = states[k];
             let pk = unpack::<N>(&store[k * m..(k + 1) * m]);
             let dt = inp.t[k + 1] - inp.t[k];
-            let (xm, f) = mech(&xk, &inp.gyr[k], &inp.acc[k], &inp.acc[k + 1], dt, g);
+            // The forward pass's mechanisation from k to k + 1, exactly as recomputing it would give.
+            let (xm, f) = pred[k];
             let tr = transition::<N>(&xk, &f, dt, s);
             let pm = tr.propagate(&pk);
             let d = difference::<N>(&states[k + 1], &xm);
