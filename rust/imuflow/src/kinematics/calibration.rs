@@ -604,6 +604,8 @@ pub struct Heading {
     pub excitation: f64,
     /// Samples used.
     pub samples: usize,
+    /// The cosine of the two axes' angle: given, or fitted with `δ` ([`heading_from_axes`]).
+    pub cos_angle: f64,
 }
 
 /// The heading offset of sensor 2's reference frame against sensor 1's from the 2-DoF joint
@@ -613,6 +615,19 @@ pub struct Heading {
 /// (0 for ISB's perpendicular axes, `sin` of the carrying angle in the Z–X–Y model).
 /// Orientations are in ENU (rotation about global z).
 pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angle: f64) -> Result<Heading> {
+    heading_from_axes(q1, q2, j1, j2, Some(cos_angle))
+}
+
+/// [`relative_heading`] for any 2-DoF joint whose two axes' angle is known (`Some(cos)`) or
+/// not (`None`: the constant `cos` is fitted with `δ`, i.e. the residual's mean is removed);
+/// [`Heading::cos_angle`] reports the value used.
+pub fn heading_from_axes(
+    q1: &[Quat],
+    q2: &[Quat],
+    j1: &Vec3,
+    j2: &Vec3,
+    cos_angle: Option<f64>,
+) -> Result<Heading> {
     if q1.len() != q2.len() {
         return Err(Error::Length { args: ("q1", "q2"), got: (q1.len(), q2.len()) });
     }
@@ -623,12 +638,15 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
         }
     }
     let (a1, a2) = (a1.normalize(), a2.normalize());
-    if !(cos_angle.is_finite() && cos_angle.abs() <= 1.0) {
+    if let Some(c) = cos_angle
+        && !(c.is_finite() && c.abs() <= 1.0)
+    {
         return Err(Error::Value {
             arg: "cos_angle",
-            msg: format!("expected a cosine in [−1, 1], got {cos_angle}."),
+            msg: format!("expected a cosine in [−1, 1], got {c}."),
         });
     }
+    let known = cos_angle.unwrap_or(0.0);
     // Per sample: C cos δ + S sin δ + Z = cos_angle.
     let mut terms = Vec::with_capacity(q1.len());
     for (k, (p, q)) in q1.iter().zip(q2).enumerate() {
@@ -646,7 +664,7 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
         if !(a.x.is_finite() && b.x.is_finite()) {
             return Err(Error::ZeroNorm { arg: if a.x.is_finite() { "q2" } else { "q1" }, row: k });
         }
-        terms.push((a.x * b.x + a.y * b.y, a.y * b.x - a.x * b.y, a.z * b.z - cos_angle));
+        terms.push((a.x * b.x + a.y * b.y, a.y * b.x - a.x * b.y, a.z * b.z - known));
     }
     if terms.len() < 10 {
         return Err(Error::Value {
@@ -655,6 +673,13 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
         });
     }
     let n = terms.len() as f64;
+    // An unknown angle: each term less its mean (the least-squares constant is the mean residual).
+    let means = terms.iter().fold((0.0, 0.0, 0.0), |m, t| (m.0 + t.0 / n, m.1 + t.1 / n, m.2 + t.2 / n));
+    if cos_angle.is_none() {
+        for t in &mut terms {
+            *t = (t.0 - means.0, t.1 - means.1, t.2 - means.2);
+        }
+    }
     let f = |d: f64| {
         let (s, c) = d.sin_cos();
         terms.iter().map(|(cc, ss, z)| (cc * c + ss * s + z).powi(2)).sum::<f64>()
@@ -685,7 +710,11 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
     let (s, c) = d.sin_cos();
     let excitation = (terms.iter().map(|(cc, ss, _)| (-cc * s + ss * c).powi(2)).sum::<f64>() / n).sqrt();
     let d = (d + PI).rem_euclid(2.0 * PI) - PI;
-    Ok(Heading { delta: d, rms: (f(d) / n).sqrt(), excitation, samples: terms.len() })
+    let fitted = match cos_angle {
+        Some(c) => c,
+        None => (means.0 * d.cos() + means.1 * d.sin() + means.2).clamp(-1.0, 1.0),
+    };
+    Ok(Heading { delta: d, rms: (f(d) / n).sqrt(), excitation, samples: terms.len(), cos_angle: fitted })
 }
 
 #[cfg(test)]

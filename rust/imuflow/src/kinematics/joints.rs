@@ -245,6 +245,181 @@ pub fn distal_from_angles(
     )
 }
 
+/// The two sensors' unit orientations per row (`None` where either is NaN: missing); an error
+/// names `q_proximal`/`q_distal` and the row for an infinite or zero quaternion.
+type Pair = (nalgebra::Quaternion<f64>, nalgebra::Quaternion<f64>);
+fn pairs(q1: &[Quat], q2: &[Quat]) -> Result<Vec<Option<Pair>>> {
+    if q1.len() != q2.len() {
+        return Err(Error::Length { args: ("q_proximal", "q_distal"), got: (q1.len(), q2.len()) });
+    }
+    let mut rot = Vec::with_capacity(q1.len());
+    for (k, (p, q)) in q1.iter().zip(q2).enumerate() {
+        for (arg, x) in [("q_proximal", p), ("q_distal", q)] {
+            if x.iter().any(|v| v.is_infinite()) {
+                return Err(Error::NonFinite { arg, row: k });
+            }
+        }
+        if !(p.iter().chain(q.iter()).all(|v| v.is_finite())) {
+            rot.push(None);
+            continue;
+        }
+        let (a, b) = (unit(&quat(p)), unit(&quat(q)));
+        if !(a.w.is_finite() && b.w.is_finite()) {
+            return Err(Error::ZeroNorm {
+                arg: if a.w.is_finite() { "q_distal" } else { "q_proximal" },
+                row: k,
+            });
+        }
+        rot.push(Some((a, b)));
+    }
+    Ok(rot)
+}
+
+/// Checks a joint's zero rows: a non-empty range within the `n` rows.
+fn check_zero(zero: &std::ops::Range<usize>, n: usize) -> Result<()> {
+    if zero.start >= zero.end || zero.end > n {
+        return Err(Error::Value {
+            arg: "zero",
+            msg: format!("expected a non-empty range of rows within 0..{n}, got {zero:?}."),
+        });
+    }
+    Ok(())
+}
+
+/// The joint rotations `r = q₁* ⊗ Rz(δ) ⊗ q₂` per row and their mean over the zero rows
+/// (sign-aligned chordal mean); an error when no zero row has both sensors.
+fn relative_rows(
+    rot: &[Option<Pair>],
+    delta: f64,
+    zero: &std::ops::Range<usize>,
+) -> Result<(Vec<Option<nalgebra::Quaternion<f64>>>, nalgebra::UnitQuaternion<f64>)> {
+    use crate::rotation::quaternion::from_axis_angle_unit;
+    let rz = from_axis_angle_unit(&nalgebra::Vector3::z(), delta);
+    let r: Vec<_> = rot.iter().map(|p| p.map(|(a, b)| a.conjugate() * rz * b)).collect();
+    let mut sum = nalgebra::Quaternion::new(0.0, 0.0, 0.0, 0.0);
+    for q in r[zero.clone()].iter().flatten() {
+        sum += if q.coords.dot(&sum.coords) < 0.0 { -q } else { *q };
+    }
+    if !(sum.norm() > 0.0) {
+        return Err(Error::Value {
+            arg: "q_proximal",
+            msg: "expected a row with both sensors among the zero rows (`zero`).".into(),
+        });
+    }
+    Ok((r, nalgebra::UnitQuaternion::new_normalize(sum)))
+}
+
+/// A 2-DoF joint's angles over time (a knee with ab/adduction, an elbow's flexion and
+/// pronation, a universal joint), with the heading between the sensors' references.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TwoDof {
+    /// Per row, the rotation (rad, in (−π, π]) about `j1` (fixed in the proximal sensor) and
+    /// about `j2` (fixed in the distal one), both 0 at the zero pose; NaN where a sensor is missing.
+    pub angles: Vec<[f64; 2]>,
+    /// Per row, how far (rad) the distal axis leaves the cone it sweeps about `j1` at the
+    /// zero pose's angle (0 for an ideal 2-DoF joint; the third, unmodelled degree of freedom).
+    pub residual: Vec<f64>,
+    /// `δ` (rad): `Rz(δ) ⊗ q₂` is in sensor 1's reference (ENU, rotation about global z).
+    pub delta: f64,
+    /// The cosine of the axes' angle (given, or fitted with `δ`).
+    pub cos_angle: f64,
+    /// How well the rows fix `δ` (as [`crate::kinematics::calibration::Heading::excitation`]).
+    pub excitation: f64,
+    /// RMS of the constraint's residual at `δ` (cosine units).
+    pub rms: f64,
+}
+
+/// The angles of a 2-DoF joint from its two sensors' orientations (6D ones suffice) and its
+/// two axes: `j1` fixed in the proximal sensor's frame, `j2` in the distal one's, so that the
+/// joint rotation is `Rot(j₁, α) · C · Rot(j₂, β)` (C: the zero pose's). The heading offset of
+/// sensor 2's reference comes from the constraint `j₁·(q₁* Rz(δ) q₂ j₂) = cos φ` (the axes keep
+/// their angle φ: Laidig, Lehmann, Bégin & Seel, EMBC 2019; Laidig et al. 2017), fitted with
+/// `cos φ` when `cos_angle` is `None`. Per row, `α` is the turn about `j₁` of the distal axis
+/// (`r j₂`, `r = q₁* Rz(δ) q₂`) from its zero-pose direction `C j₂`, and `β` the turn about `j₂`
+/// left in `(Rot(j₁, α) C)* r`; `C` is the mean of `r` over the rows `zero`. Exact for an ideal
+/// 2-DoF joint; NaN rows stay NaN. An error when the axes are (nearly) parallel (within 5°:
+/// the two angles are then not separable) or no zero row has both sensors.
+pub fn two_dof_angles(
+    q1: &[Quat],
+    q2: &[Quat],
+    j1: &crate::rotation::quaternion::Vec3,
+    j2: &crate::rotation::quaternion::Vec3,
+    cos_angle: Option<f64>,
+    zero: std::ops::Range<usize>,
+) -> Result<TwoDof> {
+    use crate::kinematics::calibration::heading_from_axes;
+    use crate::rotation::quaternion::{from_axis_angle_unit, rotate_vec};
+    use nalgebra::Vector3;
+    let rot = pairs(q1, q2)?;
+    check_zero(&zero, q1.len())?;
+    let h = heading_from_axes(q1, q2, j1, j2, cos_angle).map_err(|e| match e {
+        Error::Length { got, .. } => Error::Length { args: ("q_proximal", "q_distal"), got },
+        Error::Value { arg: "q1", msg } => Error::Value { arg: "q_proximal", msg },
+        e => e,
+    })?;
+    let (a1, a2) = (Vector3::from(*j1).normalize(), Vector3::from(*j2).normalize());
+    let (r, c) = relative_rows(&rot, h.delta, &zero)?;
+    if h.cos_angle.abs() > 5f64.to_radians().cos() {
+        return Err(Error::Value {
+            arg: if cos_angle.is_some() { "cos_angle" } else { "j2" },
+            msg: format!(
+                "the joint's axes are {:.1}° apart (at least 5° needed): a 2-DoF joint needs two axes.",
+                h.cos_angle.abs().min(1.0).acos().to_degrees()
+            ),
+        });
+    }
+    let v0 = c * a2;
+    let turn = |from: &Vector3<f64>, to: &Vector3<f64>, axis: &Vector3<f64>| {
+        let (f, t) = (from - axis * axis.dot(from), to - axis * axis.dot(to));
+        f.cross(&t).dot(axis).atan2(f.dot(&t))
+    };
+    let u2 = {
+        let a = if a2.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        (a - a2 * a2.dot(&a)).normalize()
+    };
+    let cone = v0.dot(&a1).clamp(-1.0, 1.0).asin();
+    let mut angles = Vec::with_capacity(r.len());
+    let mut residual = Vec::with_capacity(r.len());
+    for q in &r {
+        let Some(q) = q else {
+            angles.push([f64::NAN; 2]);
+            residual.push(f64::NAN);
+            continue;
+        };
+        let v = rotate_vec(q, &a2);
+        let alpha = turn(&v0, &v, &a1);
+        let e = from_axis_angle_unit(&a1, alpha) * c.quaternion();
+        let d = e.conjugate() * q;
+        let beta = turn(&u2, &rotate_vec(&d, &u2), &a2);
+        angles.push([alpha, beta]);
+        residual.push(v.dot(&a1).clamp(-1.0, 1.0).asin() - cone);
+    }
+    Ok(TwoDof {
+        angles,
+        residual,
+        delta: h.delta,
+        cos_angle: h.cos_angle,
+        excitation: h.excitation,
+        rms: h.rms,
+    })
+}
+
+/// A spherical (3-DoF) joint's rotation per row, `J = r ⊗ C*` with `r = q₁* ⊗ Rz(δ) ⊗ q₂` and
+/// `C` the mean of `r` over the rows `zero` — the distal sensor's rotation in the proximal
+/// sensor's frame since the zero pose (identity there). No constraint fixes `δ` for a
+/// spherical joint: it is given (0 when both references share a heading, e.g. 9D
+/// orientations, or from a neighbouring hinge). NaN rows stay NaN.
+pub fn spherical(q1: &[Quat], q2: &[Quat], delta: f64, zero: std::ops::Range<usize>) -> Result<Vec<Quat>> {
+    if !delta.is_finite() {
+        return Err(Error::Value { arg: "delta", msg: format!("expected a finite heading, got {delta}.") });
+    }
+    let rot = pairs(q1, q2)?;
+    check_zero(&zero, q1.len())?;
+    let (r, c) = relative_rows(&rot, delta, &zero)?;
+    let ci = c.quaternion().conjugate();
+    Ok(r.iter().map(|q| q.map_or([f64::NAN; 4], |q| row(&(q * ci)))).collect())
+}
+
 /// A hinge (1-DoF) joint's angle over time, with the heading between the sensors' references.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Hinge {
@@ -279,7 +454,7 @@ pub fn hinge_angle(
     zero: std::ops::Range<usize>,
     window: Option<usize>,
 ) -> Result<Hinge> {
-    use crate::rotation::quaternion::{quat, rotate_vec, unit};
+    use crate::rotation::quaternion::rotate_vec;
     use nalgebra::Vector3;
     if q1.len() != q2.len() {
         return Err(Error::Length { args: ("q_proximal", "q_distal"), got: (q1.len(), q2.len()) });
@@ -291,32 +466,8 @@ pub fn hinge_angle(
         }
     }
     let (a1, a2) = (a1.normalize(), a2.normalize());
-    if zero.start >= zero.end || zero.end > q1.len() {
-        return Err(Error::Value {
-            arg: "zero",
-            msg: format!("expected a non-empty range of rows within 0..{}, got {zero:?}.", q1.len()),
-        });
-    }
-    let mut rot = Vec::with_capacity(q1.len());
-    for (k, (p, q)) in q1.iter().zip(q2).enumerate() {
-        for (arg, x) in [("q_proximal", p), ("q_distal", q)] {
-            if x.iter().any(|v| v.is_infinite()) {
-                return Err(Error::NonFinite { arg, row: k });
-            }
-        }
-        if !(p.iter().chain(q.iter()).all(|v| v.is_finite())) {
-            rot.push(None);
-            continue;
-        }
-        let (a, b) = (unit(&quat(p)), unit(&quat(q)));
-        if !(a.w.is_finite() && b.w.is_finite()) {
-            return Err(Error::ZeroNorm {
-                arg: if a.w.is_finite() { "q_distal" } else { "q_proximal" },
-                row: k,
-            });
-        }
-        rot.push(Some((a, b)));
-    }
+    check_zero(&zero, q1.len())?;
+    let rot = pairs(q1, q2)?;
     // δ maximising Σ (q₁j₁)·Rz(δ)(q₂j₂), for j2 and −j2: atan2 of the summed cross and dot terms.
     let best = |sign: f64| {
         let (mut c, mut s, mut z, mut h, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
@@ -500,6 +651,65 @@ mod tests {
                 .is_err()
         );
     }
+    #[test]
+    fn two_dof_and_spherical_joints_of_a_simulated_chain_with_6d_headings() {
+        use crate::rotation::quaternion::{from_axis_angle_unit, quat, rotate_vec, row, unit};
+        use nalgebra::Vector3;
+        // Segment 0 swings freely; joint 0 is 2-DoF (axes 80° apart, not the frames' axes),
+        // joint 1 spherical. Each sensor has its own mounting and its reference its own heading.
+        let m =
+            [[0.9, 0.1, -0.3, 0.3], [0.6, -0.5, 0.4, 0.5], [0.7, 0.2, 0.2, -0.66]].map(|q| unit(&quat(&q)));
+        let off = [0.3, 1.1, -2.0].map(|d: f64| from_axis_angle_unit(&Vector3::z(), d));
+        let j1 = Vector3::new(0.2, 0.1, 1.0).normalize();
+        let j2 = Vector3::new(0.1, 1.0, 0.0).normalize();
+        let c = from_axis_angle_unit(&Vector3::new(1.0, 0.0, 0.2).normalize(), 0.35);
+        let mut q: [Vec<Quat>; 3] = [vec![], vec![], vec![]];
+        let (mut truth, mut sph) = (vec![], vec![]);
+        for k in 0..800 {
+            let t = k as f64 * 0.01;
+            let base = from_axis_angle_unit(
+                &Vector3::new(0.3 * t.sin(), 1.0, 0.2).normalize(),
+                0.8 * (0.5 * t).sin(),
+            );
+            let (al, be) = (0.9 * (1.3 * t).sin(), 0.7 * (0.9 * t).cos() - 0.7);
+            let s1 = base * from_axis_angle_unit(&j1, al) * c * from_axis_angle_unit(&j2, be);
+            let j = from_axis_angle_unit(
+                &Vector3::new((0.4 * t).sin(), 0.5, 1.0).normalize(),
+                0.6 * (0.8 * t).sin(),
+            );
+            let s2 = s1 * j;
+            for (i, s) in [base, s1, s2].iter().enumerate() {
+                q[i].push(row(&(off[i] * s * m[i])));
+            }
+            truth.push([al, be]);
+            sph.push(j);
+        }
+        let (a1, a2) = (rotate_vec(&m[0].conjugate(), &j1), rotate_vec(&m[1].conjugate(), &j2));
+        for cos in [None, Some(j1.dot(&rotate_vec(&c, &j2)))] {
+            let h = two_dof_angles(&q[0], &q[1], &a1.into(), &a2.into(), cos, 0..1).unwrap();
+            assert!(h.rms < 1e-9 && (h.cos_angle - j1.dot(&rotate_vec(&c, &j2))).abs() < 1e-9, "{h:?}");
+            for (k, a) in h.angles.iter().enumerate() {
+                for i in 0..2 {
+                    assert!(wrap(a[i] - (truth[k][i] - truth[0][i])).abs() < 1e-9, "row {k}: {a:?}");
+                }
+                assert!(h.residual[k].abs() < 1e-9);
+            }
+        }
+        // The spherical joint, with the heading between sensors 1 and 2 given (here known):
+        // r ⊗ C* = m₁* (J_k J₀*) m₁, the joint's rotation since the zero pose in sensor 1's frame.
+        let d = 1.1 - (-2.0); // off₁ ⊗ off₂*
+        let r = spherical(&q[1], &q[2], d, 0..1).unwrap();
+        for (k, x) in r.iter().enumerate() {
+            let want = row(&(m[1].conjugate() * sph[k] * sph[0].conjugate() * m[1]));
+            assert!(angle_between(&[*x], &[want]).unwrap()[0] < 1e-9, "row {k}");
+        }
+        assert!(spherical(&q[1], &q[2], f64::NAN, 0..1).is_err());
+        assert!(spherical(&q[1], &q[2], 0.0, 3..3).is_err());
+        // Parallel axes are not a 2-DoF joint.
+        let e = two_dof_angles(&q[0], &q[1], &a1.into(), &a2.into(), Some(1.0), 0..1);
+        assert!(matches!(e, Err(Error::Value { arg: "cos_angle", .. })), "{:?}", e.map(|h| h.cos_angle));
+    }
+
     #[test]
     fn hinge_angle_of_a_simulated_chain_with_6d_headings() {
         use crate::rotation::quaternion::{from_axis_angle_unit, quat, rotate_vec, row, unit};
