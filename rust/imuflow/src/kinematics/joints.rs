@@ -248,6 +248,7 @@ pub fn distal_from_angles(
 /// The two sensors' unit orientations per row (`None` where either is NaN: missing); an error
 /// names `q_proximal`/`q_distal` and the row for an infinite or zero quaternion.
 type Pair = (nalgebra::Quaternion<f64>, nalgebra::Quaternion<f64>);
+type Unit = nalgebra::UnitQuaternion<f64>;
 fn pairs(q1: &[Quat], q2: &[Quat]) -> Result<Vec<Option<Pair>>> {
     if q1.len() != q2.len() {
         return Err(Error::Length { args: ("q_proximal", "q_distal"), got: (q1.len(), q2.len()) });
@@ -292,7 +293,7 @@ fn relative_rows(
     rot: &[Option<Pair>],
     delta: f64,
     zero: &std::ops::Range<usize>,
-) -> Result<(Vec<Option<nalgebra::Quaternion<f64>>>, nalgebra::UnitQuaternion<f64>)> {
+) -> Result<(Vec<Option<nalgebra::Quaternion<f64>>>, Unit)> {
     use crate::rotation::quaternion::from_axis_angle_unit;
     let rz = from_axis_angle_unit(&nalgebra::Vector3::z(), delta);
     let r: Vec<_> = rot.iter().map(|p| p.map(|(a, b)| a.conjugate() * rz * b)).collect();
@@ -300,13 +301,13 @@ fn relative_rows(
     for q in r[zero.clone()].iter().flatten() {
         sum += if q.coords.dot(&sum.coords) < 0.0 { -q } else { *q };
     }
-    if !(sum.norm() > 0.0) {
+    if sum.norm() == 0.0 {
         return Err(Error::Value {
             arg: "q_proximal",
             msg: "expected a row with both sensors among the zero rows (`zero`).".into(),
         });
     }
-    Ok((r, nalgebra::UnitQuaternion::new_normalize(sum)))
+    Ok((r, Unit::new_normalize(sum)))
 }
 
 /// A 2-DoF joint's angles over time (a knee with ab/adduction, an elbow's flexion and
