@@ -319,6 +319,12 @@ TABLE: dict[str, Entry] = {
     "kinematics.hinge_angle": Entry(
         lambda f: call(kinematics.hinge_angle, f.q, f.q2, f.v[0], f.v[1], heading_window=5)
     ),
+    "kinematics.two_dof_angles": Entry(
+        lambda f: call(kinematics.two_dof_angles, f.q, f.q2, f.v[0], f.v[1], zero=slice(0, 2))
+    ),
+    "kinematics.spherical_angles": Entry(
+        lambda f: call(kinematics.spherical_angles, f.q, f.q2, delta=0.3, seq="ZXY")
+    ),
     "kinematics.hinge_axis": Entry(
         lambda f: call(kinematics.hinge_axis, f.g * 10, f.g[::-1] * 10, min_rate=0.2)
     ),
@@ -374,6 +380,7 @@ NOT_CALLED: dict[str, str] = {
             "HingeAngle",
             "HingeAxis",
             "JointAngles",
+            "TwoDofAngles",
             "RangeOfMotion",
             "Repetition",
             "TaskMetrics",

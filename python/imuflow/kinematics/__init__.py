@@ -55,12 +55,15 @@ from imuflow.kinematics.angles import (
     ArmPositions,
     HingeAngle,
     JointAngles,
+    TwoDofAngles,
     arm_kinematics,
     forward_kinematics,
     hinge_angle,
     joint_angles,
     planar_kinematics,
     segment_from_angles,
+    spherical_angles,
+    two_dof_angles,
 )
 from imuflow.kinematics.calibration import (
     N_POSE,  # noqa: F401  (module attributes, not in __all__)
@@ -113,6 +116,7 @@ __all__ = [
     "RangeOfMotion",
     "Repetition",
     "TaskMetrics",
+    "TwoDofAngles",
     "arm_kinematics",
     "calibrate",
     "calibrate_functional",
@@ -135,7 +139,9 @@ __all__ = [
     "segment_from_angles",
     "simulate_arm",
     "sparc",
+    "spherical_angles",
     "still_window",
     "task_metrics",
+    "two_dof_angles",
     "upright_trunk",
 ]

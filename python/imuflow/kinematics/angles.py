@@ -10,9 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from imuflow import _core, rotation  # noqa: F401  (rotation: docstring examples)
+from imuflow import _core, rotation
 from imuflow._arrays import F64, as_float, as_int, as_real, as_rows, as_scalars
-from imuflow.errors import ImuflowError, ShapeError
+from imuflow.errors import DTypeError, ImuflowError, ShapeError
 from imuflow.kinematics.model import (
     _B,
     _ID,  # noqa: F401  (docstring examples)
@@ -283,17 +283,123 @@ def hinge_angle(
     (True, -0.8, True)
     """
     a, _ = as_rows(q_proximal, "q_proximal", (4,))
-    if not isinstance(zero, slice):
-        raise ImuflowError(f"Expected `zero` to be a slice of rows, got {type(zero).__name__}.")
-    start, stop, step = zero.indices(len(a))
-    if step != 1:
-        raise ImuflowError(f"Expected `zero` to be a contiguous slice of rows, got step {step}.")
     angle, d, flipped, ex, rms = _core.kin_hinge_angle(
         a,
         _quats(q_distal, "q_distal"),
         as_float(j1, "j1").ravel(),
         as_float(j2, "j2").ravel(),
-        (start, stop),
+        _zero_rows(zero, len(a)),
         None if heading_window is None else as_int(heading_window, "heading_window", 1),
     )
     return HingeAngle(angle, d, flipped, ex, rms)
+
+
+def _zero_rows(zero: slice, n: int) -> tuple[int, int]:
+    """A joint's zero rows as a contiguous ``(start, stop)``."""
+    if not isinstance(zero, slice):
+        raise ImuflowError(f"Expected `zero` to be a slice of rows, got {type(zero).__name__}.")
+    start, stop, step = zero.indices(n)
+    if step != 1:
+        raise ImuflowError(f"Expected `zero` to be a contiguous slice of rows, got step {step}.")
+    return start, stop
+
+
+@dataclass
+class TwoDofAngles:
+    """A 2-DoF joint's angles (:func:`two_dof_angles`).
+
+    ``angles`` (N, 2): rad, the rotation about ``j1`` (proximal) and about ``j2`` (distal), 0 at
+    the zero rows, NaN where a sensor is missing; ``residual`` (N,): rad, how far the distal
+    axis leaves the cone it sweeps about ``j1`` (0 for an ideal 2-DoF joint); ``delta`` (rad):
+    the distal sensor's reference heading against the proximal one's (``Rz(delta) ⊗
+    q_distal``), from the constraint; ``cos_angle``: the cosine of the axes' angle (given or
+    fitted); ``excitation``: how well the rows fix ``delta`` (below 0.1: poorly); ``rms``: the
+    constraint's residual (cosine units)."""
+
+    angles: F64
+    residual: F64
+    delta: float
+    cos_angle: float
+    excitation: float
+    rms: float
+
+
+def two_dof_angles(
+    q_proximal: ArrayLike,
+    q_distal: ArrayLike,
+    j1: ArrayLike,
+    j2: ArrayLike,
+    *,
+    zero: slice = slice(0, 1),
+    cos_angle: float | None = None,
+) -> TwoDofAngles:
+    """The two angles of any 2-DoF joint — an elbow's flexion and pronation, a knee's flexion
+    and ab/adduction, a universal joint — from its two sensors' orientations ``(N, 4)`` (6D ones
+    suffice) and its axes: ``j1`` fixed in the proximal sensor's frame, ``j2`` in the distal
+    one's, so that the joint rotation is ``Rot(j1, a) · C · Rot(j2, b)``. The heading between
+    the references comes from the constraint that the axes keep their angle (Laidig et al.
+    2017/2019), whose cosine ``cos_angle`` is fitted too unless given; the angles are 0 at the
+    mean pose over the rows ``zero``. The core's ``kinematics::joints::two_dof_angles``.
+
+    >>> from imuflow import rotation
+    >>> t = np.linspace(0.0, 4.0, 401)
+    >>> upper = rotation.from_axis_angle([1.0, 0.0, 0.0], 0.6 * np.sin(t))
+    >>> flex, pron = 1.2 * np.sin(0.7 * t) ** 2, 0.8 * np.sin(1.3 * t)
+    >>> fore = rotation.multiply(upper, rotation.from_axis_angle([0.0, 0.0, 1.0], flex))
+    >>> fore = rotation.multiply(fore, rotation.from_axis_angle([0.0, 1.0, 0.0], pron))
+    >>> fore6d = rotation.multiply([np.cos(0.3), 0.0, 0.0, np.sin(0.3)], fore)  # its own heading
+    >>> j = two_dof_angles(upper, fore6d, [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
+    >>> bool(np.abs(j.angles - np.c_[flex, pron]).max() < 1e-9), round(j.delta, 6)
+    (True, -0.6)
+    >>> round(j.cos_angle, 9) + 0.0
+    0.0
+    """
+    a, _ = as_rows(q_proximal, "q_proximal", (4,))
+    angles, residual, d, c, ex, rms = _core.kin_two_dof_angles(
+        a,
+        _quats(q_distal, "q_distal"),
+        as_float(j1, "j1").ravel(),
+        as_float(j2, "j2").ravel(),
+        None if cos_angle is None else as_real(cos_angle, "cos_angle"),
+        _zero_rows(zero, len(a)),
+    )
+    return TwoDofAngles(angles, residual, d, c, ex, rms)
+
+
+def spherical_angles(
+    q_proximal: ArrayLike,
+    q_distal: ArrayLike,
+    *,
+    zero: slice = slice(0, 1),
+    delta: float = 0.0,
+    seq: str = "ZXY",
+    degrees: bool = False,
+) -> F64:
+    """A spherical (3-DoF) joint — a shoulder, a hip, a ball joint — as the distal sensor's
+    rotation in the proximal sensor's frame since the zero pose (the mean over the rows
+    ``zero``; identity there): ``r ⊗ C*`` with ``r = q_proximal* ⊗ Rz(delta) ⊗ q_distal``, as
+    Euler angles of scipy's naming ``seq`` (:func:`imuflow.rotation.to_euler`; upper case
+    intrinsic) ``(N, 3)``, as a rotation vector (``seq="rotvec"``) ``(N, 3)`` or as quaternions
+    (``seq="quat"``) ``(N, 4)``. No constraint of a spherical joint fixes the heading between
+    the references: ``delta`` (rad) is given — 0 when both share one (9D orientations, or
+    references aligned at the start), or from a neighbouring hinge (:func:`hinge_angle`).
+    The core's ``kinematics::joints::spherical``.
+
+    >>> from imuflow import rotation
+    >>> prox = rotation.from_axis_angle([0.0, 1.0, 0.0], np.linspace(0.0, 1.0, 5))
+    >>> rel = rotation.from_euler("ZXY", [[0.0, 0.0, 0.0], [0.5, 0.2, -0.3]] * 2 + [[0.1, 0.0, 0.0]])
+    >>> dist = rotation.multiply(prox, rel)
+    >>> np.round(spherical_angles(prox, dist)[1], 12)
+    array([ 0.5,  0.2, -0.3])
+    """
+    a, _ = as_rows(q_proximal, "q_proximal", (4,))
+    r = _core.kin_spherical(
+        a, _quats(q_distal, "q_distal"), as_real(delta, "delta"), _zero_rows(zero, len(a))
+    )
+    if not isinstance(seq, str):
+        raise DTypeError(f"Expected `seq` to be a string, got {type(seq).__name__}.")
+    if seq == "quat":
+        return r
+    if seq == "rotvec":
+        return rotation.to_rotvec(r, degrees=degrees)
+    return rotation.to_euler(r, seq, degrees=degrees)

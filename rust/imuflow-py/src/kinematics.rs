@@ -210,6 +210,43 @@ fn kin_hinge_angle<'py>(
 }
 
 #[pyfunction]
+#[allow(clippy::type_complexity)] // the binding's flat tuple, named in the Python face
+#[pyo3(signature = (q1, q2, j1, j2, cos_angle, zero))]
+fn kin_two_dof_angles<'py>(
+    py: Python<'py>,
+    q1: In<'py>,
+    q2: In<'py>,
+    j1: In<'py>,
+    j2: In<'py>,
+    cos_angle: Option<f64>,
+    zero: (usize, usize),
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, f64, f64, f64, f64)> {
+    let (a, b) = (rows::<4>(&q1, "q_proximal")?, rows::<4>(&q2, "q_distal")?);
+    let (j1, j2) = (one::<3>(&j1, "j1")?, one::<3>(&j2, "j2")?);
+    let h = run(py, || joints::two_dof_angles(a, b, &j1, &j2, cos_angle, zero.0..zero.1))?;
+    Ok((
+        to_array(py, h.angles)?,
+        PyArray1::from_vec(py, h.residual),
+        h.delta,
+        h.cos_angle,
+        h.excitation,
+        h.rms,
+    ))
+}
+
+#[pyfunction]
+fn kin_spherical<'py>(
+    py: Python<'py>,
+    q1: In<'py>,
+    q2: In<'py>,
+    delta: f64,
+    zero: (usize, usize),
+) -> PyResult<Arr<'py>> {
+    let (a, b) = (rows::<4>(&q1, "q_proximal")?, rows::<4>(&q2, "q_distal")?);
+    to_array(py, run(py, || joints::spherical(a, b, delta, zero.0..zero.1))?)
+}
+
+#[pyfunction]
 fn kin_sparc(py: Python<'_>, speed: In<'_>, rate: f64, max_frequency: f64, threshold: f64) -> PyResult<f64> {
     let s = flat(&speed, "speed")?;
     run(py, || metrics::sparc(s, rate, max_frequency, threshold))
@@ -326,6 +363,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kin_flexion_axis, m)?)?;
     m.add_function(wrap_pyfunction!(kin_elbow_axis, m)?)?;
     m.add_function(wrap_pyfunction!(kin_hinge_angle, m)?)?;
+    m.add_function(wrap_pyfunction!(kin_two_dof_angles, m)?)?;
+    m.add_function(wrap_pyfunction!(kin_spherical, m)?)?;
     m.add_function(wrap_pyfunction!(kin_sparc, m)?)?;
     m.add_function(wrap_pyfunction!(kin_ldlj, m)?)?;
     m.add_function(wrap_pyfunction!(kin_path_length, m)?)?;
