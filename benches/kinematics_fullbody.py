@@ -12,7 +12,9 @@ which picks static, functional or both from the data). Per arm it prints:
 * the angle between each arm segment's long (``Y``) axis from our calibration and from the
   recording's hand-tuned ``q_segment2sensor`` (README; our mounting ``m`` with
   ``q_segment = q_sensor ⊗ m*`` corresponds to ``m = conj(q_segment2sensor)``) (target ≤ 10°);
-* the percentage of rows whose elbow angles are finite (target ≥ 99 %).
+* the percentage of rows whose elbow angles are finite (target ≥ 99 %);
+* the 1st percentile of elbow flexion over the rows of locomotion (the trunk's acceleration
+  norm spreading by > 2 m/s² within a second) and over the other rows.
 
 Never run by the test suite; the data path comes from ``IMUFLOW_FULLBODY`` or the default.
 """
@@ -80,8 +82,16 @@ def run(side: str, method: str, filt: str) -> dict[str, float]:
         cal = K.calibrate(rec, q, side=side, trunk_axis=TRUNK_AXIS)
     kin = K.arm_kinematics(cal.segments(q), side_model)
     flex = np.degrees(kin.elbow["flexion"])
+    # Where the 1st percentile comes from: rows of locomotion (the trunk's acceleration norm
+    # spreads by > 2 m/s² over the surrounding second: the walking/running part) and the rest.
+    acc = np.linalg.norm(rec["trunk"].acc, axis=1)
+    k = np.ones(100) / 100
+    spread = np.sqrt(np.maximum(np.convolve(acc**2, k, "same") - np.convolve(acc, k, "same") ** 2, 0.0))
+    walking = spread > 2.0
     out = {
         "elbow flexion p1": float(np.nanpercentile(flex, 1)),
+        "p1 walking": float(np.nanpercentile(flex[walking], 1)) if walking.any() else float("nan"),
+        "p1 other": float(np.nanpercentile(flex[~walking], 1)),
         "elbow flexion p99": float(np.nanpercentile(flex, 99)),
         "finite rows %": 100.0 * float(np.isfinite(kin.elbow.angles).all(axis=1).mean()),
     }
