@@ -114,22 +114,30 @@ def test_noise_free_chains_are_exact(n_segments):
 @pytest.mark.parametrize("n_segments", [3, 4, 5])
 def test_chains_from_6d_orientations_at_40_hz(n_segments):
     # MEMS errors, 40 Hz, 60 s, 6D OfflineEstimator per sensor (each its own heading), the
-    # true axes in the sensor frames, defaults: the heading from each joint's constraint.
+    # true axes in the sensor frames; the heading from each joint's constraint, one constant
+    # (no rate) or per row over ±DEFAULT_HEADING_WINDOW s (given the rate).
     recs, joints, mounts, _ = _chain(n_segments, seed=200 + n_segments, errors=None)
     six = [imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate) for r in recs]
     q = [r.quat for r in imuflow.run_many(imuflow.OfflineEstimator(), six)]
     for k, (kind, truth) in enumerate(joints):
         j1, j2 = _axes(kind, mounts, k)
+        rmse = []
+        for rate in (None, 40.0):
+            if kind == "hinge":
+                a = K.hinge_angle(q[k], q[k + 1], j1, j2, rate=rate).angle
+            elif kind == "two_dof":
+                a = K.two_dof_angles(q[k], q[k + 1], j1, j2, rate=rate).angles
+            else:
+                break  # no constraint fixes a spherical joint's heading in 6D
+            rmse.append(np.degrees(np.sqrt(np.mean(wrap(a - (truth - truth[0])) ** 2, axis=0))))
+        if not rmse:
+            continue
+        print(n_segments, k, kind, "one heading", np.round(rmse[0], 2), "windowed", np.round(rmse[1], 2))
+        # Measured (seeds 203–205), one heading: hinge 2.7–6.4°, 2-DoF 3.0–8.9° (about j1) and
+        # 1.6–5.0° (j2); windowed: hinge 0.9–2.7°, 2-DoF 1.2–2.5° and 0.7–5.3°.
+        assert np.all(rmse[0] < 10.0) and np.all(rmse[1] < 6.0), (n_segments, k, kind, rmse)
         if kind == "hinge":
-            err = wrap(K.hinge_angle(q[k], q[k + 1], j1, j2).angle - (truth - truth[0]))
-        elif kind == "two_dof":
-            err = wrap(K.two_dof_angles(q[k], q[k + 1], j1, j2).angles - (truth - truth[0]))
-        else:
-            continue  # no constraint fixes a spherical joint's heading in 6D
-        rmse = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
-        print(n_segments, k, kind, np.round(rmse, 2))
-        # Measured (seeds 203–205): hinge 2.7–6.4°, 2-DoF 3.0–8.9° (about j1) and 1.6–5.0° (j2).
-        assert np.all(rmse < 10.0), (n_segments, k, kind, rmse)
+            assert rmse[1] < 3.0, (n_segments, k, rmse)
 
 
 def test_bad_input():

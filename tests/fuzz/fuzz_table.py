@@ -320,7 +320,7 @@ TABLE: dict[str, Entry] = {
         lambda f: call(kinematics.hinge_angle, f.q, f.q2, f.v[0], f.v[1], heading_window=5)
     ),
     "kinematics.two_dof_angles": Entry(
-        lambda f: call(kinematics.two_dof_angles, f.q, f.q2, f.v[0], f.v[1], zero=slice(0, 2))
+        lambda f: call(kinematics.two_dof_angles, f.q, f.q2, f.v[0], f.v[1], zero=slice(0, 2), rate=100.0)
     ),
     "kinematics.spherical_angles": Entry(
         lambda f: call(kinematics.spherical_angles, f.q, f.q2, delta=0.3, seq="ZXY")
@@ -385,6 +385,7 @@ NOT_CALLED: dict[str, str] = {
             "Repetition",
             "TaskMetrics",
             "DEFAULT_GIMBAL_TOL",
+            "DEFAULT_HEADING_WINDOW",
             "JOINTS",
             "SEGMENTS",
             "Alignment",

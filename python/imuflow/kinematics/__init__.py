@@ -51,6 +51,7 @@ from __future__ import annotations
 import numpy as np  # noqa: F401  (the docstring example)
 
 from imuflow.kinematics.angles import (
+    DEFAULT_HEADING_WINDOW,
     ArmKinematics,
     ArmPositions,
     HingeAngle,
@@ -101,6 +102,7 @@ from imuflow.kinematics.simulation import ArmSimulation, simulate_arm
 
 __all__ = [
     "DEFAULT_GIMBAL_TOL",
+    "DEFAULT_HEADING_WINDOW",
     "JOINTS",
     "SEGMENTS",
     "ArmKinematics",

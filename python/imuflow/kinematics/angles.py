@@ -262,6 +262,7 @@ def hinge_angle(
     *,
     zero: slice = slice(0, 1),
     heading_window: int | None = None,
+    rate: float | None = None,
 ) -> HingeAngle:
     """The angle of any hinge (1-DoF) joint — a knee, a finger joint, a robot's revolute joint —
     from its two sensors' orientations ``(N, 4)`` (6D ones suffice: each may have its own
@@ -270,7 +271,9 @@ def hinge_angle(
     axis is one line in both, least squares over all rows); the angle is measured from its
     mean over the rows ``zero`` (default: the first). ``heading_window`` (rows): fit the heading
     per row over the rows within this many of it instead, to follow 6D filters whose headings
-    drift apart. The core's ``kinematics::joints::hinge_angle``.
+    drift apart; given the sampling ``rate`` (Hz), the window is :data:`DEFAULT_HEADING_WINDOW`
+    seconds unless ``heading_window`` says otherwise (recommended for 6D orientations). The
+    core's ``kinematics::joints::hinge_angle``.
 
     >>> from imuflow import rotation
     >>> t = np.linspace(0.0, 2.0, 201)
@@ -289,9 +292,30 @@ def hinge_angle(
         as_float(j1, "j1").ravel(),
         as_float(j2, "j2").ravel(),
         _zero_rows(zero, len(a)),
-        None if heading_window is None else as_int(heading_window, "heading_window", 1),
+        _heading_rows(heading_window, rate),
     )
     return HingeAngle(angle, d, flipped, ex, rms)
+
+
+DEFAULT_HEADING_WINDOW = 10.0
+"""Seconds either side of each row over which :func:`hinge_angle` and :func:`two_dof_angles`
+fit the heading between the sensors' references when given the ``rate``: 6D filters' headings
+drift apart, which one constant cannot follow. Chosen by leave-one-seed-out cross-validation
+on simulated 3–5-segment chains (``python benches/kinematics_joints.py``: ±10 s in every fold;
+held-out hinge RMSE at 40 Hz mean 1.95°, worst 3.82°, against 8.1° / 23.6° with one heading)."""
+
+
+def _heading_rows(heading_window: int | None, rate: float | None) -> int | None:
+    """The heading window in rows: ``heading_window`` when given, else
+    :data:`DEFAULT_HEADING_WINDOW` seconds at ``rate``, else ``None`` (one heading)."""
+    if heading_window is not None:
+        return as_int(heading_window, "heading_window", 1)
+    if rate is None:
+        return None
+    r = as_real(rate, "rate")
+    if not r > 0:
+        raise ImuflowError(f"Expected `rate` to be positive (Hz), got {r}.")
+    return max(1, round(DEFAULT_HEADING_WINDOW * r))
 
 
 def _zero_rows(zero: slice, n: int) -> tuple[int, int]:
@@ -332,6 +356,8 @@ def two_dof_angles(
     *,
     zero: slice = slice(0, 1),
     cos_angle: float | None = None,
+    heading_window: int | None = None,
+    rate: float | None = None,
 ) -> TwoDofAngles:
     """The two angles of any 2-DoF joint — an elbow's flexion and pronation, a knee's flexion
     and ab/adduction, a universal joint — from its two sensors' orientations ``(N, 4)`` (6D ones
@@ -339,7 +365,10 @@ def two_dof_angles(
     one's, so that the joint rotation is ``Rot(j1, a) · C · Rot(j2, b)``. The heading between
     the references comes from the constraint that the axes keep their angle (Laidig et al.
     2017/2019), whose cosine ``cos_angle`` is fitted too unless given; the angles are 0 at the
-    mean pose over the rows ``zero``. The core's ``kinematics::joints::two_dof_angles``.
+    mean pose over the rows ``zero``. ``heading_window`` and ``rate`` as for
+    :func:`hinge_angle`: given the ``rate``, the heading is fitted per row over
+    :data:`DEFAULT_HEADING_WINDOW` seconds either side. The core's
+    ``kinematics::joints::two_dof_angles``.
 
     >>> from imuflow import rotation
     >>> t = np.linspace(0.0, 4.0, 401)
@@ -362,6 +391,7 @@ def two_dof_angles(
         as_float(j2, "j2").ravel(),
         None if cos_angle is None else as_real(cos_angle, "cos_angle"),
         _zero_rows(zero, len(a)),
+        _heading_rows(heading_window, rate),
     )
     return TwoDofAngles(angles, residual, d, c, ex, rms)
 

@@ -211,7 +211,7 @@ fn kin_hinge_angle<'py>(
 
 #[pyfunction]
 #[allow(clippy::type_complexity)] // the binding's flat tuple, named in the Python face
-#[pyo3(signature = (q1, q2, j1, j2, cos_angle, zero))]
+#[pyo3(signature = (q1, q2, j1, j2, cos_angle, zero, window))]
 fn kin_two_dof_angles<'py>(
     py: Python<'py>,
     q1: In<'py>,
@@ -220,10 +220,11 @@ fn kin_two_dof_angles<'py>(
     j2: In<'py>,
     cos_angle: Option<f64>,
     zero: (usize, usize),
+    window: Option<usize>,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, f64, f64, f64, f64)> {
     let (a, b) = (rows::<4>(&q1, "q_proximal")?, rows::<4>(&q2, "q_distal")?);
     let (j1, j2) = (one::<3>(&j1, "j1")?, one::<3>(&j2, "j2")?);
-    let h = run(py, || joints::two_dof_angles(a, b, &j1, &j2, cos_angle, zero.0..zero.1))?;
+    let h = run(py, || joints::two_dof_angles(a, b, &j1, &j2, cos_angle, zero.0..zero.1, window))?;
     Ok((
         to_array(py, h.angles)?,
         PyArray1::from_vec(py, h.residual),

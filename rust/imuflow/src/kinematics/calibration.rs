@@ -618,6 +618,12 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
     heading_from_axes(q1, q2, j1, j2, Some(cos_angle))
 }
 
+/// The 2-DoF constraint's terms for one row: with `a = q₁ j₁` and `b = q₂ j₂` (global),
+/// `a·Rz(δ) b = C cos δ + S sin δ + Z`; returns `(C, S, Z)`.
+pub fn constraint_terms(a: &Vector3<f64>, b: &Vector3<f64>) -> (f64, f64, f64) {
+    (a.x * b.x + a.y * b.y, a.y * b.x - a.x * b.y, a.z * b.z)
+}
+
 /// [`relative_heading`] for any 2-DoF joint whose two axes' angle is known (`Some(cos)`) or
 /// not (`None`: the constant `cos` is fitted with `δ`, i.e. the residual's mean is removed);
 /// [`Heading::cos_angle`] reports the value used.
@@ -664,7 +670,8 @@ pub fn heading_from_axes(
         if !(a.x.is_finite() && b.x.is_finite()) {
             return Err(Error::ZeroNorm { arg: if a.x.is_finite() { "q2" } else { "q1" }, row: k });
         }
-        terms.push((a.x * b.x + a.y * b.y, a.y * b.x - a.x * b.y, a.z * b.z - known));
+        let t = constraint_terms(&a, &b);
+        terms.push((t.0, t.1, t.2 - known));
     }
     if terms.len() < 10 {
         return Err(Error::Value {

@@ -291,12 +291,12 @@ fn check_zero(zero: &std::ops::Range<usize>, n: usize) -> Result<()> {
 /// (sign-aligned chordal mean); an error when no zero row has both sensors.
 fn relative_rows(
     rot: &[Option<Pair>],
-    delta: f64,
+    delta: impl Fn(usize) -> f64,
     zero: &std::ops::Range<usize>,
 ) -> Result<(Vec<Option<nalgebra::Quaternion<f64>>>, Unit)> {
     use crate::rotation::quaternion::from_axis_angle_unit;
-    let rz = from_axis_angle_unit(&nalgebra::Vector3::z(), delta);
-    let r: Vec<_> = rot.iter().map(|p| p.map(|(a, b)| a.conjugate() * rz * b)).collect();
+    let rz = |k: usize| from_axis_angle_unit(&nalgebra::Vector3::z(), delta(k));
+    let r: Vec<_> = rot.iter().enumerate().map(|(k, p)| p.map(|(a, b)| a.conjugate() * rz(k) * b)).collect();
     let mut sum = nalgebra::Quaternion::new(0.0, 0.0, 0.0, 0.0);
     for q in r[zero.clone()].iter().flatten() {
         sum += if q.coords.dot(&sum.coords) < 0.0 { -q } else { *q };
@@ -339,7 +339,10 @@ pub struct TwoDof {
 /// (`r j₂`, `r = q₁* Rz(δ) q₂`) from its zero-pose direction `C j₂`, and `β` the turn about `j₂`
 /// left in `(Rot(j₁, α) C)* r`; `C` is the mean of `r` over the rows `zero`. Exact for an ideal
 /// 2-DoF joint; NaN rows stay NaN. An error when the axes are (nearly) parallel (within 5°:
-/// the two angles are then not separable) or no zero row has both sensors.
+/// the two angles are then not separable) or no zero row has both sensors. `window = Some(w)`:
+/// `δ` is instead fitted per row over the rows within `w` of it (the same least squares on
+/// running sums, Newton from the neighbouring row's `δ`), following a drift of the references'
+/// relative heading; the reported `delta` is then the whole recording's.
 pub fn two_dof_angles(
     q1: &[Quat],
     q2: &[Quat],
@@ -347,6 +350,7 @@ pub fn two_dof_angles(
     j2: &crate::rotation::quaternion::Vec3,
     cos_angle: Option<f64>,
     zero: std::ops::Range<usize>,
+    window: Option<usize>,
 ) -> Result<TwoDof> {
     use crate::kinematics::calibration::heading_from_axes;
     use crate::rotation::quaternion::{from_axis_angle_unit, rotate_vec};
@@ -359,7 +363,8 @@ pub fn two_dof_angles(
         e => e,
     })?;
     let (a1, a2) = (Vector3::from(*j1).normalize(), Vector3::from(*j2).normalize());
-    let (r, c) = relative_rows(&rot, h.delta, &zero)?;
+    let deltas = window.map(|w| windowed_deltas(&rot, &a1, &a2, cos_angle, h.delta, w));
+    let (r, c) = relative_rows(&rot, |k| deltas.as_ref().map_or(h.delta, |d| d[k]), &zero)?;
     if h.cos_angle.abs() > 5f64.to_radians().cos() {
         return Err(Error::Value {
             arg: if cos_angle.is_some() { "cos_angle" } else { "j2" },
@@ -405,6 +410,68 @@ pub fn two_dof_angles(
     })
 }
 
+/// Per row, the `δ` minimising the 2-DoF constraint's squared residual over the rows within
+/// `w` of it: `f(δ) = xᵀ M x` with `x = (cos δ, sin δ, 1)` and `M` the window's scatter of the
+/// rows' terms `(C, S, Z − cos φ)` (centred when `cos φ` is fitted), from prefix sums; Newton
+/// steps from the previous row's `δ` (the first row's from `start`). Windows without a row
+/// keep the previous `δ`.
+fn windowed_deltas(
+    rot: &[Option<Pair>],
+    a1: &nalgebra::Vector3<f64>,
+    a2: &nalgebra::Vector3<f64>,
+    cos_angle: Option<f64>,
+    start: f64,
+    w: usize,
+) -> Vec<f64> {
+    use crate::kinematics::calibration::constraint_terms;
+    use crate::rotation::quaternion::rotate_vec;
+    let known = cos_angle.unwrap_or(0.0);
+    // Prefix sums of [n, C, S, Z, CC, SS, ZZ, CS, CZ, SZ].
+    let mut p = vec![[0.0f64; 10]; rot.len() + 1];
+    for (k, r) in rot.iter().enumerate() {
+        let mut x = p[k];
+        if let Some((a, b)) = r {
+            let (c, s, z) = constraint_terms(&rotate_vec(a, a1), &rotate_vec(b, a2));
+            let z = z - known;
+            for (i, v) in [1.0, c, s, z, c * c, s * s, z * z, c * s, c * z, s * z].iter().enumerate() {
+                x[i] += v;
+            }
+        }
+        p[k + 1] = x;
+    }
+    let mut d = start;
+    (0..rot.len())
+        .map(|k| {
+            let (lo, hi) = (k.saturating_sub(w), (k + w + 1).min(rot.len()));
+            let m: [f64; 10] = std::array::from_fn(|i| p[hi][i] - p[lo][i]);
+            let n = m[0];
+            if n < 1.0 {
+                return d;
+            }
+            let (mut cc, mut ss, mut cs, mut cz, mut sz) = (m[4], m[5], m[7], m[8], m[9]);
+            if cos_angle.is_none() {
+                let (mc, ms, mz) = (m[1] / n, m[2] / n, m[3] / n);
+                cc -= n * mc * mc;
+                ss -= n * ms * ms;
+                cs -= n * mc * ms;
+                cz -= n * mc * mz;
+                sz -= n * ms * mz;
+            }
+            for _ in 0..8 {
+                let (s, c) = d.sin_cos();
+                let g = (ss - cc) * s * c + cs * (c * c - s * s) - cz * s + sz * c;
+                let h = (ss - cc) * (c * c - s * s) - 4.0 * cs * s * c - cz * c - sz * s;
+                let step = if h > 0.0 { -g / h } else { -g.signum() * 0.05 };
+                d += step.clamp(-0.1, 0.1);
+                if step.abs() < 1e-12 {
+                    break;
+                }
+            }
+            d
+        })
+        .collect()
+}
+
 /// A spherical (3-DoF) joint's rotation per row, `J = r ⊗ C*` with `r = q₁* ⊗ Rz(δ) ⊗ q₂` and
 /// `C` the mean of `r` over the rows `zero` — the distal sensor's rotation in the proximal
 /// sensor's frame since the zero pose (identity there). No constraint fixes `δ` for a
@@ -416,7 +483,7 @@ pub fn spherical(q1: &[Quat], q2: &[Quat], delta: f64, zero: std::ops::Range<usi
     }
     let rot = pairs(q1, q2)?;
     check_zero(&zero, q1.len())?;
-    let (r, c) = relative_rows(&rot, delta, &zero)?;
+    let (r, c) = relative_rows(&rot, |_| delta, &zero)?;
     let ci = c.quaternion().conjugate();
     Ok(r.iter().map(|q| q.map_or([f64::NAN; 4], |q| row(&(q * ci)))).collect())
 }
@@ -686,8 +753,11 @@ mod tests {
             sph.push(j);
         }
         let (a1, a2) = (rotate_vec(&m[0].conjugate(), &j1), rotate_vec(&m[1].conjugate(), &j2));
-        for cos in [None, Some(j1.dot(&rotate_vec(&c, &j2)))] {
-            let h = two_dof_angles(&q[0], &q[1], &a1.into(), &a2.into(), cos, 0..1).unwrap();
+        let windows = [None, Some(50)];
+        for (cos, window) in
+            [None, Some(j1.dot(&rotate_vec(&c, &j2)))].into_iter().flat_map(|c| windows.map(|w| (c, w)))
+        {
+            let h = two_dof_angles(&q[0], &q[1], &a1.into(), &a2.into(), cos, 0..1, window).unwrap();
             assert!(h.rms < 1e-9 && (h.cos_angle - j1.dot(&rotate_vec(&c, &j2))).abs() < 1e-9, "{h:?}");
             for (k, a) in h.angles.iter().enumerate() {
                 for i in 0..2 {
@@ -707,7 +777,7 @@ mod tests {
         assert!(spherical(&q[1], &q[2], f64::NAN, 0..1).is_err());
         assert!(spherical(&q[1], &q[2], 0.0, 3..3).is_err());
         // Parallel axes are not a 2-DoF joint.
-        let e = two_dof_angles(&q[0], &q[1], &a1.into(), &a2.into(), Some(1.0), 0..1);
+        let e = two_dof_angles(&q[0], &q[1], &a1.into(), &a2.into(), Some(1.0), 0..1, None);
         assert!(matches!(e, Err(Error::Value { arg: "cos_angle", .. })), "{:?}", e.map(|h| h.cos_angle));
     }
 
