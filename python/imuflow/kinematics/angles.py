@@ -313,9 +313,9 @@ def _heading_rows(heading_window: int | None, rate: float | None) -> int | None:
     if rate is None:
         return None
     r = as_real(rate, "rate")
-    if not r > 0:
-        raise ImuflowError(f"Expected `rate` to be positive (Hz), got {r}.")
-    return max(1, round(DEFAULT_HEADING_WINDOW * r))
+    if not (np.isfinite(r) and r > 0):
+        raise ImuflowError(f"Expected `rate` to be finite and positive (Hz), got {r}.")
+    return int(min(max(1.0, round(DEFAULT_HEADING_WINDOW * r)), 2.0**40))  # beyond any recording
 
 
 def _zero_rows(zero: slice, n: int) -> tuple[int, int]:
