@@ -210,8 +210,29 @@ pub fn joint_angles(
         });
     }
     let inp = [Input::new("proximal", proximal), Input::new("distal", distal)];
-    let angles = map_rows(
-        &inp,
+    let n = crate::batch::common_len(&inp)?;
+    // The block path (4 rows per lane set); a NaN, infinite or zero row sends the whole call to
+    // the per-row path below, which reports it (and is the `IMUFLOW_SIMD=scalar` reference).
+    let fast = (crate::simd::level() > crate::simd::Level::Scalar && n >= 4)
+        .then(|| angle_blocks(joint, side, proximal, distal, n))
+        .filter(|a| a.iter().all(|r| r[0].is_finite() && r[1].is_finite() && r[2].is_finite()));
+    let angles = if let Some(a) = fast { a } else { joint_angles_rows(joint, side, proximal, distal, &inp)? };
+    let missing: Vec<bool> = angles.iter().map(|a| a[0].is_nan()).collect();
+    let gimbal =
+        angles.iter().map(|a| !a[0].is_nan() && joint.singularity_distance(a) <= gimbal_tol).collect();
+    Ok(JointAngles { angles, gimbal, missing })
+}
+
+/// The per-row path of [`joint_angles`].
+fn joint_angles_rows(
+    joint: Joint,
+    side: Side,
+    proximal: &[Quat],
+    distal: &[Quat],
+    inp: &[Input<'_>],
+) -> Result<Vec<[f64; 3]>> {
+    map_rows(
+        inp,
         |i| {
             // The decomposition takes ratios of components only, so the product of the raw
             // quaternions (norm |p|·|q|) needs no normalisation; a zero one gives NaN.
@@ -222,11 +243,125 @@ pub fn joint_angles(
             let arg = if quat(&at(proximal, i)).norm() == 0.0 { "proximal" } else { "distal" };
             Error::ZeroNorm { arg, row: i }
         },
-    )?;
-    let missing: Vec<bool> = angles.iter().map(|a| a[0].is_nan()).collect();
-    let gimbal =
-        angles.iter().map(|a| !a[0].is_nan() && joint.singularity_distance(a) <= gimbal_tol).collect();
-    Ok(JointAngles { angles, gimbal, missing })
+    )
+}
+
+/// Rows per part when [`angle_blocks`] runs on several threads (as `rotation::to_euler`).
+const PAR_ROWS: usize = 1 << 14;
+
+/// [`joint_angles`]' angles on blocks of 4 rows over [`crate::simd::F4`] lanes, dispatched
+/// ([`crate::simd::dispatch`]); parts of [`PAR_ROWS`] rows in parallel on more than one thread.
+/// `n` rows; an input of one row broadcasts. Rows near the singularity take [`angles_fast`]'s
+/// scalar fallback; non-finite results (NaN, infinite or zero rows) are left for the caller.
+fn angle_blocks(joint: Joint, side: Side, p: &[Quat], q: &[Quat], n: usize) -> Vec<[f64; 3]> {
+    let k = |lo: usize, hi: usize| JointBlocks { joint, side, p, q, lo, hi };
+    if crate::batch::num_threads() > 1 && n >= 2 * PAR_ROWS {
+        use rayon::prelude::*;
+        let parts: Vec<Vec<[f64; 3]>> = crate::batch::pool().install(|| {
+            (0..n.div_ceil(PAR_ROWS))
+                .into_par_iter()
+                .map(|c| crate::simd::dispatch(k(c * PAR_ROWS, ((c + 1) * PAR_ROWS).min(n))))
+                .collect()
+        });
+        parts.into_iter().flatten().collect()
+    } else {
+        crate::simd::dispatch(k(0, n))
+    }
+}
+
+/// Rows `lo..hi` of [`angle_blocks`], for [`crate::simd::dispatch`].
+struct JointBlocks<'a> {
+    joint: Joint,
+    side: Side,
+    p: &'a [Quat],
+    q: &'a [Quat],
+    lo: usize,
+    hi: usize,
+}
+
+impl crate::simd::Kernel for JointBlocks<'_> {
+    type Output = Vec<[f64; 3]>;
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Vec<[f64; 3]> {
+        let JointBlocks { joint, side, p, q, lo, hi } = self;
+        let (bp, bq) = (p.len() == 1, q.len() == 1);
+        let mut out = Vec::with_capacity(hi - lo);
+        let mut k = lo;
+        // A plain loop (see `rotation::euler::EulerBlocks`: an iterator's fold was not inlined
+        // into the `target_feature` function).
+        while k < hi {
+            let m = (hi - k).min(4);
+            let (mut a, mut b) = ([[1.0, 0.0, 0.0, 0.0]; 4], [[1.0, 0.0, 0.0, 0.0]; 4]);
+            for l in 0..m {
+                a[l] = p[if bp { 0 } else { k + l }];
+                b[l] = q[if bq { 0 } else { k + l }];
+            }
+            let (o, singular) = angle_block::<FMA>(joint, side, &a, &b);
+            for l in 0..m {
+                // Near the singularity: the scalar closed form's own fallback ([`angles_of`]).
+                out.push(if singular.0[l] != 0 { scalar_angles(joint, side, &a[l], &b[l]) } else { o[l] });
+            }
+            k += 4;
+        }
+        out
+    }
+}
+
+/// One row of the per-row path: the joint rotation `p* ⊗ q`, mirrored, by [`angles_fast`].
+#[inline]
+fn scalar_angles(joint: Joint, side: Side, p: &Quat, q: &Quat) -> [f64; 3] {
+    let r = quat(p).conjugate() * quat(q);
+    if r.norm_squared() > 0.0 { angles_fast(joint, &mirror(side, row(&r))) } else { [f64::NAN; 3] }
+}
+
+/// [`angles_fast`]'s closed forms on 4 rows: `r = a* ⊗ b` (Hamilton), mirrored for a left arm,
+/// then the matrix elements and three `atan2_f4`; the mask marks lanes within 1e-6 of the
+/// singularity (relative to `|r|²`), which the caller recomputes per row.
+#[inline(always)]
+fn angle_block<const FMA: bool>(
+    joint: Joint,
+    side: Side,
+    a: &[Quat; 4],
+    b: &[Quat; 4],
+) -> ([[f64; 3]; 4], crate::simd::M4) {
+    use crate::fastmath::atan2_f4;
+    use crate::rotation::euler::wrap_f4;
+    use crate::simd::F4;
+    let col = |m: &[Quat; 4], i: usize| F4([m[0][i], m[1][i], m[2][i], m[3][i]]);
+    let (aw, ax, ay, az) = (col(a, 0), col(a, 1), col(a, 2), col(a, 3));
+    let (bw, bx, by, bz) = (col(b, 0), col(b, 1), col(b, 2), col(b, 3));
+    let w = aw.fmadd::<FMA>(bw, ax.fmadd::<FMA>(bx, ay.fmadd::<FMA>(by, az * bz)));
+    let x = aw.fmadd::<FMA>(bx, az.fmadd::<FMA>(by, -(ax.fmadd::<FMA>(bw, ay * bz))));
+    let y = aw.fmadd::<FMA>(by, ax.fmadd::<FMA>(bz, -(ay.fmadd::<FMA>(bw, az * bx))));
+    let z = aw.fmadd::<FMA>(bz, ay.fmadd::<FMA>(bx, -(ax.fmadd::<FMA>(by, az * bw))));
+    let (x, y) = match side {
+        Side::Right => (x, y),
+        Side::Left => (-x, -y),
+    };
+    let two = F4::splat(2.0);
+    let n2 = w.fmadd::<FMA>(w, x.fmadd::<FMA>(x, y.fmadd::<FMA>(y, z * z)));
+    let (ww, xx, yy, zz) = (w * w, x * x, y * y, z * z);
+    let r01 = two * x.fmadd::<FMA>(y, -(w * z));
+    let r21 = two * y.fmadd::<FMA>(z, w * x);
+    let r11 = ww - xx + yy - zz;
+    let (first, middle, third, s) = match joint {
+        Joint::Shoulder => {
+            let r10 = two * x.fmadd::<FMA>(y, w * z);
+            let r12 = two * y.fmadd::<FMA>(z, -(w * x));
+            let s = r10.fmadd::<FMA>(r10, r12 * r12).sqrt();
+            (atan2_f4::<FMA>(-r01, -r21), atan2_f4::<FMA>(s, r11), atan2_f4::<FMA>(-r10, r12), s)
+        }
+        _ => {
+            let r20 = two * x.fmadd::<FMA>(z, -(w * y));
+            let r22 = ww - xx - yy + zz;
+            let c = r20.fmadd::<FMA>(r20, r22 * r22).sqrt();
+            (atan2_f4::<FMA>(-r01, r11), atan2_f4::<FMA>(r21, c), atan2_f4::<FMA>(-r20, r22), c)
+        }
+    };
+    let (first, third) = (wrap_f4(first), wrap_f4(third));
+    let singular = s.le(F4::splat(1e-6) * n2);
+    (std::array::from_fn(|l| [first.0[l], middle.0[l], third.0[l]]), singular)
 }
 
 /// The distal segment's global orientation from the proximal one's and the joint's ISB angles
@@ -668,6 +803,50 @@ mod tests {
                     for k in 0..3 {
                         let d = wrap(a[k] - b[k]).abs();
                         assert!(d < 1e-11, "{joint:?} {a:?} {b:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn block_kernel_matches_the_row_path() {
+        use crate::simd::Kernel;
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let n = 2003; // a partial last block
+        let p: Vec<Quat> = (0..n).map(|_| [next(), next(), next(), next()]).collect();
+        let mut q: Vec<Quat> = (0..n).map(|_| [next(), next(), next(), next()]).collect();
+        for joint in [Joint::Shoulder, Joint::Elbow, Joint::Wrist] {
+            for side in [Side::Right, Side::Left] {
+                // Rows at and near each decomposition's singularity.
+                for (i, a) in [[0.3, 0.0, 0.2], [0.3, 1e-9, 0.2], [0.3, PI, 0.2], [0.1, FRAC_PI_2, 0.4]]
+                    .iter()
+                    .enumerate()
+                {
+                    let r = rotation_of(joint, side, a);
+                    q[10 + i] = row(&(quat(&p[10 + i]) * quat(&r)));
+                }
+                for prox in [&p[..], &p[..1]] {
+                    let inp = [Input::new("proximal", prox), Input::new("distal", &q)];
+                    let want = joint_angles_rows(joint, side, prox, &q, &inp).unwrap();
+                    let k = |lo, hi| JointBlocks { joint, side, p: prox, q: &q, lo, hi };
+                    let split = [k(0, 1000).run::<false>(), k(1000, n).run::<false>()].concat();
+                    for got in [split, k(0, n).run::<true>(), angle_blocks(joint, side, prox, &q, n)] {
+                        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                            for c in 0..3 {
+                                // Bound: the closed forms' rounding (products, FMA) through atan2.
+                                assert!(
+                                    wrap(g[c] - w[c]).abs() < 1e-12,
+                                    "{joint:?} {side:?} row {i}: {g:?} {w:?}"
+                                );
+                            }
+                        }
                     }
                 }
             }

@@ -308,7 +308,7 @@ impl Plan {
 
 /// [`wrap`] on four lanes, with selects.
 #[inline(always)]
-fn wrap_f4(x: F4) -> F4 {
+pub(crate) fn wrap_f4(x: F4) -> F4 {
     let tau = F4::splat(2.0 * PI);
     let x = x.lt(F4::splat(-PI)).select(x + tau, x);
     F4::splat(PI).le(x).select(x - tau, x)
