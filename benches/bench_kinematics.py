@@ -1,13 +1,17 @@
 """The upper-limb chain's speed: raw data of four sensors to joint angles and positions, and
 the ISB decomposition alone, against scipy doing the same decomposition in the same process.
 
-Run: ``python benches/bench_kinematics.py [--minutes 10] [--repeat 7]``. Prints the best of
-``repeat`` runs. Never run by the test suite; nothing here asserts a time.
+Run: ``python benches/bench_kinematics.py [--minutes 10] [--repeat 7] [--threads 1]``. Prints
+the best of ``repeat`` runs and the load average. ``--threads 1``: the pipeline on one core
+(issue 26's target: ≤ 50 ms); the decomposition alone always runs on one thread, on the block
+kernel and on the per-row reference path (``imuflow.set_simd("scalar")``). Never run by the
+test suite; nothing here asserts a time.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 
 import numpy as np
 from timing import best
@@ -21,7 +25,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--threads", type=int, default=0, help="threads for the pipeline (0: all)")
     args = ap.parse_args()
+    imuflow.set_num_threads(args.threads)
+    print(f"load average {os.getloadavg()[0]:.2f}")
     from scipy.spatial.transform import Rotation
 
     rate = 100.0
@@ -66,9 +73,13 @@ def main() -> None:
     for joint, seq in (("shoulder", "YXY"), ("elbow", "ZXY")):
         ours = best(lambda j=joint: K.joint_angles(j, p, d), args.repeat) / m * 1e9
         ref = best(lambda s=seq: (rp.inv() * rd).as_euler(s), 3) / m * 1e9
+        level = imuflow.simd_level()[0]
+        imuflow.set_simd("scalar")
+        rows = best(lambda j=joint: K.joint_angles(j, p, d), args.repeat) / m * 1e9
+        imuflow.set_simd(level)
         print(
-            f"{joint:8s} angles: {ours:6.1f} ns/sample/joint (target <= 20); "
-            f"scipy (inv * as_euler) {ref:6.1f} ns: {ref / ours:4.1f}x"
+            f"{joint:8s} angles: {ours:6.1f} ns/sample/joint ({level}; per-row path {rows:6.1f}); "
+            f"scipy (inv * as_euler) {ref:6.1f} ns: {ref / ours:4.1f}x (target >= 20x)"
         )
     t_fk = best(lambda: K.forward_kinematics(sim.model, p, d, p, d), args.repeat) / m * 1e9
     print(f"forward kinematics (4 segments): {t_fk:6.1f} ns/sample")

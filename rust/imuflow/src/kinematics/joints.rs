@@ -286,26 +286,62 @@ impl crate::simd::Kernel for JointBlocks<'_> {
     fn run<const FMA: bool>(self) -> Vec<[f64; 3]> {
         let JointBlocks { joint, side, p, q, lo, hi } = self;
         let (bp, bq) = (p.len() == 1, q.len() == 1);
-        let mut out = Vec::with_capacity(hi - lo);
-        let mut k = lo;
-        // A plain loop (see `rotation::euler::EulerBlocks`: an iterator's fold was not inlined
-        // into the `target_feature` function).
+        let n = hi - lo;
+        let mut out: Vec<[[f64; 3]; 4]> = Vec::with_capacity(n.div_ceil(4));
+        let mut singular = false;
+        if !bp && !bq {
+            // The common case: both inputs row by row, blocks read in place.
+            let (pb, _) = p[lo..hi].as_chunks::<4>();
+            let (qb, _) = q[lo..hi].as_chunks::<4>();
+            // A plain loop (see `rotation::euler::EulerBlocks`: an iterator's fold was not
+            // inlined into the `target_feature` function).
+            for k in 0..pb.len() {
+                let (o, m) = angle_block::<FMA>(joint, side, &pb[k], &qb[k]);
+                singular |= m.count() > 0;
+                out.push(o);
+            }
+        }
+        // The rest (a partial block, or an input that broadcasts), padded with the identity.
+        let mut k = lo + 4 * out.len();
         while k < hi {
-            let m = (hi - k).min(4);
             let (mut a, mut b) = ([[1.0, 0.0, 0.0, 0.0]; 4], [[1.0, 0.0, 0.0, 0.0]; 4]);
-            for l in 0..m {
+            for l in 0..(hi - k).min(4) {
                 a[l] = p[if bp { 0 } else { k + l }];
                 b[l] = q[if bq { 0 } else { k + l }];
             }
-            let (o, singular) = angle_block::<FMA>(joint, side, &a, &b);
-            for l in 0..m {
-                // Near the singularity: the scalar closed form's own fallback ([`angles_of`]).
-                out.push(if singular.0[l] != 0 { scalar_angles(joint, side, &a[l], &b[l]) } else { o[l] });
-            }
+            let (o, m) = angle_block::<FMA>(joint, side, &a, &b);
+            singular |= m.count() > 0;
+            out.push(o);
             k += 4;
+        }
+        let mut out = out.into_flattened();
+        out.truncate(n);
+        if singular {
+            // Near the singularity: the scalar closed form's own fallback ([`angles_of`]),
+            // found again per row (rare).
+            for (i, o) in out.iter_mut().enumerate() {
+                let (a, b) = (&p[if bp { 0 } else { lo + i }], &q[if bq { 0 } else { lo + i }]);
+                if near_singular(joint, side, a, b) {
+                    *o = scalar_angles(joint, side, a, b);
+                }
+            }
         }
         out
     }
+}
+
+/// Whether [`angle_block`] marks the row `a* ⊗ b` as near the singularity (the same test as
+/// [`angles_fast`]'s: the middle angle's cosine or sine within 1e-6 of `|r|²`).
+fn near_singular(joint: Joint, side: Side, a: &Quat, b: &Quat) -> bool {
+    let r = quat(a).conjugate() * quat(b);
+    let [w, x, y, z] = mirror(side, row(&r));
+    let n2 = w * w + x * x + y * y + z * z;
+    let s = match joint {
+        Joint::Shoulder => (2.0 * (x * y + w * z)).hypot(2.0 * (y * z - w * x)),
+        _ => (2.0 * (x * z - w * y)).hypot(w * w - x * x - y * y + z * z),
+    };
+    // Loose by 10 % so that no lane the block kernel marked is missed by rounding.
+    s.is_nan() || s <= 1.1e-6 * n2
 }
 
 /// One row of the per-row path: the joint rotation `p* ⊗ q`, mirrored, by [`angles_fast`].
