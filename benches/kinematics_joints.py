@@ -36,7 +36,7 @@ def run(seed: int, rate: float, duration: float) -> dict[str, list[list[float]]]
     recs, joints, mounts, _ = _chain(3 + seed % 3, seed=seed, errors=None, rate=rate, duration=duration)
     six = [imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate) for r in recs]
     q = [r.quat for r in imuflow.run_many(imuflow.OfflineEstimator(), six)]
-    out: dict[str, list[list[float]]] = {"hinge": [], "two_dof": []}
+    out: dict[str, list[list[float]]] = {"hinge": [], "two_dof": [], "fitted": []}
     for k, (kind, truth) in enumerate(joints):
         j1, j2 = _axes(kind, mounts, k)
         if kind == "hinge":
@@ -46,6 +46,21 @@ def run(seed: int, rate: float, duration: float) -> dict[str, list[list[float]]]
                 a = K.hinge_angle(q[k], q[k + 1], j1, j2, heading_window=hw).angle
                 row.append(float(np.degrees(np.sqrt(np.mean(wrap(a - (truth - truth[0])) ** 2)))))
             out["hinge"].append(row)
+            # The same with the axes fitted from the gyroscopes (Seel et al. 2014) and the default
+            # window (rate given): what a user without known axes gets.
+            row = []
+            for with_q in (False, True):  # the gyroscopes alone; checked against the orientations
+                try:
+                    qs = {"q1": q[k], "q2": q[k + 1]} if with_q else {}
+                    h = K.hinge_axis(recs[k].gyr, recs[k + 1].gyr, **qs)
+                    a = K.hinge_angle(q[k], q[k + 1], h.j1, h.j2, rate=rate).angle
+                    e = wrap(a - (truth - truth[0]))
+                    e = min(e, wrap(-a - (truth - truth[0])), key=lambda x: float(np.mean(x**2)))  # j1's sign
+                    row.append(float(np.degrees(np.sqrt(np.mean(e**2)))))
+                except imuflow.errors.ImuflowError as err:
+                    row.append(float("nan"))
+                    print(f"  seed {seed} joint {k}: hinge_axis refused ({err})")
+            out["fitted"].append(row)
         elif kind == "two_dof":
             row = []
             for w in WINDOWS:
@@ -92,6 +107,14 @@ def main() -> None:
     res = {s: run(s, args.rate, args.duration) for s in seeds}
     rate_kind(res, "hinge")
     rate_kind(res, "two_dof")
+    for i, how in enumerate(("gyroscopes only", "q1=, q2= given")):
+        f = np.array([r[i] for s in seeds for r in res[s]["fitted"]])
+        ok = f[np.isfinite(f)]
+        print(
+            f"hinge with axes fitted by hinge_axis ({how}) and rate= (±{K.DEFAULT_HEADING_WINDOW:g} s): "
+            f"RMSE mean {ok.mean():.2f}°, median {np.median(ok):.2f}°, worst {ok.max():.2f}°, ≤ 3° in "
+            f"{100 * np.mean(ok <= 3.0):.0f} % of {len(ok)} ({len(f) - len(ok)} refused)"
+        )
 
 
 if __name__ == "__main__":

@@ -158,3 +158,23 @@ def test_bad_input():
     assert np.isnan(j.angles[7]).all() and np.isfinite(np.delete(j.angles, 7, axis=0)).all()
     s = K.spherical_angles(q[1], q2)
     assert np.isnan(s[7]).all() and np.isfinite(np.delete(s, 7, axis=0)).all()
+
+
+def test_hinge_axis_checked_against_the_orientations():
+    # The chain of benches/kinematics_joints.py's seed 1009 (40 Hz): its base swings little and
+    # the gyroscope fit's lowest minimum has the proximal axis 86° wrong; the inclination
+    # constraint of the 6D orientations picks the right minimum.
+    recs, _, mounts, _ = _chain(3 + 1009 % 3, seed=1009, errors=None, rate=40.0, duration=120.0)
+    six = [imuflow.recording.Recording(gyr=r.gyr, acc=r.acc, rate=r.nominal_rate) for r in recs]
+    q = [r.quat for r in imuflow.run_many(imuflow.OfflineEstimator(), six)]
+    j1, j2 = _axes("hinge", mounts, 0)
+    err = []
+    for qs in ({}, {"q1": q[0], "q2": q[1]}):
+        h = K.hinge_axis(recs[0].gyr, recs[1].gyr, **qs)
+        err.append(np.degrees(np.arccos(min(1.0, abs(float(h.j1 @ j1))))))
+        assert np.degrees(np.arccos(min(1.0, abs(float(h.j2 @ j2))))) < 3.0
+    assert err[0] > 45.0 and err[1] < 10.0, err
+    with pytest.raises(ImuflowError, match="q1"):
+        K.hinge_axis(recs[0].gyr, recs[1].gyr, q1=q[0])
+    with pytest.raises(ImuflowError, match="q2"):
+        K.hinge_axis(recs[0].gyr, recs[1].gyr, q1=q[0], q2=q[1][:-1])

@@ -398,12 +398,23 @@ def calibrate_static(
     return Calibration(dict(zip(names, mounts, strict=True)), spread, fwd, "static", None, ps)
 
 
-def hinge_axis(gyr1: ArrayLike, gyr2: ArrayLike, *, min_rate: float = 0.2) -> HingeAxis:
+def hinge_axis(
+    gyr1: ArrayLike,
+    gyr2: ArrayLike,
+    *,
+    min_rate: float = 0.2,
+    q1: ArrayLike | None = None,
+    q2: ArrayLike | None = None,
+) -> HingeAxis:
     """A hinge joint's axis in both sensors' frames from their gyroscopes (Seel, Raisch &
     Schauer, Sensors 2014): ``‖ω₁ × j₁‖ = ‖ω₂ × j₂‖`` at every sample, solved by Gauss–Newton
     on the unit spheres from several starts. Rows where both rates are below ``min_rate``
     (rad/s) are left out. The signs of ``j1`` and ``j2`` are not determined. The movement must
     rotate both segments about other axes too; otherwise an error says the axis is unobservable.
+    Given both sensors' orientations ``q1``, ``q2`` (``(N, 4)``, one row per gyroscope row; 6D
+    ones suffice), the fit's local minima are checked against the hinge's heading-free
+    inclination constraint ``(q1 j1)_z = ±(q2 j2)_z`` (core ``hinge_axis_with``): recommended,
+    the gyroscope cost alone has spurious minima when the proximal segment rotates little.
 
     >>> from imuflow.simulate import ImuErrors
     >>> sim = simulate_arm("elbow_flexion", errors=ImuErrors.ideal())
@@ -414,7 +425,10 @@ def hinge_axis(gyr1: ArrayLike, gyr2: ArrayLike, *, min_rate: float = 0.2) -> Hi
     """
     a, _ = as_rows(gyr1, "gyr1", (3,))
     b, _ = as_rows(gyr2, "gyr2", (3,))
-    j1, j2, rms, obs, n = _core.kin_hinge_axis(a, b, as_real(min_rate, "min_rate"))
+    if (q1 is None) != (q2 is None):
+        raise ImuflowError("Give both `q1` and `q2` (the two sensors' orientations) or neither.")
+    qs = (None, None) if q1 is None or q2 is None else (_quats(q1, "q1"), _quats(q2, "q2"))
+    j1, j2, rms, obs, n = _core.kin_hinge_axis(a, b, as_real(min_rate, "min_rate"), *qs)
     return HingeAxis(j1[0], j2[0], rms, obs, n)
 
 

@@ -133,14 +133,21 @@ fn kin_mount_from_axes<'py>(py: Python<'py>, y: In<'py>, z: In<'py>) -> PyResult
 }
 
 #[pyfunction]
+#[pyo3(signature = (gyr1, gyr2, min_rate, q1=None, q2=None))]
 fn kin_hinge_axis<'py>(
     py: Python<'py>,
     gyr1: In<'py>,
     gyr2: In<'py>,
     min_rate: f64,
+    q1: Option<In<'py>>,
+    q2: Option<In<'py>>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, f64, f64, usize)> {
     let (a, b) = (rows::<3>(&gyr1, "gyr1")?, rows::<3>(&gyr2, "gyr2")?);
-    let h = run(py, || cal::hinge_axis(a, b, min_rate))?;
+    let q = match (&q1, &q2) {
+        (Some(x), Some(y)) => Some((rows::<4>(x, "q1")?, rows::<4>(y, "q2")?)),
+        _ => None,
+    };
+    let h = run(py, || cal::hinge_axis_with(a, b, min_rate, q))?;
     Ok((to_array(py, vec![h.j1])?, to_array(py, vec![h.j2])?, h.rms, h.observability, h.samples))
 }
 

@@ -267,9 +267,57 @@ pub const MIN_OBSERVABILITY: f64 = 0.02;
 /// assert!(dot.abs() > 1.0 - 1e-9);
 /// ```
 pub fn hinge_axis(gyr1: &[Vec3], gyr2: &[Vec3], min_rate: f64) -> Result<HingeAxis> {
+    hinge_axis_with(gyr1, gyr2, min_rate, None)
+}
+
+/// [`hinge_axis`] checked against the sensors' orientations `q` (`(q1, q2)`, 6D ones suffice,
+/// one row per gyroscope row): the hinge axis has the same inclination in both,
+/// `(q₁ j₁)_z = ±(q₂ j₂)_z` (heading-free). The gyroscope cost has spurious local minima when
+/// the proximal segment rotates little (an 86° wrong axis at a gyroscope residual like the
+/// right one's, in `benches/kinematics_joints.py`); of the Gauss–Newton starts' minima within
+/// twice the lowest gyroscope cost, the one that best meets the inclination constraint is
+/// returned. `None`: the lowest gyroscope cost, as [`hinge_axis`].
+pub fn hinge_axis_with(
+    gyr1: &[Vec3],
+    gyr2: &[Vec3],
+    min_rate: f64,
+    q: Option<(&[Quat], &[Quat])>,
+) -> Result<HingeAxis> {
     if gyr1.len() != gyr2.len() {
         return Err(Error::Length { args: ("gyr1", "gyr2"), got: (gyr1.len(), gyr2.len()) });
     }
+    // The global up direction in each sensor's frame, per row with both orientations.
+    let mut up: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
+    if let Some((q1, q2)) = q {
+        for (arg, x) in [("q1", q1), ("q2", q2)] {
+            if x.len() != gyr1.len() {
+                return Err(Error::Length { args: (arg, "gyr1"), got: (x.len(), gyr1.len()) });
+            }
+        }
+        for (k, (a, b)) in q1.iter().zip(q2).enumerate() {
+            for (arg, x) in [("q1", a), ("q2", b)] {
+                if x.iter().any(|v| v.is_infinite()) {
+                    return Err(Error::NonFinite { arg, row: k });
+                }
+            }
+            let (a, b) = (unit(&quat(a)), unit(&quat(b)));
+            if a.coords.iter().chain(b.coords.iter()).all(|v| v.is_finite()) {
+                up.push((
+                    rotate_vec(&a.conjugate(), &Vector3::z()),
+                    rotate_vec(&b.conjugate(), &Vector3::z()),
+                ));
+            }
+        }
+    }
+    let inclination = |j1: &Vector3<f64>, j2: &Vector3<f64>| {
+        let (mut plus, mut minus) = (0.0, 0.0);
+        for (u1, u2) in &up {
+            let (a, b) = (u1.dot(j1), u2.dot(j2));
+            plus += (a - b).powi(2);
+            minus += (a + b).powi(2);
+        }
+        plus.min(minus)
+    };
     if !(min_rate.is_finite() && min_rate >= 0.0) {
         return Err(Error::Value {
             arg: "min_rate",
@@ -318,7 +366,7 @@ pub fn hinge_axis(gyr1: &[Vec3], gyr2: &[Vec3], min_rate: f64) -> Result<HingeAx
         Vector3::new(-1.0, 1.0, 1.0).normalize(),
         Vector3::new(1.0, 1.0, -1.0).normalize(),
     ];
-    let mut best: Option<(f64, Vector3<f64>, Vector3<f64>, f64)> = None;
+    let mut minima: Vec<(f64, Vector3<f64>, Vector3<f64>, f64)> = Vec::new();
     for s1 in &starts {
         for s2 in &starts {
             let (mut j1, mut j2) = (*s1, *s2);
@@ -365,12 +413,19 @@ pub fn hinge_axis(gyr1: &[Vec3], gyr2: &[Vec3], min_rate: f64) -> Result<HingeAx
                     break;
                 }
             }
-            if best.as_ref().is_none_or(|b| c < b.0) {
-                best = Some((c, j1, j2, obs));
-            }
+            minima.push((c, j1, j2, obs));
         }
     }
-    let Some((c, j1, j2, obs)) = best else { unreachable!("at least one start") };
+    let lowest = minima.iter().map(|m| m.0).fold(f64::INFINITY, f64::min);
+    let pick = if up.is_empty() {
+        minima.iter().min_by(|a, b| a.0.total_cmp(&b.0))
+    } else {
+        minima
+            .iter()
+            .filter(|m| m.0 <= 2.0 * lowest)
+            .min_by(|a, b| inclination(&a.1, &a.2).total_cmp(&inclination(&b.1, &b.2)))
+    };
+    let Some(&(c, j1, j2, obs)) = pick else { unreachable!("at least one start") };
     if obs < MIN_OBSERVABILITY {
         return Err(Error::Value {
             arg: "gyr1",
