@@ -326,7 +326,7 @@ TABLE: dict[str, Entry] = {
         lambda f: call(kinematics.spherical_angles, f.q, f.q2, delta=0.3, seq="ZXY")
     ),
     "kinematics.hinge_axis": Entry(
-        lambda f: call(kinematics.hinge_axis, f.g * 10, f.g[::-1] * 10, min_rate=0.2)
+        lambda f: call(kinematics.hinge_axis, f.g * 10, f.g[::-1] * 10, min_rate=0.2, q1=f.q, q2=f.q2)
     ),
     "kinematics.simulate_arm": Entry(
         lambda f: call(kinematics.simulate_arm, "reach", repetitions=1, rate=50.0, rest=1.0, move_time=1.0)
