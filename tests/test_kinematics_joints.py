@@ -134,7 +134,7 @@ def test_chains_from_6d_orientations_at_40_hz(n_segments):
             continue
         print(n_segments, k, kind, "one heading", np.round(rmse[0], 2), "windowed", np.round(rmse[1], 2))
         # Measured (seeds 203–205), one heading: hinge 2.7–6.4°, 2-DoF 3.0–8.9° (about j1) and
-        # 1.6–5.0° (j2); windowed: hinge 0.9–2.7°, 2-DoF 1.2–2.5° and 0.7–5.3°.
+        # 1.6–5.0° (j2); windowed: hinge 0.9–2.7°, 2-DoF 1.2–2.7° and 0.7–5.2°.
         assert np.all(rmse[0] < 10.0) and np.all(rmse[1] < 6.0), (n_segments, k, kind, rmse)
         if kind == "hinge":
             assert rmse[1] < 3.0, (n_segments, k, rmse)

@@ -534,7 +534,22 @@ pub fn two_dof_angles(
         e => e,
     })?;
     let (a1, a2) = (Vector3::from(*j1).normalize(), Vector3::from(*j2).normalize());
-    let deltas = window.map(|w| windowed_deltas(&rot, &a1, &a2, cos_angle, h.delta, w));
+    // The axes' angle is the joint's, one constant: the windows fit only the heading, with the
+    // whole recording's angle (a per-window angle let the real elbow's heading jump to spurious
+    // minima, `benches/kinematics_fullbody.py`'s arms).
+    let deltas = window.map(|w| {
+        let mut c = h.cos_angle;
+        let mut d = windowed_deltas(&rot, &a1, &a2, Some(c), h.delta, w);
+        if cos_angle.is_none() {
+            // Alternating least squares on the same cost: the angle given the per-row headings,
+            // then the headings again (the one-heading fit's angle absorbs part of the drift).
+            for _ in 0..2 {
+                c = mean_cos(&rot, &a1, &a2, &d);
+                d = windowed_deltas(&rot, &a1, &a2, Some(c), h.delta, w);
+            }
+        }
+        d
+    });
     let (r, c) = relative_rows(&rot, |k| deltas.as_ref().map_or(h.delta, |d| d[k]), &zero)?;
     if h.cos_angle.abs() > 5f64.to_radians().cos() {
         return Err(Error::Value {
@@ -581,9 +596,30 @@ pub fn two_dof_angles(
     })
 }
 
+/// The mean of `j₁·(q₁* Rz(δ_k) q₂ j₂)` over the rows with both sensors (the least-squares
+/// constant cosine of the axes' angle given per-row headings), clamped to [−1, 1].
+fn mean_cos(
+    rot: &[Option<Pair>],
+    a1: &nalgebra::Vector3<f64>,
+    a2: &nalgebra::Vector3<f64>,
+    d: &[f64],
+) -> f64 {
+    use crate::kinematics::calibration::constraint_terms;
+    use crate::rotation::quaternion::rotate_vec;
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (r, dk) in rot.iter().zip(d) {
+        if let Some((a, b)) = r {
+            let (c, s, z) = constraint_terms(&rotate_vec(a, a1), &rotate_vec(b, a2));
+            sum += c * dk.cos() + s * dk.sin() + z;
+            n += 1;
+        }
+    }
+    (sum / n.max(1) as f64).clamp(-1.0, 1.0)
+}
+
 /// Per row, the `δ` minimising the 2-DoF constraint's squared residual over the rows within
 /// `w` of it: `f(δ) = xᵀ M x` with `x = (cos δ, sin δ, 1)` and `M` the window's scatter of the
-/// rows' terms `(C, S, Z − cos φ)` (centred when `cos φ` is fitted), from prefix sums; Newton
+/// rows' terms `(C, S, Z − cos φ)` (centred when `cos φ` is `None`), from prefix sums; Newton
 /// steps from the previous row's `δ` (the first row's from `start`). Windows without a row
 /// keep the previous `δ`.
 fn windowed_deltas(
