@@ -51,16 +51,20 @@ from __future__ import annotations
 import numpy as np  # noqa: F401  (the docstring example)
 
 from imuflow.kinematics.angles import (
+    DEFAULT_HEADING_WINDOW,
     ArmKinematics,
     ArmPositions,
     HingeAngle,
     JointAngles,
+    TwoDofAngles,
     arm_kinematics,
     forward_kinematics,
     hinge_angle,
     joint_angles,
     planar_kinematics,
     segment_from_angles,
+    spherical_angles,
+    two_dof_angles,
 )
 from imuflow.kinematics.calibration import (
     N_POSE,  # noqa: F401  (module attributes, not in __all__)
@@ -98,6 +102,7 @@ from imuflow.kinematics.simulation import ArmSimulation, simulate_arm
 
 __all__ = [
     "DEFAULT_GIMBAL_TOL",
+    "DEFAULT_HEADING_WINDOW",
     "JOINTS",
     "SEGMENTS",
     "ArmKinematics",
@@ -113,6 +118,7 @@ __all__ = [
     "RangeOfMotion",
     "Repetition",
     "TaskMetrics",
+    "TwoDofAngles",
     "arm_kinematics",
     "calibrate",
     "calibrate_functional",
@@ -135,7 +141,9 @@ __all__ = [
     "segment_from_angles",
     "simulate_arm",
     "sparc",
+    "spherical_angles",
     "still_window",
     "task_metrics",
+    "two_dof_angles",
     "upright_trunk",
 ]

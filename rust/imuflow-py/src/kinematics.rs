@@ -133,14 +133,21 @@ fn kin_mount_from_axes<'py>(py: Python<'py>, y: In<'py>, z: In<'py>) -> PyResult
 }
 
 #[pyfunction]
+#[pyo3(signature = (gyr1, gyr2, min_rate, q1=None, q2=None))]
 fn kin_hinge_axis<'py>(
     py: Python<'py>,
     gyr1: In<'py>,
     gyr2: In<'py>,
     min_rate: f64,
+    q1: Option<In<'py>>,
+    q2: Option<In<'py>>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, f64, f64, usize)> {
     let (a, b) = (rows::<3>(&gyr1, "gyr1")?, rows::<3>(&gyr2, "gyr2")?);
-    let h = run(py, || cal::hinge_axis(a, b, min_rate))?;
+    let q = match (&q1, &q2) {
+        (Some(x), Some(y)) => Some((rows::<4>(x, "q1")?, rows::<4>(y, "q2")?)),
+        _ => None,
+    };
+    let h = run(py, || cal::hinge_axis_with(a, b, min_rate, q))?;
     Ok((to_array(py, vec![h.j1])?, to_array(py, vec![h.j2])?, h.rms, h.observability, h.samples))
 }
 
@@ -207,6 +214,44 @@ fn kin_hinge_angle<'py>(
     let (j1, j2) = (one::<3>(&j1, "j1")?, one::<3>(&j2, "j2")?);
     let h = run(py, || joints::hinge_angle(a, b, &j1, &j2, zero.0..zero.1, window))?;
     Ok((PyArray1::from_vec(py, h.angle), h.delta, h.flipped, h.excitation, h.rms))
+}
+
+#[pyfunction]
+#[allow(clippy::type_complexity)] // the binding's flat tuple, named in the Python face
+#[pyo3(signature = (q1, q2, j1, j2, cos_angle, zero, window))]
+fn kin_two_dof_angles<'py>(
+    py: Python<'py>,
+    q1: In<'py>,
+    q2: In<'py>,
+    j1: In<'py>,
+    j2: In<'py>,
+    cos_angle: Option<f64>,
+    zero: (usize, usize),
+    window: Option<usize>,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, f64, f64, f64, f64)> {
+    let (a, b) = (rows::<4>(&q1, "q_proximal")?, rows::<4>(&q2, "q_distal")?);
+    let (j1, j2) = (one::<3>(&j1, "j1")?, one::<3>(&j2, "j2")?);
+    let h = run(py, || joints::two_dof_angles(a, b, &j1, &j2, cos_angle, zero.0..zero.1, window))?;
+    Ok((
+        to_array(py, h.angles)?,
+        PyArray1::from_vec(py, h.residual),
+        h.delta,
+        h.cos_angle,
+        h.excitation,
+        h.rms,
+    ))
+}
+
+#[pyfunction]
+fn kin_spherical<'py>(
+    py: Python<'py>,
+    q1: In<'py>,
+    q2: In<'py>,
+    delta: f64,
+    zero: (usize, usize),
+) -> PyResult<Arr<'py>> {
+    let (a, b) = (rows::<4>(&q1, "q_proximal")?, rows::<4>(&q2, "q_distal")?);
+    to_array(py, run(py, || joints::spherical(a, b, delta, zero.0..zero.1))?)
 }
 
 #[pyfunction]
@@ -326,6 +371,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kin_flexion_axis, m)?)?;
     m.add_function(wrap_pyfunction!(kin_elbow_axis, m)?)?;
     m.add_function(wrap_pyfunction!(kin_hinge_angle, m)?)?;
+    m.add_function(wrap_pyfunction!(kin_two_dof_angles, m)?)?;
+    m.add_function(wrap_pyfunction!(kin_spherical, m)?)?;
     m.add_function(wrap_pyfunction!(kin_sparc, m)?)?;
     m.add_function(wrap_pyfunction!(kin_ldlj, m)?)?;
     m.add_function(wrap_pyfunction!(kin_path_length, m)?)?;

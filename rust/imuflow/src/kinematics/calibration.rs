@@ -267,9 +267,57 @@ pub const MIN_OBSERVABILITY: f64 = 0.02;
 /// assert!(dot.abs() > 1.0 - 1e-9);
 /// ```
 pub fn hinge_axis(gyr1: &[Vec3], gyr2: &[Vec3], min_rate: f64) -> Result<HingeAxis> {
+    hinge_axis_with(gyr1, gyr2, min_rate, None)
+}
+
+/// [`hinge_axis`] checked against the sensors' orientations `q` (`(q1, q2)`, 6D ones suffice,
+/// one row per gyroscope row): the hinge axis has the same inclination in both,
+/// `(q₁ j₁)_z = ±(q₂ j₂)_z` (heading-free). The gyroscope cost has spurious local minima when
+/// the proximal segment rotates little (an 86° wrong axis at a gyroscope residual like the
+/// right one's, in `benches/kinematics_joints.py`); of the Gauss–Newton starts' minima within
+/// twice the lowest gyroscope cost, the one that best meets the inclination constraint is
+/// returned. `None`: the lowest gyroscope cost, as [`hinge_axis`].
+pub fn hinge_axis_with(
+    gyr1: &[Vec3],
+    gyr2: &[Vec3],
+    min_rate: f64,
+    q: Option<(&[Quat], &[Quat])>,
+) -> Result<HingeAxis> {
     if gyr1.len() != gyr2.len() {
         return Err(Error::Length { args: ("gyr1", "gyr2"), got: (gyr1.len(), gyr2.len()) });
     }
+    // The global up direction in each sensor's frame, per row with both orientations.
+    let mut up: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
+    if let Some((q1, q2)) = q {
+        for (arg, x) in [("q1", q1), ("q2", q2)] {
+            if x.len() != gyr1.len() {
+                return Err(Error::Length { args: (arg, "gyr1"), got: (x.len(), gyr1.len()) });
+            }
+        }
+        for (k, (a, b)) in q1.iter().zip(q2).enumerate() {
+            for (arg, x) in [("q1", a), ("q2", b)] {
+                if x.iter().any(|v| v.is_infinite()) {
+                    return Err(Error::NonFinite { arg, row: k });
+                }
+            }
+            let (a, b) = (unit(&quat(a)), unit(&quat(b)));
+            if a.coords.iter().chain(b.coords.iter()).all(|v| v.is_finite()) {
+                up.push((
+                    rotate_vec(&a.conjugate(), &Vector3::z()),
+                    rotate_vec(&b.conjugate(), &Vector3::z()),
+                ));
+            }
+        }
+    }
+    let inclination = |j1: &Vector3<f64>, j2: &Vector3<f64>| {
+        let (mut plus, mut minus) = (0.0, 0.0);
+        for (u1, u2) in &up {
+            let (a, b) = (u1.dot(j1), u2.dot(j2));
+            plus += (a - b).powi(2);
+            minus += (a + b).powi(2);
+        }
+        plus.min(minus)
+    };
     if !(min_rate.is_finite() && min_rate >= 0.0) {
         return Err(Error::Value {
             arg: "min_rate",
@@ -318,7 +366,7 @@ pub fn hinge_axis(gyr1: &[Vec3], gyr2: &[Vec3], min_rate: f64) -> Result<HingeAx
         Vector3::new(-1.0, 1.0, 1.0).normalize(),
         Vector3::new(1.0, 1.0, -1.0).normalize(),
     ];
-    let mut best: Option<(f64, Vector3<f64>, Vector3<f64>, f64)> = None;
+    let mut minima: Vec<(f64, Vector3<f64>, Vector3<f64>, f64)> = Vec::new();
     for s1 in &starts {
         for s2 in &starts {
             let (mut j1, mut j2) = (*s1, *s2);
@@ -365,12 +413,19 @@ pub fn hinge_axis(gyr1: &[Vec3], gyr2: &[Vec3], min_rate: f64) -> Result<HingeAx
                     break;
                 }
             }
-            if best.as_ref().is_none_or(|b| c < b.0) {
-                best = Some((c, j1, j2, obs));
-            }
+            minima.push((c, j1, j2, obs));
         }
     }
-    let Some((c, j1, j2, obs)) = best else { unreachable!("at least one start") };
+    let lowest = minima.iter().map(|m| m.0).fold(f64::INFINITY, f64::min);
+    let pick = if up.is_empty() {
+        minima.iter().min_by(|a, b| a.0.total_cmp(&b.0))
+    } else {
+        minima
+            .iter()
+            .filter(|m| m.0 <= 2.0 * lowest)
+            .min_by(|a, b| inclination(&a.1, &a.2).total_cmp(&inclination(&b.1, &b.2)))
+    };
+    let Some(&(c, j1, j2, obs)) = pick else { unreachable!("at least one start") };
     if obs < MIN_OBSERVABILITY {
         return Err(Error::Value {
             arg: "gyr1",
@@ -604,6 +659,8 @@ pub struct Heading {
     pub excitation: f64,
     /// Samples used.
     pub samples: usize,
+    /// The cosine of the two axes' angle: given, or fitted with `δ` ([`heading_from_axes`]).
+    pub cos_angle: f64,
 }
 
 /// The heading offset of sensor 2's reference frame against sensor 1's from the 2-DoF joint
@@ -613,6 +670,25 @@ pub struct Heading {
 /// (0 for ISB's perpendicular axes, `sin` of the carrying angle in the Z–X–Y model).
 /// Orientations are in ENU (rotation about global z).
 pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angle: f64) -> Result<Heading> {
+    heading_from_axes(q1, q2, j1, j2, Some(cos_angle))
+}
+
+/// The 2-DoF constraint's terms for one row: with `a = q₁ j₁` and `b = q₂ j₂` (global),
+/// `a·Rz(δ) b = C cos δ + S sin δ + Z`; returns `(C, S, Z)`.
+pub fn constraint_terms(a: &Vector3<f64>, b: &Vector3<f64>) -> (f64, f64, f64) {
+    (a.x * b.x + a.y * b.y, a.y * b.x - a.x * b.y, a.z * b.z)
+}
+
+/// [`relative_heading`] for any 2-DoF joint whose two axes' angle is known (`Some(cos)`) or
+/// not (`None`: the constant `cos` is fitted with `δ`, i.e. the residual's mean is removed);
+/// [`Heading::cos_angle`] reports the value used.
+pub fn heading_from_axes(
+    q1: &[Quat],
+    q2: &[Quat],
+    j1: &Vec3,
+    j2: &Vec3,
+    cos_angle: Option<f64>,
+) -> Result<Heading> {
     if q1.len() != q2.len() {
         return Err(Error::Length { args: ("q1", "q2"), got: (q1.len(), q2.len()) });
     }
@@ -623,12 +699,15 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
         }
     }
     let (a1, a2) = (a1.normalize(), a2.normalize());
-    if !(cos_angle.is_finite() && cos_angle.abs() <= 1.0) {
+    if let Some(c) = cos_angle
+        && !(c.is_finite() && c.abs() <= 1.0)
+    {
         return Err(Error::Value {
             arg: "cos_angle",
-            msg: format!("expected a cosine in [−1, 1], got {cos_angle}."),
+            msg: format!("expected a cosine in [−1, 1], got {c}."),
         });
     }
+    let known = cos_angle.unwrap_or(0.0);
     // Per sample: C cos δ + S sin δ + Z = cos_angle.
     let mut terms = Vec::with_capacity(q1.len());
     for (k, (p, q)) in q1.iter().zip(q2).enumerate() {
@@ -646,7 +725,8 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
         if !(a.x.is_finite() && b.x.is_finite()) {
             return Err(Error::ZeroNorm { arg: if a.x.is_finite() { "q2" } else { "q1" }, row: k });
         }
-        terms.push((a.x * b.x + a.y * b.y, a.y * b.x - a.x * b.y, a.z * b.z - cos_angle));
+        let t = constraint_terms(&a, &b);
+        terms.push((t.0, t.1, t.2 - known));
     }
     if terms.len() < 10 {
         return Err(Error::Value {
@@ -655,6 +735,13 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
         });
     }
     let n = terms.len() as f64;
+    // An unknown angle: each term less its mean (the least-squares constant is the mean residual).
+    let means = terms.iter().fold((0.0, 0.0, 0.0), |m, t| (m.0 + t.0 / n, m.1 + t.1 / n, m.2 + t.2 / n));
+    if cos_angle.is_none() {
+        for t in &mut terms {
+            *t = (t.0 - means.0, t.1 - means.1, t.2 - means.2);
+        }
+    }
     let f = |d: f64| {
         let (s, c) = d.sin_cos();
         terms.iter().map(|(cc, ss, z)| (cc * c + ss * s + z).powi(2)).sum::<f64>()
@@ -685,7 +772,11 @@ pub fn relative_heading(q1: &[Quat], q2: &[Quat], j1: &Vec3, j2: &Vec3, cos_angl
     let (s, c) = d.sin_cos();
     let excitation = (terms.iter().map(|(cc, ss, _)| (-cc * s + ss * c).powi(2)).sum::<f64>() / n).sqrt();
     let d = (d + PI).rem_euclid(2.0 * PI) - PI;
-    Ok(Heading { delta: d, rms: (f(d) / n).sqrt(), excitation, samples: terms.len() })
+    let fitted = match cos_angle {
+        Some(c) => c,
+        None => (means.0 * d.cos() + means.1 * d.sin() + means.2).clamp(-1.0, 1.0),
+    };
+    Ok(Heading { delta: d, rms: (f(d) / n).sqrt(), excitation, samples: terms.len(), cos_angle: fitted })
 }
 
 #[cfg(test)]

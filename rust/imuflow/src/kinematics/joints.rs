@@ -210,8 +210,29 @@ pub fn joint_angles(
         });
     }
     let inp = [Input::new("proximal", proximal), Input::new("distal", distal)];
-    let angles = map_rows(
-        &inp,
+    let n = crate::batch::common_len(&inp)?;
+    // The block path (4 rows per lane set); a NaN, infinite or zero row sends the whole call to
+    // the per-row path below, which reports it (and is the `IMUFLOW_SIMD=scalar` reference).
+    let fast = (crate::simd::level() > crate::simd::Level::Scalar && n >= 4)
+        .then(|| angle_blocks(joint, side, proximal, distal, n))
+        .filter(|a| a.iter().all(|r| r[0].is_finite() && r[1].is_finite() && r[2].is_finite()));
+    let angles = if let Some(a) = fast { a } else { joint_angles_rows(joint, side, proximal, distal, &inp)? };
+    let missing: Vec<bool> = angles.iter().map(|a| a[0].is_nan()).collect();
+    let gimbal =
+        angles.iter().map(|a| !a[0].is_nan() && joint.singularity_distance(a) <= gimbal_tol).collect();
+    Ok(JointAngles { angles, gimbal, missing })
+}
+
+/// The per-row path of [`joint_angles`].
+fn joint_angles_rows(
+    joint: Joint,
+    side: Side,
+    proximal: &[Quat],
+    distal: &[Quat],
+    inp: &[Input<'_>],
+) -> Result<Vec<[f64; 3]>> {
+    map_rows(
+        inp,
         |i| {
             // The decomposition takes ratios of components only, so the product of the raw
             // quaternions (norm |p|·|q|) needs no normalisation; a zero one gives NaN.
@@ -222,11 +243,161 @@ pub fn joint_angles(
             let arg = if quat(&at(proximal, i)).norm() == 0.0 { "proximal" } else { "distal" };
             Error::ZeroNorm { arg, row: i }
         },
-    )?;
-    let missing: Vec<bool> = angles.iter().map(|a| a[0].is_nan()).collect();
-    let gimbal =
-        angles.iter().map(|a| !a[0].is_nan() && joint.singularity_distance(a) <= gimbal_tol).collect();
-    Ok(JointAngles { angles, gimbal, missing })
+    )
+}
+
+/// Rows per part when [`angle_blocks`] runs on several threads (as `rotation::to_euler`).
+const PAR_ROWS: usize = 1 << 14;
+
+/// [`joint_angles`]' angles on blocks of 4 rows over [`crate::simd::F4`] lanes, dispatched
+/// ([`crate::simd::dispatch`]); parts of [`PAR_ROWS`] rows in parallel on more than one thread.
+/// `n` rows; an input of one row broadcasts. Rows near the singularity take [`angles_fast`]'s
+/// scalar fallback; non-finite results (NaN, infinite or zero rows) are left for the caller.
+fn angle_blocks(joint: Joint, side: Side, p: &[Quat], q: &[Quat], n: usize) -> Vec<[f64; 3]> {
+    let k = |lo: usize, hi: usize| JointBlocks { joint, side, p, q, lo, hi };
+    if crate::batch::num_threads() > 1 && n >= 2 * PAR_ROWS {
+        use rayon::prelude::*;
+        let parts: Vec<Vec<[f64; 3]>> = crate::batch::pool().install(|| {
+            (0..n.div_ceil(PAR_ROWS))
+                .into_par_iter()
+                .map(|c| crate::simd::dispatch(k(c * PAR_ROWS, ((c + 1) * PAR_ROWS).min(n))))
+                .collect()
+        });
+        parts.into_iter().flatten().collect()
+    } else {
+        crate::simd::dispatch(k(0, n))
+    }
+}
+
+/// Rows `lo..hi` of [`angle_blocks`], for [`crate::simd::dispatch`].
+struct JointBlocks<'a> {
+    joint: Joint,
+    side: Side,
+    p: &'a [Quat],
+    q: &'a [Quat],
+    lo: usize,
+    hi: usize,
+}
+
+impl crate::simd::Kernel for JointBlocks<'_> {
+    type Output = Vec<[f64; 3]>;
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Vec<[f64; 3]> {
+        let JointBlocks { joint, side, p, q, lo, hi } = self;
+        let (bp, bq) = (p.len() == 1, q.len() == 1);
+        let n = hi - lo;
+        let mut out: Vec<[[f64; 3]; 4]> = Vec::with_capacity(n.div_ceil(4));
+        let mut singular = false;
+        if !bp && !bq {
+            // The common case: both inputs row by row, blocks read in place.
+            let (pb, _) = p[lo..hi].as_chunks::<4>();
+            let (qb, _) = q[lo..hi].as_chunks::<4>();
+            // A plain loop (see `rotation::euler::EulerBlocks`: an iterator's fold was not
+            // inlined into the `target_feature` function).
+            for k in 0..pb.len() {
+                let (o, m) = angle_block::<FMA>(joint, side, &pb[k], &qb[k]);
+                singular |= m.count() > 0;
+                out.push(o);
+            }
+        }
+        // The rest (a partial block, or an input that broadcasts), padded with the identity.
+        let mut k = lo + 4 * out.len();
+        while k < hi {
+            let (mut a, mut b) = ([[1.0, 0.0, 0.0, 0.0]; 4], [[1.0, 0.0, 0.0, 0.0]; 4]);
+            for l in 0..(hi - k).min(4) {
+                a[l] = p[if bp { 0 } else { k + l }];
+                b[l] = q[if bq { 0 } else { k + l }];
+            }
+            let (o, m) = angle_block::<FMA>(joint, side, &a, &b);
+            singular |= m.count() > 0;
+            out.push(o);
+            k += 4;
+        }
+        let mut out = out.into_flattened();
+        out.truncate(n);
+        if singular {
+            // Near the singularity: the scalar closed form's own fallback ([`angles_of`]),
+            // found again per row (rare).
+            for (i, o) in out.iter_mut().enumerate() {
+                let (a, b) = (&p[if bp { 0 } else { lo + i }], &q[if bq { 0 } else { lo + i }]);
+                if near_singular(joint, side, a, b) {
+                    *o = scalar_angles(joint, side, a, b);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Whether [`angle_block`] marks the row `a* ⊗ b` as near the singularity (the same test as
+/// [`angles_fast`]'s: the middle angle's cosine or sine within 1e-6 of `|r|²`).
+fn near_singular(joint: Joint, side: Side, a: &Quat, b: &Quat) -> bool {
+    let r = quat(a).conjugate() * quat(b);
+    let [w, x, y, z] = mirror(side, row(&r));
+    let n2 = w * w + x * x + y * y + z * z;
+    let s = match joint {
+        Joint::Shoulder => (2.0 * (x * y + w * z)).hypot(2.0 * (y * z - w * x)),
+        _ => (2.0 * (x * z - w * y)).hypot(w * w - x * x - y * y + z * z),
+    };
+    // Loose by 10 % so that no lane the block kernel marked is missed by rounding.
+    s.is_nan() || s <= 1.1e-6 * n2
+}
+
+/// One row of the per-row path: the joint rotation `p* ⊗ q`, mirrored, by [`angles_fast`].
+#[inline]
+fn scalar_angles(joint: Joint, side: Side, p: &Quat, q: &Quat) -> [f64; 3] {
+    let r = quat(p).conjugate() * quat(q);
+    if r.norm_squared() > 0.0 { angles_fast(joint, &mirror(side, row(&r))) } else { [f64::NAN; 3] }
+}
+
+/// [`angles_fast`]'s closed forms on 4 rows: `r = a* ⊗ b` (Hamilton), mirrored for a left arm,
+/// then the matrix elements and three `atan2_f4`; the mask marks lanes within 1e-6 of the
+/// singularity (relative to `|r|²`), which the caller recomputes per row.
+#[inline(always)]
+fn angle_block<const FMA: bool>(
+    joint: Joint,
+    side: Side,
+    a: &[Quat; 4],
+    b: &[Quat; 4],
+) -> ([[f64; 3]; 4], crate::simd::M4) {
+    use crate::fastmath::atan2_f4;
+    use crate::rotation::euler::wrap_f4;
+    use crate::simd::F4;
+    let col = |m: &[Quat; 4], i: usize| F4([m[0][i], m[1][i], m[2][i], m[3][i]]);
+    let (aw, ax, ay, az) = (col(a, 0), col(a, 1), col(a, 2), col(a, 3));
+    let (bw, bx, by, bz) = (col(b, 0), col(b, 1), col(b, 2), col(b, 3));
+    let w = aw.fmadd::<FMA>(bw, ax.fmadd::<FMA>(bx, ay.fmadd::<FMA>(by, az * bz)));
+    let x = aw.fmadd::<FMA>(bx, az.fmadd::<FMA>(by, -(ax.fmadd::<FMA>(bw, ay * bz))));
+    let y = aw.fmadd::<FMA>(by, ax.fmadd::<FMA>(bz, -(ay.fmadd::<FMA>(bw, az * bx))));
+    let z = aw.fmadd::<FMA>(bz, ay.fmadd::<FMA>(bx, -(ax.fmadd::<FMA>(by, az * bw))));
+    let (x, y) = match side {
+        Side::Right => (x, y),
+        Side::Left => (-x, -y),
+    };
+    let two = F4::splat(2.0);
+    let n2 = w.fmadd::<FMA>(w, x.fmadd::<FMA>(x, y.fmadd::<FMA>(y, z * z)));
+    let (ww, xx, yy, zz) = (w * w, x * x, y * y, z * z);
+    let r01 = two * x.fmadd::<FMA>(y, -(w * z));
+    let r21 = two * y.fmadd::<FMA>(z, w * x);
+    let r11 = ww - xx + yy - zz;
+    let (first, middle, third, s) = match joint {
+        Joint::Shoulder => {
+            let r10 = two * x.fmadd::<FMA>(y, w * z);
+            let r12 = two * y.fmadd::<FMA>(z, -(w * x));
+            let s = r10.fmadd::<FMA>(r10, r12 * r12).sqrt();
+            (atan2_f4::<FMA>(-r01, -r21), atan2_f4::<FMA>(s, r11), atan2_f4::<FMA>(-r10, r12), s)
+        }
+        _ => {
+            let r20 = two * x.fmadd::<FMA>(z, -(w * y));
+            let r22 = ww - xx - yy + zz;
+            let c = r20.fmadd::<FMA>(r20, r22 * r22).sqrt();
+            (atan2_f4::<FMA>(-r01, r11), atan2_f4::<FMA>(r21, c), atan2_f4::<FMA>(-r20, r22), c)
+        }
+    };
+    let (first, third) = (wrap_f4(first), wrap_f4(third));
+    let singular = s.le(F4::splat(1e-6) * n2);
+    (std::array::from_fn(|l| [first.0[l], middle.0[l], third.0[l]]), singular)
 }
 
 /// The distal segment's global orientation from the proximal one's and the joint's ISB angles
@@ -243,6 +414,285 @@ pub fn distal_from_angles(
         |i| row(&(unit(&quat(&at(proximal, i))) * quat(&rotation_of(joint, side, &at(angles, i))))),
         |i| Error::ZeroNorm { arg: "proximal", row: i },
     )
+}
+
+/// The two sensors' unit orientations per row (`None` where either is NaN: missing); an error
+/// names `q_proximal`/`q_distal` and the row for an infinite or zero quaternion.
+type Pair = (nalgebra::Quaternion<f64>, nalgebra::Quaternion<f64>);
+type Unit = nalgebra::UnitQuaternion<f64>;
+fn pairs(q1: &[Quat], q2: &[Quat]) -> Result<Vec<Option<Pair>>> {
+    if q1.len() != q2.len() {
+        return Err(Error::Length { args: ("q_proximal", "q_distal"), got: (q1.len(), q2.len()) });
+    }
+    let mut rot = Vec::with_capacity(q1.len());
+    for (k, (p, q)) in q1.iter().zip(q2).enumerate() {
+        for (arg, x) in [("q_proximal", p), ("q_distal", q)] {
+            if x.iter().any(|v| v.is_infinite()) {
+                return Err(Error::NonFinite { arg, row: k });
+            }
+        }
+        if !(p.iter().chain(q.iter()).all(|v| v.is_finite())) {
+            rot.push(None);
+            continue;
+        }
+        let (a, b) = (unit(&quat(p)), unit(&quat(q)));
+        if !(a.w.is_finite() && b.w.is_finite()) {
+            return Err(Error::ZeroNorm {
+                arg: if a.w.is_finite() { "q_distal" } else { "q_proximal" },
+                row: k,
+            });
+        }
+        rot.push(Some((a, b)));
+    }
+    Ok(rot)
+}
+
+/// Checks a joint's zero rows: a non-empty range within the `n` rows.
+fn check_zero(zero: &std::ops::Range<usize>, n: usize) -> Result<()> {
+    if zero.start >= zero.end || zero.end > n {
+        return Err(Error::Value {
+            arg: "zero",
+            msg: format!("expected a non-empty range of rows within 0..{n}, got {zero:?}."),
+        });
+    }
+    Ok(())
+}
+
+/// The joint rotations `r = q₁* ⊗ Rz(δ) ⊗ q₂` per row and their mean over the zero rows
+/// (sign-aligned chordal mean); an error when no zero row has both sensors.
+fn relative_rows(
+    rot: &[Option<Pair>],
+    delta: impl Fn(usize) -> f64,
+    zero: &std::ops::Range<usize>,
+) -> Result<(Vec<Option<nalgebra::Quaternion<f64>>>, Unit)> {
+    use crate::rotation::quaternion::from_axis_angle_unit;
+    let rz = |k: usize| from_axis_angle_unit(&nalgebra::Vector3::z(), delta(k));
+    let r: Vec<_> = rot.iter().enumerate().map(|(k, p)| p.map(|(a, b)| a.conjugate() * rz(k) * b)).collect();
+    let mut sum = nalgebra::Quaternion::new(0.0, 0.0, 0.0, 0.0);
+    for q in r[zero.clone()].iter().flatten() {
+        sum += if q.coords.dot(&sum.coords) < 0.0 { -q } else { *q };
+    }
+    if sum.norm() == 0.0 {
+        return Err(Error::Value {
+            arg: "q_proximal",
+            msg: "expected a row with both sensors among the zero rows (`zero`).".into(),
+        });
+    }
+    Ok((r, Unit::new_normalize(sum)))
+}
+
+/// A 2-DoF joint's angles over time (a knee with ab/adduction, an elbow's flexion and
+/// pronation, a universal joint), with the heading between the sensors' references.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TwoDof {
+    /// Per row, the rotation (rad, in (−π, π]) about `j1` (fixed in the proximal sensor) and
+    /// about `j2` (fixed in the distal one), both 0 at the zero pose; NaN where a sensor is missing.
+    pub angles: Vec<[f64; 2]>,
+    /// Per row, how far (rad) the distal axis leaves the cone it sweeps about `j1` at the
+    /// zero pose's angle (0 for an ideal 2-DoF joint; the third, unmodelled degree of freedom).
+    pub residual: Vec<f64>,
+    /// `δ` (rad): `Rz(δ) ⊗ q₂` is in sensor 1's reference (ENU, rotation about global z).
+    pub delta: f64,
+    /// The cosine of the axes' angle (given, or fitted with `δ`).
+    pub cos_angle: f64,
+    /// How well the rows fix `δ` (as [`crate::kinematics::calibration::Heading::excitation`]).
+    pub excitation: f64,
+    /// RMS of the constraint's residual at `δ` (cosine units).
+    pub rms: f64,
+}
+
+/// The angles of a 2-DoF joint from its two sensors' orientations (6D ones suffice) and its
+/// two axes: `j1` fixed in the proximal sensor's frame, `j2` in the distal one's, so that the
+/// joint rotation is `Rot(j₁, α) · C · Rot(j₂, β)` (C: the zero pose's). The heading offset of
+/// sensor 2's reference comes from the constraint `j₁·(q₁* Rz(δ) q₂ j₂) = cos φ` (the axes keep
+/// their angle φ: Laidig, Lehmann, Bégin & Seel, EMBC 2019; Laidig et al. 2017), fitted with
+/// `cos φ` when `cos_angle` is `None`. Per row, `α` is the turn about `j₁` of the distal axis
+/// (`r j₂`, `r = q₁* Rz(δ) q₂`) from its zero-pose direction `C j₂`, and `β` the turn about `j₂`
+/// left in `(Rot(j₁, α) C)* r`; `C` is the mean of `r` over the rows `zero`. Exact for an ideal
+/// 2-DoF joint; NaN rows stay NaN. An error when the axes are (nearly) parallel (within 5°:
+/// the two angles are then not separable) or no zero row has both sensors. `window = Some(w)`:
+/// `δ` is instead fitted per row over the rows within `w` of it (the same least squares on
+/// running sums, Newton from the neighbouring row's `δ`), following a drift of the references'
+/// relative heading; the reported `delta` is then the whole recording's.
+pub fn two_dof_angles(
+    q1: &[Quat],
+    q2: &[Quat],
+    j1: &crate::rotation::quaternion::Vec3,
+    j2: &crate::rotation::quaternion::Vec3,
+    cos_angle: Option<f64>,
+    zero: std::ops::Range<usize>,
+    window: Option<usize>,
+) -> Result<TwoDof> {
+    use crate::kinematics::calibration::heading_from_axes;
+    use crate::rotation::quaternion::{from_axis_angle_unit, rotate_vec};
+    use nalgebra::Vector3;
+    let rot = pairs(q1, q2)?;
+    check_zero(&zero, q1.len())?;
+    let h = heading_from_axes(q1, q2, j1, j2, cos_angle).map_err(|e| match e {
+        Error::Length { got, .. } => Error::Length { args: ("q_proximal", "q_distal"), got },
+        Error::Value { arg: "q1", msg } => Error::Value { arg: "q_proximal", msg },
+        e => e,
+    })?;
+    let (a1, a2) = (Vector3::from(*j1).normalize(), Vector3::from(*j2).normalize());
+    // The axes' angle is the joint's, one constant: the windows fit only the heading, with the
+    // whole recording's angle (a per-window angle let the real elbow's heading jump to spurious
+    // minima, `benches/kinematics_fullbody.py`'s arms).
+    let deltas = window.map(|w| {
+        let mut c = h.cos_angle;
+        let mut d = windowed_deltas(&rot, &a1, &a2, Some(c), h.delta, w);
+        if cos_angle.is_none() {
+            // Alternating least squares on the same cost: the angle given the per-row headings,
+            // then the headings again (the one-heading fit's angle absorbs part of the drift).
+            for _ in 0..2 {
+                c = mean_cos(&rot, &a1, &a2, &d);
+                d = windowed_deltas(&rot, &a1, &a2, Some(c), h.delta, w);
+            }
+        }
+        d
+    });
+    let (r, c) = relative_rows(&rot, |k| deltas.as_ref().map_or(h.delta, |d| d[k]), &zero)?;
+    if h.cos_angle.abs() > 5f64.to_radians().cos() {
+        return Err(Error::Value {
+            arg: if cos_angle.is_some() { "cos_angle" } else { "j2" },
+            msg: format!(
+                "the joint's axes are {:.1}° apart (at least 5° needed): a 2-DoF joint needs two axes.",
+                h.cos_angle.abs().min(1.0).acos().to_degrees()
+            ),
+        });
+    }
+    let v0 = c * a2;
+    let turn = |from: &Vector3<f64>, to: &Vector3<f64>, axis: &Vector3<f64>| {
+        let (f, t) = (from - axis * axis.dot(from), to - axis * axis.dot(to));
+        f.cross(&t).dot(axis).atan2(f.dot(&t))
+    };
+    let u2 = {
+        let a = if a2.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        (a - a2 * a2.dot(&a)).normalize()
+    };
+    let cone = v0.dot(&a1).clamp(-1.0, 1.0).asin();
+    let mut angles = Vec::with_capacity(r.len());
+    let mut residual = Vec::with_capacity(r.len());
+    for q in &r {
+        let Some(q) = q else {
+            angles.push([f64::NAN; 2]);
+            residual.push(f64::NAN);
+            continue;
+        };
+        let v = rotate_vec(q, &a2);
+        let alpha = turn(&v0, &v, &a1);
+        let e = from_axis_angle_unit(&a1, alpha) * c.quaternion();
+        let d = e.conjugate() * q;
+        let beta = turn(&u2, &rotate_vec(&d, &u2), &a2);
+        angles.push([alpha, beta]);
+        residual.push(v.dot(&a1).clamp(-1.0, 1.0).asin() - cone);
+    }
+    Ok(TwoDof {
+        angles,
+        residual,
+        delta: h.delta,
+        cos_angle: h.cos_angle,
+        excitation: h.excitation,
+        rms: h.rms,
+    })
+}
+
+/// The mean of `j₁·(q₁* Rz(δ_k) q₂ j₂)` over the rows with both sensors (the least-squares
+/// constant cosine of the axes' angle given per-row headings), clamped to [−1, 1].
+fn mean_cos(
+    rot: &[Option<Pair>],
+    a1: &nalgebra::Vector3<f64>,
+    a2: &nalgebra::Vector3<f64>,
+    d: &[f64],
+) -> f64 {
+    use crate::kinematics::calibration::constraint_terms;
+    use crate::rotation::quaternion::rotate_vec;
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (r, dk) in rot.iter().zip(d) {
+        if let Some((a, b)) = r {
+            let (c, s, z) = constraint_terms(&rotate_vec(a, a1), &rotate_vec(b, a2));
+            sum += c * dk.cos() + s * dk.sin() + z;
+            n += 1;
+        }
+    }
+    (sum / n.max(1) as f64).clamp(-1.0, 1.0)
+}
+
+/// Per row, the `δ` minimising the 2-DoF constraint's squared residual over the rows within
+/// `w` of it: `f(δ) = xᵀ M x` with `x = (cos δ, sin δ, 1)` and `M` the window's scatter of the
+/// rows' terms `(C, S, Z − cos φ)` (centred when `cos φ` is `None`), from prefix sums; Newton
+/// steps from the previous row's `δ` (the first row's from `start`). Windows without a row
+/// keep the previous `δ`.
+fn windowed_deltas(
+    rot: &[Option<Pair>],
+    a1: &nalgebra::Vector3<f64>,
+    a2: &nalgebra::Vector3<f64>,
+    cos_angle: Option<f64>,
+    start: f64,
+    w: usize,
+) -> Vec<f64> {
+    use crate::kinematics::calibration::constraint_terms;
+    use crate::rotation::quaternion::rotate_vec;
+    let known = cos_angle.unwrap_or(0.0);
+    // Prefix sums of [n, C, S, Z, CC, SS, ZZ, CS, CZ, SZ].
+    let mut p = vec![[0.0f64; 10]; rot.len() + 1];
+    for (k, r) in rot.iter().enumerate() {
+        let mut x = p[k];
+        if let Some((a, b)) = r {
+            let (c, s, z) = constraint_terms(&rotate_vec(a, a1), &rotate_vec(b, a2));
+            let z = z - known;
+            for (i, v) in [1.0, c, s, z, c * c, s * s, z * z, c * s, c * z, s * z].iter().enumerate() {
+                x[i] += v;
+            }
+        }
+        p[k + 1] = x;
+    }
+    let mut d = start;
+    (0..rot.len())
+        .map(|k| {
+            let (lo, hi) = (k.saturating_sub(w), (k + w + 1).min(rot.len()));
+            let m: [f64; 10] = std::array::from_fn(|i| p[hi][i] - p[lo][i]);
+            let n = m[0];
+            if n < 1.0 {
+                return d;
+            }
+            let (mut cc, mut ss, mut cs, mut cz, mut sz) = (m[4], m[5], m[7], m[8], m[9]);
+            if cos_angle.is_none() {
+                let (mc, ms, mz) = (m[1] / n, m[2] / n, m[3] / n);
+                cc -= n * mc * mc;
+                ss -= n * ms * ms;
+                cs -= n * mc * ms;
+                cz -= n * mc * mz;
+                sz -= n * ms * mz;
+            }
+            for _ in 0..8 {
+                let (s, c) = d.sin_cos();
+                let g = (ss - cc) * s * c + cs * (c * c - s * s) - cz * s + sz * c;
+                let h = (ss - cc) * (c * c - s * s) - 4.0 * cs * s * c - cz * c - sz * s;
+                let step = if h > 0.0 { -g / h } else { -g.signum() * 0.05 };
+                d += step.clamp(-0.1, 0.1);
+                if step.abs() < 1e-12 {
+                    break;
+                }
+            }
+            d
+        })
+        .collect()
+}
+
+/// A spherical (3-DoF) joint's rotation per row, `J = r ⊗ C*` with `r = q₁* ⊗ Rz(δ) ⊗ q₂` and
+/// `C` the mean of `r` over the rows `zero` — the distal sensor's rotation in the proximal
+/// sensor's frame since the zero pose (identity there). No constraint fixes `δ` for a
+/// spherical joint: it is given (0 when both references share a heading, e.g. 9D
+/// orientations, or from a neighbouring hinge). NaN rows stay NaN.
+pub fn spherical(q1: &[Quat], q2: &[Quat], delta: f64, zero: std::ops::Range<usize>) -> Result<Vec<Quat>> {
+    if !delta.is_finite() {
+        return Err(Error::Value { arg: "delta", msg: format!("expected a finite heading, got {delta}.") });
+    }
+    let rot = pairs(q1, q2)?;
+    check_zero(&zero, q1.len())?;
+    let (r, c) = relative_rows(&rot, |_| delta, &zero)?;
+    let ci = c.quaternion().conjugate();
+    Ok(r.iter().map(|q| q.map_or([f64::NAN; 4], |q| row(&(q * ci)))).collect())
 }
 
 /// A hinge (1-DoF) joint's angle over time, with the heading between the sensors' references.
@@ -279,7 +729,7 @@ pub fn hinge_angle(
     zero: std::ops::Range<usize>,
     window: Option<usize>,
 ) -> Result<Hinge> {
-    use crate::rotation::quaternion::{quat, rotate_vec, unit};
+    use crate::rotation::quaternion::rotate_vec;
     use nalgebra::Vector3;
     if q1.len() != q2.len() {
         return Err(Error::Length { args: ("q_proximal", "q_distal"), got: (q1.len(), q2.len()) });
@@ -291,32 +741,8 @@ pub fn hinge_angle(
         }
     }
     let (a1, a2) = (a1.normalize(), a2.normalize());
-    if zero.start >= zero.end || zero.end > q1.len() {
-        return Err(Error::Value {
-            arg: "zero",
-            msg: format!("expected a non-empty range of rows within 0..{}, got {zero:?}.", q1.len()),
-        });
-    }
-    let mut rot = Vec::with_capacity(q1.len());
-    for (k, (p, q)) in q1.iter().zip(q2).enumerate() {
-        for (arg, x) in [("q_proximal", p), ("q_distal", q)] {
-            if x.iter().any(|v| v.is_infinite()) {
-                return Err(Error::NonFinite { arg, row: k });
-            }
-        }
-        if !(p.iter().chain(q.iter()).all(|v| v.is_finite())) {
-            rot.push(None);
-            continue;
-        }
-        let (a, b) = (unit(&quat(p)), unit(&quat(q)));
-        if !(a.w.is_finite() && b.w.is_finite()) {
-            return Err(Error::ZeroNorm {
-                arg: if a.w.is_finite() { "q_distal" } else { "q_proximal" },
-                row: k,
-            });
-        }
-        rot.push(Some((a, b)));
-    }
+    check_zero(&zero, q1.len())?;
+    let rot = pairs(q1, q2)?;
     // δ maximising Σ (q₁j₁)·Rz(δ)(q₂j₂), for j2 and −j2: atan2 of the summed cross and dot terms.
     let best = |sign: f64| {
         let (mut c, mut s, mut z, mut h, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
@@ -456,6 +882,50 @@ mod tests {
     }
 
     #[test]
+    fn block_kernel_matches_the_row_path() {
+        use crate::simd::Kernel;
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let n = 2003; // a partial last block
+        let p: Vec<Quat> = (0..n).map(|_| [next(), next(), next(), next()]).collect();
+        let mut q: Vec<Quat> = (0..n).map(|_| [next(), next(), next(), next()]).collect();
+        for joint in [Joint::Shoulder, Joint::Elbow, Joint::Wrist] {
+            for side in [Side::Right, Side::Left] {
+                // Rows at and near each decomposition's singularity.
+                for (i, a) in [[0.3, 0.0, 0.2], [0.3, 1e-9, 0.2], [0.3, PI, 0.2], [0.1, FRAC_PI_2, 0.4]]
+                    .iter()
+                    .enumerate()
+                {
+                    let r = rotation_of(joint, side, a);
+                    q[10 + i] = row(&(quat(&p[10 + i]) * quat(&r)));
+                }
+                for prox in [&p[..], &p[..1]] {
+                    let inp = [Input::new("proximal", prox), Input::new("distal", &q)];
+                    let want = joint_angles_rows(joint, side, prox, &q, &inp).unwrap();
+                    let k = |lo, hi| JointBlocks { joint, side, p: prox, q: &q, lo, hi };
+                    let split = [k(0, 1000).run::<false>(), k(1000, n).run::<false>()].concat();
+                    for got in [split, k(0, n).run::<true>(), angle_blocks(joint, side, prox, &q, n)] {
+                        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                            for c in 0..3 {
+                                // Bound: the closed forms' rounding (products, FMA) through atan2.
+                                assert!(
+                                    wrap(g[c] - w[c]).abs() < 1e-12,
+                                    "{joint:?} {side:?} row {i}: {g:?} {w:?}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn anatomical_meaning() {
         // Shoulder flexion (plane 90°, elevation 60°) brings the right elbow forward (+X).
         let q = rotation_of(Joint::Shoulder, Side::Right, &[FRAC_PI_2, 1.0, 0.0]);
@@ -500,6 +970,68 @@ mod tests {
                 .is_err()
         );
     }
+    #[test]
+    fn two_dof_and_spherical_joints_of_a_simulated_chain_with_6d_headings() {
+        use crate::rotation::quaternion::{from_axis_angle_unit, quat, rotate_vec, row, unit};
+        use nalgebra::Vector3;
+        // Segment 0 swings freely; joint 0 is 2-DoF (axes 80° apart, not the frames' axes),
+        // joint 1 spherical. Each sensor has its own mounting and its reference its own heading.
+        let m =
+            [[0.9, 0.1, -0.3, 0.3], [0.6, -0.5, 0.4, 0.5], [0.7, 0.2, 0.2, -0.66]].map(|q| unit(&quat(&q)));
+        let off = [0.3, 1.1, -2.0].map(|d: f64| from_axis_angle_unit(&Vector3::z(), d));
+        let j1 = Vector3::new(0.2, 0.1, 1.0).normalize();
+        let j2 = Vector3::new(0.1, 1.0, 0.0).normalize();
+        let c = from_axis_angle_unit(&Vector3::new(1.0, 0.0, 0.2).normalize(), 0.35);
+        let mut q: [Vec<Quat>; 3] = [vec![], vec![], vec![]];
+        let (mut truth, mut sph) = (vec![], vec![]);
+        for k in 0..800 {
+            let t = k as f64 * 0.01;
+            let base = from_axis_angle_unit(
+                &Vector3::new(0.3 * t.sin(), 1.0, 0.2).normalize(),
+                0.8 * (0.5 * t).sin(),
+            );
+            let (al, be) = (0.9 * (1.3 * t).sin(), 0.7 * (0.9 * t).cos() - 0.7);
+            let s1 = base * from_axis_angle_unit(&j1, al) * c * from_axis_angle_unit(&j2, be);
+            let j = from_axis_angle_unit(
+                &Vector3::new((0.4 * t).sin(), 0.5, 1.0).normalize(),
+                0.6 * (0.8 * t).sin(),
+            );
+            let s2 = s1 * j;
+            for (i, s) in [base, s1, s2].iter().enumerate() {
+                q[i].push(row(&(off[i] * s * m[i])));
+            }
+            truth.push([al, be]);
+            sph.push(j);
+        }
+        let (a1, a2) = (rotate_vec(&m[0].conjugate(), &j1), rotate_vec(&m[1].conjugate(), &j2));
+        let windows = [None, Some(50)];
+        for (cos, window) in
+            [None, Some(j1.dot(&rotate_vec(&c, &j2)))].into_iter().flat_map(|c| windows.map(|w| (c, w)))
+        {
+            let h = two_dof_angles(&q[0], &q[1], &a1.into(), &a2.into(), cos, 0..1, window).unwrap();
+            assert!(h.rms < 1e-9 && (h.cos_angle - j1.dot(&rotate_vec(&c, &j2))).abs() < 1e-9, "{h:?}");
+            for (k, a) in h.angles.iter().enumerate() {
+                for i in 0..2 {
+                    assert!(wrap(a[i] - (truth[k][i] - truth[0][i])).abs() < 1e-9, "row {k}: {a:?}");
+                }
+                assert!(h.residual[k].abs() < 1e-9);
+            }
+        }
+        // The spherical joint, with the heading between sensors 1 and 2 given (here known):
+        // r ⊗ C* = m₁* (J_k J₀*) m₁, the joint's rotation since the zero pose in sensor 1's frame.
+        let d = 1.1 - (-2.0); // off₁ ⊗ off₂*
+        let r = spherical(&q[1], &q[2], d, 0..1).unwrap();
+        for (k, x) in r.iter().enumerate() {
+            let want = row(&(m[1].conjugate() * sph[k] * sph[0].conjugate() * m[1]));
+            assert!(angle_between(&[*x], &[want]).unwrap()[0] < 1e-9, "row {k}");
+        }
+        assert!(spherical(&q[1], &q[2], f64::NAN, 0..1).is_err());
+        assert!(spherical(&q[1], &q[2], 0.0, 3..3).is_err());
+        // Parallel axes are not a 2-DoF joint.
+        let e = two_dof_angles(&q[0], &q[1], &a1.into(), &a2.into(), Some(1.0), 0..1, None);
+        assert!(matches!(e, Err(Error::Value { arg: "cos_angle", .. })), "{:?}", e.map(|h| h.cos_angle));
+    }
+
     #[test]
     fn hinge_angle_of_a_simulated_chain_with_6d_headings() {
         use crate::rotation::quaternion::{from_axis_angle_unit, quat, rotate_vec, row, unit};
