@@ -15,8 +15,8 @@ back to Python; see ``docs/lanes.md``); the offline estimator goes through
 ``imuflow.filters.run_many`` (one call per setting, parallel across trials); other filters that
 declare ``releases_gil = True`` run on threads; Python callables and peers that hold the GIL run
 in forked worker processes that inherit the decoded recordings (no pickling of arrays);
-``workers=1`` runs everything in the calling thread. Each unit catches its own failure, so one
-diverging run never loses the others.
+``workers=1`` runs the core's grid on one thread and everything else in the calling thread.
+Each unit catches its own failure, so one diverging run never loses the others.
 """
 
 from __future__ import annotations
@@ -378,7 +378,9 @@ def evaluate(
     for spec in specs:
         settings = spec.settings()
         m = mag if spec.mag is None else spec.mag
-        mode = "serial" if nw == 1 and backend == "auto" else _mode(spec, settings[0], backend)
+        # One worker runs the same core grid path on one thread; only threads and processes of
+        # Python-level work become the calling thread.
+        mode = _mode(spec, settings[0], backend)
         if nw == 1 and mode in ("threads", "processes"):
             mode = "serial"
         for k, p in enumerate(settings):
