@@ -36,6 +36,7 @@ use super::{
     exp_small, field_parts, gain, initial, low_pass, prefetch_rows, push, renorm,
 };
 use crate::error::Result;
+use crate::fastmath;
 use crate::orientation::{Frame, tilt_quat};
 use crate::rotation::quaternion::{Quat, Vec3, exp_rotvec, rotate_vec, row};
 use nalgebra::{Quaternion, Vector3};
@@ -133,8 +134,8 @@ struct Gains {
     bias_rest: f64,
     current: f64,
     reference: f64,
-    /// `cos(mag_heading_gate)` (−1 without a gate: nothing is beyond it).
-    gate_cos: f64,
+    /// See [`gate_cos2`].
+    gate_cos2: f64,
     gate: f64,
 }
 
@@ -222,14 +223,10 @@ crate::state! {
     }
 }
 
-/// `cos` of the heading gate widened by `slack` (−1, nothing beyond it, without a gate or
-/// past π).
-#[inline]
-fn gate_cos(gate: Option<f64>, slack: f64) -> f64 {
-    match gate {
-        Some(g) if g + slack < std::f64::consts::PI => (g + slack).cos(),
-        _ => -1.0,
-    }
+/// `c·|c|` for `c = cos(mag_heading_gate)` (−1 without a gate: nothing is beyond it).
+fn gate_cos2(gate: Option<f64>) -> f64 {
+    let c = gate.map_or(-1.0, |g| g.min(std::f64::consts::PI).cos());
+    c * c.abs()
 }
 
 /// `(cos δ/2, sin δ/2)` of the heading correction `δ = atan2(v_x, v_y)` that turns the field
@@ -394,7 +391,7 @@ impl Complementary {
             bias_rest: gain(dt, s.tau_bias_rest),
             current: gain(dt, s.tau_mag_current),
             reference: gain(dt, s.tau_mag_ref),
-            gate_cos: gate_cos(s.mag_heading_gate, 0.0),
+            gate_cos2: gate_cos2(s.mag_heading_gate),
             gate: gain(dt, s.tau_mag_gate),
         };
     }
@@ -450,17 +447,19 @@ impl Complementary {
     ) -> Option<f64> {
         let k = self.mag_field_gain(g, tol, cur, gyr2, dt);
         let s = &self.settings;
+        let Some(gate) = s.mag_heading_gate.filter(|_| s.mag_rejection) else { return k };
         let d = &mut self.mag_gate_lp;
         *d = [low_pass(d[0], dir[0], g.gate), low_pass(d[1], dir[1], g.gate)];
+        let slack = self.mag_gate_slack;
         // (used, inside the gate without its widening)
         let (used, inside) = match k {
             // The innovation gate, once readings have set the heading.
-            Some(_) if s.mag_rejection && self.mag_used_t >= s.tau_mag => {
-                let (n2, m2) = (lp[0] * lp[0] + lp[1] * lp[1], d[0] * d[0] + d[1] * d[1]);
-                let (dot, nm) = (lp[0] * d[0] + lp[1] * d[1], (n2 * m2).sqrt());
-                let inside = dot >= g.gate_cos * nm;
-                let slack = self.mag_gate_slack;
-                (inside || (slack > 0.0 && dot >= gate_cos(s.mag_heading_gate, slack) * nm), inside)
+            Some(_) if self.mag_used_t >= s.tau_mag => {
+                let (dot, cross) = (lp[0] * d[0] + lp[1] * d[1], lp[0] * d[1] - lp[1] * d[0]);
+                let nm2 = (lp[0] * lp[0] + lp[1] * lp[1]) * (d[0] * d[0] + d[1] * d[1]);
+                // dot ≥ cos(gate)·|lp|·|d|, squared with its sign (no root, no trig)
+                let inside = dot * dot.abs() >= g.gate_cos2 * nm2;
+                (inside || (slack > 0.0 && fastmath::atan2(cross.abs(), dot) <= gate + slack), inside)
             }
             Some(_) => (true, true),
             None => (false, false),
@@ -468,16 +467,18 @@ impl Complementary {
         // The gate widens as the heading may drift while readings are rejected; it narrows
         // `mag_rejection_factor` times as fast while readings inside it confirm the heading, and
         // holds while a reading is used only thanks to its widening (the heading converging).
-        let drift = if s.bias_estimation && !self.rested { s.bias_clip } else { s.mag_gate_drift };
-        let widen = (drift + s.mag_gate_rate * gyr2.sqrt()) * dt;
+        let widen = || {
+            let drift = if s.bias_estimation && !self.rested { s.bias_clip } else { s.mag_gate_drift };
+            (drift + s.mag_gate_rate * gyr2.sqrt()) * dt
+        };
         if used {
-            if inside {
-                self.mag_gate_slack = (self.mag_gate_slack - s.mag_rejection_factor * widen).max(0.0);
+            if inside && slack > 0.0 {
+                self.mag_gate_slack = (slack - s.mag_rejection_factor * widen()).max(0.0);
             }
             self.mag_used_t = (self.mag_used_t + dt).min(s.tau_mag);
             k
         } else {
-            self.mag_gate_slack += widen;
+            self.mag_gate_slack = slack + widen();
             None
         }
     }
@@ -1020,7 +1021,7 @@ pub struct ComplementaryParams {
     mag_new_min_gyr: V,
     mag_new_time: V,
     mag_max_rejection: V,
-    g_gate_cos: V,
+    g_gate_cos2: V,
     g_gate: V,
     tau_mag: V,
     /// `mag_heading_gate`, ∞ without a gate.
@@ -1188,7 +1189,7 @@ impl LaneKernel for Complementary {
             mag_new_min_gyr: v(&|c| c.settings.mag_new_min_gyr),
             mag_new_time: v(&|c| c.settings.mag_new_time),
             mag_max_rejection: v(&|c| c.settings.mag_max_rejection),
-            g_gate_cos: v(&|c| c.gains.gate_cos),
+            g_gate_cos2: v(&|c| c.gains.gate_cos2),
             g_gate: v(&|c| c.gains.gate),
             tau_mag: v(&|c| c.settings.tau_mag),
             mag_heading_gate: v(&|c| c.settings.mag_heading_gate.unwrap_or(f64::INFINITY)),
@@ -1233,7 +1234,7 @@ impl LaneKernel for Complementary {
             bias_rest: k.g_bias_rest.0[l],
             current: k.g_current.0[l],
             reference: k.g_reference.0[l],
-            gate_cos: k.g_gate_cos.0[l],
+            gate_cos2: k.g_gate_cos2.0[l],
             gate: k.g_gate.0[l],
         };
     }
@@ -1268,7 +1269,7 @@ impl LaneKernel for Complementary {
         (k.g_dt.0[l], k.g_acc.0[l], k.g_mag.0[l], k.g_mag_slow.0[l]) = (g.dt, g.acc, g.mag, g.mag_slow);
         (k.g_rest.0[l], k.g_bias_rest.0[l], k.g_current.0[l], k.g_reference.0[l]) =
             (g.rest, g.bias_rest, g.current, g.reference);
-        (k.g_gate_cos.0[l], k.g_gate.0[l]) = (g.gate_cos, g.gate);
+        (k.g_gate_cos2.0[l], k.g_gate.0[l]) = (g.gate_cos2, g.gate);
     }
 
     /// [`Complementary::update`] (a block of one sample) in its common case: initialised, the
@@ -1311,6 +1312,7 @@ impl LaneKernel for Complementary {
         p.rest_init = or(det, p.rest_init);
         p.rest_t = lanes::select(det, t, p.rest_t);
         let rest = lanes::and(det, ge(t, c.rest_min_t));
+        p.rested = or(p.rested, rest);
         let upd = lanes::and(rest, c.bias_estimation);
         let nb = lp3(&p.bias, &p.rest_gyr_lp, c.g_bias_rest);
         let clip = c.bias_clip;
@@ -1398,22 +1400,24 @@ impl LaneKernel for Complementary {
                 // without rejection: the plain gain, no state of the logic changes
                 let k = lanes::select(rej, k, c.g_mag);
                 let rejected = lanes::and(rej, reject);
-                // the heading gate, once readings have set the heading
+                // the heading gate, once readings have set the heading (`mag_gain`)
+                let gate_on = lanes::and(rej, lanes::mask(|l| c.mag_heading_gate.0[l].is_finite()));
                 let d =
                     [lp_v(p.mag_gate_lp[0], field[0], c.g_gate), lp_v(p.mag_gate_lp[1], field[1], c.g_gate)];
-                p.mag_gate_lp = d;
+                p.mag_gate_lp = sel2(gate_on, d, p.mag_gate_lp);
                 let lp = p.mag_lp;
-                let (n2, m2) = (lp[0] * lp[0] + lp[1] * lp[1], d[0] * d[0] + d[1] * d[1]);
-                let (dot, nm) = (lp[0] * d[0] + lp[1] * d[1], lanes::sqrt(n2 * m2));
+                let (dot, cross) = (lp[0] * d[0] + lp[1] * d[1], lp[0] * d[1] - lp[1] * d[0]);
+                let nm2 = (lp[0] * lp[0] + lp[1] * lp[1]) * (d[0] * d[0] + d[1] * d[1]);
+                let inside = ge(dot * lanes::abs(dot), c.g_gate_cos2 * nm2);
                 let slack = p.mag_gate_slack;
-                let wide = lanes::pack_f64(|l| gate_cos(Some(c.mag_heading_gate.0[l]), slack.0[l]));
-                let inside = ge(dot, c.g_gate_cos * nm);
-                let pass = or(inside, lanes::and(lanes::gt(slack, z), ge(dot, wide * nm)));
-                let ready = lanes::and(rej, ge(p.mag_used_t, c.tau_mag));
-                let rejected = or(rejected, lanes::and(ready, not(pass)));
+                let wide = lanes::mask(|l| {
+                    slack.0[l] > 0.0
+                        && fastmath::atan2(cross.0[l].abs(), dot.0[l]) <= c.mag_heading_gate.0[l] + slack.0[l]
+                });
+                let ready = lanes::and(gate_on, ge(p.mag_used_t, c.tau_mag));
+                let rejected = or(rejected, lanes::and(ready, not(or(inside, wide))));
                 // `inside` as the scalar path has it (true where the gate does not act)
                 let inside = or(not(ready), inside);
-                p.rested = or(p.rested, rest);
                 let drift = lanes::select(
                     lanes::and(c.bias_estimation, not(p.rested)),
                     c.bias_clip,
@@ -1421,9 +1425,10 @@ impl LaneKernel for Complementary {
                 );
                 let widen = (drift + c.mag_gate_rate * lanes::sqrt(g.norm_squared())) * dt;
                 let narrowed = lanes::select(inside, max_v(slack - c.mag_rejection_factor * widen, z), slack);
-                p.mag_gate_slack = lanes::select(rejected, slack + widen, narrowed);
+                let slack = lanes::select(rejected, slack + widen, narrowed);
+                p.mag_gate_slack = lanes::select(gate_on, slack, p.mag_gate_slack);
                 let used_t = lanes::pack_f64(|l| (p.mag_used_t.0[l] + dt.0[l]).min(c.tau_mag.0[l]));
-                p.mag_used_t = lanes::select(rejected, p.mag_used_t, used_t);
+                p.mag_used_t = lanes::select(lanes::and(gate_on, not(rejected)), used_t, p.mag_used_t);
                 p.mag_ref = sel2(rej, n_ref, p.mag_ref);
                 p.mag_cur = sel2(rej, n_cur, p.mag_cur);
                 p.mag_cand = sel2(rej, n_cand, p.mag_cand);
