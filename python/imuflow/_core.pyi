@@ -564,10 +564,11 @@ def pos_track(
     gyr_range: float | None,
     init_window: float,
     max_unaided: float,
+    time_offset: str | float | None = None,
 ) -> tuple[
     tuple[_F, _F, _F, NDArray[np.bool_], _F],
     tuple[_F, _F, _F, NDArray[np.bool_]],
-    tuple[int, int, int, int, int, bool],
+    tuple[int, int, int, int, int, bool, float],
 ]: ...
 def pos_track_many(
     jobs: list[Any],
@@ -581,6 +582,7 @@ def pos_track_many(
     gyr_range: float | None,
     init_window: float,
     max_unaided: float,
+    time_offset: str | float | None = None,
 ) -> list[Any]: ...
 
 _ChunkOut: TypeAlias = tuple[int, tuple[_F, _F, _F, NDArray[np.bool_], _F], tuple[_F, _F, NDArray[np.bool_]]]

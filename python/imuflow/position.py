@@ -425,6 +425,7 @@ def track(
     gyr_range: float | None = None,
     init_window: float = 1.0,
     max_unaided: float = 2.0,
+    time_offset: str | float | None = None,
 ) -> TrackResult:
     """Position of an IMU that is still from time to time (foot-mounted, hand-held).
 
@@ -474,6 +475,13 @@ def track(
         time spans, and get the velocity pseudo-measurement ``eskf.unaided_noise`` from this
         time into the run on (the causal filter knows only then). A recording without any
         stance is flagged whole.
+    time_offset : "auto", float or None
+        Gyroscope-versus-accelerometer timing: ``None`` takes the rows as simultaneous; a
+        number (s; positive when the gyroscope lags) resamples the gyroscope at ``t + offset``
+        (linear interpolation) before the filter; ``"auto"`` estimates it from the recording's
+        own zero-velocity updates (least squares of the swing-end velocities over the offset
+        and constant sensor biases; needs 8 swings, else 0). The value used is in
+        ``result.info["time_offset"]``. Offline only (:class:`Tracker` takes none).
 
     Examples
     --------
@@ -505,6 +513,7 @@ def track(
         qq,
         qs,
         *_settings(det, es, gravity, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided),
+        _time_offset(time_offset),
     )
     return _result(raw, max_unaided, 3)
 
@@ -536,10 +545,15 @@ def _settings(
     )
 
 
+def _time_offset(x: str | float | None) -> str | float | None:
+    """``time_offset`` as the core takes it (``"auto"``, seconds or ``None``; checked there)."""
+    return x if x is None or isinstance(x, str) else as_real(x, "time_offset")
+
+
 def _result(raw: Any, max_unaided: float, stacklevel: int) -> TrackResult:
     """A :class:`TrackResult` from the core's outputs, with the warnings of :func:`track`."""
     (pos, vel, quat, zu, stat), (sd, t, st, unaided), counts = raw
-    repeated, backwards, missing, saturated, gaps, rest = counts
+    repeated, backwards, missing, saturated, gaps, rest, offset = counts
     if repeated or backwards:
         warnings.warn(
             f"{repeated + backwards} timestamps do not increase ({repeated} repeated, {backwards} going "
@@ -585,6 +599,7 @@ def _result(raw: Any, max_unaided: float, stacklevel: int) -> TrackResult:
         "gaps": gaps,
         "rest_found": rest,
         "unaided_spans": spans,
+        "time_offset": offset,
     }
     return TrackResult(pos, vel, quat, zu, stat, sd, t, strides, unaided, info)
 
@@ -632,6 +647,7 @@ def track_many(recordings: Iterable[Recording], **settings: Any) -> list[TrackRe
         kw["init_window"],
         kw["max_unaided"],
     )
+    args = (*args, _time_offset(kw["time_offset"]))
     jobs: list[Any] = []
     slots: list[int | ImuflowError] = []
     for rec in recordings:

@@ -3,7 +3,9 @@
 
 use crate::convert::{flat, rows, run, to_array};
 use imuflow::orientation::Frame;
-use imuflow::position::{self as pos, Detector, DetectorKind, Method, TrackSettings, eskf::EskfSettings};
+use imuflow::position::{
+    self as pos, Detector, DetectorKind, Method, TimeOffset, TrackSettings, eskf::EskfSettings,
+};
 use imuflow::simulate::walking::{WalkSettings, walking};
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
@@ -182,11 +184,11 @@ fn opt(x: f64) -> Option<f64> {
 type TrackOut<'py> = (
     (Arr<'py>, Arr<'py>, Arr<'py>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<f64>>),
     (Arr<'py>, Bound<'py, PyArray1<f64>>, Arr<'py>, Mask<'py>),
-    (usize, usize, usize, usize, usize, bool),
+    (usize, usize, usize, usize, usize, bool, f64),
 );
 
 #[pyfunction]
-#[pyo3(signature = (gyr, acc, mag, rate, timestamps, zupt, q0, quat, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided))]
+#[pyo3(signature = (gyr, acc, mag, rate, timestamps, zupt, q0, quat, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided, time_offset=None))]
 fn pos_track<'py>(
     py: Python<'py>,
     gyr: In<'py>,
@@ -207,6 +209,7 @@ fn pos_track<'py>(
     gyr_range: Option<f64>,
     init_window: f64,
     max_unaided: f64,
+    time_offset: Option<OffsetArg>,
 ) -> PyResult<TrackOut<'py>> {
     let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
     let m = match &mag {
@@ -238,6 +241,7 @@ fn pos_track<'py>(
         None => None,
     };
     let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
+    let s = TrackSettings { time_offset: time_offset_of(time_offset)?, ..s };
     let r = run(py, || pos::track(g, a, m, rate, ts, z, q0, qs, &s))?;
     track_out(py, r)
 }
@@ -285,7 +289,23 @@ fn settings(
         gyr_range,
         init_window,
         max_unaided,
+        time_offset: None,
     })
+}
+
+/// `time_offset` as Python passes it: `"auto"` or seconds (`None`: off).
+#[derive(FromPyObject)]
+enum OffsetArg {
+    Seconds(f64),
+    Name(String),
+}
+
+fn time_offset_of(x: Option<OffsetArg>) -> PyResult<Option<TimeOffset>> {
+    match x {
+        None => Ok(None),
+        Some(OffsetArg::Seconds(v)) => Ok(Some(TimeOffset::Seconds(v))),
+        Some(OffsetArg::Name(n)) => err(TimeOffset::parse(&n)).map(Some),
+    }
 }
 
 fn track_out<'py>(py: Python<'py>, r: pos::Track) -> PyResult<TrackOut<'py>> {
@@ -308,7 +328,7 @@ fn track_out<'py>(py: Python<'py>, r: pos::Track) -> PyResult<TrackOut<'py>> {
             to_array(py, st)?,
             PyArray1::from_vec(py, r.unaided),
         ),
-        (r.dropped.0, r.dropped.1, r.missing, r.saturated, r.gaps, r.rest_found),
+        (r.dropped.0, r.dropped.1, r.missing, r.saturated, r.gaps, r.rest_found, r.time_offset),
     ))
 }
 
@@ -318,7 +338,7 @@ type Job<'py> = (In<'py>, In<'py>, Option<In<'py>>, Option<f64>, Option<In<'py>>
 /// `pos_track` of each recording on the core's thread pool: one item per job, its outputs or
 /// its exception (a job whose arrays cannot be read too), in order.
 #[pyfunction]
-#[pyo3(signature = (jobs, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided))]
+#[pyo3(signature = (jobs, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided, time_offset=None))]
 #[allow(clippy::too_many_arguments)]
 fn pos_track_many<'py>(
     py: Python<'py>,
@@ -333,8 +353,10 @@ fn pos_track_many<'py>(
     gyr_range: Option<f64>,
     init_window: f64,
     max_unaided: f64,
+    time_offset: Option<OffsetArg>,
 ) -> PyResult<Vec<Py<PyAny>>> {
     let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
+    let s = TrackSettings { time_offset: time_offset_of(time_offset)?, ..s };
     let held: Vec<PyResult<Job<'py>>> = jobs.iter().map(|j| j.extract::<Job<'py>>()).collect();
     let recs: Vec<PyResult<pos::Recording<'_>>> = held
         .iter()

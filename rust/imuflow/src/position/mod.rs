@@ -15,6 +15,7 @@
 //! * [`metrics`]: heading alignment, the PyShoe average RMSE (Wagstaff, Peretroukhin, Kelly
 //!   2017/2020), final and closure errors;
 //! * [`time`]: sample times, and the repair policy for timestamps that repeat or go back;
+//! * [`timing`]: the gyroscope-versus-accelerometer timing offset of a recording;
 //! * [`track`]: the whole pipeline;
 //! * [`stream`]: its causal estimate from chunks of samples ([`Tracker`]).
 
@@ -26,6 +27,7 @@ pub mod metrics;
 pub mod stream;
 pub mod strides;
 pub mod time;
+pub mod timing;
 pub mod track;
 pub mod zupt;
 
@@ -33,7 +35,7 @@ pub use gravity::remove_gravity;
 pub use integrate::integrate;
 pub use stream::{Chunk, Tracker};
 pub use time::{Repair, repair_timestamps, times};
-pub use track::{Method, Recording, Track, TrackSettings, track, track_many};
+pub use track::{Method, Recording, TimeOffset, Track, TrackSettings, track, track_many};
 pub use zupt::{Detection, Detector, DetectorKind, detect};
 
 use crate::error::{Error, Result};

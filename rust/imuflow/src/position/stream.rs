@@ -271,6 +271,12 @@ impl Tracker {
                 msg: "the streaming tracker runs method \"eskf\" (de-drift needs each period's end).".into(),
             });
         }
+        if s.time_offset.is_some() {
+            return Err(Error::Value {
+                arg: "time_offset",
+                msg: "the streaming tracker takes none (resample the gyroscope before streaming).".into(),
+            });
+        }
         if let Some(r) = rate {
             super::times(Some(r), None, 1)?;
         }

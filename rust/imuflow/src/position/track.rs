@@ -9,7 +9,7 @@ use super::eskf::{self, EskfSettings, Inputs};
 use super::strides::{Stride, strides};
 use super::time::{repair_timestamps, times};
 use super::zupt::{Detector, detect, nominal_period};
-use super::{dedrift, fill_missing};
+use super::{dedrift, fill_missing, timing};
 use crate::error::{Error, Result};
 use crate::orientation::{Frame, from_accel_mag_enu, tilt_quat};
 use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row};
@@ -38,6 +38,29 @@ impl Method {
     }
 }
 
+/// The gyroscope-versus-accelerometer timing correction of [`TrackSettings::time_offset`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TimeOffset {
+    /// Estimated per recording from its own zero-velocity updates ([`super::timing::estimate`]).
+    Auto,
+    /// A known offset, s (positive: the gyroscope lags the accelerometer, so it is read later).
+    Seconds(f64),
+}
+
+impl TimeOffset {
+    /// `"auto"` (a number is [`TimeOffset::Seconds`]).
+    pub fn parse(s: &str) -> Result<Self> {
+        if s.eq_ignore_ascii_case("auto") {
+            Ok(Self::Auto)
+        } else {
+            Err(Error::Value {
+                arg: "time_offset",
+                msg: format!("expected \"auto\", seconds or None, got {s:?}."),
+            })
+        }
+    }
+}
+
 /// Pipeline settings.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrackSettings {
@@ -62,6 +85,10 @@ pub struct TrackSettings {
     /// ([`Track::unaided`]) and, from this time on, get the velocity pseudo-measurement of
     /// [`EskfSettings::unaided_noise`].
     pub max_unaided: f64,
+    /// Gyroscope timing correction (`None`: the rows are taken as simultaneous). The gyroscope
+    /// is resampled at `t + offset` before the filter; the detector and the initial attitude
+    /// see the recorded rows. Offline only: the [`super::Tracker`] takes `None`.
+    pub time_offset: Option<TimeOffset>,
 }
 
 impl Default for TrackSettings {
@@ -76,6 +103,7 @@ impl Default for TrackSettings {
             gyr_range: None,
             init_window: 1.0,
             max_unaided: 2.0,
+            time_offset: None,
         }
     }
 }
@@ -112,6 +140,8 @@ pub struct Track {
     /// Samples of a run without zero-velocity samples longer than `max_unaided`: the position
     /// there is not aided by stance (bounded by the pseudo-measurement only).
     pub unaided: Vec<bool>,
+    /// The gyroscope timing offset applied, s (0 without `time_offset`).
+    pub time_offset: f64,
 }
 
 /// Runs of `false` in `mask` lasting more than `max` s: `(flag over the whole run, causal flag
@@ -182,6 +212,14 @@ pub(crate) fn check_settings(s: &TrackSettings) -> Result<()> {
         return Err(Error::Value {
             arg: "init_window",
             msg: format!("expected a positive number of seconds, got {}.", s.init_window),
+        });
+    }
+    if let Some(TimeOffset::Seconds(x)) = s.time_offset
+        && !x.is_finite()
+    {
+        return Err(Error::Value {
+            arg: "time_offset",
+            msg: format!("expected \"auto\" or finite seconds, got {x}."),
         });
     }
     check_range(s.acc_range, "acc_range")?;
@@ -304,7 +342,20 @@ pub fn track(
         None => initial_attitude(&af, mag_u, &mask, &t, s.init_window, det.window)?,
     };
     let (flag, lapsed) = unaided(&mask, &t, s.max_unaided);
+    let dt = nominal_period(&t);
     let inp = Inputs { gyr: &gf, acc: &af, mag: mag_u, t: &t, zupt: &mask, unaided: &lapsed };
+    let shift = match s.time_offset {
+        None => 0.0,
+        Some(TimeOffset::Seconds(x)) => x / dt,
+        Some(TimeOffset::Auto) => timing::estimate(&inp, q0, &s.eskf)?.samples,
+    };
+    let gs;
+    let inp = if shift == 0.0 {
+        inp
+    } else {
+        gs = timing::shift_rows(&gf, shift);
+        Inputs { gyr: &gs, ..inp }
+    };
     let smooth = s.smooth && s.method == Method::Eskf;
     let out = eskf::run(&inp, q0, &s.eskf, smooth)?;
     let mut states = out.states;
@@ -326,7 +377,6 @@ pub fn track(
     }
     let pos_enu: Vec<Vector3<f64>> = states.iter().map(|x| x.p).collect();
     let st = strides(&pos_enu, &mask, &t);
-    let dt = nominal_period(&t);
     let gaps = t.windows(2).filter(|w| w[1] - w[0] > 5.0 * dt).count();
 
     let conv = |v: &Vector3<f64>| to_frame(s.frame, v);
@@ -370,6 +420,7 @@ pub fn track(
         gaps,
         rest_found,
         unaided: idx.iter().map(|&j| flag[j]).collect(),
+        time_offset: shift * dt,
     })
 }
 
