@@ -1,13 +1,15 @@
 """Speed of the position pipeline, ns per sample, and the accuracy targets on the shared walks.
 
-Run: ``python benches/bench_position.py [--n 1000000] [--repeat 5]``. Prints the time per sample
+Run: ``python benches/bench_position.py [--n 1000000] [--repeat 5] [--time-offset auto]
+[--accuracy-only]``. Prints the time per sample
 of each zero-velocity detector, the forward filter, the streaming ``Tracker`` (chunks of 1000 and
 100 samples), the filter with the RTS smoother, and —
 when ``gaitmap`` is installed — gaitmap's ``RtsKalman`` on the same data in the same process
 (its first call, which includes numba's compilation, is shown apart). Then the accuracy on the
 x-io short walk (closure under each timestamp policy), gaitmap's two feet (final error, stride
 length against the heel marker) and BROAD trial 14 (drift-controlled against naive error per
-movement segment), each skipped when its data is absent. Never part of the test suite.
+movement segment), each skipped when its data is absent; ``--time-offset`` passes that setting
+to every accuracy track (``auto`` or seconds). Never part of the test suite.
 """
 
 from __future__ import annotations
@@ -96,6 +98,14 @@ def speed(n: int, repeat: int) -> None:
     )
 
 
+#: Extra settings of every accuracy track (``--time-offset``).
+KW: dict[str, object] = {}
+
+
+def offset_note(r: position.TrackResult, rate: float) -> str:
+    return f" [time_offset {r.info['time_offset'] * rate:+.2f} samples]" if KW else ""
+
+
 def xio() -> None:
     x = W.load_xio()
     if x is None:
@@ -103,14 +113,17 @@ def xio() -> None:
         return
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = position.track(x["gyr"], x["acc"], timestamps=x["t"])
+        r = position.track(x["gyr"], x["acc"], timestamps=x["t"], **KW)
     print("x-io short walk, closure (final horizontal displacement; x-io: 82 mm)")
-    print(f"  policy (drop repeated rows, keep timestamps): {np.linalg.norm(r.pos[-1, :2]) * 1e3:6.1f} mm")
-    r = position.track(x["gyr"], x["acc"], rate=400.0)
+    print(
+        f"  policy (drop repeated rows, keep timestamps): {np.linalg.norm(r.pos[-1, :2]) * 1e3:6.1f} mm"
+        + offset_note(r, 400.0)
+    )
+    r = position.track(x["gyr"], x["acc"], rate=400.0, **KW)
     print(f"  every row, re-gridded at 400 Hz:              {np.linalg.norm(r.pos[-1, :2]) * 1e3:6.1f} mm")
     keep = np.r_[True, np.diff(x["t"]) > 0]
     dt = np.median(np.diff(x["t"]))
-    r = position.track(x["gyr"][keep], x["acc"][keep], rate=1 / dt)
+    r = position.track(x["gyr"][keep], x["acc"][keep], rate=1 / dt, **KW)
     print(f"  repeated rows dropped, re-gridded:            {np.linalg.norm(r.pos[-1, :2]) * 1e3:6.1f} mm")
 
 
@@ -122,7 +135,7 @@ def gaitmap() -> None:
     print("gaitmap example, both feet (gaitmap's RTS: closure 0.34–0.41 m, stride −5/−1 cm, MAE 6–7 cm)")
     for foot in ("left", "right"):
         f = gm[foot]
-        r = position.track(f["gyr"], f["acc"], rate=gm["rate"])
+        r = position.track(f["gyr"], f["acc"], rate=gm["rate"], **KW)
         heel = W.heel_at_imu(f["heel"], len(f["acc"]), gm["rate"], gm["mocap_rate"])
         last = np.where(np.isfinite(heel).all(1))[0][-1]
         _, al = position.align_heading(r.pos[: last + 1], heel[: last + 1])
@@ -136,7 +149,8 @@ def gaitmap() -> None:
             f"  {foot:5s}: final error {fin:.3f} m ({100 * fin / d:.2f} % of {d:.1f} m), "
             f"RMSE {np.sqrt(np.mean(e**2)):.3f} m, IMU closure {np.linalg.norm(r.pos[-1, :2]):.3f} m "
             f"(heel marker: {np.linalg.norm(heel[last, :2] - heel[0, :2]):.3f} m), stride length error "
-            f"mean {100 * err.mean():+.1f} cm, MAE {100 * np.abs(err).mean():.1f} cm ({len(err)} strides)"
+            f"mean {100 * err.mean():+.1f} cm, MAE {100 * np.abs(err).mean():.1f} cm ({len(err)} strides), "
+            f"height at the end {r.pos[last, 2]:+.2f} m" + offset_note(r, gm["rate"])
         )
 
 
@@ -148,7 +162,7 @@ def broad() -> None:
     gyr, acc, opt, rate = b["imu_gyr"], b["imu_acc"], b["opt_pos"], b["rate"]
     q = imuflow.ComplementaryFilter().run(gyr, acc, rate=rate).quat
     det = position.Detector(min_duration=1.0)
-    r = position.track(gyr, acc, rate=rate, method="dedrift", quat=q, detector=det)
+    r = position.track(gyr, acc, rate=rate, method="dedrift", quat=q, detector=det, **KW)
     lin = position.remove_gravity(q, acc)
     edges = np.flatnonzero(np.diff(r.zupt.astype(int)))
     print("BROAD 14 (hand-held, breaks), ComplementaryFilter attitude, per movement segment, RMSE")
@@ -173,7 +187,7 @@ def simulated() -> None:
     for seed in range(5):
         walk = position.simulate_walk(strides=30, rate=200.0, turn=0.05)
         rec = sim.simulate(walk.motion, sim.ImuErrors(), seed=seed)
-        r = position.track(rec.gyr, rec.acc, rate=200.0)
+        r = position.track(rec.gyr, rec.acc, rate=200.0, **KW)
         est.append(r.pos)
         ref.append(walk.motion.pos)
         e = position.position_errors(r.pos, walk.motion.pos)
@@ -188,8 +202,14 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--n", type=int, default=1_000_000)
     p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--time-offset", default=None, help='"auto" or seconds, for the accuracy tracks')
+    p.add_argument("--accuracy-only", action="store_true")
     a = p.parse_args()
-    speed(a.n, a.repeat)
+    if a.time_offset is not None:
+        KW["time_offset"] = a.time_offset if a.time_offset == "auto" else float(a.time_offset)
+    print(f"load average {os.getloadavg()[0]:.2f}; accuracy settings {KW or 'defaults'}")
+    if not a.accuracy_only:
+        speed(a.n, a.repeat)
     simulated()
     xio()
     gaitmap()

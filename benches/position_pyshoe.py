@@ -4,7 +4,9 @@ Run: ``python benches/position_pyshoe.py`` (data in ``$IMUFLOW_WALKING_DIR/pysho
 ``../shared/data/walking/pyshoe_vicon``; skipped when absent). ``--cv`` adds the
 leave-one-session-out evaluation of the adaptive detector's constants (a session is the date
 prefix of the file names: each session is scored with the constants that do best on the other
-sessions); ``--threads`` sets the core's thread pool.
+sessions); ``--cv-offset`` the leave-one-session-out choice between ``time_offset=None`` and
+``"auto"`` (the per-recording gyroscope timing estimate), with the estimates per trial;
+``--threads`` sets the core's thread pool.
 
 Metric (PyShoe's, Wagstaff, Peretroukhin & Kelly 2020, as the data README states it): both tracks
 start at the origin; the estimate is turned about z so that its first point 0.8 m (horizontally)
@@ -145,6 +147,7 @@ def loso(
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cv", action="store_true", help="leave-one-session-out of the adaptive constants")
+    ap.add_argument("--cv-offset", action="store_true", help="leave-one-session-out of time_offset")
     ap.add_argument("--threads", type=int, default=0)
     args = ap.parse_args()
     trials = load_trials()
@@ -157,6 +160,19 @@ def main() -> None:
     rows = run(trials)
     print(f"defaults: {time.perf_counter() - t0:.2f} s")
     table(trials, rows, "track(gyr, acc, timestamps=ts) with defaults")
+    if args.cv_offset:
+        auto = run(trials, time_offset="auto")
+        table(trials, auto, 'time_offset="auto"')
+        est = [
+            r[2].info["time_offset"] / np.median(np.diff(t["ts"])) for t, r in zip(trials, auto, strict=True)
+        ]
+        print("  estimated offsets, samples: " + " ".join(f"{e:+.2f}" for e in est))
+        z = [
+            [np.sqrt(np.mean((r[2].pos[:, 2] - t["gt"][:, 2]) ** 2)) for t, r in zip(trials, rr, strict=True)]
+            for rr in (rows, auto)
+        ]
+        print(f"  height RMSE median: None {np.median(z[0]):.3f} m, auto {np.median(z[1]):.3f} m")
+        loso(trials, [{"time_offset": None}, {"time_offset": "auto"}], lambda g: g)
     rows = run(trials, detector=position.Detector(kind="shoe"))
     table(trials, rows, "fixed SHOE (Skog 2010 / OpenShoe settings)")
     if args.cv:

@@ -503,18 +503,9 @@ def track(
             raise ShapeError(f"Expected `zupt` to have shape (N,), got {z.shape}.")
     qq = None if q0 is None else as_rows(q0, "q0", (4,))[0]
     qs = None if quat is None else as_rows(quat, "quat", (4,))[0]
-    raw = _core.pos_track(
-        g,
-        a,
-        m,
-        r,
-        ts,
-        z,
-        qq,
-        qs,
-        *_settings(det, es, gravity, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided),
-        _time_offset(time_offset),
-    )
+    st = _settings(det, es, gravity, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)
+    args: tuple[Any, ...] = (*st, _time_offset(time_offset))
+    raw = _core.pos_track(g, a, m, r, ts, z, qq, qs, *args)
     return _result(raw, max_unaided, 3)
 
 

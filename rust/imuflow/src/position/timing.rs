@@ -160,4 +160,14 @@ mod tests {
             assert!(o.swings == 16 && o.rms.1 < o.rms.0 || d == 0.0, "{o:?}");
         }
     }
+
+    #[test]
+    fn the_tracker_takes_no_offset_and_a_bad_one_is_refused() {
+        use crate::position::{TimeOffset, TrackSettings, Tracker};
+        let s = TrackSettings { time_offset: Some(TimeOffset::Auto), ..Default::default() };
+        assert!(Tracker::new(&s, Some(200.0), None).is_err());
+        let s = TrackSettings { time_offset: Some(TimeOffset::Seconds(f64::NAN)), ..Default::default() };
+        assert!(crate::position::track::check_settings(&s).is_err());
+        assert!(TimeOffset::parse("AUTO").is_ok() && TimeOffset::parse("soon").is_err());
+    }
 }
