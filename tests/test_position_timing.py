@@ -45,6 +45,32 @@ def test_an_injected_delay_is_recovered_on_a_mems_walk(walk: position.Walk, d: f
     assert abs(r.info["time_offset"] * RATE - d) < BOUND_MEMS
 
 
+@pytest.fixture(scope="module")
+def varied() -> tuple[sim.Motion, np.ndarray]:
+    """Four walks of 5 strides each, of different lengths, durations and pitch, one after the other."""
+    ws = [
+        position.simulate_walk(
+            strides=5, rate=RATE, stride_length=length, stride_time=time, pitch=pitch, rest=0.5, turn=0.1
+        )
+        for length, time, pitch in ((0.8, 1.3, 0.3), (1.4, 1.1, 0.5), (1.8, 0.9, 0.8), (1.1, 1.2, 0.4))
+    ]
+    return sim.concatenate(*[w.motion for w in ws]), np.concatenate([w.stance for w in ws])
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+@pytest.mark.parametrize("d", [0.0, 1.5, -1.5, 3.0])
+def test_an_injected_delay_is_recovered_on_a_varied_mems_walk(
+    varied: tuple[sim.Motion, np.ndarray], d: float, seed: int
+) -> None:
+    # strides of different speeds make the delay observable against the biases (a delay's
+    # swing-end velocity grows with the swing's rotation and acceleration, a bias's with its time)
+    motion, stance = varied
+    rec = sim.simulate(motion, sim.ImuErrors(), seed=seed)
+    for mask in (stance, None):  # the walk's stance, and the detector's
+        r = _track(_late(rec.gyr, d), rec.acc, zupt=mask, time_offset="auto")
+        assert abs(r.info["time_offset"] * RATE - d) < BOUND_VARIED
+
+
 @pytest.mark.parametrize("d", [0.0, 1.5, -1.5, 3.0])
 def test_an_injected_delay_is_recovered_from_ideal_signals(walk: position.Walk, d: float) -> None:
     # with the walk's stance mask, and with the detector's (whose stance edges differ)
@@ -109,3 +135,5 @@ def test_track_many_takes_the_offset_as_track(walk: position.Walk) -> None:
 BOUND_IDEAL = 0.25
 BOUND_DETECTED = 0.35
 BOUND_MEMS = 0.5
+#: Measured: errors ≤ 0.08 samples with the stance mask, ≤ 0.11 with the detector (seeds 3, 4).
+BOUND_VARIED = 0.2
