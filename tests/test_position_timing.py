@@ -137,3 +137,18 @@ BOUND_DETECTED = 0.35
 BOUND_MEMS = 0.5
 #: Measured: errors ≤ 0.08 samples with the stance mask, ≤ 0.11 with the detector (seeds 3, 4).
 BOUND_VARIED = 0.2
+
+
+def test_the_offset_sd_tells_an_unobservable_offset(
+    walk: position.Walk, varied: tuple[sim.Motion, np.ndarray]
+) -> None:
+    # measured: 2.4 samples on the uniform walk, 0.16 on the varied one (MEMS model, d = 1.5)
+    motion, _ = varied
+    sd = []
+    for m in (walk.motion, motion):
+        rec = sim.simulate(m, sim.ImuErrors(), seed=3)
+        sd.append(_track(_late(rec.gyr, 1.5), rec.acc, time_offset="auto").info["time_offset_sd"] * RATE)
+    assert sd[0] > 1.0 > 0.3 > sd[1]
+    rec = walk.ideal()
+    assert np.isnan(_track(rec.gyr, rec.acc, time_offset=0.01).info["time_offset_sd"])
+    assert np.isnan(_track(rec.gyr, rec.acc).info["time_offset_sd"])

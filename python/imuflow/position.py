@@ -481,7 +481,10 @@ def track(
         (linear interpolation) before the filter; ``"auto"`` estimates it from the recording's
         own zero-velocity updates (least squares of the swing-end velocities over the offset
         and constant sensor biases; needs 8 swings, else 0). The value used is in
-        ``result.info["time_offset"]``. Offline only (:class:`Tracker` takes none).
+        ``result.info["time_offset"]``, the estimate's standard deviation (s) in
+        ``info["time_offset_sd"]`` (NaN unless estimated): strides that are all alike leave the
+        offset unobservable (a bias explains it as well) and this large; see docs/position.md.
+        Offline only (:class:`Tracker` takes none).
 
     Examples
     --------
@@ -544,7 +547,7 @@ def _time_offset(x: str | float | None) -> str | float | None:
 def _result(raw: Any, max_unaided: float, stacklevel: int) -> TrackResult:
     """A :class:`TrackResult` from the core's outputs, with the warnings of :func:`track`."""
     (pos, vel, quat, zu, stat), (sd, t, st, unaided), counts = raw
-    repeated, backwards, missing, saturated, gaps, rest, offset = counts
+    repeated, backwards, missing, saturated, gaps, rest, offset, offset_sd = counts
     if repeated or backwards:
         warnings.warn(
             f"{repeated + backwards} timestamps do not increase ({repeated} repeated, {backwards} going "
@@ -591,6 +594,7 @@ def _result(raw: Any, max_unaided: float, stacklevel: int) -> TrackResult:
         "rest_found": rest,
         "unaided_spans": spans,
         "time_offset": offset,
+        "time_offset_sd": offset_sd,
     }
     return TrackResult(pos, vel, quat, zu, stat, sd, t, strides, unaided, info)
 

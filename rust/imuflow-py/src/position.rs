@@ -184,7 +184,7 @@ fn opt(x: f64) -> Option<f64> {
 type TrackOut<'py> = (
     (Arr<'py>, Arr<'py>, Arr<'py>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<f64>>),
     (Arr<'py>, Bound<'py, PyArray1<f64>>, Arr<'py>, Mask<'py>),
-    (usize, usize, usize, usize, usize, bool, f64),
+    (usize, usize, usize, usize, usize, bool, f64, f64),
 );
 
 #[pyfunction]
@@ -328,7 +328,16 @@ fn track_out<'py>(py: Python<'py>, r: pos::Track) -> PyResult<TrackOut<'py>> {
             to_array(py, st)?,
             PyArray1::from_vec(py, r.unaided),
         ),
-        (r.dropped.0, r.dropped.1, r.missing, r.saturated, r.gaps, r.rest_found, r.time_offset),
+        (
+            r.dropped.0,
+            r.dropped.1,
+            r.missing,
+            r.saturated,
+            r.gaps,
+            r.rest_found,
+            r.time_offset,
+            r.time_offset_sd,
+        ),
     ))
 }
 

@@ -142,6 +142,9 @@ pub struct Track {
     pub unaided: Vec<bool>,
     /// The gyroscope timing offset applied, s (0 without `time_offset`).
     pub time_offset: f64,
+    /// With `TimeOffset::Auto`: the estimate's standard deviation, s ([`timing::Offset::sd`]);
+    /// else NaN.
+    pub time_offset_sd: f64,
 }
 
 /// Runs of `false` in `mask` lasting more than `max` s: `(flag over the whole run, causal flag
@@ -344,10 +347,13 @@ pub fn track(
     let (flag, lapsed) = unaided(&mask, &t, s.max_unaided);
     let dt = nominal_period(&t);
     let inp = Inputs { gyr: &gf, acc: &af, mag: mag_u, t: &t, zupt: &mask, unaided: &lapsed };
-    let shift = match s.time_offset {
-        None => 0.0,
-        Some(TimeOffset::Seconds(x)) => x / dt,
-        Some(TimeOffset::Auto) => timing::estimate(&inp, q0, &s.eskf)?.samples,
+    let (shift, shift_sd) = match s.time_offset {
+        None => (0.0, f64::NAN),
+        Some(TimeOffset::Seconds(x)) => (x / dt, f64::NAN),
+        Some(TimeOffset::Auto) => {
+            let o = timing::estimate(&inp, q0, &s.eskf)?;
+            (o.samples, o.sd)
+        }
     };
     let gs;
     let inp = if shift == 0.0 {
@@ -421,6 +427,7 @@ pub fn track(
         rest_found,
         unaided: idx.iter().map(|&j| flag[j]).collect(),
         time_offset: shift * dt,
+        time_offset_sd: shift_sd * dt,
     })
 }
 
