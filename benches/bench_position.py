@@ -103,7 +103,8 @@ KW: dict[str, object] = {}
 
 
 def offset_note(r: position.TrackResult, rate: float) -> str:
-    return f" [time_offset {r.info['time_offset'] * rate:+.2f} samples]" if KW else ""
+    i = r.info
+    return f" [time_offset {i['time_offset'] * rate:+.2f} ± {i['time_offset_sd'] * rate:.2f} samples]" if KW else ""
 
 
 def xio() -> None:

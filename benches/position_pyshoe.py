@@ -164,9 +164,11 @@ def main() -> None:
         auto = run(trials, time_offset="auto")
         table(trials, auto, 'time_offset="auto"')
         est = [
-            r[2].info["time_offset"] / np.median(np.diff(t["ts"])) for t, r in zip(trials, auto, strict=True)
+            (r[2].info["time_offset"] / dt, r[2].info["time_offset_sd"] / dt)
+            for t, r in zip(trials, auto, strict=True)
+            for dt in [np.median(np.diff(t["ts"]))]
         ]
-        print("  estimated offsets, samples: " + " ".join(f"{e:+.2f}" for e in est))
+        print("  estimated offsets ± sd, samples: " + " ".join(f"{e:+.2f}±{s:.2f}" for e, s in est))
         z = [
             [np.sqrt(np.mean((r[2].pos[:, 2] - t["gt"][:, 2]) ** 2)) for t, r in zip(trials, rr, strict=True)]
             for rr in (rows, auto)
