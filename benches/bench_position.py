@@ -103,8 +103,10 @@ KW: dict[str, object] = {}
 
 
 def offset_note(r: position.TrackResult, rate: float) -> str:
-    i = r.info
-    return f" [time_offset {i['time_offset'] * rate:+.2f} ± {i['time_offset_sd'] * rate:.2f} samples]" if KW else ""
+    if not KW:
+        return ""
+    off, sd = r.info["time_offset"] * rate, r.info["time_offset_sd"] * rate
+    return f" [time_offset {off:+.2f} ± {sd:.2f} samples]"
 
 
 def xio() -> None:
