@@ -105,7 +105,7 @@ KW: dict[str, object] = {}
 def offset_note(r: position.TrackResult, rate: float) -> str:
     if not KW:
         return ""
-    off, sd = r.info["time_offset"] * rate, r.info["time_offset_sd"] * rate
+    off, sd = r.info["time_offset"] * rate, (r.info["time_offset_sd"] or np.nan) * rate
     return f" [time_offset {off:+.2f} ± {sd:.2f} samples]"
 
 

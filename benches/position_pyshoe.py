@@ -164,7 +164,7 @@ def main() -> None:
         auto = run(trials, time_offset="auto")
         table(trials, auto, 'time_offset="auto"')
         est = [
-            (r[2].info["time_offset"] / dt, r[2].info["time_offset_sd"] / dt)
+            (r[2].info["time_offset"] / dt, (r[2].info["time_offset_sd"] or np.nan) / dt)
             for t, r in zip(trials, auto, strict=True)
             for dt in [np.median(np.diff(t["ts"]))]
         ]

@@ -150,5 +150,5 @@ def test_the_offset_sd_tells_an_unobservable_offset(
         sd.append(_track(_late(rec.gyr, 1.5), rec.acc, time_offset="auto").info["time_offset_sd"] * RATE)
     assert sd[0] > 1.0 > 0.3 > sd[1]
     rec = walk.ideal()
-    assert np.isnan(_track(rec.gyr, rec.acc, time_offset=0.01).info["time_offset_sd"])
-    assert np.isnan(_track(rec.gyr, rec.acc).info["time_offset_sd"])
+    assert _track(rec.gyr, rec.acc, time_offset=0.01).info["time_offset_sd"] is None
+    assert _track(rec.gyr, rec.acc).info["time_offset_sd"] is None

@@ -568,7 +568,7 @@ def pos_track(
 ) -> tuple[
     tuple[_F, _F, _F, NDArray[np.bool_], _F],
     tuple[_F, _F, _F, NDArray[np.bool_]],
-    tuple[int, int, int, int, int, bool, float, float],
+    tuple[int, int, int, int, int, bool, float, float | None],
 ]: ...
 def pos_track_many(
     jobs: list[Any],

@@ -482,7 +482,7 @@ def track(
         own zero-velocity updates (least squares of the swing-end velocities over the offset
         and constant sensor biases; needs 8 swings, else 0). The value used is in
         ``result.info["time_offset"]``, the estimate's standard deviation (s) in
-        ``info["time_offset_sd"]`` (NaN unless estimated): strides that are all alike leave the
+        ``info["time_offset_sd"]`` (``None`` unless estimated): strides that are all alike leave the
         offset unobservable (a bias explains it as well) and this large; see docs/position.md.
         Offline only (:class:`Tracker` takes none).
 

@@ -184,7 +184,7 @@ fn opt(x: f64) -> Option<f64> {
 type TrackOut<'py> = (
     (Arr<'py>, Arr<'py>, Arr<'py>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<f64>>),
     (Arr<'py>, Bound<'py, PyArray1<f64>>, Arr<'py>, Mask<'py>),
-    (usize, usize, usize, usize, usize, bool, f64, f64),
+    (usize, usize, usize, usize, usize, bool, f64, Option<f64>),
 );
 
 #[pyfunction]

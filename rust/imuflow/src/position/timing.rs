@@ -52,8 +52,8 @@ pub struct Offset {
     pub rms: (f64, f64),
     /// Standard deviation of the offset, samples: from the fit's normal matrix, scaled by the
     /// residual's size when it exceeds the assumed one (large when strides are all alike and a
-    /// bias explains the swing-end velocities as well; NaN when not estimated).
-    pub sd: f64,
+    /// bias explains the swing-end velocities as well; `None` when not estimated).
+    pub sd: Option<f64>,
 }
 
 /// Estimates the gyroscope-versus-accelerometer offset of one recording: `inp` as the forward
@@ -64,7 +64,7 @@ pub fn estimate(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings) -> Resu
     let ends: Vec<usize> =
         (0..inp.zupt.len().saturating_sub(1)).filter(|&k| !inp.zupt[k] && inp.zupt[k + 1]).collect();
     if ends.len() < 8 {
-        return Ok(Offset { samples: 0.0, swings: ends.len(), rms: (0.0, 0.0), sd: f64::NAN });
+        return Ok(Offset { samples: 0.0, swings: ends.len(), rms: (0.0, 0.0), sd: None });
     }
     // Parameters: offset (samples), accelerometer bias (m/s²), gyroscope bias (rad/s). The
     // finite-difference steps are a size each reaches on a MEMS foot sensor; the prior standard
@@ -90,7 +90,7 @@ pub fn estimate(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings) -> Resu
     let m = r.len();
     // Gauss–Newton steps on [r / SV; θ / PRIOR]: the swing velocities are nearly linear in
     // these parameters, two steps converge on simulated walks.
-    let mut sd = f64::NAN;
+    let mut sd = None;
     for _ in 0..2 {
         let mut a = DMatrix::zeros(m + 7, 7);
         let mut b = DVector::zeros(m + 7);
@@ -103,7 +103,10 @@ pub fn estimate(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings) -> Resu
         }
         b.rows_mut(0, m).copy_from(&(-&r / SV));
         let chi2 = b.norm_squared() / (m.saturating_sub(7).max(1)) as f64;
-        sd = (a.transpose() * &a).try_inverse().map_or(f64::INFINITY, |c| (c[(0, 0)] * chi2.max(1.0)).sqrt());
+        sd = (a.transpose() * &a)
+            .try_inverse()
+            .map(|c| (c[(0, 0)] * chi2.max(1.0)).sqrt())
+            .filter(|v| v.is_finite());
         let step = a
             .svd(true, true)
             .solve(&b, 1e-12)
@@ -115,7 +118,7 @@ pub fn estimate(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings) -> Resu
         r = resid(&th)?;
     }
     if !th[0].is_finite() {
-        return Ok(Offset { samples: 0.0, swings: ends.len(), rms: (rms0, rms0), sd: f64::NAN });
+        return Ok(Offset { samples: 0.0, swings: ends.len(), rms: (rms0, rms0), sd: None });
     }
     Ok(Offset { samples: th[0], swings: ends.len(), rms: (rms0, rms(&r)), sd })
 }

@@ -143,8 +143,8 @@ pub struct Track {
     /// The gyroscope timing offset applied, s (0 without `time_offset`).
     pub time_offset: f64,
     /// With `TimeOffset::Auto`: the estimate's standard deviation, s ([`timing::Offset::sd`]);
-    /// else NaN.
-    pub time_offset_sd: f64,
+    /// `None` when not estimated.
+    pub time_offset_sd: Option<f64>,
 }
 
 /// Runs of `false` in `mask` lasting more than `max` s: `(flag over the whole run, causal flag
@@ -348,8 +348,8 @@ pub fn track(
     let dt = nominal_period(&t);
     let inp = Inputs { gyr: &gf, acc: &af, mag: mag_u, t: &t, zupt: &mask, unaided: &lapsed };
     let (shift, shift_sd) = match s.time_offset {
-        None => (0.0, f64::NAN),
-        Some(TimeOffset::Seconds(x)) => (x / dt, f64::NAN),
+        None => (0.0, None),
+        Some(TimeOffset::Seconds(x)) => (x / dt, None),
         Some(TimeOffset::Auto) => {
             let o = timing::estimate(&inp, q0, &s.eskf)?;
             (o.samples, o.sd)
@@ -427,7 +427,7 @@ pub fn track(
         rest_found,
         unaided: idx.iter().map(|&j| flag[j]).collect(),
         time_offset: shift * dt,
-        time_offset_sd: shift_sd * dt,
+        time_offset_sd: shift_sd.map(|v| v * dt),
     })
 }
 
