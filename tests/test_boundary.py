@@ -220,3 +220,37 @@ def test_wrong_kinds_of_argument_are_imuflow_errors() -> None:
         simulate.simulate(simulate.stationary(1.0), errors={})  # type: ignore[arg-type]
     with pytest.raises(ImuflowError, match="`rate`"):
         sensors.gyro_bias(np.zeros((100, 3)), -1.0)
+
+
+def _core_functions() -> list[str]:
+    return [
+        n
+        for n in dir(_core)
+        if not n.startswith("_") and type(getattr(_core, n)).__name__ == "builtin_function_or_method"
+    ]
+
+
+def test_the_binding_is_not_wrapped_again_in_python() -> None:
+    """Issue 24: the conversion errors are mapped in the binding, so ``_core``'s functions are
+    the extension's own (no per-call Python wrapper)."""
+    names = _core_functions()
+    assert len(names) > 50
+    for n in names:
+        assert type(getattr(_core, n)).__name__ == "builtin_function_or_method", n
+
+
+@pytest.mark.parametrize("bad", [None, "abc", 1e300 + 1j, -1, object()])
+def test_every_binding_function_maps_bad_arguments_itself(bad: object) -> None:
+    """Every function of ``_core`` given the same wrong value for each argument raises an
+    ``ImuflowError`` naming one of its arguments (never a bare TypeError/OverflowError)."""
+    for n in _core_functions():
+        fn = getattr(_core, n)
+        params = list(inspect.signature(fn).parameters.values())
+        if not params:
+            continue
+        try:
+            fn(*[bad for p in params if p.kind is p.POSITIONAL_OR_KEYWORD])
+        except ImuflowError as e:
+            assert any(f"`{p.name}`" in str(e) for p in params), f"{n}: {e}"
+        except Exception as e:  # pragma: no cover - the failure being tested
+            pytest.fail(f"{n}({bad!r}, ...) raised {type(e).__name__}: {e}")

@@ -3,12 +3,14 @@
 All derive from :class:`ImuflowError`, itself a :class:`ValueError`, so ``except ValueError``
 keeps working; :class:`DTypeError` is also a :class:`TypeError`. Warnings about a user's data
 derive from :class:`ImuflowWarning` (a :class:`UserWarning`). Messages name the argument and
-what was received, e.g. ``Expected `q` to have shape (N, 4) or (4,), got (10, 3).``
+what was received, e.g. ``Expected `q` to have shape (N, 4) or (4,), got (10, 3).`` The
+binding maps the conversion errors of its own arguments (a wrong type, None, a string where a
+number belongs, an integer out of range) to :class:`DTypeError` or :class:`ImuflowError`
+naming the argument, so no Python wrapper catches them again.
 """
 
-from typing import Any
-
 from imuflow._core import (
+    DTypeError,
     ImuflowError,
     NonFiniteError,
     NotOrthonormalError,
@@ -17,10 +19,6 @@ from imuflow._core import (
     TimestampError,
     ZeroNormError,
 )
-
-
-class DTypeError(ImuflowError, TypeError):
-    """An array whose values are not real numbers (complex, strings, objects)."""
 
 
 class ArgumentError(ImuflowError, TypeError):
@@ -59,47 +57,6 @@ class TruncatedWarning(ImuflowWarning):
     """A file whose last line or record was cut off while it was written: that part was dropped."""
 
 
-def _guard_core() -> None:
-    """Argument conversion errors of the binding (pyo3 raises ``TypeError``/``OverflowError``
-    before any imuflow code runs, e.g. ``duration=None`` or ``seed=-1``) become imuflow errors
-    naming the argument: every function of ``imuflow._core`` is wrapped once, at import."""
-    import functools
-    import inspect
-    import re
-
-    from imuflow import _core
-
-    pattern = re.compile(r"argument '(\w+)': (.*)", re.S)
-
-    def wrap(fn: Any) -> Any:
-        try:
-            params = [f"`{p}`" for p in inspect.signature(fn).parameters]
-        except (TypeError, ValueError):
-            params = []
-
-        @functools.wraps(fn)
-        def call(*args: Any, **kwargs: Any) -> Any:
-            try:
-                return fn(*args, **kwargs)
-            except (TypeError, OverflowError) as e:
-                if isinstance(e, ImuflowError):
-                    raise
-                m = pattern.match(str(e))
-                if m:
-                    what = f"Invalid `{m.group(1)}`: {m.group(2)}"
-                else:  # pyo3 names no argument for some conversions: name them all
-                    what = f"Invalid argument of {fn.__name__}({', '.join(params)}): {e}"
-                cls = DTypeError if isinstance(e, TypeError) else ImuflowError
-                raise cls(what) from None
-
-        return call
-
-    for name in dir(_core):
-        fn = getattr(_core, name)
-        if type(fn).__name__ == "builtin_function_or_method" and not name.startswith("_"):
-            setattr(_core, name, wrap(fn))
-
-
 __all__ = [
     "ArgumentError",
     "DTypeError",
@@ -118,5 +75,3 @@ __all__ = [
     "UnitWarning",
     "ZeroNormError",
 ]
-
-_guard_core()

@@ -470,19 +470,27 @@ NOT_CALLED: dict[str, str] = {
         )
     },
     "StackedResult": "a result class",
-    # Folder-level orchestration over files (tests/test_batch.py covers bad files and dead workers);
-    # hostile-file fuzzing of the readers is not in this table yet.
+    # Folder-level orchestration: run_batch on hostile files in tests/fuzz/fuzz_files.py; the
+    # rest are its parts and result types (bad files and dead workers: tests/test_batch.py).
     **{
-        n: "batch orchestration over files: not fuzzed yet (bad files: tests/test_batch.py)"
+        n: "parts and results of batch.run_batch (fuzzed on hostile files in fuzz_files.py)"
         for n in (
             "batch.BatchReport",
             "batch.Job",
             "batch.Outcome",
             "batch.collect",
             "batch.plan",
-            "batch.run_batch",
             "batch.run_job",
         )
+    },
+    # The readers are fuzzed on hostile files (fuzz_files.CALLS); these are no readers.
+    **{
+        n: "a format registry or result type, no reader (the readers: fuzz_files.CALLS)"
+        for n in ("io.FORMATS", "io.Format", "io.ResultFile", "io.formats")
+    },
+    **{
+        n: "a writer: full disks and read-only folders are tests/test_batch.py's fault tests"
+        for n in ("io.write", "io.write_result")
     },
     "simd_level": "no arguments",
 }

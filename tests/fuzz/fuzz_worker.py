@@ -364,13 +364,7 @@ NAN_OK = {
 #: Findings that are known and not fixed yet (regex on the report, with the reason). Each is a
 #: failure of the contract, listed so that the suite stays green on everything else; the list
 #: is printed by the tests. Shrink it.
-KNOWN = {
-    r"(kinematics\.(ldlj|sparc|reach_extent)|position\.(distance|position_errors|summary|track|Tracker|detect))"
-    r"\(\w+ ← (big|neg_big|scale_big|tiny)\): non-finite": (
-        "positions, velocities, rates or readings beyond ~1e150 (or a 1e-300 rate) overflow "
-        "squared norms to inf: physically meaningless magnitudes, to be refused in the core"
-    ),
-}
+KNOWN: dict[str, str] = {}
 
 
 def serve(conn: Any) -> None:

@@ -25,6 +25,7 @@ import types
 import warnings
 from typing import Any
 
+import fuzz_files
 import fuzz_table
 import fuzz_worker
 import pytest
@@ -40,15 +41,16 @@ TIMEOUT = float(os.environ.get("IMUFLOW_FUZZ_TIMEOUT", "30"))
 class Worker:
     """One spawned child serving calls; restarted after a crash or a hang."""
 
-    def __init__(self, timeout: float = TIMEOUT) -> None:
+    def __init__(self, timeout: float = TIMEOUT, target: Any = None) -> None:
         self.proc: Any = None
         self.conn: Any = None
         self.timeout = timeout
+        self.target = target or fuzz_worker.serve
 
     def start(self) -> None:
         ctx = mp.get_context("spawn")
         parent, child = ctx.Pipe()
-        self.proc = ctx.Process(target=fuzz_worker.serve, args=(child,), daemon=True)
+        self.proc = ctx.Process(target=self.target, args=(child,), daemon=True)
         self.proc.start()
         child.close()  # so that a dead worker reads as end-of-file at once
         self.conn = parent
@@ -106,6 +108,7 @@ def covered(name: str) -> bool:
     short = name.split(".")[-1]
     return (
         name in fuzz_table.TABLE
+        or name in fuzz_files.CALLS
         or short in fuzz_table.TABLE
         or short in fuzz_table.NOT_CALLED
         or (name in fuzz_table.NOT_CALLED)
@@ -113,7 +116,7 @@ def covered(name: str) -> bool:
 
 
 def test_every_public_name_is_covered() -> None:
-    missing = sorted(n for n in public_names() if not covered(n) and not n.startswith("io."))
+    missing = sorted(n for n in public_names() if not covered(n))
     assert not missing, f"public names neither fuzzed nor listed in NOT_CALLED: {missing}"
 
 

@@ -703,7 +703,8 @@ def write_result(
 
 # ----- readers ------------------------------------------------------------------------------------
 def _csv_head(path: Path) -> dict[str, Any]:
-    with open(path, encoding="utf-8") as fh:
+    # Bytes that are no UTF-8 (a binary file) fail the magic check below, naming the file.
+    with open(path, encoding="utf-8", errors="replace") as fh:
         first = fh.readline()
     prefix = f"# {MAGIC} "
     if not first.startswith(prefix):

@@ -1,7 +1,7 @@
 //! Bindings of `imuflow::rotation::{align, resample}`: vector alignment, resampling of an
 //! orientation series, approximate equality.
 
-use crate::convert::{flat, rows, run, to_array};
+use crate::convert::{arg, flat, opt_arg, rows, run, to_array};
 use imuflow::rotation as rot;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
@@ -14,10 +14,13 @@ type Arr<'py> = Bound<'py, PyArray2<f64>>;
 #[pyo3(signature = (a, b, weights=None))]
 fn rot_align_vectors<'py>(
     py: Python<'py>,
-    a: In<'py>,
-    b: In<'py>,
-    weights: Option<In<'py>>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    weights: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Arr<'py>, f64, Arr<'py>)> {
+    let a: In<'py> = arg(a, "a")?;
+    let b: In<'py> = arg(b, "b")?;
+    let weights: Option<In<'py>> = opt_arg(weights, "weights")?;
     let (a, b) = (rows::<3>(&a, "a")?, rows::<3>(&b, "b")?);
     let w = weights.as_ref().map(|w| flat(w, "weights")).transpose()?;
     let r = run(py, || rot::align_vectors(a, b, w))?;
@@ -26,7 +29,15 @@ fn rot_align_vectors<'py>(
 }
 
 #[pyfunction]
-fn rot_resample<'py>(py: Python<'py>, times: In<'py>, q: In<'py>, new_times: In<'py>) -> PyResult<Arr<'py>> {
+fn rot_resample<'py>(
+    py: Python<'py>,
+    times: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    new_times: &Bound<'py, PyAny>,
+) -> PyResult<Arr<'py>> {
+    let times: In<'py> = arg(times, "times")?;
+    let q: In<'py> = arg(q, "q")?;
+    let new_times: In<'py> = arg(new_times, "new_times")?;
     let (t, q, nt) = (flat(&times, "times")?, rows::<4>(&q, "q")?, flat(&new_times, "new_times")?);
     to_array(py, run(py, || rot::resample(t, q, nt))?)
 }
@@ -34,10 +45,13 @@ fn rot_resample<'py>(py: Python<'py>, times: In<'py>, q: In<'py>, new_times: In<
 #[pyfunction]
 fn rot_approx_equal<'py>(
     py: Python<'py>,
-    p: In<'py>,
-    q: In<'py>,
-    atol: f64,
+    p: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    atol: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+    let p: In<'py> = arg(p, "p")?;
+    let q: In<'py> = arg(q, "q")?;
+    let atol: f64 = arg(atol, "atol")?;
     let (p, q) = (rows::<4>(&p, "p")?, rows::<4>(&q, "q")?);
     Ok(PyArray1::from_vec(py, run(py, || rot::approx_equal(p, q, atol))?))
 }

@@ -1,9 +1,25 @@
 //! Array conversion without copies, and running core code with the GIL released.
 
-use crate::errors::{ImuflowError, ShapeError, to_py};
+use crate::errors::{ImuflowError, ShapeError, conversion, to_py};
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use std::panic::{AssertUnwindSafe, catch_unwind};
+
+/// Extracts the argument `name` of a binding function from the object Python passed: the one
+/// place where pyo3's conversion errors become imuflow's (see [`conversion`]), paid only when a
+/// conversion fails. The functions take `&Bound<PyAny>` and call this instead of letting pyo3
+/// convert, because pyo3's own message is a bare `TypeError` ("argument 'x': ...").
+pub fn arg<'a, 'py, T: FromPyObject<'a, 'py>>(obj: &'a Bound<'py, PyAny>, name: &str) -> PyResult<T> {
+    obj.extract::<T>().map_err(|e| conversion(obj.py(), name, e.into()))
+}
+
+/// [`arg`] of an optional argument (`None` stays `None`).
+pub fn opt_arg<'a, 'py, T: FromPyObject<'a, 'py>>(
+    obj: Option<&'a Bound<'py, PyAny>>,
+    name: &str,
+) -> PyResult<Option<T>> {
+    obj.map(|o| arg(o, name)).transpose()
+}
 
 /// Views a C-contiguous float64 array as rows of `K` values (its shape was checked in Python).
 pub fn rows<'a, const K: usize>(a: &'a PyReadonlyArrayDyn<'_, f64>, name: &str) -> PyResult<&'a [[f64; K]]> {

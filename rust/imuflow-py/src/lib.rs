@@ -19,6 +19,7 @@ mod sensors;
 mod simulate;
 mod smooth;
 
+use crate::convert::arg;
 use pyo3::prelude::*;
 
 #[cfg(target_os = "linux")]
@@ -28,8 +29,10 @@ static ALLOC: alloc::HugePageHint = alloc::HugePageHint;
 /// Sets how many threads batch functions and `run_many` may use: 0, the default, means one per
 /// core; 1 is single-threaded (as in the worker processes of a pool of one's own).
 #[pyfunction]
-fn set_num_threads(n: usize) {
+fn set_num_threads(n: &Bound<'_, PyAny>) -> PyResult<()> {
+    let n: usize = arg(n, "n")?;
     imuflow::set_num_threads(n);
+    Ok(())
 }
 
 /// The number of threads batch functions and `run_many` may use.
@@ -41,7 +44,8 @@ fn num_threads() -> usize {
 /// Caps the instruction set of the vectorised kernels ("auto", "scalar", "baseline", "avx2",
 /// "avx512"; never above the CPU's) and returns the level now in use.
 #[pyfunction]
-fn set_simd(level: &str) -> PyResult<&'static str> {
+fn set_simd(level: &Bound<'_, PyAny>) -> PyResult<&'static str> {
+    let level: &str = arg(level, "level")?;
     let l = imuflow::simd::Level::parse(level).map_err(errors::to_py)?;
     Ok(imuflow::simd::set_level(l).name())
 }

@@ -1,7 +1,7 @@
 //! Bindings of `imuflow::sensors::plausibility` (unit names and factors, unit checks, gaps) and
 //! of `imuflow::text` (the rows of CSV result files).
 
-use crate::convert::{flat, rows, run};
+use crate::convert::{arg, flat, opt_arg, rows, run};
 use imuflow::sensors::plausibility as pl;
 use numpy::{PyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -12,7 +12,9 @@ type In<'py> = PyReadonlyArrayDyn<'py, f64>;
 /// The canonical name of a unit of `quantity` ("gyr", "acc", "mag", "time") and its factor to
 /// rad/s, m/s², µT or s (0 for arbitrary magnetometer units).
 #[pyfunction]
-fn io_unit(quantity: &str, text: &str) -> PyResult<(&'static str, f64)> {
+fn io_unit(quantity: &Bound<'_, PyAny>, text: &Bound<'_, PyAny>) -> PyResult<(&'static str, f64)> {
+    let quantity: &str = arg(quantity, "quantity")?;
+    let text: &str = arg(text, "text")?;
     let u = run_now(|| pl::unit(pl::Quantity::parse(quantity)?, text))?;
     Ok((u.name, u.factor))
 }
@@ -21,10 +23,13 @@ fn io_unit(quantity: &str, text: &str) -> PyResult<(&'static str, f64)> {
 #[pyfunction]
 fn io_check_units<'py>(
     py: Python<'py>,
-    quantity: &str,
-    data: In<'py>,
-    declared: &str,
+    quantity: &Bound<'py, PyAny>,
+    data: &Bound<'py, PyAny>,
+    declared: &Bound<'py, PyAny>,
 ) -> PyResult<(f64, bool, Option<&'static str>)> {
+    let quantity: &str = arg(quantity, "quantity")?;
+    let data: In<'py> = arg(data, "data")?;
+    let declared: &str = arg(declared, "declared")?;
     let q = run_now(|| pl::Quantity::parse(quantity))?;
     let d = rows::<3>(&data, quantity)?;
     let c = run(py, || pl::check_units(q, d, declared))?;
@@ -38,9 +43,9 @@ fn io_check_units<'py>(
 #[allow(clippy::type_complexity)]
 fn io_gaps<'py>(
     py: Python<'py>,
-    timestamps: In<'py>,
-    last_time: Option<f64>,
-    nominal: Option<f64>,
+    timestamps: &Bound<'py, PyAny>,
+    last_time: Option<&Bound<'py, PyAny>>,
+    nominal: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(
     Bound<'py, PyArray1<i64>>,
     Bound<'py, PyArray1<f64>>,
@@ -48,6 +53,9 @@ fn io_gaps<'py>(
     Bound<'py, PyArray1<i64>>,
     f64,
 )> {
+    let timestamps: In<'py> = arg(timestamps, "timestamps")?;
+    let last_time: Option<f64> = opt_arg(last_time, "last_time")?;
+    let nominal: Option<f64> = opt_arg(nominal, "nominal")?;
     let t = flat(&timestamps, "timestamps")?;
     let (g, nominal) = run(py, || pl::gaps_after(t, last_time, nominal))?;
     Ok((
@@ -73,7 +81,8 @@ fn io_gap_factor() -> f64 {
 
 /// The CSV text (UTF-8 bytes) of a C-contiguous (N, K) float64 table: shortest round-trip values.
 #[pyfunction]
-fn io_csv_rows<'py>(py: Python<'py>, table: In<'py>) -> PyResult<Bound<'py, PyBytes>> {
+fn io_csv_rows<'py>(py: Python<'py>, table: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyBytes>> {
+    let table: In<'py> = arg(table, "table")?;
     let shape = table.shape().to_vec();
     if shape.len() != 2 {
         return Err(crate::errors::ShapeError::new_err(format!(

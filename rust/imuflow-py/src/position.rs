@@ -1,7 +1,7 @@
 //! Bindings of `imuflow::position`: gravity removal, integration, zero-velocity detection,
 //! timestamp repair, tracking, metrics, and the walking simulator.
 
-use crate::convert::{flat, rows, run, to_array};
+use crate::convert::{arg, flat, opt_arg, rows, run, to_array};
 use imuflow::orientation::Frame;
 use imuflow::position::{self as pos, Detector, DetectorKind, Method, TrackSettings, eskf::EskfSettings};
 use imuflow::simulate::walking::{WalkSettings, walking};
@@ -27,12 +27,17 @@ fn vec3(a: &In<'_>, name: &str) -> PyResult<[f64; 3]> {
 #[pyfunction]
 fn pos_remove_gravity<'py>(
     py: Python<'py>,
-    quat: In<'py>,
-    acc: In<'py>,
-    frame: &str,
-    gravity: f64,
-    sensor_frame: bool,
+    quat: &Bound<'py, PyAny>,
+    acc: &Bound<'py, PyAny>,
+    frame: &Bound<'py, PyAny>,
+    gravity: &Bound<'py, PyAny>,
+    sensor_frame: &Bound<'py, PyAny>,
 ) -> PyResult<Arr<'py>> {
+    let quat: In<'py> = arg(quat, "quat")?;
+    let acc: In<'py> = arg(acc, "acc")?;
+    let frame: &str = arg(frame, "frame")?;
+    let gravity: f64 = arg(gravity, "gravity")?;
+    let sensor_frame: bool = arg(sensor_frame, "sensor_frame")?;
     let (q, a, f) = (rows::<4>(&quat, "quat")?, rows::<3>(&acc, "acc")?, err(Frame::parse(frame))?);
     to_array(py, run(py, || pos::remove_gravity(q, a, f, gravity, sensor_frame))?)
 }
@@ -41,12 +46,17 @@ fn pos_remove_gravity<'py>(
 #[pyo3(signature = (acc, rate, timestamps, v0, p0))]
 fn pos_integrate<'py>(
     py: Python<'py>,
-    acc: In<'py>,
-    rate: Option<f64>,
-    timestamps: Option<In<'py>>,
-    v0: In<'py>,
-    p0: In<'py>,
+    acc: &Bound<'py, PyAny>,
+    rate: Option<&Bound<'py, PyAny>>,
+    timestamps: Option<&Bound<'py, PyAny>>,
+    v0: &Bound<'py, PyAny>,
+    p0: &Bound<'py, PyAny>,
 ) -> PyResult<(Arr<'py>, Arr<'py>)> {
+    let acc: In<'py> = arg(acc, "acc")?;
+    let rate: Option<f64> = opt_arg(rate, "rate")?;
+    let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
+    let v0: In<'py> = arg(v0, "v0")?;
+    let p0: In<'py> = arg(p0, "p0")?;
     let a = rows::<3>(&acc, "acc")?;
     let ts = match &timestamps {
         Some(t) => Some(flat(t, "timestamps")?),
@@ -111,13 +121,19 @@ fn pos_detector_defaults() -> DetArgs {
 #[pyo3(signature = (gyr, acc, rate, timestamps, kind, settings))]
 fn pos_detect<'py>(
     py: Python<'py>,
-    gyr: In<'py>,
-    acc: In<'py>,
-    rate: Option<f64>,
-    timestamps: Option<In<'py>>,
-    kind: &str,
-    settings: DetArgs,
+    gyr: &Bound<'py, PyAny>,
+    acc: &Bound<'py, PyAny>,
+    rate: Option<&Bound<'py, PyAny>>,
+    timestamps: Option<&Bound<'py, PyAny>>,
+    kind: &Bound<'py, PyAny>,
+    settings: &Bound<'py, PyAny>,
 ) -> PyResult<(Mask<'py>, Series<'py>, Series<'py>, usize)> {
+    let gyr: In<'py> = arg(gyr, "gyr")?;
+    let acc: In<'py> = arg(acc, "acc")?;
+    let rate: Option<f64> = opt_arg(rate, "rate")?;
+    let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
+    let kind: &str = arg(kind, "kind")?;
+    let settings: DetArgs = arg(settings, "settings")?;
     let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
     let ts = match &timestamps {
         Some(t) => Some(flat(t, "timestamps")?),
@@ -139,8 +155,9 @@ fn pos_detect<'py>(
 #[pyfunction]
 fn pos_repair_timestamps<'py>(
     py: Python<'py>,
-    timestamps: In<'py>,
+    timestamps: &Bound<'py, PyAny>,
 ) -> PyResult<(Bound<'py, PyArray1<i64>>, usize, usize)> {
+    let timestamps: In<'py> = arg(timestamps, "timestamps")?;
     let ts = flat(&timestamps, "timestamps")?;
     let r = run(py, || pos::repair_timestamps(ts))?;
     let src: Vec<i64> = r.source.iter().map(|&k| k as i64).collect();
@@ -189,25 +206,43 @@ type TrackOut<'py> = (
 #[pyo3(signature = (gyr, acc, mag, rate, timestamps, zupt, q0, quat, kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided))]
 fn pos_track<'py>(
     py: Python<'py>,
-    gyr: In<'py>,
-    acc: In<'py>,
-    mag: Option<In<'py>>,
-    rate: Option<f64>,
-    timestamps: Option<In<'py>>,
-    zupt: Option<PyReadonlyArray1<'py, bool>>,
-    q0: Option<In<'py>>,
-    quat: Option<In<'py>>,
-    kind: &str,
-    det: DetArgs,
-    eskf: EskfArgs,
-    method: &str,
-    smooth: bool,
-    frame: &str,
-    acc_range: Option<f64>,
-    gyr_range: Option<f64>,
-    init_window: f64,
-    max_unaided: f64,
+    gyr: &Bound<'py, PyAny>,
+    acc: &Bound<'py, PyAny>,
+    mag: Option<&Bound<'py, PyAny>>,
+    rate: Option<&Bound<'py, PyAny>>,
+    timestamps: Option<&Bound<'py, PyAny>>,
+    zupt: Option<&Bound<'py, PyAny>>,
+    q0: Option<&Bound<'py, PyAny>>,
+    quat: Option<&Bound<'py, PyAny>>,
+    kind: &Bound<'py, PyAny>,
+    det: &Bound<'py, PyAny>,
+    eskf: &Bound<'py, PyAny>,
+    method: &Bound<'py, PyAny>,
+    smooth: &Bound<'py, PyAny>,
+    frame: &Bound<'py, PyAny>,
+    acc_range: Option<&Bound<'py, PyAny>>,
+    gyr_range: Option<&Bound<'py, PyAny>>,
+    init_window: &Bound<'py, PyAny>,
+    max_unaided: &Bound<'py, PyAny>,
 ) -> PyResult<TrackOut<'py>> {
+    let gyr: In<'py> = arg(gyr, "gyr")?;
+    let acc: In<'py> = arg(acc, "acc")?;
+    let mag: Option<In<'py>> = opt_arg(mag, "mag")?;
+    let rate: Option<f64> = opt_arg(rate, "rate")?;
+    let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
+    let zupt: Option<PyReadonlyArray1<'py, bool>> = opt_arg(zupt, "zupt")?;
+    let q0: Option<In<'py>> = opt_arg(q0, "q0")?;
+    let quat: Option<In<'py>> = opt_arg(quat, "quat")?;
+    let kind: &str = arg(kind, "kind")?;
+    let det: DetArgs = arg(det, "det")?;
+    let eskf: EskfArgs = arg(eskf, "eskf")?;
+    let method: &str = arg(method, "method")?;
+    let smooth: bool = arg(smooth, "smooth")?;
+    let frame: &str = arg(frame, "frame")?;
+    let acc_range: Option<f64> = opt_arg(acc_range, "acc_range")?;
+    let gyr_range: Option<f64> = opt_arg(gyr_range, "gyr_range")?;
+    let init_window: f64 = arg(init_window, "init_window")?;
+    let max_unaided: f64 = arg(max_unaided, "max_unaided")?;
     let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
     let m = match &mag {
         Some(m) => Some(rows::<3>(m, "mag")?),
@@ -322,18 +357,29 @@ type Job<'py> = (In<'py>, In<'py>, Option<In<'py>>, Option<f64>, Option<In<'py>>
 #[allow(clippy::too_many_arguments)]
 fn pos_track_many<'py>(
     py: Python<'py>,
-    jobs: Vec<Bound<'py, PyAny>>,
-    kind: &str,
-    det: DetArgs,
-    eskf: EskfArgs,
-    method: &str,
-    smooth: bool,
-    frame: &str,
-    acc_range: Option<f64>,
-    gyr_range: Option<f64>,
-    init_window: f64,
-    max_unaided: f64,
+    jobs: &Bound<'py, PyAny>,
+    kind: &Bound<'py, PyAny>,
+    det: &Bound<'py, PyAny>,
+    eskf: &Bound<'py, PyAny>,
+    method: &Bound<'py, PyAny>,
+    smooth: &Bound<'py, PyAny>,
+    frame: &Bound<'py, PyAny>,
+    acc_range: Option<&Bound<'py, PyAny>>,
+    gyr_range: Option<&Bound<'py, PyAny>>,
+    init_window: &Bound<'py, PyAny>,
+    max_unaided: &Bound<'py, PyAny>,
 ) -> PyResult<Vec<Py<PyAny>>> {
+    let jobs: Vec<Bound<'py, PyAny>> = arg(jobs, "jobs")?;
+    let kind: &str = arg(kind, "kind")?;
+    let det: DetArgs = arg(det, "det")?;
+    let eskf: EskfArgs = arg(eskf, "eskf")?;
+    let method: &str = arg(method, "method")?;
+    let smooth: bool = arg(smooth, "smooth")?;
+    let frame: &str = arg(frame, "frame")?;
+    let acc_range: Option<f64> = opt_arg(acc_range, "acc_range")?;
+    let gyr_range: Option<f64> = opt_arg(gyr_range, "gyr_range")?;
+    let init_window: f64 = arg(init_window, "init_window")?;
+    let max_unaided: f64 = arg(max_unaided, "max_unaided")?;
     let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
     let held: Vec<PyResult<Job<'py>>> = jobs.iter().map(|j| j.extract::<Job<'py>>()).collect();
     let recs: Vec<PyResult<pos::Recording<'_>>> = held
@@ -472,7 +518,13 @@ impl PosTracker {
 }
 
 #[pyfunction]
-fn pos_align_heading<'py>(py: Python<'py>, est: In<'py>, reference: In<'py>) -> PyResult<(f64, Arr<'py>)> {
+fn pos_align_heading<'py>(
+    py: Python<'py>,
+    est: &Bound<'py, PyAny>,
+    reference: &Bound<'py, PyAny>,
+) -> PyResult<(f64, Arr<'py>)> {
+    let est: In<'py> = arg(est, "est")?;
+    let reference: In<'py> = arg(reference, "reference")?;
     let (e, r) = (rows::<3>(&est, "pos")?, rows::<3>(&reference, "reference")?);
     let (a, out) = run(py, || pos::metrics::align_heading(e, r))?;
     Ok((a, to_array(py, out)?))
@@ -481,32 +533,44 @@ fn pos_align_heading<'py>(py: Python<'py>, est: In<'py>, reference: In<'py>) -> 
 #[pyfunction]
 fn pos_position_errors<'py>(
     py: Python<'py>,
-    est: In<'py>,
-    reference: In<'py>,
+    est: &Bound<'py, PyAny>,
+    reference: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let est: In<'py> = arg(est, "est")?;
+    let reference: In<'py> = arg(reference, "reference")?;
     let (e, r) = (rows::<3>(&est, "pos")?, rows::<3>(&reference, "reference")?);
     Ok(PyArray1::from_vec(py, run(py, || pos::metrics::position_errors(e, r))?))
 }
 
 #[pyfunction]
-fn pos_distance(pos: In<'_>) -> PyResult<f64> {
-    Ok(pos::metrics::distance(rows::<3>(&pos, "pos")?))
+fn pos_distance(pos: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let pos: In<'_> = arg(pos, "pos")?;
+    pos::metrics::distance(rows::<3>(&pos, "pos")?).map_err(crate::errors::to_py)
 }
 
 #[pyfunction]
 #[pyo3(signature = (strides, rate, stride_length, stride_time, swing, clearance, pitch, turn, rest))]
 fn sim_walking<'py>(
     py: Python<'py>,
-    strides: usize,
-    rate: f64,
-    stride_length: f64,
-    stride_time: f64,
-    swing: f64,
-    clearance: f64,
-    pitch: f64,
-    turn: f64,
-    rest: f64,
+    strides: &Bound<'py, PyAny>,
+    rate: &Bound<'py, PyAny>,
+    stride_length: &Bound<'py, PyAny>,
+    stride_time: &Bound<'py, PyAny>,
+    swing: &Bound<'py, PyAny>,
+    clearance: &Bound<'py, PyAny>,
+    pitch: &Bound<'py, PyAny>,
+    turn: &Bound<'py, PyAny>,
+    rest: &Bound<'py, PyAny>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>, Arr<'py>, Mask<'py>)> {
+    let strides: usize = arg(strides, "strides")?;
+    let rate: f64 = arg(rate, "rate")?;
+    let stride_length: f64 = arg(stride_length, "stride_length")?;
+    let stride_time: f64 = arg(stride_time, "stride_time")?;
+    let swing: f64 = arg(swing, "swing")?;
+    let clearance: f64 = arg(clearance, "clearance")?;
+    let pitch: f64 = arg(pitch, "pitch")?;
+    let turn: f64 = arg(turn, "turn")?;
+    let rest: f64 = arg(rest, "rest")?;
     let s = WalkSettings { strides, rate, stride_length, stride_time, swing, clearance, pitch, turn, rest };
     let w = run(py, || walking(&s))?;
     let m = w.motion;

@@ -1,6 +1,6 @@
 //! Bindings of `imuflow::sensors`: Allan deviation and static calibration.
 
-use crate::convert::{flat, rows, run, to_array};
+use crate::convert::{arg, flat, opt_arg, rows, run, to_array};
 use imuflow::sensors::{allan, calibration as cal};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -10,7 +10,9 @@ type Arr<'py> = Bound<'py, PyArray2<f64>>;
 type Vec1<'py> = Bound<'py, PyArray1<f64>>;
 
 #[pyfunction]
-fn sens_allan_m(n: usize, per_decade: i64) -> PyResult<Vec<usize>> {
+fn sens_allan_m(n: &Bound<'_, PyAny>, per_decade: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
+    let n: usize = arg(n, "n")?;
+    let per_decade: i64 = arg(per_decade, "per_decade")?;
     allan::allan_m(n, per_decade).map_err(crate::errors::to_py)
 }
 
@@ -18,10 +20,13 @@ fn sens_allan_m(n: usize, per_decade: i64) -> PyResult<Vec<usize>> {
 #[pyfunction]
 fn sens_adev<'py>(
     py: Python<'py>,
-    data: In<'py>,
-    rate: f64,
-    m: Vec<usize>,
+    data: &Bound<'py, PyAny>,
+    rate: &Bound<'py, PyAny>,
+    m: &Bound<'py, PyAny>,
 ) -> PyResult<(Arr<'py>, Bound<'py, PyArray1<u64>>)> {
+    let data: In<'py> = arg(data, "data")?;
+    let rate: f64 = arg(rate, "rate")?;
+    let m: Vec<usize> = arg(m, "m")?;
     let width = if data.ndim() == 2 { data.shape()[1] } else { 1 };
     let d = flat(&data, "data")?;
     let (dev, terms) = run(py, || allan::overlapping_adev(d, width, rate, &m))?;
@@ -35,11 +40,15 @@ fn sens_adev<'py>(
 #[pyfunction]
 fn sens_allan_fit<'py>(
     py: Python<'py>,
-    n: usize,
-    m: Vec<usize>,
-    rate: f64,
-    adev: In<'py>,
+    n: &Bound<'py, PyAny>,
+    m: &Bound<'py, PyAny>,
+    rate: &Bound<'py, PyAny>,
+    adev: &Bound<'py, PyAny>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>)> {
+    let n: usize = arg(n, "n")?;
+    let m: Vec<usize> = arg(m, "m")?;
+    let rate: f64 = arg(rate, "rate")?;
+    let adev: In<'py> = arg(adev, "adev")?;
     let width = if adev.ndim() == 2 { adev.shape()[1] } else { 1 };
     let d = flat(&adev, "adev")?;
     let t = m.len();
@@ -65,10 +74,13 @@ fn sens_allan_fit<'py>(
 #[pyfunction]
 fn sens_allan_ci<'py>(
     py: Python<'py>,
-    adev: In<'py>,
-    edf: In<'py>,
-    ci: f64,
+    adev: &Bound<'py, PyAny>,
+    edf: &Bound<'py, PyAny>,
+    ci: &Bound<'py, PyAny>,
 ) -> PyResult<(Vec1<'py>, Vec1<'py>)> {
+    let adev: In<'py> = arg(adev, "adev")?;
+    let edf: In<'py> = arg(edf, "edf")?;
+    let ci: f64 = arg(ci, "ci")?;
     let (d, e) = (flat(&adev, "adev")?, flat(&edf, "edf")?);
     let out = run(py, || {
         if d.len() != e.len() {
@@ -87,12 +99,17 @@ fn sens_allan_ci<'py>(
 #[pyo3(signature = (gyr, acc, window, threshold, acc_threshold))]
 fn sens_gyro_bias<'py>(
     py: Python<'py>,
-    gyr: In<'py>,
-    acc: Option<In<'py>>,
-    window: usize,
-    threshold: f64,
-    acc_threshold: f64,
+    gyr: &Bound<'py, PyAny>,
+    acc: Option<&Bound<'py, PyAny>>,
+    window: &Bound<'py, PyAny>,
+    threshold: &Bound<'py, PyAny>,
+    acc_threshold: &Bound<'py, PyAny>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, f64, usize)> {
+    let gyr: In<'py> = arg(gyr, "gyr")?;
+    let acc: Option<In<'py>> = opt_arg(acc, "acc")?;
+    let window: usize = arg(window, "window")?;
+    let threshold: f64 = arg(threshold, "threshold")?;
+    let acc_threshold: f64 = arg(acc_threshold, "acc_threshold")?;
     let g = rows::<3>(&gyr, "gyr")?;
     let a = acc.as_ref().map(|a| rows::<3>(a, "acc")).transpose()?;
     let r = run(py, || cal::gyro_bias(g, a, window, threshold, acc_threshold))?;
@@ -102,9 +119,11 @@ fn sens_gyro_bias<'py>(
 #[pyfunction]
 fn sens_acc_calibration<'py>(
     py: Python<'py>,
-    means: In<'py>,
-    gravity: f64,
+    means: &Bound<'py, PyAny>,
+    gravity: &Bound<'py, PyAny>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, f64)> {
+    let means: In<'py> = arg(means, "means")?;
+    let gravity: f64 = arg(gravity, "gravity")?;
     let m = rows::<3>(&means, "positions")?;
     let r = run(py, || cal::accelerometer(m, gravity))?;
     Ok((to_array(py, vec![r.bias])?, to_array(py, vec![r.scale])?, r.rms))
@@ -114,9 +133,11 @@ fn sens_acc_calibration<'py>(
 #[pyo3(signature = (mag, radius=None))]
 fn sens_mag_calibration<'py>(
     py: Python<'py>,
-    mag: In<'py>,
-    radius: Option<f64>,
+    mag: &Bound<'py, PyAny>,
+    radius: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, f64, f64)> {
+    let mag: In<'py> = arg(mag, "mag")?;
+    let radius: Option<f64> = opt_arg(radius, "radius")?;
     let m = rows::<3>(&mag, "mag")?;
     let r = run(py, || cal::magnetometer(m, radius))?;
     Ok((to_array(py, vec![r.hard_iron])?, to_array(py, vec![r.correction])?, r.radius, r.rms))

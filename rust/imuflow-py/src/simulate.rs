@@ -1,6 +1,6 @@
 //! Bindings of `imuflow::simulate`: motions, ideal signals and the simulator.
 
-use crate::convert::{flat, rows, run, to_array};
+use crate::convert::{arg, flat, opt_arg, rows, run, to_array};
 use imuflow::simulate as sim;
 use numpy::{PyArray1, PyArray2, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
@@ -30,13 +30,19 @@ fn one<const K: usize>(a: &In<'_>, name: &str) -> PyResult<[f64; K]> {
 #[pyfunction]
 fn sim_seed_fig8<'py>(
     py: Python<'py>,
-    duration: f64,
-    rate: f64,
-    amplitude: f64,
-    period: f64,
-    rest: f64,
-    initial: In<'py>,
+    duration: &Bound<'py, PyAny>,
+    rate: &Bound<'py, PyAny>,
+    amplitude: &Bound<'py, PyAny>,
+    period: &Bound<'py, PyAny>,
+    rest: &Bound<'py, PyAny>,
+    initial: &Bound<'py, PyAny>,
 ) -> PyResult<MotionOut<'py>> {
+    let duration: f64 = arg(duration, "duration")?;
+    let rate: f64 = arg(rate, "rate")?;
+    let amplitude: f64 = arg(amplitude, "amplitude")?;
+    let period: f64 = arg(period, "period")?;
+    let rest: f64 = arg(rest, "rest")?;
+    let initial: In<'py> = arg(initial, "initial")?;
     let q0 = one::<4>(&initial, "initial")?;
     motion_out(py, run(py, || sim::seed_fig8(duration, rate, amplitude, period, rest, q0))?)
 }
@@ -44,11 +50,15 @@ fn sim_seed_fig8<'py>(
 #[pyfunction]
 fn sim_stationary<'py>(
     py: Python<'py>,
-    duration: f64,
-    rate: f64,
-    quat: In<'py>,
-    pos: In<'py>,
+    duration: &Bound<'py, PyAny>,
+    rate: &Bound<'py, PyAny>,
+    quat: &Bound<'py, PyAny>,
+    pos: &Bound<'py, PyAny>,
 ) -> PyResult<MotionOut<'py>> {
+    let duration: f64 = arg(duration, "duration")?;
+    let rate: f64 = arg(rate, "rate")?;
+    let quat: In<'py> = arg(quat, "quat")?;
+    let pos: In<'py> = arg(pos, "pos")?;
     let (q, p) = (one::<4>(&quat, "quat")?, one::<3>(&pos, "pos")?);
     motion_out(py, run(py, || sim::stationary(duration, rate, q, p))?)
 }
@@ -57,15 +67,23 @@ fn sim_stationary<'py>(
 #[pyo3(signature = (duration, rate, seed, peak_rate, peak_acc, bandwidth, components, initial=None))]
 fn sim_random_motion<'py>(
     py: Python<'py>,
-    duration: f64,
-    rate: f64,
-    seed: u64,
-    peak_rate: f64,
-    peak_acc: f64,
-    bandwidth: f64,
-    components: usize,
-    initial: Option<In<'py>>,
+    duration: &Bound<'py, PyAny>,
+    rate: &Bound<'py, PyAny>,
+    seed: &Bound<'py, PyAny>,
+    peak_rate: &Bound<'py, PyAny>,
+    peak_acc: &Bound<'py, PyAny>,
+    bandwidth: &Bound<'py, PyAny>,
+    components: &Bound<'py, PyAny>,
+    initial: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<MotionOut<'py>> {
+    let duration: f64 = arg(duration, "duration")?;
+    let rate: f64 = arg(rate, "rate")?;
+    let seed: u64 = arg(seed, "seed")?;
+    let peak_rate: f64 = arg(peak_rate, "peak_rate")?;
+    let peak_acc: f64 = arg(peak_acc, "peak_acc")?;
+    let bandwidth: f64 = arg(bandwidth, "bandwidth")?;
+    let components: usize = arg(components, "components")?;
+    let initial: Option<In<'py>> = opt_arg(initial, "initial")?;
     let q0 = initial.as_ref().map(|q| one::<4>(q, "initial")).transpose()?;
     motion_out(
         py,
@@ -97,15 +115,23 @@ fn frame(ned: bool) -> sim::Frame {
 #[pyo3(signature = (quat, pos, acc, next_quat, rate, ned, gravity, field))]
 fn sim_ideal<'py>(
     py: Python<'py>,
-    quat: In<'py>,
-    pos: In<'py>,
-    acc: Option<In<'py>>,
-    next_quat: Option<In<'py>>,
-    rate: f64,
-    ned: bool,
-    gravity: f64,
-    field: (f64, f64, f64),
+    quat: &Bound<'py, PyAny>,
+    pos: &Bound<'py, PyAny>,
+    acc: Option<&Bound<'py, PyAny>>,
+    next_quat: Option<&Bound<'py, PyAny>>,
+    rate: &Bound<'py, PyAny>,
+    ned: &Bound<'py, PyAny>,
+    gravity: &Bound<'py, PyAny>,
+    field: &Bound<'py, PyAny>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>)> {
+    let quat: In<'py> = arg(quat, "quat")?;
+    let pos: In<'py> = arg(pos, "pos")?;
+    let acc: Option<In<'py>> = opt_arg(acc, "acc")?;
+    let next_quat: Option<In<'py>> = opt_arg(next_quat, "next_quat")?;
+    let rate: f64 = arg(rate, "rate")?;
+    let ned: bool = arg(ned, "ned")?;
+    let gravity: f64 = arg(gravity, "gravity")?;
+    let field: (f64, f64, f64) = arg(field, "field")?;
     let m = motion_in(&quat, &pos, &acc, &next_quat, rate)?;
     let f = sim::MagneticField { strength: field.0, dip: field.1, declination: field.2 };
     let i = run(py, || sim::ideal(m, frame(ned), gravity, &f))?;
@@ -127,18 +153,29 @@ type SimOut<'py> = (
 #[pyo3(signature = (quat, pos, acc, next_quat, rate, ned, gravity, field, errors, disturbances, seed))]
 fn sim_simulate<'py>(
     py: Python<'py>,
-    quat: In<'py>,
-    pos: In<'py>,
-    acc: Option<In<'py>>,
-    next_quat: Option<In<'py>>,
-    rate: f64,
-    ned: bool,
-    gravity: f64,
-    field: (f64, f64, f64),
-    errors: In<'py>,
-    disturbances: In<'py>,
-    seed: u64,
+    quat: &Bound<'py, PyAny>,
+    pos: &Bound<'py, PyAny>,
+    acc: Option<&Bound<'py, PyAny>>,
+    next_quat: Option<&Bound<'py, PyAny>>,
+    rate: &Bound<'py, PyAny>,
+    ned: &Bound<'py, PyAny>,
+    gravity: &Bound<'py, PyAny>,
+    field: &Bound<'py, PyAny>,
+    errors: &Bound<'py, PyAny>,
+    disturbances: &Bound<'py, PyAny>,
+    seed: &Bound<'py, PyAny>,
 ) -> PyResult<SimOut<'py>> {
+    let quat: In<'py> = arg(quat, "quat")?;
+    let pos: In<'py> = arg(pos, "pos")?;
+    let acc: Option<In<'py>> = opt_arg(acc, "acc")?;
+    let next_quat: Option<In<'py>> = opt_arg(next_quat, "next_quat")?;
+    let rate: f64 = arg(rate, "rate")?;
+    let ned: bool = arg(ned, "ned")?;
+    let gravity: f64 = arg(gravity, "gravity")?;
+    let field: (f64, f64, f64) = arg(field, "field")?;
+    let errors: In<'py> = arg(errors, "errors")?;
+    let disturbances: In<'py> = arg(disturbances, "disturbances")?;
+    let seed: u64 = arg(seed, "seed")?;
     let m = motion_in(&quat, &pos, &acc, &next_quat, rate)?;
     let f = sim::MagneticField { strength: field.0, dip: field.1, declination: field.2 };
     let (e, d) = (flat(&errors, "errors")?, rows::<5>(&disturbances, "disturbances")?);
@@ -171,7 +208,15 @@ fn sim_simulate<'py>(
 }
 
 #[pyfunction]
-fn sim_integrate<'py>(py: Python<'py>, q0: In<'py>, gyr: In<'py>, rate: f64) -> PyResult<Arr<'py>> {
+fn sim_integrate<'py>(
+    py: Python<'py>,
+    q0: &Bound<'py, PyAny>,
+    gyr: &Bound<'py, PyAny>,
+    rate: &Bound<'py, PyAny>,
+) -> PyResult<Arr<'py>> {
+    let q0: In<'py> = arg(q0, "q0")?;
+    let gyr: In<'py> = arg(gyr, "gyr")?;
+    let rate: f64 = arg(rate, "rate")?;
     let (q0, g) = (one::<4>(&q0, "q0")?, rows::<3>(&gyr, "gyr")?);
     to_array(py, run(py, || Ok(sim::signals::integrate(q0, g, rate)))?)
 }

@@ -1,6 +1,6 @@
 //! Bindings of `imuflow::offline::smooth`: zero-phase weighted local regression.
 
-use crate::convert::{flat, run};
+use crate::convert::{arg, flat, run};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
@@ -10,13 +10,19 @@ type In<'py> = PyReadonlyArrayDyn<'py, f64>;
 #[pyfunction]
 fn smooth<'py>(
     py: Python<'py>,
-    x: In<'py>,
-    w: In<'py>,
-    t: In<'py>,
-    tau: f64,
-    order: usize,
-    degree: usize,
+    x: &Bound<'py, PyAny>,
+    w: &Bound<'py, PyAny>,
+    t: &Bound<'py, PyAny>,
+    tau: &Bound<'py, PyAny>,
+    order: &Bound<'py, PyAny>,
+    degree: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let x: In<'py> = arg(x, "x")?;
+    let w: In<'py> = arg(w, "w")?;
+    let t: In<'py> = arg(t, "t")?;
+    let tau: f64 = arg(tau, "tau")?;
+    let order: usize = arg(order, "order")?;
+    let degree: usize = arg(degree, "degree")?;
     let cols = if x.ndim() == 2 { x.shape()[1] } else { 1 };
     let (xs, ws, ts) = (flat(&x, "x")?, flat(&w, "w")?, flat(&t, "t")?);
     let out = run(py, || imuflow::offline::smooth::smooth(xs, cols, ws, ts, tau, order, degree))?;

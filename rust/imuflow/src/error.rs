@@ -88,3 +88,23 @@ impl fmt::Display for Error {
 }
 
 impl std::error::Error for Error {}
+
+/// The largest magnitude a physical series may have (positions in m, velocities, speeds,
+/// gyroscope and accelerometer readings): no sensor or trajectory comes near it, and below it
+/// squares, sums of squares and their products with the settings' weights (≤ 10²⁴) stay finite.
+pub const MAX_MAGNITUDE: f64 = 1e100;
+
+/// Refuses a finite value of `x` beyond ±[`MAX_MAGNITUDE`] with an error naming `arg` and the
+/// row (NaN, missing data, passes; infinities are the finiteness checks' to report).
+pub fn check_magnitude<const K: usize>(arg: &'static str, x: &[[f64; K]]) -> Result<()> {
+    match x.iter().position(|r| r.iter().any(|v| v.is_finite() && v.abs() > MAX_MAGNITUDE)) {
+        None => Ok(()),
+        Some(row) => Err(Error::Value {
+            arg,
+            msg: format!(
+                "row {row} has a value of magnitude {:e}, beyond the physical range (±{MAX_MAGNITUDE:e}).",
+                x[row].iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+            ),
+        }),
+    }
+}

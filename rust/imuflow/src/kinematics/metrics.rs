@@ -17,7 +17,7 @@
 //!   minimum before its peak to the minimum after it.
 //! * [`path_length`] and [`movement_bounds`] (onset and end at a fraction of peak speed).
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_magnitude};
 use crate::rotation::quaternion::Vec3;
 use std::f64::consts::PI;
 
@@ -81,10 +81,14 @@ pub fn sparc(speed: &[f64], rate: f64, max_frequency: f64, threshold: f64) -> Re
     let nfft = 1usize << ((n as f64).log2().ceil() as u32 + 4);
     let df = rate / nfft as f64;
     let bins = ((max_frequency / df).floor() as usize + 1).min(nfft / 2 + 1);
-    let m0: f64 = speed.iter().sum();
-    if m0 <= 0.0 {
+    // The magnitudes are normalised at 0 Hz: scaling by the peak first changes nothing but keeps
+    // the sums and squares finite for any finite speed.
+    let peak = speed.iter().fold(0.0_f64, |m, v| m.max(*v));
+    if peak <= 0.0 {
         return Err(Error::Value { arg: "speed", msg: "expected a movement (all speeds are zero).".into() });
     }
+    let speed: Vec<f64> = speed.iter().map(|v| v / peak).collect();
+    let m0: f64 = speed.iter().sum();
     // The DFT at the few bins below max_frequency, each by a rotation recurrence.
     let mag: Vec<f64> = (0..bins)
         .map(|b| {
@@ -123,7 +127,7 @@ pub fn sparc(speed: &[f64], rate: f64, max_frequency: f64, threshold: f64) -> Re
 /// assert!(l < -5.0 && l > -7.0, "{l}"); // minimum jerk: −ln(360·(T+δt)³/T³) ≈ −5.9
 /// ```
 pub fn ldlj(velocity: &[Vec3], rate: f64) -> Result<f64> {
-    let rate = check_rate(rate)?;
+    check_rate(rate)?;
     if velocity.iter().flatten().any(|v| v.is_nan()) {
         return Err(Error::Value {
             arg: "velocity",
@@ -138,23 +142,25 @@ pub fn ldlj(velocity: &[Vec3], rate: f64) -> Result<f64> {
     if n < 3 {
         return Err(Error::Value { arg: "velocity", msg: format!("expected at least 3 samples, got {n}.") });
     }
-    let dt = 1.0 / rate;
-    let peak = velocity.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).fold(0.0, f64::max);
-    if peak == 0.0 {
+    // (nδt)³/v_peak² Σ‖Δ²v/δt²‖² δt = n³ Σ‖Δ²u‖² with u = v/v_peak: the rate cancels, and
+    // scaling by the largest component first keeps every square finite for any finite input.
+    let scale = velocity.as_flattened().iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if scale == 0.0 {
         return Err(Error::Value {
             arg: "velocity",
             msg: "expected a movement (all velocities are zero).".into(),
         });
     }
+    let u: Vec<Vec3> = velocity.iter().map(|v| v.map(|x| x / scale)).collect();
+    let peak = u.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).fold(0.0, f64::max);
     let mut sum = 0.0;
     for k in 0..n - 2 {
         for j in 0..3 {
-            let a = (velocity[k + 2][j] - 2.0 * velocity[k + 1][j] + velocity[k][j]) / (dt * dt);
+            let a = u[k + 2][j] - 2.0 * u[k + 1][j] + u[k][j];
             sum += a * a;
         }
     }
-    let duration = n as f64 * dt;
-    let dj = duration.powi(3) / (peak * peak) * sum * dt;
+    let dj = (n as f64).powi(3) / (peak * peak) * sum;
     Ok(-dj.ln())
 }
 
@@ -163,6 +169,7 @@ pub fn path_length(pos: &[Vec3]) -> Result<f64> {
     if let Some(k) = pos.iter().position(|p| p.iter().any(|x| x.is_infinite())) {
         return Err(Error::NonFinite { arg: "pos", row: k });
     }
+    check_magnitude("pos", pos)?;
     Ok(pos
         .windows(2)
         .map(|w| {

@@ -8,7 +8,7 @@
 //! (the closed-form 2-D Procrustes angle `atan2(Σ e×r, Σ e·r)`) — the heading of an inertial
 //! track is arbitrary without a magnetometer.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_magnitude};
 use crate::rotation::quaternion::Vec3;
 
 /// The heading alignment of `est` to `reference` (both m, z up): the rotation angle about z (rad)
@@ -17,6 +17,8 @@ pub fn align_heading(est: &[Vec3], reference: &[Vec3]) -> Result<(f64, Vec<Vec3>
     if est.len() != reference.len() {
         return Err(Error::Length { args: ("pos", "reference"), got: (est.len(), reference.len()) });
     }
+    check_magnitude("pos", est)?;
+    check_magnitude("reference", reference)?;
     let Some(k0) = reference.iter().position(|r| r.iter().all(|v| v.is_finite())) else {
         return Err(Error::Value { arg: "reference", msg: "has no finite row.".into() });
     };
@@ -51,8 +53,9 @@ pub fn position_errors(est: &[Vec3], reference: &[Vec3]) -> Result<Vec<f64>> {
         .collect())
 }
 
-/// Path length (m) of a trajectory, NaN rows skipped.
-pub fn distance(pos: &[Vec3]) -> f64 {
+/// Path length (m) of a trajectory, NaN rows skipped; positions beyond ±1e100 m are refused.
+pub fn distance(pos: &[Vec3]) -> Result<f64> {
+    check_magnitude("pos", pos)?;
     let mut last: Option<Vec3> = None;
     let mut d = 0.0;
     for p in pos.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
@@ -61,5 +64,5 @@ pub fn distance(pos: &[Vec3]) -> f64 {
         }
         last = Some(*p);
     }
-    d
+    Ok(d)
 }

@@ -26,7 +26,7 @@
 use super::eskf::{EskfSettings, Forward};
 use super::track::{Method, TrackSettings, check_settings, initial_attitude, saturated_row, to_frame};
 use super::zupt::{DetectorKind, Sums, nominal_period, statistic, threshold};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_magnitude};
 use crate::filters::timebase::{MAX_INTERVAL, NOMINAL_WINDOW};
 use crate::rotation::quaternion::{Quat, Vec3, quat, row};
 use nalgebra::{Quaternion, SMatrix, Vector3};
@@ -377,6 +377,8 @@ impl Tracker {
         if gyr.len() != m {
             return Err(Error::Length { args: ("gyr", "acc"), got: (gyr.len(), m) });
         }
+        check_magnitude("gyr", gyr)?;
+        check_magnitude("acc", acc)?;
         match (self.rate, timestamps) {
             (Some(_), Some(_)) => {
                 return Err(Error::Value {

@@ -10,7 +10,7 @@ use super::strides::{Stride, strides};
 use super::time::{repair_timestamps, times};
 use super::zupt::{Detector, detect, nominal_period};
 use super::{dedrift, fill_missing};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_magnitude};
 use crate::orientation::{Frame, from_accel_mag_enu, tilt_quat};
 use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row};
 use nalgebra::{Quaternion, Vector3};
@@ -234,6 +234,8 @@ pub fn track(
     if n == 0 {
         return Err(Error::Value { arg: "acc", msg: "expected at least one sample, got none.".into() });
     }
+    check_magnitude("gyr", gyr)?;
+    check_magnitude("acc", acc)?;
     if let Some(q) = orientation {
         if s.method != Method::Dedrift {
             return Err(Error::Value {

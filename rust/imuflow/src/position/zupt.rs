@@ -29,7 +29,7 @@
 //! physical. Window sums slide by one sample and are recomputed from scratch every 1024 samples
 //! (at fixed sample indices), which bounds rounding drift at O(1) cost per sample.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_magnitude};
 use crate::filters::timebase::NOMINAL_WINDOW;
 use crate::filters::{Spacing, TimeBase};
 use crate::rotation::quaternion::Vec3;
@@ -259,6 +259,7 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
         if let Some(row) = x.iter().position(|r| r.iter().any(|v| v.is_infinite())) {
             return Err(Error::NonFinite { arg, row });
         }
+        check_magnitude(arg, x)?;
     }
     let dt = nominal_period(t);
     let w = d.window_samples(dt);
