@@ -26,7 +26,7 @@ q = np.array([[1.0, 0.0, 0.0, 0.0]])
 CASES = {
     "_core.quat_multiply(p, q), 1 row": "_core.quat_multiply(p, q)",
     "rotation.multiply(p, q), 1 row": "rotation.multiply(p, q)",
-    "_core.num_threads()": "_core.num_threads()",
+    "_core.quat_conjugate(q), 1 row": "_core.quat_conjugate(q)",
 }
 
 
