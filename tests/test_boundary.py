@@ -254,3 +254,26 @@ def test_every_binding_function_maps_bad_arguments_itself(bad: object) -> None:
             assert any(f"`{p.name}`" in str(e) for p in params), f"{n}: {e}"
         except Exception as e:  # pragma: no cover - the failure being tested
             pytest.fail(f"{n}({bad!r}, ...) raised {type(e).__name__}: {e}")
+
+
+@pytest.mark.parametrize("bad", [None, "abc", 1e300 + 1j, object()])
+@pytest.mark.parametrize(
+    "cls", ["GyroIntegrator", "Complementary", "Madgwick", "Mahony", "Kalman", "Offline"]
+)
+def test_the_binding_classes_map_bad_arguments_themselves(cls: str, bad: object) -> None:
+    """The filter classes of ``_core`` too: a bad argument of ``run``, ``run_many`` or
+    ``set_state`` is an ``ImuflowError`` naming it."""
+    f = getattr(_core, cls)(frame="ENU")
+    g = np.zeros((4, 3))
+    calls = [
+        ("gyr", lambda: f.run(bad, g)),
+        ("rate", lambda: f.run(g, g, rate=bad)),
+        ("jobs", lambda: f.run_many(bad)),
+    ]
+    if bad is None:  # rate=None is the default (no rate given)
+        calls.pop(1)
+    if hasattr(f, "set_state"):
+        calls.append(("state", lambda: f.set_state(bad)))
+    for name, call in calls:
+        with pytest.raises(ImuflowError, match=f"`{name}`"):
+            call()

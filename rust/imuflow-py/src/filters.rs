@@ -3,7 +3,7 @@
 //! `Stream` of that filter with typed settings, its state, pickling and `run_many`; and the
 //! offline estimator.
 
-use crate::convert::{flat, rows, run, to_array};
+use crate::convert::{arg, flat, opt_arg, rows, run, to_array};
 use crate::errors::to_py;
 use imuflow::filters::{Chunk, Kind, Samples, Settings, Spacing, Value, lanes};
 use imuflow::orientation::Frame;
@@ -291,14 +291,21 @@ macro_rules! filter_classes {
                     fn run<'py>(
                         &mut self,
                         py: Python<'py>,
-                        gyr: In<'py>,
-                        acc: In<'py>,
-                        mag: Option<In<'py>>,
-                        rate: Option<f64>,
-                        dt: Option<Bound<'py, PyAny>>,
-                        timestamps: Option<In<'py>>,
-                        q0: Option<In<'py>>,
+                        gyr: &Bound<'py, PyAny>,
+                        acc: &Bound<'py, PyAny>,
+                        mag: Option<&Bound<'py, PyAny>>,
+                        rate: Option<&Bound<'py, PyAny>>,
+                        dt: Option<&Bound<'py, PyAny>>,
+                        timestamps: Option<&Bound<'py, PyAny>>,
+                        q0: Option<&Bound<'py, PyAny>>,
                     ) -> PyResult<Bound<'py, PyTuple>> {
+                        let gyr: In<'py> = arg(gyr, "gyr")?;
+                        let acc: In<'py> = arg(acc, "acc")?;
+                        let mag: Option<In<'py>> = opt_arg(mag, "mag")?;
+                        let rate: Option<f64> = opt_arg(rate, "rate")?;
+                        let dt: Option<Bound<'py, PyAny>> = opt_arg(dt, "dt")?;
+                        let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
+                        let q0: Option<In<'py>> = opt_arg(q0, "q0")?;
                         let a = Arrays::new(gyr, acc, mag, rate, dt.as_ref(), timestamps, q0)?;
                         let samples = a.samples()?;
                         let s = &mut self.s;
@@ -309,7 +316,8 @@ macro_rules! filter_classes {
                     /// A fresh copy of this filter (its current state) over each `(gyr, acc, mag,
                     /// rate, timestamps)`, in parallel with the GIL released; in SIMD lanes where
                     /// the filter has a lane kernel (`lanes_engine`), bit-identical either way.
-                    fn run_many<'py>(&self, py: Python<'py>, jobs: Vec<Bound<'py, PyAny>>) -> PyResult<Vec<Py<PyAny>>> {
+                    fn run_many<'py>(&self, py: Python<'py>, jobs: &Bound<'py, PyAny>) -> PyResult<Vec<Py<PyAny>>> {
+                        let jobs: Vec<Bound<'py, PyAny>> = arg(jobs, "jobs")?;
                         many(py, &jobs, |s| lanes::stream_many(&self.s, s).0)
                     }
 
@@ -334,13 +342,19 @@ macro_rules! filter_classes {
                     fn run_stacked<'py>(
                         &self,
                         py: Python<'py>,
-                        gyr: In<'py>,
-                        acc: In<'py>,
-                        mag: Option<In<'py>>,
-                        rate: Option<f64>,
-                        dt: Option<f64>,
-                        timestamps: Option<In<'py>>,
+                        gyr: &Bound<'py, PyAny>,
+                        acc: &Bound<'py, PyAny>,
+                        mag: Option<&Bound<'py, PyAny>>,
+                        rate: Option<&Bound<'py, PyAny>>,
+                        dt: Option<&Bound<'py, PyAny>>,
+                        timestamps: Option<&Bound<'py, PyAny>>,
                     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Vec<Py<PyAny>>, &'static str)> {
+                        let gyr: In<'py> = arg(gyr, "gyr")?;
+                        let acc: In<'py> = arg(acc, "acc")?;
+                        let mag: Option<In<'py>> = opt_arg(mag, "mag")?;
+                        let rate: Option<f64> = opt_arg(rate, "rate")?;
+                        let dt: Option<f64> = opt_arg(dt, "dt")?;
+                        let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
                         let windows = gyr.shape().first().copied().unwrap_or(0);
                         let g = rows::<3>(&gyr, "gyr")?;
                         let a = rows::<3>(&acc, "acc")?;
@@ -390,12 +404,17 @@ macro_rules! filter_classes {
                     fn score_grid<'py>(
                         &self,
                         py: Python<'py>,
-                        settings: Vec<Bound<'py, PyDict>>,
-                        jobs: Vec<Bound<'py, PyAny>>,
-                        refs: Vec<(In<'py>, Option<PyReadonlyArrayDyn<'py, bool>>)>,
-                        metrics: Vec<(String, String)>,
-                        remove: Vec<bool>,
+                        settings: &Bound<'py, PyAny>,
+                        jobs: &Bound<'py, PyAny>,
+                        refs: &Bound<'py, PyAny>,
+                        metrics: &Bound<'py, PyAny>,
+                        remove: &Bound<'py, PyAny>,
                     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<u64>>, Vec<Py<PyAny>>, &'static str)> {
+                        let settings: Vec<Bound<'py, PyDict>> = arg(settings, "settings")?;
+                        let jobs: Vec<Bound<'py, PyAny>> = arg(jobs, "jobs")?;
+                        let refs: Vec<(In<'py>, Option<PyReadonlyArrayDyn<'py, bool>>)> = arg(refs, "refs")?;
+                        let metrics: Vec<(String, String)> = arg(metrics, "metrics")?;
+                        let remove: Vec<bool> = arg(remove, "remove")?;
                         let scoring = lanes::Scoring {
                             metrics: metrics
                                 .iter()
@@ -480,7 +499,8 @@ macro_rules! filter_classes {
                     }
 
                     /// Restores a state read with `get_state` (checked).
-                    fn set_state(&mut self, state: In<'_>) -> PyResult<()> {
+                    fn set_state(&mut self, state: &Bound<'_, PyAny>) -> PyResult<()> {
+                        let state: In<'_> = arg(state, "state")?;
                         self.s.set_state_values(flat(&state, "state")?).map_err(to_py)
                     }
 
@@ -633,14 +653,21 @@ mod offline {
         fn run<'py>(
             &self,
             py: Python<'py>,
-            gyr: In<'py>,
-            acc: In<'py>,
-            mag: Option<In<'py>>,
-            rate: Option<f64>,
-            dt: Option<Bound<'py, PyAny>>,
-            timestamps: Option<In<'py>>,
-            q0: Option<In<'py>>,
+            gyr: &Bound<'py, PyAny>,
+            acc: &Bound<'py, PyAny>,
+            mag: Option<&Bound<'py, PyAny>>,
+            rate: Option<&Bound<'py, PyAny>>,
+            dt: Option<&Bound<'py, PyAny>>,
+            timestamps: Option<&Bound<'py, PyAny>>,
+            q0: Option<&Bound<'py, PyAny>>,
         ) -> PyResult<Bound<'py, PyTuple>> {
+            let gyr: In<'py> = arg(gyr, "gyr")?;
+            let acc: In<'py> = arg(acc, "acc")?;
+            let mag: Option<In<'py>> = opt_arg(mag, "mag")?;
+            let rate: Option<f64> = opt_arg(rate, "rate")?;
+            let dt: Option<Bound<'py, PyAny>> = opt_arg(dt, "dt")?;
+            let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
+            let q0: Option<In<'py>> = opt_arg(q0, "q0")?;
             let a = Arrays::new(gyr, acc, mag, rate, dt.as_ref(), timestamps, q0)?;
             let samples = a.samples()?;
             let (o, frame) = (&self.o, self.frame);
@@ -649,7 +676,8 @@ mod offline {
         }
 
         /// The estimate of each `(gyr, acc, mag, rate, timestamps)`, in parallel with the GIL released.
-        fn run_many<'py>(&self, py: Python<'py>, jobs: Vec<Bound<'py, PyAny>>) -> PyResult<Vec<Py<PyAny>>> {
+        fn run_many<'py>(&self, py: Python<'py>, jobs: &Bound<'py, PyAny>) -> PyResult<Vec<Py<PyAny>>> {
+            let jobs: Vec<Bound<'py, PyAny>> = arg(jobs, "jobs")?;
             many(py, &jobs, |s| self.o.run_many(s, self.frame))
         }
 
