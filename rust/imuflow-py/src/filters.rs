@@ -108,17 +108,24 @@ struct Arrays<'py> {
 }
 
 impl<'py> Arrays<'py> {
-    /// `dt` is a period (a float) or intervals (an array).
+    /// The arguments of a `run`, each converted by name; `dt` is a period (a float) or
+    /// intervals (an array).
     #[allow(clippy::too_many_arguments)]
     fn new(
-        gyr: In<'py>,
-        acc: In<'py>,
-        mag: Option<In<'py>>,
-        rate: Option<f64>,
+        gyr: &Bound<'py, PyAny>,
+        acc: &Bound<'py, PyAny>,
+        mag: Option<&Bound<'py, PyAny>>,
+        rate: Option<&Bound<'py, PyAny>>,
         dt: Option<&Bound<'py, PyAny>>,
-        timestamps: Option<In<'py>>,
-        q0: Option<In<'py>>,
+        timestamps: Option<&Bound<'py, PyAny>>,
+        q0: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Self> {
+        let gyr: In<'py> = arg(gyr, "gyr")?;
+        let acc: In<'py> = arg(acc, "acc")?;
+        let mag: Option<In<'py>> = opt_arg(mag, "mag")?;
+        let rate: Option<f64> = opt_arg(rate, "rate")?;
+        let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
+        let q0: Option<In<'py>> = opt_arg(q0, "q0")?;
         let (mut period, mut intervals) = (None, None);
         if let Some(d) = dt {
             match d.extract::<In<'py>>() {
@@ -299,14 +306,7 @@ macro_rules! filter_classes {
                         timestamps: Option<&Bound<'py, PyAny>>,
                         q0: Option<&Bound<'py, PyAny>>,
                     ) -> PyResult<Bound<'py, PyTuple>> {
-                        let gyr: In<'py> = arg(gyr, "gyr")?;
-                        let acc: In<'py> = arg(acc, "acc")?;
-                        let mag: Option<In<'py>> = opt_arg(mag, "mag")?;
-                        let rate: Option<f64> = opt_arg(rate, "rate")?;
-                        let dt: Option<Bound<'py, PyAny>> = opt_arg(dt, "dt")?;
-                        let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
-                        let q0: Option<In<'py>> = opt_arg(q0, "q0")?;
-                        let a = Arrays::new(gyr, acc, mag, rate, dt.as_ref(), timestamps, q0)?;
+                        let a = Arrays::new(gyr, acc, mag, rate, dt, timestamps, q0)?;
                         let samples = a.samples()?;
                         let s = &mut self.s;
                         let c = run(py, move || s.update(&samples))?;
@@ -661,14 +661,7 @@ mod offline {
             timestamps: Option<&Bound<'py, PyAny>>,
             q0: Option<&Bound<'py, PyAny>>,
         ) -> PyResult<Bound<'py, PyTuple>> {
-            let gyr: In<'py> = arg(gyr, "gyr")?;
-            let acc: In<'py> = arg(acc, "acc")?;
-            let mag: Option<In<'py>> = opt_arg(mag, "mag")?;
-            let rate: Option<f64> = opt_arg(rate, "rate")?;
-            let dt: Option<Bound<'py, PyAny>> = opt_arg(dt, "dt")?;
-            let timestamps: Option<In<'py>> = opt_arg(timestamps, "timestamps")?;
-            let q0: Option<In<'py>> = opt_arg(q0, "q0")?;
-            let a = Arrays::new(gyr, acc, mag, rate, dt.as_ref(), timestamps, q0)?;
+            let a = Arrays::new(gyr, acc, mag, rate, dt, timestamps, q0)?;
             let samples = a.samples()?;
             let (o, frame) = (&self.o, self.frame);
             let c = run(py, move || o.run(&samples, frame))?;

@@ -236,17 +236,6 @@ fn pos_track<'py>(
     let zupt: Option<PyReadonlyArray1<'py, bool>> = opt_arg(zupt, "zupt")?;
     let q0: Option<In<'py>> = opt_arg(q0, "q0")?;
     let quat: Option<In<'py>> = opt_arg(quat, "quat")?;
-    let kind: &str = arg(kind, "kind")?;
-    let det: DetArgs = arg(det, "det")?;
-    let eskf: EskfArgs = arg(eskf, "eskf")?;
-    let method: &str = arg(method, "method")?;
-    let smooth: bool = arg(smooth, "smooth")?;
-    let frame: &str = arg(frame, "frame")?;
-    let acc_range: Option<f64> = opt_arg(acc_range, "acc_range")?;
-    let gyr_range: Option<f64> = opt_arg(gyr_range, "gyr_range")?;
-    let init_window: f64 = arg(init_window, "init_window")?;
-    let max_unaided: f64 = arg(max_unaided, "max_unaided")?;
-    let time_offset: Option<OffsetArg> = opt_arg(time_offset, "time_offset")?;
     let (g, a) = (rows::<3>(&gyr, "gyr")?, rows::<3>(&acc, "acc")?);
     let m = match &mag {
         Some(m) => Some(rows::<3>(m, "mag")?),
@@ -276,10 +265,51 @@ fn pos_track<'py>(
         Some(q) => Some(rows::<4>(q, "quat")?),
         None => None,
     };
-    let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
-    let s = TrackSettings { time_offset: time_offset_of(time_offset)?, ..s };
+    let s = named_settings(
+        kind,
+        det,
+        eskf,
+        method,
+        smooth,
+        frame,
+        acc_range,
+        gyr_range,
+        init_window,
+        max_unaided,
+        time_offset,
+    )?;
     let r = run(py, || pos::track(g, a, m, rate, ts, z, q0, qs, &s))?;
     track_out(py, r)
+}
+
+/// The settings shared by `pos_track` and `pos_track_many`, each converted by name.
+#[allow(clippy::too_many_arguments)]
+fn named_settings<'py>(
+    kind: &Bound<'py, PyAny>,
+    det: &Bound<'py, PyAny>,
+    eskf: &Bound<'py, PyAny>,
+    method: &Bound<'py, PyAny>,
+    smooth: &Bound<'py, PyAny>,
+    frame: &Bound<'py, PyAny>,
+    acc_range: Option<&Bound<'py, PyAny>>,
+    gyr_range: Option<&Bound<'py, PyAny>>,
+    init_window: &Bound<'py, PyAny>,
+    max_unaided: &Bound<'py, PyAny>,
+    time_offset: Option<&Bound<'py, PyAny>>,
+) -> PyResult<TrackSettings> {
+    let kind: &str = arg(kind, "kind")?;
+    let det: DetArgs = arg(det, "det")?;
+    let eskf: EskfArgs = arg(eskf, "eskf")?;
+    let method: &str = arg(method, "method")?;
+    let smooth: bool = arg(smooth, "smooth")?;
+    let frame: &str = arg(frame, "frame")?;
+    let acc_range: Option<f64> = opt_arg(acc_range, "acc_range")?;
+    let gyr_range: Option<f64> = opt_arg(gyr_range, "gyr_range")?;
+    let init_window: f64 = arg(init_window, "init_window")?;
+    let max_unaided: f64 = arg(max_unaided, "max_unaided")?;
+    let time_offset: Option<OffsetArg> = opt_arg(time_offset, "time_offset")?;
+    let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
+    Ok(TrackSettings { time_offset: time_offset_of(time_offset)?, ..s })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -401,19 +431,19 @@ fn pos_track_many<'py>(
     time_offset: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Vec<Py<PyAny>>> {
     let jobs: Vec<Bound<'py, PyAny>> = arg(jobs, "jobs")?;
-    let kind: &str = arg(kind, "kind")?;
-    let det: DetArgs = arg(det, "det")?;
-    let eskf: EskfArgs = arg(eskf, "eskf")?;
-    let method: &str = arg(method, "method")?;
-    let smooth: bool = arg(smooth, "smooth")?;
-    let frame: &str = arg(frame, "frame")?;
-    let acc_range: Option<f64> = opt_arg(acc_range, "acc_range")?;
-    let gyr_range: Option<f64> = opt_arg(gyr_range, "gyr_range")?;
-    let init_window: f64 = arg(init_window, "init_window")?;
-    let max_unaided: f64 = arg(max_unaided, "max_unaided")?;
-    let time_offset: Option<OffsetArg> = opt_arg(time_offset, "time_offset")?;
-    let s = settings(kind, det, eskf, method, smooth, frame, acc_range, gyr_range, init_window, max_unaided)?;
-    let s = TrackSettings { time_offset: time_offset_of(time_offset)?, ..s };
+    let s = named_settings(
+        kind,
+        det,
+        eskf,
+        method,
+        smooth,
+        frame,
+        acc_range,
+        gyr_range,
+        init_window,
+        max_unaided,
+        time_offset,
+    )?;
     let held: Vec<PyResult<Job<'py>>> = jobs.iter().map(|j| j.extract::<Job<'py>>()).collect();
     let recs: Vec<PyResult<pos::Recording<'_>>> = held
         .iter()
