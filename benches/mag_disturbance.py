@@ -32,6 +32,7 @@ from collections.abc import Callable
 import numpy as np
 
 from imuflow import filters, metrics, rotation, simulate
+from imuflow.evaluate.peers import VQFAdapter
 from imuflow.recording import Recording
 from imuflow.simulate import Disturbance, ImuErrors, MagneticField
 
@@ -87,12 +88,8 @@ def room(seed: int, n: int, per_sensor: int, rate: float, length: float, kinds: 
 
 
 def vqf_quat(rec: Recording, offline: bool = False) -> np.ndarray:
-    from vqf import VQF, offlineVQF
-
-    g, a, m = (np.ascontiguousarray(x) for x in (rec.gyr, rec.acc, rec.mag))
-    ts = 1.0 / float(rec.rate)
-    r = offlineVQF(g, a, m, ts) if offline else VQF(ts).updateBatch(g, a, m)
-    return np.asarray(r["quat9D"])
+    variant = "offline" if offline else "VQF"
+    return VQFAdapter(variant).run(rec.gyr, rec.acc, rec.mag, rate=float(rec.rate)).quat
 
 
 def scores(recs: list[Recording], estimate: Callable[[Recording], np.ndarray]) -> tuple[float, float, float]:
