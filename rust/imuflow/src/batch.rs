@@ -79,7 +79,7 @@ pub fn common_len(inputs: &[Input<'_>]) -> Result<usize> {
 /// Applies `kernel` to every row index in `0..n` (see the module docs for the error policy).
 pub fn map_rows<const O: usize, K, E>(inputs: &[Input<'_>], kernel: K, invalid: E) -> Result<Vec<[f64; O]>>
 where
-    K: Fn(usize) -> [f64; O] + Sync,
+    K: Fn(usize) -> [f64; O] + Sync + Copy,
     E: Fn(usize) -> Error,
 {
     let n = common_len(inputs)?;
@@ -89,19 +89,19 @@ where
     let single_bad = inputs.iter().any(|inp| inp.rows() == 1 && any_non_finite(inp.data));
     let many: Vec<(&[f64], usize)> =
         inputs.iter().filter(|inp| inp.rows() > 1).map(|inp| (inp.data, inp.width)).collect();
-    let block_bad = |s: usize, rows: &[[f64; O]]| {
-        let e = s + rows.len();
-        any_non_finite(rows.as_flattened()) || many.iter().any(|(d, w)| any_non_finite(&d[s * w..e * w]))
-    };
+    let inputs_bad = |s: usize, e: usize| many.iter().any(|(d, w)| any_non_finite(&d[s * w..e * w]));
     let mut out = Vec::with_capacity(n);
     let bad = if threads_for(n) == 1 {
         // Compiled once per instruction set (the kernel and the check inline into it): AVX2
         // vectorises what the SSE2 baseline leaves scalar.
-        crate::simd::dispatch(Serial { n, kernel: &kernel, block_bad: &block_bad, out: &mut out })
+        crate::simd::dispatch(Serial { n, kernel: &kernel, inputs_bad: &inputs_bad, out: &mut out })
     } else {
         pool().install(|| {
             (0..n).into_par_iter().with_min_len(CHUNK).map(&kernel).collect_into_vec(&mut out);
-            out.par_chunks(BLOCK).enumerate().any(|(b, rows)| block_bad(b * BLOCK, rows))
+            out.par_chunks(BLOCK).enumerate().any(|(b, rows)| {
+                let s = b * BLOCK;
+                any_non_finite(rows.as_flattened()) || inputs_bad(s, s + rows.len())
+            })
         })
     };
     if bad || single_bad {
@@ -110,38 +110,51 @@ where
     Ok(out)
 }
 
-/// [`map_rows`]' single-threaded loop, for [`crate::simd::dispatch`]: the rows `0..n` pushed to
-/// `out` block by block, each block checked right after (still in cache); whether any was bad.
+/// [`map_rows`]' single-threaded loop, for [`crate::simd::dispatch`]: the rows `0..n` written
+/// straight into `out`'s spare capacity, each block's inputs checked right after the kernel read
+/// them (still in cache) and each output row tested in registers; whether any was bad.
 struct Serial<'a, const O: usize, K, B> {
     n: usize,
     kernel: &'a K,
-    block_bad: &'a B,
+    inputs_bad: &'a B,
     out: &'a mut Vec<[f64; O]>,
 }
 
 impl<const O: usize, K, B> crate::simd::Kernel for Serial<'_, O, K, B>
 where
-    K: Fn(usize) -> [f64; O],
-    B: Fn(usize, &[[f64; O]]) -> bool,
+    K: Fn(usize) -> [f64; O] + Copy,
+    B: Fn(usize, usize) -> bool,
 {
     type Output = bool;
 
     #[inline(always)]
+    #[allow(unsafe_code)] // One `set_len`; see the SAFETY note.
     fn run<const FMA: bool>(self) -> bool {
-        let (n, kernel, out) = (self.n, self.kernel, self.out);
-        // Each block is computed into a buffer and appended with one copy (in L1): a `push` per
-        // row kept the length in memory and checked the capacity (~6 instructions per row), and
-        // `extend` over a mapped range called a fold compiled without the target features.
-        let mut buf = [[0.0; O]; BLOCK];
+        // The kernel by value: its captures then live in registers instead of being reloaded
+        // after every store to `out` (which the compiler cannot prove they do not alias).
+        let (n, kernel, out) = (self.n, *self.kernel, self.out);
+        // Writing in place: a buffer per block appended with `extend_from_slice` cost a memcpy
+        // per block (a quarter of `multiply`'s time), a `push` per row a capacity check, and
+        // `extend` over a mapped range a fold compiled without the target features.
+        out.clear();
+        out.reserve_exact(n);
         let mut bad = false;
-        for s in (0..n).step_by(BLOCK) {
-            let rows = &mut buf[..(n - s).min(BLOCK)];
-            for (k, slot) in rows.iter_mut().enumerate() {
-                *slot = kernel(s + k);
+        for (b, block) in out.spare_capacity_mut()[..n].chunks_mut(BLOCK).enumerate() {
+            let s = b * BLOCK;
+            // Per-component accumulators: one vector test per row, reduced once per block.
+            let mut bits = [0u64; O];
+            for (k, slot) in block.iter_mut().enumerate() {
+                let row = kernel(s + k);
+                for (b, x) in bits.iter_mut().zip(&row) {
+                    *b = non_finite_bits(*b, std::slice::from_ref(x));
+                }
+                slot.write(row);
             }
-            bad |= (self.block_bad)(s, rows);
-            out.extend_from_slice(rows);
+            bad |= bits.iter().fold(0, |a, b| a | b) >> 63 != 0 || (self.inputs_bad)(s, s + block.len());
         }
+        // SAFETY: the loop above wrote each of the first `n` slots (the blocks cover `..n`), and
+        // the capacity is at least `n`.
+        unsafe { out.set_len(n) };
         bad
     }
 }
@@ -152,9 +165,15 @@ where
 /// baseline the test `bits & EXP == EXP` stayed scalar, ~4 instructions per value).
 #[inline]
 fn any_non_finite(xs: &[f64]) -> bool {
+    non_finite_bits(0, xs) >> 63 != 0
+}
+
+/// `acc` with the sign bit set if any of `xs` is NaN or infinite (see [`any_non_finite`]).
+#[inline(always)]
+fn non_finite_bits(acc: u64, xs: &[f64]) -> u64 {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
     const ONE: u64 = 1 << 52;
-    xs.iter().fold(0u64, |acc, x| acc | (x.to_bits() & EXP).wrapping_add(ONE)) >> 63 != 0
+    xs.iter().fold(acc, |acc, x| acc | (x.to_bits() & EXP).wrapping_add(ONE))
 }
 
 /// Rows per block of the finiteness check (fits L1 together with its inputs).
@@ -296,6 +315,35 @@ mod tests {
             map_rows(&inp, |i| [1.0 / a[i][0] * 0.0 / a[i][0]], |row| Error::ZeroNorm { arg: "a", row })
                 .unwrap_err();
         assert_eq!(err, Error::ZeroNorm { arg: "a", row: 1 });
+    }
+
+    #[test]
+    fn a_bad_row_is_found_in_any_block_and_component() {
+        // The serial loop tests outputs per component in registers and inputs per block: a
+        // bad value must be found wherever it falls, across block edges and the short last block.
+        let n = 3 * BLOCK + 7;
+        let a: Vec<[f64; 4]> = (0..n).map(|i| [i as f64, 1.0, 2.0, 3.0]).collect();
+        for row in [0, BLOCK - 1, BLOCK, 2 * BLOCK + 3, n - 1] {
+            for comp in 0..4 {
+                let kernel = |i: usize| {
+                    let mut r = a[i];
+                    if i == row {
+                        r[comp] = f64::INFINITY;
+                    }
+                    r
+                };
+                let err = map_rows(&[Input::new("a", &a)], kernel, |row| Error::ZeroNorm { arg: "a", row });
+                assert_eq!(
+                    err.unwrap_err(),
+                    Error::ZeroNorm { arg: "a", row },
+                    "row {row}, component {comp}"
+                );
+                let mut b = a.clone();
+                b[row][comp] = f64::NAN;
+                let out = map_rows(&[Input::new("b", &b)], |i| [b[i][0] + 1.0], |_| unreachable!()).unwrap();
+                assert!(out[row][0].is_nan() && out.iter().filter(|r| r[0].is_nan()).count() == 1);
+            }
+        }
     }
 
     #[test]
