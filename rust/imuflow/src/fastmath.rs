@@ -1,10 +1,16 @@
-//! A faster `atan2` for the Euler-angle hot loop (three calls per rotation).
+//! A faster `atan2` for the Euler-angle hot loop (three calls per rotation), and a four-lane
+//! `sin`/`cos` for the other direction (three half-angles per rotation).
 //!
 //! The argument reduction and rational approximation are those of Cephes' `atan` (S. L. Moshier,
 //! Cephes Math Library, 1984–1992; the same constants serve Go's `math.Atan`): reduce |x| to
 //! [0, 0.66], evaluate a degree-4/5 rational function in x². Relative error is a few units in the
 //! last place, checked against the standard library in the tests below; it avoids the slow
 //! correctly-rounded paths of the system libm and is about twice as fast.
+//!
+//! `sin_cos_f4` is Cephes' `sin.c`/`cos.c`: x reduced by the nearest multiple m of π/2 (π/2 in
+//! three parts, Cody–Waite, exact products for |m| < 2³¹), a degree-6 polynomial each for sin and
+//! cos on [−π/4, π/4], and m mod 4 choosing which is which and its sign — with selects instead of
+//! branches, both polynomials evaluated for every lane.
 
 use crate::simd::F4;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
@@ -114,6 +120,56 @@ pub fn atan2_lane<const FMA: bool>(y: f64, x: f64) -> f64 {
     atan2_f4::<FMA>(F4::splat(y), F4::splat(x)).0[0]
 }
 
+/// Cephes' `sincof`: `sin z = z + z³·P(z²)` on [−π/4, π/4].
+const SIN_COEF: [f64; 6] = [
+    1.589_623_015_765_465_7e-10,
+    -2.505_074_776_285_780_7e-8,
+    2.755_731_362_138_572_3e-6,
+    -1.984_126_982_958_954e-4,
+    8.333_333_333_322_118e-3,
+    -1.666_666_666_666_663e-1,
+];
+/// Cephes' `coscof`: `cos z = 1 − z²/2 + z⁴·Q(z²)` on [−π/4, π/4].
+const COS_COEF: [f64; 6] = [
+    -1.135_853_652_138_768_2e-11,
+    2.087_570_084_197_473_3e-9,
+    -2.755_731_417_929_674e-7,
+    2.480_158_728_885_170_4e-5,
+    -1.388_888_888_887_305_6e-3,
+    4.166_666_666_666_659e-2,
+];
+/// π/2 as Cephes' `DP1 + DP2 + DP3` doubled: the first part has 22 significant bits.
+const PIO2: [f64; 3] = [1.570_796_251_296_997, 7.549_789_415_861_596e-8, 5.390_302_858_158_119e-15];
+/// Beyond this |x| the three-part reduction loses accuracy (Cephes' `lossth` is 1.07·10⁹).
+pub const SIN_COS_MAX: f64 = 1e8;
+
+/// `(sin x, cos x)` of four lanes for |x| ≤ [`SIN_COS_MAX`] (finite input only). Error ≤ 2 ε
+/// absolute against the standard library, relative for |x| < 1 (tested over 10⁶ points).
+#[inline(always)]
+pub fn sin_cos_f4<const FMA: bool>(x: F4) -> (F4, F4) {
+    // Adding 1.5·2⁵² rounds to an integer, which then sits in the low mantissa bits.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    let c = F4::splat;
+    let t = x * c(std::f64::consts::FRAC_2_PI) + c(ROUND);
+    let m = t - c(ROUND);
+    let z = ((x - m * c(PIO2[0])) - m * c(PIO2[1])) - m * c(PIO2[2]);
+    let zz = z * z;
+    let horner = |k: [f64; 6]| k[1..].iter().fold(c(k[0]), |p, &k| p.fmadd::<FMA>(zz, c(k)));
+    // sin z has the sign of z on [−π/4, π/4]; the copy keeps sin(−0) = −0.
+    let s = z.fmadd::<FMA>(zz * horner(SIN_COEF), z).copysign(z);
+    let co = (zz * zz).fmadd::<FMA>(horner(COS_COEF), c(1.0) - c(0.5) * zz);
+    // Quadrant m mod 4: odd swaps sin and cos; sin is negative in 2, 3, cos in 1, 2.
+    let quadrant = |i: usize| t.0[i].to_bits() & 3;
+    let lanes = |f: &dyn Fn(usize) -> f64| F4([f(0), f(1), f(2), f(3)]);
+    let pick = |i: usize, odd_pick: f64, even_pick: f64, flip: bool| {
+        let v = if quadrant(i) & 1 == 1 { odd_pick } else { even_pick };
+        f64::from_bits(v.to_bits() ^ (u64::from(flip) << 63))
+    };
+    let sin = lanes(&|i| pick(i, co.0[i], s.0[i], quadrant(i) & 2 != 0));
+    let cos = lanes(&|i| pick(i, s.0[i], co.0[i], matches!(quadrant(i), 1 | 2)));
+    (sin, cos)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,5 +249,40 @@ mod tests {
             assert_eq!(atan2(y, x).to_bits(), f64::atan2(y, x).to_bits(), "{y} {x}");
         }
         assert!(atan2(f64::NAN, 1.0).is_nan());
+    }
+
+    #[test]
+    fn lane_sin_cos_match_std_over_a_million_points() {
+        let mut state = 0x853c_49e6_748f_ea9bu64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let m = (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
+            m * 10f64.powi(((state & 0xf) as i32) - 7)
+        };
+        let mut worst: [f64; 2] = [0.0; 2];
+        let mut check = |x: f64| {
+            for (k, fma) in [false, true].into_iter().enumerate() {
+                let (s, c) =
+                    if fma { sin_cos_f4::<true>(F4::splat(x)) } else { sin_cos_f4::<false>(F4::splat(x)) };
+                let (es, ec) = (x.sin(), x.cos());
+                let scale = |v: f64| if x.abs() < 1.0 { v.abs().max(f64::MIN_POSITIVE) } else { 1.0 };
+                worst[k] = worst[k].max((s.0[0] - es).abs() / scale(es)).max((c.0[0] - ec).abs() / scale(ec));
+            }
+        };
+        for _ in 0..1_000_000 {
+            check(next());
+        }
+        for k in -64..=64 {
+            // the quadrant edges, where m changes
+            let edge = k as f64 * std::f64::consts::FRAC_PI_4;
+            for x in [edge, edge.next_up(), edge.next_down(), -0.0, 0.0, 1e-300, SIN_COS_MAX, -SIN_COS_MAX] {
+                check(x);
+            }
+        }
+        assert!(worst[0] <= 2.0 * f64::EPSILON && worst[1] <= 2.0 * f64::EPSILON, "worst {worst:?}");
+        let (s, c) = sin_cos_f4::<false>(F4::splat(-0.0));
+        assert!(s.0[0] == 0.0 && s.0[0].is_sign_negative() && c.0[0] == 1.0);
     }
 }

@@ -170,7 +170,101 @@ pub fn is_gimbal_locked(seq: &Sequence, angles: &[f64; 3]) -> bool {
 
 /// Euler angles (rad) to unit quaternions.
 pub fn from_euler(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>> {
+    // An infinite angle makes the block path give up: the reference path reports it.
+    if crate::simd::level() > crate::simd::Level::Scalar
+        && let Some(done) = from_euler_blocks(seq, angles)
+    {
+        return Ok(done);
+    }
+    from_euler_rows(seq, angles)
+}
+
+/// The reference path, one row at a time (`IMUFLOW_SIMD=scalar`, and input with infinite rows).
+pub fn from_euler_rows(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>> {
     map_rows(&[Input::new("angles", angles)], |i| quat_from_euler(seq, &angles[i]), never_invalid)
+}
+
+/// The block path over four rows at a time ([`FromEulerBlocks`]); `None` on an infinite angle.
+fn from_euler_blocks(seq: &Sequence, angles: &[[f64; 3]]) -> Option<Vec<Quat>> {
+    let seq = *seq;
+    if crate::batch::num_threads() > 1 && angles.len() >= 2 * PAR_ROWS {
+        use rayon::prelude::*;
+        let parts: Vec<_> = crate::batch::pool().install(|| {
+            angles
+                .par_chunks(PAR_ROWS)
+                .map(|a| crate::simd::dispatch(FromEulerBlocks { seq, angles: a }))
+                .collect()
+        });
+        let mut out = Vec::with_capacity(angles.len());
+        for part in parts {
+            out.extend_from_slice(&part?);
+        }
+        Some(out)
+    } else {
+        crate::simd::dispatch(FromEulerBlocks { seq, angles })
+    }
+}
+
+/// [`quat_from_euler`] of four rows at once: the half-angles' sines and cosines by
+/// [`crate::fastmath::sin_cos_f4`], the three elementary rotations composed as
+/// `q ⊗ (c + s·e_k)` (intrinsic) or `(c + s·e_k) ⊗ q` (extrinsic) written out per axis, where
+/// the product with an axis is a signed permutation of `q`. Blocks with a NaN or a very large
+/// angle take the per-row code.
+struct FromEulerBlocks<'a> {
+    seq: Sequence,
+    angles: &'a [[f64; 3]],
+}
+
+impl crate::simd::Kernel for FromEulerBlocks<'_> {
+    type Output = Option<Vec<Quat>>;
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Self::Output {
+        let (seq, angles) = (self.seq, self.angles);
+        let mut out: Vec<Quat> = Vec::with_capacity(angles.len().next_multiple_of(4));
+        for rows in angles.chunks(4) {
+            let fast = rows.iter().flatten().all(|a| a.abs() <= 2.0 * crate::fastmath::SIN_COS_MAX);
+            if !fast {
+                // NaN (missing) rows give NaN rows, as `map_rows` does; infinite ones an error.
+                if rows.iter().flatten().any(|a| a.is_infinite()) {
+                    return None;
+                }
+                out.extend(rows.iter().map(|a| {
+                    if a.iter().any(|x| x.is_nan()) { [f64::NAN; 4] } else { quat_from_euler(&seq, a) }
+                }));
+                continue;
+            }
+            let mut b = [[0.0; 3]; 4];
+            b[..rows.len()].copy_from_slice(rows);
+            let q = compose::<FMA>(&seq, &b);
+            out.extend_from_slice(&q[..rows.len()]);
+        }
+        Some(out)
+    }
+}
+
+/// The quaternions (rows) of four rows of angles; see [`FromEulerBlocks`].
+#[inline(always)]
+fn compose<const FMA: bool>(seq: &Sequence, b: &[[f64; 3]; 4]) -> [Quat; 4] {
+    let half = |k: usize| F4([b[0][k], b[1][k], b[2][k], b[3][k]]) * F4::splat(0.5);
+    let (s, c) = crate::fastmath::sin_cos_f4::<FMA>(half(0));
+    let zero = F4::splat(0.0);
+    // q as [w, x, y, z] columns; the first rotation is the elementary one itself.
+    let mut q = [c, zero, zero, zero];
+    q[1 + seq.axes[0]] = s;
+    for k in 1..3 {
+        let (s, c) = crate::fastmath::sin_cos_f4::<FMA>(half(k));
+        let a = seq.axes[k];
+        let (i, j1, j2) = (1 + a, 1 + (a + 1) % 3, 1 + (a + 2) % 3);
+        // q ⊗ e_a and e_a ⊗ q differ only in the sign of the cross-product terms.
+        let st = if seq.extrinsic { -s } else { s };
+        let (w, qi, q1, q2) = (q[0], q[i], q[j1], q[j2]);
+        q[0] = c * w - s * qi;
+        q[i] = c * qi + s * w;
+        q[j1] = c * q1 + st * q2;
+        q[j2] = c * q2 - st * q1;
+    }
+    std::array::from_fn(|r| [q[0].0[r], q[1].0[r], q[2].0[r], q[3].0[r]])
 }
 
 /// Quaternions to Euler angles (rad), with the number of gimbal-locked rows. The method only
@@ -497,6 +591,60 @@ mod tests {
         q[4] = [f64::NAN; 4];
         let (a, _) = to_euler(&seq, &q).unwrap();
         assert!(a[4][0].is_nan() && a[3][0] == 0.0);
+    }
+
+    #[test]
+    fn from_euler_blocks_match_the_reference_rows_on_every_sequence() {
+        use crate::simd::Kernel;
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ((state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * 4.0 * PI
+        };
+        // Random angles, the quadrant edges, a NaN row, a very large angle, and 4k + 3 rows.
+        let mut a: Vec<[f64; 3]> = (0..4003).map(|_| [next(), next(), next()]).collect();
+        a[1] = [FRAC_PI_2, -PI, 0.0];
+        a[2] = [-0.0, 0.0, PI];
+        a[7] = [f64::NAN, 0.1, 0.2];
+        a[13] = [3e8, 0.1, -0.2];
+        for name in ALL.iter().flat_map(|s| [s.to_string(), s.to_uppercase()]) {
+            let seq = Sequence::parse(&name).unwrap();
+            let want = from_euler_rows(&seq, &a).unwrap();
+            let runs = [
+                FromEulerBlocks { seq, angles: &a }.run::<false>().unwrap(),
+                FromEulerBlocks { seq, angles: &a }.run::<true>().unwrap(),
+                from_euler(&seq, &a).unwrap(),
+            ];
+            for got in runs {
+                assert_eq!(got.len(), want.len());
+                for (r, (g, w)) in got.iter().zip(&want).enumerate() {
+                    if r == 7 {
+                        assert!(g.iter().chain(w).all(|x| x.is_nan()), "{name}: NaN row");
+                        continue;
+                    }
+                    assert!(
+                        (0..4).all(|k| (g[k] - w[k]).abs() <= 4.0 * f64::EPSILON),
+                        "{name} row {r}: {g:?} vs {w:?}"
+                    );
+                }
+            }
+            crate::batch::set_num_threads(2);
+            let big: Vec<[f64; 3]> = a.iter().cycle().take(2 * PAR_ROWS + 9).copied().collect();
+            let par = from_euler_blocks(&seq, &big).unwrap();
+            crate::batch::set_num_threads(0);
+            let serial = crate::simd::dispatch(FromEulerBlocks { seq, angles: &big }).unwrap();
+            assert!(
+                par.iter()
+                    .zip(&serial)
+                    .all(|(p, s)| p.iter().zip(s).all(|(x, y)| x.to_bits() == y.to_bits()))
+            );
+        }
+        let seq = Sequence::parse("xyz").unwrap();
+        a[5][1] = f64::INFINITY;
+        assert!(from_euler_blocks(&seq, &a).is_none());
+        assert!(matches!(from_euler(&seq, &a), Err(Error::NonFinite { row: 5, .. })));
     }
 
     proptest! {
