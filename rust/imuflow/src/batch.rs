@@ -265,6 +265,24 @@ pub fn pool() -> Arc<rayon::ThreadPool> {
     }
 }
 
+/// `f` over consecutive chunks of `rows` (a block kernel's driver): on the shared pool in parts of
+/// [`CHUNK`] rows when the batch is large and threads are allowed, else in one call; the parts'
+/// outputs concatenated in order, `None` if any part gave up.
+pub fn in_parts<T: Sync, R: Send + Clone>(
+    rows: &[T],
+    f: impl Fn(&[T]) -> Option<Vec<R>> + Sync + Send,
+) -> Option<Vec<R>> {
+    if threads_for(rows.len()) == 1 {
+        return f(rows);
+    }
+    let parts: Vec<Option<Vec<R>>> = pool().install(|| rows.par_chunks(CHUNK).map(&f).collect());
+    let mut out = Vec::with_capacity(rows.len());
+    for part in parts {
+        out.extend_from_slice(&part?);
+    }
+    Some(out)
+}
+
 /// `f` of each item, in order: on the shared pool when there are several items and threads,
 /// else on the calling thread (many recordings, one task each).
 pub fn each<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync + Send) -> Vec<R> {

@@ -187,22 +187,7 @@ pub fn from_euler_rows(seq: &Sequence, angles: &[[f64; 3]]) -> Result<Vec<Quat>>
 /// The block path over four rows at a time ([`FromEulerBlocks`]); `None` on an infinite angle.
 fn from_euler_blocks(seq: &Sequence, angles: &[[f64; 3]]) -> Option<Vec<Quat>> {
     let seq = *seq;
-    if crate::batch::num_threads() > 1 && angles.len() >= 2 * PAR_ROWS {
-        use rayon::prelude::*;
-        let parts: Vec<_> = crate::batch::pool().install(|| {
-            angles
-                .par_chunks(PAR_ROWS)
-                .map(|a| crate::simd::dispatch(FromEulerBlocks { seq, angles: a }))
-                .collect()
-        });
-        let mut out = Vec::with_capacity(angles.len());
-        for part in parts {
-            out.extend_from_slice(&part?);
-        }
-        Some(out)
-    } else {
-        crate::simd::dispatch(FromEulerBlocks { seq, angles })
-    }
+    crate::batch::in_parts(angles, |a| crate::simd::dispatch(FromEulerBlocks { seq, angles: a }))
 }
 
 /// [`quat_from_euler`] of four rows at once: the half-angles' sines and cosines by
@@ -631,7 +616,7 @@ mod tests {
                 }
             }
             crate::batch::set_num_threads(2);
-            let big: Vec<[f64; 3]> = a.iter().cycle().take(2 * PAR_ROWS + 9).copied().collect();
+            let big: Vec<[f64; 3]> = a.iter().cycle().take(3 * (1 << 14) + 9).copied().collect();
             let par = from_euler_blocks(&seq, &big).unwrap();
             crate::batch::set_num_threads(0);
             let serial = crate::simd::dispatch(FromEulerBlocks { seq, angles: &big }).unwrap();

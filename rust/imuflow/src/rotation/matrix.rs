@@ -7,6 +7,7 @@
 use super::quaternion::{Quat, quat, tame, unit};
 use crate::batch::{Input, map_rows, never_invalid};
 use crate::error::{Error, Result};
+use crate::simd::{F4, M4};
 
 /// A 3×3 matrix, row-major.
 pub type Mat3 = [f64; 9];
@@ -165,22 +166,108 @@ pub fn from_matrix(m: &[Mat3], atol: f64) -> Result<Vec<Quat>> {
             msg: format!("expected a non-negative tolerance (or infinity to skip the check), got {atol}."),
         });
     }
+    if crate::simd::level() > crate::simd::Level::Scalar
+        && let Some(done) = crate::batch::in_parts(m, |m| crate::simd::dispatch(FromMatrixBlocks { m, atol }))
+    {
+        return Ok(done);
+    }
     map_rows(
         &[Input::new("matrix", m)],
-        |i| {
-            let e = orthonormality_error(&m[i]);
-            if e <= 1e-12 {
-                quat_of(&m[i])
-            } else if e <= atol {
-                // Within the tolerance but not a rotation to rounding: its nearest rotation
-                // (Shepperd's method on the matrix as given would return some other rotation).
-                super::align::nearest_rotation(&m[i]).map_or([f64::NAN; 4], |r| quat_of(&r))
-            } else {
-                [f64::NAN; 4]
-            }
-        },
+        |i| quat_of_checked(&m[i], atol),
         |row| Error::NotOrthonormal { arg: "matrix", row, deviation: orthonormality_error(&m[row]) },
     )
+}
+
+/// [`quat_of`] of a rotation to rounding, of its nearest rotation within `atol`, else NaN.
+#[inline]
+fn quat_of_checked(m: &Mat3, atol: f64) -> Quat {
+    let e = orthonormality_error(m);
+    if e <= 1e-12 {
+        quat_of(m)
+    } else if e <= atol {
+        // Within the tolerance but not a rotation to rounding: its nearest rotation
+        // (Shepperd's method on the matrix as given would return some other rotation).
+        super::align::nearest_rotation(m).map_or([f64::NAN; 4], |r| quat_of(&r))
+    } else {
+        [f64::NAN; 4]
+    }
+}
+
+/// [`quat_of_checked`] of four rows at once on [`F4`] lanes: the orthonormality error and
+/// Shepperd's four cases as selects (the same case order and formulas), one square root and
+/// four divisions for the components, then the normalisation. Blocks with a row that is not a
+/// rotation to rounding (or not finite) take the per-row code; `None` (the caller then takes the
+/// reference path, which reports it) on an infinite row or one beyond `atol`.
+struct FromMatrixBlocks<'a> {
+    m: &'a [Mat3],
+    atol: f64,
+}
+
+impl crate::simd::Kernel for FromMatrixBlocks<'_> {
+    type Output = Option<Vec<Quat>>;
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Self::Output {
+        let mut out: Vec<Quat> = Vec::with_capacity(self.m.len());
+        for rows in self.m.chunks(4) {
+            let mut b = [[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]; 4];
+            b[..rows.len()].copy_from_slice(rows);
+            let (q, rotations) = shepperd_f4(&b);
+            if rotations.all() {
+                out.extend_from_slice(&q[..rows.len()]);
+                continue;
+            }
+            for m in rows {
+                let q = quat_of_checked(m, self.atol);
+                if q[0].is_nan() && m.iter().all(|x| x.is_finite()) || m.iter().any(|x| x.is_infinite()) {
+                    return None;
+                }
+                out.push(if m.iter().any(|x| x.is_nan()) { [f64::NAN; 4] } else { q });
+            }
+        }
+        Some(out)
+    }
+}
+
+/// The quaternions of four matrices, and which of them are rotations to rounding
+/// ([`orthonormality_error`] ≤ 1e-12, false for a non-finite row; see [`FromMatrixBlocks`]).
+#[inline(always)]
+fn shepperd_f4(b: &[Mat3; 4]) -> ([Quat; 4], M4) {
+    let m: [F4; 9] = std::array::from_fn(|k| F4([b[0][k], b[1][k], b[2][k], b[3][k]]));
+    let (one, zero) = (F4::splat(1.0), F4::splat(0.0));
+    // The sum of the deviations' magnitudes (NaN for a non-finite row) bounds their maximum, so a
+    // row it passes is one the per-row test passes too; the rare others take the per-row code.
+    let det = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6])
+        + m[2] * (m[3] * m[7] - m[4] * m[6]);
+    let mut deviation = (det - one).abs();
+    for a in 0..3 {
+        for c in a..3 {
+            let dot = m[a] * m[c] + m[3 + a] * m[3 + c] + m[6 + a] * m[6 + c];
+            deviation = deviation + (dot - if a == c { one } else { zero }).abs();
+        }
+    }
+    let ok = deviation.le(F4::splat(1e-12));
+    let tr = m[0] + m[4] + m[8];
+    let c0 = tr.ge(m[0]).and(tr.ge(m[4])).and(tr.ge(m[8]));
+    let c1 = m[0].ge(m[4]).and(m[0].ge(m[8])).and_not(c0);
+    let c2 = m[4].ge(m[8]).and_not(c0.or(c1));
+    let pick = |v0: F4, v1: F4, v2: F4, v3: F4| c0.select(v0, c1.select(v1, c2.select(v2, v3)));
+    let arg = pick(one + tr, one + m[0] - m[4] - m[8], one + m[4] - m[0] - m[8], one + m[8] - m[0] - m[4]);
+    let s = F4::splat(2.0) * arg.sqrt();
+    let (a, bb, c) = (m[7] - m[5], m[2] - m[6], m[3] - m[1]);
+    let (d, e, f) = (m[1] + m[3], m[2] + m[6], m[5] + m[7]);
+    // Each component: its numerator in the row's case, divided by s; 0.25·s where it is the case's own.
+    let quarter = F4::splat(0.25) * s;
+    let q = [
+        c0.select(quarter, pick(zero, a, bb, c) / s),
+        c1.select(quarter, pick(a, zero, d, e) / s),
+        c2.select(quarter, pick(bb, d, zero, f) / s),
+        c0.or(c1).or(c2).select(pick(c, e, f, zero) / s, quarter),
+    ];
+    let norm = (q[1] * q[1] + q[2] * q[2] + q[3] * q[3] + q[0] * q[0]).sqrt();
+    let sign = q[0].negative().select(F4::splat(-1.0), one);
+    let q = q.map(|x| sign * (x / norm));
+    (std::array::from_fn(|r| [q[0].0[r], q[1].0[r], q[2].0[r], q[3].0[r]]), ok)
 }
 
 #[cfg(test)]
@@ -219,6 +306,50 @@ mod tests {
         for k in 0..9 {
             assert!((r[k] - expected[k]).abs() < 1e-15, "element {k}");
         }
+    }
+
+    #[test]
+    fn block_path_matches_the_reference_rows() {
+        use crate::simd::Kernel;
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut m: Vec<Mat3> = (0..2001).map(|_| matrix_of_any(&[next(), next(), next(), next()])).collect();
+        // Each of Shepperd's cases at its edges: the identity, half turns about each axis, ties.
+        let edges = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+        for (k, q) in
+            edges.iter().chain(&[[0.5, 0.5, 0.5, 0.5], [0.0, 0.5f64.sqrt(), 0.5f64.sqrt(), 0.0]]).enumerate()
+        {
+            m[k] = matrix_of(q);
+        }
+        m[9] = m[9].map(|x| x as f32 as f64); // a rotation to 1e-7: its nearest rotation
+        m[10][3] = f64::NAN; // missing: a NaN row
+        let want = from_matrix(&m, 1e-6).unwrap();
+        let reference: Vec<Quat> = m.iter().map(|m| quat_of_checked(m, 1e-6)).collect();
+        for got in [
+            FromMatrixBlocks { m: &m, atol: 1e-6 }.run::<false>().unwrap(),
+            FromMatrixBlocks { m: &m, atol: 1e-6 }.run::<true>().unwrap(),
+            want,
+        ] {
+            for (r, (g, w)) in got.iter().zip(&reference).enumerate() {
+                if r == 10 {
+                    assert!(g.iter().chain(w).all(|x| x.is_nan()));
+                    continue;
+                }
+                assert!((0..4).all(|k| (g[k] - w[k]).abs() <= 4.0 * f64::EPSILON), "row {r}: {g:?} vs {w:?}");
+            }
+        }
+        // Beyond the tolerance, or infinite: the block path gives up and the reference reports it.
+        m[20][0] += 1e-3;
+        assert!(FromMatrixBlocks { m: &m, atol: 1e-6 }.run::<false>().is_none());
+        assert!(matches!(from_matrix(&m, 1e-6), Err(Error::NotOrthonormal { row: 20, .. })));
+        m[20] = m[21];
+        m[30][8] = f64::INFINITY;
+        assert!(matches!(from_matrix(&m, 1e-6), Err(Error::NonFinite { row: 30, .. })));
     }
 
     #[test]
