@@ -7,7 +7,6 @@
 use super::quaternion::{Quat, quat, tame, unit};
 use crate::batch::{Input, map_rows, never_invalid};
 use crate::error::{Error, Result};
-use crate::simd::{F4, M4};
 
 /// A 3×3 matrix, row-major.
 pub type Mat3 = [f64; 9];
@@ -193,11 +192,10 @@ fn quat_of_checked(m: &Mat3, atol: f64) -> Quat {
     }
 }
 
-/// [`quat_of_checked`] of four rows at once on [`F4`] lanes: the orthonormality error and
-/// Shepperd's four cases as selects (the same case order and formulas), one square root and
-/// four divisions for the components, then the normalisation. Blocks with a row that is not a
-/// rotation to rounding (or not finite) take the per-row code; `None` (the caller then takes the
-/// reference path, which reports it) on an infinite row or one beyond `atol`.
+/// [`quat_of_checked`] of every row with [`shepperd_branch_free`], in one loop the compiler
+/// vectorises; rows that are not rotations to rounding (or not finite) then take the per-row
+/// code, and an infinite row or one beyond `atol` gives `None` (the caller then takes the
+/// reference path, which reports it).
 struct FromMatrixBlocks<'a> {
     m: &'a [Mat3],
     atol: f64,
@@ -208,66 +206,72 @@ impl crate::simd::Kernel for FromMatrixBlocks<'_> {
 
     #[inline(always)]
     fn run<const FMA: bool>(self) -> Self::Output {
-        let mut out: Vec<Quat> = Vec::with_capacity(self.m.len());
-        for rows in self.m.chunks(4) {
-            let mut b = [[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]; 4];
-            b[..rows.len()].copy_from_slice(rows);
-            let (q, rotations) = shepperd_f4(&b);
-            if rotations.all() {
-                out.extend_from_slice(&q[..rows.len()]);
-                continue;
-            }
-            for m in rows {
+        // Zeroed memory comes from fresh pages without a fill; the loop has no branch, so the
+        // compiler vectorises it across rows.
+        let mut out = vec![[0.0; 4]; self.m.len()];
+        let mut all_fast = true;
+        for (o, m) in out.iter_mut().zip(self.m) {
+            let (q, fast) = shepperd_branch_free(m);
+            *o = q;
+            all_fast &= fast;
+        }
+        if !all_fast {
+            for (o, m) in out.iter_mut().zip(self.m) {
+                if shepperd_branch_free(m).1 {
+                    continue;
+                }
                 let q = quat_of_checked(m, self.atol);
                 if q[0].is_nan() && m.iter().all(|x| x.is_finite()) || m.iter().any(|x| x.is_infinite()) {
                     return None;
                 }
-                out.push(if m.iter().any(|x| x.is_nan()) { [f64::NAN; 4] } else { q });
+                *o = if m.iter().any(|x| x.is_nan()) { [f64::NAN; 4] } else { q };
             }
         }
         Some(out)
     }
 }
 
-/// The quaternions of four matrices, and which of them are rotations to rounding
-/// ([`orthonormality_error`] ≤ 1e-12, false for a non-finite row; see [`FromMatrixBlocks`]).
+/// [`quat_of`] with Shepperd's four cases as selects (the same order and formulas), and whether
+/// the matrix is a rotation to rounding: the sum of the seven deviations' magnitudes ≤ 1e-12
+/// (it bounds [`orthonormality_error`]'s maximum, and a NaN fails it), so a row it passes is
+/// one [`quat_of_checked`] takes Shepperd's path on too; the rare others take that code.
 #[inline(always)]
-fn shepperd_f4(b: &[Mat3; 4]) -> ([Quat; 4], M4) {
-    let m: [F4; 9] = std::array::from_fn(|k| F4([b[0][k], b[1][k], b[2][k], b[3][k]]));
-    let (one, zero) = (F4::splat(1.0), F4::splat(0.0));
-    // The sum of the deviations' magnitudes (NaN for a non-finite row) bounds their maximum, so a
-    // row it passes is one the per-row test passes too; the rare others take the per-row code.
+fn shepperd_branch_free(m: &Mat3) -> (Quat, bool) {
     let det = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6])
         + m[2] * (m[3] * m[7] - m[4] * m[6]);
-    let mut deviation = (det - one).abs();
+    let mut deviation = (det - 1.0).abs();
     for a in 0..3 {
         for c in a..3 {
             let dot = m[a] * m[c] + m[3 + a] * m[3 + c] + m[6 + a] * m[6 + c];
-            deviation = deviation + (dot - if a == c { one } else { zero }).abs();
+            deviation += (dot - if a == c { 1.0 } else { 0.0 }).abs();
         }
     }
-    let ok = deviation.le(F4::splat(1e-12));
     let tr = m[0] + m[4] + m[8];
-    let c0 = tr.ge(m[0]).and(tr.ge(m[4])).and(tr.ge(m[8]));
-    let c1 = m[0].ge(m[4]).and(m[0].ge(m[8])).and_not(c0);
-    let c2 = m[4].ge(m[8]).and_not(c0.or(c1));
-    let pick = |v0: F4, v1: F4, v2: F4, v3: F4| c0.select(v0, c1.select(v1, c2.select(v2, v3)));
-    let arg = pick(one + tr, one + m[0] - m[4] - m[8], one + m[4] - m[0] - m[8], one + m[8] - m[0] - m[4]);
-    let s = F4::splat(2.0) * arg.sqrt();
-    let (a, bb, c) = (m[7] - m[5], m[2] - m[6], m[3] - m[1]);
+    let c0 = (tr >= m[0]) & (tr >= m[4]) & (tr >= m[8]);
+    let c1 = !c0 & (m[0] >= m[4]) & (m[0] >= m[8]);
+    let c2 = !c0 & !c1 & (m[4] >= m[8]);
+    let pick = |v: [f64; 4]| {
+        if c0 {
+            v[0]
+        } else if c1 {
+            v[1]
+        } else if c2 {
+            v[2]
+        } else {
+            v[3]
+        }
+    };
+    let arg = pick([1.0 + tr, 1.0 + m[0] - m[4] - m[8], 1.0 + m[4] - m[0] - m[8], 1.0 + m[8] - m[0] - m[4]]);
+    let s = 2.0 * arg.sqrt();
+    let (a, b, c) = (m[7] - m[5], m[2] - m[6], m[3] - m[1]);
     let (d, e, f) = (m[1] + m[3], m[2] + m[6], m[5] + m[7]);
-    // Each component: its numerator in the row's case, divided by s; 0.25·s where it is the case's own.
-    let quarter = F4::splat(0.25) * s;
-    let q = [
-        c0.select(quarter, pick(zero, a, bb, c) / s),
-        c1.select(quarter, pick(a, zero, d, e) / s),
-        c2.select(quarter, pick(bb, d, zero, f) / s),
-        c0.or(c1).or(c2).select(pick(c, e, f, zero) / s, quarter),
-    ];
+    // Each component: its numerator in the row's case over s, or 0.25·s where it is the case's own.
+    let own = [c0, c1, c2, !(c0 | c1 | c2)];
+    let num = [pick([0.0, a, b, c]), pick([a, 0.0, d, e]), pick([b, d, 0.0, f]), pick([c, e, f, 0.0])];
+    let q: Quat = std::array::from_fn(|k| if own[k] { 0.25 * s } else { num[k] / s });
     let norm = (q[1] * q[1] + q[2] * q[2] + q[3] * q[3] + q[0] * q[0]).sqrt();
-    let sign = q[0].negative().select(F4::splat(-1.0), one);
-    let q = q.map(|x| sign * (x / norm));
-    (std::array::from_fn(|r| [q[0].0[r], q[1].0[r], q[2].0[r], q[3].0[r]]), ok)
+    let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
+    (q.map(|x| sign * (x / norm)), deviation <= 1e-12)
 }
 
 #[cfg(test)]
