@@ -197,11 +197,6 @@ impl F4 {
     pub fn le(self, b: F4) -> M4 {
         M4(lanes!(|i: usize| if self.0[i] <= b.0[i] { !0u64 } else { 0 }))
     }
-    /// Lane-wise `self >= b`.
-    #[inline(always)]
-    pub fn ge(self, b: F4) -> M4 {
-        M4(lanes!(|i: usize| if self.0[i] >= b.0[i] { !0u64 } else { 0 }))
-    }
     /// Lane-wise `self == b`.
     #[inline(always)]
     pub fn eq(self, b: F4) -> M4 {
@@ -237,16 +232,6 @@ impl M4 {
     #[inline(always)]
     pub fn and(self, b: M4) -> M4 {
         M4(lanes!(|i: usize| self.0[i] & b.0[i]))
-    }
-    /// Lane-wise `self & !b`.
-    #[inline(always)]
-    pub fn and_not(self, b: M4) -> M4 {
-        M4(lanes!(|i: usize| self.0[i] & !b.0[i]))
-    }
-    /// Whether every lane is set.
-    #[inline(always)]
-    pub fn all(self) -> bool {
-        self.0.iter().all(|m| *m != 0)
     }
     /// How many lanes are set.
     #[inline(always)]
