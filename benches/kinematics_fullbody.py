@@ -69,6 +69,15 @@ def long_axis_error(mount: np.ndarray, qmt_segment2sensor: list[float]) -> float
     return float(np.degrees(np.arccos(np.clip(float(ya @ yb), -1.0, 1.0))))
 
 
+def walking_rows(acc: np.ndarray, rate: float = 100.0) -> np.ndarray:
+    """Rows of locomotion: the trunk's acceleration norm spreads by > 2 m/s² over the
+    surrounding second (the recording's walking/running part)."""
+    a = np.linalg.norm(acc, axis=1)
+    k = np.ones(round(rate)) / round(rate)
+    spread = np.sqrt(np.maximum(np.convolve(a**2, k, "same") - np.convolve(a, k, "same") ** 2, 0.0))
+    return spread > 2.0
+
+
 def run(side: str, method: str, filt: str) -> dict[str, float]:
     data = load(side)
     rec = data["recordings"]
@@ -82,12 +91,7 @@ def run(side: str, method: str, filt: str) -> dict[str, float]:
         cal = K.calibrate(rec, q, side=side, trunk_axis=TRUNK_AXIS)
     kin = K.arm_kinematics(cal.segments(q), side_model)
     flex = np.degrees(kin.elbow["flexion"])
-    # Where the 1st percentile comes from: rows of locomotion (the trunk's acceleration norm
-    # spreads by > 2 m/s² over the surrounding second: the walking/running part) and the rest.
-    acc = np.linalg.norm(rec["trunk"].acc, axis=1)
-    k = np.ones(100) / 100
-    spread = np.sqrt(np.maximum(np.convolve(acc**2, k, "same") - np.convolve(acc, k, "same") ** 2, 0.0))
-    walking = spread > 2.0
+    walking = walking_rows(rec["trunk"].acc)
     out = {
         "elbow flexion p1": float(np.nanpercentile(flex, 1)),
         "p1 walking": float(np.nanpercentile(flex[walking], 1)) if walking.any() else float("nan"),
