@@ -1,10 +1,12 @@
 """The upper-limb chain against its targets: simulated tasks with ±30° mounting errors and MEMS
 sensor errors (default filter), and the real 16-IMU full-body recording.
 
-Run: ``python benches/kinematics_accuracy.py [--seeds 1 2 3 4 5] [--causal]``. For each task
-and seed: the static/functional calibration residuals (angle between estimated and true
-mountings), the elbow flexion axis error, joint-angle RMSE (rows not gimbal-flagged; the plane
-of elevation also for elevation ≥ 20°) and the hand position RMSE in the trunk frame; then
+Run: ``python benches/kinematics_accuracy.py [--seeds 1 2 3 4 5] [--causal] [--no-align]``. For
+each task and seed: the static/functional calibration residuals (angle between estimated and
+true mountings), the elbow flexion axis error, joint-angle RMSE (rows not gimbal-flagged; the
+plane of elevation also for elevation ≥ 20°) and the hand position RMSE in the trunk frame,
+after ``align_elbow_heading`` (the elbow's relative heading from its constraint) unless
+``--no-align``; then
 the mean over seeds. The full-body part prints ranges of motion and the angles between our
 mountings and qmt's hand-tuned ones. Never run by the test suite.
 """
@@ -36,7 +38,7 @@ def deg_between(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(R.angle_between(a, b)))
 
 
-def simulated(task: str, seed: int, causal: bool) -> dict[str, float]:
+def simulated(task: str, seed: int, causal: bool, align: bool = True) -> dict[str, float]:
     err = np.radians(30.0)
     sim = K.simulate_arm(task, mount_error=err, trunk_sway=0.1, heading=HEADING, seed=seed)
     # The functional calibration movement: same subject, same sensors (same seed: same mountings).
@@ -57,6 +59,8 @@ def simulated(task: str, seed: int, causal: bool) -> dict[str, float]:
     z2 = R.rotate(R.conjugate(sim.mounts["forearm"]), [-1.0, 0.0, 0.0])  # Ry(−90°)·Z at pronation 90°
     out["elbow axis (upper arm)"] = float(np.degrees(np.arccos(min(1.0, abs(float(z1 @ cal.hinge.j1))))))
     out["elbow axis (forearm)"] = float(np.degrees(np.arccos(min(1.0, abs(float(z2 @ cal.hinge.j2))))))
+    if align:  # the elbow's sensors' relative heading from its constraint, not their filters
+        q, _ = K.align_elbow_heading(q, cal)
     kin = K.arm_kinematics(cal.segments(q), sim.model)
     for joint in ("shoulder", "elbow", "wrist"):
         ja = getattr(kin, joint)
@@ -154,14 +158,18 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     ap.add_argument("--causal", action="store_true", help="the causal filter instead of the offline one")
     ap.add_argument("--tasks", nargs="+", default=["reach", "nine_hole_peg", "pronation"])
+    ap.add_argument(
+        "--no-align", action="store_true", help="keep the filters' relative heading (no align_elbow_heading)"
+    )
     args = ap.parse_args()
     mode = "causal" if args.causal else "offline"
     print(
         f"ComplementaryFilter() {mode}, 9D, mountings ±30°, MEMS errors, "
-        f"trunk sway 0.1 rad, seeds {args.seeds}"
+        f"trunk sway 0.1 rad, seeds {args.seeds}, "
+        + ("the filters' relative heading" if args.no_align else "the elbow's heading aligned")
     )
     for task in args.tasks:
-        rows = [simulated(task, s, args.causal) for s in args.seeds]
+        rows = [simulated(task, s, args.causal, not args.no_align) for s in args.seeds]
         print(f"\n{task}:")
         for key in rows[0]:
             vals = [r[key] for r in rows]

@@ -172,6 +172,56 @@ def test_relative_heading_recovers_a_6d_offset():
     assert np.degrees(R.angle_between(h.apply(R.multiply(off, q["forearm"])), q["forearm"])).max() < 1e-6
 
 
+def _heading(q):
+    """Heading (rad) of each row's rotation, as the turn about z of its x axis."""
+    x = R.rotate(q, [1.0, 0.0, 0.0])
+    return np.arctan2(x[:, 1], x[:, 0])
+
+
+def test_align_elbow_heading_splits_the_relative_heading():
+    sim = K.simulate_arm("reach", mount_error=np.radians(30), seed=4, errors=ImuErrors.ideal())
+    q = {k: r.quat for k, r in sim.recordings.items()}
+    cal = K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0])
+    rz = lambda a: np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])  # noqa: E731
+    off = dict(q, upper_arm=R.multiply(rz(0.3), q["upper_arm"]), forearm=R.multiply(rz(-0.9), q["forearm"]))
+    aligned, h = K.align_elbow_heading(off, cal)
+    assert abs(h.delta - 1.2) < 1e-6
+    # Both sensors end at the mean of their offsets, -0.3 rad; the others are untouched.
+    for k in ("upper_arm", "forearm"):
+        assert np.degrees(R.angle_between(aligned[k], R.multiply(rz(-0.3), q[k]))).max() < 1e-6
+    assert aligned["hand"] is off["hand"] or np.array_equal(aligned["hand"], off["hand"])
+    e = K.arm_kinematics(cal.segments(aligned), sim.model).elbow.angles - sim.angles["elbow"]
+    assert np.abs(e).max() < 1e-6
+    # The calibration's own heading corrections are taken into account, not undone.
+    cal.headings = {"forearm": -1.2}
+    _, h2 = K.align_elbow_heading(off, cal)
+    assert abs(h2.delta - 2.4) < 1e-6
+    with pytest.raises(ImuflowError, match="forearm"):
+        K.align_elbow_heading({"upper_arm": q["upper_arm"]}, cal)
+
+
+def test_align_elbow_heading_removes_the_filters_relative_heading_error():
+    # 9D filters on MEMS data: each sensor's heading has an error of its own; the elbow sees
+    # their difference, which the alignment should remove (to the constraint's accuracy).
+    sim = K.simulate_arm("nine_hole_peg", mount_error=np.radians(30), trunk_sway=0.1, seed=6)
+    res = imuflow.run_many(imuflow.OfflineEstimator(), list(sim.recordings.values()))
+    q = dict(zip(sim.recordings, [r.quat for r in res], strict=True))
+    flex = K.simulate_arm("elbow_flexion", mount_error=np.radians(30), seed=6)
+    static = K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0])
+    cal = K.calibrate_functional(static, flex.recordings, flex.still)
+    aligned, h = K.align_elbow_heading(q, cal)
+
+    def relative_error(qq):
+        e = [
+            _heading(R.multiply(qq[k], R.conjugate(sim.recordings[k].quat))) for k in ("upper_arm", "forearm")
+        ]
+        return np.degrees(np.abs(np.angle(np.mean(np.exp(1j * (e[1] - e[0]))))))
+
+    before, after = relative_error(q), relative_error(aligned)
+    assert h.excitation > 0.1
+    assert after < 1.5 and after < 0.5 * before, (before, after)
+
+
 # --- bad input --------------------------------------------------------------------------------
 
 

@@ -443,6 +443,7 @@ NOT_CALLED: dict[str, str] = {
     **{
         n: "needs kinematics fixtures (not yet fuzzed)"
         for n in (
+            "align_elbow_heading",
             "arm_kinematics",
             "calibrate",
             "calibrate_functional",

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 from imuflow import _core, rotation
 from imuflow._arrays import F64, as_float, as_real, as_rows
 from imuflow.errors import DTypeError, ImuflowError, ImuflowWarning, ShapeError
-from imuflow.kinematics.angles import joint_angles, segment_from_angles
+from imuflow.kinematics.angles import arm_kinematics, joint_angles, segment_from_angles  # noqa: F401  (arm_kinematics: examples)
 from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, ArmModel, _quats, _side
 from imuflow.kinematics.simulation import simulate_arm  # noqa: F401  (docstring examples)
 from imuflow.recording import Recording
@@ -536,6 +536,51 @@ def relative_heading(
         float(np.sin(carrying_angle)),
     )
     return Heading(d, rms, ex, n)
+
+
+def align_elbow_heading(
+    orientations: Mapping[str, ArrayLike],
+    calibration: Calibration,
+    *,
+    carrying_angle: float = 0.0,
+) -> tuple[dict[str, F64], Heading]:
+    """The upper-arm and forearm sensors' orientations with their relative heading taken from
+    the elbow's 2-DoF constraint (:func:`relative_heading`, Laidig et al. 2019) instead of
+    their filters, for :meth:`Calibration.segments`.
+
+    Each filter's heading (9D: from a magnetometer; 6D: its own drift) carries an error of its
+    own, and the elbow inherits their difference whole: with the arm hanging it is a pronation
+    error one to one. The constraint fixes the difference ``δ`` (one constant over the rows
+    given, on top of ``calibration.headings``) but not the common part, so each sensor takes
+    half: ``Rz(−δ/2) ⊗ q_upper_arm`` and ``Rz(δ/2) ⊗ q_forearm`` — of two independent errors of
+    equal size, the estimate that moves each the least. Other sensors are returned unchanged.
+    Use it on each session (the filters' errors differ from one recording to the next), with
+    rows that flex the elbow away from a vertical flexion axis (``Heading.excitation``).
+
+    >>> from imuflow import rotation
+    >>> sim = simulate_arm("reach", seed=2)
+    >>> q = {k: r.quat for k, r in sim.recordings.items()}  # true orientations
+    >>> cal = calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0])
+    >>> q6 = dict(q, forearm=rotation.multiply([np.cos(0.2), 0.0, 0.0, np.sin(0.2)], q["forearm"]))
+    >>> aligned, h = align_elbow_heading(q6, cal)  # the forearm's reference turned by 0.4 rad
+    >>> round(h.delta, 6)
+    -0.4
+    >>> e = arm_kinematics(cal.segments(aligned), sim.model).elbow.angles - sim.angles["elbow"]
+    >>> bool(np.abs(e).max() < 1e-6)
+    True
+    """
+    for k in ("upper_arm", "forearm"):
+        if k not in orientations or k not in calibration.mounts:
+            raise ImuflowError(f"Aligning the elbow's heading needs the `{k}` sensor and its mounting.")
+    q = {k: _quats(v, k) for k, v in orientations.items()}
+    # In the calibration's headings, as Calibration.segments will put them.
+    hd = calibration.headings
+    ua, fa = (rotation.multiply(_rz(hd.get(k, 0.0)), q[k]) for k in ("upper_arm", "forearm"))
+    h = relative_heading(ua, fa, calibration, carrying_angle=carrying_angle)
+    out = dict(q)
+    out["upper_arm"] = rotation.multiply(_rz(-0.5 * h.delta), q["upper_arm"])
+    out["forearm"] = rotation.multiply(_rz(0.5 * h.delta), q["forearm"])
+    return out, h
 
 
 def _same_grid(recordings: Mapping[str, Recording]) -> None:
