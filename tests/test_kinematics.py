@@ -172,6 +172,23 @@ def test_relative_heading_recovers_a_6d_offset():
     assert np.degrees(R.angle_between(h.apply(R.multiply(off, q["forearm"])), q["forearm"])).max() < 1e-6
 
 
+def test_relative_heading_fits_the_carrying_angle_when_not_given():
+    # A 2-DoF elbow with a 12° carrying angle: R = Rz(flexion)·Rx(c)·Ry(pronation).
+    t = np.linspace(0.0, 20.0, 2001)
+    ua = R.from_euler("ZXY", np.c_[0.8 * np.sin(0.3 * t), 0.5 * np.sin(0.2 * t), 0.6 * np.cos(0.25 * t)])
+    c = np.radians(12.0)
+    rel = R.from_euler("ZXY", np.c_[1.0 + 0.9 * np.sin(0.7 * t), np.full_like(t, c), 1.2 * np.sin(0.45 * t)])
+    off = np.array([np.cos(0.35), 0.0, 0.0, np.sin(0.35)])  # the forearm's reference turned by 0.7 rad
+    fa = R.multiply(off, R.multiply(ua, rel))
+    ident = np.array([1.0, 0.0, 0.0, 0.0])
+    cal = K.Calibration({"upper_arm": ident, "forearm": ident}, {}, np.array([1.0, 0.0, 0.0]))
+    fitted = K.relative_heading(ua, fa, cal, carrying_angle=None)
+    assert abs(fitted.delta + 0.7) < 1e-6 and abs(fitted.cos_angle - np.sin(c)) < 1e-6
+    given = K.relative_heading(ua, fa, cal, carrying_angle=c)
+    assert abs(given.delta + 0.7) < 1e-6
+    assert abs(K.relative_heading(ua, fa, cal).delta + 0.7) > 1e-3  # 0° assumed: biased
+
+
 def _heading(q):
     """Heading (rad) of each row's rotation, as the turn about z of its x axis."""
     x = R.rotate(q, [1.0, 0.0, 0.0])

@@ -496,12 +496,14 @@ class Heading:
 
     ``delta`` (rad): ``Rz(delta) ⊗ q2`` is in sensor 1's reference; ``rms``: the constraint's
     residual; ``excitation``: its sensitivity to ``delta`` (below 0.1: poorly determined, e.g.
-    the elbow's axes stayed near vertical); ``samples`` used."""
+    the elbow's axes stayed near vertical); ``samples`` used; ``cos_angle``: the cosine of the
+    axes' angle, given or fitted."""
 
     delta: float
     rms: float
     excitation: float
     samples: int
+    cos_angle: float = 0.0
 
     def apply(self, q2: ArrayLike) -> F64:
         """``Rz(delta) ⊗ q2``: sensor 2's orientations in sensor 1's heading."""
@@ -514,13 +516,15 @@ def relative_heading(
     q_forearm: ArrayLike,
     calibration: Calibration,
     *,
-    carrying_angle: float = 0.0,
+    carrying_angle: float | None = 0.0,
 ) -> Heading:
     """Magnetometer-free heading of the forearm sensor's reference frame against the upper
     arm's, from the elbow's 2-DoF constraint (Laidig, Lehmann, Bégin & Seel, IEEE EMBC 2019):
     the flexion axis (upper arm ``Z``) and the pronation axis (forearm ``Y``) keep a constant
     angle, ``(q₁ j₁)·Rz(δ)(q₂ j₂) = sin(carrying_angle)``; ``δ`` is fitted as one constant over
     the rows given (pass windows to follow a drift). The axes come from ``calibration``.
+    ``carrying_angle=None`` fits the axes' constant angle with ``δ`` (the residual's mean is
+    removed, as :func:`two_dof_angles` does); ``Heading.cos_angle`` reports the cosine used.
 
     Rating: the constraint leaves ``δ`` unobservable while both axes are vertical and is weak
     when the elbow moves little; ``Heading.excitation`` reports it. On the simulated tasks with
@@ -528,21 +532,21 @@ def relative_heading(
     """
     j1 = rotation.rotate(rotation.conjugate(calibration.mounts["upper_arm"]), [0.0, 0.0, 1.0])
     j2 = rotation.rotate(rotation.conjugate(calibration.mounts["forearm"]), [0.0, 1.0, 0.0])
-    d, rms, ex, n = _core.kin_relative_heading(
+    d, rms, ex, n, c = _core.kin_relative_heading(
         _quats(q_upper_arm, "q_upper_arm"),
         _quats(q_forearm, "q_forearm"),
         j1,
         j2,
-        float(np.sin(carrying_angle)),
+        None if carrying_angle is None else float(np.sin(as_real(carrying_angle, "carrying_angle"))),
     )
-    return Heading(d, rms, ex, n)
+    return Heading(d, rms, ex, n, c)
 
 
 def align_elbow_heading(
     orientations: Mapping[str, ArrayLike],
     calibration: Calibration,
     *,
-    carrying_angle: float = 0.0,
+    carrying_angle: float | None = None,
 ) -> tuple[dict[str, F64], Heading]:
     """The upper-arm and forearm sensors' orientations with their relative heading taken from
     the elbow's 2-DoF constraint (:func:`relative_heading`, Laidig et al. 2019) instead of
@@ -554,8 +558,11 @@ def align_elbow_heading(
     given, on top of ``calibration.headings``) but not the common part, so each sensor takes
     half: ``Rz(−δ/2) ⊗ q_upper_arm`` and ``Rz(δ/2) ⊗ q_forearm`` — of two independent errors of
     equal size, the estimate that moves each the least. Other sensors are returned unchanged.
-    Use it on each session (the filters' errors differ from one recording to the next), with
-    rows that flex the elbow away from a vertical flexion axis (``Heading.excitation``).
+    The axes' angle is fitted with ``δ`` unless ``carrying_angle`` (rad) is given
+    (:func:`relative_heading`): a constant part of the filters' relative inclination error
+    then goes into it rather than into ``δ``. Use it on each session (the filters' errors
+    differ from one recording to the next), with rows that flex the elbow away from a vertical
+    flexion axis (``Heading.excitation``).
 
     >>> from imuflow import rotation
     >>> sim = simulate_arm("reach", seed=2)

@@ -197,24 +197,26 @@ fn kin_hinge_axis<'py>(
     Ok((to_array(py, vec![h.j1])?, to_array(py, vec![h.j2])?, h.rms, h.observability, h.samples))
 }
 
+/// The 2-DoF heading; `cos_angle` `None` fits the axes' cosine with it (`heading_from_axes`).
 #[pyfunction]
+#[pyo3(signature = (q1, q2, j1, j2, cos_angle))]
 fn kin_relative_heading<'py>(
     py: Python<'py>,
     q1: &Bound<'py, PyAny>,
     q2: &Bound<'py, PyAny>,
     j1: &Bound<'py, PyAny>,
     j2: &Bound<'py, PyAny>,
-    cos_angle: &Bound<'py, PyAny>,
-) -> PyResult<(f64, f64, f64, usize)> {
+    cos_angle: Option<&Bound<'py, PyAny>>,
+) -> PyResult<(f64, f64, f64, usize, f64)> {
     let q1: In<'py> = arg(q1, "q1")?;
     let q2: In<'py> = arg(q2, "q2")?;
     let j1: In<'py> = arg(j1, "j1")?;
     let j2: In<'py> = arg(j2, "j2")?;
-    let cos_angle: f64 = arg(cos_angle, "cos_angle")?;
+    let cos_angle: Option<f64> = opt_arg(cos_angle, "cos_angle")?;
     let (a, b) = (rows::<4>(&q1, "q1")?, rows::<4>(&q2, "q2")?);
     let (j1, j2) = (one::<3>(&j1, "j1")?, one::<3>(&j2, "j2")?);
-    let h = run(py, || cal::relative_heading(a, b, &j1, &j2, cos_angle))?;
-    Ok((h.delta, h.rms, h.excitation, h.samples))
+    let h = run(py, || cal::heading_from_axes(a, b, &j1, &j2, cos_angle))?;
+    Ok((h.delta, h.rms, h.excitation, h.samples, h.cos_angle))
 }
 
 #[pyfunction]
