@@ -3,7 +3,8 @@ not tuned on: the static pose alone (``calibrate_static``) against ``kinematics.
 (static pose + the elbow's functional axis and relative heading), in a clean and in a
 disturbed magnetic field.
 
-Run: ``python benches/kinematics_6d.py [--seeds 11 12 13 14 15] [--tasks reach nine_hole_peg pronation]``.
+Run: ``python benches/kinematics_6d.py [--seeds 11 12 13 14 15] [--tasks reach nine_hole_peg pronation]
+[--align]`` (``--align``: every combination also with ``align_elbow_heading``).
 
 Every session: ``simulate_arm`` with ±30° mounting errors, MEMS errors, trunk sway 0.1 rad,
 the subject facing 40° north of east; orientations by ``kinematics.orientations`` (the default
@@ -57,7 +58,7 @@ def recordings(sim: K.ArmSimulation, mode: str, seed: int) -> dict[str, imuflow.
     return out
 
 
-def session(task: str, seed: int, mode: str, method: str) -> dict[str, float]:
+def session(task: str, seed: int, mode: str, method: str, align: bool = False) -> dict[str, float]:
     sim = K.simulate_arm(task, mount_error=np.radians(30.0), trunk_sway=0.1, heading=HEADING, seed=seed)
     rec = recordings(sim, mode, seed)
     q = K.orientations(rec)
@@ -69,6 +70,8 @@ def session(task: str, seed: int, mode: str, method: str) -> dict[str, float]:
             cal = K.calibrate_static(q, w, forward=FWD, max_spread=np.radians(3.0))
         else:
             cal = K.calibrate(rec, q, forward=FWD, window=w)
+    if align:
+        q, _ = K.align_elbow_heading(q, cal)
     kin = K.arm_kinematics(cal.segments(q), sim.model)
     out: dict[str, float] = {}
     for joint in ("elbow", "shoulder"):
@@ -87,16 +90,18 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[11, 12, 13, 14, 15])
     ap.add_argument("--tasks", nargs="+", default=["reach", "nine_hole_peg", "pronation"])
+    ap.add_argument("--align", action="store_true", help="each combination also with align_elbow_heading")
     args = ap.parse_args()
     print(
         f"load average {os.getloadavg()[0]:.2f}; seeds {args.seeds}; ComplementaryFilter(); RMSE mean (worst)"
     )
     combos = [("9D", "static"), ("9D disturbed", "static"), ("6D", "static"), ("6D", "calibrate")]
     combos += [("9D disturbed", "calibrate")]
+    aligns = (False, True) if args.align else (False,)
     for task in args.tasks:
         print(f"\n{task}:")
-        for mode, method in combos:
-            rows = [session(task, s, mode, method) for s in args.seeds]
+        for (mode, method), align in ((c, a) for c in combos for a in aligns):
+            rows = [session(task, s, mode, method, align) for s in args.seeds]
             cells = []
             for key in rows[0]:
                 if key == "functional":
@@ -104,7 +109,8 @@ def main() -> None:
                 v = np.array([r[key] for r in rows])
                 cells.append(f"{key} {v.mean():5.1f} ({v.max():5.1f})")
             used = sum(r["functional"] for r in rows)
-            print(f"  {mode:12s} {method:9s} [{used:.0f}/{len(rows)} functional]  " + "  ".join(cells))
+            label = f"{method}{'+align' if align else ''}"
+            print(f"  {mode:12s} {label:15s} [{used:.0f}/{len(rows)} functional]  " + "  ".join(cells))
 
 
 if __name__ == "__main__":

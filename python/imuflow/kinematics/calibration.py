@@ -562,7 +562,11 @@ def align_elbow_heading(
     (:func:`relative_heading`): a constant part of the filters' relative inclination error
     then goes into it rather than into ``δ``. Use it on each session (the filters' errors
     differ from one recording to the next), with rows that flex the elbow away from a vertical
-    flexion axis (``Heading.excitation``).
+    flexion axis (``Heading.excitation``). The elbow's axes in the sensors' frames must be
+    right: a functional calibration (:func:`calibrate`, :func:`calibrate_functional`) or a
+    static one on 9D orientations — not a static one on 6D orientations, whose mountings hold
+    each sensor's own heading offset as a turn about the long axis (there ``δ`` comes out
+    wrong: pronation errors of 120–140° on ``benches/kinematics_6d.py``).
 
     >>> from imuflow import rotation
     >>> sim = simulate_arm("reach", seed=2)
