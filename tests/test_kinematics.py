@@ -200,19 +200,21 @@ def test_align_elbow_heading_splits_the_relative_heading():
     q = {k: r.quat for k, r in sim.recordings.items()}
     cal = K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0])
     rz = lambda a: np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])  # noqa: E731
-    off = dict(q, upper_arm=R.multiply(rz(0.3), q["upper_arm"]), forearm=R.multiply(rz(-0.9), q["forearm"]))
+    off = dict(q, upper_arm=R.multiply(rz(0.3), q["upper_arm"]), forearm=R.multiply(rz(-0.2), q["forearm"]))
     aligned, h = K.align_elbow_heading(off, cal)
-    assert abs(h.delta - 1.2) < 1e-6
-    # Both sensors end at the mean of their offsets, -0.3 rad; the others are untouched.
+    assert abs(h.delta - 0.5) < 1e-6
+    # Both sensors end at the mean of their offsets, 0.05 rad; the others are untouched.
     for k in ("upper_arm", "forearm"):
-        assert np.degrees(R.angle_between(aligned[k], R.multiply(rz(-0.3), q[k]))).max() < 1e-6
+        assert np.degrees(R.angle_between(aligned[k], R.multiply(rz(0.05), q[k]))).max() < 1e-6
     assert aligned["hand"] is off["hand"] or np.array_equal(aligned["hand"], off["hand"])
     e = K.arm_kinematics(cal.segments(aligned), sim.model).elbow.angles - sim.angles["elbow"]
     assert np.abs(e).max() < 1e-6
     # The calibration's own heading corrections are taken into account, not undone.
+    # (1.7 rad, beyond warn_delta: a warning says the calibration may not fit.)
     cal.headings = {"forearm": -1.2}
-    _, h2 = K.align_elbow_heading(off, cal)
-    assert abs(h2.delta - 2.4) < 1e-6
+    with pytest.warns(imuflow.errors.ImuflowWarning, match="heading correction of 97.4°"):
+        _, h2 = K.align_elbow_heading(off, cal)
+    assert abs(h2.delta - 1.7) < 1e-6
     with pytest.raises(ImuflowError, match="forearm"):
         K.align_elbow_heading({"upper_arm": q["upper_arm"]}, cal)
 

@@ -547,6 +547,7 @@ def align_elbow_heading(
     calibration: Calibration,
     *,
     carrying_angle: float | None = None,
+    warn_delta: float = float(np.radians(45.0)),
 ) -> tuple[dict[str, F64], Heading]:
     """The upper-arm and forearm sensors' orientations with their relative heading taken from
     the elbow's 2-DoF constraint (:func:`relative_heading`, Laidig et al. 2019) instead of
@@ -566,7 +567,9 @@ def align_elbow_heading(
     right: a functional calibration (:func:`calibrate`, :func:`calibrate_functional`) or a
     static one on 9D orientations — not a static one on 6D orientations, whose mountings hold
     each sensor's own heading offset as a turn about the long axis (there ``δ`` comes out
-    wrong: pronation errors of 120–140° on ``benches/kinematics_6d.py``).
+    wrong: pronation errors of 120–140° on ``benches/kinematics_6d.py``). A ``δ`` beyond
+    ``warn_delta`` (rad) gives an :class:`~imuflow.errors.ImuflowWarning` saying so (on that
+    bench: 97–177° in that misuse, at most 21° otherwise).
 
     >>> from imuflow import rotation
     >>> sim = simulate_arm("reach", seed=2)
@@ -588,6 +591,14 @@ def align_elbow_heading(
     hd = calibration.headings
     ua, fa = (rotation.multiply(_rz(hd.get(k, 0.0)), q[k]) for k in ("upper_arm", "forearm"))
     h = relative_heading(ua, fa, calibration, carrying_angle=carrying_angle)
+    if abs(h.delta) > as_real(warn_delta, "warn_delta"):
+        warnings.warn(
+            f"The elbow's sensors needed a heading correction of {np.degrees(h.delta):.1f}° on top of the "
+            "calibration's: its axes may not fit these orientations (a static pose on 6D orientations "
+            "holds each sensor's heading in its mounting; use `calibrate`).",
+            ImuflowWarning,
+            stacklevel=2,
+        )
     out = dict(q)
     out["upper_arm"] = rotation.multiply(_rz(-0.5 * h.delta), q["upper_arm"])
     out["forearm"] = rotation.multiply(_rz(0.5 * h.delta), q["forearm"])
