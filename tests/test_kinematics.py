@@ -172,6 +172,75 @@ def test_relative_heading_recovers_a_6d_offset():
     assert np.degrees(R.angle_between(h.apply(R.multiply(off, q["forearm"])), q["forearm"])).max() < 1e-6
 
 
+def test_relative_heading_fits_the_carrying_angle_when_not_given():
+    # A 2-DoF elbow with a 12° carrying angle: R = Rz(flexion)·Rx(c)·Ry(pronation).
+    t = np.linspace(0.0, 20.0, 2001)
+    ua = R.from_euler("ZXY", np.c_[0.8 * np.sin(0.3 * t), 0.5 * np.sin(0.2 * t), 0.6 * np.cos(0.25 * t)])
+    c = np.radians(12.0)
+    rel = R.from_euler("ZXY", np.c_[1.0 + 0.9 * np.sin(0.7 * t), np.full_like(t, c), 1.2 * np.sin(0.45 * t)])
+    off = np.array([np.cos(0.35), 0.0, 0.0, np.sin(0.35)])  # the forearm's reference turned by 0.7 rad
+    fa = R.multiply(off, R.multiply(ua, rel))
+    ident = np.array([1.0, 0.0, 0.0, 0.0])
+    cal = K.Calibration({"upper_arm": ident, "forearm": ident}, {}, np.array([1.0, 0.0, 0.0]))
+    fitted = K.relative_heading(ua, fa, cal, carrying_angle=None)
+    assert abs(fitted.delta + 0.7) < 1e-6 and abs(fitted.cos_angle - np.sin(c)) < 1e-6
+    given = K.relative_heading(ua, fa, cal, carrying_angle=c)
+    assert abs(given.delta + 0.7) < 1e-6
+    assert abs(K.relative_heading(ua, fa, cal).delta + 0.7) > 1e-3  # 0° assumed: biased
+
+
+def _heading(q):
+    """Heading (rad) of each row's rotation, as the turn about z of its x axis."""
+    x = R.rotate(q, [1.0, 0.0, 0.0])
+    return np.arctan2(x[:, 1], x[:, 0])
+
+
+def test_align_elbow_heading_splits_the_relative_heading():
+    sim = K.simulate_arm("reach", mount_error=np.radians(30), seed=4, errors=ImuErrors.ideal())
+    q = {k: r.quat for k, r in sim.recordings.items()}
+    cal = K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0])
+    rz = lambda a: np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])  # noqa: E731
+    off = dict(q, upper_arm=R.multiply(rz(0.3), q["upper_arm"]), forearm=R.multiply(rz(-0.2), q["forearm"]))
+    aligned, h = K.align_elbow_heading(off, cal)
+    assert abs(h.delta - 0.5) < 1e-6
+    # Both sensors end at the mean of their offsets, 0.05 rad; the others are untouched.
+    for k in ("upper_arm", "forearm"):
+        assert np.degrees(R.angle_between(aligned[k], R.multiply(rz(0.05), q[k]))).max() < 1e-6
+    assert aligned["hand"] is off["hand"] or np.array_equal(aligned["hand"], off["hand"])
+    e = K.arm_kinematics(cal.segments(aligned), sim.model).elbow.angles - sim.angles["elbow"]
+    assert np.abs(e).max() < 1e-6
+    # The calibration's own heading corrections are taken into account, not undone.
+    # (1.7 rad, beyond warn_delta: a warning says the calibration may not fit.)
+    cal.headings = {"forearm": -1.2}
+    with pytest.warns(imuflow.errors.ImuflowWarning, match="heading correction of 97.4°"):
+        _, h2 = K.align_elbow_heading(off, cal)
+    assert abs(h2.delta - 1.7) < 1e-6
+    with pytest.raises(ImuflowError, match="forearm"):
+        K.align_elbow_heading({"upper_arm": q["upper_arm"]}, cal)
+
+
+def test_align_elbow_heading_removes_the_filters_relative_heading_error():
+    # 9D filters on MEMS data: each sensor's heading has an error of its own; the elbow sees
+    # their difference, which the alignment should remove (to the constraint's accuracy).
+    sim = K.simulate_arm("nine_hole_peg", mount_error=np.radians(30), trunk_sway=0.1, seed=6)
+    res = imuflow.run_many(imuflow.OfflineEstimator(), list(sim.recordings.values()))
+    q = dict(zip(sim.recordings, [r.quat for r in res], strict=True))
+    flex = K.simulate_arm("elbow_flexion", mount_error=np.radians(30), seed=6)
+    static = K.calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0])
+    cal = K.calibrate_functional(static, flex.recordings, flex.still)
+    aligned, h = K.align_elbow_heading(q, cal)
+
+    def relative_error(qq):
+        e = [
+            _heading(R.multiply(qq[k], R.conjugate(sim.recordings[k].quat))) for k in ("upper_arm", "forearm")
+        ]
+        return np.degrees(np.abs(np.angle(np.mean(np.exp(1j * (e[1] - e[0]))))))
+
+    before, after = relative_error(q), relative_error(aligned)
+    assert h.excitation > 0.1
+    assert after < 1.5 and after < 0.5 * before, (before, after)
+
+
 # --- bad input --------------------------------------------------------------------------------
 
 

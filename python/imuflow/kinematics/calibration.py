@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 from imuflow import _core, rotation
 from imuflow._arrays import F64, as_float, as_real, as_rows
 from imuflow.errors import DTypeError, ImuflowError, ImuflowWarning, ShapeError
-from imuflow.kinematics.angles import joint_angles, segment_from_angles
+from imuflow.kinematics.angles import arm_kinematics, joint_angles, segment_from_angles  # noqa: F401  (arm_kinematics: examples)
 from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, ArmModel, _quats, _side
 from imuflow.kinematics.simulation import simulate_arm  # noqa: F401  (docstring examples)
 from imuflow.recording import Recording
@@ -496,12 +496,14 @@ class Heading:
 
     ``delta`` (rad): ``Rz(delta) ⊗ q2`` is in sensor 1's reference; ``rms``: the constraint's
     residual; ``excitation``: its sensitivity to ``delta`` (below 0.1: poorly determined, e.g.
-    the elbow's axes stayed near vertical); ``samples`` used."""
+    the elbow's axes stayed near vertical); ``samples`` used; ``cos_angle``: the cosine of the
+    axes' angle, given or fitted."""
 
     delta: float
     rms: float
     excitation: float
     samples: int
+    cos_angle: float = 0.0
 
     def apply(self, q2: ArrayLike) -> F64:
         """``Rz(delta) ⊗ q2``: sensor 2's orientations in sensor 1's heading."""
@@ -514,13 +516,15 @@ def relative_heading(
     q_forearm: ArrayLike,
     calibration: Calibration,
     *,
-    carrying_angle: float = 0.0,
+    carrying_angle: float | None = 0.0,
 ) -> Heading:
     """Magnetometer-free heading of the forearm sensor's reference frame against the upper
     arm's, from the elbow's 2-DoF constraint (Laidig, Lehmann, Bégin & Seel, IEEE EMBC 2019):
     the flexion axis (upper arm ``Z``) and the pronation axis (forearm ``Y``) keep a constant
     angle, ``(q₁ j₁)·Rz(δ)(q₂ j₂) = sin(carrying_angle)``; ``δ`` is fitted as one constant over
     the rows given (pass windows to follow a drift). The axes come from ``calibration``.
+    ``carrying_angle=None`` fits the axes' constant angle with ``δ`` (the residual's mean is
+    removed, as :func:`two_dof_angles` does); ``Heading.cos_angle`` reports the cosine used.
 
     Rating: the constraint leaves ``δ`` unobservable while both axes are vertical and is weak
     when the elbow moves little; ``Heading.excitation`` reports it. On the simulated tasks with
@@ -528,14 +532,77 @@ def relative_heading(
     """
     j1 = rotation.rotate(rotation.conjugate(calibration.mounts["upper_arm"]), [0.0, 0.0, 1.0])
     j2 = rotation.rotate(rotation.conjugate(calibration.mounts["forearm"]), [0.0, 1.0, 0.0])
-    d, rms, ex, n = _core.kin_relative_heading(
+    d, rms, ex, n, c = _core.kin_relative_heading(
         _quats(q_upper_arm, "q_upper_arm"),
         _quats(q_forearm, "q_forearm"),
         j1,
         j2,
-        float(np.sin(carrying_angle)),
+        None if carrying_angle is None else float(np.sin(as_real(carrying_angle, "carrying_angle"))),
     )
-    return Heading(d, rms, ex, n)
+    return Heading(d, rms, ex, n, c)
+
+
+def align_elbow_heading(
+    orientations: Mapping[str, ArrayLike],
+    calibration: Calibration,
+    *,
+    carrying_angle: float | None = None,
+    warn_delta: float = float(np.radians(45.0)),
+) -> tuple[dict[str, F64], Heading]:
+    """The upper-arm and forearm sensors' orientations with their relative heading taken from
+    the elbow's 2-DoF constraint (:func:`relative_heading`, Laidig et al. 2019) instead of
+    their filters, for :meth:`Calibration.segments`.
+
+    Each filter's heading (9D: from a magnetometer; 6D: its own drift) carries an error of its
+    own, and the elbow inherits their difference whole: with the arm hanging it is a pronation
+    error one to one. The constraint fixes the difference ``δ`` (one constant over the rows
+    given, on top of ``calibration.headings``) but not the common part, so each sensor takes
+    half: ``Rz(−δ/2) ⊗ q_upper_arm`` and ``Rz(δ/2) ⊗ q_forearm`` — of two independent errors of
+    equal size, the estimate that moves each the least. Other sensors are returned unchanged.
+    The axes' angle is fitted with ``δ`` unless ``carrying_angle`` (rad) is given
+    (:func:`relative_heading`): a constant part of the filters' relative inclination error
+    then goes into it rather than into ``δ``. Use it on each session (the filters' errors
+    differ from one recording to the next), with rows that flex the elbow away from a vertical
+    flexion axis (``Heading.excitation``). The elbow's axes in the sensors' frames must be
+    right: a functional calibration (:func:`calibrate`, :func:`calibrate_functional`) or a
+    static one on 9D orientations — not a static one on 6D orientations, whose mountings hold
+    each sensor's own heading offset as a turn about the long axis (there ``δ`` comes out
+    wrong: pronation errors of 120–140° on ``benches/kinematics_6d.py``). A ``δ`` beyond
+    ``warn_delta`` (rad) gives an :class:`~imuflow.errors.ImuflowWarning` saying so (on that
+    bench: 97–177° in that misuse, at most 21° otherwise).
+
+    >>> from imuflow import rotation
+    >>> sim = simulate_arm("reach", seed=2)
+    >>> q = {k: r.quat for k, r in sim.recordings.items()}  # true orientations
+    >>> cal = calibrate_static(q, sim.still, forward=[1.0, 0.0, 0.0])
+    >>> q6 = dict(q, forearm=rotation.multiply([np.cos(0.2), 0.0, 0.0, np.sin(0.2)], q["forearm"]))
+    >>> aligned, h = align_elbow_heading(q6, cal)  # the forearm's reference turned by 0.4 rad
+    >>> round(h.delta, 6)
+    -0.4
+    >>> e = arm_kinematics(cal.segments(aligned), sim.model).elbow.angles - sim.angles["elbow"]
+    >>> bool(np.abs(e).max() < 1e-6)
+    True
+    """
+    for k in ("upper_arm", "forearm"):
+        if k not in orientations or k not in calibration.mounts:
+            raise ImuflowError(f"Aligning the elbow's heading needs the `{k}` sensor and its mounting.")
+    q = {k: _quats(v, k) for k, v in orientations.items()}
+    # In the calibration's headings, as Calibration.segments will put them.
+    hd = calibration.headings
+    ua, fa = (rotation.multiply(_rz(hd.get(k, 0.0)), q[k]) for k in ("upper_arm", "forearm"))
+    h = relative_heading(ua, fa, calibration, carrying_angle=carrying_angle)
+    if abs(h.delta) > as_real(warn_delta, "warn_delta"):
+        warnings.warn(
+            f"The elbow's sensors needed a heading correction of {np.degrees(h.delta):.1f}° on top of the "
+            "calibration's: its axes may not fit these orientations (a static pose on 6D orientations "
+            "holds each sensor's heading in its mounting; use `calibrate`).",
+            ImuflowWarning,
+            stacklevel=2,
+        )
+    out = dict(q)
+    out["upper_arm"] = rotation.multiply(_rz(-0.5 * h.delta), q["upper_arm"])
+    out["forearm"] = rotation.multiply(_rz(0.5 * h.delta), q["forearm"])
+    return out, h
 
 
 def _same_grid(recordings: Mapping[str, Recording]) -> None:
