@@ -133,8 +133,7 @@ def reach_extent(pos: ArrayLike, reference: ArrayLike = (0.0, 0.0, 0.0)) -> floa
     ref, _ = as_rows(reference, "reference", (3,))
     if len(ref) != 1:
         raise ShapeError(f"Expected `reference` to have shape (3,), got {np.shape(reference)}.")
-    d = np.linalg.norm(p - ref[0], axis=1)
-    return float(np.nanmax(d)) if np.isfinite(d).any() else float("nan")
+    return float(_core.kin_reach_extent(p, ref))
 
 
 def sparc(speed: ArrayLike, rate: float, *, max_frequency: float = 10.0, threshold: float = 0.05) -> float:

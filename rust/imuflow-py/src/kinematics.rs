@@ -367,6 +367,15 @@ fn kin_path_length(py: Python<'_>, pos: &Bound<'_, PyAny>) -> PyResult<f64> {
 }
 
 #[pyfunction]
+fn kin_reach_extent(py: Python<'_>, pos: &Bound<'_, PyAny>, reference: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let pos: In<'_> = arg(pos, "pos")?;
+    let reference: In<'_> = arg(reference, "reference")?;
+    let p = rows::<3>(&pos, "pos")?;
+    let r = one::<3>(&reference, "reference")?;
+    run(py, || metrics::reach_extent(p, &r))
+}
+
+#[pyfunction]
 fn kin_movement_bounds(
     py: Python<'_>,
     speed: &Bound<'_, PyAny>,
@@ -501,6 +510,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kin_sparc, m)?)?;
     m.add_function(wrap_pyfunction!(kin_ldlj, m)?)?;
     m.add_function(wrap_pyfunction!(kin_path_length, m)?)?;
+    m.add_function(wrap_pyfunction!(kin_reach_extent, m)?)?;
     m.add_function(wrap_pyfunction!(kin_movement_bounds, m)?)?;
     m.add_function(wrap_pyfunction!(kin_repetitions, m)?)?;
     m.add_function(wrap_pyfunction!(sim_arm, m)?)?;

@@ -164,12 +164,31 @@ pub fn ldlj(velocity: &[Vec3], rate: f64) -> Result<f64> {
     Ok(-dj.ln())
 }
 
+/// Positions a distance is taken of: no infinite value, no magnitude beyond [`check_magnitude`]'s.
+fn check_positions(arg: &'static str, pos: &[Vec3]) -> Result<()> {
+    if let Some(k) = pos.iter().position(|p| p.iter().any(|x| x.is_infinite())) {
+        return Err(Error::NonFinite { arg, row: k });
+    }
+    check_magnitude(arg, pos)
+}
+
+/// The largest distance (m) of `pos` from `reference` (NaN rows ignored); NaN when no row is
+/// defined.
+pub fn reach_extent(pos: &[Vec3], reference: &Vec3) -> Result<f64> {
+    check_positions("pos", pos)?;
+    check_positions("reference", std::slice::from_ref(reference))?;
+    if reference.iter().any(|x| x.is_nan()) {
+        return Err(Error::NonFinite { arg: "reference", row: 0 });
+    }
+    let d = pos.iter().map(|p| {
+        ((p[0] - reference[0]).powi(2) + (p[1] - reference[1]).powi(2) + (p[2] - reference[2]).powi(2)).sqrt()
+    });
+    Ok(d.filter(|d| !d.is_nan()).fold(f64::NAN, f64::max))
+}
+
 /// The length (m) of a path of positions (NaN rows break the path: the gaps are not bridged).
 pub fn path_length(pos: &[Vec3]) -> Result<f64> {
-    if let Some(k) = pos.iter().position(|p| p.iter().any(|x| x.is_infinite())) {
-        return Err(Error::NonFinite { arg: "pos", row: k });
-    }
-    check_magnitude("pos", pos)?;
+    check_positions("pos", pos)?;
     Ok(pos
         .windows(2)
         .map(|w| {
@@ -304,5 +323,30 @@ mod tests {
         let vj: Vec<Vec3> = jerky.iter().map(|v| [*v, 0.0, 0.0]).collect();
         assert!(ldlj(&vs, 100.0).unwrap() > ldlj(&vj, 100.0).unwrap());
         assert!(sparc(&[1.0, -1.0], 100.0, 10.0, 0.05).is_err());
+    }
+
+    #[test]
+    fn reach_extent_ignores_missing_rows_and_refuses_bad_values() {
+        let pos = [[0.3, 0.0, 0.4], [f64::NAN, 0.0, 0.0], [0.0, 0.1, 0.0]];
+        assert_eq!(reach_extent(&pos, &[0.0; 3]).unwrap(), 0.5);
+        assert!(
+            (reach_extent(&pos, &[0.0, 0.1, 0.0]).unwrap() - (0.09f64 + 0.01 + 0.16).sqrt()).abs() < 1e-15
+        );
+        assert!(reach_extent(&[[f64::NAN; 3]], &[0.0; 3]).unwrap().is_nan());
+        assert!(reach_extent(&[], &[0.0; 3]).unwrap().is_nan());
+        // 1e99 apart in each axis: finite, where squaring 1e200 would overflow.
+        assert!(reach_extent(&[[1e99, -1e99, 1e99]], &[0.0; 3]).unwrap().is_finite());
+        assert!(matches!(
+            reach_extent(&[[1e101, 0.0, 0.0]], &[0.0; 3]),
+            Err(Error::Value { arg: "pos", .. })
+        ));
+        assert!(matches!(
+            reach_extent(&pos, &[f64::INFINITY, 0.0, 0.0]),
+            Err(Error::NonFinite { arg: "reference", .. })
+        ));
+        assert!(matches!(
+            reach_extent(&pos, &[f64::NAN, 0.0, 0.0]),
+            Err(Error::NonFinite { arg: "reference", .. })
+        ));
     }
 }
