@@ -176,14 +176,8 @@ mod tests {
 
     #[test]
     fn lane_atan2_matches_std_over_a_million_points() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            let m = (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
-            m * 10f64.powi(((state & 0x1f) as i32) - 16)
-        };
+        let mut rng = crate::test_rng::Xorshift(0x9e37_79b9_7f4a_7c15u64);
+        let mut next = move || rng.spread(0x1f, 16);
         let mut worst: [f64; 2] = [0.0; 2];
         for _ in 0..1_000_000 {
             let (y, x) = (next(), next());
@@ -220,15 +214,8 @@ mod tests {
     #[test]
     fn matches_std_atan2_to_a_few_ulp() {
         let mut worst: f64 = 0.0;
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            // xorshift: a deterministic spread over many magnitudes and all quadrants
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            let m = (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
-            m * 10f64.powi(((state & 0xf) as i32) - 8)
-        };
+        let mut rng = crate::test_rng::Xorshift(0x2545_f491_4f6c_dd1du64);
+        let mut next = move || rng.spread(0xf, 8);
         for _ in 0..1_000_000 {
             let (y, x) = (next(), next());
             let (ours, std) = (atan2(y, x), y.atan2(x));
@@ -253,14 +240,8 @@ mod tests {
 
     #[test]
     fn lane_sin_cos_match_std_over_a_million_points() {
-        let mut state = 0x853c_49e6_748f_ea9bu64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            let m = (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
-            m * 10f64.powi(((state & 0xf) as i32) - 7)
-        };
+        let mut rng = crate::test_rng::Xorshift(0x853c_49e6_748f_ea9bu64);
+        let mut next = move || rng.spread(0xf, 7);
         let mut worst: [f64; 2] = [0.0; 2];
         let mut check = |x: f64| {
             for (k, fma) in [false, true].into_iter().enumerate() {

@@ -31,3 +31,34 @@ pub mod text;
 
 pub use batch::{num_threads, set_num_threads};
 pub use error::{Error, Result};
+
+/// Deterministic test inputs: xorshift64 (G. Marsaglia, "Xorshift RNGs", J. Stat. Softw. 8(14), 2003).
+#[cfg(test)]
+pub(crate) mod test_rng {
+    pub struct Xorshift(pub u64);
+
+    impl Xorshift {
+        pub fn next_bits(&mut self) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0
+        }
+
+        /// Uniform in [−1, 1).
+        pub fn uniform(&mut self) -> f64 {
+            unit(self.next_bits())
+        }
+
+        /// Uniform in [−1, 1) times `10^(k − offset)`, `k` from the same draw's bits under
+        /// `mask`: values of many magnitudes.
+        pub fn spread(&mut self, mask: u64, offset: i32) -> f64 {
+            let s = self.next_bits();
+            unit(s) * 10f64.powi((s & mask) as i32 - offset)
+        }
+    }
+
+    fn unit(bits: u64) -> f64 {
+        (bits >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}

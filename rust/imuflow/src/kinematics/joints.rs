@@ -858,13 +858,8 @@ mod tests {
 
     #[test]
     fn closed_forms_match_the_general_method() {
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::test_rng::Xorshift(0x9E37_79B9_7F4A_7C15u64);
+        let mut next = move || rng.uniform();
         for _ in 0..20000 {
             let q = [next(), next(), next(), next()];
             let s = 3.0 * next().abs() + 0.01; // any norm
@@ -884,13 +879,8 @@ mod tests {
     #[test]
     fn block_kernel_matches_the_row_path() {
         use crate::simd::Kernel;
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::test_rng::Xorshift(0x2545_F491_4F6C_DD1Du64);
+        let mut next = move || rng.uniform();
         let n = 2003; // a partial last block
         let p: Vec<Quat> = (0..n).map(|_| [next(), next(), next(), next()]).collect();
         let mut q: Vec<Quat> = (0..n).map(|_| [next(), next(), next(), next()]).collect();

@@ -506,13 +506,8 @@ mod tests {
     /// Random rows of many norms, gimbal-locked rows of both kinds, and a length that leaves a
     /// partial block.
     fn awkward_rows(seq: &Sequence) -> Vec<Quat> {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::test_rng::Xorshift(0x2545_f491_4f6c_dd1du64);
+        let mut next = move || rng.uniform();
         let mut q: Vec<Quat> = (0..20_003).map(|_| [next(), next(), next(), next()]).collect();
         let mid = if seq.is_proper() { [0.0, PI] } else { [FRAC_PI_2, -FRAC_PI_2] };
         for (k, m) in mid.iter().enumerate() {
@@ -581,13 +576,8 @@ mod tests {
     #[test]
     fn from_euler_blocks_match_the_reference_rows_on_every_sequence() {
         use crate::simd::Kernel;
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            ((state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * 4.0 * PI
-        };
+        let mut rng = crate::test_rng::Xorshift(0x9e37_79b9_7f4a_7c15u64);
+        let mut next = move || rng.uniform() * 4.0 * PI;
         // Random angles, the quadrant edges, a NaN row, a very large angle, and 4k + 3 rows.
         let mut a: Vec<[f64; 3]> = (0..4003).map(|_| [next(), next(), next()]).collect();
         a[1] = [FRAC_PI_2, -PI, 0.0];

@@ -315,13 +315,8 @@ mod tests {
     #[test]
     fn block_path_matches_the_reference_rows() {
         use crate::simd::Kernel;
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::test_rng::Xorshift(0x2545_f491_4f6c_dd1du64);
+        let mut next = move || rng.uniform();
         let mut m: Vec<Mat3> = (0..2001).map(|_| matrix_of_any(&[next(), next(), next(), next()])).collect();
         // Each of Shepperd's cases at its edges: the identity, half turns about each axis, ties.
         let edges = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
