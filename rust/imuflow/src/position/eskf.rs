@@ -162,18 +162,18 @@ pub struct Output {
     pub pos_sd: Vec<[f64; 3]>,
 }
 
-#[inline]
+#[inline(always)]
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
-#[inline]
+#[inline(always)]
 fn rot(q: &Quaternion<f64>) -> Matrix3<f64> {
     UnitQuaternion::new_unchecked(*q).to_rotation_matrix().into_inner()
 }
 
 /// One mechanisation step; returns the next state, the mean global specific force and `R_k`.
-#[inline]
+#[inline(always)]
 fn mech(
     x: &State,
     w: &Vector3<f64>,
@@ -202,6 +202,7 @@ struct Trans<const N: usize> {
     q: SVector<f64, N>,
 }
 
+#[inline(always)]
 fn transition<const N: usize>(x: &State, f: &Vector3<f64>, dt: f64, s: &EskfSettings) -> Trans<N> {
     let mut q = SVector::<f64, N>::zeros();
     for i in 0..3 {
@@ -240,6 +241,7 @@ impl<const N: usize> Trans<N> {
 
     /// `F P Fᵀ + Q = P + GP + (GP)ᵀ + G(GP)ᵀ + Q`, with the sparse blocks of `G` only (the
     /// 9-state filter by its 3×3 blocks: [`Trans::propagate9`]).
+    #[inline(always)]
     fn propagate(&self, p: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
         if N == 9 {
             let mut o = *p;
@@ -275,28 +277,14 @@ impl<const N: usize> Trans<N> {
     /// (position, velocity, attitude) and `F = [[I, δt I, 0], [0, I, S], [0, 0, I]]`:
     /// `P'pp = A + δt (B + Bᵀ) + δt² D`, `P'pθ = C + δt E`, `P'pv = B + δt D + P'pθ Sᵀ`,
     /// `P'vθ = E + S H`, `P'vv = D + S Eᵀ + P'vθ Sᵀ`, `P'θθ = H` — four 3×3 products instead of
-    /// two 9×9 ones. Only the upper triangle of `P` is read and that of `P'` computed and
-    /// mirrored, so `P'` is exactly symmetric.
-    #[inline]
+    /// two 9×9 ones. The blocks above the diagonal are read (and all of `D` and `H`) and those of
+    /// `P'` written and mirrored, so `P'` is exactly symmetric. In place, with no copy of `P`:
+    /// each block is written once nothing computed after it reads its old value (`C`, `A`, `B`,
+    /// then `D` and `E`, `H` last).
+    #[inline(always)]
     fn propagate9(&self, p: &mut SMatrix<f64, N, N>) {
-        type M3 = [[f64; 3]; 3];
-        let blk = |bi: usize, bj: usize| -> M3 {
-            let mut m = [[0.0; 3]; 3];
-            for (i, row) in m.iter_mut().enumerate() {
-                for (j, x) in row.iter_mut().enumerate() {
-                    *x = p[(3 * bi + i, 3 * bj + j)];
-                }
-            }
-            m
-        };
-        let (a, b, c, d, e, h) = (blk(0, 0), blk(0, 1), blk(0, 2), blk(1, 1), blk(1, 2), blk(2, 2));
         let dt = self.dt;
-        let mut sm = [[0.0; 3]; 3];
-        for (i, row) in sm.iter_mut().enumerate() {
-            for (j, x) in row.iter_mut().enumerate() {
-                *x = self.s3[(i, j)];
-            }
-        }
+        let sm = &self.s3;
         // S is skew (zero diagonal): row i has its entries at the two other indices (in order,
         // so the sums are those of the full products, the zero terms left out).
         let other = |i: usize| -> (usize, usize) {
@@ -306,37 +294,60 @@ impl<const N: usize> Trans<N> {
                 _ => (0, 1),
             }
         };
-        // (X Sᵀ)(i, j) = Σ_k X(i, k) S(j, k); (S Y)(i, j) = Σ_k S(i, k) Y(k, j)
-        let xst = |x: &M3, i: usize, j: usize| {
-            let (u, w) = other(j);
-            x[i][u] * sm[j][u] + x[i][w] * sm[j][w]
-        };
-        let (mut p_pt, mut p_vt) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
-        for i in 0..3 {
-            let (u, w) = other(i);
-            for j in 0..3 {
-                p_pt[i][j] = c[i][j] + e[i][j] * dt;
-                p_vt[i][j] = e[i][j] + (sm[i][u] * h[u][j] + sm[i][w] * h[w][j]);
-            }
-        }
-        // Every block was read above: the result can overwrite `p`.
-        let mut put = |r: usize, c: usize, v: f64| {
+        let put = |p: &mut SMatrix<f64, N, N>, r: usize, c: usize, v: f64| {
             p[(r, c)] = v;
             p[(c, r)] = v;
         };
+        // P'pθ = C + δt E (into C).
         for i in 0..3 {
             for j in 0..3 {
-                put(i, 3 + j, b[i][j] + d[i][j] * dt + xst(&p_pt, i, j));
-                put(i, 6 + j, p_pt[i][j]);
-                put(3 + i, 6 + j, p_vt[i][j]);
+                let v = p[(i, 6 + j)] + p[(3 + i, 6 + j)] * dt;
+                put(p, i, 6 + j, v);
+            }
+        }
+        // P'pp = A + δt (B + Bᵀ) + δt² D (into A; reads B and D).
+        for i in 0..3 {
+            for j in i..3 {
+                let v = p[(i, j)] + (p[(i, 3 + j)] + p[(j, 3 + i)]) * dt + p[(3 + i, 3 + j)] * (dt * dt);
+                put(p, i, j, v);
+            }
+        }
+        // P'pv = B + δt D + P'pθ Sᵀ (into B), (X Sᵀ)(i, j) = Σ_k X(i, k) S(j, k).
+        for i in 0..3 {
+            for j in 0..3 {
+                let (u, w) = other(j);
+                let xst = p[(i, 6 + u)] * sm[(j, u)] + p[(i, 6 + w)] * sm[(j, w)];
+                let v = p[(i, 3 + j)] + p[(3 + i, 3 + j)] * dt + xst;
+                put(p, i, 3 + j, v);
+            }
+        }
+        // P'vθ = E + S H, (S Y)(i, j) = Σ_k S(i, k) Y(k, j).
+        let mut p_vt = [[0.0; 3]; 3];
+        for i in 0..3 {
+            let (u, w) = other(i);
+            for j in 0..3 {
+                p_vt[i][j] =
+                    p[(3 + i, 6 + j)] + (sm[(i, u)] * p[(6 + u, 6 + j)] + sm[(i, w)] * p[(6 + w, 6 + j)]);
+            }
+        }
+        // P'vv = D + S Eᵀ + P'vθ Sᵀ (into D), S Eᵀ (i, j) = Σ_k S(i, k) E(j, k).
+        for i in 0..3 {
+            let (u, w) = other(i);
+            for j in i..3 {
+                let se = sm[(i, u)] * p[(3 + j, 6 + u)] + sm[(i, w)] * p[(3 + j, 6 + w)];
+                let (a, b) = other(j);
+                let xst = p_vt[i][a] * sm[(j, a)] + p_vt[i][b] * sm[(j, b)];
+                let v = p[(3 + i, 3 + j)] + se + xst;
+                put(p, 3 + i, 3 + j, v);
+            }
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                put(p, 3 + i, 6 + j, p_vt[i][j]);
             }
             for j in i..3 {
-                put(i, j, a[i][j] + (b[i][j] + b[j][i]) * dt + d[i][j] * (dt * dt));
-                // S Eᵀ (i, j) = Σ_k S(i, k) E(j, k)
-                let (u, w) = other(i);
-                let se = sm[i][u] * e[j][u] + sm[i][w] * e[j][w];
-                put(3 + i, 3 + j, d[i][j] + se + xst(&p_vt, i, j));
-                put(6 + i, 6 + j, h[i][j]);
+                let v = p[(6 + i, 6 + j)];
+                p[(6 + j, 6 + i)] = v;
             }
         }
         for j in 0..N {
@@ -345,12 +356,13 @@ impl<const N: usize> Trans<N> {
     }
 
     /// `P ← F P Fᵀ + Q` in place.
-    #[inline]
+    #[inline(always)]
     fn propagate_mut(&self, p: &mut SMatrix<f64, N, N>) {
         if N == 9 { self.propagate9(p) } else { *p = self.propagate(p) }
     }
 
     /// `Fᵀ y`.
+    #[inline(always)]
     fn ft_mul(&self, y: &SVector<f64, N>) -> SVector<f64, N> {
         let mut o = *y;
         let (dt, s3, rn) = (self.dt, &self.s3, &self.rn);
@@ -368,7 +380,7 @@ impl<const N: usize> Trans<N> {
 
 /// A scalar measurement `z = H δx + noise` (variance `r`) with residual `res`, accumulated into
 /// `dx` and `P`.
-#[inline]
+#[inline(always)]
 fn scalar_update<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     dx: &mut SVector<f64, N>,
@@ -391,7 +403,7 @@ fn scalar_update<const N: usize>(
 
 /// [`scalar_update`] for `H = e_j` (one state measured directly): `P − P_j P_jᵀ / S` (symmetric
 /// up to rounding; the 9-state propagation takes the upper triangle).
-#[inline]
+#[inline(always)]
 fn unit_update<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     dx: &mut SVector<f64, N>,
@@ -428,6 +440,64 @@ fn unit_update<const N: usize>(
     }
 }
 
+/// The entry `P_ic` of a [`unit_update`] of column `ph` (`inv = 1/S`): `P_ic − ph_i ph_c / S`,
+/// rounded as that function rounds it.
+#[inline(always)]
+fn unit_term<const N: usize>(pic: f64, ph: &[f64; N], inv: f64, i: usize, c: usize) -> f64 {
+    if N == 9 { pic - ph[i] * (ph[c] * inv) } else { pic - ph[i] * ph[c] * inv }
+}
+
+/// Three [`unit_update`]s in a row, of the states `j..j + 3` (residuals `res`, variance `r`),
+/// in one pass over `P` instead of three: the column each update reads is formed first (the
+/// earlier updates applied to it), then every entry takes its three subtractions in the order
+/// three passes would. The same operations on the same numbers: bit for bit [`unit_update`]'s
+/// result (tested), a third of the loads and stores.
+#[inline(always)]
+fn unit_updates3<const N: usize>(
+    p: &mut SMatrix<f64, N, N>,
+    dx: &mut SVector<f64, N>,
+    j: usize,
+    res: [f64; 3],
+    r: f64,
+) {
+    let mut ph = [[0.0; N]; 3];
+    let mut inv = [0.0; 3];
+    for u in 0..3 {
+        let mut col: [f64; N] = std::array::from_fn(|i| p[(i, j + u)]);
+        for v in 0..u {
+            for i in 0..N {
+                col[i] = unit_term(col[i], &ph[v], inv[v], i, j + u);
+            }
+        }
+        let s = col[j + u] + r;
+        if !(s > 0.0 && s.is_finite()) {
+            // Rare (a covariance gone wrong): one update at a time, which skips this one.
+            for (u, &x) in res.iter().enumerate() {
+                unit_update(p, dx, j + u, x, r);
+            }
+            return;
+        }
+        inv[u] = 1.0 / s;
+        ph[u] = col;
+    }
+    for u in 0..3 {
+        let innov = res[u] - dx[j + u];
+        for i in 0..N {
+            dx[i] += ph[u][i] * inv[u] * innov;
+        }
+    }
+    for c in 0..N {
+        for i in 0..N {
+            let mut x = p[(i, c)];
+            for u in 0..3 {
+                x = unit_term(x, &ph[u], inv[u], i, c);
+            }
+            p[(i, c)] = x;
+        }
+    }
+}
+
+#[inline(always)]
 fn inject<const N: usize>(x: &mut State, dx: &SVector<f64, N>) {
     x.p += Vector3::new(dx[0], dx[1], dx[2]);
     x.v += Vector3::new(dx[3], dx[4], dx[5]);
@@ -440,6 +510,7 @@ fn inject<const N: usize>(x: &mut State, dx: &SVector<f64, N>) {
 }
 
 /// `a ⊟ b` in the error-state coordinates.
+#[inline(always)]
 fn difference<const N: usize>(a: &State, b: &State) -> SVector<f64, N> {
     let mut d = SVector::<f64, N>::zeros();
     let th = log_rotvec(&(a.q * b.q.conjugate()));
@@ -457,6 +528,7 @@ fn difference<const N: usize>(a: &State, b: &State) -> SVector<f64, N> {
     d
 }
 
+#[inline(always)]
 fn pack<const N: usize>(p: &SMatrix<f64, N, N>, out: &mut Vec<f64>) {
     for i in 0..N {
         for j in i..N {
@@ -465,6 +537,7 @@ fn pack<const N: usize>(p: &SMatrix<f64, N, N>, out: &mut Vec<f64>) {
     }
 }
 
+#[inline(always)]
 fn unpack<const N: usize>(s: &[f64]) -> SMatrix<f64, N, N> {
     let mut p = SMatrix::<f64, N, N>::zeros();
     let mut k = 0;
@@ -482,9 +555,34 @@ fn unpack<const N: usize>(s: &[f64]) -> SMatrix<f64, N, N> {
 /// smoother when `smooth`.
 pub fn run(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings, smooth: bool) -> Result<Output> {
     s.check()?;
-    if s.bias.is_some() { run_n::<15>(inp, q0, s, smooth) } else { run_n::<9>(inp, q0, s, smooth) }
+    Ok(if s.bias.is_some() {
+        crate::simd::dispatch(Run::<15> { inp, q0, s, smooth })
+    } else {
+        crate::simd::dispatch(Run::<9> { inp, q0, s, smooth })
+    })
 }
 
+/// [`run_n`] compiled once per instruction set and chosen at run time ([`crate::simd::dispatch`]):
+/// on AVX2 the covariance's 9-long columns take 2 `ymm` instructions instead of 4 `xmm`. No
+/// fused multiply-add is used (`FMA` is ignored), and Rust neither fuses nor reorders
+/// floating-point operations, so every path gives the same numbers bit for bit (tested), as the
+/// [`super::Tracker`], which runs the same step, must.
+struct Run<'a, 'b, const N: usize> {
+    inp: &'a Inputs<'b>,
+    q0: Quaternion<f64>,
+    s: &'a EskfSettings,
+    smooth: bool,
+}
+
+impl<const N: usize> crate::simd::Kernel for Run<'_, '_, N> {
+    type Output = Output;
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Output {
+        run_n::<N>(self.inp, self.q0, self.s, self.smooth)
+    }
+}
+
+#[inline(always)]
 fn updates<const N: usize>(
     x: &mut State,
     p: &mut SMatrix<f64, N, N>,
@@ -495,15 +593,12 @@ fn updates<const N: usize>(
 ) {
     let mut dx = SVector::<f64, N>::zeros();
     let rv = s.zupt_noise * s.zupt_noise;
-    for i in 0..3 {
-        unit_update(p, &mut dx, 3 + i, -x.v[i], rv);
-    }
+    unit_updates3(p, &mut dx, 3, [-x.v[0], -x.v[1], -x.v[2]], rv);
     if N == 15 {
         // At rest the gyroscope reads its bias: ω − b_g = δb_g.
         let rz = s.zaru_noise * s.zaru_noise;
-        for i in 0..3 {
-            unit_update(p, &mut dx, 12 + i, gyr[i] - x.bg[i], rz);
-        }
+        let bg = gyr - x.bg;
+        unit_updates3(p, &mut dx, 12, [bg[0], bg[1], bg[2]], rz);
     }
     if let Some(sd) = s.level {
         unit_update(p, &mut dx, 2, -x.p.z, sd * sd);
@@ -575,7 +670,7 @@ impl<const N: usize> Forward<N> {
     /// zero-velocity updates (`zupt`) or, where they lapsed (`unaided`), the pseudo-measurement.
     /// Returns the mechanised state before the updates and the mean global specific force of
     /// the step (what the smoother's backward pass needs), none for the first sample.
-    #[inline]
+    #[inline(always)]
     pub fn step(
         &mut self,
         gyr: &Vector3<f64>,
@@ -600,34 +695,30 @@ impl<const N: usize> Forward<N> {
         } else if let (true, Some((_, _, t0))) = (unaided, prev) {
             let rv = s.unaided_noise * s.unaided_noise / (t - t0).max(1e-9);
             let mut dx = SVector::<f64, N>::zeros();
-            for i in 0..3 {
-                unit_update(&mut self.p, &mut dx, 3 + i, -self.x.v[i], rv);
-            }
+            let v = self.x.v;
+            unit_updates3(&mut self.p, &mut dx, 3, [-v[0], -v[1], -v[2]], rv);
             inject(&mut self.x, &dx);
         }
         pred
     }
 
     /// Standard deviation of the position per axis, m.
+    #[inline(always)]
     pub fn pos_sd(&self) -> [f64; 3] {
         let p = &self.p;
         [p[(0, 0)].max(0.0).sqrt(), p[(1, 1)].max(0.0).sqrt(), p[(2, 2)].max(0.0).sqrt()]
     }
 }
 
-fn run_n<const N: usize>(
-    inp: &Inputs<'_>,
-    q0: Quaternion<f64>,
-    s: &EskfSettings,
-    smooth: bool,
-) -> Result<Output> {
+#[inline(always)]
+fn run_n<const N: usize>(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings, smooth: bool) -> Output {
     let n = inp.acc.len();
     let mut states = Vec::with_capacity(n);
     let mut pos_sd = Vec::with_capacity(n);
     let mut store = Vec::with_capacity(if smooth { n * N * (N + 1) / 2 } else { 0 });
     let mut pred = Vec::with_capacity(if smooth { n } else { 0 });
     if n == 0 {
-        return Ok(Output { states, pos_sd });
+        return Output { states, pos_sd };
     }
     let mut f = Forward::<N>::new(q0, s);
     // Heading reference: the horizontal field at the start, seen with the initial attitude.
@@ -686,7 +777,7 @@ fn run_n<const N: usize>(
             }
         }
     }
-    Ok(Output { states, pos_sd })
+    Output { states, pos_sd }
 }
 
 #[cfg(test)]
@@ -731,6 +822,74 @@ mod tests {
         assert!((t.propagate(&p) - want).abs().max() < 1e-12);
         let y = SVector::<f64, N>::from_fn(|i, _| i as f64 - 3.0);
         assert!((t.ft_mul(&y) - f.transpose() * y).abs().max() < 1e-12);
+    }
+
+    fn fused_updates_are_three_single_ones<const N: usize>() {
+        let a = SMatrix::<f64, N, N>::from_fn(|i, j| ((i * 5 + j * 7) % 13) as f64 * 0.07 - 0.3);
+        let p0 = a * a.transpose() + SMatrix::<f64, N, N>::identity() * 0.01;
+        for j in [3, N - 3] {
+            let (mut p1, mut p3) = (p0, p0);
+            let (mut d1, mut d3) = (SVector::<f64, N>::zeros(), SVector::<f64, N>::zeros());
+            d1[0] = 0.25;
+            d3[0] = 0.25;
+            let res = [0.3, -1.7, 0.01];
+            for (u, &x) in res.iter().enumerate() {
+                unit_update(&mut p1, &mut d1, j + u, x, 1e-4);
+            }
+            unit_updates3(&mut p3, &mut d3, j, res, 1e-4);
+            assert_eq!(p1, p3);
+            assert_eq!(d1, d3);
+            // An update the covariance cannot take is skipped by both.
+            let mut bad = p0;
+            bad[(j + 1, j + 1)] = f64::NAN;
+            let (mut p1, mut p3) = (bad, bad);
+            let (mut d1, mut d3) = (SVector::<f64, N>::zeros(), SVector::<f64, N>::zeros());
+            for (u, &x) in res.iter().enumerate() {
+                unit_update(&mut p1, &mut d1, j + u, x, 1e-4);
+            }
+            unit_updates3(&mut p3, &mut d3, j, res, 1e-4);
+            assert_eq!(format!("{p1:?}{d1:?}"), format!("{p3:?}{d3:?}"));
+        }
+    }
+
+    #[test]
+    fn fused_zupt_updates_match_sequential_ones_bit_for_bit() {
+        fused_updates_are_three_single_ones::<9>();
+        fused_updates_are_three_single_ones::<15>();
+    }
+
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        use crate::simd::Kernel;
+        let n = 3000;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 200.0).collect();
+        let wave = |k: usize, f: f64| (k as f64 * f).sin();
+        let gyr: Vec<Vector3<f64>> =
+            (0..n).map(|k| Vector3::new(0.3 * wave(k, 0.05), 2.0 * wave(k, 0.031), 0.1)).collect();
+        let acc: Vec<Vector3<f64>> =
+            (0..n).map(|k| Vector3::new(wave(k, 0.07), 0.2, 9.81 + 2.0 * wave(k, 0.029))).collect();
+        let zupt: Vec<bool> = (0..n).map(|k| k % 220 < 90).collect();
+        let unaided: Vec<bool> = (0..n).map(|k| k > 2500 && k % 220 >= 90).collect();
+        let inp = Inputs { gyr: &gyr, acc: &acc, mag: None, t: &t, zupt: &zupt, unaided: &unaided };
+        let q0 = Quaternion::new(0.9, 0.1, -0.3, 0.2);
+        for bias in [false, true] {
+            let s = EskfSettings { bias: bias.then_some((1e-3, 1e-5)), ..Default::default() };
+            for smooth in [false, true] {
+                let (best, base) = if bias {
+                    (
+                        run(&inp, q0, &s, smooth).unwrap(),
+                        Run::<15> { inp: &inp, q0, s: &s, smooth }.run::<false>(),
+                    )
+                } else {
+                    (
+                        run(&inp, q0, &s, smooth).unwrap(),
+                        Run::<9> { inp: &inp, q0, s: &s, smooth }.run::<false>(),
+                    )
+                };
+                assert_eq!(best.states, base.states);
+                assert_eq!(best.pos_sd, base.pos_sd);
+            }
+        }
     }
 
     #[test]
