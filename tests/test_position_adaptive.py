@@ -96,18 +96,8 @@ def test_a_stance_gap_is_flagged_warned_and_bounded() -> None:
     assert np.isfinite(held.pos).all() and e_h < e_l
 
 
-def _wrist(turn: float) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(1)
-    n, rate = 3000, 100.0
-    t = np.arange(n) / rate
-    gyr = np.column_stack([2.5 * np.sin(2 * t), 3.0 * np.cos(1.3 * t), turn + np.sin(t)])
-    gyr += rng.normal(0, 0.05, gyr.shape)
-    acc = np.tile([0.0, 0.0, 9.81], (n, 1)) + np.column_stack([4 * np.sin(3 * t), 3 * np.cos(2 * t), 0 * t])
-    return gyr, acc
-
-
 def test_no_stance_at_all_is_a_clear_outcome() -> None:
-    gyr, acc = _wrist(turn=3.0)  # a wrist waving, never below 2 rad/s
+    gyr, acc = W.waving_wrist(turn=3.0)  # a wrist waving, never below 2 rad/s
     with pytest.warns(UserWarning, match="No zero-velocity sample found"):
         res = position.track(gyr, acc, rate=100.0)
     assert not res.info["rest_found"] and res.unaided.all() and not res.zupt.any()
@@ -118,7 +108,7 @@ def test_no_stance_at_all_is_a_clear_outcome() -> None:
 def test_a_wrist_passed_to_the_foot_tracker_is_flagged() -> None:
     # slower waving: its quietest instants may pass for a stance, but the long spans between
     # them are flagged (no periodic stance), never an unflagged track
-    gyr, acc = _wrist(turn=1.0)
+    gyr, acc = W.waving_wrist(turn=1.0)
     with pytest.warns(UserWarning, match="not aided by stance"):
         res = position.track(gyr, acc, rate=100.0)
     assert res.unaided.mean() > 0.5 and np.isfinite(res.pos).all()

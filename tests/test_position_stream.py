@@ -133,7 +133,8 @@ def test_pickle_mid_stream_resumes_exactly() -> None:
     n = len(acc)
     one = position.track(gyr, acc, rate=200.0, smooth=False)
     tr = position.Tracker(rate=200.0, detector=position.Detector(min_duration=0.6))
-    first = [tr.update(gyr[:777], acc[:777]), tr.update(gyr[777:1500], acc[777:1500])]
+    with pytest.warns(UserWarning, match="not aided by stance"):  # as track warns below
+        first = [tr.update(gyr[:777], acc[:777]), tr.update(gyr[777:1500], acc[777:1500])]
     blob = pickle.dumps(tr)
     again = pickle.loads(blob)
     assert again.info == tr.info and again.delay == tr.delay
@@ -177,6 +178,62 @@ def test_no_stance_is_flagged_at_the_end() -> None:
         rest = tr.finish()
     assert len(rest) == n and np.array_equal(rest.pos, one.pos) and np.isfinite(rest.pos).all()
     assert rest.unaided[-1] and not tr.info["rest_found"]
+
+
+def test_a_foot_at_50_hz_streams_as_one_call() -> None:
+    # 50 Hz: the detector's window is 3 samples, the stride window 75 (as in track)
+    gyr, acc = walk(strides=8, rate=50.0, seed=2)
+    one = position.track(gyr, acc, rate=50.0, smooth=False)
+    tr = position.Tracker(rate=50.0)
+    got = stream(tr, gyr, acc, list(range(37, len(acc), 37)))
+    assert_same(got, one)
+    assert not got["unaided"].any() and np.isfinite(got["pos"]).all()
+
+
+def test_a_wrist_streamed_is_flagged_and_warned_as_in_one_call() -> None:
+    # no periodic stance: the spans between its quietest instants are flagged and warned, in
+    # the stream (causally, once per span) as in one call
+    gyr, acc = W.waving_wrist(turn=1.0)
+    with pytest.warns(UserWarning, match="not aided by stance"):
+        one = position.track(gyr, acc, rate=100.0, smooth=False)
+    tr = position.Tracker(rate=100.0)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        got = stream(tr, gyr, acc, list(range(250, len(acc), 250)))
+    assert_same(got, one)
+    runs = int(np.sum(got["unaided"][1:] & ~got["unaided"][:-1]) + got["unaided"][0])
+    flagged = [x for x in w if "not aided by stance" in str(x.message)]
+    assert runs >= 1 and sum(str(x.message).count(" s") - 1 for x in flagged) >= 1
+    assert got["unaided"].mean() > 0.4 and np.isfinite(got["pos"]).all()
+    # pickled mid-span, the resumed tracker does not warn again for the same span
+    tr2 = position.Tracker(rate=100.0)
+    k = int(np.flatnonzero(got["unaided"])[0]) + 300
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tr2.update(gyr[:k], acc[:k])
+    tr3 = pickle.loads(pickle.dumps(tr2))
+    with warnings.catch_warnings(record=True) as w3:
+        warnings.simplefilter("always")
+        part = tr3.update(gyr[k : k + 10], acc[k : k + 10])
+    if len(part) and part.unaided[0]:
+        assert not any("not aided" in str(x.message) for x in w3)
+
+
+def test_a_hand_held_recording_streams_finite_and_flagged() -> None:
+    # BROAD trial 16 (a hand-held IMU translated fast; no foot): finite in one call and streamed,
+    # every run without stance over 2 s flagged and warned (docs/position.md: its quiet
+    # instants pass for stances and the track drifts there, unflagged — a known limit)
+    b = W.load_broad("16_")
+    if b is None:
+        pytest.skip("BROAD data not found ($IMUFLOW_BROAD_DIR)")
+    gyr, acc, rate = b["imu_gyr"][:20000], b["imu_acc"][:20000], b["rate"]
+    with pytest.warns(UserWarning, match="not aided by stance"):
+        one = position.track(gyr, acc, rate=rate, smooth=False)
+    tr = position.Tracker(rate=rate)
+    with pytest.warns(UserWarning, match="not aided by stance"):
+        got = stream(tr, gyr, acc, list(range(1000, len(acc), 1000)))
+    assert_same(got, one)
+    assert np.isfinite(got["pos"]).all() and got["unaided"].any()
 
 
 def test_bad_input_as_track() -> None:

@@ -97,3 +97,15 @@ def heel_at_imu(heel: np.ndarray, n: int, rate: float, mocap_rate: float) -> np.
     tm = np.arange(len(heel)) / mocap_rate
     ti = np.arange(n) / rate
     return np.column_stack([np.interp(ti, tm, heel[:, j], left=np.nan, right=np.nan) for j in range(3)])
+
+
+def waving_wrist(turn: float) -> tuple[np.ndarray, np.ndarray]:
+    """A simulated wrist waving for 30 s at 100 Hz (no periodic stance): ``gyr`` rad/s, ``acc``
+    m/s²; ``turn`` rad/s is the mean rate about z (3: never still; 1: quiet instants)."""
+    rng = np.random.default_rng(1)
+    n, rate = 3000, 100.0
+    t = np.arange(n) / rate
+    gyr = np.column_stack([2.5 * np.sin(2 * t), 3.0 * np.cos(1.3 * t), turn + np.sin(t)])
+    gyr += rng.normal(0, 0.05, gyr.shape)
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1)) + np.column_stack([4 * np.sin(3 * t), 3 * np.cos(2 * t), 0 * t])
+    return gyr, acc

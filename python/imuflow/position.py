@@ -710,7 +710,8 @@ class Tracker:
     ``quat``). Timestamps that repeat or go back are dropped (with a warning, as in
     :func:`track`), also across chunks. The window lengths come from the first 16 samples'
     nominal period (so does :func:`track`). ``unaided`` is the causal flag (from
-    ``max_unaided`` s into a run without stance on); :func:`track` flags such runs whole. The
+    ``max_unaided`` s into a run without stance on); :func:`track` flags such runs whole. Each
+    such run is warned once, with its time, by the call that returns its first flagged row. The
     tracker pickles (settings and state): resumed in a new process it goes on exactly.
 
     Examples
@@ -751,6 +752,7 @@ class Tracker:
             "max_unaided": max_unaided,
         }
         self._core = self._make(self._kw)
+        self._unaided = False  # whether the last row returned was in an unaided run
 
     @staticmethod
     def _make(kw: dict[str, Any]) -> Any:
@@ -812,12 +814,29 @@ class Tracker:
                 "of the row before.",
                 stacklevel=2,
             )
+        self._warn_unaided(out)
         return out
+
+    def _warn_unaided(self, out: TrackChunk) -> None:
+        """Warns once per run without stance, when the chunk that flags it comes out (the
+        streamed flag is causal: from ``max_unaided`` s into the run on)."""
+        if not len(out) or not self._core.counts[5]:
+            return  # nothing returned, or no stance at all (finish() says so)
+        starts = np.flatnonzero(out.unaided & ~np.r_[self._unaided, out.unaided[:-1]])
+        if len(starts):
+            shown = ", ".join(f"{out.time[k]:.2f} s" for k in starts[:5]) + (" …" if len(starts) > 5 else "")
+            warnings.warn(
+                f"No zero-velocity sample for longer than {self._kw['max_unaided']:g} s (flagged from "
+                f"{shown} on): the position there is not aided by stance (chunk.unaided).",
+                stacklevel=3,
+            )
+        self._unaided = bool(out.unaided[-1])
 
     def finish(self) -> TrackChunk:
         """The end of the recording: every estimate left. Warns as :func:`track` does when no
         zero-velocity sample was found."""
         out = self._chunk(self._core.finish())
+        self._warn_unaided(out)
         if not self._core.counts[5]:
             warnings.warn(
                 "No zero-velocity sample found: the position is unaided strapdown integration, "
@@ -832,12 +851,13 @@ class Tracker:
         return TrackChunk(int(first), pos, vel, quat, zu, stat, sd, t, unaided)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"settings": self._kw, "state": np.asarray(self._core.state())}
+        return {"settings": self._kw, "state": np.asarray(self._core.state()), "unaided": self._unaided}
 
     def __setstate__(self, st: dict[str, Any]) -> None:
         self._kw = dict(st["settings"])
         self._core = self._make(self._kw)
         self._core.set_state(np.ascontiguousarray(st["state"], dtype=np.float64))
+        self._unaided = bool(st.get("unaided", False))
 
     def __repr__(self) -> str:
         i = self.info
