@@ -8,7 +8,7 @@
 use super::eskf::{self, EskfSettings, Inputs};
 use super::strides::{Stride, strides};
 use super::time::{repair_timestamps, times};
-use super::zupt::{Detector, detect, nominal_period};
+use super::zupt::{Detector, detect_checked, nominal_period};
 use super::{dedrift, fill_missing, timing};
 use crate::error::{Error, Result, check_magnitude};
 use crate::orientation::{Frame, from_accel_mag_enu, tilt_quat};
@@ -322,16 +322,15 @@ pub fn track(
     }
     let sat_a = saturated(acc_u, s.acc_range, "acc_range")?;
     let sat_g = saturated(gyr_u, s.gyr_range, "gyr_range")?;
-    let det = detect(gyr_u, acc_u, &t, &s.detector)?;
+    // Checked above: the settings, the lengths, infinities (`fill_missing`) and magnitudes.
+    let det = detect_checked(gyr_u, acc_u, &t, &s.detector);
     let mut mask = match (zupt, &kept) {
         (Some(z), Some(k)) => pick(z, k),
         (Some(z), None) => z.to_vec(),
         (None, _) => det.mask.clone(),
     };
     for k in 0..m {
-        if sat_a[k] || sat_g[k] || gmiss[k] || amiss[k] {
-            mask[k] = false;
-        }
+        mask[k] &= !(sat_a[k] | sat_g[k] | gmiss[k] | amiss[k]);
     }
     let rest_found = mask.iter().any(|&z| z);
 
@@ -406,13 +405,16 @@ pub fn track(
         None => (0..n).collect(),
     };
     let kept_row = |j: usize| kept.as_ref().map_or(j, |k| k[j]);
+    // Every row kept: the kept rows' vectors are the outputs (no copy through `idx`).
+    let all = kept.is_none();
+    let each = |x: &[bool]| if all { x.to_vec() } else { idx.iter().map(|&j| x[j]).collect() };
     Ok(Track {
         pos: idx.iter().map(|&j| conv(&states[j].p)).collect(),
         vel: idx.iter().map(|&j| conv(&states[j].v)).collect(),
         quat: idx.iter().map(|&j| row(&s.frame.out(&states[j].q))).collect(),
-        zupt: idx.iter().map(|&j| mask[j]).collect(),
-        stat: idx.iter().map(|&j| det.stat[j]).collect(),
-        pos_sd: idx.iter().map(|&j| out.pos_sd[j]).collect(),
+        zupt: each(&mask),
+        stat: if all { det.stat } else { idx.iter().map(|&j| det.stat[j]).collect() },
+        pos_sd: if all { out.pos_sd } else { idx.iter().map(|&j| out.pos_sd[j]).collect() },
         strides: st
             .into_iter()
             .map(|mut x| {
@@ -421,13 +423,13 @@ pub fn track(
                 x
             })
             .collect(),
-        t: idx.iter().map(|&j| t[j]).collect(),
+        t: if all { t } else { idx.iter().map(|&j| t[j]).collect() },
         dropped,
         missing: gmiss.iter().zip(&amiss).filter(|(a, b)| **a || **b).count(),
         saturated: sat_a.iter().zip(&sat_g).filter(|(a, b)| **a || **b).count(),
         gaps,
         rest_found,
-        unaided: idx.iter().map(|&j| flag[j]).collect(),
+        unaided: each(&flag),
         time_offset: shift * dt,
         time_offset_sd: shift_sd.map(|v| v * dt),
     })

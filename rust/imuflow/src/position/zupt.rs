@@ -29,7 +29,7 @@
 //! physical. Window sums slide by one sample and are recomputed from scratch every 1024 samples
 //! (at fixed sample indices), which bounds rounding drift at O(1) cost per sample.
 
-use crate::error::{Error, Result, check_magnitude};
+use crate::error::{Error, MAX_MAGNITUDE, Result, check_magnitude};
 use crate::filters::timebase::NOMINAL_WINDOW;
 use crate::filters::{Spacing, TimeBase};
 use crate::rotation::quaternion::Vec3;
@@ -227,21 +227,65 @@ impl Sums {
     /// root per row, needed by MAG and the combined test only).
     #[inline(always)]
     pub(crate) fn add(&mut self, a: &Vec3, w: &Vec3, g: f64, s: f64, mag: bool) {
+        let t = Term::of(a, w, g, mag);
+        if s > 0.0 { self.push(&t) } else { self.pop(&t) }
+    }
+
+    /// Adds a row's terms. (`x + t` and `x − t` are exactly `x + s·t` for `s = ±1`: the sums
+    /// are those of multiplying by the sign, without the products.)
+    #[inline(always)]
+    fn push(&mut self, t: &Term) {
+        if t.ok {
+            self.c += 1.0;
+            for j in 0..3 {
+                self.a[j] += t.a[j];
+            }
+            self.aa += t.aa;
+            self.ww += t.ww;
+            self.m += t.m;
+        }
+    }
+
+    /// Removes a row's terms.
+    #[inline(always)]
+    fn pop(&mut self, t: &Term) {
+        if t.ok {
+            self.c -= 1.0;
+            for j in 0..3 {
+                self.a[j] -= t.a[j];
+            }
+            self.aa -= t.aa;
+            self.ww -= t.ww;
+            self.m -= t.m;
+        }
+    }
+}
+
+/// One row's terms of the window sums (none for a row with a missing value: `ok` false).
+#[derive(Clone, Copy, Debug, Default)]
+struct Term {
+    ok: bool,
+    a: [f64; 3],
+    aa: f64,
+    ww: f64,
+    m: f64,
+}
+
+impl Term {
+    #[inline(always)]
+    fn of(a: &Vec3, w: &Vec3, g: f64, mag: bool) -> Term {
         // Infinite values were rejected before, so the sum is NaN exactly when a value is.
         if (a[0] + a[1] + a[2] + w[0] + w[1] + w[2]).is_nan() {
-            return;
+            return Term::default();
         }
         let aa = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
-        self.c += s;
-        for j in 0..3 {
-            self.a[j] += s * a[j];
-        }
-        self.aa += s * aa;
-        self.ww += s * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-        if mag {
+        let m = if mag {
             let r = aa.sqrt() - g;
-            self.m += s * r * r;
-        }
+            r * r
+        } else {
+            0.0
+        };
+        Term { ok: true, a: *a, aa, ww: w[0] * w[0] + w[1] * w[1] + w[2] * w[2], m }
     }
 }
 
@@ -255,12 +299,26 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
     if t.len() != n {
         return Err(Error::Length { args: ("acc", "timestamps"), got: (n, t.len()) });
     }
-    for (arg, x) in [("gyr", gyr), ("acc", acc)] {
-        if let Some(row) = x.iter().position(|r| r.iter().any(|v| v.is_infinite())) {
-            return Err(Error::NonFinite { arg, row });
+    // One branch-free pass in the usual case (no value infinite or beyond the magnitude bound;
+    // NaN is missing data); the checks that name the row only when it finds one.
+    let suspect = |x: &[Vec3]| {
+        x.iter().fold(false, |b, r| b | r.iter().fold(false, |b, v| b | (v.abs() > MAX_MAGNITUDE)))
+    };
+    if suspect(gyr) || suspect(acc) {
+        for (arg, x) in [("gyr", gyr), ("acc", acc)] {
+            if let Some(row) = x.iter().position(|r| r.iter().any(|v| v.is_infinite())) {
+                return Err(Error::NonFinite { arg, row });
+            }
+            check_magnitude(arg, x)?;
         }
-        check_magnitude(arg, x)?;
     }
+    Ok(detect_checked(gyr, acc, t, d))
+}
+
+/// [`detect`] on inputs it would accept (settings checked, equal lengths, no infinite value
+/// and none beyond the magnitude bound), as [`super::track`] has made sure before.
+pub(crate) fn detect_checked(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection {
+    let n = acc.len();
     let dt = nominal_period(t);
     let w = d.window_samples(dt);
     let (back, ahead) = ((w - 1) / 2, w / 2);
@@ -269,38 +327,37 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
     let mag = d.needs_magnitude();
     let mut stat = Vec::with_capacity(n);
     let mut s = Sums::default();
-    let (mut lo, mut hi) = (0usize, 0usize);
+    let term = |i: usize| Term::of(&acc[i], &gyr[i], g, mag);
     for k in 0..n {
-        let (l, h) = window(k);
         if k % 1024 == 0 {
+            // Summed afresh now and then, against the rounding of long running sums.
+            let (l, h) = window(k);
             s = Sums::default();
             for i in l..=h {
-                s.add(&acc[i], &gyr[i], g, 1.0, mag);
+                s.push(&term(i));
             }
         } else {
-            for i in hi + 1..=h {
-                s.add(&acc[i], &gyr[i], g, 1.0, mag);
+            // The row `k + ahead` enters and the row `k − back − 1` leaves, in that order.
+            if k + ahead < n {
+                s.push(&term(k + ahead));
             }
-            for i in lo..l {
-                s.add(&acc[i], &gyr[i], g, -1.0, mag);
+            if k > back {
+                s.pop(&term(k - back - 1));
             }
         }
-        (lo, hi) = (l, h);
         stat.push(statistic(&s, d, g));
     }
     let thr = match d.kind {
-        DetectorKind::Adaptive => {
-            let mut m = sliding_min(&stat, d.stride_samples(dt) / 2);
-            m.iter_mut().for_each(|x| *x = (d.ratio * *x).clamp(d.gamma_min, d.gamma_max));
-            m
-        }
+        DetectorKind::Adaptive => sliding_min_map(&stat, d.stride_samples(dt) / 2, |x| {
+            (d.ratio * x).clamp(d.gamma_min, d.gamma_max)
+        }),
         _ => vec![threshold(d); n],
     };
     let mut mask: Vec<bool> = stat.iter().zip(&thr).map(|(&x, &g)| x < g).collect();
     if d.min_duration > 0.0 {
         drop_short_runs(&mut mask, t, d.min_duration);
     }
-    Ok(Detection { mask, stat, threshold: thr, window: w })
+    Detection { mask, stat, threshold: thr, window: w }
 }
 
 /// `min_{|j−k| ≤ h} x_j` for every `k` (NaN left out; +∞ where all are NaN), O(n) whatever
@@ -308,6 +365,12 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
 /// +∞-padded series, prefix minima `g` and suffix minima `r`, and the window starting at `i`
 /// is `min(r_i, g_{i+m−1})`; block by block, without branches on the data.
 pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
+    sliding_min_map(x, h, |m| m)
+}
+
+/// `f` of each [`sliding_min`] (formed in its last pass: no vector of the minima).
+#[inline(always)]
+fn sliding_min_map(x: &[f64], h: usize, f: impl Fn(f64) -> f64) -> Vec<f64> {
     let n = x.len();
     let h = h.min(n); // a wider window is the whole series (and 2h + 1 cannot overflow)
     let m = 2 * h + 1;
@@ -315,10 +378,14 @@ pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
     for (o, &a) in v[h..h + n].iter_mut().zip(x) {
         *o = if a.is_nan() { f64::INFINITY } else { a };
     }
-    let mut g = v.clone();
-    for b in g.chunks_mut(m) {
-        for i in 1..b.len() {
-            b[i] = b[i].min(b[i - 1]);
+    // The prefix minima formed while read (the same `min`s as in place), the suffix minima in
+    // place.
+    let mut g = Vec::with_capacity(v.len());
+    for b in v.chunks(m) {
+        let mut run = f64::INFINITY;
+        for &a in b {
+            run = run.min(a);
+            g.push(run);
         }
     }
     for b in v.chunks_mut(m) {
@@ -326,7 +393,7 @@ pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
             b[i] = b[i].min(b[i + 1]);
         }
     }
-    (0..n).map(|k| v[k].min(g[k + m - 1])).collect()
+    v[..n].iter().zip(&g[m - 1..]).map(|(r, q)| f(r.min(*q))).collect()
 }
 
 /// The threshold a statistic is compared with (the adaptive detector's floor).
