@@ -472,7 +472,7 @@ impl Tracker {
             self.n_in += 1;
         }
         let mut out = Chunk { first_row: self.emitted_in, ..Chunk::default() };
-        self.advance(&mut out)?;
+        crate::simd::dispatch(Advance { t: self, out: &mut out })?;
         Ok(out)
     }
 
@@ -485,10 +485,11 @@ impl Tracker {
             return Err(Error::Value { arg: "acc", msg: "expected at least one sample, got none.".into() });
         }
         self.finished = true;
-        self.advance(&mut out)?;
+        crate::simd::dispatch(Advance { t: self, out: &mut out })?;
         Ok(out)
     }
 
+    #[inline(always)]
     fn advance(&mut self, out: &mut Chunk) -> Result<()> {
         let (n, fin) = (self.n, self.finished);
         if self.dt.is_none() {
@@ -904,6 +905,21 @@ impl Tracker {
         t.mq_next = t.c_thr.saturating_sub(hl).max(t.base);
         *self = t;
         Ok(())
+    }
+}
+
+/// [`Tracker::advance`] compiled once per instruction set and chosen at run time, as
+/// [`super::eskf::run`] runs the filter: the same numbers on every path (no fused multiply-add).
+struct Advance<'a> {
+    t: &'a mut Tracker,
+    out: &'a mut Chunk,
+}
+
+impl crate::simd::Kernel for Advance<'_> {
+    type Output = Result<()>;
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Result<()> {
+        self.t.advance(self.out)
     }
 }
 
