@@ -318,6 +318,28 @@ pub fn detect(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Result<Det
 /// [`detect`] on inputs it would accept (settings checked, equal lengths, no infinite value
 /// and none beyond the magnitude bound), as [`super::track`] has made sure before.
 pub(crate) fn detect_checked(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection {
+    crate::simd::dispatch(Detect { gyr, acc, t, d })
+}
+
+/// [`detect_rows`] compiled once per instruction set and chosen at run time (no fused
+/// multiply-add: the same numbers on every path).
+struct Detect<'a> {
+    gyr: &'a [Vec3],
+    acc: &'a [Vec3],
+    t: &'a [f64],
+    d: &'a Detector,
+}
+
+impl crate::simd::Kernel for Detect<'_> {
+    type Output = Detection;
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Detection {
+        detect_rows(self.gyr, self.acc, self.t, self.d)
+    }
+}
+
+#[inline(always)]
+fn detect_rows(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection {
     let n = acc.len();
     let dt = nominal_period(t);
     let w = d.window_samples(dt);
@@ -408,7 +430,7 @@ pub(crate) fn threshold(d: &Detector) -> f64 {
     }
 }
 
-#[inline]
+#[inline(always)]
 pub(crate) fn statistic(s: &Sums, d: &Detector, g: f64) -> f64 {
     if s.c < 0.5 {
         return f64::NAN;
