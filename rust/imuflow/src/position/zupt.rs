@@ -396,26 +396,47 @@ fn sliding_min_map(x: &[f64], h: usize, f: impl Fn(f64) -> f64) -> Vec<f64> {
     let n = x.len();
     let h = h.min(n); // a wider window is the whole series (and 2h + 1 cannot overflow)
     let m = 2 * h + 1;
-    let mut v = vec![f64::INFINITY; n + 2 * h];
-    for (o, &a) in v[h..h + n].iter_mut().zip(x) {
-        *o = if a.is_nan() { f64::INFINITY } else { a };
+    let len = n + 2 * h;
+    let mut out = Vec::with_capacity(n);
+    if n == 0 {
+        return out;
     }
-    // The prefix minima formed while read (the same `min`s as in place), the suffix minima in
-    // place.
-    let mut g = Vec::with_capacity(v.len());
-    for b in v.chunks(m) {
+    // The padded series, read where needed: no vector of it (nor of its minima) is formed, only
+    // a block's suffix minima and two blocks' prefix minima, which stay in cache.
+    let val = |i: usize| -> f64 {
+        match x.get(i.wrapping_sub(h)) {
+            Some(a) if !a.is_nan() => *a,
+            _ => f64::INFINITY,
+        }
+    };
+    let prefix = |start: usize, q: &mut [f64]| {
         let mut run = f64::INFINITY;
-        for &a in b {
-            run = run.min(a);
-            g.push(run);
+        for (i, o) in q.iter_mut().enumerate().take(len.saturating_sub(start)) {
+            run = run.min(val(start + i));
+            *o = run;
         }
-    }
-    for b in v.chunks_mut(m) {
-        for i in (0..b.len() - 1).rev() {
-            b[i] = b[i].min(b[i + 1]);
+    };
+    let (mut r, mut q_cur, mut q_next) =
+        (vec![f64::INFINITY; m], vec![f64::INFINITY; m], vec![f64::INFINITY; m]);
+    prefix(0, &mut q_cur);
+    let mut j0 = 0;
+    while j0 < n {
+        // Block [j0, j0 + m) is whole (j0 < n), its suffix minima into `r`.
+        r[m - 1] = val(j0 + m - 1);
+        for i in (0..m - 1).rev() {
+            r[i] = val(j0 + i).min(r[i + 1]);
         }
+        prefix(j0 + m, &mut q_next);
+        // Output k = j0 + i: min(r_k, g_{k+m−1}); g_{j0+m−1} ends this block, the others are
+        // in the next.
+        out.push(f(r[0].min(q_cur[m - 1])));
+        for i in 1..m.min(n - j0) {
+            out.push(f(r[i].min(q_next[i - 1])));
+        }
+        std::mem::swap(&mut q_cur, &mut q_next);
+        j0 += m;
     }
-    v[..n].iter().zip(&g[m - 1..]).map(|(r, q)| f(r.min(*q))).collect()
+    out
 }
 
 /// The threshold a statistic is compared with (the adaptive detector's floor).
