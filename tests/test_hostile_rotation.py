@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from scipy.spatial.transform import Rotation, Slerp
@@ -23,6 +23,8 @@ def _same_rotation(p: np.ndarray, q: np.ndarray, tol: float) -> bool:
 
 @settings(max_examples=200, deadline=None)
 @given(b=vectors, seed=st.integers(0, 2**32 - 1), noise=st.sampled_from([0.0, 0.01, 0.3]))
+# Two vectors of very different lengths: nalgebra's 3×3 SVD lost 1.1e-7 rad here (scipy 5e-13).
+@example(b=np.array([[1.0, 1.0, 8.0], [0.0, 0.125, 0.0]]), seed=0, noise=0.0)
 def test_align_vectors_matches_scipy(b: np.ndarray, seed: int, noise: float) -> None:
     rng = np.random.default_rng(seed)
     truth = rot.normalize(rng.normal(size=4))

@@ -53,20 +53,32 @@ pub fn nearest_rotation(m: &Mat3) -> Option<Mat3> {
     Some(mat(&kabsch(&b).0))
 }
 
-/// `(U·diag(1, 1, d)·Vᵀ, s with the sign of its last value flipped when d = −1)`.
+/// `(U·diag(1, 1, d)·Vᵀ, s with the sign of its smallest value flipped when d = −1)`, with
+/// `d = det(U)·det(V)`, formed as `u₁v₁ᵀ + u₂v₂ᵀ + (u₁×u₂)(v₁×v₂)ᵀ` (`d·u₃ = u₁×u₂` for an
+/// orthonormal `U`), so the third singular vectors, poorly defined when `B` is nearly of rank
+/// two (two vectors, or coplanar ones), are not used.
+///
+/// The SVD is nalgebra's general one (Golub–Kahan) on a dynamically sized copy: for `Matrix3`
+/// nalgebra switches to an eigen-decomposition of `BᵀB`, which squares the condition number
+/// (1.8e-7 rad lost on an exact two-vector problem with s₁/s₀ ≈ 1e-5, where scipy's LAPACK
+/// SVD gives 5e-13) and whose ordering has failed (dimforge/nalgebra#1215).
 fn kabsch(b: &Matrix3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
-    let svd = b.svd(true, true);
-    let (Some(mut u), Some(vt)) = (svd.u, svd.v_t) else {
+    let svd = nalgebra::DMatrix::from_column_slice(3, 3, b.as_slice()).svd(true, true);
+    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
         return (Matrix3::identity(), Vector3::zeros());
     };
-    let mut s = svd.singular_values;
-    if (u * vt).determinant() < 0.0 {
-        s[2] = -s[2];
-        for r in 0..3 {
-            u[(r, 2)] = -u[(r, 2)];
-        }
+    let (u, vt) = (Matrix3::from_column_slice(u.as_slice()), Matrix3::from_column_slice(vt.as_slice()));
+    let mut s = Vector3::from_column_slice(svd.singular_values.as_slice());
+    // The two largest singular values' vectors, in whatever order they come.
+    let mut k = [0, 1, 2];
+    k.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
+    let (u1, u2) = (u.column(k[0]).into_owned(), u.column(k[1]).into_owned());
+    let (v1, v2) = (vt.row(k[0]).transpose(), vt.row(k[1]).transpose());
+    let r = u1 * v1.transpose() + u2 * v2.transpose() + u1.cross(&u2) * v1.cross(&v2).transpose();
+    if u.determinant() * vt.determinant() < 0.0 {
+        s[k[2]] = -s[k[2]];
     }
-    (u * vt, s)
+    (r, s)
 }
 
 /// The rotation that best maps the vectors `b` onto the vectors `a` (see the module docs),
@@ -274,6 +286,22 @@ mod tests {
         let r = align_vectors(&a, &b, Some(&w)).unwrap();
         let d: f64 = (0..4).map(|k| r.quat[k] * q[k]).sum();
         assert!((d.abs() - 1.0).abs() < 1e-12, "{r:?}");
+    }
+
+    #[test]
+    fn two_vectors_of_very_different_lengths_align_to_rounding() {
+        // B of rank two with s₁/s₀ ≈ 1e-5 (hypothesis found it): 1.8e-7 rad off with nalgebra's
+        // 3×3 SVD (an eigen-decomposition of BᵀB), 3e-12 with the general one.
+        let q = [0.9, 0.1, -0.3, 0.2];
+        let n = quat(&q).norm();
+        let q = q.map(|x| x / n);
+        let b = [[1.0, 1.0, 8.0], [0.0, 0.125, 0.0]];
+        let a: Vec<Vec3> = b.iter().map(|v| rotate_vec(&quat(&q), &Vector3::from(*v)).into()).collect();
+        for w in [[1.0, 1.0], [0.38, 1.77], [2.0, 0.1]] {
+            let r = align_vectors(&a, &b, Some(&w)).unwrap();
+            let angle = crate::rotation::quaternion::rotation_angle(&(quat(&q).conjugate() * quat(&r.quat)));
+            assert!(angle < 1e-11, "{angle:e} {r:?}");
+        }
     }
 
     #[test]
