@@ -1,6 +1,7 @@
 //! Instructions per sample of the position pipeline under callgrind (the Rust-level counts in
-//! docs/position.md): `valgrind --tool=callgrind cargo run --release --example position_cg -- N what`,
-//! `what` one of fwd, rts, adaptive, shoe, stream; the difference of two N gives the per-sample cost.
+//! docs/position.md): `cargo build --release -p imuflow --example position_cg`, then
+//! `valgrind --tool=callgrind target/release/examples/position_cg N what` with `what` one of
+//! fwd, rts, adaptive, shoe, stream; the difference of two N gives the per-sample cost.
 use imuflow::position::{self, Detector, DetectorKind, TrackSettings, Tracker};
 use imuflow::simulate::{self, Frame, ImuErrors, MagneticField, walking};
 use std::hint::black_box;
