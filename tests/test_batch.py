@@ -62,7 +62,8 @@ def test_outputs_equal_a_one_shot_run_and_failures_are_rows(folder: Path, tmp_pa
         **{f"rec{i}.npz": "done" for i in range(4)},
     }
     assert not report.ok and len(report.failed) == 2
-    assert "NonFiniteError" in next(o.error for o in report.failed if o.source.name == "inf.npz")
+    inf = next(o.error for o in report.failed if o.source.name == "inf.npz")
+    assert "FileFormatError" in inf and "inf.npz: an infinite value in column gyr" in inf
     assert "FileFormatError" in next(o.error for o in report.failed if o.source.name == "broken.npz")
     table = report.table()
     assert "4 done, 0 skipped (output exists), 2 failed" in table and "broken.npz" in table

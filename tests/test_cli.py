@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imuflow import simulate
+from imuflow import io, simulate
 from imuflow.cli import main
 
 h5py = pytest.importorskip("h5py")
@@ -261,3 +261,41 @@ def test_batch_as_a_console_script(tmp_path: Path) -> None:
     assert p.returncode == 0, p.stderr
     assert "2 input(s): 2 done" in p.stdout and p.stderr == ""  # not a terminal: no progress bar
     assert sorted(x.name for x in out.iterdir()) == ["rec0.h5", "rec1.h5"]
+
+
+def test_batch_over_hostile_files_reports_each_and_keeps_the_good(tmp_path: Path) -> None:
+    """Text and infinities in CSV and .npz inputs: one summary row each naming the file and the
+    problem, exit 1, no partial output; the good files' outputs are whole, and the readers'
+    warnings from the worker processes print as imuflow's, not with a library file:line."""
+    d = tmp_path / "in"
+    d.mkdir()
+    rows = [f"{i / 100},0.01,0.02,0.0,0.1,0.2,9.8" for i in range(300)]
+    head = "time,gx,gy,gz,ax,ay,az\n"
+    (d / "good.csv").write_text(head + "\n".join(rows) + "\n")
+    nan = list(rows)
+    nan[40] = "0.4,,0.02,0.0,0.1,0.2,9.8"
+    (d / "holes.csv").write_text(head + "\n".join(nan) + "\n")
+    text = list(rows)
+    text[7] = "0.07,1.0,abc,0.0,0.1,0.2,9.8"
+    (d / "text.csv").write_text(head + "\n".join(text) + "\n")
+    inf = list(rows)
+    inf[19] = "0.19,inf,0.02,0.0,0.1,0.2,9.8"
+    (d / "inf.csv").write_text(head + "\n".join(inf) + "\n")
+    n = 100
+    gyr = np.zeros((n, 3))
+    gyr[30, 2] = np.inf
+    np.savez(d / "inf.npz", _imuflow=np.array('{"format": "imuflow.recording/1", "rate": 100.0}'),
+             gyr=gyr, acc=np.tile([0.0, 0.0, 9.81], (n, 1)))  # fmt: skip
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "imuflow", "batch", str(d), "--out", str(out), "--jobs", "2"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 1, p.stderr
+    assert "5 input(s): 2 done, 0 skipped (output exists), 3 failed" in p.stdout
+    summary = {line.split()[0]: line for line in p.stdout.splitlines()[2:]}
+    assert "line 9, column 'gy': 'abc' is not a number" in summary[str(d / "text.csv")]
+    assert "line 21, column 'gx': an infinite value" in summary[str(d / "inf.csv")]
+    assert "inf.npz: an infinite value in column gyr[:, 2] of data row 30" in summary[str(d / "inf.npz")]
+    assert sorted(x.name for x in out.iterdir()) == [".imuflow-failed.json", "good.csv", "holes.csv"]
+    assert len(io.read_result(out / "good.csv")) == 300
+    assert "imuflow batch: warning: " in p.stderr and "holes.csv: 1 gyroscope rows of 300" in p.stderr
+    assert ".py:" not in p.stderr, p.stderr  # no library file:line

@@ -195,6 +195,68 @@ def test_csv_text_and_infinite_cells_are_errors_naming_file_line_and_column(
     assert not (tmp_path / "out.csv").exists()
 
 
+def _rest(n: int = 100) -> Recording:
+    return Recording(gyr=np.zeros((n, 3)), acc=np.tile([0.0, 0.0, 9.81], (n, 1)), rate=100.0, name="r")
+
+
+@pytest.mark.parametrize("chunked", [False, True])
+def test_npz_text_and_infinite_members_are_errors_naming_the_file(tmp_path: Path, chunked: bool) -> None:
+    good = tmp_path / "good.npz"
+    io.write(good, _rest())
+    members = dict(np.load(good))
+    gyr = members["gyr"].copy()
+    gyr[60, 1] = -np.inf
+    np.savez(tmp_path / "inf.npz", **{**members, "gyr": gyr})
+    np.savez(tmp_path / "text.npz", **{**members, "acc": np.full((100, 3), "abc")})
+
+    def read(p: Path) -> list[Recording]:
+        return list(io.read_chunks(p, 25)) if chunked else io.read_all(p)
+
+    with pytest.raises(
+        FileFormatError, match=r"inf\.npz: an infinite value in column gyr\[:, 1\] of data row 60"
+    ):
+        read(tmp_path / "inf.npz")
+    with pytest.raises(FileFormatError, match=r"text\.npz: member 'acc': expected numbers"):
+        read(tmp_path / "text.npz")
+    assert len(read(good)) == (4 if chunked else 1)
+    for name in ("inf.npz", "text.npz"):  # the command line says what is wrong, and exits 1
+        assert main(["info", str(tmp_path / name)]) == 1
+        assert main(["run", str(tmp_path / name), "--out", str(tmp_path / "o.csv")]) == 1
+        assert not (tmp_path / "o.csv").exists()
+
+
+@pytest.mark.parametrize("fmt", ["result-csv", "result-parquet", "result-hdf5"])
+def test_result_files_with_an_infinity_are_refused_naming_file_row_and_column(
+    tmp_path: Path, fmt: str
+) -> None:
+    import imuflow
+
+    rec = _rest(300)
+    res = imuflow.ComplementaryFilter().run(rec)
+    res.bias[250, 2] = np.inf  # as a hand-edited or corrupted file would hold
+    p = tmp_path / f"r.{ {'result-csv': 'csv', 'result-parquet': 'parquet', 'result-hdf5': 'h5'}[fmt] }"
+    io.write_result(p, io.ResultFile.of(rec, res), format=fmt)
+    with pytest.raises(FileFormatError, match=r"r\.\w+: an infinite value in column bias_z of data row 250"):
+        io.read_result(p)
+    with pytest.raises(FileFormatError, match="data row 250"):
+        list(io.read_chunks(p, 100))
+
+
+def test_an_option_the_reader_does_not_take_is_an_error_naming_it(tmp_path: Path) -> None:
+    p = tmp_path / "r.npz"
+    io.write(p, _rest())
+    with pytest.raises(
+        FileFormatError, match=r"r\.npz': the npz reader takes no option 'rate' \(its files carry"
+    ):
+        io.read(p, rate=100.0)
+    with pytest.raises(FileFormatError, match=r"takes no option 'delimitr'.*'delimiter'"):
+        io.read(write_csv(tmp_path / "c.csv", ["t", "gx", "gy", "gz", "ax", "ay", "az"],
+                          [np.arange(5) / 100, np.zeros((5, 3)), np.ones((5, 3))]), delimitr=";")  # fmt: skip
+    with pytest.raises(FileFormatError, match="takes no option 'rate'"):
+        list(io.read_chunks(p, 10, rate=100.0))
+    assert main(["info", str(p), "--rate", "100"]) == 1  # an error, not a traceback
+
+
 def test_csv_short_lines_and_binary_files(tmp_path: Path) -> None:
     rows = [f"{i / 100},0.01,0.02,0.0,0.1,0.2,9.8" for i in range(60)]
     cut = tmp_path / "cut.csv"

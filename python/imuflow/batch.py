@@ -224,6 +224,9 @@ class Outcome:
     samples: int = 0
     seconds: float = 0.0
     error: str = ""
+    warnings: list[tuple[str, str]] = field(default_factory=list)
+    """The reader's and the products' warnings about this input (class name, text), issued
+    again in the process that runs the batch: a worker's own would print with its file:line."""
 
 
 @dataclass
@@ -414,7 +417,37 @@ def _stream(job: Job, tmp: Path, recs: Iterable[Any], seen: Callable[[Any, Any],
 
 
 def run_job(job: Job) -> Outcome:
-    """Processes one input into its output (see the module docs); never raises for a bad file."""
+    """Processes one input into its output (see the module docs); never raises for a bad file.
+    Warnings of :mod:`imuflow.errors` are kept in ``Outcome.warnings``, not shown."""
+    import warnings
+
+    from imuflow.errors import ImuflowWarning
+
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always", ImuflowWarning)
+        out = _run_job(job)
+    for w in seen:
+        if isinstance(w.message, ImuflowWarning):
+            out.warnings.append((type(w.message).__name__, str(w.message)))
+        else:  # not about the data: shown as usual
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return out
+
+
+def _reissue(o: Outcome) -> None:
+    """Issues the warnings an input's job kept (:func:`run_job`) in this process."""
+    import warnings
+
+    from imuflow import errors
+
+    for name, text in o.warnings:
+        category = getattr(errors, name, None)
+        if not (isinstance(category, type) and issubclass(category, errors.ImuflowWarning)):
+            category = errors.ImuflowWarning
+        warnings.warn(text, category, stacklevel=2)
+
+
+def _run_job(job: Job) -> Outcome:
     from imuflow import io
     from imuflow.filters import OfflineEstimator
 
@@ -428,6 +461,7 @@ def run_job(job: Job) -> Outcome:
     try:
         job.output.parent.mkdir(parents=True, exist_ok=True)
         fmt = io.FORMATS[job.format or io.guess_format(job.source)]
+        io.check_options(fmt, job.source, job.read)
         causal = not isinstance(job.filter, OfflineEstimator) and job.product == "orientation"
         if fmt.chunks is not None and causal and (fmt.chunk_options or not job.read):
             out.samples = _stream(job, tmp, fmt.chunks(job.source, job.chunk, **job.read))
@@ -707,6 +741,7 @@ def run_batch(
 
     def tick(o: Outcome) -> None:
         nonlocal failures
+        _reissue(o)
         if bar is not None:
             if o.status == "failed":
                 failures += 1

@@ -142,6 +142,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImuflowError as e:
         print(f"imuflow {command}: error: {e}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # `imuflow info x | head`: the reader left; no traceback
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     finally:
         warnings.showwarning = show
 

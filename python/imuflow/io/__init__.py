@@ -155,10 +155,33 @@ def guess_format(path: PathLike, *, by_content: bool = True, writable: bool = Fa
     raise FileFormatError(f"Cannot tell the format of {str(p)!r}; pass `format`, one of {formats()}.")
 
 
+def check_options(
+    f: Format, path: Path, options: dict[str, Any], reader: Callable[..., Any] | None = None
+) -> None:
+    """A FileFormatError naming ``path`` for each option the format's reader (``f.read_all``, or
+    ``reader``) does not take: ``rate`` for a file that has its own timestamps, a misspelling."""
+    import inspect
+
+    params = inspect.signature(reader or f.read_all).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    known = list(params)[1:]  # after the path
+    unknown = sorted(k for k in options if k not in known)
+    if unknown:
+        takes = f"its options are {known}" if known else "it takes no options"
+        hint = " (its files carry their own timestamps)" if "rate" in unknown and "rate" not in known else ""
+        raise FileFormatError(
+            f"{str(path)!r}: the {f.name} reader takes no option {', '.join(map(repr, unknown))}{hint}; "
+            f"{takes}."
+        )
+
+
 def read_all(path: PathLike, *, format: str | None = None, **options: Any) -> list[Recording]:
     """Every recording in the file at ``path`` (one per sensor), in the file's order."""
     p = _path(path)
-    recs = _format(format, p).read_all(p, **options)
+    f = _format(format, p)
+    check_options(f, p, options)
+    recs = f.read_all(p, **options)
     if not recs:
         raise FileFormatError(f"The file {str(p)!r} holds no recording.")
     return recs
@@ -210,6 +233,7 @@ def read_chunks(
         raise FileFormatError(f"Expected `size` to be a positive integer, got {size!r}.")
     p = _path(path)
     f = _format(format, p)
+    check_options(f, p, options)
     if f.chunks is not None and sensor is None and (f.chunk_options or not options):
         yield from f.chunks(p, size, **options)
         return

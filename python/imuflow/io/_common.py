@@ -70,6 +70,30 @@ def numbers(a: Any, where: str) -> np.ndarray:
         raise FileFormatError(f"{where}: expected numbers, got {np.asarray(a).dtype}.") from None
 
 
+def first_infinite(a: np.ndarray) -> tuple[int, int] | None:
+    """The first infinite cell ``(row, column)`` of a float table read from a file, or None
+    (NaN is a missing value): the core's check (``imuflow::text::first_infinite``)."""
+    return _core.io_first_infinite(np.ascontiguousarray(a, dtype=np.float64))
+
+
+def refuse_infinite(
+    file: str, field: str, a: np.ndarray, names: Sequence[str] | None = None, first_row: int = 0
+) -> None:
+    """A FileFormatError naming ``file``, the row and the column of the first infinity in the
+    field ``field`` (rows counted from 0 among the data rows, ``a`` starting at ``first_row``;
+    ``names``: the file's columns)."""
+    hit = first_infinite(a)
+    if hit is None:
+        return
+    row, col = hit[0] + first_row, hit[1]
+    width = a.shape[1] if a.ndim == 2 else 1
+    column = names[col] if names is not None and len(names) == width else f"{field}[:, {col}]"
+    raise FileFormatError(
+        f"{file}: an infinite value in column {column} of data row {row} (0-based); imuflow reads "
+        "finite numbers (NaN marks a missing value)."
+    )
+
+
 def positive_rate(rate: Any) -> float:
     """``rate`` as a positive number of Hz, or a FileFormatError."""
     try:
@@ -147,13 +171,7 @@ def build(
             raise FileFormatError(
                 f"{file}: expected columns {cols} to form an (N, {width}) array, got {a.shape}."
             )
-        if np.isinf(a).any():
-            row, col = (int(i) for i in np.argwhere(np.isinf(a))[0])
-            name_ = list(columns.get(k, [k] * width))[col] if len(columns.get(k, [])) == width else k
-            raise FileFormatError(
-                f"{file}: an infinite value in column {name_} of data row {row} (0-based); imuflow "
-                "reads finite numbers (NaN marks a missing value)."
-            )
+        refuse_infinite(file, k, a, [str(c) for c in columns.get(k, [])])
         if k in ("gyr", "acc", "mag"):
             u, factor = unit(k, units.get(k, SI[k]), f"{file}: columns {cols}")
             declared[k] = u

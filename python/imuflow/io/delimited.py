@@ -198,9 +198,10 @@ def parse(
         out = _parse_cells(path, table, cols, comments)  # empty or text cells, short lines: found one by one
     if out is None or not len(out):
         raise FileFormatError(f"{str(path)!r} has a header but no data rows.")
-    if np.isinf(out).any():
-        row, k = np.argwhere(np.isinf(out))[0]
-        line = _line_of(table, int(row), comments)
+    hit = _common.first_infinite(out)
+    if hit is not None:
+        row, k = hit
+        line = _line_of(table, row, comments)
         raise FileFormatError(
             f"{str(path)!r}, line {line}, column {header[cols[k]]!r}: an infinite value "
             f"({out[row, k]}); imuflow reads finite numbers (an empty cell or nan marks a missing value)."

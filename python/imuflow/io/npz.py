@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from imuflow.errors import FileFormatError
+from imuflow.errors import FileFormatError, ImuflowError
+from imuflow.io import _common
 from imuflow.io.results import _from_json, _to_json
 from imuflow.recording import Recording
 
@@ -54,7 +55,25 @@ def read_all(path: Path) -> list[Recording]:
             meta.update({k[5:]: z[k] for k in z.files if k.startswith("meta.")})
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as e:
         raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
-    return [Recording(**arrays, rate=head.get("rate"), name=head.get("name", ""), meta=meta)]
+    return [_recording(path, arrays, head, meta)]
+
+
+def _recording(
+    path: Path, arrays: dict[str, Any], head: dict[str, Any], meta: dict[str, Any], first_row: int = 0
+) -> Recording:
+    """The recording of an archive's arrays (rows from ``first_row`` on): a member of text or
+    with an infinity is a FileFormatError naming the file, like every other reader's."""
+    for k, a in arrays.items():
+        if k == "valid":
+            continue
+        a = _common.numbers(a, f"{path}: member {k!r}")
+        if a.ndim in (1, 2):
+            _common.refuse_infinite(str(path), k, a, first_row=first_row)
+        arrays[k] = a
+    try:
+        return Recording(**arrays, rate=head.get("rate"), name=head.get("name", ""), meta=meta)
+    except ImuflowError as e:
+        raise FileFormatError(f"{path}: {e}") from None
 
 
 def write(path: Path, rec: Recording, *, compress: bool = False) -> None:
@@ -126,7 +145,7 @@ def chunks(path: Path, size: int) -> Iterator[Recording]:
                     if len(buf) != m * row:
                         raise FileFormatError(f"{str(path)!r}: member {k!r} is shorter than its header says.")
                     parts[k] = np.frombuffer(buf, dtype=dtype).reshape((m, *shape[1:])).copy()
-                yield Recording(**parts, rate=head.get("rate"), name=head.get("name", ""), meta=meta)
+                yield _recording(path, parts, head, meta, first_row=i)
         except KeyError:
             raise FileFormatError(f"{str(path)!r} holds no `gyr` member.") from None
         finally:

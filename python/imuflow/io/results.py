@@ -763,15 +763,19 @@ def _chunks(path: Path, kind: str, size: int | None) -> Iterator[ResultFile]:
     """The file as consecutive :class:`ResultFile` chunks of ``size`` samples (all: None)."""
     if kind == "csv":
         head = _csv_head(path)
+        at = 0
         for t in _csv_rows(path, head, size):
-            yield _decode(head, _split(head, t))
+            yield _checked(path, head, _split(head, t), at)
+            at += len(t)
     elif kind == "parquet":
         head, pf = _parquet_head(path)
         if size is None:
-            yield _decode(head, _split(head, _columns(pf.read())))
+            yield _checked(path, head, _split(head, _columns(pf.read())), 0)
         else:
+            at = 0
             for batch in pf.iter_batches(batch_size=size):
-                yield _decode(head, _split(head, _columns(batch)))
+                yield _checked(path, head, _split(head, _columns(batch)), at)
+                at += batch.num_rows
     else:
         h5py = _h5py()
         try:
@@ -783,7 +787,25 @@ def _chunks(path: Path, kind: str, size: int | None) -> Iterator[ResultFile]:
             n = f["time"].shape[0]
             step = n if size is None else size
             for i in range(0, max(n, 1), max(step, 1)):
-                yield _decode(head, {name: f[name][i : i + step] for name, _, _ in head["blocks"]})
+                blocks = {name: f[name][i : i + step] for name, _, _ in head["blocks"]}
+                yield _checked(path, head, blocks, i)
+
+
+def _checked(path: Path, head: dict[str, Any], data: dict[str, NDArray[Any]], first_row: int) -> ResultFile:
+    """:func:`_decode` of the rows from ``first_row`` on of the file at ``path``: an infinity in
+    a float block, or blocks that do not fit together, is a FileFormatError naming the file."""
+    from imuflow.io import _common
+
+    names = {name: [str(c) for c in cols] for name, cols, kind in head.get("blocks", []) if kind != "bool"}
+    for name, cols in names.items():
+        b = data.get(name)
+        if b is not None and b.dtype.kind == "f":
+            _common.refuse_infinite(str(path), name, b, cols, first_row)
+    try:
+        return _decode(head, data)
+    except (ImuflowError, KeyError, ValueError, TypeError) as e:
+        text = str(e) if not isinstance(e, KeyError) else f"the block {e.args[0]!r} is missing"
+        raise FileFormatError(text if str(path) in text else f"{str(path)!r}: {text}") from None
 
 
 def _columns(table: Any) -> dict[str, NDArray[Any]]:

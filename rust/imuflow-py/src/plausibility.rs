@@ -94,6 +94,24 @@ fn io_csv_rows<'py>(py: Python<'py>, table: &Bound<'py, PyAny>) -> PyResult<Boun
     Ok(PyBytes::new(py, &text))
 }
 
+/// The first infinite cell `(row, column)` of an (N, K) float64 table, or None (NaN is missing data).
+#[pyfunction]
+fn io_first_infinite<'py>(py: Python<'py>, table: &Bound<'py, PyAny>) -> PyResult<Option<(usize, usize)>> {
+    let table: In<'py> = arg(table, "table")?;
+    let shape = table.shape().to_vec();
+    let columns = match shape.len() {
+        1 => 1,
+        2 => shape[1],
+        _ => {
+            return Err(crate::errors::ShapeError::new_err(format!(
+                "Expected `table` to have shape (N,) or (N, K), got {shape:?}."
+            )));
+        }
+    };
+    let t = flat(&table, "table")?;
+    run(py, || imuflow::text::first_infinite(t, columns))
+}
+
 fn run_now<T>(f: impl FnOnce() -> imuflow::Result<T>) -> PyResult<T> {
     f().map_err(crate::errors::to_py)
 }
@@ -105,5 +123,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(io_limits, m)?)?;
     m.add_function(wrap_pyfunction!(io_gap_factor, m)?)?;
     m.add_function(wrap_pyfunction!(io_csv_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(io_first_infinite, m)?)?;
     Ok(())
 }

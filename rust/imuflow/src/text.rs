@@ -4,6 +4,9 @@
 //! "Ryū: fast float-to-string conversion", PLDI 2018, through the `ryu` crate), so a CSV result
 //! file is lossless: `0.1`, `1e-300`, `NaN`, `inf`. Rows are cut into blocks formatted on the
 //! core's thread pool and joined in order, so the text is the same for any thread count.
+//!
+//! Reading is checked here too: [`first_infinite`] finds the cell that makes a table read from a
+//! file unusable (an infinity; NaN is a missing value), so every reader refuses it alike.
 
 use crate::batch::{num_threads, pool};
 use crate::error::{Error, Result};
@@ -20,15 +23,7 @@ const BLOCK: usize = 4096;
 /// assert_eq!(String::from_utf8(text).unwrap(), "0.1,1.0\nNaN,-2.5e-300\n");
 /// ```
 pub fn csv_rows(table: &[f64], columns: usize) -> Result<Vec<u8>> {
-    if columns == 0 {
-        return Err(Error::Value { arg: "table", msg: "at least one column expected, got 0".into() });
-    }
-    if !table.len().is_multiple_of(columns) {
-        return Err(Error::Value {
-            arg: "table",
-            msg: format!("whole rows of {columns} values expected, got {} values", table.len()),
-        });
-    }
+    check_rows(table, columns)?;
     let block = BLOCK * columns;
     if table.len() <= block || num_threads() == 1 {
         let mut out = Vec::with_capacity(table.len() * 20);
@@ -46,6 +41,32 @@ pub fn csv_rows(table: &[f64], columns: usize) -> Result<Vec<u8>> {
             .collect()
     });
     Ok(parts.concat())
+}
+
+/// The first infinite cell, `(row, column)` in row-major order, of a table of `columns` values
+/// per row read from a file; `None` when every value is finite or NaN (NaN marks a missing value).
+///
+/// ```
+/// let t = [0.0, f64::NAN, 1.0, 2.0, f64::NEG_INFINITY, 3.0];
+/// assert_eq!(imuflow::text::first_infinite(&t, 3).unwrap(), Some((1, 1)));
+/// assert_eq!(imuflow::text::first_infinite(&t[..3], 3).unwrap(), None);
+/// ```
+pub fn first_infinite(table: &[f64], columns: usize) -> Result<Option<(usize, usize)>> {
+    check_rows(table, columns)?;
+    Ok(table.iter().position(|v| v.is_infinite()).map(|i| (i / columns, i % columns)))
+}
+
+fn check_rows(table: &[f64], columns: usize) -> Result<()> {
+    if columns == 0 {
+        return Err(Error::Value { arg: "table", msg: "at least one column expected, got 0".into() });
+    }
+    if !table.len().is_multiple_of(columns) {
+        return Err(Error::Value {
+            arg: "table",
+            msg: format!("whole rows of {columns} values expected, got {} values", table.len()),
+        });
+    }
+    Ok(())
 }
 
 fn format_block(rows: &[f64], columns: usize, out: &mut Vec<u8>) {
@@ -97,5 +118,19 @@ mod tests {
         assert!(csv_rows(&table[..5], 3).is_err());
         assert!(csv_rows(&table, 0).is_err());
         assert_eq!(csv_rows(&[], 4).unwrap(), b"");
+    }
+
+    #[test]
+    fn the_first_infinity_is_found_and_nan_is_missing_data() {
+        let mut table = vec![0.5; 3 * 1000];
+        table[7] = f64::NAN;
+        assert_eq!(first_infinite(&table, 3).unwrap(), None);
+        table[3 * 600 + 2] = f64::INFINITY;
+        table[3 * 900] = f64::NEG_INFINITY;
+        assert_eq!(first_infinite(&table, 3).unwrap(), Some((600, 2)));
+        assert_eq!(first_infinite(&[f64::MAX, -f64::MAX], 2).unwrap(), None);
+        assert_eq!(first_infinite(&[], 3).unwrap(), None);
+        assert!(first_infinite(&table[..4], 3).is_err());
+        assert!(first_infinite(&table, 0).is_err());
     }
 }
