@@ -323,12 +323,13 @@ def test_streaming_keeps_memory_bounded(long_npz: Path, tmp_path: Path, chunk: i
     finally:
         tracemalloc.stop()
     assert report.ok and len(read_result(tmp_path / "out" / "long.h5")) == 200_000
-    # A chunk is 10 000 × (7 input + 12 output columns) × 8 B ≈ 1.5 MB; one piece ~19 MB (the
-    # second case shows that the measurement sees the difference).
+    # A chunk is 10 000 × (7 input + 12 output columns) × 8 B ≈ 1.5 MB; one piece ~15 MB (the
+    # .npz members are read straight into their arrays; the second case shows that the
+    # measurement sees the difference).
     if chunk == 10_000:
         assert peak < 8e6, f"peak {peak / 1e6:.1f} MB"
     else:
-        assert peak > 15e6, f"peak {peak / 1e6:.1f} MB"
+        assert peak > 12e6, f"peak {peak / 1e6:.1f} MB"
 
 
 def test_external_scheduler_and_workers_with_one_killed_by_pid(tmp_path: Path) -> None:

@@ -834,3 +834,32 @@ def test_csv_read_in_blocks_equals_the_whole_file(tmp_path: Path) -> None:
     got = io.read_result(out)
     np.testing.assert_array_equal(got.result.quat, one.quat)
     np.testing.assert_array_equal(got.result.gap, one.gap)
+
+
+def test_npz_members_read_in_place_are_checked_and_equal(tmp_path: Path) -> None:
+    """imuflow's .npz members are read straight into their arrays: the same recording as numpy's
+    own reader, whole or in chunks, compressed or in Fortran order; a flipped byte fails the
+    member's CRC-32 naming the file and the member."""
+    rng = np.random.default_rng(3)
+    rec = Recording(gyr=rng.normal(size=(1000, 3)), acc=rng.normal(size=(1000, 3)) + np.array([0, 0, 9.81]),
+                    timestamps=np.cumsum(rng.uniform(0.009, 0.011, 1000)), name="x")  # fmt: skip
+    p = tmp_path / "x.npz"
+    io.write(p, rec)
+    assert io.read(p) == rec
+    parts = list(io.read_chunks(p, 300))
+    assert [len(c) for c in parts] == [300, 300, 300, 100]
+    assert np.array_equal(np.concatenate([c.gyr for c in parts]), rec.gyr)
+    z = tmp_path / "z.npz"
+    io.write(z, rec, compress=True)
+    assert io.read(z) == rec and [len(c) for c in io.read_chunks(z, 300)] == [300, 300, 300, 100]
+    members = dict(np.load(p))
+    np.savez(tmp_path / "f.npz", **{**members, "gyr": np.asfortranarray(members["gyr"])})
+    assert io.read(tmp_path / "f.npz") == rec
+    assert [len(c) for c in io.read_chunks(tmp_path / "f.npz", 300)] == [300, 300, 300, 100]
+    raw = bytearray(p.read_bytes())
+    raw[raw.find(b"\x93NUMPY", raw.find(b"gyr.npy")) + 500] ^= 0x55
+    (tmp_path / "bad.npz").write_bytes(bytes(raw))
+    with pytest.raises(FileFormatError, match=r"bad\.npz': member 'gyr' is corrupt \(its CRC-32 differs\)"):
+        io.read(tmp_path / "bad.npz")
+    with pytest.raises(FileFormatError, match="CRC-32"):
+        list(io.read_chunks(tmp_path / "bad.npz", 300))

@@ -10,7 +10,9 @@ bottleneck); ``write(path, rec, compress=True)`` when disk space matters more.
 from __future__ import annotations
 
 import json
+import os
 import zipfile
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -46,6 +48,13 @@ def _meta_arrays(meta: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def read_all(path: Path) -> list[Recording]:
     try:
+        return list(_chunks(path, None))
+    except _Streamed:  # a member in Fortran order (not imuflow's writer): numpy reads it whole
+        return [_load_whole(path)]
+
+
+def _load_whole(path: Path) -> Recording:
+    try:
         with np.load(path, allow_pickle=False) as z:
             head = json.loads(str(z["_imuflow"]))
             if head.get("format") != _MAGIC:
@@ -55,7 +64,7 @@ def read_all(path: Path) -> list[Recording]:
             meta.update({k[5:]: z[k] for k in z.files if k.startswith("meta.")})
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as e:
         raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
-    return [_recording(path, arrays, head, meta)]
+    return _recording(path, arrays, head, meta)
 
 
 def _recording(
@@ -94,27 +103,100 @@ def write(path: Path, rec: Recording, *, compress: bool = False) -> None:
         save(fh, _imuflow=np.array(head), **arrays, **meta_arrays)
 
 
-def _member(z: zipfile.ZipFile, name: str, path: Path) -> tuple[Any, tuple[int, ...], np.dtype[Any]]:
-    """An open stream of one array member, positioned at its first row, with shape and dtype."""
-    fh = z.open(f"{name}.npy")
-    try:
-        version = np.lib.format.read_magic(fh)
-        if version == (1, 0):
-            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
-        elif version == (2, 0):
-            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+class _Streamed(Exception):
+    """A member that cannot be read row by row (Fortran order): read the archive whole."""
+
+
+class _Member:
+    """One array member of an archive, read row block by row block. A stored (uncompressed)
+    member, imuflow's default, is read straight from the file into the arrays (one copy, no
+    intermediate bytes) and its CRC-32 checked once it has been read to its end, as zipfile
+    checks it; a compressed one through zipfile's decompressing stream."""
+
+    def __init__(self, z: zipfile.ZipFile, name: str, path: Path) -> None:
+        self.name, self.path = name, path
+        info = z.getinfo(f"{name}.npy")
+        self.info, self.crc, self.left = info, 0, info.file_size
+        self.direct = info.compress_type == zipfile.ZIP_STORED and not info.flag_bits & 0x1
+        if self.direct:
+            self.fh: Any = open(path, "rb")  # closed in close()
+            self.fh.seek(info.header_offset)
+            local = self.fh.read(30)
+            if len(local) != 30 or local[:4] != b"PK\x03\x04":
+                self.close()
+                raise FileFormatError(f"Cannot read {str(path)!r}: member {name!r} has no local header.")
+            skip = int.from_bytes(local[26:28], "little") + int.from_bytes(local[28:30], "little")
+            self.fh.seek(skip, os.SEEK_CUR)
         else:
-            raise ValueError(f"unsupported .npy version {version}")
-    except ValueError as e:
-        raise FileFormatError(f"Cannot read {str(path)!r}: member {name!r}: {e}") from None
-    if fortran or dtype.hasobject:
-        raise FileFormatError(f"Cannot stream member {name!r} of {str(path)!r} (Fortran order or objects).")
-    return fh, shape, dtype
+            self.fh = z.open(info)
+        start = self.fh.tell() if self.direct else 0
+        try:
+            version = np.lib.format.read_magic(self.fh)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(self.fh)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(self.fh)
+            else:
+                raise ValueError(f"unsupported .npy version {version}")
+        except ValueError as e:
+            self.close()
+            raise FileFormatError(f"Cannot read {str(path)!r}: member {name!r}: {e}") from None
+        if dtype.hasobject:
+            self.close()
+            raise FileFormatError(f"Cannot read member {name!r} of {str(path)!r}: it holds Python objects.")
+        if fortran or not shape:
+            self.close()
+            raise _Streamed(name)
+        if self.direct:  # the .npy header is part of the member's CRC
+            end = self.fh.tell()
+            self.fh.seek(start)
+            head = self.fh.read(end - start)
+            self.crc, self.left = zlib.crc32(head), info.file_size - len(head)
+        self.shape: tuple[int, ...] = shape
+        self.dtype: np.dtype[Any] = dtype
+
+    def read(self, m: int) -> np.ndarray:
+        """The next ``m`` rows."""
+        out = np.empty((m, *self.shape[1:]), dtype=self.dtype)
+        view = out.reshape(-1).view(np.uint8)  # the array's own bytes, filled in place
+        if self.direct:
+            got = self.fh.readinto(view) if out.nbytes <= self.left else -1
+            if got != out.nbytes:
+                raise FileFormatError(
+                    f"{str(self.path)!r}: member {self.name!r} is shorter than its header says."
+                )
+            self.crc, self.left = zlib.crc32(view.data, self.crc), self.left - got
+            if self.left == 0 and self.crc != self.info.CRC:
+                raise FileFormatError(
+                    f"{str(self.path)!r}: member {self.name!r} is corrupt (its CRC-32 differs)."
+                )
+        else:
+            buf = self.fh.read(out.nbytes)
+            if len(buf) != out.nbytes:
+                raise FileFormatError(
+                    f"{str(self.path)!r}: member {self.name!r} is shorter than its header says."
+                )
+            view[:] = np.frombuffer(buf, dtype=np.uint8)
+        return out
+
+    def close(self) -> None:
+        self.fh.close()
 
 
 def chunks(path: Path, size: int) -> Iterator[Recording]:
     """The recording in ``path`` as consecutive recordings of at most ``size`` samples, read
-    from the (decompressing) member streams: memory holds one chunk, never the whole file."""
+    from the member streams: memory holds one chunk, never the whole file (an archive with a
+    member in Fortran order, which imuflow never writes, is read whole and cut)."""
+    try:
+        yield from _chunks(path, size)
+    except _Streamed:
+        from imuflow.io import slice_recording
+
+        yield from slice_recording(_load_whole(path), size)
+
+
+def _chunks(path: Path, size: int | None) -> Iterator[Recording]:
+    """:func:`chunks` (``size`` None: one piece), or :class:`_Streamed` before the first one."""
     try:
         z = zipfile.ZipFile(path)
     except (OSError, zipfile.BadZipFile) as e:
@@ -123,7 +205,7 @@ def chunks(path: Path, size: int) -> Iterator[Recording]:
         try:
             with z.open("_imuflow.npy") as fh:
                 head = json.loads(str(np.lib.format.read_array(fh)))
-        except (KeyError, ValueError, json.JSONDecodeError) as e:
+        except (KeyError, ValueError, json.JSONDecodeError, zipfile.BadZipFile) as e:
             raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
         if head.get("format") != _MAGIC:
             raise FileFormatError(f"{str(path)!r} is not an imuflow recording ({head.get('format')!r}).")
@@ -132,25 +214,23 @@ def chunks(path: Path, size: int) -> Iterator[Recording]:
             if k.startswith("meta."):
                 with z.open(k) as fh:
                     meta[k[5:-4]] = np.lib.format.read_array(fh)
-        names = [k for k in _ARRAYS if f"{k}.npy" in z.namelist()]
-        streams = {k: _member(z, k, path) for k in names}
+        if "gyr.npy" not in z.namelist():
+            raise FileFormatError(f"{str(path)!r} holds no `gyr` member.")
+        streams: dict[str, _Member] = {}
         try:
-            n = streams["gyr"][1][0]
-            for i in range(0, n, size):
-                m = min(size, n - i)
-                parts: dict[str, Any] = {}
-                for k, (fh, shape, dtype) in streams.items():
-                    row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
-                    buf = fh.read(m * row)
-                    if len(buf) != m * row:
-                        raise FileFormatError(f"{str(path)!r}: member {k!r} is shorter than its header says.")
-                    parts[k] = np.frombuffer(buf, dtype=dtype).reshape((m, *shape[1:])).copy()
-                yield _recording(path, parts, head, meta, first_row=i)
-        except KeyError:
-            raise FileFormatError(f"{str(path)!r} holds no `gyr` member.") from None
+            for k in _ARRAYS:
+                if f"{k}.npy" in z.namelist():
+                    streams[k] = _Member(z, k, path)
+            n = streams["gyr"].shape[0]
+            step = max(n, 1) if size is None else size
+            for i in range(0, n, step):
+                m = min(step, n - i)
+                yield _recording(path, {k: s.read(m) for k, s in streams.items()}, head, meta, first_row=i)
+        except (OSError, zipfile.BadZipFile) as e:
+            raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
         finally:
-            for fh, _, _ in streams.values():
-                fh.close()
+            for s in streams.values():
+                s.close()
 
 
 def _format() -> Any:
