@@ -195,6 +195,68 @@ def test_csv_text_and_infinite_cells_are_errors_naming_file_line_and_column(
     assert not (tmp_path / "out.csv").exists()
 
 
+def _rest(n: int = 100) -> Recording:
+    return Recording(gyr=np.zeros((n, 3)), acc=np.tile([0.0, 0.0, 9.81], (n, 1)), rate=100.0, name="r")
+
+
+@pytest.mark.parametrize("chunked", [False, True])
+def test_npz_text_and_infinite_members_are_errors_naming_the_file(tmp_path: Path, chunked: bool) -> None:
+    good = tmp_path / "good.npz"
+    io.write(good, _rest())
+    members = dict(np.load(good))
+    gyr = members["gyr"].copy()
+    gyr[60, 1] = -np.inf
+    np.savez(tmp_path / "inf.npz", **{**members, "gyr": gyr})
+    np.savez(tmp_path / "text.npz", **{**members, "acc": np.full((100, 3), "abc")})
+
+    def read(p: Path) -> list[Recording]:
+        return list(io.read_chunks(p, 25)) if chunked else io.read_all(p)
+
+    with pytest.raises(
+        FileFormatError, match=r"inf\.npz: an infinite value in column gyr\[:, 1\] of data row 60"
+    ):
+        read(tmp_path / "inf.npz")
+    with pytest.raises(FileFormatError, match=r"text\.npz: member 'acc': expected numbers"):
+        read(tmp_path / "text.npz")
+    assert len(read(good)) == (4 if chunked else 1)
+    for name in ("inf.npz", "text.npz"):  # the command line says what is wrong, and exits 1
+        assert main(["info", str(tmp_path / name)]) == 1
+        assert main(["run", str(tmp_path / name), "--out", str(tmp_path / "o.csv")]) == 1
+        assert not (tmp_path / "o.csv").exists()
+
+
+@pytest.mark.parametrize("fmt", ["result-csv", "result-parquet", "result-hdf5"])
+def test_result_files_with_an_infinity_are_refused_naming_file_row_and_column(
+    tmp_path: Path, fmt: str
+) -> None:
+    import imuflow
+
+    rec = _rest(300)
+    res = imuflow.ComplementaryFilter().run(rec)
+    res.bias[250, 2] = np.inf  # as a hand-edited or corrupted file would hold
+    p = tmp_path / f"r.{ {'result-csv': 'csv', 'result-parquet': 'parquet', 'result-hdf5': 'h5'}[fmt] }"
+    io.write_result(p, io.ResultFile.of(rec, res), format=fmt)
+    with pytest.raises(FileFormatError, match=r"r\.\w+: an infinite value in column bias_z of data row 250"):
+        io.read_result(p)
+    with pytest.raises(FileFormatError, match="data row 250"):
+        list(io.read_chunks(p, 100))
+
+
+def test_an_option_the_reader_does_not_take_is_an_error_naming_it(tmp_path: Path) -> None:
+    p = tmp_path / "r.npz"
+    io.write(p, _rest())
+    with pytest.raises(
+        FileFormatError, match=r"r\.npz': the npz reader takes no option 'rate' \(its files carry"
+    ):
+        io.read(p, rate=100.0)
+    with pytest.raises(FileFormatError, match=r"takes no option 'delimitr'.*'delimiter'"):
+        io.read(write_csv(tmp_path / "c.csv", ["t", "gx", "gy", "gz", "ax", "ay", "az"],
+                          [np.arange(5) / 100, np.zeros((5, 3)), np.ones((5, 3))]), delimitr=";")  # fmt: skip
+    with pytest.raises(FileFormatError, match="takes no option 'rate'"):
+        list(io.read_chunks(p, 10, rate=100.0))
+    assert main(["info", str(p), "--rate", "100"]) == 1  # an error, not a traceback
+
+
 def test_csv_short_lines_and_binary_files(tmp_path: Path) -> None:
     rows = [f"{i / 100},0.01,0.02,0.0,0.1,0.2,9.8" for i in range(60)]
     cut = tmp_path / "cut.csv"
@@ -772,3 +834,32 @@ def test_csv_read_in_blocks_equals_the_whole_file(tmp_path: Path) -> None:
     got = io.read_result(out)
     np.testing.assert_array_equal(got.result.quat, one.quat)
     np.testing.assert_array_equal(got.result.gap, one.gap)
+
+
+def test_npz_members_read_in_place_are_checked_and_equal(tmp_path: Path) -> None:
+    """imuflow's .npz members are read straight into their arrays: the same recording as numpy's
+    own reader, whole or in chunks, compressed or in Fortran order; a flipped byte fails the
+    member's CRC-32 naming the file and the member."""
+    rng = np.random.default_rng(3)
+    rec = Recording(gyr=rng.normal(size=(1000, 3)), acc=rng.normal(size=(1000, 3)) + np.array([0, 0, 9.81]),
+                    timestamps=np.cumsum(rng.uniform(0.009, 0.011, 1000)), name="x")  # fmt: skip
+    p = tmp_path / "x.npz"
+    io.write(p, rec)
+    assert io.read(p) == rec
+    parts = list(io.read_chunks(p, 300))
+    assert [len(c) for c in parts] == [300, 300, 300, 100]
+    assert np.array_equal(np.concatenate([c.gyr for c in parts]), rec.gyr)
+    z = tmp_path / "z.npz"
+    io.write(z, rec, compress=True)
+    assert io.read(z) == rec and [len(c) for c in io.read_chunks(z, 300)] == [300, 300, 300, 100]
+    members = dict(np.load(p))
+    np.savez(tmp_path / "f.npz", **{**members, "gyr": np.asfortranarray(members["gyr"])})
+    assert io.read(tmp_path / "f.npz") == rec
+    assert [len(c) for c in io.read_chunks(tmp_path / "f.npz", 300)] == [300, 300, 300, 100]
+    raw = bytearray(p.read_bytes())
+    raw[raw.find(b"\x93NUMPY", raw.find(b"gyr.npy")) + 500] ^= 0x55
+    (tmp_path / "bad.npz").write_bytes(bytes(raw))
+    with pytest.raises(FileFormatError, match=r"bad\.npz': member 'gyr' is corrupt \(its CRC-32 differs\)"):
+        io.read(tmp_path / "bad.npz")
+    with pytest.raises(FileFormatError, match="CRC-32"):
+        list(io.read_chunks(tmp_path / "bad.npz", 300))
