@@ -8,6 +8,7 @@
 
 use crate::error::{Error, Result};
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -90,19 +91,29 @@ where
     let many: Vec<(&[f64], usize)> =
         inputs.iter().filter(|inp| inp.rows() > 1).map(|inp| (inp.data, inp.width)).collect();
     let inputs_bad = |s: usize, e: usize| many.iter().any(|(d, w)| any_non_finite(&d[s * w..e * w]));
-    let mut out = Vec::with_capacity(n);
+    let mut out: Vec<[f64; O]> = Vec::with_capacity(n);
+    let slots = &mut out.spare_capacity_mut()[..n];
+    // Each part (all rows on one thread, or CHUNK rows per task) runs the same loop, compiled
+    // once per instruction set: AVX2 vectorises what the SSE2 baseline leaves scalar.
+    let part = |start: usize, slots: &mut [MaybeUninit<[f64; O]>]| {
+        crate::simd::dispatch(Rows { start, kernel: &kernel, inputs_bad: &inputs_bad, slots })
+    };
     let bad = if threads_for(n) == 1 {
-        // Compiled once per instruction set (the kernel and the check inline into it): AVX2
-        // vectorises what the SSE2 baseline leaves scalar.
-        crate::simd::dispatch(Serial { n, kernel: &kernel, inputs_bad: &inputs_bad, out: &mut out })
+        part(0, slots)
     } else {
         pool().install(|| {
-            (0..n).into_par_iter().with_min_len(CHUNK).map(&kernel).collect_into_vec(&mut out);
-            out.par_chunks(BLOCK).enumerate().any(|(b, rows)| {
-                let s = b * BLOCK;
-                any_non_finite(rows.as_flattened()) || inputs_bad(s, s + rows.len())
-            })
+            slots
+                .par_chunks_mut(CHUNK)
+                .enumerate()
+                .map(|(c, s)| part(c * CHUNK, s))
+                .reduce(|| false, |a, b| a | b)
         })
+    };
+    // SAFETY: the parts cover the first `n` slots, and each wrote every one of its slots
+    // ([`Rows`]); the capacity is `n`.
+    #[allow(unsafe_code)]
+    unsafe {
+        out.set_len(n)
     };
     if bad || single_bad {
         settle_bad_rows(inputs, &mut out, invalid)?;
@@ -110,17 +121,18 @@ where
     Ok(out)
 }
 
-/// [`map_rows`]' single-threaded loop, for [`crate::simd::dispatch`]: the rows `0..n` written
-/// straight into `out`'s spare capacity, each block's inputs checked right after the kernel read
-/// them (still in cache) and each output row tested in registers; whether any was bad.
-struct Serial<'a, const O: usize, K, B> {
-    n: usize,
+/// [`map_rows`]' loop over rows `start..start + slots.len()`, for [`crate::simd::dispatch`]:
+/// each row written straight into its slot, each block's inputs checked right after the kernel
+/// read them (still in cache) and each output row tested in registers; whether any was bad.
+/// It writes every slot.
+struct Rows<'a, const O: usize, K, B> {
+    start: usize,
     kernel: &'a K,
     inputs_bad: &'a B,
-    out: &'a mut Vec<[f64; O]>,
+    slots: &'a mut [MaybeUninit<[f64; O]>],
 }
 
-impl<const O: usize, K, B> crate::simd::Kernel for Serial<'_, O, K, B>
+impl<const O: usize, K, B> crate::simd::Kernel for Rows<'_, O, K, B>
 where
     K: Fn(usize) -> [f64; O] + Copy,
     B: Fn(usize, usize) -> bool,
@@ -128,19 +140,16 @@ where
     type Output = bool;
 
     #[inline(always)]
-    #[allow(unsafe_code)] // One `set_len`; see the SAFETY note.
     fn run<const FMA: bool>(self) -> bool {
         // The kernel by value: its captures then live in registers instead of being reloaded
-        // after every store to `out` (which the compiler cannot prove they do not alias).
-        let (n, kernel, out) = (self.n, *self.kernel, self.out);
+        // after every store to a slot (which the compiler cannot prove they do not alias).
         // Writing in place: a buffer per block appended with `extend_from_slice` cost a memcpy
         // per block (a quarter of `multiply`'s time), a `push` per row a capacity check, and
         // `extend` over a mapped range a fold compiled without the target features.
-        out.clear();
-        out.reserve_exact(n);
+        let kernel = *self.kernel;
         let mut bad = false;
-        for (b, block) in out.spare_capacity_mut()[..n].chunks_mut(BLOCK).enumerate() {
-            let s = b * BLOCK;
+        for (b, block) in self.slots.chunks_mut(BLOCK).enumerate() {
+            let s = self.start + b * BLOCK;
             // Per-component accumulators: one vector test per row, reduced once per block.
             let mut bits = [0u64; O];
             for (k, slot) in block.iter_mut().enumerate() {
@@ -152,9 +161,6 @@ where
             }
             bad |= bits.iter().fold(0, |a, b| a | b) >> 63 != 0 || (self.inputs_bad)(s, s + block.len());
         }
-        // SAFETY: the loop above wrote each of the first `n` slots (the blocks cover `..n`), and
-        // the capacity is at least `n`.
-        unsafe { out.set_len(n) };
         bad
     }
 }
@@ -385,7 +391,17 @@ mod tests {
         let serial = map_rows(&inp, |i| [a[i][0] * 2.0], |_| unreachable!()).unwrap();
         set_num_threads(2);
         let par = map_rows(&inp, |i| [a[i][0] * 2.0], |_| unreachable!()).unwrap();
-        set_num_threads(1);
         assert_eq!(serial, par);
+        // Bad rows at the parts' edges: a NaN input row, then an invalid output row.
+        for row in [CHUNK - 1, CHUNK, 2 * CHUNK, a.len() - 1] {
+            let mut b = a.clone();
+            b[row][0] = f64::NAN;
+            let out = map_rows(&[Input::new("b", &b)], |i| [b[i][0] * 2.0], |_| unreachable!()).unwrap();
+            assert!(out[row][0].is_nan() && out.iter().filter(|r| r[0].is_nan()).count() == 1);
+            let kernel = |i: usize| [if i == row { f64::INFINITY } else { a[i][0] }];
+            let err = map_rows(&inp, kernel, |row| Error::ZeroNorm { arg: "a", row }).unwrap_err();
+            assert_eq!(err, Error::ZeroNorm { arg: "a", row });
+        }
+        set_num_threads(1);
     }
 }
