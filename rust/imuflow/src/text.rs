@@ -1,8 +1,9 @@
 //! Decimal text of sample tables: the rows of imuflow's CSV result files.
 //!
-//! Every value is written in the shortest form that reads back to the same double (U. Adams,
-//! "Ryū: fast float-to-string conversion", PLDI 2018, through the `ryu` crate), so a CSV result
-//! file is lossless: `0.1`, `1e-300`, `NaN`, `inf`. Rows are cut into blocks formatted on the
+//! Every value is written in the shortest form that reads back to the same double (V. Zverovich's
+//! Żmij, after R. Giulietti's Schubfach, "The Schubfach way to render doubles", 2020, through the
+//! `zmij` crate: the digits of Ryū in about half its time), so a CSV result file is lossless:
+//! `0.1`, `1e-300`, `1e+300`, `NaN`, `inf`. Rows are cut into blocks formatted on the
 //! core's thread pool and joined in order, so the text is the same for any thread count.
 //!
 //! Reading is checked here too: [`first_infinite`] finds the cell that makes a table read from a
@@ -70,7 +71,7 @@ fn check_rows(table: &[f64], columns: usize) -> Result<()> {
 }
 
 fn format_block(rows: &[f64], columns: usize, out: &mut Vec<u8>) {
-    let mut buf = ryu::Buffer::new();
+    let mut buf = zmij::Buffer::new();
     for row in rows.chunks_exact(columns) {
         for (k, &v) in row.iter().enumerate() {
             if k > 0 {
@@ -118,6 +119,8 @@ mod tests {
         assert!(csv_rows(&table[..5], 3).is_err());
         assert!(csv_rows(&table, 0).is_err());
         assert_eq!(csv_rows(&[], 4).unwrap(), b"");
+        // Python's float repr writes its exponents the same way.
+        assert_eq!(csv_rows(&[1e21, -1e-7, 1e16, 123456.0], 4).unwrap(), b"1e+21,-1e-7,1e+16,123456.0\n");
     }
 
     #[test]
