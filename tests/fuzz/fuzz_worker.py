@@ -14,6 +14,7 @@ import copy
 import dataclasses
 import math
 import re
+import sys
 import traceback
 import types
 import warnings
@@ -42,6 +43,9 @@ ARRAY_MUTATIONS = (
     "zero_elem",
     "scale_big",
     "scale_tiny",
+    "max_elem",
+    "max_all",
+    "subnormal_sq",
     "zeros",
     "float32",
     "big_endian",
@@ -149,7 +153,7 @@ def _hostile_array(x: np.ndarray, kind: str, where: int) -> Any:
         return x[:1].copy() if x.ndim else x
     if kind == "empty_2d":
         return np.zeros((0, 0))
-    if kind in ("nan", "inf", "neg_inf", "big", "neg_big", "tiny", "zero_elem"):
+    if kind in ("nan", "inf", "neg_inf", "big", "neg_big", "tiny", "zero_elem", "max_elem", "subnormal_sq"):
         v = {
             "nan": math.nan,
             "inf": math.inf,
@@ -158,8 +162,14 @@ def _hostile_array(x: np.ndarray, kind: str, where: int) -> Any:
             "neg_big": -1e300,
             "tiny": 1e-300,
             "zero_elem": 0.0,
+            "max_elem": sys.float_info.max,
+            # its square is subnormal: a norm computed plainly loses its digits
+            "subnormal_sq": -1.7e-158,
         }[kind]
         return with_value(v)
+    if kind == "max_all":
+        # every value the largest double (sums and squares overflow), signs kept
+        return np.where(x < 0, -sys.float_info.max, sys.float_info.max)
     if kind == "scale_big":
         return x * 1e300
     if kind == "scale_tiny":

@@ -4,7 +4,8 @@ Every public name (``imuflow.__all__`` and each public submodule's ``__all__``) 
 the call table (``fuzz_table.TABLE``: a valid baseline call) or listed with its reason in
 ``fuzz_table.NOT_CALLED``. Hypothesis draws, per function, which argument to replace and by
 which hostile value (wrong shapes, dtypes and layouts, empty, one row, NaN/inf, ±1e300 and
-1e-300, zeros, big-endian, object/complex/string arrays; for scalars 0, −1, ±inf, NaN, ±1e300,
+1e-300, the largest double in one element or in all, −1.7e-158 (whose square is subnormal),
+zeros, big-endian, object/complex/string arrays; for scalars 0, −1, ±inf, NaN, ±1e300,
 1e-300, 10⁹, 10³⁰, bool, None, strings). Each call runs in a worker process started with
 ``spawn`` (``fuzz_worker.serve``) with a timeout, so an abort or a hang is a reported failure,
 not a dead test run. Invariants: no abort, no hang; every exception an ``ImuflowError`` whose

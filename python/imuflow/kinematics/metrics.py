@@ -156,7 +156,8 @@ def sparc(speed: ArrayLike, rate: float, *, max_frequency: float = 10.0, thresho
 def ldlj(velocity: ArrayLike, rate: float) -> float:
     """Log dimensionless jerk (Hogan & Sternad, J. Mot. Behav. 41(6), 2009) of a velocity
     profile ``(N, 3)`` or a speed ``(N,)``: ``−ln(T³/v_peak² ∫‖d²v/dt²‖² dt)``; closer to 0
-    is smoother.
+    is smoother. A velocity without jerk (all zero, or constant) has no finite value and raises
+    :class:`~imuflow.errors.ImuflowError` naming ``velocity``.
 
     >>> t = np.linspace(0, 1, 101)
     >>> round(ldlj(30 * t**2 * (1 - t) ** 2, 100.0), 2)

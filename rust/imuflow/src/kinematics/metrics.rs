@@ -160,6 +160,13 @@ pub fn ldlj(velocity: &[Vec3], rate: f64) -> Result<f64> {
             sum += a * a;
         }
     }
+    if sum == 0.0 {
+        // No jerk at all: the log of zero.
+        return Err(Error::Value {
+            arg: "velocity",
+            msg: "expected a movement whose velocity changes (it is constant: no jerk to measure).".into(),
+        });
+    }
     let dj = (n as f64).powi(3) / (peak * peak) * sum;
     Ok(-dj.ln())
 }
@@ -323,6 +330,9 @@ mod tests {
         let vj: Vec<Vec3> = jerky.iter().map(|v| [*v, 0.0, 0.0]).collect();
         assert!(ldlj(&vs, 100.0).unwrap() > ldlj(&vj, 100.0).unwrap());
         assert!(sparc(&[1.0, -1.0], 100.0, 10.0, 0.05).is_err());
+        // A constant velocity (of any size) has no jerk: refused, not +inf.
+        let e = ldlj(&[[f64::MAX, 1.0, -1.0]; 30], 100.0).unwrap_err();
+        assert!(e.to_string().contains("constant"), "{e}");
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! zero-velocity information its position error grows with the square of time.
 
 use super::fill_missing;
-use crate::error::Result;
+use crate::error::{Result, check_magnitude};
 use crate::rotation::quaternion::Vec3;
 use nalgebra::Vector3;
 
@@ -13,6 +13,10 @@ use nalgebra::Vector3;
 /// starting at `v0` and `p0`. NaN rows are missing samples: the acceleration is interpolated
 /// linearly in time across them (held before the first and after the last finite row).
 pub fn integrate(acc: &[Vec3], t: &[f64], v0: Vec3, p0: Vec3) -> Result<(Vec<Vec3>, Vec<Vec3>)> {
+    // Below the physical range no sum overflows (spacings are at most `MAX_INTERVAL`).
+    check_magnitude("acc", acc)?;
+    check_magnitude("v0", &[v0])?;
+    check_magnitude("p0", &[p0])?;
     let (a, _) = fill_missing(acc, t, "acc")?;
     let n = a.len();
     let (mut vel, mut pos) = (Vec::with_capacity(n), Vec::with_capacity(n));
@@ -41,5 +45,15 @@ mod tests {
         let (v, p) = integrate(&acc, &t, [0.0; 3], [0.0; 3]).unwrap();
         assert!((v[10][0] - 1.0).abs() < 1e-12);
         assert!((p[10][0] - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn values_beyond_the_physical_range_are_refused() {
+        let t: Vec<f64> = (0..100).map(|k| k as f64).collect();
+        let acc = vec![[1.7e308, 0.0, 0.0]; 100];
+        let e = integrate(&acc, &t, [0.0; 3], [0.0; 3]).unwrap_err();
+        assert!(e.to_string().contains("acc"), "{e}");
+        let ok = vec![[1.0, 0.0, 0.0]; 100];
+        assert!(integrate(&ok, &t, [1.7e308, 0.0, 0.0], [0.0; 3]).unwrap_err().to_string().contains("v0"));
     }
 }

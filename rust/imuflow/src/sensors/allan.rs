@@ -38,6 +38,17 @@ pub fn allan_m(n: usize, per_decade: i64) -> Result<Vec<usize>> {
     Ok(m)
 }
 
+/// A power of two near `big` (1 for 0): an exact scale (dividing by it rounds nothing) that
+/// stays normal and finite for every double (`log2` of the largest one rounds to 1024).
+fn power_of_two_near(big: f64) -> f64 {
+    if big > 0.0 {
+        let e = (big.log2().round() as i64).clamp(-1022, 1023);
+        f64::from_bits(((e + 1023) as u64) << 52)
+    } else {
+        1.0
+    }
+}
+
 /// Overlapping Allan deviation of `data` (rows of `width` channels, unit of the signal) sampled
 /// at `rate` Hz, for each averaging factor in `m`. Returns `len(m)` rows of `width` values and
 /// the number of terms of each sum. NaN (a gap) and infinity are errors: the estimator needs a
@@ -85,7 +96,7 @@ pub fn overlapping_adev(
         // it neither overflows for readings near 1e300 nor for a rate of 1e300 Hz (exact
         // scaling, so ordinary data gives the same value to rounding).
         let big = (0..n).map(|k| data[k * width + c].abs()).fold(0.0, f64::max);
-        let scale = if big > 0.0 { 2f64.powi(big.log2().round() as i32) } else { 1.0 };
+        let scale = power_of_two_near(big);
         let mean = (0..n).map(|k| data[k * width + c] / scale).sum::<f64>() / n as f64;
         let mut acc = 0.0;
         for k in 0..n {
@@ -140,6 +151,15 @@ pub fn overlapping_adev(
             scale * (s / (2.0 * tau * tau * (n + 1 - 2 * m) as f64)).sqrt()
         });
         for (i, d) in dev.enumerate() {
+            if !d.is_finite() {
+                // Swings of ±1e308 between clusters: σ itself is beyond the largest double.
+                return Err(Error::Value {
+                    arg: "data",
+                    msg: format!(
+                        "channel {c}'s Allan deviation exceeds the range of a double (values near {big:e})."
+                    ),
+                });
+            }
             out[i * width + c] = d;
         }
     }
@@ -304,7 +324,7 @@ pub struct NoiseFit {
 /// squared; the terms and their standard errors come back in the data's unit.
 pub fn fit_noise_adev(n: usize, m: &[usize], rate: f64, adev: &[f64]) -> Result<NoiseFit> {
     let big = adev.iter().copied().filter(|v| v.is_finite()).fold(0.0, f64::max);
-    let scale = if big > 0.0 { 2f64.powi(big.log2().round() as i32) } else { 1.0 };
+    let scale = power_of_two_near(big);
     let var: Vec<f64> = adev.iter().map(|d| (d / scale) * (d / scale)).collect();
     let mut fit = fit_noise(n, m, rate, &var)?;
     fit.terms.iter_mut().chain(fit.std.iter_mut()).for_each(|x| *x *= scale);
@@ -434,6 +454,22 @@ fn nnls3(rows: &[([f64; 3], f64)]) -> ([f64; 3], [f64; 3]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn data_near_the_largest_double_gives_a_finite_deviation_or_a_named_error() {
+        let n = 400;
+        let mut x: Vec<f64> = (0..n).map(|k| ((k * 7919) % 101) as f64 / 101.0 - 0.5).collect();
+        let m = [1, 2, 4, 8];
+        let (small, _) = overlapping_adev(&x, 1, 100.0, &m).unwrap();
+        x[17] = f64::MAX;
+        let (one, _) = overlapping_adev(&x, 1, 100.0, &m).unwrap();
+        assert!(one.iter().all(|v| v.is_finite()) && one[0] > small[0]);
+        let same = vec![f64::MAX; n];
+        assert_eq!(overlapping_adev(&same, 1, 100.0, &m).unwrap().0, vec![0.0; 4]);
+        let swings: Vec<f64> = (0..n).map(|k| if k % 2 == 0 { f64::MAX } else { -f64::MAX }).collect();
+        let e = overlapping_adev(&swings, 1, 100.0, &m).unwrap_err();
+        assert!(e.to_string().contains("`data`"), "{e}");
+    }
     use crate::simulate::rng::Rng;
 
     #[test]

@@ -1,7 +1,7 @@
 //! Static calibration: gyroscope bias from a rest window, accelerometer bias and scale from a
 //! multi-position routine, magnetometer hard and soft iron from an ellipsoid fit.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_magnitude};
 use crate::rotation::quaternion::Vec3;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
@@ -22,6 +22,8 @@ fn finite_rows(x: &[Vec3], arg: &'static str) -> Result<Vec<Vec3>> {
     if let Some(k) = x.iter().position(|r| r.iter().any(|v| v.is_infinite())) {
         return Err(Error::NonFinite { arg, row: k });
     }
+    // Beyond the physical range the means' squares overflow.
+    check_magnitude(arg, x)?;
     Ok(x.iter().copied().filter(|r| r.iter().all(|v| v.is_finite())).collect())
 }
 
