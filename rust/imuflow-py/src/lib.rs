@@ -27,12 +27,11 @@ use pyo3::prelude::*;
 static ALLOC: alloc::HugePageHint = alloc::HugePageHint;
 
 /// Sets how many threads batch functions and `run_many` may use: 0, the default, means one per
-/// core; 1 is single-threaded (as in the worker processes of a pool of one's own).
+/// core; 1 is single-threaded (as in the worker processes of a pool of one's own); at most 1024.
 #[pyfunction]
 fn set_num_threads(n: &Bound<'_, PyAny>) -> PyResult<()> {
     let n: usize = arg(n, "n")?;
-    imuflow::set_num_threads(n);
-    Ok(())
+    imuflow::set_num_threads(n).map_err(errors::to_py)
 }
 
 /// The number of threads batch functions and `run_many` may use.

@@ -232,12 +232,23 @@ const CHUNK: usize = 1 << 14;
 static THREADS: AtomicUsize = AtomicUsize::new(0);
 static POOL: Mutex<Option<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
 
+/// The most threads [`set_num_threads`] accepts: more would only exhaust the system (each
+/// thread is spawned when the pool is next used).
+pub const MAX_THREADS: usize = 1024;
+
 /// Sets how many threads batch functions and `run_many` may use: 0 (and the default) means one
-/// per available core, 1 single-threaded (as in the worker processes of a pool of one's own).
-/// Batches below a few tens of thousands of rows always run on the calling thread, where
-/// threading would cost more than it saves.
-pub fn set_num_threads(n: usize) {
+/// per available core, 1 single-threaded (as in the worker processes of a pool of one's own);
+/// at most [`MAX_THREADS`]. Batches below a few tens of thousands of rows always run on the
+/// calling thread, where threading would cost more than it saves.
+pub fn set_num_threads(n: usize) -> Result<()> {
+    if n > MAX_THREADS {
+        return Err(Error::Value {
+            arg: "n",
+            msg: format!("expected at most {MAX_THREADS} threads (0: one per core), got {n}."),
+        });
+    }
     THREADS.store(n, Ordering::Relaxed);
+    Ok(())
 }
 
 /// The number of threads batch functions and `run_many` may use.
@@ -389,7 +400,7 @@ mod tests {
         let a: Vec<[f64; 1]> = (0..100_000).map(|i| [i as f64]).collect();
         let inp = [Input::new("a", &a)];
         let serial = map_rows(&inp, |i| [a[i][0] * 2.0], |_| unreachable!()).unwrap();
-        set_num_threads(2);
+        set_num_threads(2).unwrap();
         let par = map_rows(&inp, |i| [a[i][0] * 2.0], |_| unreachable!()).unwrap();
         assert_eq!(serial, par);
         // Bad rows at the parts' edges: a NaN input row, then an invalid output row.
@@ -402,6 +413,10 @@ mod tests {
             let err = map_rows(&inp, kernel, |row| Error::ZeroNorm { arg: "a", row }).unwrap_err();
             assert_eq!(err, Error::ZeroNorm { arg: "a", row });
         }
-        set_num_threads(1);
+        set_num_threads(1).unwrap();
+        // Refused without touching the setting (spawning 2⁶³ threads would exhaust the system).
+        assert!(set_num_threads(MAX_THREADS + 1).unwrap_err().to_string().contains("`n`"));
+        assert!(set_num_threads(usize::MAX).is_err());
+        assert_eq!(num_threads(), 1);
     }
 }

@@ -550,9 +550,9 @@ mod tests {
             // The parallel path (two parts or more) gives the same rows.
             let big: Vec<Quat> = q.iter().cycle().take(3 * PAR_ROWS + 5).copied().collect();
             let (a, la) = to_euler_rows(&seq, &big).unwrap();
-            crate::batch::set_num_threads(2);
+            crate::batch::set_num_threads(2).unwrap();
             let (b, lb) = to_euler_blocks(&seq, &big).unwrap();
-            crate::batch::set_num_threads(0);
+            crate::batch::set_num_threads(0).unwrap();
             assert_eq!(la, lb);
             assert!(a.iter().zip(&b).all(|(x, y)| (0..3).all(|k| {
                 let d = (x[k] - y[k]).abs();
@@ -605,10 +605,10 @@ mod tests {
                     );
                 }
             }
-            crate::batch::set_num_threads(2);
+            crate::batch::set_num_threads(2).unwrap();
             let big: Vec<[f64; 3]> = a.iter().cycle().take(3 * (1 << 14) + 9).copied().collect();
             let par = from_euler_blocks(&seq, &big).unwrap();
-            crate::batch::set_num_threads(0);
+            crate::batch::set_num_threads(0).unwrap();
             let serial = crate::simd::dispatch(FromEulerBlocks { seq, angles: &big }).unwrap();
             assert!(
                 par.iter()
