@@ -25,6 +25,10 @@ def _same_rotation(p: np.ndarray, q: np.ndarray, tol: float) -> bool:
 @given(b=vectors, seed=st.integers(0, 2**32 - 1), noise=st.sampled_from([0.0, 0.01, 0.3]))
 # Two vectors of very different lengths: nalgebra's 3×3 SVD lost 1.1e-7 rad here (scipy 5e-13).
 @example(b=np.array([[1.0, 1.0, 8.0], [0.0, 0.125, 0.0]]), seed=0, noise=0.0)
+# Nearly of rank two (s₂/s₀ ≈ 6e-11): nalgebra's general SVD alone was 2e-7 rad off; polished.
+@example(b=np.array([[0, 2**-14, 0], [0, 1.0, 1.0], [0, 0, 0], [0, 0, 0], [3.0, 0, 0]]), seed=1, noise=0.0)
+# An entry of 1e-136 beside ones: nalgebra's SVD was 0.03 rad off (tiny entries are flushed).
+@example(b=np.array([[1e-136, 0, 2.45294111], [0, 9.359375, 0]]), seed=9, noise=0.0)
 def test_align_vectors_matches_scipy(b: np.ndarray, seed: int, noise: float) -> None:
     rng = np.random.default_rng(seed)
     truth = rot.normalize(rng.normal(size=4))

@@ -315,7 +315,7 @@ def _heading_rows(heading_window: int | None, rate: float | None) -> int | None:
     r = as_real(rate, "rate")
     if not (np.isfinite(r) and r > 0):
         raise ImuflowError(f"Expected `rate` to be finite and positive (Hz), got {r}.")
-    return int(min(max(1.0, round(DEFAULT_HEADING_WINDOW * r)), 2.0**40))  # beyond any recording
+    return int(max(1.0, round(min(DEFAULT_HEADING_WINDOW * r, 2.0**40))))  # 2⁴⁰: beyond any recording
 
 
 def _zero_rows(zero: slice, n: int) -> tuple[int, int]:

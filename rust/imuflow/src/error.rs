@@ -89,6 +89,28 @@ impl fmt::Display for Error {
 
 impl std::error::Error for Error {}
 
+/// The longest sample spacing accepted (s, ~32 years): a longer one is a unit error (a rate
+/// of 1e-300 Hz, timestamps ×1e300), refused rather than integrated into NaN. Nanosecond
+/// timestamps read as seconds (10⁷ "s" at 100 Hz) still pass.
+pub const MAX_INTERVAL: f64 = 1e9;
+
+/// A sampling rate (Hz) as every API takes it: finite, positive, and a period `1/rate` of at
+/// most [`MAX_INTERVAL`] (so every spacing, and every time `k/rate` of a recording, is finite).
+pub fn check_rate(arg: &'static str, rate: f64) -> Result<f64> {
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(Error::Value { arg, msg: format!("expected a positive number of Hz, got {rate}.") });
+    }
+    if 1.0 / rate > MAX_INTERVAL {
+        return Err(Error::Value {
+            arg,
+            msg: format!(
+                "expected sample spacings of at most {MAX_INTERVAL:e} s (a unit error?), got a rate (Hz) of {rate:e}."
+            ),
+        });
+    }
+    Ok(rate)
+}
+
 /// The largest magnitude a physical series may have (positions in m, velocities, speeds,
 /// gyroscope and accelerometer readings): no sensor or trajectory comes near it, and below it
 /// squares, sums of squares and their products with the settings' weights (≤ 10²⁴) stay finite.

@@ -12,7 +12,7 @@
 
 use super::Dt;
 use super::state::Pack;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_rate};
 
 /// Intervals longer than this many nominal periods are flagged as gaps.
 pub const GAP_FACTOR: f64 = 3.0;
@@ -21,10 +21,7 @@ pub const GAP_FACTOR: f64 = 3.0;
 /// value; up to 7 of them may be gaps or jitter without moving it).
 pub const NOMINAL_WINDOW: usize = 15;
 
-/// The longest sample spacing accepted (s, ~32 years): a longer one is a unit error (a rate
-/// of 1e-300 Hz, timestamps ×1e300), refused rather than integrated into NaN. Nanosecond
-/// timestamps read as seconds (10⁷ "s" at 100 Hz) still pass.
-pub const MAX_INTERVAL: f64 = 1e9;
+pub use crate::error::MAX_INTERVAL;
 
 fn too_long(arg: &'static str, what: &str, x: f64) -> Error {
     Error::Value {
@@ -111,23 +108,14 @@ impl TimeBase {
         let mut last = self.last_time;
         let dt = match spacing {
             Spacing::Rate(rate) => {
-                if !(rate.is_finite() && rate > 0.0) {
-                    return Err(Error::Value {
-                        arg: "rate",
-                        msg: format!("expected a positive number of Hz, got {rate}."),
-                    });
-                }
-                let period = 1.0 / rate;
-                if !(period.is_finite() && period > 0.0) {
+                let period = 1.0 / check_rate("rate", rate)?;
+                if period == 0.0 {
                     return Err(Error::Value {
                         arg: "rate",
                         msg: format!(
                             "expected a rate whose period is a positive number of seconds, got {rate}."
                         ),
                     });
-                }
-                if period > MAX_INTERVAL {
-                    return Err(too_long("rate", "a rate (Hz) of", rate));
                 }
                 return Ok(self.fixed(n, period));
             }

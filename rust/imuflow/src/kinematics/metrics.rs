@@ -17,17 +17,9 @@
 //!   minimum before its peak to the minimum after it.
 //! * [`path_length`] and [`movement_bounds`] (onset and end at a fraction of peak speed).
 
-use crate::error::{Error, Result, check_magnitude};
+use crate::error::{Error, Result, check_magnitude, check_rate};
 use crate::rotation::quaternion::Vec3;
 use std::f64::consts::PI;
-
-fn check_rate(rate: f64) -> Result<f64> {
-    if rate.is_finite() && rate > 0.0 {
-        Ok(rate)
-    } else {
-        Err(Error::Value { arg: "rate", msg: format!("expected a positive number of Hz, got {rate}.") })
-    }
-}
 
 fn finite_series(arg: &'static str, x: &[f64]) -> Result<()> {
     if let Some(row) = x.iter().position(|v| !v.is_finite()) {
@@ -48,7 +40,7 @@ fn finite_series(arg: &'static str, x: &[f64]) -> Result<()> {
 /// assert!((s + 1.4).abs() < 0.1, "{s}"); // minimum jerk
 /// ```
 pub fn sparc(speed: &[f64], rate: f64, max_frequency: f64, threshold: f64) -> Result<f64> {
-    let rate = check_rate(rate)?;
+    let rate = check_rate("rate", rate)?;
     if speed.iter().any(|v| v.is_nan()) {
         return Err(Error::Value {
             arg: "speed",
@@ -127,7 +119,7 @@ pub fn sparc(speed: &[f64], rate: f64, max_frequency: f64, threshold: f64) -> Re
 /// assert!(l < -5.0 && l > -7.0, "{l}"); // minimum jerk: −ln(360·(T+δt)³/T³) ≈ −5.9
 /// ```
 pub fn ldlj(velocity: &[Vec3], rate: f64) -> Result<f64> {
-    check_rate(rate)?;
+    check_rate("rate", rate)?;
     if velocity.iter().flatten().any(|v| v.is_nan()) {
         return Err(Error::Value {
             arg: "velocity",

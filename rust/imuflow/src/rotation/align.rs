@@ -63,7 +63,11 @@ pub fn nearest_rotation(m: &Mat3) -> Option<Mat3> {
 /// (1.8e-7 rad lost on an exact two-vector problem with s₁/s₀ ≈ 1e-5, where scipy's LAPACK
 /// SVD gives 5e-13) and whose ordering has failed (dimforge/nalgebra#1215).
 fn kabsch(b: &Matrix3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
-    let svd = nalgebra::DMatrix::from_column_slice(3, 3, b.as_slice()).svd(true, true);
+    // Entries 1e-30 times the largest change no digit of the rotation, but nalgebra's SVD can
+    // lose 0.03 rad on them (an entry of 1e-136 beside ones); `polish` then sees them all.
+    let big = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let flushed = b.map(|x| if x.abs() < 1e-30 * big { 0.0 } else { x });
+    let svd = nalgebra::DMatrix::from_column_slice(3, 3, flushed.as_slice()).svd(true, true);
     let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
         return (Matrix3::identity(), Vector3::zeros());
     };
@@ -78,7 +82,32 @@ fn kabsch(b: &Matrix3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
     if u.determinant() * vt.determinant() < 0.0 {
         s[k[2]] = -s[k[2]];
     }
-    (r, s)
+    (polish(&r, b), s)
+}
+
+/// Newton steps of `max tr(Rᵀ B)` over `R = R₀ exp([δ]×)`: the SVD's vectors can be off by
+/// 1e-7 rad when `B` is close to rank two (nalgebra's Golub–Kahan; LAPACK gives 1e-16 there),
+/// and each step squares that error. With the gradient `gᵢ = tr([eᵢ]×ᵀ S)` and Hessian
+/// `Hᵢⱼ = ½ tr(([eᵢ]×[eⱼ]× + [eⱼ]×[eᵢ]×)ᵀ S)` of `S = Rᵀ B`, `δ = −H⁻¹ g`. A step that is
+/// not small (a maximum not unique, as for collinear vectors) is not taken.
+fn polish(r0: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    let e: [Matrix3<f64>; 3] = [Vector3::x(), Vector3::y(), Vector3::z()].map(|v| v.cross_matrix());
+    let mut r = *r0;
+    for _ in 0..4 {
+        let s = r.transpose() * b;
+        let g = Vector3::from_fn(|i, _| (e[i].transpose() * s).trace());
+        let h = Matrix3::from_fn(|i, j| 0.5 * ((e[i] * e[j] + e[j] * e[i]).transpose() * s).trace());
+        match h.lu().solve(&-g) {
+            Some(d) if d.iter().all(|x| x.is_finite()) && d.norm() < 0.1 => {
+                r *= nalgebra::Rotation3::new(d).into_inner();
+                if d.norm() < 1e-12 {
+                    break;
+                }
+            }
+            _ => break,
+        }
+    }
+    r
 }
 
 /// The rotation that best maps the vectors `b` onto the vectors `a` (see the module docs),

@@ -7,7 +7,7 @@
 //! Removing the mean first does not change the result (the second difference cancels a linear
 //! phase) but keeps the cumulative sum small, so 10⁷ samples lose no precision.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_rate};
 use rayon::prelude::*;
 
 /// Start indices per cache block (8192 values = 64 KiB).
@@ -62,12 +62,7 @@ pub fn overlapping_adev(
     if width == 0 || !data.len().is_multiple_of(width) {
         return Err(Error::Value { arg: "data", msg: format!("expected rows of {width} values.") });
     }
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(Error::Value {
-            arg: "rate",
-            msg: format!("expected a positive number of Hz, got {rate}."),
-        });
-    }
+    check_rate("rate", rate)?;
     let n = data.len() / width;
     if let Some(i) = data.iter().position(|x| !x.is_finite()) {
         if data[i].is_nan() {
@@ -346,12 +341,7 @@ pub fn fit_noise(n: usize, m: &[usize], rate: f64, avar: &[f64]) -> Result<Noise
     if m.len() != avar.len() {
         return Err(Error::Length { args: ("taus", "avar"), got: (m.len(), avar.len()) });
     }
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(Error::Value {
-            arg: "rate",
-            msg: format!("expected a positive number of Hz, got {rate}."),
-        });
-    }
+    check_rate("rate", rate)?;
     let top = n.saturating_sub(1) / 2;
     if let Some(&bad) = m.iter().find(|&&m| m == 0 || m > top) {
         return Err(Error::Value {

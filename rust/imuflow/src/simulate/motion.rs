@@ -9,7 +9,7 @@
 //! its last interval is exact.
 
 use super::rng::Rng;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_rate};
 use crate::rotation::quaternion::{Quat, Vec3, exp_rotvec, quat, unit};
 use nalgebra::Vector3;
 use std::f64::consts::PI;
@@ -58,12 +58,7 @@ pub const MAX_SAMPLES: usize = 100_000_000;
 pub const MAX_COMPONENTS: usize = 1000;
 
 fn samples(duration: f64, rate: f64) -> Result<usize> {
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(Error::Value {
-            arg: "rate",
-            msg: format!("expected a positive number of Hz, got {rate}."),
-        });
-    }
+    check_rate("rate", rate)?;
     if !(duration.is_finite() && duration > 0.0) {
         return Err(Error::Value {
             arg: "duration",
@@ -121,6 +116,16 @@ pub fn seed_fig8(
 ) -> Result<Motion> {
     let n = samples(duration, rate)?;
     let period = positive("period", period)?;
+    if period < 2.0 / rate {
+        // Faster than the samples can show (and 2π τ/period overflows for a subnormal period).
+        return Err(Error::Value {
+            arg: "period",
+            msg: format!(
+                "expected at least two samples per period (≥ {:e} s at {rate} Hz), got {period:e} s.",
+                2.0 / rate
+            ),
+        });
+    }
     let rest = non_negative("rest", rest)?;
     if !amplitude.is_finite() {
         return Err(Error::Value {

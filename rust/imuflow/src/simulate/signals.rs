@@ -8,7 +8,7 @@
 //! * Magnetic field (magnetometer): `m_S = q* ⊗ m_G ⊗ q`, with `m_G` from the field strength,
 //!   the inclination (dip, positive downwards) and the declination (east of north).
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_rate};
 use crate::rotation::quaternion::{Quat, Vec3, exp_rotvec, log_rotvec, quat, rotate_vec};
 use nalgebra::Vector3;
 
@@ -153,12 +153,7 @@ pub fn in_sensor_frame(q: &[Quat], v_g: Vec3) -> Vec<Vec3> {
 
 /// Checks a motion's orientation and position samples and returns unit quaternions.
 pub fn checked_motion(q: &[Quat], pos: &[Vec3], rate: f64) -> Result<Vec<Quat>> {
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(Error::Value {
-            arg: "rate",
-            msg: format!("expected a positive number of Hz, got {rate}."),
-        });
-    }
+    check_rate("rate", rate)?;
     if q.len() != pos.len() {
         return Err(Error::Length { args: ("quat", "pos"), got: (q.len(), pos.len()) });
     }

@@ -19,7 +19,7 @@
 //! signals then come from [`super::ideal`] and the error model from [`super::simulate`].
 
 use super::motion::Motion;
-use crate::error::{Error, Result};
+use crate::error::{Error, MAX_MAGNITUDE, Result, check_rate};
 use crate::rotation::quaternion::{Quat, Vec3};
 
 /// Settings of [`walking`] (units in each field).
@@ -104,6 +104,18 @@ pub fn walking(s: &WalkSettings) -> Result<Walk> {
             return Err(Error::Value { arg, msg: format!("expected a positive finite number, got {x}.") });
         }
     }
+    // The lengths' squares and the swing's polynomial stay finite below the physical range.
+    for (arg, x) in [("stride_length", s.stride_length), ("clearance", s.clearance)] {
+        if x > MAX_MAGNITUDE {
+            return Err(Error::Value {
+                arg,
+                msg: format!(
+                    "expected a length within the physical range (±{MAX_MAGNITUDE:e} m), got {x:e}."
+                ),
+            });
+        }
+    }
+    check_rate("rate", s.rate)?;
     if s.swing >= 1.0 || !s.pitch.is_finite() || !s.turn.is_finite() {
         return Err(Error::Value {
             arg: "swing",
