@@ -551,6 +551,46 @@ fn unpack<const N: usize>(s: &[f64]) -> SMatrix<f64, N, N> {
     p
 }
 
+/// `$body` once for each `$i` in `0..15`, as straight-line code: with the bounds the callers test
+/// (`$i < N`, `k < j`) constant, the compiler drops the blocks out of range and indexes without
+/// loops or checks.
+macro_rules! unroll15 {
+    ($i:ident, $body:block) => {
+        unroll15!(@ $i, $body, 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14)
+    };
+    (@ $i:ident, $body:block, $($v:literal)*) => {
+        $({
+            let $i: usize = $v;
+            $body
+        })*
+    };
+}
+
+/// `P v` for `P` stored by [`pack`]: nalgebra's `P * v` (a column at a time, each row's
+/// products summed in column order, so the same bits), read from the packed triangle without
+/// unpacking it.
+#[inline(always)]
+fn packed_mul<const N: usize>(s: &[f64], v: &SVector<f64, N>) -> SVector<f64, N> {
+    // Row i of the upper triangle starts at i N − i (i − 1) / 2.
+    let at = |i: usize, j: usize| {
+        let (r, c) = if i <= j { (i, j) } else { (j, i) };
+        s[r * N - r * r.saturating_sub(1) / 2 + (c - r)]
+    };
+    let mut out = SVector::<f64, N>::zeros();
+    unroll15!(i, {
+        if i < N {
+            let mut x = at(i, 0) * v[0];
+            unroll15!(j, {
+                if 0 < j && j < N {
+                    x += at(i, j) * v[j];
+                }
+            });
+            out[i] = x;
+        }
+    });
+    out
+}
+
 /// Runs the filter from the initial orientation `q0` (at the origin, at rest), forward, then the
 /// smoother when `smooth`.
 pub fn run(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings, smooth: bool) -> Result<Output> {
@@ -764,6 +804,85 @@ fn forward<const N: usize>(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettin
     Pass { states, pos_sd, store, pred }
 }
 
+/// `A⁻¹ b` by the Cholesky factor of `A` (its lower triangle read), `None` when the
+/// factorisation fails: nalgebra's `A.cholesky()?.solve(b)` operation for operation (its
+/// left-looking column updates, divisions and the solves' sums in its order, so the same bits:
+/// tested), unrolled (nalgebra's generic column views run 1.6 k instructions at N = 9).
+#[inline(always)]
+fn cholesky_solve<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option<SVector<f64, N>> {
+    const { assert!(N <= 15, "unrolled up to 15 states") };
+    // l[j][i] = L(i, j): by columns, as nalgebra stores it.
+    let mut l = [[0.0; N]; N];
+    unroll15!(j, {
+        if j < N {
+            unroll15!(i, {
+                if j <= i && i < N {
+                    let mut v = a[(i, j)];
+                    unroll15!(k, {
+                        if k < j {
+                            v += -l[k][j] * l[k][i];
+                        }
+                    });
+                    l[j][i] = v;
+                }
+            });
+            let d = l[j][j];
+            // nalgebra's test: zero, or no square root (negative or NaN).
+            if d.is_nan() || d <= 0.0 {
+                return None;
+            }
+            let d = d.sqrt();
+            l[j][j] = d;
+            unroll15!(i, {
+                if j < i && i < N {
+                    l[j][i] /= d;
+                }
+            });
+        }
+    });
+    let mut x = *b;
+    unroll15!(i, {
+        if i < N {
+            let c = x[i] / l[i][i];
+            x[i] = c;
+            unroll15!(r, {
+                if i < r && r < N {
+                    x[r] += -c * l[i][r];
+                }
+            });
+        }
+    });
+    unroll15!(u, {
+        if u < N {
+            let i = N - 1 - u;
+            // nalgebra's dot product of the rows below i: eight accumulators over a full group
+            // of eight rows (at most one here), then one sum.
+            let mut acc = [0.0; 8];
+            let full = N - 1 - i >= 8;
+            if full {
+                unroll15!(w, {
+                    if w < 8 {
+                        acc[w] += l[i][i + 1 + w] * x[i + 1 + w];
+                    }
+                });
+            }
+            let mut dot = 0.0;
+            unroll15!(w, {
+                if w < 4 {
+                    dot += acc[w] + acc[w + 4];
+                }
+            });
+            unroll15!(r, {
+                if i + 1 + if full { 8 } else { 0 } <= r && r < N {
+                    dot += l[i][r] * x[r];
+                }
+            });
+            x[i] = (x[i] - dot) / l[i][i];
+        }
+    });
+    Some(x)
+}
+
 /// The RTS backward pass over a forward pass run with `smooth`.
 fn backward<const N: usize>(inp: &Inputs<'_>, s: &EskfSettings, pass: &mut Pass) {
     let Pass { states, store, pred, .. } = pass;
@@ -772,29 +891,30 @@ fn backward<const N: usize>(inp: &Inputs<'_>, s: &EskfSettings, pass: &mut Pass)
         let m = N * (N + 1) / 2;
         for k in (0..n - 1).rev() {
             let xk = states[k];
-            let pk = unpack::<N>(&store[k * m..(k + 1) * m]);
+            let pk = &store[k * m..(k + 1) * m];
             let dt = inp.t[k + 1] - inp.t[k];
             // The forward pass's mechanisation from k to k + 1, exactly as recomputing it would give.
             let (xm, f) = pred[k];
             let tr = transition::<N>(&xk, &f, dt, s);
-            let pm = tr.propagate(&pk);
+            let mut pm = unpack::<N>(pk);
+            tr.propagate_mut(&mut pm);
             let d = difference::<N>(&states[k + 1], &xm);
             // P⁻ is positive definite (the position noise floor); should rounding break that, a
             // relative jitter on the diagonal restores it, and failing that the step is skipped.
-            let y = match pm.cholesky() {
-                Some(c) => c.solve(&d),
+            let y = match cholesky_solve(&pm, &d) {
+                Some(y) => y,
                 None => {
                     let mut pj = pm;
                     for i in 0..N {
                         pj[(i, i)] += 1e-12 * pm[(i, i)].abs().max(1e-18);
                     }
-                    match pj.cholesky() {
-                        Some(c) => c.solve(&d),
+                    match cholesky_solve(&pj, &d) {
+                        Some(y) => y,
                         None => continue,
                     }
                 }
             };
-            let dk = pk * tr.ft_mul(&y);
+            let dk = packed_mul::<N>(pk, &tr.ft_mul(&y));
             if dk.iter().all(|v| v.is_finite()) {
                 inject(&mut states[k], &dk);
             }
@@ -914,6 +1034,55 @@ mod tests {
                 assert_eq!(best.pos_sd, base.pos_sd);
             }
         }
+    }
+
+    fn cholesky_solve_is_nalgebras<const N: usize>() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for trial in 0..2000 {
+            let g = SMatrix::<f64, N, N>::from_fn(|_, _| next());
+            // Well and badly conditioned, scaled over decades, and (some) not positive definite.
+            let scale = 10f64.powi(trial % 13 - 6);
+            let mut a = g * g.transpose() * scale;
+            match trial % 5 {
+                0 => a[(N - 1, N - 1)] = -a[(N - 1, N - 1)],
+                1 => a[(2, 2)] = 0.0,
+                2 => a += SMatrix::<f64, N, N>::identity() * (1e-9 * scale),
+                _ => {}
+            }
+            // Garbage above the diagonal: both read the lower triangle only.
+            a[(0, N - 1)] = next();
+            let b = SVector::<f64, N>::from_fn(|_, _| next() * scale);
+            let want = a.cholesky().map(|c| c.solve(&b));
+            let got = cholesky_solve(&a, &b);
+            assert_eq!(format!("{want:?}"), format!("{got:?}"), "trial {trial}");
+        }
+    }
+
+    #[test]
+    fn packed_product_is_nalgebras() {
+        let a = SMatrix::<f64, 15, 15>::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.13 - 0.4);
+        let p = a * a.transpose() * (1.0 / 3.0);
+        let v = SVector::<f64, 15>::from_fn(|i, _| (i as f64 * 0.7).sin() * 1e3);
+        let mut s = Vec::new();
+        pack(&p, &mut s);
+        assert_eq!(packed_mul::<15>(&s, &v), p * v);
+        let p9 = p.fixed_view::<9, 9>(3, 3).into_owned();
+        let v9 = v.fixed_rows::<9>(2).into_owned();
+        s.clear();
+        pack(&p9, &mut s);
+        assert_eq!(packed_mul::<9>(&s, &v9), p9 * v9);
+    }
+
+    #[test]
+    fn cholesky_solve_matches_nalgebra_bit_for_bit() {
+        cholesky_solve_is_nalgebras::<9>();
+        cholesky_solve_is_nalgebras::<15>();
     }
 
     #[test]
