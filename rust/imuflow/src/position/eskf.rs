@@ -766,6 +766,42 @@ impl<const N: usize> Forward<N> {
     }
 }
 
+/// The forward filter alone, its states not stored: `each(state, pos_sd)` sees every sample's
+/// corrected state as it is formed, bit for bit what [`run`] without smoothing returns, so that
+/// a caller writes only the outputs it keeps (a 9-state `State` is 128 bytes, the outputs
+/// need 80; fresh pages cost more than the filter's arithmetic: `docs/position.md`, Speed).
+pub fn run_each(
+    inp: &Inputs<'_>,
+    q0: Quaternion<f64>,
+    s: &EskfSettings,
+    each: impl FnMut(&State, [f64; 3]),
+) -> Result<()> {
+    s.check()?;
+    if s.bias.is_some() {
+        crate::simd::dispatch(Each::<15, _> { inp, q0, s, each })
+    } else {
+        crate::simd::dispatch(Each::<9, _> { inp, q0, s, each })
+    }
+    Ok(())
+}
+
+/// [`run_each`]'s loop under [`crate::simd::dispatch`], as [`Run`].
+struct Each<'a, 'b, const N: usize, F> {
+    inp: &'a Inputs<'b>,
+    q0: Quaternion<f64>,
+    s: &'a EskfSettings,
+    each: F,
+}
+
+impl<const N: usize, F: FnMut(&State, [f64; 3])> crate::simd::Kernel for Each<'_, '_, N, F> {
+    type Output = ();
+    #[inline(always)]
+    fn run<const FMA: bool>(self) {
+        let mut each = self.each;
+        forward_each::<N>(self.inp, self.q0, self.s, |f, _| each(&f.x, f.pos_sd()));
+    }
+}
+
 #[inline(always)]
 fn forward<const N: usize>(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings, smooth: bool) -> Pass {
     let n = inp.acc.len();
@@ -773,8 +809,29 @@ fn forward<const N: usize>(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettin
     let mut pos_sd = Vec::with_capacity(n);
     let mut store = Vec::with_capacity(if smooth { n * N * (N + 1) / 2 } else { 0 });
     let mut pred = Vec::with_capacity(if smooth { n } else { 0 });
+    forward_each::<N>(inp, q0, s, |f, p| {
+        states.push(f.x);
+        pos_sd.push(f.pos_sd());
+        if smooth {
+            pack(&f.p, &mut store);
+            pred.extend(p);
+        }
+    });
+    Pass { states, pos_sd, store, pred }
+}
+
+/// The forward pass, `each(filter, mechanised state and mean specific force)` after every
+/// sample.
+#[inline(always)]
+fn forward_each<const N: usize>(
+    inp: &Inputs<'_>,
+    q0: Quaternion<f64>,
+    s: &EskfSettings,
+    mut each: impl FnMut(&Forward<N>, Option<(State, Vector3<f64>)>),
+) {
+    let n = inp.acc.len();
     if n == 0 {
-        return Pass { states, pos_sd, store, pred };
+        return;
     }
     let mut f = Forward::<N>::new(q0, s);
     // Heading reference: the horizontal field at the start, seen with the initial attitude.
@@ -794,14 +851,8 @@ fn forward<const N: usize>(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettin
             inp.unaided[k],
             s,
         );
-        states.push(f.x);
-        pos_sd.push(f.pos_sd());
-        if smooth {
-            pack(&f.p, &mut store);
-            pred.extend(p);
-        }
+        each(&f, p);
     }
-    Pass { states, pos_sd, store, pred }
 }
 
 /// `A⁻¹ b` by the Cholesky factor of `A` (its lower triangle read), `None` when the
@@ -1061,6 +1112,33 @@ mod tests {
             let want = a.cholesky().map(|c| c.solve(&b));
             let got = cholesky_solve(&a, &b);
             assert_eq!(format!("{want:?}"), format!("{got:?}"), "trial {trial}");
+        }
+    }
+
+    #[test]
+    fn run_each_sees_the_states_run_returns() {
+        let n = 2000;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 100.0).collect();
+        let wave = |k: usize, f: f64| (k as f64 * f).sin();
+        let gyr: Vec<Vector3<f64>> =
+            (0..n).map(|k| Vector3::new(0.2 * wave(k, 0.04), wave(k, 0.03), 0.1)).collect();
+        let acc: Vec<Vector3<f64>> =
+            (0..n).map(|k| Vector3::new(wave(k, 0.05), 0.3, 9.81 + wave(k, 0.02))).collect();
+        let zupt: Vec<bool> = (0..n).map(|k| k % 150 < 60).collect();
+        let unaided: Vec<bool> = (0..n).map(|k| k > 1700 && k % 150 >= 60).collect();
+        let inp = Inputs { gyr: &gyr, acc: &acc, mag: None, t: &t, zupt: &zupt, unaided: &unaided };
+        let q0 = Quaternion::new(0.9, 0.1, -0.3, 0.2);
+        for bias in [false, true] {
+            let s = EskfSettings { bias: bias.then_some((1e-3, 1e-5)), ..Default::default() };
+            let want = run(&inp, q0, &s, false).unwrap();
+            let (mut states, mut pos_sd) = (Vec::new(), Vec::new());
+            run_each(&inp, q0, &s, |x, d| {
+                states.push(*x);
+                pos_sd.push(d);
+            })
+            .unwrap();
+            assert_eq!(states, want.states);
+            assert_eq!(pos_sd, want.pos_sd);
         }
     }
 

@@ -67,7 +67,8 @@ pub fn phases(zupt: &[bool]) -> Vec<(usize, usize)> {
 }
 
 /// The strides of a trajectory `pos` (m, z up) with its zero-velocity mask and times (s).
-pub fn strides(pos: &[Vector3<f64>], zupt: &[bool], t: &[f64]) -> Vec<Stride> {
+pub fn strides<P: Copy + Into<Vector3<f64>>>(pos: &[P], zupt: &[bool], t: &[f64]) -> Vec<Stride> {
+    let pos_at = |k: usize| -> Vector3<f64> { pos[k].into() };
     let ph = stances(zupt, t, MIN_SWING);
     if ph.len() < 2 {
         return Vec::new();
@@ -87,13 +88,13 @@ pub fn strides(pos: &[Vector3<f64>], zupt: &[bool], t: &[f64]) -> Vec<Stride> {
         while b > s1 && t[b] - t[s1] > half {
             b -= 1;
         }
-        let (pa, pb) = (pos[a], pos[b]);
+        let (pa, pb) = (pos_at(a), pos_at(b));
         let length = (pb - pa).xy().norm();
         let duration = t[b] - t[a];
         let mut clearance: f64 = 0.0;
         for k in a..=b {
             let u = if duration > 0.0 { (t[k] - t[a]) / duration } else { 0.0 };
-            clearance = clearance.max(pos[k].z - (pa.z + u * (pb.z - pa.z)));
+            clearance = clearance.max(pos_at(k).z - (pa.z + u * (pb.z - pa.z)));
         }
         let speed = if duration > 0.0 { length / duration } else { 0.0 };
         out.push(Stride { start: a, end: b, duration, length, speed, clearance, height_change: pb.z - pa.z });

@@ -364,72 +364,105 @@ pub fn track(
         Inputs { gyr: &gs, ..inp }
     };
     let smooth = s.smooth && s.method == Method::Eskf;
-    let out = eskf::run(&inp, q0, &s.eskf, smooth)?;
-    let mut states = out.states;
-    if s.method == Method::Dedrift {
-        let up = Vector3::new(0.0, 0.0, s.eskf.gravity);
-        if let Some(qs) = orientation {
-            let qk = kept.as_ref().map(|k| pick(qs, k));
-            for (x, q) in states.iter_mut().zip(qk.as_deref().unwrap_or(qs)) {
-                let u = quat_of_row(q);
-                x.q = s.frame.to_enu(&(u / u.norm()));
-            }
-        }
-        let a: Vec<Vector3<f64>> = states.iter().zip(&af).map(|(x, f)| rotate_vec(&x.q, f) - up).collect();
-        let (v, p) = dedrift::dedrift(&a, &mask, &t);
-        for (k, x) in states.iter_mut().enumerate() {
-            x.v = v[k];
-            x.p = p[k];
-        }
-    }
-    let pos_enu: Vec<Vector3<f64>> = states.iter().map(|x| x.p).collect();
-    let st = strides(&pos_enu, &mask, &t);
     let gaps = t.windows(2).filter(|w| w[1] - w[0] > 5.0 * dt).count();
-
     let conv = |v: &Vector3<f64>| to_frame(s.frame, v);
-    // One output row per input row: a dropped row takes the estimate of its kept row.
-    let idx: Vec<usize> = match &kept {
-        Some(_) => {
-            let mut pos_of = vec![0usize; n];
-            let mut j = 0;
-            for (i, &src) in source.iter().enumerate() {
-                if src == i {
-                    pos_of[i] = j;
-                    j += 1;
-                } else {
-                    pos_of[i] = pos_of[src];
+    let (pos, vel, quat, zupt, stat, pos_sd, st, t_out, unaided);
+    if kept.is_none() && s.method == Method::Eskf && !smooth {
+        // Every row kept, forward filter only: its states go straight into the outputs, with no
+        // vector of states and no copies (fresh pages, more than arithmetic, set this path's
+        // time: docs/position.md, Speed).
+        let (mut p, mut v, mut q, mut sd) =
+            (Vec::with_capacity(m), Vec::with_capacity(m), Vec::with_capacity(m), Vec::with_capacity(m));
+        // The strides take ENU positions: the output's own in that frame.
+        let enu = s.frame == Frame::Enu;
+        let mut pos_enu: Vec<Vector3<f64>> = Vec::with_capacity(if enu { 0 } else { m });
+        eskf::run_each(&inp, q0, &s.eskf, |x, d| {
+            p.push(conv(&x.p));
+            v.push(conv(&x.v));
+            q.push(row(&s.frame.out(&x.q)));
+            sd.push(d);
+            if !enu {
+                pos_enu.push(x.p);
+            }
+        })?;
+        st = if enu { strides(&p, &mask, &t) } else { strides(&pos_enu, &mask, &t) };
+        (pos, vel, quat, zupt, stat, pos_sd, unaided) = (p, v, q, mask, det.stat, sd, flag);
+        t_out = t;
+    } else {
+        let out = eskf::run(&inp, q0, &s.eskf, smooth)?;
+        let mut states = out.states;
+        if s.method == Method::Dedrift {
+            let up = Vector3::new(0.0, 0.0, s.eskf.gravity);
+            if let Some(qs) = orientation {
+                let qk = kept.as_ref().map(|k| pick(qs, k));
+                for (x, q) in states.iter_mut().zip(qk.as_deref().unwrap_or(qs)) {
+                    let u = quat_of_row(q);
+                    x.q = s.frame.to_enu(&(u / u.norm()));
                 }
             }
-            pos_of
+            let a: Vec<Vector3<f64>> =
+                states.iter().zip(&af).map(|(x, f)| rotate_vec(&x.q, f) - up).collect();
+            let (v, p) = dedrift::dedrift(&a, &mask, &t);
+            for (k, x) in states.iter_mut().enumerate() {
+                x.v = v[k];
+                x.p = p[k];
+            }
         }
-        None => (0..n).collect(),
-    };
-    let kept_row = |j: usize| kept.as_ref().map_or(j, |k| k[j]);
-    // Every row kept: the kept rows' vectors are the outputs (no copy through `idx`).
-    let all = kept.is_none();
-    let each = |x: &[bool]| if all { x.to_vec() } else { idx.iter().map(|&j| x[j]).collect() };
-    Ok(Track {
-        pos: idx.iter().map(|&j| conv(&states[j].p)).collect(),
-        vel: idx.iter().map(|&j| conv(&states[j].v)).collect(),
-        quat: idx.iter().map(|&j| row(&s.frame.out(&states[j].q))).collect(),
-        zupt: each(&mask),
-        stat: if all { det.stat } else { idx.iter().map(|&j| det.stat[j]).collect() },
-        pos_sd: if all { out.pos_sd } else { idx.iter().map(|&j| out.pos_sd[j]).collect() },
-        strides: st
+        let pos_enu: Vec<Vector3<f64>> = states.iter().map(|x| x.p).collect();
+        let st_kept = strides(&pos_enu, &mask, &t);
+        // One output row per input row: a dropped row takes the estimate of its kept row.
+        let idx: Vec<usize> = match &kept {
+            Some(_) => {
+                let mut pos_of = vec![0usize; n];
+                let mut j = 0;
+                for (i, &src) in source.iter().enumerate() {
+                    if src == i {
+                        pos_of[i] = j;
+                        j += 1;
+                    } else {
+                        pos_of[i] = pos_of[src];
+                    }
+                }
+                pos_of
+            }
+            None => (0..n).collect(),
+        };
+        let kept_row = |j: usize| kept.as_ref().map_or(j, |k| k[j]);
+        // Every row kept: the kept rows' vectors are the outputs (no copy through `idx`).
+        let all = kept.is_none();
+        let each = |x: &[bool]| if all { x.to_vec() } else { idx.iter().map(|&j| x[j]).collect() };
+        pos = idx.iter().map(|&j| conv(&states[j].p)).collect();
+        vel = idx.iter().map(|&j| conv(&states[j].v)).collect();
+        quat = idx.iter().map(|&j| row(&s.frame.out(&states[j].q))).collect();
+        zupt = each(&mask);
+        stat = if all { det.stat } else { idx.iter().map(|&j| det.stat[j]).collect() };
+        pos_sd = if all { out.pos_sd } else { idx.iter().map(|&j| out.pos_sd[j]).collect() };
+        st = st_kept
             .into_iter()
             .map(|mut x| {
                 x.start = kept_row(x.start);
                 x.end = kept_row(x.end);
                 x
             })
-            .collect(),
-        t: if all { t } else { idx.iter().map(|&j| t[j]).collect() },
+            .collect();
+        t_out = if all { t } else { idx.iter().map(|&j| t[j]).collect() };
+        unaided = each(&flag);
+    }
+    Ok(Track {
+        pos,
+        vel,
+        quat,
+        zupt,
+        stat,
+        pos_sd,
+        strides: st,
+        t: t_out,
         dropped,
         missing: gmiss.iter().zip(&amiss).filter(|(a, b)| **a || **b).count(),
         saturated: sat_a.iter().zip(&sat_g).filter(|(a, b)| **a || **b).count(),
         gaps,
         rest_found,
-        unaided: each(&flag),
+        unaided,
         time_offset: shift * dt,
         time_offset_sd: shift_sd.map(|v| v * dt),
     })
