@@ -551,6 +551,46 @@ fn unpack<const N: usize>(s: &[f64]) -> SMatrix<f64, N, N> {
     p
 }
 
+/// `$body` once for each `$i` in `0..15`, as straight-line code: with the bounds the callers test
+/// (`$i < N`, `k < j`) constant, the compiler drops the blocks out of range and indexes without
+/// loops or checks.
+macro_rules! unroll15 {
+    ($i:ident, $body:block) => {
+        unroll15!(@ $i, $body, 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14)
+    };
+    (@ $i:ident, $body:block, $($v:literal)*) => {
+        $({
+            let $i: usize = $v;
+            $body
+        })*
+    };
+}
+
+/// `P v` for `P` stored by [`pack`]: nalgebra's `P * v` (a column at a time, each row's
+/// products summed in column order, so the same bits), read from the packed triangle without
+/// unpacking it.
+#[inline(always)]
+fn packed_mul<const N: usize>(s: &[f64], v: &SVector<f64, N>) -> SVector<f64, N> {
+    // Row i of the upper triangle starts at i N − i (i − 1) / 2.
+    let at = |i: usize, j: usize| {
+        let (r, c) = if i <= j { (i, j) } else { (j, i) };
+        s[r * N - r * r.saturating_sub(1) / 2 + (c - r)]
+    };
+    let mut out = SVector::<f64, N>::zeros();
+    unroll15!(i, {
+        if i < N {
+            let mut x = at(i, 0) * v[0];
+            unroll15!(j, {
+                if 0 < j && j < N {
+                    x += at(i, j) * v[j];
+                }
+            });
+            out[i] = x;
+        }
+    });
+    out
+}
+
 /// Runs the filter from the initial orientation `q0` (at the origin, at rest), forward, then the
 /// smoother when `smooth`.
 pub fn run(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings, smooth: bool) -> Result<Output> {
@@ -726,6 +766,42 @@ impl<const N: usize> Forward<N> {
     }
 }
 
+/// The forward filter alone, its states not stored: `each(state, pos_sd)` sees every sample's
+/// corrected state as it is formed, bit for bit what [`run`] without smoothing returns, so that
+/// a caller writes only the outputs it keeps (a 9-state `State` is 128 bytes, the outputs
+/// need 80; fresh pages cost more than the filter's arithmetic: `docs/position.md`, Speed).
+pub fn run_each(
+    inp: &Inputs<'_>,
+    q0: Quaternion<f64>,
+    s: &EskfSettings,
+    each: impl FnMut(&State, [f64; 3]),
+) -> Result<()> {
+    s.check()?;
+    if s.bias.is_some() {
+        crate::simd::dispatch(Each::<15, _> { inp, q0, s, each })
+    } else {
+        crate::simd::dispatch(Each::<9, _> { inp, q0, s, each })
+    }
+    Ok(())
+}
+
+/// [`run_each`]'s loop under [`crate::simd::dispatch`], as [`Run`].
+struct Each<'a, 'b, const N: usize, F> {
+    inp: &'a Inputs<'b>,
+    q0: Quaternion<f64>,
+    s: &'a EskfSettings,
+    each: F,
+}
+
+impl<const N: usize, F: FnMut(&State, [f64; 3])> crate::simd::Kernel for Each<'_, '_, N, F> {
+    type Output = ();
+    #[inline(always)]
+    fn run<const FMA: bool>(self) {
+        let mut each = self.each;
+        forward_each::<N>(self.inp, self.q0, self.s, |f, _| each(&f.x, f.pos_sd()));
+    }
+}
+
 #[inline(always)]
 fn forward<const N: usize>(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettings, smooth: bool) -> Pass {
     let n = inp.acc.len();
@@ -733,8 +809,29 @@ fn forward<const N: usize>(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettin
     let mut pos_sd = Vec::with_capacity(n);
     let mut store = Vec::with_capacity(if smooth { n * N * (N + 1) / 2 } else { 0 });
     let mut pred = Vec::with_capacity(if smooth { n } else { 0 });
+    forward_each::<N>(inp, q0, s, |f, p| {
+        states.push(f.x);
+        pos_sd.push(f.pos_sd());
+        if smooth {
+            pack(&f.p, &mut store);
+            pred.extend(p);
+        }
+    });
+    Pass { states, pos_sd, store, pred }
+}
+
+/// The forward pass, `each(filter, mechanised state and mean specific force)` after every
+/// sample.
+#[inline(always)]
+fn forward_each<const N: usize>(
+    inp: &Inputs<'_>,
+    q0: Quaternion<f64>,
+    s: &EskfSettings,
+    mut each: impl FnMut(&Forward<N>, Option<(State, Vector3<f64>)>),
+) {
+    let n = inp.acc.len();
     if n == 0 {
-        return Pass { states, pos_sd, store, pred };
+        return;
     }
     let mut f = Forward::<N>::new(q0, s);
     // Heading reference: the horizontal field at the start, seen with the initial attitude.
@@ -754,14 +851,87 @@ fn forward<const N: usize>(inp: &Inputs<'_>, q0: Quaternion<f64>, s: &EskfSettin
             inp.unaided[k],
             s,
         );
-        states.push(f.x);
-        pos_sd.push(f.pos_sd());
-        if smooth {
-            pack(&f.p, &mut store);
-            pred.extend(p);
-        }
+        each(&f, p);
     }
-    Pass { states, pos_sd, store, pred }
+}
+
+/// `A⁻¹ b` by the Cholesky factor of `A` (its lower triangle read), `None` when the
+/// factorisation fails: nalgebra's `A.cholesky()?.solve(b)` operation for operation (its
+/// left-looking column updates, divisions and the solves' sums in its order, so the same bits:
+/// tested), unrolled (nalgebra's generic column views run 1.6 k instructions at N = 9).
+#[inline(always)]
+fn cholesky_solve<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option<SVector<f64, N>> {
+    const { assert!(N <= 15, "unrolled up to 15 states") };
+    // l[j][i] = L(i, j): by columns, as nalgebra stores it.
+    let mut l = [[0.0; N]; N];
+    unroll15!(j, {
+        if j < N {
+            unroll15!(i, {
+                if j <= i && i < N {
+                    let mut v = a[(i, j)];
+                    unroll15!(k, {
+                        if k < j {
+                            v += -l[k][j] * l[k][i];
+                        }
+                    });
+                    l[j][i] = v;
+                }
+            });
+            let d = l[j][j];
+            // nalgebra's test: zero, or no square root (negative or NaN).
+            if d.is_nan() || d <= 0.0 {
+                return None;
+            }
+            let d = d.sqrt();
+            l[j][j] = d;
+            unroll15!(i, {
+                if j < i && i < N {
+                    l[j][i] /= d;
+                }
+            });
+        }
+    });
+    let mut x = *b;
+    unroll15!(i, {
+        if i < N {
+            let c = x[i] / l[i][i];
+            x[i] = c;
+            unroll15!(r, {
+                if i < r && r < N {
+                    x[r] += -c * l[i][r];
+                }
+            });
+        }
+    });
+    unroll15!(u, {
+        if u < N {
+            let i = N - 1 - u;
+            // nalgebra's dot product of the rows below i: eight accumulators over a full group
+            // of eight rows (at most one here), then one sum.
+            let mut acc = [0.0; 8];
+            let full = N - 1 - i >= 8;
+            if full {
+                unroll15!(w, {
+                    if w < 8 {
+                        acc[w] += l[i][i + 1 + w] * x[i + 1 + w];
+                    }
+                });
+            }
+            let mut dot = 0.0;
+            unroll15!(w, {
+                if w < 4 {
+                    dot += acc[w] + acc[w + 4];
+                }
+            });
+            unroll15!(r, {
+                if i + 1 + if full { 8 } else { 0 } <= r && r < N {
+                    dot += l[i][r] * x[r];
+                }
+            });
+            x[i] = (x[i] - dot) / l[i][i];
+        }
+    });
+    Some(x)
 }
 
 /// The RTS backward pass over a forward pass run with `smooth`.
@@ -772,29 +942,30 @@ fn backward<const N: usize>(inp: &Inputs<'_>, s: &EskfSettings, pass: &mut Pass)
         let m = N * (N + 1) / 2;
         for k in (0..n - 1).rev() {
             let xk = states[k];
-            let pk = unpack::<N>(&store[k * m..(k + 1) * m]);
+            let pk = &store[k * m..(k + 1) * m];
             let dt = inp.t[k + 1] - inp.t[k];
             // The forward pass's mechanisation from k to k + 1, exactly as recomputing it would give.
             let (xm, f) = pred[k];
             let tr = transition::<N>(&xk, &f, dt, s);
-            let pm = tr.propagate(&pk);
+            let mut pm = unpack::<N>(pk);
+            tr.propagate_mut(&mut pm);
             let d = difference::<N>(&states[k + 1], &xm);
             // P⁻ is positive definite (the position noise floor); should rounding break that, a
             // relative jitter on the diagonal restores it, and failing that the step is skipped.
-            let y = match pm.cholesky() {
-                Some(c) => c.solve(&d),
+            let y = match cholesky_solve(&pm, &d) {
+                Some(y) => y,
                 None => {
                     let mut pj = pm;
                     for i in 0..N {
                         pj[(i, i)] += 1e-12 * pm[(i, i)].abs().max(1e-18);
                     }
-                    match pj.cholesky() {
-                        Some(c) => c.solve(&d),
+                    match cholesky_solve(&pj, &d) {
+                        Some(y) => y,
                         None => continue,
                     }
                 }
             };
-            let dk = pk * tr.ft_mul(&y);
+            let dk = packed_mul::<N>(pk, &tr.ft_mul(&y));
             if dk.iter().all(|v| v.is_finite()) {
                 inject(&mut states[k], &dk);
             }
@@ -914,6 +1085,82 @@ mod tests {
                 assert_eq!(best.pos_sd, base.pos_sd);
             }
         }
+    }
+
+    fn cholesky_solve_is_nalgebras<const N: usize>() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for trial in 0..2000 {
+            let g = SMatrix::<f64, N, N>::from_fn(|_, _| next());
+            // Well and badly conditioned, scaled over decades, and (some) not positive definite.
+            let scale = 10f64.powi(trial % 13 - 6);
+            let mut a = g * g.transpose() * scale;
+            match trial % 5 {
+                0 => a[(N - 1, N - 1)] = -a[(N - 1, N - 1)],
+                1 => a[(2, 2)] = 0.0,
+                2 => a += SMatrix::<f64, N, N>::identity() * (1e-9 * scale),
+                _ => {}
+            }
+            // Garbage above the diagonal: both read the lower triangle only.
+            a[(0, N - 1)] = next();
+            let b = SVector::<f64, N>::from_fn(|_, _| next() * scale);
+            let want = a.cholesky().map(|c| c.solve(&b));
+            let got = cholesky_solve(&a, &b);
+            assert_eq!(format!("{want:?}"), format!("{got:?}"), "trial {trial}");
+        }
+    }
+
+    #[test]
+    fn run_each_sees_the_states_run_returns() {
+        let n = 2000;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 100.0).collect();
+        let wave = |k: usize, f: f64| (k as f64 * f).sin();
+        let gyr: Vec<Vector3<f64>> =
+            (0..n).map(|k| Vector3::new(0.2 * wave(k, 0.04), wave(k, 0.03), 0.1)).collect();
+        let acc: Vec<Vector3<f64>> =
+            (0..n).map(|k| Vector3::new(wave(k, 0.05), 0.3, 9.81 + wave(k, 0.02))).collect();
+        let zupt: Vec<bool> = (0..n).map(|k| k % 150 < 60).collect();
+        let unaided: Vec<bool> = (0..n).map(|k| k > 1700 && k % 150 >= 60).collect();
+        let inp = Inputs { gyr: &gyr, acc: &acc, mag: None, t: &t, zupt: &zupt, unaided: &unaided };
+        let q0 = Quaternion::new(0.9, 0.1, -0.3, 0.2);
+        for bias in [false, true] {
+            let s = EskfSettings { bias: bias.then_some((1e-3, 1e-5)), ..Default::default() };
+            let want = run(&inp, q0, &s, false).unwrap();
+            let (mut states, mut pos_sd) = (Vec::new(), Vec::new());
+            run_each(&inp, q0, &s, |x, d| {
+                states.push(*x);
+                pos_sd.push(d);
+            })
+            .unwrap();
+            assert_eq!(states, want.states);
+            assert_eq!(pos_sd, want.pos_sd);
+        }
+    }
+
+    #[test]
+    fn packed_product_is_nalgebras() {
+        let a = SMatrix::<f64, 15, 15>::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.13 - 0.4);
+        let p = a * a.transpose() * (1.0 / 3.0);
+        let v = SVector::<f64, 15>::from_fn(|i, _| (i as f64 * 0.7).sin() * 1e3);
+        let mut s = Vec::new();
+        pack(&p, &mut s);
+        assert_eq!(packed_mul::<15>(&s, &v), p * v);
+        let p9 = p.fixed_view::<9, 9>(3, 3).into_owned();
+        let v9 = v.fixed_rows::<9>(2).into_owned();
+        s.clear();
+        pack(&p9, &mut s);
+        assert_eq!(packed_mul::<9>(&s, &v9), p9 * v9);
+    }
+
+    #[test]
+    fn cholesky_solve_matches_nalgebra_bit_for_bit() {
+        cholesky_solve_is_nalgebras::<9>();
+        cholesky_solve_is_nalgebras::<15>();
     }
 
     #[test]
