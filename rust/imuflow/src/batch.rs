@@ -121,6 +121,24 @@ where
     Ok(out)
 }
 
+/// `f(i)` for every `i` in `0..n`, written straight into a new `Vec` in one plain loop (which
+/// the compiler can vectorise across rows): no zero fill first, which on memory the heap reuses
+/// is a memset as long as the loop itself (`vec![0.0; n]` is one).
+#[inline(always)]
+pub fn collect_rows<T>(n: usize, mut f: impl FnMut(usize) -> T) -> Vec<T> {
+    let mut out: Vec<T> = Vec::with_capacity(n);
+    for (i, slot) in out.spare_capacity_mut()[..n].iter_mut().enumerate() {
+        slot.write(f(i));
+    }
+    // SAFETY: the loop wrote each of the first `n` slots (a panic in `f` leaves the length 0);
+    // the capacity is `n`.
+    #[allow(unsafe_code)]
+    unsafe {
+        out.set_len(n)
+    };
+    out
+}
+
 /// [`map_rows`]' loop over rows `start..start + slots.len()`, for [`crate::simd::dispatch`]:
 /// each row written straight into its slot, each block's inputs checked right after the kernel
 /// read them (still in cache) and each output row tested in registers; whether any was bad.
@@ -367,6 +385,19 @@ mod tests {
                 let out = map_rows(&[Input::new("b", &b)], |i| [b[i][0] + 1.0], |_| unreachable!()).unwrap();
                 assert!(out[row][0].is_nan() && out.iter().filter(|r| r[0].is_nan()).count() == 1);
             }
+        }
+    }
+
+    #[test]
+    fn collect_rows_writes_every_row_in_order() {
+        for n in [0, 1, 7, 1000] {
+            let mut calls = 0;
+            let out = collect_rows(n, |i| {
+                calls += 1;
+                [i as f64, -(i as f64)]
+            });
+            assert_eq!(calls, n);
+            assert_eq!(out, (0..n).map(|i| [i as f64, -(i as f64)]).collect::<Vec<_>>());
         }
     }
 

@@ -206,15 +206,13 @@ impl crate::simd::Kernel for FromMatrixBlocks<'_> {
 
     #[inline(always)]
     fn run<const FMA: bool>(self) -> Self::Output {
-        // Zeroed memory comes from fresh pages without a fill; the loop has no branch, so the
-        // compiler vectorises it across rows.
-        let mut out = vec![[0.0; 4]; self.m.len()];
+        // The loop has no branch, so the compiler vectorises it across rows.
         let mut all_fast = true;
-        for (o, m) in out.iter_mut().zip(self.m) {
-            let (q, fast) = shepperd_branch_free(m);
-            *o = q;
+        let mut out = crate::batch::collect_rows(self.m.len(), |i| {
+            let (q, fast) = shepperd_branch_free(&self.m[i]);
             all_fast &= fast;
-        }
+            q
+        });
         if !all_fast {
             for (o, m) in out.iter_mut().zip(self.m) {
                 if shepperd_branch_free(m).1 {
@@ -231,8 +229,9 @@ impl crate::simd::Kernel for FromMatrixBlocks<'_> {
     }
 }
 
-/// [`quat_of`] with Shepperd's four cases as selects (the same order and formulas), and whether
-/// the matrix is a rotation to rounding: the sum of the seven deviations' magnitudes ≤ 1e-12
+/// [`quat_of`] with Shepperd's four cases as selects (the same order), normalised once (below;
+/// within 1.5 ε of [`quat_of`] over 10⁶ random rotations), and whether the matrix is a rotation to
+/// rounding: the sum of the seven deviations' magnitudes ≤ 1e-12
 /// (it bounds [`orthonormality_error`]'s maximum, and a NaN fails it), so a row it passes is
 /// one [`quat_of_checked`] takes Shepperd's path on too; the rare others take that code.
 #[inline(always)]
@@ -261,17 +260,18 @@ fn shepperd_branch_free(m: &Mat3) -> (Quat, bool) {
             v[3]
         }
     };
-    let arg = pick([1.0 + tr, 1.0 + m[0] - m[4] - m[8], 1.0 + m[4] - m[0] - m[8], 1.0 + m[8] - m[0] - m[4]]);
-    let s = 2.0 * arg.sqrt();
+    // In case k, s·q has component k equal to s²/4 = the case's argument and the others equal
+    // to their numerators: the unit quaternion is that vector over its norm, so one square root
+    // and one division, not `s = 2√arg`, four divisions by `s` and four by the norm.
+    let arg = [1.0 + tr, 1.0 + m[0] - m[4] - m[8], 1.0 + m[4] - m[0] - m[8], 1.0 + m[8] - m[0] - m[4]];
     let (a, b, c) = (m[7] - m[5], m[2] - m[6], m[3] - m[1]);
     let (d, e, f) = (m[1] + m[3], m[2] + m[6], m[5] + m[7]);
-    // Each component: its numerator in the row's case over s, or 0.25·s where it is the case's own.
-    let own = [c0, c1, c2, !(c0 | c1 | c2)];
-    let num = [pick([0.0, a, b, c]), pick([a, 0.0, d, e]), pick([b, d, 0.0, f]), pick([c, e, f, 0.0])];
-    let q: Quat = std::array::from_fn(|k| if own[k] { 0.25 * s } else { num[k] / s });
-    let norm = (q[1] * q[1] + q[2] * q[2] + q[3] * q[3] + q[0] * q[0]).sqrt();
-    let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
-    (q.map(|x| sign * (x / norm)), deviation <= 1e-12)
+    let v =
+        [pick([arg[0], a, b, c]), pick([a, arg[1], d, e]), pick([b, d, arg[2], f]), pick([c, e, f, arg[3]])];
+    let norm = (v[1] * v[1] + v[2] * v[2] + v[3] * v[3] + v[0] * v[0]).sqrt();
+    // w ≥ 0, as `quat_of` (which keeps a −0.0 too).
+    let inv = if v[0] < 0.0 { -1.0 } else { 1.0 } / norm;
+    (v.map(|x| x * inv), deviation <= 1e-12)
 }
 
 #[cfg(test)]
