@@ -143,7 +143,57 @@ pub fn orthonormality_error(m: &Mat3) -> f64 {
 
 /// Quaternions to rotation matrices (inputs are normalised; zero norm is an error).
 pub fn to_matrix(q: &[Quat]) -> Result<Vec<Mat3>> {
+    if crate::simd::level() > crate::simd::Level::Scalar
+        && let Some(done) = crate::batch::in_parts(q, |q| crate::simd::dispatch(ToMatrixRows { q }))
+    {
+        return Ok(done);
+    }
     map_rows(&[Input::new("q", q)], |i| matrix_of_any(&q[i]), |row| Error::ZeroNorm { arg: "q", row })
+}
+
+/// [`matrix_of_any`] of every row, bit for bit, in one loop without a branch (the compiler
+/// vectorises it across rows): rows whose `|q|²` is out of range or not finite are redone
+/// afterwards as [`map_rows`] would (a NaN row gives a NaN row); an infinite or zero row gives
+/// `None` (the caller then takes the reference path, which reports it).
+struct ToMatrixRows<'a> {
+    q: &'a [Quat],
+}
+
+impl crate::simd::Kernel for ToMatrixRows<'_> {
+    type Output = Option<Vec<Mat3>>;
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Self::Output {
+        let in_range = |q: &Quat| {
+            let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+            (n2, n2 > 1e-290 && n2 < 1e290)
+        };
+        let mut all_fast = true;
+        let mut out = crate::batch::collect_rows(self.q.len(), |i| {
+            let (n2, fast) = in_range(&self.q[i]);
+            all_fast &= fast;
+            matrix_scaled(&self.q[i], 2.0 / n2)
+        });
+        if !all_fast {
+            for (o, q) in out.iter_mut().zip(self.q) {
+                if in_range(q).1 {
+                    continue;
+                }
+                if q.iter().any(|x| x.is_infinite()) {
+                    return None;
+                }
+                if q.iter().any(|x| x.is_nan()) {
+                    *o = [f64::NAN; 9];
+                    continue;
+                }
+                *o = matrix_of_any(q);
+                if !o.iter().all(|x| x.is_finite()) {
+                    return None;
+                }
+            }
+        }
+        Some(out)
+    }
 }
 
 /// Rotation matrices to unit quaternions (w ≥ 0). A matrix whose [`orthonormality_error`]
@@ -349,6 +399,38 @@ mod tests {
         m[20] = m[21];
         m[30][8] = f64::INFINITY;
         assert!(matches!(from_matrix(&m, 1e-6), Err(Error::NonFinite { row: 30, .. })));
+    }
+
+    #[test]
+    fn to_matrix_rows_match_the_reference_bit_for_bit() {
+        use crate::simd::Kernel;
+        let mut rng = crate::test_rng::Xorshift(0x9e37_79b9_7f4a_7c15u64);
+        let mut next = move || rng.uniform() - 0.5;
+        let mut q: Vec<Quat> = (0..1001).map(|_| [next(), next(), next(), next()]).collect();
+        // Norms that over- or underflow when squared (rescaled), and a NaN row.
+        q[3] = [1e-200, 2e-200, 0.0, -3e-200];
+        q[4] = [1e200, 0.0, -1e200, 5e199];
+        q[5] = [5e-324, 0.0, 0.0, 0.0];
+        q[6][2] = f64::NAN;
+        let reference =
+            map_rows(&[Input::new("q", &q)], |i| matrix_of_any(&q[i]), |_| unreachable!()).unwrap();
+        for got in [
+            ToMatrixRows { q: &q }.run::<false>().unwrap(),
+            ToMatrixRows { q: &q }.run::<true>().unwrap(),
+            to_matrix(&q).unwrap(),
+        ] {
+            for (r, (g, w)) in got.iter().zip(&reference).enumerate() {
+                assert_eq!(g.map(f64::to_bits), w.map(f64::to_bits), "row {r}");
+            }
+        }
+        // A zero or infinite row: the block path gives up and the reference reports it.
+        q[7] = [0.0; 4];
+        assert!(ToMatrixRows { q: &q }.run::<true>().is_none());
+        assert_eq!(to_matrix(&q).unwrap_err(), Error::ZeroNorm { arg: "q", row: 7 });
+        q[7] = q[8];
+        q[2][1] = f64::INFINITY;
+        assert!(ToMatrixRows { q: &q }.run::<false>().is_none());
+        assert!(matches!(to_matrix(&q), Err(Error::NonFinite { arg: "q", row: 2 })));
     }
 
     #[test]
