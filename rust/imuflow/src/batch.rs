@@ -139,6 +139,47 @@ pub fn collect_rows<T>(n: usize, mut f: impl FnMut(usize) -> T) -> Vec<T> {
     out
 }
 
+/// `kernel(i)` for every `i` in `0..n` in one dispatched loop on the calling thread, testing only
+/// the outputs: `None` if any is not finite, or if the batch is large enough for threads (then
+/// [`map_rows`], whose parallel path writes in place). Only for kernels whose output is never
+/// finite when an input is not (a product in which every input value meets a non-zero
+/// factor, e.g. the Hamilton product): the caller then skips the input test and, on `None`,
+/// runs [`map_rows`], which sorts the rows out.
+pub fn map_rows_finite<const O: usize, K>(n: usize, kernel: K) -> Option<Vec<[f64; O]>>
+where
+    K: Fn(usize) -> [f64; O] + Copy,
+{
+    if threads_for(n) > 1 {
+        return None;
+    }
+    crate::simd::dispatch(FiniteRows { n, kernel })
+}
+
+/// [`map_rows_finite`]' loop, for [`crate::simd::dispatch`].
+struct FiniteRows<K> {
+    n: usize,
+    kernel: K,
+}
+
+impl<const O: usize, K: Fn(usize) -> [f64; O] + Copy> crate::simd::Kernel for FiniteRows<K> {
+    type Output = Option<Vec<[f64; O]>>;
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> Self::Output {
+        let kernel = self.kernel;
+        // Per-component accumulators, as in [`Rows`].
+        let mut bits = [0u64; O];
+        let out = collect_rows(self.n, |i| {
+            let row = kernel(i);
+            for (b, x) in bits.iter_mut().zip(&row) {
+                *b = non_finite_bits(*b, std::slice::from_ref(x));
+            }
+            row
+        });
+        (bits.iter().fold(0, |a, b| a | b) >> 63 == 0).then_some(out)
+    }
+}
+
 /// [`map_rows`]' loop over rows `start..start + slots.len()`, for [`crate::simd::dispatch`]:
 /// each row written straight into its slot, each block's inputs checked right after the kernel
 /// read them (still in cache) and each output row tested in registers; whether any was bad.

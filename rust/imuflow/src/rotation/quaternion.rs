@@ -159,7 +159,12 @@ pub fn multiply(p: &[Quat], q: &[Quat]) -> Result<Vec<Quat>> {
     let inp = [Input::new("p", p), Input::new("q", q)];
     let bad = overflow("p", "the product of `p` and `q`");
     if p.len() == q.len() {
-        // No broadcasting (the usual case): no test per row for a single row.
+        // No broadcasting (the usual case): no test per row for a single row. A NaN or infinite
+        // input value meets every component of the other factor, one of which is not zero (or
+        // it gives 0·∞), so the outputs alone tell whether a row needs `map_rows`' policy.
+        if let Some(done) = crate::batch::map_rows_finite(p.len(), |i| hamilton(&p[i], &q[i])) {
+            return Ok(done);
+        }
         map_rows(&inp, |i| hamilton(&p[i], &q[i]), bad)
     } else {
         map_rows(&inp, |i| hamilton(&at(p, i), &at(q, i)), bad)
@@ -417,6 +422,36 @@ mod tests {
             rotate(&[[1.0, 0.0, 0.0, 0.0]], &[[f64::INFINITY, 0.0, 0.0]], false).unwrap_err(),
             Error::NonFinite { arg: "v", row: 0 }
         );
+    }
+
+    #[test]
+    fn multiply_without_the_input_test_keeps_the_row_policy() {
+        // Every non-finite input value, in any component of either factor, with zero, finite
+        // and non-finite partners: found from the outputs alone, then settled by `map_rows`.
+        let base = [[0.5, -0.5, 0.5, 0.5], [0.0; 4], [1.0, 2.0, 3.0, 4.0]];
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for k in 0..8 {
+                for other in base {
+                    let (mut p, mut q) = (vec![base[0], other, base[2]], vec![other, base[2], base[0]]);
+                    if k < 4 {
+                        p[1][k] = bad
+                    } else {
+                        q[1][k - 4] = bad
+                    }
+                    let got = multiply(&p, &q);
+                    if bad.is_nan() {
+                        let got = got.unwrap();
+                        assert!(got[1].iter().all(|x| x.is_nan()), "{bad} at {k}, {other:?}");
+                        assert_eq!(got[0], hamilton(&p[0], &q[0]));
+                    } else {
+                        let arg = if k < 4 { "p" } else { "q" };
+                        assert_eq!(got.unwrap_err(), Error::NonFinite { arg, row: 1 }, "{bad} at {k}");
+                    }
+                }
+            }
+        }
+        let huge = [[1e300; 4]];
+        assert!(matches!(multiply(&huge, &huge), Err(Error::Value { arg: "p", .. })));
     }
 
     #[test]
