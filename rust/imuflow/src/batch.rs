@@ -121,11 +121,96 @@ where
     Ok(out)
 }
 
+/// `row(i)` for every `i` in `0..n`, written straight into a new `Vec` (no zero fill first, which
+/// on memory the heap reuses is a memset as long as the loop itself), with the OR of the flags
+/// each row returns. One plain loop per part, run by [`crate::simd::dispatch`] (so it is
+/// vectorised across rows on the AVX2 path when `row` has no branch); on the shared pool in
+/// parts of [`CHUNK`] rows of the same output when the batch is large and threads are allowed.
+/// The block kernels' driver: they flag the rare rows and redo them afterwards.
+pub fn fill_rows<T, F, K>(n: usize, row: K) -> (Vec<T>, F)
+where
+    T: Send,
+    F: Flags,
+    K: Fn(usize) -> (T, F) + Sync + Copy,
+{
+    let mut out: Vec<T> = Vec::with_capacity(n);
+    let slots = &mut out.spare_capacity_mut()[..n];
+    let part = |start: usize, slots: &mut [MaybeUninit<T>]| crate::simd::dispatch(Fill { start, slots, row });
+    let flags = if threads_for(n) == 1 {
+        part(0, slots)
+    } else {
+        pool().install(|| {
+            slots.par_chunks_mut(CHUNK).enumerate().map(|(c, s)| part(c * CHUNK, s)).reduce(F::none, F::or)
+        })
+    };
+    // SAFETY: the parts cover the first `n` slots and each wrote every one of its slots
+    // ([`Fill`]; a panic in `row` never reaches this line); the capacity is `n`.
+    #[allow(unsafe_code)]
+    unsafe {
+        out.set_len(n)
+    };
+    (out, flags)
+}
+
+/// What a row of [`fill_rows`] flags, OR-ed over the rows: one word, or one per output
+/// component (which stays a vertical OR when the loop is vectorised across rows).
+pub trait Flags: Copy + Send {
+    /// No flag set.
+    fn none() -> Self;
+    /// Both flags.
+    fn or(self, b: Self) -> Self;
+}
+
+impl Flags for u64 {
+    #[inline(always)]
+    fn none() -> u64 {
+        0
+    }
+    #[inline(always)]
+    fn or(self, b: u64) -> u64 {
+        self | b
+    }
+}
+
+impl<const N: usize> Flags for [u64; N] {
+    #[inline(always)]
+    fn none() -> Self {
+        [0; N]
+    }
+    #[inline(always)]
+    fn or(self, b: Self) -> Self {
+        std::array::from_fn(|k| self[k] | b[k])
+    }
+}
+
+/// [`fill_rows`]' loop over rows `start..start + slots.len()`; writes every slot.
+struct Fill<'a, T, K> {
+    start: usize,
+    slots: &'a mut [MaybeUninit<T>],
+    row: K,
+}
+
+impl<T, F: Flags, K: Fn(usize) -> (T, F) + Copy> crate::simd::Kernel for Fill<'_, T, K> {
+    type Output = F;
+
+    #[inline(always)]
+    fn run<const FMA: bool>(self) -> F {
+        let row = self.row;
+        let mut flags = F::none();
+        for (k, slot) in self.slots.iter_mut().enumerate() {
+            let (v, f) = row(self.start + k);
+            flags = flags.or(f);
+            slot.write(v);
+        }
+        flags
+    }
+}
+
 /// `f(i)` for every `i` in `0..n`, written straight into a new `Vec` in one plain loop (which
 /// the compiler can vectorise across rows): no zero fill first, which on memory the heap reuses
 /// is a memset as long as the loop itself (`vec![0.0; n]` is one).
 #[inline(always)]
-pub fn collect_rows<T>(n: usize, mut f: impl FnMut(usize) -> T) -> Vec<T> {
+fn collect_rows<T>(n: usize, mut f: impl FnMut(usize) -> T) -> Vec<T> {
     let mut out: Vec<T> = Vec::with_capacity(n);
     for (i, slot) in out.spare_capacity_mut()[..n].iter_mut().enumerate() {
         slot.write(f(i));
@@ -430,16 +515,20 @@ mod tests {
     }
 
     #[test]
-    fn collect_rows_writes_every_row_in_order() {
-        for n in [0, 1, 7, 1000] {
-            let mut calls = 0;
-            let out = collect_rows(n, |i| {
-                calls += 1;
-                [i as f64, -(i as f64)]
-            });
-            assert_eq!(calls, n);
-            assert_eq!(out, (0..n).map(|i| [i as f64, -(i as f64)]).collect::<Vec<_>>());
+    fn fill_rows_writes_every_row_in_order_on_one_thread_or_more() {
+        for threads in [1, 2] {
+            set_num_threads(threads);
+            for n in [0, 1, 7, 1000, 3 * CHUNK + 5] {
+                for flagged in [None, Some(0), Some(n / 2), Some(n.saturating_sub(1))] {
+                    let flagged = flagged.filter(|&f| f < n);
+                    let (out, flags) =
+                        fill_rows(n, |i| ([i as f64, -(i as f64)], u64::from(Some(i) == flagged)));
+                    assert_eq!(flags, u64::from(flagged.is_some()), "n {n}, {flagged:?}");
+                    assert!(out.iter().enumerate().all(|(i, r)| *r == [i as f64, -(i as f64)]), "n {n}");
+                }
+            }
         }
+        set_num_threads(1);
     }
 
     #[test]

@@ -264,12 +264,31 @@ impl std::ops::Neg for F4 {
     }
 }
 
+/// Serialises the tests that change the level (it is global).
+#[cfg(test)]
+static LEVEL_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// `f()` on the baseline and on the best level of this CPU (dispatched kernels run on each
+/// instruction set), for tests; the level is restored afterwards.
+#[cfg(test)]
+pub(crate) fn on_each_level<R>(f: impl Fn() -> R) -> Vec<R> {
+    let _guard = LEVEL_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let before = level();
+    let out = [Level::Baseline, detected()].map(|l| {
+        set_level(l);
+        f()
+    });
+    set_level(before);
+    out.into()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn a_level_is_never_above_the_cpu() {
+        let _guard = LEVEL_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         let before = level();
         assert_eq!(set_level(Level::Avx512), detected());
         assert_eq!(set_level(Level::Scalar), Level::Scalar);

@@ -144,56 +144,45 @@ pub fn orthonormality_error(m: &Mat3) -> f64 {
 /// Quaternions to rotation matrices (inputs are normalised; zero norm is an error).
 pub fn to_matrix(q: &[Quat]) -> Result<Vec<Mat3>> {
     if crate::simd::level() > crate::simd::Level::Scalar
-        && let Some(done) = crate::batch::in_parts(q, |q| crate::simd::dispatch(ToMatrixRows { q }))
+        && let Some(done) = to_matrix_rows(q)
     {
         return Ok(done);
     }
     map_rows(&[Input::new("q", q)], |i| matrix_of_any(&q[i]), |row| Error::ZeroNorm { arg: "q", row })
 }
 
-/// [`matrix_of_any`] of every row, bit for bit, in one loop without a branch (the compiler
-/// vectorises it across rows): rows whose `|q|²` is out of range or not finite are redone
-/// afterwards as [`map_rows`] would (a NaN row gives a NaN row); an infinite or zero row gives
-/// `None` (the caller then takes the reference path, which reports it).
-struct ToMatrixRows<'a> {
-    q: &'a [Quat],
-}
-
-impl crate::simd::Kernel for ToMatrixRows<'_> {
-    type Output = Option<Vec<Mat3>>;
-
-    #[inline(always)]
-    fn run<const FMA: bool>(self) -> Self::Output {
-        let in_range = |q: &Quat| {
-            let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-            (n2, n2 > 1e-290 && n2 < 1e290)
-        };
-        let mut all_fast = true;
-        let mut out = crate::batch::collect_rows(self.q.len(), |i| {
-            let (n2, fast) = in_range(&self.q[i]);
-            all_fast &= fast;
-            matrix_scaled(&self.q[i], 2.0 / n2)
-        });
-        if !all_fast {
-            for (o, q) in out.iter_mut().zip(self.q) {
-                if in_range(q).1 {
-                    continue;
-                }
-                if q.iter().any(|x| x.is_infinite()) {
-                    return None;
-                }
-                if q.iter().any(|x| x.is_nan()) {
-                    *o = [f64::NAN; 9];
-                    continue;
-                }
-                *o = matrix_of_any(q);
-                if !o.iter().all(|x| x.is_finite()) {
-                    return None;
-                }
+/// [`matrix_of_any`] of every row, bit for bit, in one loop without a branch
+/// ([`crate::batch::fill_rows`], vectorised across rows): rows whose `|q|²` is out of range or
+/// not finite are redone afterwards as [`map_rows`] would (a NaN row gives a NaN row); an
+/// infinite or zero row gives `None` (the caller then takes the reference path, which reports it).
+fn to_matrix_rows(q: &[Quat]) -> Option<Vec<Mat3>> {
+    let in_range = |q: &Quat| {
+        let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+        (n2, n2 > 1e-290 && n2 < 1e290)
+    };
+    let (mut out, rare) = crate::batch::fill_rows(q.len(), |i| {
+        let (n2, fast) = in_range(&q[i]);
+        (matrix_scaled(&q[i], 2.0 / n2), u64::from(!fast))
+    });
+    if rare != 0 {
+        for (o, q) in out.iter_mut().zip(q) {
+            if in_range(q).1 {
+                continue;
+            }
+            if q.iter().any(|x| x.is_infinite()) {
+                return None;
+            }
+            if q.iter().any(|x| x.is_nan()) {
+                *o = [f64::NAN; 9];
+                continue;
+            }
+            *o = matrix_of_any(q);
+            if !o.iter().all(|x| x.is_finite()) {
+                return None;
             }
         }
-        Some(out)
     }
+    Some(out)
 }
 
 /// Rotation matrices to unit quaternions (w ≥ 0). A matrix whose [`orthonormality_error`]
@@ -216,7 +205,7 @@ pub fn from_matrix(m: &[Mat3], atol: f64) -> Result<Vec<Quat>> {
         });
     }
     if crate::simd::level() > crate::simd::Level::Scalar
-        && let Some(done) = crate::batch::in_parts(m, |m| crate::simd::dispatch(FromMatrixBlocks { m, atol }))
+        && let Some(done) = from_matrix_rows(m, atol)
     {
         return Ok(done);
     }
@@ -242,41 +231,28 @@ fn quat_of_checked(m: &Mat3, atol: f64) -> Quat {
     }
 }
 
-/// [`quat_of_checked`] of every row with [`shepperd_branch_free`], in one loop the compiler
-/// vectorises; rows that are not rotations to rounding (or not finite) then take the per-row
-/// code, and an infinite row or one beyond `atol` gives `None` (the caller then takes the
-/// reference path, which reports it).
-struct FromMatrixBlocks<'a> {
-    m: &'a [Mat3],
-    atol: f64,
-}
-
-impl crate::simd::Kernel for FromMatrixBlocks<'_> {
-    type Output = Option<Vec<Quat>>;
-
-    #[inline(always)]
-    fn run<const FMA: bool>(self) -> Self::Output {
-        // The loop has no branch, so the compiler vectorises it across rows.
-        let mut all_fast = true;
-        let mut out = crate::batch::collect_rows(self.m.len(), |i| {
-            let (q, fast) = shepperd_branch_free(&self.m[i]);
-            all_fast &= fast;
-            q
-        });
-        if !all_fast {
-            for (o, m) in out.iter_mut().zip(self.m) {
-                if shepperd_branch_free(m).1 {
-                    continue;
-                }
-                let q = quat_of_checked(m, self.atol);
-                if q[0].is_nan() && m.iter().all(|x| x.is_finite()) || m.iter().any(|x| x.is_infinite()) {
-                    return None;
-                }
-                *o = if m.iter().any(|x| x.is_nan()) { [f64::NAN; 4] } else { q };
+/// [`quat_of_checked`] of every row with [`shepperd_branch_free`], in one loop without a branch
+/// ([`crate::batch::fill_rows`], vectorised across rows); rows that are not rotations to
+/// rounding (or not finite) then take the per-row code, and an infinite row or one beyond `atol`
+/// gives `None` (the caller then takes the reference path, which reports it).
+fn from_matrix_rows(m: &[Mat3], atol: f64) -> Option<Vec<Quat>> {
+    let (mut out, rare) = crate::batch::fill_rows(m.len(), |i| {
+        let (q, fast) = shepperd_branch_free(&m[i]);
+        (q, u64::from(!fast))
+    });
+    if rare != 0 {
+        for (o, m) in out.iter_mut().zip(m) {
+            if shepperd_branch_free(m).1 {
+                continue;
             }
+            let q = quat_of_checked(m, atol);
+            if q[0].is_nan() && m.iter().all(|x| x.is_finite()) || m.iter().any(|x| x.is_infinite()) {
+                return None;
+            }
+            *o = if m.iter().any(|x| x.is_nan()) { [f64::NAN; 4] } else { q };
         }
-        Some(out)
     }
+    Some(out)
 }
 
 /// [`quat_of`] with Shepperd's four cases as selects (the same order), normalised once (below;
@@ -364,7 +340,6 @@ mod tests {
 
     #[test]
     fn block_path_matches_the_reference_rows() {
-        use crate::simd::Kernel;
         let mut rng = crate::test_rng::Xorshift(0x2545_f491_4f6c_dd1du64);
         let mut next = move || rng.uniform();
         let mut m: Vec<Mat3> = (0..2001).map(|_| matrix_of_any(&[next(), next(), next(), next()])).collect();
@@ -379,11 +354,9 @@ mod tests {
         m[10][3] = f64::NAN; // missing: a NaN row
         let want = from_matrix(&m, 1e-6).unwrap();
         let reference: Vec<Quat> = m.iter().map(|m| quat_of_checked(m, 1e-6)).collect();
-        for got in [
-            FromMatrixBlocks { m: &m, atol: 1e-6 }.run::<false>().unwrap(),
-            FromMatrixBlocks { m: &m, atol: 1e-6 }.run::<true>().unwrap(),
-            want,
-        ] {
+        let mut runs = crate::simd::on_each_level(|| from_matrix_rows(&m, 1e-6).unwrap());
+        runs.push(want);
+        for got in runs {
             for (r, (g, w)) in got.iter().zip(&reference).enumerate() {
                 if r == 10 {
                     assert!(g.iter().chain(w).all(|x| x.is_nan()));
@@ -394,7 +367,7 @@ mod tests {
         }
         // Beyond the tolerance, or infinite: the block path gives up and the reference reports it.
         m[20][0] += 1e-3;
-        assert!(FromMatrixBlocks { m: &m, atol: 1e-6 }.run::<false>().is_none());
+        assert!(from_matrix_rows(&m, 1e-6).is_none());
         assert!(matches!(from_matrix(&m, 1e-6), Err(Error::NotOrthonormal { row: 20, .. })));
         m[20] = m[21];
         m[30][8] = f64::INFINITY;
@@ -403,7 +376,6 @@ mod tests {
 
     #[test]
     fn to_matrix_rows_match_the_reference_bit_for_bit() {
-        use crate::simd::Kernel;
         let mut rng = crate::test_rng::Xorshift(0x9e37_79b9_7f4a_7c15u64);
         let mut next = move || rng.uniform() - 0.5;
         let mut q: Vec<Quat> = (0..1001).map(|_| [next(), next(), next(), next()]).collect();
@@ -414,22 +386,20 @@ mod tests {
         q[6][2] = f64::NAN;
         let reference =
             map_rows(&[Input::new("q", &q)], |i| matrix_of_any(&q[i]), |_| unreachable!()).unwrap();
-        for got in [
-            ToMatrixRows { q: &q }.run::<false>().unwrap(),
-            ToMatrixRows { q: &q }.run::<true>().unwrap(),
-            to_matrix(&q).unwrap(),
-        ] {
+        let mut runs = crate::simd::on_each_level(|| to_matrix_rows(&q).unwrap());
+        runs.push(to_matrix(&q).unwrap());
+        for got in runs {
             for (r, (g, w)) in got.iter().zip(&reference).enumerate() {
                 assert_eq!(g.map(f64::to_bits), w.map(f64::to_bits), "row {r}");
             }
         }
         // A zero or infinite row: the block path gives up and the reference reports it.
         q[7] = [0.0; 4];
-        assert!(ToMatrixRows { q: &q }.run::<true>().is_none());
+        assert!(to_matrix_rows(&q).is_none());
         assert_eq!(to_matrix(&q).unwrap_err(), Error::ZeroNorm { arg: "q", row: 7 });
         q[7] = q[8];
         q[2][1] = f64::INFINITY;
-        assert!(ToMatrixRows { q: &q }.run::<false>().is_none());
+        assert!(to_matrix_rows(&q).is_none());
         assert!(matches!(to_matrix(&q), Err(Error::NonFinite { arg: "q", row: 2 })));
     }
 
