@@ -528,7 +528,7 @@ mod tests {
     #[test]
     fn fill_rows_writes_every_row_in_order_on_one_thread_or_more() {
         for threads in [1, 2] {
-            set_num_threads(threads);
+            set_num_threads(threads).unwrap();
             for n in [0, 1, 7, 1000, 3 * CHUNK + 5] {
                 for flagged in [None, Some(0), Some(n / 2), Some(n.saturating_sub(1))] {
                     let flagged = flagged.filter(|&f| f < n);
@@ -539,7 +539,7 @@ mod tests {
                 }
             }
         }
-        set_num_threads(1);
+        set_num_threads(1).unwrap();
     }
 
     #[test]
