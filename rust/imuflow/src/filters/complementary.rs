@@ -382,6 +382,9 @@ impl Complementary {
             return;
         }
         let s = &self.settings;
+        // Independent of dt: a cosine kept from the last gains unless they are fresh (NaN dt:
+        // new or changed settings), which with jittered timestamps saves one call per sample.
+        let cos2 = if self.gains.dt.is_nan() { gate_cos2(s.mag_heading_gate) } else { self.gains.gate_cos2 };
         self.gains = Gains {
             dt,
             acc: gain(dt, if s.acc_lp_order == 2 { 0.5 * s.tau_acc } else { s.tau_acc }),
@@ -391,7 +394,7 @@ impl Complementary {
             bias_rest: gain(dt, s.tau_bias_rest),
             current: gain(dt, s.tau_mag_current),
             reference: gain(dt, s.tau_mag_ref),
-            gate_cos2: gate_cos2(s.mag_heading_gate),
+            gate_cos2: cos2,
             gate: gain(dt, s.tau_mag_gate),
         };
     }
