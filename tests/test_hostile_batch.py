@@ -11,8 +11,10 @@ from contextlib import redirect_stderr
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from imuflow.batch import run_batch
+from imuflow.batch import MAX_JOBS, run_batch
+from imuflow.errors import ImuflowError
 
 
 def _files(d: Path, n: int) -> list[Path]:
@@ -60,3 +62,16 @@ def test_the_progress_bar_counts_every_input(tmp_path: Path) -> None:
         rep = run_batch(files, tmp_path / "out", jobs=1, progress=True)
     assert rep.ok and len(rep.outcomes) == 30
     assert "30/30" in err.getvalue()
+
+
+@pytest.mark.parametrize("jobs", [0, -1, True, 2.0, MAX_JOBS + 1, 2**63 - 1])
+def test_a_job_count_out_of_range_is_refused_by_name(tmp_path: Path, jobs: object) -> None:
+    files = _files(tmp_path, 2)
+    with pytest.raises(ImuflowError, match="`jobs`"):
+        run_batch(files, tmp_path / "out", jobs=jobs, progress=False)  # type: ignore[arg-type]
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_a_bool_chunk_is_refused_by_name(tmp_path: Path) -> None:
+    with pytest.raises(ImuflowError, match="`chunk`"):
+        run_batch(_files(tmp_path, 1), tmp_path / "out", jobs=1, chunk=True, progress=False)

@@ -67,6 +67,8 @@ __all__ = ["BatchReport", "Job", "Outcome", "collect", "plan", "run_batch", "run
 
 #: Samples per chunk when streaming (2¹⁸ ≈ 44 min at 100 Hz; a few tens of MB per chunk).
 CHUNK = 1 << 18
+#: The most worker processes ``jobs`` may ask for (as ``set_num_threads``' 1024 threads).
+MAX_JOBS = 1024
 #: Result formats an output can have, by ``--out-format`` name, and their file suffix.
 OUT_SUFFIX = {"result-csv": ".csv", "result-parquet": ".parquet", "result-hdf5": ".h5"}
 _TMP = ".imuflow-tmp-"
@@ -658,7 +660,8 @@ def run_batch(
     overwrite : bool
         Replace existing outputs (default: skip their inputs).
     jobs : int, optional
-        Worker processes on this machine (default: every CPU available; 1 runs in this process).
+        Worker processes on this machine (default: every CPU available; 1 runs in this process;
+        at most :data:`MAX_JOBS`).
     client, scheduler
         A :class:`distributed.Client`, or the address of a Dask scheduler to connect to: run
         there instead, one task per input (``jobs`` is then ignored).
@@ -691,10 +694,12 @@ def run_batch(
     if not isinstance(filter, (_Filter, OfflineEstimator)):
         raise ImuflowError(f"Expected `filter` to be an imuflow filter, got {filter!r}.")
     _check_orientation(orientation, seq)
-    if not isinstance(chunk, int) or chunk < 1:
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise ImuflowError(f"Expected `chunk` to be a positive integer, got {chunk!r}.")
-    if jobs is not None and (not isinstance(jobs, int) or jobs < 1):
-        raise ImuflowError(f"Expected `jobs` to be a positive integer, got {jobs!r}.")
+    if jobs is not None and (
+        not isinstance(jobs, int) or isinstance(jobs, bool) or not 1 <= jobs <= MAX_JOBS
+    ):
+        raise ImuflowError(f"Expected `jobs` to be an integer from 1 to {MAX_JOBS}, got {jobs!r}.")
     from imuflow.io import FORMATS, formats
 
     if format is not None and format not in FORMATS:
