@@ -101,14 +101,20 @@ pub fn check_rate(arg: &'static str, rate: f64) -> Result<f64> {
         return Err(Error::Value { arg, msg: format!("expected a positive number of Hz, got {rate}.") });
     }
     if 1.0 / rate > MAX_INTERVAL {
-        return Err(Error::Value {
-            arg,
-            msg: format!(
-                "expected sample spacings of at most {MAX_INTERVAL:e} s (a unit error?), got a rate (Hz) of {rate:e}."
-            ),
-        });
+        return Err(too_long(arg, "a rate (Hz) of", rate));
     }
     Ok(rate)
+}
+
+/// The error of a sample spacing beyond [`MAX_INTERVAL`]: `what` names it ("a period of", "in
+/// row 3"), `x` is its value.
+pub(crate) fn too_long(arg: &'static str, what: &str, x: f64) -> Error {
+    Error::Value {
+        arg,
+        msg: format!(
+            "expected sample spacings of at most {MAX_INTERVAL:e} s (a unit error?), got {what} {x:e}."
+        ),
+    }
 }
 
 /// The largest magnitude a physical series may have (positions in m, velocities, speeds,

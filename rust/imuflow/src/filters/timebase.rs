@@ -12,7 +12,7 @@
 
 use super::Dt;
 use super::state::Pack;
-use crate::error::{Error, Result, check_rate};
+use crate::error::{Error, Result, check_rate, too_long};
 
 /// Intervals longer than this many nominal periods are flagged as gaps.
 pub const GAP_FACTOR: f64 = 3.0;
@@ -22,15 +22,6 @@ pub const GAP_FACTOR: f64 = 3.0;
 pub const NOMINAL_WINDOW: usize = 15;
 
 pub use crate::error::MAX_INTERVAL;
-
-fn too_long(arg: &'static str, what: &str, x: f64) -> Error {
-    Error::Value {
-        arg,
-        msg: format!(
-            "expected sample spacings of at most {MAX_INTERVAL:e} s (a unit error?), got {what} {x:e}."
-        ),
-    }
-}
 
 /// How the samples of a chunk are spaced in time.
 #[derive(Clone, Copy, Debug)]
@@ -108,15 +99,8 @@ impl TimeBase {
         let mut last = self.last_time;
         let dt = match spacing {
             Spacing::Rate(rate) => {
+                // Positive: 1/rate of the largest finite rate is 5.6e-309.
                 let period = 1.0 / check_rate("rate", rate)?;
-                if period == 0.0 {
-                    return Err(Error::Value {
-                        arg: "rate",
-                        msg: format!(
-                            "expected a rate whose period is a positive number of seconds, got {rate}."
-                        ),
-                    });
-                }
                 return Ok(self.fixed(n, period));
             }
             Spacing::Period(period) => {

@@ -444,6 +444,7 @@ fn nnls3(rows: &[([f64; 3], f64)]) -> ([f64; 3], [f64; 3]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::simulate::rng::Rng;
 
     #[test]
     fn data_near_the_largest_double_gives_a_finite_deviation_or_a_named_error() {
@@ -460,7 +461,6 @@ mod tests {
         let e = overlapping_adev(&swings, 1, 100.0, &m).unwrap_err();
         assert!(e.to_string().contains("`data`"), "{e}");
     }
-    use crate::simulate::rng::Rng;
 
     #[test]
     fn white_noise_follows_sigma_over_root_m() {
