@@ -1051,19 +1051,45 @@ mod tests {
         fused_updates_are_three_single_ones::<15>();
     }
 
+    /// Swinging inputs at 200 Hz with stances, and unaided swings near the end.
+    struct Swings {
+        t: Vec<f64>,
+        gyr: Vec<Vector3<f64>>,
+        acc: Vec<Vector3<f64>>,
+        zupt: Vec<bool>,
+        unaided: Vec<bool>,
+    }
+
+    impl Swings {
+        fn new() -> Self {
+            let n = 3000;
+            let wave = |k: usize, f: f64| (k as f64 * f).sin();
+            Swings {
+                t: (0..n).map(|k| k as f64 / 200.0).collect(),
+                gyr: (0..n).map(|k| Vector3::new(0.3 * wave(k, 0.05), 2.0 * wave(k, 0.031), 0.1)).collect(),
+                acc: (0..n).map(|k| Vector3::new(wave(k, 0.07), 0.2, 9.81 + 2.0 * wave(k, 0.029))).collect(),
+                zupt: (0..n).map(|k| k % 220 < 90).collect(),
+                unaided: (0..n).map(|k| k > 2500 && k % 220 >= 90).collect(),
+            }
+        }
+
+        fn inputs(&self) -> Inputs<'_> {
+            Inputs {
+                gyr: &self.gyr,
+                acc: &self.acc,
+                mag: None,
+                t: &self.t,
+                zupt: &self.zupt,
+                unaided: &self.unaided,
+            }
+        }
+    }
+
     #[test]
     fn every_instruction_set_gives_the_same_bits() {
         use crate::simd::Kernel;
-        let n = 3000;
-        let t: Vec<f64> = (0..n).map(|k| k as f64 / 200.0).collect();
-        let wave = |k: usize, f: f64| (k as f64 * f).sin();
-        let gyr: Vec<Vector3<f64>> =
-            (0..n).map(|k| Vector3::new(0.3 * wave(k, 0.05), 2.0 * wave(k, 0.031), 0.1)).collect();
-        let acc: Vec<Vector3<f64>> =
-            (0..n).map(|k| Vector3::new(wave(k, 0.07), 0.2, 9.81 + 2.0 * wave(k, 0.029))).collect();
-        let zupt: Vec<bool> = (0..n).map(|k| k % 220 < 90).collect();
-        let unaided: Vec<bool> = (0..n).map(|k| k > 2500 && k % 220 >= 90).collect();
-        let inp = Inputs { gyr: &gyr, acc: &acc, mag: None, t: &t, zupt: &zupt, unaided: &unaided };
+        let swings = Swings::new();
+        let inp = swings.inputs();
         let q0 = Quaternion::new(0.9, 0.1, -0.3, 0.2);
         for bias in [false, true] {
             let s = EskfSettings { bias: bias.then_some((1e-3, 1e-5)), ..Default::default() };
@@ -1088,13 +1114,9 @@ mod tests {
     }
 
     fn cholesky_solve_is_nalgebras<const N: usize>() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::test_rng::Xorshift(0x9e37_79b9_7f4a_7c15u64);
+        // Uniform in [−0.5, 0.5).
+        let mut next = move || 0.5 * rng.uniform();
         for trial in 0..2000 {
             let g = SMatrix::<f64, N, N>::from_fn(|_, _| next());
             // Well and badly conditioned, scaled over decades, and (some) not positive definite.
@@ -1117,16 +1139,8 @@ mod tests {
 
     #[test]
     fn run_each_sees_the_states_run_returns() {
-        let n = 2000;
-        let t: Vec<f64> = (0..n).map(|k| k as f64 / 100.0).collect();
-        let wave = |k: usize, f: f64| (k as f64 * f).sin();
-        let gyr: Vec<Vector3<f64>> =
-            (0..n).map(|k| Vector3::new(0.2 * wave(k, 0.04), wave(k, 0.03), 0.1)).collect();
-        let acc: Vec<Vector3<f64>> =
-            (0..n).map(|k| Vector3::new(wave(k, 0.05), 0.3, 9.81 + wave(k, 0.02))).collect();
-        let zupt: Vec<bool> = (0..n).map(|k| k % 150 < 60).collect();
-        let unaided: Vec<bool> = (0..n).map(|k| k > 1700 && k % 150 >= 60).collect();
-        let inp = Inputs { gyr: &gyr, acc: &acc, mag: None, t: &t, zupt: &zupt, unaided: &unaided };
+        let swings = Swings::new();
+        let inp = swings.inputs();
         let q0 = Quaternion::new(0.9, 0.1, -0.3, 0.2);
         for bias in [false, true] {
             let s = EskfSettings { bias: bias.then_some((1e-3, 1e-5)), ..Default::default() };
