@@ -429,14 +429,13 @@ pub fn track(
         };
         let kept_row = |j: usize| kept.as_ref().map_or(j, |k| k[j]);
         // Every row kept: the kept rows' vectors are the outputs (no copy through `idx`).
-        let all = kept.is_none();
-        let each = |x: &[bool]| if all { x.to_vec() } else { idx.iter().map(|&j| x[j]).collect() };
+        let remap = kept.as_ref().map(|_| idx.as_slice());
         pos = idx.iter().map(|&j| conv(&states[j].p)).collect();
         vel = idx.iter().map(|&j| conv(&states[j].v)).collect();
         quat = idx.iter().map(|&j| row(&s.frame.out(&states[j].q))).collect();
-        zupt = each(&mask);
-        stat = if all { det.stat } else { idx.iter().map(|&j| det.stat[j]).collect() };
-        pos_sd = if all { out.pos_sd } else { idx.iter().map(|&j| out.pos_sd[j]).collect() };
+        zupt = per_input(mask, remap);
+        stat = per_input(det.stat, remap);
+        pos_sd = per_input(out.pos_sd, remap);
         st = st_kept
             .into_iter()
             .map(|mut x| {
@@ -445,8 +444,8 @@ pub fn track(
                 x
             })
             .collect();
-        t_out = if all { t } else { idx.iter().map(|&j| t[j]).collect() };
-        unaided = each(&flag);
+        t_out = per_input(t, remap);
+        unaided = per_input(flag, remap);
     }
     Ok(Track {
         pos,
@@ -466,6 +465,15 @@ pub fn track(
         time_offset: shift * dt,
         time_offset_sd: shift_sd.map(|v| v * dt),
     })
+}
+
+/// A kept-rows vector with one row per input row: `v` itself when no row was dropped (`idx`
+/// `None`), else row `idx[i]` for input row `i` (a dropped row takes its kept row's).
+fn per_input<T: Copy>(v: Vec<T>, idx: Option<&[usize]>) -> Vec<T> {
+    match idx {
+        None => v,
+        Some(idx) => idx.iter().map(|&j| v[j]).collect(),
+    }
 }
 
 /// One recording for [`track_many`]: `gyr` rad/s, `acc` m/s², optional `mag`, and `rate` Hz or
