@@ -217,7 +217,7 @@ def test_csv_text_is_shortest_round_trip() -> None:
             [[0.0, -0.0, 5e-324, np.finfo(float).max], [np.nan, np.inf, -np.inf, 0.1]],
         ]
     )
-    text = _core.io_csv_rows(np.ascontiguousarray(table)).decode()
+    text = _core.io_csv_rows(np.ascontiguousarray(table)).tobytes().decode()
     cells = [row.split(",") for row in text.splitlines()]
     back = np.array([[float(c) for c in row] for row in cells])
     assert np.array_equal(back.view(np.int64)[~np.isnan(back)], table.view(np.int64)[~np.isnan(table)])

@@ -551,10 +551,10 @@ class _CsvSink:
     def write(self, blocks: list[_Block]) -> None:
         from imuflow import _core
 
-        # The core writes each double in its shortest round-trip text (Ryu), so a CSV file is
-        # lossless; the GIL is released while it formats.
+        # The core writes each double in its shortest round-trip text (Żmij), so a CSV file is
+        # lossless; the GIL is released while it formats, and its buffer is written as it is.
         table = np.concatenate([_floats(b) for b in blocks], axis=1)
-        self.fh.write(_core.io_csv_rows(np.ascontiguousarray(table)))
+        self.fh.write(_core.io_csv_rows(np.ascontiguousarray(table)).data)
 
     def close(self) -> None:
         self.fh.close()
@@ -591,10 +591,15 @@ _H5_CHUNK = 8192
 
 
 class _Hdf5Sink:
+    """Writes whole chunks as raw bytes (``write_direct_chunk``): h5py's selection machinery
+    otherwise costs about as much as the rest of a batch job (docs/io_write.md). Rows short of a
+    chunk wait in ``tail`` for the next append; ``close`` writes the last, zero-padded chunk."""
+
     def __init__(self, path: Path, head: dict[str, Any], blocks: list[_Block]) -> None:
         h5py = _h5py()
         self.f = h5py.File(path, "w")
         self.f.attrs["imuflow"] = json.dumps(head, allow_nan=False)
+        self.tail: dict[str, NDArray[Any]] = {}
         for b in blocks:
             k = len(b.columns)
             # h5py's guessed chunks for an empty, growing dataset are tiny (~4× slower writes)
@@ -602,16 +607,30 @@ class _Hdf5Sink:
                 b.name, shape=(0, k), maxshape=(None, k), dtype=b.data.dtype, chunks=(_H5_CHUNK, k)
             )
             d.attrs["columns"] = b.columns
+            self.tail[b.name] = np.empty((0, k), dtype=b.data.dtype)
 
     def write(self, blocks: list[_Block]) -> None:
         for b in blocks:
             d = self.f[b.name]
-            n0 = d.shape[0]
-            d.resize(n0 + len(b.data), axis=0)
-            d[n0:] = b.data
+            d.resize(d.shape[0] + len(b.data), axis=0)
+            rows = np.concatenate([self.tail[b.name], b.data]) if len(self.tail[b.name]) else b.data
+            rows = np.ascontiguousarray(rows, dtype=d.dtype)
+            first = d.shape[0] - len(rows)  # where `rows` start in the dataset: a chunk boundary
+            full = len(rows) // _H5_CHUNK * _H5_CHUNK
+            for s in range(0, full, _H5_CHUNK):
+                d.id.write_direct_chunk((first + s, 0), rows[s : s + _H5_CHUNK])
+            self.tail[b.name] = rows[full:].copy()
 
     def close(self) -> None:
-        self.f.close()
+        try:
+            for name, rows in self.tail.items():
+                if len(rows):
+                    d = self.f[name]
+                    chunk = np.zeros((_H5_CHUNK, rows.shape[1]), dtype=d.dtype)
+                    chunk[: len(rows)] = rows
+                    d.id.write_direct_chunk((d.shape[0] - len(rows), 0), chunk)
+        finally:
+            self.f.close()
 
 
 _SINKS: dict[str, Any] = {"csv": _CsvSink, "parquet": _ParquetSink, "hdf5": _Hdf5Sink}

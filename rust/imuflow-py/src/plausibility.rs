@@ -5,7 +5,6 @@ use crate::convert::{arg, flat, opt_arg, rows, run};
 use imuflow::sensors::plausibility as pl;
 use numpy::{PyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyBytes;
 
 type In<'py> = PyReadonlyArrayDyn<'py, f64>;
 
@@ -79,9 +78,10 @@ fn io_gap_factor() -> f64 {
     imuflow::filters::GAP_FACTOR
 }
 
-/// The CSV text (UTF-8 bytes) of a C-contiguous (N, K) float64 table: shortest round-trip values.
+/// The CSV text (UTF-8 bytes, as a uint8 array that owns the core's buffer: no copy) of a
+/// C-contiguous (N, K) float64 table: shortest round-trip values.
 #[pyfunction]
-fn io_csv_rows<'py>(py: Python<'py>, table: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyBytes>> {
+fn io_csv_rows<'py>(py: Python<'py>, table: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<u8>>> {
     let table: In<'py> = arg(table, "table")?;
     let shape = table.shape().to_vec();
     if shape.len() != 2 {
@@ -91,7 +91,7 @@ fn io_csv_rows<'py>(py: Python<'py>, table: &Bound<'py, PyAny>) -> PyResult<Boun
     }
     let t = flat(&table, "table")?;
     let text = run(py, || imuflow::text::csv_rows(t, shape[1]))?;
-    Ok(PyBytes::new(py, &text))
+    Ok(PyArray1::from_vec(py, text))
 }
 
 /// The first infinite cell `(row, column)` of an (N, K) float64 table, or None (NaN is missing data).
