@@ -239,8 +239,12 @@ def test_repeated_timestamps_are_dropped_with_a_warning() -> None:
     assert res.pos.shape == (len(dup), 3) and res.info["repeated"] == 3
     ref = position.track(rec.gyr, rec.acc, rate=100.0)
     np.testing.assert_allclose(res.pos[-1], ref.pos[-1], atol=1e-9)
-    with pytest.raises(errors.NonFiniteError):
-        position.repair_timestamps([0.0, np.inf])
+    # a time is never missing data: NaN and infinities alike, the message the filters give
+    for bad, text in ((np.inf, "inf"), (np.nan, "NaN")):
+        with pytest.raises(
+            errors.ImuflowError, match=rf"`timestamps`: expected finite seconds, got {text} in row 1"
+        ):
+            position.repair_timestamps([0.0, bad])
 
 
 def test_nan_rows_gaps_saturation_and_no_rest_give_finite_output() -> None:

@@ -72,6 +72,14 @@ def as_real(x: Any, name: str) -> float:
     return float(x)
 
 
+def as_instance(x: Any, cls: type | tuple[type, ...], name: str, what: str) -> Any:
+    """``x`` itself when it is a ``cls`` (e.g. a settings object), else a :class:`DTypeError`
+    naming the argument and ``what`` it should be ("a position.Detector")."""
+    if not isinstance(x, cls):
+        raise DTypeError(f"Expected `{name}` to be {what}, got {type(x).__name__} {x!r:.40}.")
+    return x
+
+
 def as_int(x: Any, name: str, lo: int = -(2**63), hi: int = 2**63 - 1) -> int:
     """An integer argument in ``[lo, hi]`` (a float, bool or None is a :class:`DTypeError`, a
     value outside the range an :class:`ImuflowError`, both naming the argument)."""

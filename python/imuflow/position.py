@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core
-from imuflow._arrays import F64, as_float, as_int, as_real, as_rows, as_scalars, shaped
+from imuflow._arrays import F64, as_float, as_instance, as_int, as_real, as_rows, as_scalars, shaped
 from imuflow.errors import ImuflowError, ShapeError
 from imuflow.recording import Recording
 from imuflow.simulate import Motion
@@ -525,6 +525,8 @@ def _settings(
     max_unaided: float,
 ) -> tuple[Any, ...]:
     """The settings arguments of ``_core.pos_track`` / ``pos_track_many``."""
+    as_instance(det, Detector, "detector", "a position.Detector")
+    as_instance(es, EskfSettings, "eskf", "a position.EskfSettings")
     return (
         str(det.kind),
         det._args(),
@@ -854,6 +856,8 @@ class Tracker:
         return {"settings": self._kw, "state": np.asarray(self._core.state()), "unaided": self._unaided}
 
     def __setstate__(self, st: dict[str, Any]) -> None:
+        if not (isinstance(st, dict) and isinstance(st.get("settings"), dict) and "state" in st):
+            raise ImuflowError("Invalid `state`: expected the pickled state of a position.Tracker.")
         self._kw = dict(st["settings"])
         self._core = self._make(self._kw)
         self._core.set_state(np.ascontiguousarray(st["state"], dtype=np.float64))

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core
-from imuflow._arrays import F64, as_float, as_int, as_real, as_rows
+from imuflow._arrays import F64, as_float, as_instance, as_int, as_real, as_rows
 from imuflow.errors import ImuflowError, ShapeError
 from imuflow.recording import Recording
 
@@ -506,8 +506,7 @@ def check_sensor(
         ok = None if value is None else bool(value >= lo)
         checks.append(Check(name, value, req, ok, source))
 
-    if not isinstance(sheet, Datasheet):
-        raise ImuflowError(f"Expected `sheet` to be a sensors.Datasheet, got {type(sheet).__name__}.")
+    as_instance(sheet, Datasheet, "sheet", "a sensors.Datasheet")
     max_rate, g = as_real(max_rate, "max_rate"), as_real(g, "g")
     for arg, x in (("max_rate", max_rate), ("g", g)):
         if not (np.isfinite(x) and x > 0):

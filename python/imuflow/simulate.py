@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imuflow import _core
-from imuflow._arrays import F64, as_float, as_int, as_real, as_rows
+from imuflow._arrays import F64, as_float, as_instance, as_int, as_real, as_rows
 from imuflow.errors import ImuflowError, ShapeError
 from imuflow.recording import Recording
 
@@ -458,6 +458,8 @@ def concatenate(*motions: Motion, name: str = "") -> Motion:
 
     if not motions:
         raise ImuflowError("Give at least one motion.")
+    for k, m in enumerate(motions):
+        as_instance(m, Motion, f"motions[{k}]", "a simulate.Motion")
     rate = motions[0].rate
     if any(m.rate != rate for m in motions):
         raise ImuflowError(f"Expected motions of one rate, got {[m.rate for m in motions]} Hz.")
@@ -518,10 +520,9 @@ def ideal(
     >>> s.acc[0], s.mag[0]  # up is −z in NED; the field points north
     (array([ 0.  ,  0.  , -9.81]), array([50.,  0.,  0.]))
     """
-    if not isinstance(motion, Motion):
-        raise ImuflowError(f"Expected `motion` to be a simulate.Motion, got {type(motion).__name__}.")
-    if field is not None and not isinstance(field, MagneticField):
-        raise ImuflowError(f"Expected `field` to be a simulate.MagneticField, got {type(field).__name__}.")
+    as_instance(motion, Motion, "motion", "a simulate.Motion")
+    if field is not None:
+        as_instance(field, MagneticField, "field", "a simulate.MagneticField")
     f = (field or MagneticField())._tuple()
     g, a, m = _core.sim_ideal(
         motion.quat, motion.pos, motion.acc, motion.next_quat, motion.rate, _frame(frame), gravity, f
@@ -557,13 +558,8 @@ def simulate(
     >>> bool(np.allclose(rec.gyr.mean(axis=0), rec.meta["errors"]["gyr"]["bias"], atol=2e-3))
     True
     """
-    if not isinstance(motion, Motion):
-        raise ImuflowError(
-            f"Expected `motion` to be a Motion (e.g. random_motion(...)), got {type(motion).__name__}."
-        )
-    errors = ImuErrors() if errors is None else errors
-    if not isinstance(errors, ImuErrors):
-        raise ImuflowError(f"Expected `errors` to be ImuErrors, got {type(errors).__name__}.")
+    as_instance(motion, Motion, "motion", "a Motion (e.g. random_motion(...))")
+    errors = as_instance(ImuErrors() if errors is None else errors, ImuErrors, "errors", "ImuErrors")
     flat, dist = errors._flat()
     f = field or MagneticField()
     out = _core.sim_simulate(

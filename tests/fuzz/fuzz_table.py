@@ -301,10 +301,22 @@ TABLE: dict[str, Entry] = {
         lambda f: call(position.simulate_walk, 2, 100.0, stride_length=1.4, stride_time=1.1, rest=1.0),
         quat_out=r"\.quat",
     ),
-    "position.track": Entry(lambda f: call(position.track, f.walk_rec.gyr, f.walk_rec.acc, rate=100.0)),
+    "position.track": Entry(
+        lambda f: call(
+            position.track,
+            f.walk_rec.gyr,
+            f.walk_rec.acc,
+            rate=100.0,
+            detector=position.Detector(),
+            eskf=position.EskfSettings(),
+        )
+    ),
     "position.track_many": Entry(lambda f: call(position.track_many, [f.rec, f.rec])),
     "position.Tracker": Entry(
-        lambda f: call(track_stream, f.walk_rec.gyr, f.walk_rec.acc, rate=100.0), quat_out=r"\[\d+\]\.quat"
+        lambda f: call(
+            track_stream, f.walk_rec.gyr, f.walk_rec.acc, rate=100.0, detector=position.Detector()
+        ),
+        quat_out=r"\[\d+\]\.quat",
     ),
     # ---- kinematics
     "kinematics.path_length": Entry(lambda f: call(kinematics.path_length, f.pos)),

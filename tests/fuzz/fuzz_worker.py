@@ -80,6 +80,13 @@ SCALAR_MUTATIONS = (
 )
 STRING_MUTATIONS = ("empty", "junk", "long", "none", "int", "upper", "bytes")
 BOOL_MUTATIONS = ("none", "int0", "int1", "string", "np_bool", "float")
+#: For an argument that is one of imuflow's own objects (settings, a filter, a motion, a recording):
+#: something else in its place.
+OBJECT_MUTATIONS = ("none", "string", "int", "float", "object", "class")
+
+
+def _imuflow_object(x: Any) -> bool:
+    return type(x).__module__.startswith("imuflow") and not isinstance(x, type)
 
 
 def hostile_value(base: Any, kind: str, where: int = 0) -> Any:
@@ -127,6 +134,15 @@ def hostile_value(base: Any, kind: str, where: int = 0) -> Any:
             "array": np.full(3, base),
         }
         return table[kind]
+    if _imuflow_object(base):
+        return {
+            "none": None,
+            "string": type(base).__name__.lower(),
+            "int": 1,
+            "float": 1.0,
+            "object": object(),
+            "class": type(base),
+        }[kind]
     raise TypeError(f"no hostile values for {type(base).__name__}")
 
 
@@ -212,6 +228,8 @@ def mutations_for(base: Any) -> tuple[str, ...]:
         return STRING_MUTATIONS
     if isinstance(base, (int, float, np.integer, np.floating)):
         return SCALAR_MUTATIONS
+    if _imuflow_object(base):
+        return OBJECT_MUTATIONS
     return ()
 
 

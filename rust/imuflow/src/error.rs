@@ -117,6 +117,39 @@ pub(crate) fn too_long(arg: &'static str, what: &str, x: f64) -> Error {
     }
 }
 
+/// Refuses a NaN or infinite timestamp (a time is never missing data) with an error naming `arg`
+/// and the row.
+pub fn check_times(arg: &'static str, t: &[f64]) -> Result<()> {
+    match t.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(row) => {
+            Err(Error::Value { arg, msg: format!("expected finite seconds, got {} in row {row}.", t[row]) })
+        }
+    }
+}
+
+/// An initial attitude `q0` as the filters and trackers take it: finite and of non-zero norm
+/// (not normalised here: each caller keeps its own arithmetic).
+pub fn check_q0(q: &[f64; 4]) -> Result<()> {
+    if q.iter().any(|v| !v.is_finite()) {
+        return Err(Error::Value {
+            arg: "q0",
+            msg: format!("expected a finite quaternion (w, x, y, z), got {q:?}."),
+        });
+    }
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if norm == 0.0 {
+        return Err(Error::ZeroNorm { arg: "q0", row: 0 });
+    }
+    if !norm.is_finite() {
+        return Err(Error::Value {
+            arg: "q0",
+            msg: format!("expected a norm within the double range, got {q:?}."),
+        });
+    }
+    Ok(())
+}
+
 /// The largest magnitude a physical series may have (positions in m, velocities, speeds,
 /// gyroscope and accelerometer readings): no sensor or trajectory comes near it, and below it
 /// squares, sums of squares and their products with the settings' weights (≤ 10²⁴) stay finite.

@@ -2,7 +2,7 @@
 //! per-row loop, prefetching, and many recordings on the thread pool.
 
 use super::Filter;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_q0};
 use crate::orientation::Frame;
 use crate::rotation::quaternion::{Quat, Vec3, quat, row};
 use nalgebra::Vector3;
@@ -121,11 +121,8 @@ impl<'a> Job<'a> {
     ) -> Result<Self> {
         let job = Job { gyr, acc, mag, dt, q0 };
         check_job(&job, false)?;
-        if let Some(q) = q0 {
-            let norm = quat(&q).norm();
-            if !(norm.is_finite() && norm > 0.0) {
-                return Err(Error::ZeroNorm { arg: "q0", row: 0 });
-            }
+        if let Some(q) = &q0 {
+            check_q0(q)?;
         }
         Ok(job)
     }

@@ -12,7 +12,7 @@
 
 use super::Dt;
 use super::state::Pack;
-use crate::error::{Error, Result, check_rate, too_long};
+use crate::error::{Error, Result, check_rate, check_times, too_long};
 
 /// Intervals longer than this many nominal periods are flagged as gaps.
 pub const GAP_FACTOR: f64 = 3.0;
@@ -134,12 +134,7 @@ impl TimeBase {
                 if t.len() != n {
                     return Err(Error::Length { args: ("gyr", "timestamps"), got: (n, t.len()) });
                 }
-                if let Some(row) = t.iter().position(|x| !x.is_finite()) {
-                    return Err(Error::Value {
-                        arg: "timestamps",
-                        msg: format!("expected finite seconds, got {} in row {row}.", t[row]),
-                    });
-                }
+                check_times("timestamps", t)?;
                 if let Some(row) = (1..n).find(|&i| t[i] <= t[i - 1]) {
                     return Err(Error::Timestamps { arg: "timestamps", row });
                 }

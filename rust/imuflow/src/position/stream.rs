@@ -26,7 +26,7 @@
 use super::eskf::{EskfSettings, Forward};
 use super::track::{Method, TrackSettings, check_settings, initial_attitude, saturated_row, to_frame};
 use super::zupt::{DetectorKind, Sums, nominal_period, statistic, threshold};
-use crate::error::{Error, Result, check_magnitude};
+use crate::error::{Error, Result, check_magnitude, check_q0, check_times};
 use crate::filters::timebase::{MAX_INTERVAL, NOMINAL_WINDOW};
 use crate::rotation::quaternion::{Quat, Vec3, quat, row};
 use nalgebra::{Quaternion, SMatrix, Vector3};
@@ -282,10 +282,8 @@ impl Tracker {
         }
         let q_given = match q0 {
             Some(q) => {
+                check_q0(&q)?;
                 let u = quat(&q);
-                if !(u.norm() > 0.0 && u.coords.iter().all(|v| v.is_finite())) {
-                    return Err(Error::ZeroNorm { arg: "q0", row: 0 });
-                }
                 Some(s.frame.to_enu(&(u / u.norm())))
             }
             None => None,
@@ -410,9 +408,7 @@ impl Tracker {
             }
         }
         if let Some(ts) = timestamps {
-            if let Some(row) = ts.iter().position(|x| !x.is_finite()) {
-                return Err(Error::NonFinite { arg: "timestamps", row });
-            }
+            check_times("timestamps", ts)?;
             // The intervals of the kept rows, as one call checks them.
             let mut last = self.last_raw;
             for (row, &x) in ts.iter().enumerate() {

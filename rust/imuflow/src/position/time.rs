@@ -9,7 +9,7 @@
 //! every row at the nominal rate would do). Callers map each dropped row to the estimate of the
 //! kept row before it, so outputs keep one row per input row.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_times};
 use crate::filters::{Spacing, TimeBase};
 
 /// Sample times in seconds from the first sample: `k / rate`, or `timestamps − timestamps[0]`
@@ -48,9 +48,7 @@ pub struct Repair {
 /// Applies the module's policy: drops every row whose timestamp is not larger than the last
 /// kept one. Non-finite timestamps are an error.
 pub fn repair_timestamps(ts: &[f64]) -> Result<Repair> {
-    if let Some(row) = ts.iter().position(|x| !x.is_finite()) {
-        return Err(Error::NonFinite { arg: "timestamps", row });
-    }
+    check_times("timestamps", ts)?;
     let mut source = Vec::with_capacity(ts.len());
     let mut kept = Vec::with_capacity(ts.len());
     let (mut repeated, mut backwards) = (0, 0);

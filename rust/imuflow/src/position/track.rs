@@ -10,7 +10,7 @@ use super::strides::{Stride, strides};
 use super::time::{repair_timestamps, times};
 use super::zupt::{Detector, detect_checked, nominal_period};
 use super::{dedrift, fill_missing, timing};
-use crate::error::{Error, Result, check_magnitude};
+use crate::error::{Error, Result, check_magnitude, check_q0};
 use crate::orientation::{Frame, from_accel_mag_enu, tilt_quat};
 use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, row};
 use nalgebra::{Quaternion, Vector3};
@@ -337,10 +337,8 @@ pub fn track(
     // Initial attitude: mean specific force (and field) over the first zero-velocity phase.
     let q0 = match q0 {
         Some(q) => {
+            check_q0(&q)?;
             let u = quat(&q);
-            if !(u.norm() > 0.0 && u.coords.iter().all(|v| v.is_finite())) {
-                return Err(Error::ZeroNorm { arg: "q0", row: 0 });
-            }
             s.frame.to_enu(&(u / u.norm()))
         }
         None => initial_attitude(&af, mag_u, &mask, &t, s.init_window, det.window)?,
