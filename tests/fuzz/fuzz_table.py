@@ -75,7 +75,25 @@ class Entry:
 def call(
     fn: Callable[..., Any], *args: Any, **kwargs: Any
 ) -> tuple[Callable[..., Any], list[Any], dict[str, Any]]:
-    return fn, list(args), kwargs
+    """The call ``fn(*args, **kwargs)``, with every further parameter that has a number, bool or
+    string default passed at that default, so that it is fuzzed too (the call is the same)."""
+    return fn, list(args), {**_defaults(fn, len(args), kwargs), **kwargs}
+
+
+def _defaults(fn: Callable[..., Any], given: int, kwargs: dict[str, Any]) -> dict[str, Any]:
+    try:
+        params = list(inspect.signature(fn).parameters.values())
+    except (TypeError, ValueError):
+        return {}
+    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return {
+        p.name: p.default
+        for p in params[given:]
+        if p.kind in kinds
+        and p.name not in kwargs
+        and isinstance(p.default, (bool, int, float, str))
+        and p.default is not inspect.Parameter.empty
+    }
 
 
 def track_stream(gyr: Any, acc: Any, **kw: Any) -> list[Any]:

@@ -473,11 +473,11 @@ fn sim_arm<'py>(
 fn sim_mount_errors<'py>(
     py: Python<'py>,
     nominal: &Bound<'py, PyAny>,
-    max_error: &Bound<'py, PyAny>,
+    mount_error: &Bound<'py, PyAny>,
     seed: &Bound<'py, PyAny>,
 ) -> PyResult<Arr<'py>> {
     let nominal: In<'py> = arg(nominal, "nominal")?;
-    let max_error: f64 = arg(max_error, "max_error")?;
+    let mount_error: f64 = arg(mount_error, "mount_error")?;
     let seed: u64 = arg(seed, "seed")?;
     let m = rows::<4>(&nominal, "nominal")?;
     if m.len() != 4 {
@@ -487,7 +487,7 @@ fn sim_mount_errors<'py>(
         )));
     }
     let n = [m[0], m[1], m[2], m[3]];
-    to_array(py, run(py, || arm::mount_errors(&n, max_error, seed))?.to_vec())
+    to_array(py, run(py, || arm::mount_errors(&n, mount_error, seed))?.to_vec())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -204,18 +204,18 @@ pub fn upright_trunk(heading: f64) -> Quat {
 }
 
 /// Mountings with errors: each of `nominal` turned by intrinsic ZYX angles drawn uniformly in
-/// `±max_error` rad, deterministic per `seed`.
-pub fn mount_errors(nominal: &[Quat; 4], max_error: f64, seed: u64) -> Result<[Quat; 4]> {
-    if !(max_error.is_finite() && max_error >= 0.0) {
+/// `±mount_error` rad, deterministic per `seed`.
+pub fn mount_errors(nominal: &[Quat; 4], mount_error: f64, seed: u64) -> Result<[Quat; 4]> {
+    if !(mount_error.is_finite() && mount_error >= 0.0) {
         return Err(Error::Value {
-            arg: "max_error",
-            msg: format!("expected a non-negative angle, got {max_error}."),
+            arg: "mount_error",
+            msg: format!("expected a non-negative angle, got {mount_error}."),
         });
     }
     let mut r = Rng::stream(seed, 0x4D4F554E54); // "MOUNT"
     let zyx = Sequence { axes: [2, 1, 0], extrinsic: false };
     Ok(std::array::from_fn(|k| {
-        let e: [f64; 3] = std::array::from_fn(|_| max_error * (2.0 * r.uniform() - 1.0));
+        let e: [f64; 3] = std::array::from_fn(|_| mount_error * (2.0 * r.uniform() - 1.0));
         row(&(unit(&quat(&nominal[k])) * quat(&quat_from_euler(&zyx, &e))))
     }))
 }
