@@ -479,6 +479,8 @@ def group_means(
     >>> group_means({"t1": 1.0, "t2": 3.0}, {"t1": ["all", "a"], "t2": ["all"]})
     {'all': 2.0, 'a': 1.0}
     """
+    if order is not None and (isinstance(order, (str, bytes)) or not isinstance(order, Iterable)):
+        raise DTypeError(f"Expected `order` to be a sequence of group names, got {type(order).__name__}.")
     members: dict[str, list[float]] = {}
     for trial, v in values.items():
         for g in groups.get(trial, ()):

@@ -509,6 +509,13 @@ def _frame(frame: str) -> bool:
     return f == "NED"
 
 
+def _field(field: MagneticField | None) -> MagneticField:
+    """``field``, checked, or the default field."""
+    if field is None:
+        return MagneticField()
+    return as_instance(field, MagneticField, "field", "a simulate.MagneticField")  # type: ignore[no-any-return]
+
+
 def ideal(
     motion: Motion, *, frame: str = "ENU", gravity: float = 9.81, field: MagneticField | None = None
 ) -> IdealSignals:
@@ -521,9 +528,7 @@ def ideal(
     (array([ 0.  ,  0.  , -9.81]), array([50.,  0.,  0.]))
     """
     as_instance(motion, Motion, "motion", "a simulate.Motion")
-    if field is not None:
-        as_instance(field, MagneticField, "field", "a simulate.MagneticField")
-    f = (field or MagneticField())._tuple()
+    f = _field(field)._tuple()
     g, a, m = _core.sim_ideal(
         motion.quat, motion.pos, motion.acc, motion.next_quat, motion.rate, _frame(frame), gravity, f
     )
@@ -561,7 +566,7 @@ def simulate(
     as_instance(motion, Motion, "motion", "a Motion (e.g. random_motion(...))")
     errors = as_instance(ImuErrors() if errors is None else errors, ImuErrors, "errors", "ImuErrors")
     flat, dist = errors._flat()
-    f = field or MagneticField()
+    f = _field(field)
     out = _core.sim_simulate(
         motion.quat,
         motion.pos,

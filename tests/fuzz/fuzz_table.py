@@ -75,8 +75,9 @@ class Entry:
 def call(
     fn: Callable[..., Any], *args: Any, **kwargs: Any
 ) -> tuple[Callable[..., Any], list[Any], dict[str, Any]]:
-    """The call ``fn(*args, **kwargs)``, with every further parameter that has a number, bool or
-    string default passed at that default, so that it is fuzzed too (the call is the same)."""
+    """The call ``fn(*args, **kwargs)``, with every further parameter that has a number, bool,
+    string or None default passed at that default, so that it is fuzzed too (the call is the
+    same)."""
     return fn, list(args), {**_defaults(fn, len(args), kwargs), **kwargs}
 
 
@@ -91,8 +92,7 @@ def _defaults(fn: Callable[..., Any], given: int, kwargs: dict[str, Any]) -> dic
         for p in params[given:]
         if p.kind in kinds
         and p.name not in kwargs
-        and isinstance(p.default, (bool, int, float, str))
-        and p.default is not inspect.Parameter.empty
+        and (p.default is None or isinstance(p.default, (bool, int, float, str)))
     }
 
 

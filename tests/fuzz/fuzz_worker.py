@@ -85,6 +85,10 @@ BOOL_MUTATIONS = ("none", "int0", "int1", "string", "np_bool", "float")
 OBJECT_MUTATIONS = ("none", "string", "int", "float", "object", "class")
 
 
+#: For an optional argument left at None: values of the wrong kind or out of any range.
+NONE_MUTATIONS = ("string", "nan", "neg", "zero", "huge", "nan_row", "object", "empty_list")
+
+
 def _imuflow_object(x: Any) -> bool:
     return type(x).__module__.startswith("imuflow") and not isinstance(x, type)
 
@@ -134,6 +138,17 @@ def hostile_value(base: Any, kind: str, where: int = 0) -> Any:
             "array": np.full(3, base),
         }
         return table[kind]
+    if base is None:
+        return {
+            "string": "abc",
+            "nan": math.nan,
+            "neg": -1.0,
+            "zero": 0,
+            "huge": 1e300,
+            "nan_row": np.full(3, np.nan),
+            "object": object(),
+            "empty_list": [],
+        }[kind]
     if _imuflow_object(base):
         return {
             "none": None,
@@ -230,6 +245,8 @@ def mutations_for(base: Any) -> tuple[str, ...]:
         return SCALAR_MUTATIONS
     if _imuflow_object(base):
         return OBJECT_MUTATIONS
+    if base is None:
+        return NONE_MUTATIONS
     return ()
 
 
