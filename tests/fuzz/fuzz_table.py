@@ -96,6 +96,23 @@ def _defaults(fn: Callable[..., Any], given: int, kwargs: dict[str, Any]) -> dic
     }
 
 
+def two_updates(gyr: Any, acc: Any, mag: Any, **kw: Any) -> list[Any]:
+    """``ComplementaryFilter.update`` over two chunks (the fuzzed arguments go into both)."""
+    cf = imuflow.ComplementaryFilter()
+    if isinstance(gyr, np.ndarray) and isinstance(acc, np.ndarray) and gyr.ndim == acc.ndim == 2:
+        h = len(acc) // 2
+        m = [mag[:h], mag[h:]] if isinstance(mag, np.ndarray) and mag.ndim == 2 else [mag, mag]
+        return [cf.update(gyr[:h], acc[:h], m[0], **kw), cf.update(gyr[h:], acc[h:], m[1], **kw)]
+    return [cf.update(gyr, acc, mag, **kw)]
+
+
+def stacked_window(gyr: Any, acc: Any, *, i: Any, **kw: Any) -> Any:
+    """Two stacked windows through ``Madgwick.run_stacked``, and one of them taken out."""
+    g = np.stack([gyr, gyr]) if isinstance(gyr, np.ndarray) and gyr.ndim == 2 else gyr
+    a = np.stack([acc, acc]) if isinstance(acc, np.ndarray) and acc.ndim == 2 else acc
+    return imuflow.Madgwick().run_stacked(g, a, **kw).window(i)
+
+
 def track_stream(gyr: Any, acc: Any, **kw: Any) -> list[Any]:
     """``position.Tracker`` over two chunks and its end (the fuzzed arguments go into them)."""
     tr = position.Tracker(**kw)
@@ -221,6 +238,23 @@ TABLE: dict[str, Entry] = {
     "simulate.from_motion": Entry(
         lambda f: call(simulate.from_motion, f.motion.quat, f.motion.pos, 50.0, seed=5, gravity=9.81),
         quat_out=r"\.quat",
+    ),
+    # ---- filters' methods with every optional argument (rate given: dt, timestamps and q0 are drawn)
+    **{
+        f"{name}.run": Entry(
+            lambda f, name=name: call(getattr(imuflow, name)().run, f.g, f.a, f.m, rate=100.0),
+            quat_out=r"\.quat",
+        )
+        for name in ("ComplementaryFilter", "KalmanFilter", "Madgwick", "Mahony", "OfflineEstimator")
+    },
+    "ComplementaryFilter.update": Entry(
+        lambda f: call(two_updates, f.g, f.a, f.m, rate=100.0), quat_out=r"\[\d\]\.quat"
+    ),
+    "Madgwick.run_stacked": Entry(
+        lambda f: call(stacked_window, f.g, f.a, rate=100.0, i=1), quat_out=r"\.quat"
+    ),
+    "FilterResult.euler": Entry(
+        lambda f: call(imuflow.ComplementaryFilter().run(f.g, f.a, f.m, rate=100.0).euler, "ZYX")
     ),
     # ---- filters (constructors with a setting, and run)
     "ComplementaryFilter": Entry(
