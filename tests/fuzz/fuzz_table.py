@@ -47,6 +47,11 @@ class Fixtures:
             seed=3,
         )
         self.arm = kinematics.simulate_arm("reach", repetitions=1, rate=50.0, rest=1.0)
+        # The arm pipeline on the simulation's true orientations: calibration, segments, angles.
+        self.arm_q = {k: r.quat for k, r in self.arm.recordings.items()}
+        self.arm_cal = kinematics.calibrate_static(self.arm_q, self.arm.still, forward=[1.0, 0.0, 0.0])
+        self.arm_seg = self.arm_cal.segments(self.arm_q)
+        self.arm_kin = kinematics.arm_kinematics(self.arm_seg, self.arm.model)
         self.six = np.array(
             [[0, 0, 9.81], [0, 0, -9.81], [0, 9.81, 0], [0, -9.81, 0], [9.81, 0, 0], [-9.81, 0, 0.0]]
         )
@@ -370,6 +375,39 @@ TABLE: dict[str, Entry] = {
         ),
         quat_out=r"\[\d+\]\.quat",
     ),
+    # ---- the arm pipeline (fixtures: a simulated reach and its static calibration)
+    "kinematics.still_window": Entry(lambda f: call(kinematics.still_window, f.arm.recordings, 1.0)),
+    "kinematics.orientations": Entry(
+        lambda f: call(kinematics.orientations, f.arm.recordings), quat_out=r"\['\w+'\]"
+    ),
+    "kinematics.calibrate_static": Entry(
+        lambda f: call(kinematics.calibrate_static, f.arm_q, f.arm.still, forward=np.array([1.0, 0.0, 0.0]))
+    ),
+    "kinematics.calibrate": Entry(
+        lambda f: call(kinematics.calibrate, f.arm.recordings, f.arm_q, forward=np.array([1.0, 0.0, 0.0]))
+    ),
+    "kinematics.arm_kinematics": Entry(lambda f: call(kinematics.arm_kinematics, f.arm_seg, f.arm.model)),
+    "kinematics.forward_kinematics": Entry(
+        lambda f: call(
+            kinematics.forward_kinematics,
+            f.arm.model,
+            f.arm_seg["trunk"],
+            f.arm_seg["upper_arm"],
+            f.arm_seg["forearm"],
+            f.arm_seg["hand"],
+        )
+    ),
+    "kinematics.planar_kinematics": Entry(
+        lambda f: call(kinematics.planar_kinematics, f.arm.model, f.ang, f.ang[::-1].copy(), f.ang * 0.5)
+    ),
+    "kinematics.range_of_motion": Entry(lambda f: call(kinematics.range_of_motion, f.arm_kin.elbow.angles)),
+    "kinematics.relative_heading": Entry(
+        lambda f: call(kinematics.relative_heading, f.arm_q["upper_arm"], f.arm_q["forearm"], f.arm_cal)
+    ),
+    "kinematics.align_elbow_heading": Entry(
+        lambda f: call(kinematics.align_elbow_heading, f.arm_q, f.arm_cal), quat_out=r"\[0\]\['\w+'\]"
+    ),
+    "kinematics.task_metrics": Entry(lambda f: call(kinematics.task_metrics, f.arm_kin, 50.0)),
     # ---- kinematics
     "kinematics.path_length": Entry(lambda f: call(kinematics.path_length, f.pos)),
     "kinematics.reach_extent": Entry(lambda f: call(kinematics.reach_extent, f.pos, f.v[0])),
@@ -502,25 +540,8 @@ NOT_CALLED: dict[str, str] = {
             "set_cache_size",
         )
     },
-    # Need fixture objects of their own (a calibration, arm kinematics); covered by
-    # tests/test_kinematics.py; not yet in this table.
-    **{
-        n: "needs kinematics fixtures (not yet fuzzed)"
-        for n in (
-            "align_elbow_heading",
-            "arm_kinematics",
-            "calibrate",
-            "calibrate_functional",
-            "calibrate_static",
-            "forward_kinematics",
-            "orientations",
-            "planar_kinematics",
-            "range_of_motion",
-            "relative_heading",
-            "still_window",
-            "task_metrics",
-        )
-    },
+    # Needs a functional movement of its own (a pure hinge): tests/test_kinematics_functional*.
+    "calibrate_functional": "needs a hinge movement of its own (tests/test_kinematics*.py)",
     "set_simd": "changes a process-wide switch (tested in the core's simd.rs and tests/test_lanes.py)",
     # Warnings are raised by the readers, never called.
     **{

@@ -21,6 +21,7 @@ from imuflow.kinematics.model import (
     SEGMENTS,
     ArmModel,
     _joint,
+    _model,
     _quats,
     _side,
 )
@@ -155,7 +156,7 @@ def forward_kinematics(
         _quats(upper_arm, "upper_arm"),
         _quats(forearm, "forearm"),
         h,
-        model.lengths,
+        _model(model, required=True).lengths,
         model.shoulder_position,
     )
     return ArmPositions(*out)
@@ -176,7 +177,7 @@ def planar_kinematics(
     s, _ = as_scalars(shoulder, "shoulder")
     e, _ = as_scalars(elbow, "elbow")
     w = None if wrist is None else as_scalars(wrist, "wrist")[0]
-    a, b, c = _core.kin_planar(s, e, w, model.lengths)
+    a, b, c = _core.kin_planar(s, e, w, _model(model, required=True).lengths)
     return a, b, c
 
 
@@ -214,7 +215,7 @@ def arm_kinematics(
     >>> float(k.shoulder.angles[0, 1]), k.elbow.angles + 0.0, np.round(k.positions.hand_trunk, 12) + 0.0
     (0.0, array([[0., 0., 0.]]), array([[ 0.  , -0.3 ,  0.18]]))
     """
-    model = model or ArmModel()
+    model = _model(model)
     missing = [k for k in ("upper_arm", "forearm") if k not in segments]
     if missing:
         raise ImuflowError(f"Expected `segments` to have {missing}; got {sorted(segments)}.")

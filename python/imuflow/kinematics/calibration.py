@@ -13,10 +13,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imuflow import _core, rotation
-from imuflow._arrays import F64, as_float, as_real, as_rows
+from imuflow._arrays import F64, as_float, as_instance, as_real, as_rows
 from imuflow.errors import DTypeError, ImuflowError, ImuflowWarning, ShapeError
 from imuflow.kinematics.angles import arm_kinematics, joint_angles, segment_from_angles  # noqa: F401  (arm_kinematics: examples)
-from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, ArmModel, _quats, _side
+from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, ArmModel, _model, _quats, _side, _window
 from imuflow.kinematics.simulation import simulate_arm  # noqa: F401  (docstring examples)
 from imuflow.recording import Recording
 
@@ -234,7 +234,7 @@ def calibrate(
     s = _one_side(side, model)
     recs = _as_mapping(recordings, "recordings")
     _same_grid(recs)
-    w = window if window is not None else still_window(recs, 1.0)
+    w = _window(window) if window is not None else still_window(recs, 1.0)
     static = calibrate_static(
         orientations, w, pose=pose, side=s, forward=forward, trunk_axis=trunk_axis, max_spread=max_spread
     )
@@ -300,6 +300,7 @@ def _one_side(side: str | None, model: ArmModel | None) -> str:
     """One source for the side: the model's, which ``side`` may repeat but not contradict."""
     if model is None:
         return _side(side if side is not None else "right")
+    model = _model(model)
     if side is not None and _side(side) != model.side:
         raise ImuflowError(f"`side` is {side!r} but `model.side` is {model.side!r}: give one of them.")
     return model.side
@@ -333,9 +334,9 @@ def still_window(recordings: Mapping[str, Recording] | Sequence[Recording], dura
     if not recs:
         raise ImuflowError("Expected at least one recording.")
     _same_grid(recordings if isinstance(recordings, Mapping) else {str(i): r for i, r in enumerate(recs)})
-    rate = recs[0].nominal_rate
-    n = max(1, round(as_real(duration, "duration") * rate))
-    start, _ = _core.kin_stillest_window([r.gyr for r in recs], n)
+    start, n, _ = _core.kin_stillest_window(
+        [r.gyr for r in recs], as_real(duration, "duration"), recs[0].nominal_rate
+    )
     return slice(start, start + n)
 
 
@@ -376,6 +377,7 @@ def calibrate_static(
     unknown = set(orientations) - set(SEGMENTS)
     if unknown:
         raise ImuflowError(f"Unknown segments {sorted(unknown)}; expected some of {SEGMENTS}.")
+    window = _window(window)
     means, spread = [], {}
     for k in names:
         q = _quats(orientations[k], k)[window]
@@ -462,6 +464,9 @@ def calibrate_functional(
     >>> bool(np.degrees(err) < 2.0)
     True
     """
+    as_instance(static, Calibration, "static", "a kinematics.Calibration")
+    window = _window(window)
+    movement = None if movement is None else _window(movement, "movement")
     for seg in ("upper_arm", "forearm"):
         if seg not in static.mounts or seg not in recordings:
             raise ImuflowError(f"Functional calibration needs the `{seg}` sensor.")
@@ -530,6 +535,7 @@ def relative_heading(
     when the elbow moves little; ``Heading.excitation`` reports it. On the simulated tasks with
     MEMS errors it recovers a 6D filter's heading offset to about 1–2° (``tests/test_kinematics.py``).
     """
+    as_instance(calibration, Calibration, "calibration", "a kinematics.Calibration")
     j1 = rotation.rotate(rotation.conjugate(calibration.mounts["upper_arm"]), [0.0, 0.0, 1.0])
     j2 = rotation.rotate(rotation.conjugate(calibration.mounts["forearm"]), [0.0, 1.0, 0.0])
     d, rms, ex, n, c = _core.kin_relative_heading(
@@ -583,6 +589,7 @@ def align_elbow_heading(
     >>> bool(np.abs(e).max() < 1e-6)
     True
     """
+    as_instance(calibration, Calibration, "calibration", "a kinematics.Calibration")
     for k in ("upper_arm", "forearm"):
         if k not in orientations or k not in calibration.mounts:
             raise ImuflowError(f"Aligning the elbow's heading needs the `{k}` sensor and its mounting.")

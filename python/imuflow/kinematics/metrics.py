@@ -3,7 +3,7 @@ LDLJ — a face over the core's ``kinematics::metrics``."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -11,8 +11,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imuflow import _core
-from imuflow._arrays import F64, as_float, as_real, as_rows, as_scalars
-from imuflow.errors import ImuflowError, ShapeError
+from imuflow._arrays import F64, as_float, as_instance, as_real, as_rows, as_scalars
+from imuflow.errors import DTypeError, ImuflowError, ShapeError
 from imuflow.kinematics.angles import ArmKinematics, JointAngles, arm_kinematics  # noqa: F401  (arm_kinematics: examples)
 from imuflow.kinematics.simulation import simulate_arm  # noqa: F401  (docstring examples)
 
@@ -75,13 +75,19 @@ def range_of_motion(
             a[angles.gimbal, 2] = np.nan
     else:
         a = as_float(angles, "angles")
+        if a.ndim not in (1, 2):
+            raise ShapeError(f"Expected `angles` to have shape (N,) or (N, k), got {a.shape}.")
         a = a[:, None] if a.ndim == 1 else a.copy()
+    if reps is not None:
+        if isinstance(reps, (str, bytes)) or not isinstance(reps, Iterable):
+            raise DTypeError(f"Expected `reps` to be a sequence of Repetitions, got {type(reps).__name__}.")
+        reps = [as_instance(r, Repetition, "reps", "a sequence of kinematics.Repetition") for r in reps]
     parts = [a] if reps is None else [a[r.rows] for r in reps]
-    lo = np.array([_nan_reduce(np.nanmin, p) for p in parts])
-    hi = np.array([_nan_reduce(np.nanmax, p) for p in parts])
+    lo = np.array([_nan_reduce(np.nanmin, p) for p in parts]).reshape(len(parts), a.shape[1])
+    hi = np.array([_nan_reduce(np.nanmax, p) for p in parts]).reshape(len(parts), a.shape[1])
     if reps is None:
         return RangeOfMotion(lo[0], hi[0])
-    return RangeOfMotion(lo.reshape(len(parts), -1), hi.reshape(len(parts), -1))
+    return RangeOfMotion(lo, hi)
 
 
 def _nan_reduce(f: Any, a: F64) -> F64:
@@ -206,10 +212,16 @@ def task_metrics(
     >>> len(m.repetitions), bool(np.all(m.reach_extent > 0.5))
     (3, True)
     """
+    as_instance(kin, ArmKinematics, "kin", "a kinematics.ArmKinematics")
+    rate = _core.check_rate(as_real(rate, "rate"))
     hand = kin.positions.hand_trunk
     x = np.linalg.norm(kin.positions.hand, axis=1) if signal is None else as_scalars(signal, "signal")[0]
+    if len(x) != len(hand):
+        raise ShapeError(f"Expected `signal` to have one value per row ({len(hand)}), got {len(x)}.")
     reps = repetitions(x, prominence=prominence)
-    speed = _speed(hand, as_real(rate, "rate"))
+    speed = _speed(hand, rate)
+    if np.isinf(speed).any():
+        raise ImuflowError(f"Invalid `rate`: {rate:g} Hz makes the hand's speed overflow.")
     mt, pl, ext, sp, lj = [], [], [], [], []
     for r in reps:
         rows = r.rows

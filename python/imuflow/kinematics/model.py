@@ -4,12 +4,13 @@ and the argument checks shared by the other modules."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from imuflow._arrays import F64, as_float, as_rows
-from imuflow.errors import ImuflowError, ShapeError
+from imuflow._arrays import F64, as_float, as_instance, as_rows
+from imuflow.errors import DTypeError, ImuflowError, ShapeError
 
 SEGMENTS = ("trunk", "upper_arm", "forearm", "hand")
 """Segment names, proximal to distal."""
@@ -78,6 +79,26 @@ class ArmModel:
         if a.shape != (3,):
             raise ShapeError(f"Expected `shoulder` to have 3 values, got shape {np.shape(self.shoulder)}.")
         return a
+
+
+def _model(model: ArmModel | None, *, required: bool = False) -> ArmModel:
+    """``model``, checked (an :class:`ArmModel`), or the default one where it may be None."""
+    if model is None and not required:
+        return ArmModel()
+    return as_instance(model, ArmModel, "model", "a kinematics.ArmModel")  # type: ignore[no-any-return]
+
+
+def _window(window: Any, name: str = "window") -> slice:
+    """A window of rows: a slice of integer (or None) bounds and no step."""
+    ok = isinstance(window, slice) and all(
+        b is None or (isinstance(b, (int, np.integer)) and not isinstance(b, bool))
+        for b in (window.start, window.stop)
+    )
+    if not ok or window.step not in (None, 1):
+        raise DTypeError(
+            f"Expected `{name}` to be a slice of rows (e.g. slice(100, 200)), got {window!r:.60}."
+        )
+    return window  # type: ignore[no-any-return]
 
 
 def _quats(x: ArrayLike, name: str) -> F64:

@@ -131,12 +131,14 @@ fn kin_still_mean<'py>(
 fn kin_stillest_window(
     py: Python<'_>,
     gyr: &Bound<'_, PyAny>,
-    len: &Bound<'_, PyAny>,
-) -> PyResult<(usize, f64)> {
+    duration: &Bound<'_, PyAny>,
+    rate: &Bound<'_, PyAny>,
+) -> PyResult<(usize, usize, f64)> {
     let gyr: Vec<In<'_>> = arg(gyr, "gyr")?;
-    let len: usize = arg(len, "len")?;
+    let duration: f64 = arg(duration, "duration")?;
+    let rate: f64 = arg(rate, "rate")?;
     let g = gyr.iter().map(|g| rows::<3>(g, "gyr")).collect::<PyResult<Vec<_>>>()?;
-    run(py, || cal::stillest_window(&g, len))
+    run(py, || cal::stillest_window(&g, duration, rate))
 }
 
 #[pyfunction]
@@ -215,7 +217,8 @@ fn kin_relative_heading<'py>(
     let cos_angle: Option<f64> = opt_arg(cos_angle, "cos_angle")?;
     let (a, b) = (rows::<4>(&q1, "q1")?, rows::<4>(&q2, "q2")?);
     let (j1, j2) = (one::<3>(&j1, "j1")?, one::<3>(&j2, "j2")?);
-    let h = run(py, || cal::heading_from_axes(a, b, &j1, &j2, cos_angle))?;
+    let names = [("q1", "q_upper_arm"), ("q2", "q_forearm"), ("cos_angle", "carrying_angle")];
+    let h = run(py, || cal::heading_from_axes(a, b, &j1, &j2, cos_angle).map_err(|e| e.renamed(&names)))?;
     Ok((h.delta, h.rms, h.excitation, h.samples, h.cos_angle))
 }
 

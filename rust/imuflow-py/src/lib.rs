@@ -34,6 +34,14 @@ fn set_num_threads(n: &Bound<'_, PyAny>) -> PyResult<()> {
     imuflow::set_num_threads(n).map_err(errors::to_py)
 }
 
+/// `rate` (Hz) as every API takes it (`imuflow::error::check_rate`), for the Python-level
+/// functions that only pass it on to NumPy.
+#[pyfunction]
+fn check_rate(rate: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let rate: f64 = arg(rate, "rate")?;
+    imuflow::error::check_rate("rate", rate).map_err(errors::to_py)
+}
+
 /// The number of threads batch functions and `run_many` may use.
 #[pyfunction]
 fn num_threads() -> usize {
@@ -69,6 +77,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     kinematics::register(m)?;
     plausibility::register(m)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(check_rate, m)?)?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(set_simd, m)?)?;
     m.add_function(wrap_pyfunction!(simd_level, m)?)?;

@@ -89,6 +89,26 @@ impl fmt::Display for Error {
 
 impl std::error::Error for Error {}
 
+impl Error {
+    /// The same error with its argument names translated by `names` (`(from, to)` pairs): a
+    /// function that serves under other names (a generic joint as the elbow) reports its
+    /// caller's.
+    pub fn renamed(self, names: &[(&str, &'static str)]) -> Error {
+        let to = |a: &'static str| names.iter().find(|(f, _)| *f == a).map_or(a, |(_, t)| *t);
+        match self {
+            Error::Length { args, got } => Error::Length { args: (to(args.0), to(args.1)), got },
+            Error::NonFinite { arg, row } => Error::NonFinite { arg: to(arg), row },
+            Error::ZeroNorm { arg, row } => Error::ZeroNorm { arg: to(arg), row },
+            Error::NotOrthonormal { arg, row, deviation } => {
+                Error::NotOrthonormal { arg: to(arg), row, deviation }
+            }
+            Error::Timestamps { arg, row } => Error::Timestamps { arg: to(arg), row },
+            Error::Value { arg, msg } => Error::Value { arg: to(arg), msg },
+            e @ Error::Sequence(_) => e,
+        }
+    }
+}
+
 /// The longest sample spacing accepted (s, ~32 years): a longer one is a unit error (a rate
 /// of 1e-300 Hz, timestamps ×1e300), refused rather than integrated into NaN. Nanosecond
 /// timestamps read as seconds (10⁷ "s" at 100 Hz) still pass.

@@ -20,7 +20,7 @@
 //!   arm) and the pronation axis `j₂` (fixed in the forearm) keep a constant angle,
 //!   `(q₁ j₁)·Rz(δ)(q₂ j₂) = cos κ`, solved for a constant `δ` over a window by least squares.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_rate};
 use crate::rotation::matrix::quat_of;
 use crate::rotation::quaternion::{Quat, Vec3, mean, quat, rotate_vec, rotation_angle, row, unit};
 use nalgebra::{Matrix6, Vector3, Vector6};
@@ -74,19 +74,21 @@ pub fn still_mean(q: &[Quat], arg: &'static str, max_spread: f64) -> Result<(Qua
     Ok((m, spread))
 }
 
-/// The stillest window of `len` samples across several sensors: the start minimising the
-/// largest (over sensors) mean angular-rate norm in the window, and that mean (rad/s). All
-/// sensors must have the same length; windows with a missing (NaN) row in any sensor are skipped.
+/// The stillest window of `duration` seconds (at least one sample at `rate`) across several
+/// sensors: the start minimising the largest (over sensors) mean angular-rate norm in the
+/// window, the window's length in samples, and that mean (rad/s). All sensors must have the
+/// same length; windows with a missing (NaN) row in any sensor are skipped.
 ///
 /// ```
 /// use imuflow::kinematics::calibration::stillest_window;
 /// let mut g = vec![[0.5, 0.0, 0.0]; 100];
 /// for r in &mut g[40..60] { *r = [0.001, 0.0, 0.0]; }
-/// let (start, rate) = stillest_window(&[&g], 20).unwrap();
-/// assert_eq!(start, 40);
+/// let (start, len, rate) = stillest_window(&[&g], 0.2, 100.0).unwrap();
+/// assert_eq!((start, len), (40, 20));
 /// assert!(rate < 0.002);
 /// ```
-pub fn stillest_window(gyr: &[&[Vec3]], len: usize) -> Result<(usize, f64)> {
+pub fn stillest_window(gyr: &[&[Vec3]], duration: f64, rate: f64) -> Result<(usize, usize, f64)> {
+    let rate = check_rate("rate", rate)?;
     let n = gyr.first().map_or(0, |g| g.len());
     if let Some(k) = gyr.iter().position(|g| g.len() != n) {
         return Err(Error::Value {
@@ -97,12 +99,16 @@ pub fn stillest_window(gyr: &[&[Vec3]], len: usize) -> Result<(usize, f64)> {
             ),
         });
     }
-    if len == 0 || len > n {
+    let samples = (duration * rate).round().max(1.0);
+    if !(duration > 0.0 && samples <= n as f64) {
         return Err(Error::Value {
-            arg: "len",
-            msg: format!("expected a window of 1 to {n} samples, got {len}."),
+            arg: "duration",
+            msg: format!(
+                "expected a positive number of seconds within the recordings' {n} samples at {rate} Hz, got {duration}."
+            ),
         });
     }
+    let len = samples as usize;
     // Prefix sums of each sensor's rate norm and of its missing rows.
     let mut sums = Vec::with_capacity(gyr.len());
     for g in gyr {
@@ -131,7 +137,8 @@ pub fn stillest_window(gyr: &[&[Vec3]], len: usize) -> Result<(usize, f64)> {
             best = Some((start, worst));
         }
     }
-    best.ok_or(Error::Value { arg: "gyr", msg: format!("no window of {len} samples without missing rows.") })
+    best.map(|(start, worst)| (start, len, worst))
+        .ok_or(Error::Value { arg: "gyr", msg: format!("no window of {len} samples without missing rows.") })
 }
 
 fn horizontal(arg: &'static str, v: &Vec3) -> Result<Vector3<f64>> {

@@ -528,11 +528,8 @@ pub fn two_dof_angles(
     use nalgebra::Vector3;
     let rot = pairs(q1, q2)?;
     check_zero(&zero, q1.len())?;
-    let h = heading_from_axes(q1, q2, j1, j2, cos_angle).map_err(|e| match e {
-        Error::Length { got, .. } => Error::Length { args: ("q_proximal", "q_distal"), got },
-        Error::Value { arg: "q1", msg } => Error::Value { arg: "q_proximal", msg },
-        e => e,
-    })?;
+    let h = heading_from_axes(q1, q2, j1, j2, cos_angle)
+        .map_err(|e| e.renamed(&[("q1", "q_proximal"), ("q2", "q_distal")]))?;
     let (a1, a2) = (Vector3::from(*j1).normalize(), Vector3::from(*j2).normalize());
     // The axes' angle is the joint's, one constant: the windows fit only the heading, with the
     // whole recording's angle (a per-window angle let the real elbow's heading jump to spurious
