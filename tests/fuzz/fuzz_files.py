@@ -132,6 +132,7 @@ CALLS: dict[str, Callable[[Path, Path], Any]] = {
     "io.guess_format": lambda p, o: _io().guess_format(p),
     "io.read_result": lambda p, o: _io().read_result(p),
     "batch.run_batch": lambda p, o: _batch().run_batch([p], o, jobs=1, progress=False),
+    "datasets.read_broad_file": lambda p, o: _datasets().read_broad_file(p, cache_dir=o),
     "cli.run": _cli,
 }
 
@@ -140,6 +141,12 @@ def _io() -> Any:
     from imuflow import io
 
     return io
+
+
+def _datasets() -> Any:
+    from imuflow import datasets
+
+    return datasets
 
 
 def _batch() -> Any:

@@ -375,6 +375,8 @@ TABLE: dict[str, Entry] = {
         ),
         quat_out=r"\[\d+\]\.quat",
     ),
+    # ---- datasets (read_broad_file: on the hostile files of fuzz_files.py)
+    "datasets.set_cache_size": Entry(lambda f: call(imuflow.datasets.set_cache_size, 1 << 30)),
     # ---- the arm pipeline (fixtures: a simulated reach and its static calibration)
     "kinematics.still_window": Entry(lambda f: call(kinematics.still_window, f.arm.recordings, 1.0)),
     "kinematics.orientations": Entry(
@@ -528,16 +530,14 @@ NOT_CALLED: dict[str, str] = {
     **{n: "a constant" for n in ("ENV_CACHE", "READERS", "DPS", "G", "UG")},
     # Whole-dataset functions: not fuzzed here yet (broken files: tests/test_datasets.py).
     **{
-        n: "reads files: not fuzzed yet (broken files: tests/test_datasets.py)"
+        n: "reads a dataset's folder: not fuzzed yet (broken files: tests/test_datasets.py)"
         for n in (
-            "read_broad_file",
             "load_broad",
             "load_broad_trial",
             "open_dataset",
             "broad_dir",
             "available_datasets",
             "clear_cache",
-            "set_cache_size",
         )
     },
     # Needs a functional movement of its own (a pure hinge): tests/test_kinematics_functional*.
