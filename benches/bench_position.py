@@ -98,15 +98,18 @@ def speed(n: int, repeat: int) -> None:
     )
 
 
-#: Extra settings of every accuracy track (``--time-offset``).
+#: Extra settings of every accuracy track (``--time-offset``, ``--stride-periods``).
 KW: dict[str, object] = {}
 
 
 def offset_note(r: position.TrackResult, rate: float) -> str:
-    if not KW:
-        return ""
-    off, sd = r.info["time_offset"] * rate, (r.info["time_offset_sd"] or np.nan) * rate
-    return f" [time_offset {off:+.2f} ± {sd:.2f} samples]"
+    note = ""
+    if "time_offset" in KW:
+        off, sd = r.info["time_offset"] * rate, (r.info["time_offset_sd"] or np.nan) * rate
+        note += f" [time_offset {off:+.2f} ± {sd:.2f} samples]"
+    if "detector" in KW:
+        note += f" [stride window {r.info['stride_window']:.2f} s]"
+    return note
 
 
 def xio() -> None:
@@ -164,8 +167,10 @@ def broad() -> None:
         return
     gyr, acc, opt, rate = b["imu_gyr"], b["imu_acc"], b["opt_pos"], b["rate"]
     q = imuflow.ComplementaryFilter().run(gyr, acc, rate=rate).quat
-    det = position.Detector(min_duration=1.0)
-    r = position.track(gyr, acc, rate=rate, method="dedrift", quat=q, detector=det, **KW)
+    kw = {k: v for k, v in KW.items() if k != "detector"}
+    periods = KW["detector"].stride_periods if "detector" in KW else None  # type: ignore[attr-defined]
+    det = position.Detector(min_duration=1.0, stride_periods=periods)
+    r = position.track(gyr, acc, rate=rate, method="dedrift", quat=q, detector=det, **kw)
     lin = position.remove_gravity(q, acc)
     edges = np.flatnonzero(np.diff(r.zupt.astype(int)))
     print("BROAD 14 (hand-held, breaks), ComplementaryFilter attitude, per movement segment, RMSE")
@@ -206,10 +211,13 @@ def main() -> None:
     p.add_argument("--n", type=int, default=1_000_000)
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--time-offset", default=None, help='"auto" or seconds, for the accuracy tracks')
+    p.add_argument("--stride-periods", type=float, default=None, help="Detector(stride_periods=) of tracks")
     p.add_argument("--accuracy-only", action="store_true")
     a = p.parse_args()
     if a.time_offset is not None:
         KW["time_offset"] = a.time_offset if a.time_offset == "auto" else float(a.time_offset)
+    if a.stride_periods is not None:
+        KW["detector"] = position.Detector(stride_periods=a.stride_periods)
     print(f"load average {os.getloadavg()[0]:.2f}; accuracy settings {KW or 'defaults'}")
     if not a.accuracy_only:
         speed(a.n, a.repeat)

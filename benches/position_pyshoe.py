@@ -6,6 +6,8 @@ leave-one-session-out evaluation of the adaptive detector's constants (a session
 prefix of the file names: each session is scored with the constants that do best on the other
 sessions); ``--cv-offset`` the leave-one-session-out choice between ``time_offset=None`` and
 ``"auto"`` (the per-recording gyroscope timing estimate), with the estimates per trial;
+``--cv-periods`` the table with ``Detector(stride_periods=1.25)`` (the stride window widened to
+the recording's stride period) and the leave-one-session-out choice of ``stride_periods``;
 ``--threads`` sets the core's thread pool.
 
 Metric (PyShoe's, Wagstaff, Peretroukhin & Kelly 2020, as the data README states it): both tracks
@@ -148,6 +150,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cv", action="store_true", help="leave-one-session-out of the adaptive constants")
     ap.add_argument("--cv-offset", action="store_true", help="leave-one-session-out of time_offset")
+    ap.add_argument("--cv-periods", action="store_true", help="leave-one-session-out of stride_periods")
     ap.add_argument("--threads", type=int, default=0)
     args = ap.parse_args()
     trials = load_trials()
@@ -175,6 +178,13 @@ def main() -> None:
         ]
         print(f"  height RMSE median: None {np.median(z[0]):.3f} m, auto {np.median(z[1]):.3f} m")
         loso(trials, [{"time_offset": None}, {"time_offset": "auto"}], lambda g: g)
+    if args.cv_periods:
+        wide = position.Detector(stride_periods=1.25)
+        table(trials, run(trials, detector=wide), "Detector(stride_periods=1.25)")
+        sw = [wide.detect(t["gyr"], t["acc"], timestamps=t["ts"]).stride_window for t in trials]
+        print("  stride windows, s: " + " ".join(f"{w:.2f}" for w in sw))
+        grid = [{"stride_periods": c} for c in (None, 1.0, 1.25, 1.5, 2.0)]
+        loso(trials, grid, lambda g: {"detector": position.Detector(**g)})
     rows = run(trials, detector=position.Detector(kind="shoe"))
     table(trials, rows, "fixed SHOE (Skog 2010 / OpenShoe settings)")
     if args.cv:

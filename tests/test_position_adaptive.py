@@ -63,6 +63,40 @@ def test_adaptive_threshold_is_ratio_times_the_window_minimum() -> None:
     np.testing.assert_array_equal(r.mask, r.stat < r.threshold)
 
 
+def _crawl(n: int = 6000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A slow foot at 200 Hz: a 3 s cycle of 0.6 s still, 0.4 s fast, 1.6 s slow (0.2 rad/s,
+    the quietest part of any 1.5 s window inside it), 0.4 s fast."""
+    p = (np.arange(n) / 200.0) % 3.0
+    w = np.where(p < 0.6, 0.0, np.where((p < 1.0) | (p >= 2.6), 3.0, 0.2))
+    gyr = np.c_[np.zeros(n), w, np.zeros(n)]
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    return gyr, acc, (p > 1.4) & (p < 2.2)
+
+
+def test_stride_periods_widen_the_window_to_the_gaits_period() -> None:
+    from scipy.ndimage import minimum_filter1d
+
+    gyr, acc, slow = _crawl()
+    fixed = position.Detector().detect(gyr, acc, rate=200.0)
+    assert fixed.stride_window == 1.5 and fixed.mask[slow].mean() > 0.9
+    d = position.Detector(stride_periods=1.25)
+    r = d.detect(gyr, acc, rate=200.0)
+    assert abs(r.stride_window - 3.75) < 0.1
+    m = round(r.stride_window * 200.0) // 2
+    ref = np.clip(2.0 * minimum_filter1d(r.stat, 2 * m + 1, mode="nearest"), 1e4, 1e6)
+    np.testing.assert_array_equal(r.threshold, ref)
+    assert not r.mask[slow].any() and r.mask[gyr[:, 1] == 0.0].mean() > 0.9
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = position.track(gyr, acc, rate=200.0, detector=d)
+        base = position.track(gyr, acc, rate=200.0)
+    assert res.info["stride_window"] == r.stride_window and base.info["stride_window"] == 1.5
+    np.testing.assert_array_equal(res.zupt, r.mask)
+    # the fixed detectors ignore it
+    shoe = position.Detector(kind="shoe", stride_periods=1.25)
+    assert shoe.detect(gyr, acc, rate=200.0).stride_window == 1.5
+
+
 def test_adaptive_settings_are_checked() -> None:
     gyr, acc = _running_foot(100)
     with pytest.raises(errors.ImuflowError, match="gamma_max"):
@@ -71,6 +105,8 @@ def test_adaptive_settings_are_checked() -> None:
         position.detect(gyr, acc, rate=200.0, ratio=0.0)
     with pytest.raises(errors.ImuflowError, match="stride_window"):
         position.detect(gyr, acc, rate=200.0, stride_window=float("nan"))
+    with pytest.raises(errors.ImuflowError, match="stride_periods"):
+        position.detect(gyr, acc, rate=200.0, stride_periods=0.0)
 
 
 def test_a_stance_gap_is_flagged_warned_and_bounded() -> None:

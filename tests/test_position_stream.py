@@ -246,6 +246,8 @@ def test_bad_input_as_track() -> None:
         position.Tracker(rate=-1.0)
     with pytest.raises(ImuflowError, match="max_unaided"):
         position.Tracker(rate=100.0, max_unaided=0.0)
+    with pytest.raises(ImuflowError, match="stride_periods"):
+        position.Tracker(rate=100.0, detector=position.Detector(stride_periods=1.25))
     tr = position.Tracker(rate=200.0)
     tr.update(gyr[:500], acc[:500])
     state = tr.__getstate__()["state"].copy()

@@ -173,6 +173,8 @@ class Detection:
     threshold: F64
     #: Window length in samples.
     window: int
+    #: The adaptive detector's stride window, s (widened with ``stride_periods``).
+    stride_window: float
 
 
 _DET_DEFAULTS = _core.pos_detector_defaults()
@@ -198,6 +200,11 @@ class Detector:
       adaptive ZUPT of Wagstaff, Peretroukhin & Kelly 2017/2020, which switches the SHOE
       threshold by gait). Constants chosen by leave-one-session-out on the PyShoe trials.
 
+    ``stride_periods`` (offline, default ``None``): widen the stride window to at least this many
+    of the recording's stride periods (the first strong peak of the autocorrelation of ``|ω|``,
+    0.4–5 s), so that slow gait (a crawl's stances come seconds apart) has a stance in every
+    window; the window used is ``Detection.stride_window``. :class:`Tracker` takes none.
+
     Zero-velocity runs shorter than ``min_duration`` s are discarded.
 
     Examples
@@ -222,9 +229,13 @@ class Detector:
     stride_window: float = _DET_DEFAULTS[10]
     gamma_min: float = _DET_DEFAULTS[11]
     gamma_max: float = _DET_DEFAULTS[12]
+    stride_periods: float | None = None
 
     def _args(self) -> list[float]:
-        return [as_real(getattr(self, f.name), f.name) for f in fields(self)[1:]]
+        return [
+            float("nan") if getattr(self, f.name) is None else as_real(getattr(self, f.name), f.name)
+            for f in fields(self)[1:]
+        ]
 
     def detect(
         self,
@@ -237,8 +248,8 @@ class Detector:
         """Runs the detector on ``gyr`` (rad/s) and ``acc`` (m/s²)."""
         g, a = _series(gyr, "gyr"), _series(acc, "acc")
         r, ts = _time(rate, timestamps)
-        mask, stat, thr, w = _core.pos_detect(g, a, r, ts, str(self.kind), self._args())
-        return Detection(mask, stat, thr, int(w))
+        mask, stat, thr, w, sw = _core.pos_detect(g, a, r, ts, str(self.kind), self._args())
+        return Detection(mask, stat, thr, int(w), float(sw))
 
 
 def detect(
@@ -547,7 +558,7 @@ def _time_offset(x: str | float | None) -> str | float | None:
 def _result(raw: Any, max_unaided: float, stacklevel: int) -> TrackResult:
     """A :class:`TrackResult` from the core's outputs, with the warnings of :func:`track`."""
     (pos, vel, quat, zu, stat), (sd, t, st, unaided), counts = raw
-    repeated, backwards, missing, saturated, gaps, rest, offset, offset_sd = counts
+    repeated, backwards, missing, saturated, gaps, rest, offset, offset_sd, stride_window = counts
     if repeated or backwards:
         warnings.warn(
             f"{repeated + backwards} timestamps do not increase ({repeated} repeated, {backwards} going "
@@ -595,6 +606,7 @@ def _result(raw: Any, max_unaided: float, stacklevel: int) -> TrackResult:
         "unaided_spans": spans,
         "time_offset": offset,
         "time_offset_sd": offset_sd,
+        "stride_window": stride_window,
     }
     return TrackResult(pos, vel, quat, zu, stat, sd, t, strides, unaided, info)
 

@@ -74,12 +74,12 @@ fn pos_integrate<'py>(
 
 /// Detector settings in one list: (window, sigma_acc, sigma_gyr, gamma, gyr_threshold,
 /// acc_var_threshold, acc_mag_threshold, gravity, min_duration, ratio, stride_window, gamma_min,
-/// gamma_max).
+/// gamma_max, stride_periods); stride_periods NaN for off.
 type DetArgs = Vec<f64>;
 
 fn detector(kind: &str, d: DetArgs) -> PyResult<Detector> {
-    if d.len() != 13 {
-        return Err(crate::errors::ShapeError::new_err("Expected 13 detector settings."));
+    if d.len() != 14 {
+        return Err(crate::errors::ShapeError::new_err("Expected 14 detector settings."));
     }
     Ok(Detector {
         kind: err(DetectorKind::parse(kind))?,
@@ -96,6 +96,7 @@ fn detector(kind: &str, d: DetArgs) -> PyResult<Detector> {
         stride_window: d[10],
         gamma_min: d[11],
         gamma_max: d[12],
+        stride_periods: opt(d[13]),
     })
 }
 
@@ -116,6 +117,7 @@ fn pos_detector_defaults() -> DetArgs {
         d.stride_window,
         d.gamma_min,
         d.gamma_max,
+        d.stride_periods.unwrap_or(f64::NAN),
     ]
 }
 
@@ -129,7 +131,7 @@ fn pos_detect<'py>(
     timestamps: Option<&Bound<'py, PyAny>>,
     kind: &Bound<'py, PyAny>,
     settings: &Bound<'py, PyAny>,
-) -> PyResult<(Mask<'py>, Series<'py>, Series<'py>, usize)> {
+) -> PyResult<(Mask<'py>, Series<'py>, Series<'py>, usize, f64)> {
     let gyr: In<'py> = arg(gyr, "gyr")?;
     let acc: In<'py> = arg(acc, "acc")?;
     let rate: Option<f64> = opt_arg(rate, "rate")?;
@@ -151,6 +153,7 @@ fn pos_detect<'py>(
         PyArray1::from_vec(py, r.stat),
         PyArray1::from_vec(py, r.threshold),
         r.window,
+        r.stride_window,
     ))
 }
 
@@ -201,7 +204,7 @@ fn opt(x: f64) -> Option<f64> {
 type TrackOut<'py> = (
     (Arr<'py>, Arr<'py>, Arr<'py>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<f64>>),
     (Arr<'py>, Bound<'py, PyArray1<f64>>, Arr<'py>, Mask<'py>),
-    (usize, usize, usize, usize, usize, bool, f64, Option<f64>),
+    (usize, usize, usize, usize, usize, bool, f64, Option<f64>, f64),
 );
 
 #[pyfunction]
@@ -403,6 +406,7 @@ fn track_out<'py>(py: Python<'py>, r: pos::Track) -> PyResult<TrackOut<'py>> {
             r.rest_found,
             r.time_offset,
             r.time_offset_sd,
+            r.stride_window,
         ),
     ))
 }

@@ -271,6 +271,12 @@ impl Tracker {
                 msg: "the streaming tracker runs method \"eskf\" (de-drift needs each period's end).".into(),
             });
         }
+        if s.detector.stride_periods.is_some() {
+            return Err(Error::Value {
+                arg: "stride_periods",
+                msg: "the streaming tracker takes none (the stride period is the whole recording's).".into(),
+            });
+        }
         if s.time_offset.is_some() {
             return Err(Error::Value {
                 arg: "time_offset",

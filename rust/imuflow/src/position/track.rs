@@ -145,6 +145,8 @@ pub struct Track {
     /// With `TimeOffset::Auto`: the estimate's standard deviation, s ([`timing::Offset::sd`]);
     /// `None` when not estimated.
     pub time_offset_sd: Option<f64>,
+    /// The adaptive detector's stride window, s ([`super::zupt::Detection::stride_window`]).
+    pub stride_window: f64,
 }
 
 /// Runs of `false` in `mask` lasting more than `max` s: `(flag over the whole run, causal flag
@@ -464,6 +466,7 @@ pub fn track(
         unaided,
         time_offset: shift * dt,
         time_offset_sd: shift_sd.map(|v| v * dt),
+        stride_window: det.stride_window,
     })
 }
 

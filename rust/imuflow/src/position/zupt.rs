@@ -102,6 +102,11 @@ pub struct Detector {
     pub gamma_min: f64,
     /// Adaptive: highest threshold (SHOE units, default 10⁶: 1.7 rad/s, 10 m/s²).
     pub gamma_max: f64,
+    /// Adaptive, offline: widen the stride window to at least this many of the recording's
+    /// stride periods ([`stride_period`]), so that slow gait (a crawl's stances come seconds
+    /// apart) still has a stance in every window (`None`: the fixed window). A property of the
+    /// whole recording: the streaming tracker takes none.
+    pub stride_periods: Option<f64>,
 }
 
 impl Default for Detector {
@@ -122,6 +127,7 @@ impl Default for Detector {
             stride_window: 1.5,
             gamma_min: 1e4,
             gamma_max: 1e6,
+            stride_periods: None,
         }
     }
 }
@@ -150,6 +156,14 @@ impl Detector {
                     msg: format!("expected a positive finite number, got {x}."),
                 });
             }
+        }
+        if let Some(c) = self.stride_periods
+            && !(c.is_finite() && c > 0.0)
+        {
+            return Err(Error::Value {
+                arg: "stride_periods",
+                msg: format!("expected a positive finite number, got {c}."),
+            });
         }
         if self.gamma_max < self.gamma_min {
             return Err(Error::Value {
@@ -183,8 +197,71 @@ impl Detector {
 
     /// The adaptive detector's stride window in samples at sample period `dt` s (at least 1).
     pub fn stride_samples(&self, dt: f64) -> usize {
-        ((self.stride_window / dt.max(f64::MIN_POSITIVE)).round() as usize).max(1)
+        stride_samples(self.stride_window, dt)
     }
+
+    /// The stride window the adaptive detector uses on `gyr` at sample period `dt`, s:
+    /// `stride_window`, or with `stride_periods = c` at least `c` stride periods.
+    pub fn stride_window_for(&self, gyr: &[Vec3], dt: f64) -> f64 {
+        match (self.kind, self.stride_periods) {
+            (DetectorKind::Adaptive, Some(c)) => match stride_period(gyr, dt) {
+                Some(p) => self.stride_window.max(c * p),
+                None => self.stride_window,
+            },
+            _ => self.stride_window,
+        }
+    }
+}
+
+fn stride_samples(window: f64, dt: f64) -> usize {
+    ((window / dt.max(f64::MIN_POSITIVE)).round() as usize).max(1)
+}
+
+/// The stride period of a foot recording, s: the lag of the first strong peak of the
+/// autocorrelation of `|ω|` (means over 0.05 s bins, NaN rows left out, the mean removed)
+/// between 0.4 and 5 s — the shortest lag whose local maximum reaches 0.8 of the highest, so
+/// that a multiple of the period is not taken for it. Lags need two periods of data; `None`
+/// without a positive peak. O(n) (at most 100 lags of n/b bins).
+pub fn stride_period(gyr: &[Vec3], dt: f64) -> Option<f64> {
+    if !(dt > 0.0 && dt.is_finite()) {
+        return None;
+    }
+    let b = ((0.05 / dt).round() as usize).max(1);
+    let mut x: Vec<f64> = gyr
+        .chunks_exact(b)
+        .map(|c| {
+            let (mut s, mut k) = (0.0, 0usize);
+            for w in c {
+                let m = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+                if !m.is_nan() {
+                    s += m;
+                    k += 1;
+                }
+            }
+            if k > 0 { s / k as f64 } else { f64::NAN }
+        })
+        .collect();
+    let nb = x.len();
+    let (sum, cnt) = x.iter().filter(|v| !v.is_nan()).fold((0.0, 0usize), |(s, c), v| (s + v, c + 1));
+    if cnt == 0 {
+        return None;
+    }
+    let mean = sum / cnt as f64;
+    for v in &mut x {
+        *v = if v.is_nan() { 0.0 } else { *v - mean };
+    }
+    let bs = b as f64 * dt;
+    let lo = ((0.4 / bs).round() as usize).max(1);
+    let hi = ((5.0 / bs).round() as usize).min(nb / 2);
+    if hi < lo {
+        return None;
+    }
+    let ac: Vec<f64> = (0..=hi + 1)
+        .map(|k| x[..nb - k].iter().zip(&x[k..]).map(|(a, b)| a * b).sum::<f64>() / (nb - k) as f64)
+        .collect();
+    let peak = |k: usize| ac[k] > 0.0 && ac[k] >= ac[k - 1] && ac[k] >= ac[k + 1];
+    let top = (lo..=hi).filter(|&k| peak(k)).map(|k| ac[k]).fold(f64::NEG_INFINITY, f64::max);
+    (lo..=hi).find(|&k| peak(k) && ac[k] >= 0.8 * top).map(|k| k as f64 * bs)
 }
 
 /// The nominal sample period of times `t`, s: the filters' causal rule ([`TimeBase`]: the
@@ -211,6 +288,9 @@ pub struct Detection {
     pub threshold: Vec<f64>,
     /// The window in samples.
     pub window: usize,
+    /// The adaptive detector's stride window, s ([`Detector::stride_window_for`]; the setting
+    /// for the other detectors).
+    pub stride_window: f64,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -369,8 +449,9 @@ fn detect_rows(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection
         }
         stat.push(statistic(&s, d, g));
     }
+    let sw = d.stride_window_for(gyr, dt);
     let thr = match d.kind {
-        DetectorKind::Adaptive => sliding_min_map(&stat, d.stride_samples(dt) / 2, |x| {
+        DetectorKind::Adaptive => sliding_min_map(&stat, stride_samples(sw, dt) / 2, |x| {
             (d.ratio * x).clamp(d.gamma_min, d.gamma_max)
         }),
         _ => vec![threshold(d); n],
@@ -379,7 +460,7 @@ fn detect_rows(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection
     if d.min_duration > 0.0 {
         drop_short_runs(&mut mask, t, d.min_duration);
     }
-    Detection { mask, stat, threshold: thr, window: w }
+    Detection { mask, stat, threshold: thr, window: w, stride_window: sw }
 }
 
 /// `min_{|j−k| ≤ h} x_j` for every `k` (NaN left out; +∞ where all are NaN), O(n) whatever
@@ -573,5 +654,73 @@ mod tests {
         assert!(r.mask.iter().any(|&z| z) && r.mask.iter().filter(|&&z| z).count() < n / 3);
         assert!(r.threshold.iter().all(|&g| (d.gamma_min..=d.gamma_max).contains(&g)));
         assert_eq!(r.stat, shoe.stat);
+    }
+
+    /// A crawl-like foot at 200 Hz: a 3 s cycle of 0.6 s still, 0.4 s fast, 1.6 s slow (0.2
+    /// rad/s: above the floor, but the quietest part of a 1.5 s window), 0.4 s fast.
+    fn crawl(n: usize) -> (Vec<f64>, Vec<Vec3>, Vec<Vec3>, Vec<bool>) {
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 200.0).collect();
+        let phase = |x: f64| x.rem_euclid(3.0);
+        let w = |x: f64| match phase(x) {
+            p if p < 0.6 => 0.0,
+            p if !(1.0..2.6).contains(&p) => 3.0,
+            _ => 0.2,
+        };
+        let gyr = t.iter().map(|&x| [0.0, w(x), 0.0]).collect();
+        let acc = vec![[0.0, 0.0, 9.81]; n];
+        // The middle of each slow part, clear of the windows' reach into the fast parts.
+        let slow = t.iter().map(|&x| (1.4..2.2).contains(&phase(x))).collect();
+        (t, gyr, acc, slow)
+    }
+
+    #[test]
+    fn stride_period_is_the_cycle_not_a_multiple_or_a_part() {
+        let (t, gyr, _, _) = crawl(6000);
+        let p = stride_period(&gyr, t[1] - t[0]).unwrap();
+        assert!((p - 3.0).abs() <= 0.05, "{p}");
+        // A walking-like cycle of 1.1 s with a weaker half-period bump.
+        let gyr: Vec<Vec3> = t
+            .iter()
+            .map(|&x| {
+                let a = (std::f64::consts::PI * x / 1.1).sin().powi(2);
+                [0.0, 4.0 * a * a + 0.5 * (2.0 * std::f64::consts::PI * x / 0.55).sin().abs(), 0.0]
+            })
+            .collect();
+        let p = stride_period(&gyr, 0.005).unwrap();
+        assert!((p - 1.1).abs() <= 0.05, "{p}");
+        assert_eq!(stride_period(&vec![[0.0; 3]; 2000], 0.005), None);
+        assert_eq!(stride_period(&gyr[..100], 0.005), None);
+        assert_eq!(stride_period(&gyr, 0.0), None);
+    }
+
+    #[test]
+    fn stride_periods_keep_a_slow_gaits_motion_out_of_its_stances() {
+        let (t, gyr, acc, slow) = crawl(6000);
+        let fixed = detect(&gyr, &acc, &t, &Detector::default()).unwrap();
+        assert_eq!(fixed.stride_window, 1.5);
+        let d = Detector { stride_periods: Some(1.25), ..Default::default() };
+        let wide = detect(&gyr, &acc, &t, &d).unwrap();
+        assert!((wide.stride_window - 3.75).abs() < 0.1, "{}", wide.stride_window);
+        assert_eq!(wide.stat, fixed.stat);
+        let passed = |m: &[bool]| m.iter().zip(&slow).filter(|(z, s)| **z && **s).count();
+        let n_slow = slow.iter().filter(|&&s| s).count();
+        // The fixed window passes the slow motion for stance; the widened one does not, and
+        // keeps every still stance.
+        assert!(passed(&fixed.mask) > n_slow * 9 / 10, "{} of {n_slow}", passed(&fixed.mask));
+        assert_eq!(passed(&wide.mask), 0);
+        for k in 0..t.len() {
+            if gyr[k][1] == 0.0
+                && (k > 10 && gyr[k - 10][1] == 0.0 && gyr.get(k + 10).is_some_and(|g| g[1] == 0.0))
+            {
+                assert!(wide.mask[k], "{k}");
+            }
+        }
+        // Not for the fixed detectors, and a bad value is refused.
+        let shoe = Detector { kind: DetectorKind::Shoe, stride_periods: Some(1.25), ..Default::default() };
+        assert_eq!(shoe.stride_window_for(&gyr, 0.005), 1.5);
+        for c in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let bad = Detector { stride_periods: Some(c), ..Default::default() };
+            assert!(detect(&gyr, &acc, &t, &bad).is_err());
+        }
     }
 }
