@@ -92,6 +92,13 @@ def test_stride_periods_widen_the_window_to_the_gaits_period() -> None:
         base = position.track(gyr, acc, rate=200.0)
     assert res.info["stride_window"] == r.stride_window and base.info["stride_window"] == 1.5
     np.testing.assert_array_equal(res.zupt, r.mask)
+    from imuflow.recording import Recording
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        (many,) = position.track_many([Recording(gyr=gyr, acc=acc, rate=200.0)], detector=d)
+    assert isinstance(many, position.TrackResult) and many.info["stride_window"] == r.stride_window
+    np.testing.assert_array_equal(many.pos, res.pos)
     # the fixed detectors ignore it
     shoe = position.Detector(kind="shoe", stride_periods=1.25)
     assert shoe.detect(gyr, acc, rate=200.0).stride_window == 1.5
