@@ -19,6 +19,7 @@
 //! * [`track`]: the whole pipeline;
 //! * [`stream`]: its causal estimate from chunks of samples ([`Tracker`]).
 
+pub mod cadence;
 pub mod dedrift;
 pub mod eskf;
 pub mod gravity;
