@@ -6,8 +6,8 @@ Run: ``python benches/position_callgrind.py [--what fwd rts adaptive shoe period
 120 000 samples of a simulated walk (200 Hz, MEMS errors) under ``valgrind --tool=callgrind``;
 the difference of the two instruction totals over 100 000 samples is the cost per sample, free
 of the start-up (imports, data). ``fwd``: ``track(smooth=False)``; ``rts``: ``track()``;
-``adaptive``/``shoe``: ``detect``; ``periods``: ``detect(stride_periods=1.25)``; ``stream``: ``Tracker`` in chunks of 1000. Never part of the
-test suite; prints a table, asserts nothing.
+``adaptive``/``shoe``: ``detect``; ``periods``: ``detect(stride_periods=1.25)``; ``stream``:
+``Tracker`` in chunks of 1000. Never part of the test suite; prints a table, asserts nothing.
 """
 
 from __future__ import annotations
