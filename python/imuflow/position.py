@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from imuflow import _core
 from imuflow._arrays import F64, as_float, as_instance, as_int, as_real, as_rows, as_scalars, shaped
-from imuflow.errors import ImuflowError, ShapeError
+from imuflow.errors import DTypeError, ImuflowError, ShapeError
 from imuflow.recording import Recording
 from imuflow.simulate import Motion
 
@@ -329,22 +329,34 @@ class EskfSettings:
 
     def _args(self, gravity: float) -> tuple[float, ...]:
         nan = float("nan")
+        if not isinstance(self.bias, (bool, np.bool_)):
+            raise DTypeError(
+                f"Expected `bias` to be a bool, got {type(self.bias).__name__} {self.bias!r:.40}."
+            )
+
+        def real(name: str, off: bool = False) -> float:
+            """The setting ``name`` as a float (NaN when ``off``, or None where None switches off)."""
+            v = getattr(self, name)
+            return (
+                nan if off or (v is None and name in ("level_noise", "heading_noise")) else as_real(v, name)
+            )
+
         return (
-            float(self.acc_noise),
-            float(self.gyr_noise),
-            float(self.acc_bias_walk) if self.bias else nan,
-            float(self.gyr_bias_walk) if self.bias else nan,
-            float(self.acc_bias_sd),
-            float(self.gyr_bias_sd),
-            float(self.zupt_noise),
-            float(self.zaru_noise),
-            nan if self.level_noise is None else float(self.level_noise),
-            nan if self.heading_noise is None else float(self.heading_noise),
-            float(self.init_tilt_sd),
-            float(self.init_heading_sd),
-            float(self.init_vel_sd),
+            real("acc_noise"),
+            real("gyr_noise"),
+            real("acc_bias_walk", off=not self.bias),
+            real("gyr_bias_walk", off=not self.bias),
+            real("acc_bias_sd"),
+            real("gyr_bias_sd"),
+            real("zupt_noise"),
+            real("zaru_noise"),
+            real("level_noise"),
+            real("heading_noise"),
+            real("init_tilt_sd"),
+            real("init_heading_sd"),
+            real("init_vel_sd"),
             as_real(gravity, "gravity"),
-            float(self.unaided_noise),
+            real("unaided_noise"),
         )
 
 

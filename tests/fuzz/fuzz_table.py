@@ -8,6 +8,7 @@ nor in :data:`NOT_CALLED` (with the reason), so a new function cannot go unfuzze
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import os
 import time
@@ -99,6 +100,38 @@ def _defaults(fn: Callable[..., Any], given: int, kwargs: dict[str, Any]) -> dic
         and p.name not in kwargs
         and (p.default is None or isinstance(p.default, (bool, int, float, str)))
     }
+
+
+def settings_call(run: Callable[..., Any], defaults: dict[str, Any]) -> Callable[..., Any]:
+    """``run(**settings)`` with a signature that lists every setting at its default, so that
+    :func:`call` passes each one and the fuzz draws it (the settings of a filter or a
+    settings class, which take them by keyword)."""
+
+    def fn(**kw: Any) -> Any:
+        return run(**kw)
+
+    fn.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+        [inspect.Parameter(k, inspect.Parameter.KEYWORD_ONLY, default=v) for k, v in defaults.items()]
+    )
+    return fn
+
+
+def filter_settings(name: str, f: Fixtures) -> tuple[Callable[..., Any], list[Any], dict[str, Any]]:
+    """Filter ``name`` built with every one of its settings, then run on the fixtures."""
+    cls = getattr(imuflow, name)
+    return call(settings_call(lambda **kw: cls(**kw).run(f.g, f.a, f.m, rate=100.0), dict(cls().settings)))
+
+
+def track_settings(cls: Any, f: Fixtures) -> tuple[Callable[..., Any], list[Any], dict[str, Any]]:
+    """``position.track`` with a ``Detector`` or ``EskfSettings`` built with every field."""
+    key = "detector" if cls is position.Detector else "eskf"
+    defaults = {fl.name: getattr(cls(), fl.name) for fl in dataclasses.fields(cls)}
+    return call(
+        settings_call(
+            lambda **kw: position.track(f.walk_rec.gyr, f.walk_rec.acc, rate=100.0, **{key: cls(**kw)}),
+            defaults,
+        )
+    )
 
 
 def two_updates(gyr: Any, acc: Any, mag: Any, **kw: Any) -> list[Any]:
@@ -244,6 +277,13 @@ TABLE: dict[str, Entry] = {
         lambda f: call(simulate.from_motion, f.motion.quat, f.motion.pos, 50.0, seed=5, gravity=9.81),
         quat_out=r"\.quat",
     ),
+    # ---- every setting of the filters and of the position tracker, each at its default
+    **{
+        f"{name}.settings": Entry(lambda f, name=name: filter_settings(name, f), quat_out=r"\.quat")
+        for name in ("ComplementaryFilter", "KalmanFilter", "Madgwick", "Mahony", "OfflineEstimator")
+    },
+    "position.Detector": Entry(lambda f: track_settings(position.Detector, f)),
+    "position.EskfSettings": Entry(lambda f: track_settings(position.EskfSettings, f)),
     # ---- filters' methods with every optional argument (rate given: dt, timestamps and q0 are drawn)
     **{
         f"{name}.run": Entry(
