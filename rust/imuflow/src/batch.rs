@@ -8,6 +8,7 @@
 
 use crate::error::{Error, Result};
 use rayon::prelude::*;
+use std::marker::PhantomData;
 use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -131,11 +132,13 @@ pub fn fill_rows<T, F, K>(n: usize, row: K) -> (Vec<T>, F)
 where
     T: Send,
     F: Flags,
-    K: Fn(usize) -> (T, F) + Sync + Copy,
+    K: RowFn<T, F> + Sync,
 {
     let mut out: Vec<T> = Vec::with_capacity(n);
     let slots = &mut out.spare_capacity_mut()[..n];
-    let part = |start: usize, slots: &mut [MaybeUninit<T>]| crate::simd::dispatch(Fill { start, slots, row });
+    let part = |start: usize, slots: &mut [MaybeUninit<T>]| {
+        crate::simd::dispatch(Fill { start, slots, row, flags: PhantomData })
+    };
     let flags = if threads_for(n) == 1 {
         part(0, slots)
     } else {
@@ -183,14 +186,29 @@ impl<const N: usize> Flags for [u64; N] {
     }
 }
 
+/// What [`fill_rows`] computes per row: a closure `Fn(usize) -> (T, F)`, or a block kernel that
+/// uses fused multiply-adds where the path has them.
+pub trait RowFn<T, F>: Copy {
+    /// Row `i`; `FMA` as in [`crate::simd::Kernel::run`].
+    fn row<const FMA: bool>(self, i: usize) -> (T, F);
+}
+
+impl<T, F, K: Fn(usize) -> (T, F) + Copy> RowFn<T, F> for K {
+    #[inline(always)]
+    fn row<const FMA: bool>(self, i: usize) -> (T, F) {
+        self(i)
+    }
+}
+
 /// [`fill_rows`]' loop over rows `start..start + slots.len()`; writes every slot.
-struct Fill<'a, T, K> {
+struct Fill<'a, T, K, F> {
     start: usize,
     slots: &'a mut [MaybeUninit<T>],
     row: K,
+    flags: PhantomData<F>,
 }
 
-impl<T, F: Flags, K: Fn(usize) -> (T, F) + Copy> crate::simd::Kernel for Fill<'_, T, K> {
+impl<T, F: Flags, K: RowFn<T, F>> crate::simd::Kernel for Fill<'_, T, K, F> {
     type Output = F;
 
     #[inline(always)]
@@ -198,7 +216,7 @@ impl<T, F: Flags, K: Fn(usize) -> (T, F) + Copy> crate::simd::Kernel for Fill<'_
         let row = self.row;
         let mut flags = F::none();
         for (k, slot) in self.slots.iter_mut().enumerate() {
-            let (v, f) = row(self.start + k);
+            let (v, f) = row.row::<FMA>(self.start + k);
             flags = flags.or(f);
             slot.write(v);
         }

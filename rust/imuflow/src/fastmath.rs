@@ -12,7 +12,7 @@
 //! cos on [−π/4, π/4], and m mod 4 choosing which is which and its sign — with selects instead of
 //! branches, both polynomials evaluated for every lane.
 
-use crate::simd::F4;
+use crate::simd::{F, F4};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
 /// `π/2 = FRAC_PI_2 + MOREBITS` to double-double precision.
@@ -91,15 +91,29 @@ pub fn atan(x: f64) -> f64 {
 /// and the axes give what `f64::atan2` gives. Finite input only.
 #[inline(always)]
 pub fn atan2_f4<const FMA: bool>(y: F4, x: F4) -> F4 {
-    let (ax, ay) = (x.abs(), y.abs());
+    atan2_lanes::<4, FMA>(y, x)
+}
+
+/// [`atan2_f4`] on any number of lanes (the same operations lane by lane, so the same values).
+#[inline(always)]
+pub fn atan2_lanes<const N: usize, const FMA: bool>(y: F<N>, x: F<N>) -> F<N> {
+    let c = F::<N>::splat;
+    let a = atan2_first_quadrant::<N, FMA>(y.abs(), x.abs());
+    let a = x.negative().select((c(PI) - a) + c(2.0 * MOREBITS), a);
+    a.copysign(y)
+}
+
+/// [`atan2_lanes`] for `y, x ≥ +0` (the same values there, without the quadrant's selects).
+#[inline(always)]
+pub fn atan2_first_quadrant<const N: usize, const FMA: bool>(ay: F<N>, ax: F<N>) -> F<N> {
     let swap = ax.lt(ay);
     let (num, den) = (swap.select(ax, ay), swap.select(ay, ax));
-    let middle = (F4::splat(0.66) * den).lt(num);
+    let middle = (F::<N>::splat(0.66) * den).lt(num);
     let (n, d) = (middle.select(num - den, num), middle.select(num + den, den));
     // 0/0 only for x = y = 0, where the answer is the signed zero or π below.
-    let r = d.eq(F4::splat(0.0)).select(F4::splat(0.0), n / d);
+    let r = d.eq(F::<N>::splat(0.0)).select(F::<N>::splat(0.0), n / d);
     let z = r * r;
-    let c = F4::splat;
+    let c = F::<N>::splat;
     let p = c(-8.750_608_600_031_904e-1).fmadd::<FMA>(z, c(-1.615_753_718_733_365e1));
     let p = p.fmadd::<FMA>(z, c(-7.500_855_792_314_705e1));
     let p = p.fmadd::<FMA>(z, c(-1.228_866_684_490_136e2));
@@ -110,9 +124,7 @@ pub fn atan2_f4<const FMA: bool>(y: F4, x: F4) -> F4 {
     let q = q.fmadd::<FMA>(z, c(1.945_506_571_482_614e2));
     let a = r.fmadd::<FMA>(z * p / q, r);
     let a = middle.select(a + c(FRAC_PI_4 + 0.5 * MOREBITS), a);
-    let a = swap.select((c(FRAC_PI_2) - a) + c(MOREBITS), a);
-    let a = x.negative().select((c(PI) - a) + c(2.0 * MOREBITS), a);
-    a.copysign(y)
+    swap.select((c(FRAC_PI_2) - a) + c(MOREBITS), a)
 }
 
 /// One lane of [`atan2_f4`] (for tests and single values).
@@ -160,7 +172,7 @@ pub fn sin_cos_f4<const FMA: bool>(x: F4) -> (F4, F4) {
     let co = (zz * zz).fmadd::<FMA>(horner(COS_COEF), c(1.0) - c(0.5) * zz);
     // Quadrant m mod 4: odd swaps sin and cos; sin is negative in 2, 3, cos in 1, 2.
     let quadrant = |i: usize| t.0[i].to_bits() & 3;
-    let lanes = |f: &dyn Fn(usize) -> f64| F4([f(0), f(1), f(2), f(3)]);
+    let lanes = |f: &dyn Fn(usize) -> f64| F([f(0), f(1), f(2), f(3)]);
     let pick = |i: usize, odd_pick: f64, even_pick: f64, flip: bool| {
         let v = if quadrant(i) & 1 == 1 { odd_pick } else { even_pick };
         f64::from_bits(v.to_bits() ^ (u64::from(flip) << 63))

@@ -17,7 +17,7 @@ pub enum Level {
     Baseline = 2,
     /// AVX2 with FMA (x86-64).
     Avx2 = 3,
-    /// AVX-512 F/DQ/VL (x86-64).
+    /// AVX-512 F/DQ/VL, with AVX2 and FMA (x86-64).
     Avx512 = 4,
 }
 
@@ -66,6 +66,8 @@ pub fn detected() -> Level {
         if std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512dq")
             && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
         {
             return Level::Avx512;
         }
@@ -125,7 +127,8 @@ pub trait Kernel {
 pub fn dispatch<K: Kernel>(k: K) -> K::Output {
     #[cfg(target_arch = "x86_64")]
     if level() >= Level::Avx2 {
-        // SAFETY: `level` never exceeds `detected`, which checked AVX2 and FMA on this CPU.
+        // SAFETY: `level` never exceeds `detected`, which checked AVX2 and FMA on this CPU
+        // (for `Avx512` too).
         return unsafe { run_avx2(k) };
     }
     k.run::<false>()
@@ -144,109 +147,122 @@ pub fn fmadd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
     if FMA { a.mul_add(b, c) } else { a * b + c }
 }
 
-/// Four `f64` lanes (structure of arrays: one value of each of 4 rows). Every operation is a
-/// loop over the lanes with no branch, which the compiler turns into one `ymm` instruction on
-/// the AVX2 path and two `xmm` instructions on the SSE2 baseline.
+/// `N` `f64` lanes (structure of arrays: one value of each of `N` rows). Every operation is a
+/// loop over the lanes with no branch, which the compiler turns into vector instructions:
+/// [`F4`] is one `ymm` on the AVX2 path and two `xmm` on the SSE2 baseline.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct F4(pub [f64; 4]);
+pub struct F<const N: usize>(pub [f64; N]);
 
-/// A lane mask: all bits set (true) or clear.
+/// A lane mask (a vector of all-ones/all-zero lanes once vectorised; as `bool`s the selects are
+/// blends, which the vectoriser handles better than bitwise selects on integer lanes).
 #[derive(Clone, Copy, Debug)]
-pub struct M4(pub [u64; 4]);
+pub struct M<const N: usize>(pub [bool; N]);
 
-macro_rules! lanes {
-    ($f:expr) => {{
-        let f = $f;
-        [f(0), f(1), f(2), f(3)]
-    }};
-}
+/// Four lanes (one `ymm` register).
+pub type F4 = F<4>;
+/// The mask of [`F4`].
+pub type M4 = M<4>;
 
-impl F4 {
+impl<const N: usize> F<N> {
     /// Every lane `x`.
     #[inline(always)]
-    pub fn splat(x: f64) -> F4 {
-        F4([x; 4])
+    pub fn splat(x: f64) -> Self {
+        F([x; N])
+    }
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        F(std::array::from_fn(|i| f(self.0[i])))
+    }
+    #[inline(always)]
+    fn zip(self, b: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        F(std::array::from_fn(|i| f(self.0[i], b.0[i])))
+    }
+    #[inline(always)]
+    fn test(self, b: Self, f: impl Fn(f64, f64) -> bool) -> M<N> {
+        M(std::array::from_fn(|i| f(self.0[i], b.0[i])))
     }
     /// Lane-wise `|x|`.
     #[inline(always)]
-    pub fn abs(self) -> F4 {
-        F4(lanes!(|i: usize| f64::from_bits(self.0[i].to_bits() & !(1u64 << 63))))
+    pub fn abs(self) -> Self {
+        self.map(f64::abs)
     }
     /// Lane-wise square root.
     #[inline(always)]
-    pub fn sqrt(self) -> F4 {
-        F4(lanes!(|i: usize| self.0[i].sqrt()))
+    pub fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
     }
     /// `self·b + c` (fused where the path has FMA).
     #[inline(always)]
-    pub fn fmadd<const FMA: bool>(self, b: F4, c: F4) -> F4 {
-        F4(lanes!(|i: usize| fmadd::<FMA>(self.0[i], b.0[i], c.0[i])))
+    pub fn fmadd<const FMA: bool>(self, b: Self, c: Self) -> Self {
+        F(std::array::from_fn(|i| fmadd::<FMA>(self.0[i], b.0[i], c.0[i])))
     }
     /// Lane-wise minimum (`b` where either is NaN).
     #[inline(always)]
-    pub fn min(self, b: F4) -> F4 {
-        F4(lanes!(|i: usize| if self.0[i] < b.0[i] { self.0[i] } else { b.0[i] }))
+    pub fn min(self, b: Self) -> Self {
+        self.zip(b, |x, y| if x < y { x } else { y })
     }
     /// Lane-wise `self < b`.
     #[inline(always)]
-    pub fn lt(self, b: F4) -> M4 {
-        M4(lanes!(|i: usize| if self.0[i] < b.0[i] { !0u64 } else { 0 }))
+    pub fn lt(self, b: Self) -> M<N> {
+        self.test(b, |x, y| x < y)
     }
     /// Lane-wise `self <= b`.
     #[inline(always)]
-    pub fn le(self, b: F4) -> M4 {
-        M4(lanes!(|i: usize| if self.0[i] <= b.0[i] { !0u64 } else { 0 }))
+    pub fn le(self, b: Self) -> M<N> {
+        self.test(b, |x, y| x <= y)
     }
     /// Lane-wise `self == b`.
     #[inline(always)]
-    pub fn eq(self, b: F4) -> M4 {
-        M4(lanes!(|i: usize| if self.0[i] == b.0[i] { !0u64 } else { 0 }))
+    pub fn eq(self, b: Self) -> M<N> {
+        self.test(b, |x, y| x == y)
     }
     /// Lanes whose sign bit is set (−0.0 included).
     #[inline(always)]
-    pub fn negative(self) -> M4 {
-        M4(lanes!(|i: usize| ((self.0[i].to_bits() as i64) >> 63) as u64))
+    pub fn negative(self) -> M<N> {
+        M(std::array::from_fn(|i| self.0[i].is_sign_negative()))
     }
     /// `|self|` with the sign of `s`.
     #[inline(always)]
-    pub fn copysign(self, s: F4) -> F4 {
-        const SIGN: u64 = 1 << 63;
-        F4(lanes!(|i: usize| f64::from_bits((self.0[i].to_bits() & !SIGN) | (s.0[i].to_bits() & SIGN))))
+    pub fn copysign(self, s: Self) -> Self {
+        self.zip(s, f64::copysign)
     }
 }
 
-impl M4 {
-    /// `a` where the mask is set, else `b` (bitwise, no branch).
+impl<const N: usize> M<N> {
+    /// `a` where the mask is set, else `b` (a blend, no branch).
     #[inline(always)]
-    pub fn select(self, a: F4, b: F4) -> F4 {
-        F4(lanes!(|i: usize| f64::from_bits(
-            (a.0[i].to_bits() & self.0[i]) | (b.0[i].to_bits() & !self.0[i])
-        )))
+    pub fn select(self, a: F<N>, b: F<N>) -> F<N> {
+        F(std::array::from_fn(|i| if self.0[i] { a.0[i] } else { b.0[i] }))
     }
     /// Lane-wise or.
     #[inline(always)]
-    pub fn or(self, b: M4) -> M4 {
-        M4(lanes!(|i: usize| self.0[i] | b.0[i]))
+    pub fn or(self, b: Self) -> Self {
+        M(std::array::from_fn(|i| self.0[i] | b.0[i]))
     }
     /// Lane-wise and.
     #[inline(always)]
-    pub fn and(self, b: M4) -> M4 {
-        M4(lanes!(|i: usize| self.0[i] & b.0[i]))
+    pub fn and(self, b: Self) -> Self {
+        M(std::array::from_fn(|i| self.0[i] & b.0[i]))
     }
     /// How many lanes are set.
     #[inline(always)]
     pub fn count(self) -> usize {
-        self.0.iter().map(|m| (m & 1) as usize).sum()
+        self.0.iter().map(|m| usize::from(*m)).sum()
+    }
+    /// Whether any lane is set.
+    #[inline(always)]
+    pub fn any(self) -> bool {
+        self.0.iter().fold(false, |a, m| a | m)
     }
 }
 
 macro_rules! binop {
     ($tr:ident, $m:ident, $op:tt) => {
-        impl std::ops::$tr for F4 {
-            type Output = F4;
+        impl<const N: usize> std::ops::$tr for F<N> {
+            type Output = Self;
             #[inline(always)]
-            fn $m(self, b: F4) -> F4 {
-                F4(lanes!(|i: usize| self.0[i] $op b.0[i]))
+            fn $m(self, b: Self) -> Self {
+                self.zip(b, |x, y| x $op y)
             }
         }
     };
@@ -256,11 +272,11 @@ binop!(Sub, sub, -);
 binop!(Mul, mul, *);
 binop!(Div, div, /);
 
-impl std::ops::Neg for F4 {
-    type Output = F4;
+impl<const N: usize> std::ops::Neg for F<N> {
+    type Output = Self;
     #[inline(always)]
-    fn neg(self) -> F4 {
-        F4(lanes!(|i: usize| -self.0[i]))
+    fn neg(self) -> Self {
+        self.map(|x| -x)
     }
 }
 
@@ -268,13 +284,20 @@ impl std::ops::Neg for F4 {
 #[cfg(test)]
 static LEVEL_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// `f()` on the baseline and on the best level of this CPU (dispatched kernels run on each
-/// instruction set), for tests; the level is restored afterwards.
+/// Holds the level steady (no test's [`on_each_level`] changes it) while the guard lives, for
+/// tests that compare the results of several dispatched calls bit for bit.
+#[cfg(test)]
+pub(crate) fn hold_level() -> std::sync::MutexGuard<'static, ()> {
+    LEVEL_LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// `f()` on the baseline, on AVX2 (where the CPU has it) and on the best level of this CPU
+/// (dispatched kernels run on each instruction set), for tests; the level is restored afterwards.
 #[cfg(test)]
 pub(crate) fn on_each_level<R>(f: impl Fn() -> R) -> Vec<R> {
-    let _guard = LEVEL_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let _guard = hold_level();
     let before = level();
-    let out = [Level::Baseline, detected()].map(|l| {
+    let out = [Level::Baseline, Level::Avx2.min(detected()), detected()].map(|l| {
         set_level(l);
         f()
     });

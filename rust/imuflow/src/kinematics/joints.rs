@@ -362,9 +362,9 @@ fn angle_block<const FMA: bool>(
     b: &[Quat; 4],
 ) -> ([[f64; 3]; 4], crate::simd::M4) {
     use crate::fastmath::atan2_f4;
-    use crate::rotation::euler::wrap_f4;
-    use crate::simd::F4;
-    let col = |m: &[Quat; 4], i: usize| F4([m[0][i], m[1][i], m[2][i], m[3][i]]);
+    use crate::rotation::euler::wrap_lanes;
+    use crate::simd::{F, F4};
+    let col = |m: &[Quat; 4], i: usize| F([m[0][i], m[1][i], m[2][i], m[3][i]]);
     let (aw, ax, ay, az) = (col(a, 0), col(a, 1), col(a, 2), col(a, 3));
     let (bw, bx, by, bz) = (col(b, 0), col(b, 1), col(b, 2), col(b, 3));
     let w = aw.fmadd::<FMA>(bw, ax.fmadd::<FMA>(bx, ay.fmadd::<FMA>(by, az * bz)));
@@ -395,7 +395,7 @@ fn angle_block<const FMA: bool>(
             (atan2_f4::<FMA>(-r01, r11), atan2_f4::<FMA>(r21, c), atan2_f4::<FMA>(-r20, r22), c)
         }
     };
-    let (first, third) = (wrap_f4(first), wrap_f4(third));
+    let (first, third) = (wrap_lanes(first), wrap_lanes(third));
     let singular = s.le(F4::splat(1e-6) * n2);
     (std::array::from_fn(|l| [first.0[l], middle.0[l], third.0[l]]), singular)
 }

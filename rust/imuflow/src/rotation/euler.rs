@@ -13,7 +13,7 @@ use super::quaternion::{Quat, row, tame};
 use crate::batch::{Input, map_rows, never_invalid};
 use crate::error::{Error, Result};
 use crate::fastmath::atan2;
-use crate::simd::{F4, M4};
+use crate::simd::{F, F4, M};
 use nalgebra::Quaternion;
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -231,7 +231,7 @@ impl crate::simd::Kernel for FromEulerBlocks<'_> {
 /// The quaternions (rows) of four rows of angles; see [`FromEulerBlocks`].
 #[inline(always)]
 fn compose<const FMA: bool>(seq: &Sequence, b: &[[f64; 3]; 4]) -> [Quat; 4] {
-    let half = |k: usize| F4([b[0][k], b[1][k], b[2][k], b[3][k]]) * F4::splat(0.5);
+    let half = |k: usize| F([b[0][k], b[1][k], b[2][k], b[3][k]]) * F4::splat(0.5);
     let (s, c) = crate::fastmath::sin_cos_f4::<FMA>(half(0));
     let zero = F4::splat(0.0);
     // q as [w, x, y, z] columns; the first rotation is the elementary one itself.
@@ -288,30 +288,44 @@ pub fn to_euler_rows(seq: &Sequence, q: &[Quat]) -> Result<(Vec<[f64; 3]>, usize
     Ok((out, locked))
 }
 
-/// Rows per parallel task of the block path.
-const PAR_ROWS: usize = 1 << 14;
+/// Rows per block of the block path: one [`F4`] per value. (Eight rows in `F<8>` lanes on the
+/// AVX-512 path came out slower: the compiler split them into `xmm`/`zmm` pieces; see
+/// `docs/simd.md`.)
+const W: usize = 4;
+/// [`EulerRows`]' flags: a row of the block is gimbal-locked; a row needs [`tame`] (or is zero
+/// or not finite).
+const LOCKED: u64 = 1;
+const RARE: u64 = 2;
 
 /// The block path: `None` when some row is not finite or has zero norm (the caller then takes
-/// the reference path, which reports it).
+/// the reference path, which reports it). The angles are written straight into the output
+/// ([`crate::batch::fill_rows`], in parts on the pool for large inputs); the locked rows are
+/// counted afterwards, only when a block flagged one.
 fn to_euler_blocks(seq: &Sequence, q: &[Quat]) -> Option<(Vec<[f64; 3]>, usize)> {
     let plan = Plan::new(seq);
-    let n = q.len();
-    let (out, locked) = if crate::batch::num_threads() > 1 && n >= 2 * PAR_ROWS {
-        use rayon::prelude::*;
-        let parts: Vec<_> = crate::batch::pool().install(|| {
-            q.par_chunks(PAR_ROWS).map(|c| crate::simd::dispatch(EulerBlocks { plan, q: c })).collect()
-        });
-        let mut out = Vec::with_capacity(n);
-        let mut locked = 0;
-        for (o, l) in parts {
-            out.extend_from_slice(&o);
-            locked += l?;
-        }
-        (out, locked)
+    let (mut out, flags) = if plan.proper {
+        blocks::<true>(EulerRows { plan, q })
     } else {
-        let (o, l) = crate::simd::dispatch(EulerBlocks { plan, q });
-        (o, l?)
+        blocks::<false>(EulerRows { plan, q })
     };
+    if flags & RARE != 0 {
+        // Tiny or huge norms (rescaled, as the reference path does), zero or non-finite rows.
+        for (o, x) in out.iter_mut().zip(q) {
+            if tame_enough(x) {
+                continue;
+            }
+            let t = tame(x);
+            if !t.iter().all(|v| v.is_finite()) || t.iter().all(|v| *v == 0.0) {
+                return None;
+            }
+            *o = if plan.proper {
+                plan.block::<1, false, true>(&[t]).0[0]
+            } else {
+                plan.block::<1, false, false>(&[t]).0[0]
+            };
+        }
+    }
+    let locked = if flags == 0 { 0 } else { out.iter().filter(|a| is_gimbal_locked(seq, a)).count() };
     Some((out, locked))
 }
 
@@ -324,8 +338,6 @@ struct Plan {
     sign: f64,
     proper: bool,
     extrinsic: bool,
-    first: usize,
-    third: usize,
 }
 
 impl Plan {
@@ -339,62 +351,83 @@ impl Plan {
             k = 3 - i - j;
         }
         let sign = ((i as i32 - j as i32) * (j as i32 - k as i32) * (k as i32 - i as i32) / 2) as f64;
-        let (first, third) = if seq.extrinsic { (0, 2) } else { (2, 0) };
-        Plan { i, j, k, sign, proper, extrinsic: seq.extrinsic, first, third }
+        Plan { i, j, k, sign, proper, extrinsic: seq.extrinsic }
     }
 
-    /// [`euler_from_quat`] and [`is_gimbal_locked`] of four rows at once, the branches written
-    /// as selects on [`F4`] lanes (structure of arrays) with [`crate::fastmath::atan2_f4`].
+    /// [`euler_from_quat`] of `N` rows at once, the branches written as selects on [`F`] lanes
+    /// (structure of arrays) with [`crate::fastmath::atan2_lanes`]; with the rows that
+    /// [`is_gimbal_locked`] (on the result still in registers, the same formula) and the rows
+    /// that are not [`tame_enough`]. `PROPER` is `self.proper`, a constant so that the kernel
+    /// has no branch on it; the axes are picked by `match` on the (loop-invariant) indices, not
+    /// by indexing an array of lanes, which put the array on the stack.
     #[inline(always)]
-    fn block<const FMA: bool>(&self, b: &[Quat; 4]) -> ([[f64; 3]; 4], M4) {
-        use crate::fastmath::atan2_f4;
-        let col = |k: usize| F4([b[0][k], b[1][k], b[2][k], b[3][k]]);
-        let (w, v) = (col(0), [col(1), col(2), col(3)]);
-        let sign = F4::splat(self.sign);
-        let (a, b, c, d) = if self.proper {
-            (w, v[self.i], v[self.j], v[self.k] * sign)
-        } else {
-            (w - v[self.j], v[self.i] + v[self.k] * sign, v[self.j] + w, v[self.k] * sign - v[self.i])
+    fn block<const N: usize, const FMA: bool, const PROPER: bool>(
+        &self,
+        b: &[Quat; N],
+    ) -> ([[f64; 3]; N], M<N>, M<N>) {
+        use crate::fastmath::{atan2_first_quadrant, atan2_lanes};
+        let col = |k: usize| F(std::array::from_fn(|r| b[r][k]));
+        let (w, x, y, z) = (col(0), col(1), col(2), col(3));
+        let splat = F::<N>::splat;
+        let n2 = w * w + x * x + y * y + z * z;
+        let tame = splat(1e-290).lt(n2).and(n2.lt(splat(1e290)));
+        let axis = |k: usize| match k {
+            0 => x,
+            1 => y,
+            _ => z,
         };
+        let (vi, vj, vk) = (axis(self.i), axis(self.j), axis(self.k));
+        let sign = splat(self.sign);
+        let (a, b, c, d) =
+            if PROPER { (w, vi, vj, vk * sign) } else { (w - vj, vi + vk * sign, vj + w, vk * sign - vi) };
         let cd = c.fmadd::<FMA>(c, d * d).sqrt();
         let ab = a.fmadd::<FMA>(a, b * b).sqrt();
-        let two = F4::splat(2.0);
-        let tol = F4::splat(GIMBAL_TOL);
-        let mid = two * atan2_f4::<FMA>(cd, ab);
-        let half_sum = atan2_f4::<FMA>(b, a);
-        let half_diff = atan2_f4::<FMA>(d, c);
+        let two = splat(2.0);
+        let tol = splat(GIMBAL_TOL);
+        let mid = two * atan2_first_quadrant::<N, FMA>(cd, ab);
+        let half_sum = atan2_lanes::<N, FMA>(b, a);
+        let half_diff = atan2_lanes::<N, FMA>(d, c);
         let near_zero = mid.abs().le(tol);
-        let locked = near_zero.or((mid - F4::splat(PI)).abs().le(tol));
-        let flip = F4::splat(if self.extrinsic { -2.0 } else { 2.0 });
+        let locked = near_zero.or((mid - splat(PI)).abs().le(tol));
+        let flip = splat(if self.extrinsic { -2.0 } else { 2.0 });
         let lock_value = near_zero.select(two * half_sum, flip * half_diff);
-        let mut out = [F4::splat(0.0), mid, F4::splat(0.0)];
-        out[self.first] = half_sum - half_diff;
-        out[self.third] = half_sum + half_diff;
-        out[0] = locked.select(lock_value, out[0]);
-        out[2] = locked.select(F4::splat(0.0), out[2]);
-        if !self.proper {
-            out[self.third] = out[self.third] * sign;
-            out[1] = out[1] - F4::splat(FRAC_PI_2);
-        }
-        let out = out.map(wrap_f4);
-        // As `is_gimbal_locked(seq, &out)`, on the result still in registers.
-        let m = out[1].abs();
-        let dist = if self.proper { m.min(F4::splat(PI) - m) } else { (F4::splat(FRAC_PI_2) - m).abs() };
-        let rows = [0, 1, 2, 3].map(|r| [out[0].0[r], out[1].0[r], out[2].0[r]]);
-        (rows, dist.le(tol))
+        // The extrinsic formulation's first and third angle, in the user's slots 0 and 2.
+        let (first, third) = (half_sum - half_diff, half_sum + half_diff);
+        let (o0, o2) = if self.extrinsic { (first, third) } else { (third, first) };
+        let (o0, o2) = (locked.select(lock_value, o0), locked.select(splat(0.0), o2));
+        // Tait–Bryan: the third angle's sign, after the lock (as the reference path does it).
+        let (o0, o2) = match (PROPER, self.extrinsic) {
+            (true, _) => (o0, o2),
+            (false, true) => (o0, o2 * sign),
+            (false, false) => (o0 * sign, o2),
+        };
+        let (o0, o2) = (wrap_lanes(o0), wrap_lanes(o2));
+        // The middle angle: [0, π] (proper; π wraps to −π as on the reference path) or
+        // [−π/2, π/2], where the wrap changes nothing.
+        let o1 = if PROPER { wrap_lanes(mid) } else { mid - splat(FRAC_PI_2) };
+        // As `is_gimbal_locked(seq, &out)`.
+        let m = o1.abs();
+        let dist = if PROPER { m.min(splat(PI) - m) } else { (splat(FRAC_PI_2) - m).abs() };
+        // Through memory: built straight from the lanes, the rows led the vectoriser to
+        // compute the block in pieces along the rows (105 against 85 instructions per row).
+        let cols = std::hint::black_box([o0.0, o1.0, o2.0]);
+        let rows = std::array::from_fn(|r| [cols[0][r], cols[1][r], cols[2][r]]);
+        (rows, dist.le(tol), tame)
     }
 }
 
-/// [`wrap`] on four lanes, with selects.
+/// [`wrap`] on lanes, with selects.
 #[inline(always)]
-pub(crate) fn wrap_f4(x: F4) -> F4 {
-    let tau = F4::splat(2.0 * PI);
-    let x = x.lt(F4::splat(-PI)).select(x + tau, x);
-    F4::splat(PI).le(x).select(x - tau, x)
+pub(crate) fn wrap_lanes<const N: usize>(x: F<N>) -> F<N> {
+    let tau = F::splat(2.0 * PI);
+    let x = x.lt(F::splat(-PI)).select(x + tau, x);
+    F::splat(PI).le(x).select(x - tau, x)
 }
 
-/// [`to_euler`] over blocks of 4 rows, for [`crate::simd::dispatch`].
-struct EulerBlocks<'a> {
+/// [`to_euler`]'s rows in blocks of [`W`] (lanes of [`F`]), for [`crate::batch::fill_rows`]; a
+/// partial last block padded with the identity. `PROPER` as in [`Plan::block`].
+#[derive(Clone, Copy)]
+struct EulerRows<'a, const PROPER: bool> {
     plan: Plan,
     q: &'a [Quat],
 }
@@ -406,49 +439,40 @@ fn tame_enough(q: &Quat) -> bool {
     n2 > 1e-290 && n2 < 1e290
 }
 
-impl crate::simd::Kernel for EulerBlocks<'_> {
-    /// The angles, and the number of locked rows (`None` on a non-finite or zero row).
-    type Output = (Vec<[f64; 3]>, Option<usize>);
+/// The rows of [`to_euler_blocks`] in blocks of [`W`] rows, and the blocks' flags OR-ed.
+fn blocks<const PROPER: bool>(rows: EulerRows<'_, PROPER>) -> (Vec<[f64; 3]>, u64) {
+    let (blocks, flags) = crate::batch::fill_rows(rows.q.len().div_ceil(W), rows);
+    let mut out = blocks.into_flattened();
+    out.truncate(rows.q.len());
+    (out, flags)
+}
 
+impl<const PROPER: bool> EulerRows<'_, PROPER> {
+    /// The angles of a block, and its flags for its first `valid` rows.
     #[inline(always)]
-    fn run<const FMA: bool>(self) -> Self::Output {
-        let (plan, q) = (self.plan, self.q);
-        let (blocks, rest) = q.as_chunks::<4>();
-        let mut out: Vec<[[f64; 3]; 4]> = Vec::with_capacity(q.len().div_ceil(4));
-        let mut locked = 0usize;
-        let mut rare = false;
-        // A plain loop, not `extend(map(..))`: the iterator's `fold` was not inlined into the
-        // `target_feature` function, so it ran without AVX2 and called the software `fma`.
-        for b in blocks {
-            let (o, l) = plan.block::<FMA>(b);
-            locked += l.count();
-            rare |= !b.iter().all(tame_enough);
-            out.push(o);
-        }
-        if !rest.is_empty() {
-            let mut b = [[1.0, 0.0, 0.0, 0.0]; 4];
-            b[..rest.len()].copy_from_slice(rest);
-            let (o, l) = plan.block::<FMA>(&b);
-            locked += l.0[..rest.len()].iter().filter(|m| **m != 0).count();
-            rare |= !rest.iter().all(tame_enough);
-            out.push(o);
-        }
-        let mut out = out.into_flattened();
-        out.truncate(q.len());
-        if rare {
-            // Tiny or huge norms (rescaled, as the reference path does), zero or non-finite rows.
-            locked = 0;
-            for (o, x) in out.iter_mut().zip(q) {
-                let t = tame(x);
-                if !t.iter().all(|v| v.is_finite()) || t.iter().all(|v| *v == 0.0) {
-                    return (out, None);
-                }
-                let (r, l) = plan.block::<FMA>(&[t; 4]);
-                *o = r[0];
-                locked += usize::from(l.0[0] != 0);
+    fn block<const FMA: bool>(self, b: &[Quat; W], valid: usize) -> ([[f64; 3]; W], u64) {
+        let (rows, locked, tame) = self.plan.block::<W, FMA, PROPER>(b);
+        // Vertical tests, reduced once (slicing the masks by `valid` moved them to scalars).
+        let locked = M::<W>(std::array::from_fn(|r| locked.0[r] & (r < valid)));
+        let rare = M::<W>(std::array::from_fn(|r| !tame.0[r] & (r < valid)));
+        let flags = u64::from(locked.any()) * LOCKED + u64::from(rare.any()) * RARE;
+        (rows, flags)
+    }
+}
+
+impl<const PROPER: bool> crate::batch::RowFn<[[f64; 3]; W], u64> for EulerRows<'_, PROPER> {
+    #[inline(always)]
+    fn row<const FMA: bool>(self, i: usize) -> ([[f64; 3]; W], u64) {
+        let s = i * W;
+        match self.q.get(s..s + W) {
+            Some(b) => self.block::<FMA>(b.try_into().unwrap_or_else(|_| unreachable!()), W),
+            None => {
+                let rest = &self.q[s..];
+                let mut b = [[1.0, 0.0, 0.0, 0.0]; W];
+                b[..rest.len()].copy_from_slice(rest);
+                self.block::<FMA>(&b, rest.len())
             }
         }
-        (out, Some(locked))
     }
 }
 
@@ -522,17 +546,13 @@ mod tests {
 
     #[test]
     fn block_path_matches_the_reference_rows_on_every_sequence() {
-        use crate::simd::Kernel;
         for name in ALL.iter().flat_map(|s| [s.to_string(), s.to_uppercase()]) {
             let seq = Sequence::parse(&name).unwrap();
             let q = awkward_rows(&seq);
             let (want, want_locked) = to_euler_rows(&seq, &q).unwrap();
-            let plan = Plan::new(&seq);
-            let runs = [
-                EulerBlocks { plan, q: &q }.run::<false>(),
-                EulerBlocks { plan, q: &q }.run::<true>(),
-                crate::simd::dispatch(EulerBlocks { plan, q: &q }),
-            ];
+            // Baseline, AVX2 and the best level of this CPU.
+            let runs =
+                crate::simd::on_each_level(|| to_euler_blocks(&seq, &q).map(|(a, l)| (a, Some(l))).unwrap());
             for (got, got_locked) in runs {
                 assert_eq!(got_locked, Some(want_locked), "{name}");
                 assert_eq!(got.len(), want.len());
@@ -548,7 +568,8 @@ mod tests {
                 }
             }
             // The parallel path (two parts or more) gives the same rows.
-            let big: Vec<Quat> = q.iter().cycle().take(3 * PAR_ROWS + 5).copied().collect();
+            // Two parts or more of `batch::CHUNK` (2¹⁴) blocks.
+            let big: Vec<Quat> = q.iter().cycle().take(2 * (1 << 14) * W + 5).copied().collect();
             let (a, la) = to_euler_rows(&seq, &big).unwrap();
             crate::batch::set_num_threads(2).unwrap();
             let (b, lb) = to_euler_blocks(&seq, &big).unwrap();
@@ -605,6 +626,7 @@ mod tests {
                     );
                 }
             }
+            let _steady = crate::simd::hold_level();
             crate::batch::set_num_threads(2).unwrap();
             let big: Vec<[f64; 3]> = a.iter().cycle().take(3 * (1 << 14) + 9).copied().collect();
             let par = from_euler_blocks(&seq, &big).unwrap();
