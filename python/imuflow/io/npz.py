@@ -155,10 +155,16 @@ class _Member:
         self.shape: tuple[int, ...] = shape
         self.dtype: np.dtype[Any] = dtype
 
-    def read(self, m: int) -> np.ndarray:
-        """The next ``m`` rows."""
-        out = np.empty((m, *self.shape[1:]), dtype=self.dtype)
-        view = out.reshape(-1).view(np.uint8)  # the array's own bytes, filled in place
+    def nbytes(self, m: int) -> int:
+        """The bytes of ``m`` rows."""
+        return m * int(np.prod(self.shape[1:], dtype=np.int64)) * self.dtype.itemsize
+
+    def read(self, m: int, into: np.ndarray | None = None) -> np.ndarray:
+        """The next ``m`` rows, in ``into`` (``nbytes(m)`` bytes) when given."""
+        if into is None:
+            into = np.empty(self.nbytes(m), dtype=np.uint8)
+        out = into.view(self.dtype).reshape((m, *self.shape[1:]))
+        view = into  # the array's bytes, filled in place
         if self.direct:
             got = self.fh.readinto(view) if out.nbytes <= self.left else -1
             if got != out.nbytes:
@@ -225,12 +231,24 @@ def _chunks(path: Path, size: int | None) -> Iterator[Recording]:
             step = max(n, 1) if size is None else size
             for i in range(0, n, step):
                 m = min(step, n - i)
-                yield _recording(path, {k: s.read(m) for k, s in streams.items()}, head, meta, first_row=i)
+                yield _recording(path, _read_rows(streams, m), head, meta, first_row=i)
         except (OSError, zipfile.BadZipFile) as e:
             raise FileFormatError(f"Cannot read {str(path)!r} as an imuflow .npz recording: {e}") from None
         finally:
             for s in streams.values():
                 s.close()
+
+
+def _read_rows(streams: dict[str, _Member], m: int) -> dict[str, np.ndarray]:
+    """The next ``m`` rows of every member, all in one allocation: fresh pages fault one by one
+    (≈ 3 µs each on a VM), and NumPy hands an allocation of 4 MB or more huge pages, so one
+    buffer for the whole recording costs a fraction of one per member (docs/batch.md)."""
+    sizes = {k: s.nbytes(m) for k, s in streams.items()}
+    starts, total = {}, 0
+    for k, size in sizes.items():
+        starts[k], total = total, total + (size + 63) // 64 * 64  # each member 64-byte aligned
+    buf = np.empty(total, dtype=np.uint8)
+    return {k: s.read(m, buf[starts[k] : starts[k] + sizes[k]]) for k, s in streams.items()}
 
 
 def _format() -> Any:
