@@ -7,7 +7,8 @@ integers, float32 and strided views are accepted.
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Iterable
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from imuflow.errors import DTypeError, ImuflowError, ShapeError
 
 F64 = NDArray[np.float64]
+T = TypeVar("T")
 
 
 def as_float(x: ArrayLike, name: str) -> F64:
@@ -72,12 +74,20 @@ def as_real(x: Any, name: str) -> float:
     return float(x)
 
 
-def as_instance(x: Any, cls: type | tuple[type, ...], name: str, what: str) -> Any:
+def as_instance(x: Any, cls: type[T], name: str, what: str) -> T:
     """``x`` itself when it is a ``cls`` (e.g. a settings object), else a :class:`DTypeError`
     naming the argument and ``what`` it should be ("a position.Detector")."""
     if not isinstance(x, cls):
         raise DTypeError(f"Expected `{name}` to be {what}, got {type(x).__name__} {x!r:.40}.")
     return x
+
+
+def as_sequence(x: Any, name: str, what: str) -> list[Any]:
+    """``x``'s items when it is an iterable other than a string, else a :class:`DTypeError`
+    naming the argument and ``what`` it should be ("a sequence of group names")."""
+    if isinstance(x, (str, bytes)) or not isinstance(x, Iterable):
+        raise DTypeError(f"Expected `{name}` to be {what}, got {type(x).__name__}.")
+    return list(x)
 
 
 def as_int(x: Any, name: str, lo: int = -(2**63), hi: int = 2**63 - 1) -> int:

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imuflow import rotation as rot
-from imuflow._arrays import F64, as_float, as_rows
+from imuflow._arrays import F64, as_float, as_rows, as_sequence
 from imuflow.errors import DTypeError, ImuflowError, NonFiniteError, ShapeError, ZeroNormError
 
 __all__ = [
@@ -479,8 +479,8 @@ def group_means(
     >>> group_means({"t1": 1.0, "t2": 3.0}, {"t1": ["all", "a"], "t2": ["all"]})
     {'all': 2.0, 'a': 1.0}
     """
-    if order is not None and (isinstance(order, (str, bytes)) or not isinstance(order, Iterable)):
-        raise DTypeError(f"Expected `order` to be a sequence of group names, got {type(order).__name__}.")
+    if order is not None:
+        order = as_sequence(order, "order", "a sequence of group names")
     members: dict[str, list[float]] = {}
     for trial, v in values.items():
         for g in groups.get(trial, ()):

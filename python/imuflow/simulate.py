@@ -513,7 +513,7 @@ def _field(field: MagneticField | None) -> MagneticField:
     """``field``, checked, or the default field."""
     if field is None:
         return MagneticField()
-    return as_instance(field, MagneticField, "field", "a simulate.MagneticField")  # type: ignore[no-any-return]
+    return as_instance(field, MagneticField, "field", "a simulate.MagneticField")
 
 
 def ideal(

@@ -3,7 +3,7 @@ LDLJ — a face over the core's ``kinematics::metrics``."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -11,8 +11,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imuflow import _core
-from imuflow._arrays import F64, as_float, as_instance, as_real, as_rows, as_scalars
-from imuflow.errors import DTypeError, ImuflowError, ShapeError
+from imuflow._arrays import F64, as_float, as_instance, as_real, as_rows, as_scalars, as_sequence
+from imuflow.errors import ImuflowError, ShapeError
 from imuflow.kinematics.angles import ArmKinematics, JointAngles, arm_kinematics  # noqa: F401  (arm_kinematics: examples)
 from imuflow.kinematics.simulation import simulate_arm  # noqa: F401  (docstring examples)
 
@@ -79,9 +79,10 @@ def range_of_motion(
             raise ShapeError(f"Expected `angles` to have shape (N,) or (N, k), got {a.shape}.")
         a = a[:, None] if a.ndim == 1 else a.copy()
     if reps is not None:
-        if isinstance(reps, (str, bytes)) or not isinstance(reps, Iterable):
-            raise DTypeError(f"Expected `reps` to be a sequence of Repetitions, got {type(reps).__name__}.")
-        reps = [as_instance(r, Repetition, "reps", "a sequence of kinematics.Repetition") for r in reps]
+        reps = [
+            as_instance(r, Repetition, "reps", "a sequence of kinematics.Repetition")
+            for r in as_sequence(reps, "reps", "a sequence of Repetitions")
+        ]
     parts = [a] if reps is None else [a[r.rows] for r in reps]
     lo = np.array([_nan_reduce(np.nanmin, p) for p in parts]).reshape(len(parts), a.shape[1])
     hi = np.array([_nan_reduce(np.nanmax, p) for p in parts]).reshape(len(parts), a.shape[1])

@@ -85,20 +85,23 @@ def _model(model: ArmModel | None, *, required: bool = False) -> ArmModel:
     """``model``, checked (an :class:`ArmModel`), or the default one where it may be None."""
     if model is None and not required:
         return ArmModel()
-    return as_instance(model, ArmModel, "model", "a kinematics.ArmModel")  # type: ignore[no-any-return]
+    return as_instance(model, ArmModel, "model", "a kinematics.ArmModel")
 
 
 def _window(window: Any, name: str = "window") -> slice:
     """A window of rows: a slice of integer (or None) bounds and no step."""
-    ok = isinstance(window, slice) and all(
-        b is None or (isinstance(b, (int, np.integer)) and not isinstance(b, bool))
-        for b in (window.start, window.stop)
-    )
-    if not ok or window.step not in (None, 1):
+    if not (
+        isinstance(window, slice)
+        and window.step in (None, 1)
+        and all(
+            b is None or (isinstance(b, (int, np.integer)) and not isinstance(b, bool))
+            for b in (window.start, window.stop)
+        )
+    ):
         raise DTypeError(
             f"Expected `{name}` to be a slice of rows (e.g. slice(100, 200)), got {window!r:.60}."
         )
-    return window  # type: ignore[no-any-return]
+    return window
 
 
 def _quats(x: ArrayLike, name: str) -> F64:

@@ -10,8 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imuflow import _core
-from imuflow._arrays import F64, as_instance, as_int, as_real
-from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, ArmModel, _quats
+from imuflow._arrays import F64, as_int, as_real
+from imuflow.kinematics.model import _ID, JOINTS, SEGMENTS, ArmModel, _model, _quats
 from imuflow.recording import Recording
 
 
@@ -83,7 +83,7 @@ def simulate_arm(
     """
     from imuflow import simulate as sim
 
-    model = ArmModel() if model is None else as_instance(model, ArmModel, "model", "a kinematics.ArmModel")
+    model = _model(model)
     nominal = np.tile(_ID, (4, 1)) if mounts is None else _quats(mounts, "mounts")
     m = _core.sim_mount_errors(nominal, as_real(mount_error, "mount_error"), as_int(seed, "seed", 0, 2**59))
     angles, segs, joints, sensors, still = _core.sim_arm(
