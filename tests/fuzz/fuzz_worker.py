@@ -59,6 +59,16 @@ ARRAY_MUTATIONS = (
     "list",
     "scalar",
     "none",
+    "drop_row",
+    "add_row",
+    "all_nan",
+    "nan_row",
+    "neg_zero",
+    "read_only",
+    "float16",
+    "uint8",
+    "zero_d",
+    "trailing_axis",
 )
 SCALAR_MUTATIONS = (
     "zero",
@@ -77,9 +87,14 @@ SCALAR_MUTATIONS = (
     "list",
     "float32",
     "array",
+    "neg_zero",
+    "complex",
+    "half",
+    "np_int",
+    "zero_d",
 )
-STRING_MUTATIONS = ("empty", "junk", "long", "none", "int", "upper", "bytes")
-BOOL_MUTATIONS = ("none", "int0", "int1", "string", "np_bool", "float")
+STRING_MUTATIONS = ("empty", "junk", "long", "none", "int", "upper", "bytes", "padded", "nul")
+BOOL_MUTATIONS = ("none", "int0", "int1", "string", "np_bool", "float", "array", "np_int")
 #: For an argument that is one of imuflow's own objects (settings, a filter, a motion, a recording):
 #: something else in its place.
 OBJECT_MUTATIONS = ("none", "string", "int", "float", "object", "class")
@@ -106,6 +121,8 @@ def hostile_value(base: Any, kind: str, where: int = 0) -> Any:
             "string": "yes",
             "np_bool": np.bool_(not base),
             "float": 1.0,
+            "array": np.array([bool(base)]),
+            "np_int": np.int64(1),
         }[kind]
     if isinstance(base, str):
         return {
@@ -116,6 +133,8 @@ def hostile_value(base: Any, kind: str, where: int = 0) -> Any:
             "int": 5,
             "upper": base.upper() + "X",
             "bytes": base.encode(),
+            "padded": f" {base} ",
+            "nul": base + "\0",
         }[kind]
     if isinstance(base, (int, float, np.integer, np.floating)):
         integral = isinstance(base, (int, np.integer))
@@ -136,6 +155,12 @@ def hostile_value(base: Any, kind: str, where: int = 0) -> Any:
             "list": [base],
             "float32": np.float32(base),
             "array": np.full(3, base),
+            "neg_zero": -0.0,
+            "complex": complex(base, 0.0),
+            # an integer setting given a fraction, a float one given half of itself
+            "half": base + 0.5 if integral else base / 2,
+            "np_int": np.int64(round(base)) if math.isfinite(base) else np.int64(1),
+            "zero_d": np.array(base),
         }
         return table[kind]
     if base is None:
@@ -231,6 +256,32 @@ def _hostile_array(x: np.ndarray, kind: str, where: int) -> Any:
         return float(flat[0]) if flat.size else 0.0
     if kind == "none":
         return None
+    if kind == "drop_row":
+        # a length that disagrees with the call's other arrays
+        return x[:-1].copy() if x.ndim and len(x) > 1 else x
+    if kind == "add_row":
+        return np.concatenate([x, x[-1:]]) if x.ndim and len(x) else x
+    if kind == "all_nan":
+        return np.full_like(x, np.nan)
+    if kind == "nan_row":
+        y = x.copy()
+        if y.ndim and len(y):
+            y[k % len(y)] = np.nan
+        return y
+    if kind == "neg_zero":
+        return with_value(-0.0)
+    if kind == "read_only":
+        y = x.copy()
+        y.flags.writeable = False
+        return y
+    if kind == "float16":
+        return x.astype(np.float16)
+    if kind == "uint8":
+        return np.clip(np.round(x), 0, 255).astype(np.uint8)
+    if kind == "zero_d":
+        return np.array(flat[0] if flat.size else 0.0)
+    if kind == "trailing_axis":
+        return x[..., None]
     raise ValueError(kind)
 
 

@@ -1,17 +1,19 @@
 """Hostile-input fuzzing of every public function (issue 17).
 
-Every public name (``imuflow.__all__`` and each public submodule's ``__all__``) is either in
-the call table (``fuzz_table.TABLE``: a valid baseline call) or listed with its reason in
+Every public name (``imuflow.__all__`` and each public submodule's ``__all__``) is either in the
+call table (``fuzz_table.TABLE``: a valid baseline call) or listed with its reason in
 ``fuzz_table.NOT_CALLED``. Hypothesis draws, per function, which argument to replace and by
 which hostile value (wrong shapes, dtypes and layouts, empty, one row, NaN/inf, ±1e300 and
 1e-300, the largest double in one element or in all, −1.7e-158 (whose square is subnormal),
-zeros, big-endian, object/complex/string arrays; for scalars 0, −1, ±inf, NaN, ±1e300,
-1e-300, 10⁹, 10³⁰, bool, None, strings). Each call runs in a worker process started with
-``spawn`` (``fuzz_worker.serve``) with a timeout, so an abort or a hang is a reported failure,
-not a dead test run. Invariants: no abort, no hang; every exception an ``ImuflowError`` whose
-message names an argument of the call (never "internal error"); finite input gives finite
-output (except the documented NaN results in ``fuzz_worker.NAN_OK``); quaternion results are
-unit; inputs are never mutated.
+zeros, big-endian, object/complex/string/float16/uint8 arrays, a row fewer or more than the
+call's other arrays, an all-NaN array or one NaN row, −0.0, read-only, 0-d and (N, 3, 1); for
+scalars 0, −0.0, −1, ±inf, NaN, ±1e300, 1e-300, 10⁹, 10³⁰, a fraction for an integer, complex,
+0-d arrays, bool, None, strings; for strings padded and NUL-terminated names). Each call runs in
+a worker process started with ``spawn`` (``fuzz_worker.serve``) with a timeout, so an abort or a
+hang is a reported failure, not a dead test run. Invariants: no abort, no hang; every exception
+an ``ImuflowError`` whose message names an argument of the call (never "internal error"); finite
+input gives finite output (except the documented NaN results in ``fuzz_worker.NAN_OK``);
+quaternion results are unit; inputs are never mutated.
 
 Runs in bounded time: ``IMUFLOW_FUZZ_EXAMPLES`` examples per function (default 12, derandomised
 so CI is reproducible); ``HYPOTHESIS_PROFILE=thorough`` or a larger count explores further.
