@@ -502,3 +502,15 @@ def test_a_read_only_output_folder_fails_by_name(tmp_path: Path) -> None:
             run_batch(src, mnt / "out", jobs=1)
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def test_segment_map_takes_one_sensor_per_segment() -> None:
+    from imuflow.batch import segment_map
+
+    names = ["upper_back", "upper_arm_right", "forearm_right"]
+    assert segment_map(names, "right", {"forearm": "upper_back"}) == {
+        "forearm": "upper_back",
+        "upper_arm": "upper_arm_right",
+    }  # the given sensor is not also guessed for the trunk by its name
+    with pytest.raises(ImuflowError, match=r"one sensor per segment.*'upper_back' for trunk and forearm"):
+        segment_map(names, "right", {"trunk": "upper_back", "forearm": "upper_back"})

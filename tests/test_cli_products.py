@@ -258,3 +258,27 @@ def test_kinematics_command_on_a_simulated_session(tmp_path: Path, capsys) -> No
     assert "No sensor found for forearm" in capsys.readouterr().err
     assert main(["kinematics", str(p), "--map", "forearm=nope", "--forward", "1,0,0"]) == 2
     assert "has no sensor 'nope'" in capsys.readouterr().err
+
+
+def test_bad_destinations_fail_before_any_output(walk_npz, tmp_path: Path, capsys) -> None:
+    """A destination that cannot be written is refused before the work starts, so the other
+    outputs are not left behind: an empty name (it would mean the current folder), a file
+    given as the report folder, a figure name matplotlib cannot write."""
+    src, _, _ = walk_npz
+    out = tmp_path / "w.csv"
+    assert main(["track", str(src), "--out", ""]) == 2
+    assert "expected a file or folder name" in capsys.readouterr().err
+    (tmp_path / "page").write_text("not a folder")
+    assert main(["track", str(src), "--out", str(out), "--report", str(tmp_path / "page")]) == 2
+    assert "--report" in capsys.readouterr().err and not out.exists()
+    assert main(["run", str(src), "--out", str(out), "--plot", str(tmp_path / "fig.csv")]) == 2
+    assert "--plot" in capsys.readouterr().err and not out.exists()
+    assert main(["track", str(src), "--out", str(out), "--strides", str(tmp_path / "new" / "s.csv")]) == 0
+    assert out.exists() and (tmp_path / "new" / "s.csv").exists()  # the strides' folder is made
+
+
+def test_a_failed_batch_says_so_even_quietly(walk_npz, tmp_path: Path, capsys) -> None:
+    src, _, _ = walk_npz
+    assert main(["batch", str(src.parent), "--out", str(tmp_path / "o"), "-q", "--rate", "50"]) == 1
+    assert "imuflow batch: error: 1 of 1 input(s) failed" in capsys.readouterr().err
+    assert main(["batch", "", "--out", str(tmp_path / "o")]) == 2

@@ -120,7 +120,13 @@ def segment_map(names: Sequence[str], side: str, given: dict[str, str] | None = 
             raise ImuflowError(f"Expected the segments of `map` among {list(SEGMENT_NAMES)}, got {seg!r}.")
         if sensor not in names:
             raise ImuflowError(f"The file has no sensor {sensor!r} (for {seg}); it has {', '.join(names)}.")
-    low = {n.lower(): n for n in names}
+        twice = [s for s, n in out.items() if n == sensor and s != seg]
+        if twice:
+            raise ImuflowError(
+                f"Expected one sensor per segment in `map`, got {sensor!r} for {seg} and {twice[0]}."
+            )
+    # a sensor given for one segment is not guessed for another by its name
+    low = {n.lower(): n for n in names if n not in out.values()}
     for seg, patterns in SEGMENT_NAMES.items():
         if seg not in out:
             hit = next((low[x.format(side=side)] for x in patterns if x.format(side=side) in low), None)

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from imuflow.cli import allan, batch, evaluate, info, kinematics, run, track
-from imuflow.cli._common import Usage, parse_values
+from imuflow.cli._common import Usage, parse_values, path
 
 __all__ = ["main", "parse_values"]
 
@@ -69,7 +69,7 @@ def _demo_parser(sub: Any) -> argparse.ArgumentParser:
     )
     demo.add_argument(
         "--out",
-        type=Path,
+        type=path,
         default=None,
         metavar="DIR",
         help="the report folder (default: ./imuflow-demo in the current directory)",

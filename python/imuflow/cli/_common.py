@@ -67,6 +67,13 @@ def filter_name(text: str) -> str:
     return text
 
 
+def path(text: str) -> Path:
+    """An argparse type: a file or folder name (an empty one would mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a file or folder name, got {text!r}")
+    return Path(text)
+
+
 def positive_int(text: str) -> int:
     try:
         v = int(text)
@@ -90,12 +97,12 @@ def product_parser(sub: Any, name: str, *, help: str, description: str, epilog: 
         epilog=epilog,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("file", type=Path, metavar="FILE", help=file)
-    p.add_argument("--out", type=Path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
+    p.add_argument("file", type=path, metavar="FILE", help=file)
+    p.add_argument("--out", type=path, metavar="FILE", help="the result file (.csv, .parquet, .h5)")
     p.add_argument("--overwrite", action="store_true", help="replace the outputs if they exist")
     p.add_argument(
         "--report",
-        type=Path,
+        type=path,
         metavar="DIR",
         help="also write a self-contained HTML page, DIR/report.html (figures need matplotlib)",
     )
@@ -278,32 +285,67 @@ def result_format(path: Path) -> str:
 
 
 def check_out(a: argparse.Namespace) -> None:
-    """``--out`` is a result file name that may be written (exists only with ``--overwrite``)."""
+    """``--out`` is a result file name that may be written (exists only with ``--overwrite``),
+    ``--report`` a folder that may be written."""
+    check_destination("--report", a.report, folder=True)
     if a.out is None:
         return
     result_format(a.out)
-    if a.out.exists() and not a.overwrite:
-        raise Usage(f"{a.out} exists (pass --overwrite to replace it)")
+    check_destination("--out", a.out, overwrite=a.overwrite)
 
 
-def publish_out(a: argparse.Namespace, write: Any) -> None:
-    """Calls ``write(tmp)`` for a temporary name next to ``--out``, then publishes it atomically
-    (never a partial ``--out``; errors name ``--out``, not the temporary file)."""
+def check_destination(
+    option: str, dest: Path | None, *, folder: bool = False, overwrite: bool = True
+) -> None:
+    """An output the command will write can be written: a file name that is not a folder (and
+    exists only with ``--overwrite``), or a folder that is not a file, below a folder this user
+    may write. Checked before any work, so that a bad destination leaves no other output: a
+    usage error for a name of the wrong kind, an ``ImuflowError`` for a folder not writable."""
+    import os
+
+    if dest is None:
+        return
+    if dest.exists():
+        if folder and not dest.is_dir():
+            raise Usage(f"{option} {dest}: is a file, expected a folder")
+        if not folder and dest.is_dir():
+            raise Usage(f"{option} {dest}: is a folder, expected a file name")
+        if not folder and not overwrite:
+            raise Usage(f"{dest} exists (pass --overwrite to replace it)")
+    parent = dest if folder and dest.is_dir() else dest.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise Usage(f"{option} {dest}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):  # the file system's answer: exit status 1
+        from imuflow.errors import FileFormatError
+
+        raise FileFormatError(f"Cannot write {dest} ({option}): the folder {parent} is not writable.")
+
+
+def publish(dest: Path, overwrite: bool, write: Any) -> None:
+    """Calls ``write(tmp)`` for a temporary name next to ``dest``, then publishes it atomically
+    (never a partial output; errors name ``dest``, not the temporary file)."""
     from imuflow.batch import _publish, _remove, _tmp_name
     from imuflow.errors import FileFormatError
 
-    tmp = _tmp_name(a.out)
+    tmp = _tmp_name(dest)
     try:
-        a.out.parent.mkdir(parents=True, exist_ok=True)
+        dest.parent.mkdir(parents=True, exist_ok=True)
         write(tmp)
-        if not _publish(tmp, a.out, a.overwrite):
-            raise Usage(f"{a.out} appeared meanwhile (pass --overwrite to replace it)")
+        if not _publish(tmp, dest, overwrite):
+            raise Usage(f"{dest} appeared meanwhile (pass --overwrite to replace it)")
     except OSError as e:
-        raise FileFormatError(f"Cannot write {a.out}: {e.strerror or e}.") from None
+        raise FileFormatError(f"Cannot write {dest}: {e.strerror or e}.") from None
     except FileFormatError as e:  # name the output, not its temporary file
-        raise FileFormatError(str(e).replace(str(tmp), str(a.out))) from None
+        raise FileFormatError(str(e).replace(str(tmp), str(dest))) from None
     finally:
         _remove(tmp)
+
+
+def publish_out(a: argparse.Namespace, write: Any) -> None:
+    """:func:`publish` to ``--out``."""
+    publish(a.out, a.overwrite, write)
 
 
 def write_out(a: argparse.Namespace, rf: Any) -> None:

@@ -8,7 +8,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
-from imuflow.cli._common import read_one, reader_options
+from imuflow.cli._common import check_destination, path, read_one, reader_options
 
 EXAMPLES = """examples:
   imuflow allan static.npz
@@ -36,10 +36,10 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         epilog=EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("file", type=Path, metavar="FILE", help="the recording (read with imuflow.io.read)")
+    p.add_argument("file", type=path, metavar="FILE", help="the recording (read with imuflow.io.read)")
     reader_options(p)
     p.add_argument(
-        "--out", type=Path, metavar="DIR", help="write allan.csv (the curves) and noise_terms.csv (SI units)"
+        "--out", type=path, metavar="DIR", help="write allan.csv (the curves) and noise_terms.csv (SI units)"
     )
     p.add_argument("--plot", action="store_true", help="write allan.png (in --out, else the current folder)")
     return p
@@ -98,6 +98,7 @@ def run(a: argparse.Namespace) -> int:
     from imuflow.errors import ImuflowError
     from imuflow.sensors import allan_deviation
 
+    check_destination("--out", a.out, folder=True)
     rec = read_one(a)
     rate = rec.nominal_rate
     note = "" if rec.rate is not None else f" (timestamps: taken at the median interval, {rate:.6g} Hz)"

@@ -6,15 +6,16 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-from pathlib import Path
 from typing import Any
 
 from imuflow.cli._common import (
     Usage,
+    check_destination,
     check_output_options,
     filter_options,
     make_filter,
     output_options,
+    path,
     positive_int,
     read_options,
     reader_options,
@@ -59,7 +60,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     batch.add_argument(
         "inputs", metavar="DIR|GLOB", help="a folder of recordings or a glob pattern (quote it)"
     )
-    batch.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the results")
+    batch.add_argument("--out", type=path, required=True, metavar="DIR", help="folder for the results")
     batch.add_argument(
         "--overwrite", action="store_true", help="replace existing results (default: skip them)"
     )
@@ -114,6 +115,9 @@ def run(a: argparse.Namespace) -> int:
 
     f = make_filter(a)
     check_output_options(a)
+    if not a.inputs.strip():
+        raise Usage(f"expected a folder, a file or a glob pattern, got {a.inputs!r}")
+    check_destination("--out", a.out, folder=True)
     if a.product != "position" and (a.track_set or a.causal or a.track_method != "eskf"):
         raise Usage("--track-method, --causal and --track-set go with --product position")
     arm_given = a.map or a.trunk_axis or a.forward or a.nine_d or a.method != "auto" or a.side != "right"
@@ -141,7 +145,13 @@ def run(a: argparse.Namespace) -> int:
         retry_failed=a.retry_failed,
     )
     if not report.outcomes:
-        print(f"imuflow batch: no recordings found in {a.inputs!r}", file=sys.stderr)
+        print(f"imuflow batch: error: no recordings found in {a.inputs!r}", file=sys.stderr)
         return 1
     print(report.table(all_rows=a.all))
+    failed = sum(o.status == "failed" for o in report.outcomes)
+    if failed:
+        print(
+            f"imuflow batch: error: {failed} of {len(report.outcomes)} input(s) failed (listed above)",
+            file=sys.stderr,
+        )
     return 0 if report.ok else 1

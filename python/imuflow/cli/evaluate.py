@@ -8,10 +8,9 @@ import argparse
 import sys
 import textwrap
 import time
-from pathlib import Path
 from typing import Any
 
-from imuflow.cli._common import Usage, filter_name, parse_values, positive_int
+from imuflow.cli._common import Usage, check_destination, filter_name, parse_values, path, positive_int
 
 EXAMPLES = """examples:
   imuflow evaluate --dataset broad ../shared/data/broad --filters complementary vqf \\
@@ -95,11 +94,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="parallel workers (default: the CPUs available)",
     )
     run.add_argument(
-        "--out", type=Path, metavar="DIR", help="folder for results.csv, group_means.csv, report.md, figures"
+        "--out", type=path, metavar="DIR", help="folder for results.csv, group_means.csv, report.md, figures"
     )
     run.add_argument(
         "--report",
-        type=Path,
+        type=path,
         metavar="DIR",
         help="also write DIR/report.html: tables and figures on one self-contained page",
     )
@@ -167,6 +166,8 @@ def run(a: argparse.Namespace) -> int:
         check_metrics(a.metrics)
     except ValueError as e:
         raise Usage(str(e)) from None
+    check_destination("--out", a.out, folder=True)
+    check_destination("--report", a.report, folder=True)
     grids, bounds = _grids(a)
     ds = open_dataset(kind, folder, trials=a.trials, groups=a.groups)
     recs = list(ds)  # decoded once for every setting

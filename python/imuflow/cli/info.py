@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import textwrap
-from pathlib import Path
 from typing import Any
 
-from imuflow.cli._common import read_options, reader_options
+from imuflow.cli._common import path, read_options, reader_options
 
 EXAMPLES = """examples:
   imuflow info ../shared/data/walking/xio/short_walk.csv
@@ -33,7 +32,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         epilog=EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    info.add_argument("file", type=Path, metavar="FILE", help="the file to read")
+    info.add_argument("file", type=path, metavar="FILE", help="the file to read")
     reader_options(info, sensor=False)
     info.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     return info

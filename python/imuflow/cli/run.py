@@ -11,11 +11,13 @@ from typing import Any
 
 from imuflow.cli._common import (
     Usage,
+    check_destination,
     check_out,
     check_output_options,
     filter_options,
     make_filter,
     output_options,
+    path,
     product_parser,
     publish_out,
     read_one,
@@ -47,7 +49,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         file="the recording",
     )
     run.add_argument(
-        "--plot", type=Path, metavar="FILE", help="also save a figure of the orientation (needs matplotlib)"
+        "--plot", type=path, metavar="FILE", help="also save a figure of the orientation (needs matplotlib)"
     )
     reader_options(run)
     filter_options(run)
@@ -114,6 +116,13 @@ def run(a: argparse.Namespace) -> int:
 
         if importlib.util.find_spec("matplotlib") is None:
             raise Usage("--plot needs matplotlib (pip install 'imuflow[plot]')")
+        from matplotlib.figure import Figure
+
+        kinds = Figure().canvas.get_supported_filetypes()
+        if a.plot.suffix.lower().lstrip(".") not in kinds:
+            ends = ", .".join(sorted(kinds))
+            raise Usage(f"--plot {a.plot}: expected a figure file name ending in .{ends}")
+        check_destination("--plot", a.plot, overwrite=a.overwrite)
         from imuflow import plot
     t0 = time.perf_counter()
     tally = Tally()

@@ -11,13 +11,16 @@ from typing import Any
 
 from imuflow.cli._common import (
     Usage,
+    check_destination,
     check_out,
     check_output_options,
     filter_options,
     make_filter,
     output_options,
     parse_values,
+    path,
     product_parser,
+    publish,
     read_one,
     reader_options,
     write_out,
@@ -46,7 +49,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         epilog=EXAMPLES,
         file="the recording",
     )
-    p.add_argument("--strides", type=Path, metavar="FILE", help="write the stride table (CSV)")
+    p.add_argument("--strides", type=path, metavar="FILE", help="write the stride table (CSV)")
     track_options(p, short=True)
     reader_options(p)
     filter_options(p)
@@ -125,23 +128,22 @@ def track_kwargs(a: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def write_strides(path: Path, strides: Any) -> None:
+def write_strides(dest: Path, strides: Any) -> None:
     """The stride table as CSV, one row per stride (SI units, sample indices)."""
     import csv
 
-    from imuflow.errors import FileFormatError
-
     names = [f.name for f in dataclasses.fields(strides)]
     cols = [getattr(strides, n) for n in names]
-    try:
-        with open(path, "w", newline="", encoding="utf-8") as f:
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
             w.writerow(["stride", *names])
             for i in range(len(strides)):
                 w.writerow([i, *(repr(c[i].item()) for c in cols)])
-    except OSError as e:
-        raise FileFormatError(f"Cannot write {str(path)!r}: {e.strerror or e}.") from None
-    print("wrote", path)
+
+    publish(dest, True, write)
+    print("wrote", dest)
 
 
 def run(a: argparse.Namespace) -> int:
@@ -155,8 +157,7 @@ def run(a: argparse.Namespace) -> int:
     f = make_filter(a)
     check_output_options(a)
     check_out(a)
-    if a.strides is not None and a.strides.exists() and not a.overwrite:
-        raise Usage(f"{a.strides} exists (pass --overwrite to replace it)")
+    check_destination("--strides", a.strides, overwrite=a.overwrite)
     opts = track_kwargs(a)
     t0 = time.perf_counter()
     rec = read_one(a)
