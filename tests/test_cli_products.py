@@ -278,7 +278,11 @@ def test_bad_destinations_fail_before_any_output(walk_npz, tmp_path: Path, capsy
 
 
 def test_a_failed_batch_says_so_even_quietly(walk_npz, tmp_path: Path, capsys) -> None:
+    import shutil
+
     src, _, _ = walk_npz
-    assert main(["batch", str(src.parent), "--out", str(tmp_path / "o"), "-q", "--rate", "50"]) == 1
+    (tmp_path / "in").mkdir()
+    shutil.copy(src, tmp_path / "in" / src.name)
+    assert main(["batch", str(tmp_path / "in"), "--out", str(tmp_path / "o"), "-q", "--rate", "50"]) == 1
     assert "imuflow batch: error: 1 of 1 input(s) failed" in capsys.readouterr().err
     assert main(["batch", "", "--out", str(tmp_path / "o")]) == 2
