@@ -82,7 +82,23 @@ def main() -> None:
             f"scipy (inv * as_euler) {ref:6.1f} ns: {ref / ours:4.1f}x (target >= 20x)"
         )
     t_fk = best(lambda: K.forward_kinematics(sim.model, p, d, p, d), args.repeat) / m * 1e9
-    print(f"forward kinematics (4 segments): {t_fk:6.1f} ns/sample")
+    # The same six points with scipy: each segment's vector rotated, the chain summed, the
+    # three points turned into the trunk frame.
+    lu, lf, lh = sim.model.lengths
+    s = np.asarray(sim.model.shoulder_position)
+
+    def scipy_fk() -> object:
+        e = rd.apply([0.0, -lu, 0.0])
+        w = e + rp.apply([0.0, -lf, 0.0])
+        h = w + rd.apply([0.0, -lh, 0.0])
+        ti = rp.inv()
+        return e, w, h, s + ti.apply(e), s + ti.apply(w), s + ti.apply(h)
+
+    ref = best(scipy_fk, 3) / m * 1e9
+    print(
+        f"forward kinematics (4 segments): {t_fk:6.1f} ns/sample; scipy (apply, inv) {ref:6.1f} ns: "
+        f"{ref / t_fk:4.1f}x (target >= 20x)"
+    )
     imuflow.set_num_threads(0)
 
 

@@ -124,7 +124,8 @@ class ArmPositions:
     ``elbow``, ``wrist``, ``hand``: relative to the shoulder, global frame (the seed's shoulder
     reference frame). ``elbow_trunk``, ``wrist_trunk``, ``hand_trunk``: in the trunk's frame
     (X anterior, Y up, Z right) relative to its origin (the seed's trunk reference frame). All
-    ``(N, 3)``; ``hand`` is the wrist when no hand segment is given.
+    ``(N, 3)``; ``hand`` is the wrist when no hand segment is given. The six are views of one
+    ``(N, 18)`` array that the core writes in one pass (so each is strided, not contiguous).
     """
 
     elbow: F64
@@ -159,7 +160,7 @@ def forward_kinematics(
         _model(model, required=True).lengths,
         model.shoulder_position,
     )
-    return ArmPositions(*out)
+    return ArmPositions(*(out[:, 3 * k : 3 * k + 3] for k in range(6)))
 
 
 def planar_kinematics(

@@ -76,7 +76,7 @@ fn kin_forward<'py>(
     hand: Option<&Bound<'py, PyAny>>,
     segment_lengths: &Bound<'py, PyAny>,
     shoulder: &Bound<'py, PyAny>,
-) -> PyResult<Vec<Arr<'py>>> {
+) -> PyResult<Arr<'py>> {
     let trunk: In<'py> = arg(trunk, "trunk")?;
     let upper_arm: In<'py> = arg(upper_arm, "upper_arm")?;
     let forearm: In<'py> = arg(forearm, "forearm")?;
@@ -88,10 +88,7 @@ fn kin_forward<'py>(
     let h = hand.as_ref().map(|h| rows::<4>(h, "hand")).transpose()?;
     let s = one::<3>(&shoulder, "shoulder")?;
     let l = lengths(segment_lengths);
-    let p = run(py, || chain::forward(t, u, f, h, &l, s))?;
-    let [a, b, c] = p.shoulder_relative;
-    let [d, e, g] = p.trunk_relative;
-    [a, b, c, d, e, g].into_iter().map(|v| to_array(py, v)).collect()
+    to_array(py, run(py, || chain::forward(t, u, f, h, &l, s))?.rows)
 }
 
 #[pyfunction]

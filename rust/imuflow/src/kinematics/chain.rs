@@ -19,8 +19,8 @@
 
 use crate::batch::{Input, at, common_len, map_rows, never_invalid};
 use crate::error::{Error, Result};
-use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec, unit};
-use nalgebra::Vector3;
+use crate::rotation::quaternion::{Quat, Vec3, quat, unit};
+use crate::simd::{F, M};
 
 /// Segment lengths in metres (joint centre to joint centre; the hand to its chosen end point).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -56,13 +56,21 @@ impl Lengths {
     }
 }
 
-/// Positions of the chain's joints over time.
+/// Positions of the chain's joints over time, all six points of a sample in one row (one
+/// buffer, written in one pass: the binding hands out the points as views of it).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Positions {
-    /// Elbow, wrist and hand relative to the shoulder, global frame, m.
-    pub shoulder_relative: [Vec<Vec3>; 3],
-    /// Elbow, wrist and hand in the trunk frame relative to its origin, m.
-    pub trunk_relative: [Vec<Vec3>; 3],
+    /// Per sample: elbow, wrist and hand relative to the shoulder (global frame), then elbow,
+    /// wrist and hand in the trunk frame relative to its origin; three values each, m.
+    pub rows: Vec<[f64; 18]>,
+}
+
+impl Positions {
+    /// Point `k` of every sample: 0–2 elbow, wrist, hand relative to the shoulder; 3–5 the
+    /// same in the trunk frame.
+    pub fn point(&self, k: usize) -> Vec<Vec3> {
+        self.rows.iter().map(|o| [o[3 * k], o[3 * k + 1], o[3 * k + 2]]).collect()
+    }
 }
 
 /// Forward kinematics (see the module docs). `trunk`, `upper_arm`, `forearm` and `hand` are
@@ -75,8 +83,8 @@ pub struct Positions {
 /// use imuflow::kinematics::chain::{Lengths, forward};
 /// let id = [[1.0, 0.0, 0.0, 0.0]];
 /// let p = forward(&id, &id, &id, None, &Lengths::default(), [0.0, 0.0, 0.2]).unwrap();
-/// assert!((p.shoulder_relative[1][0][1] + 0.55).abs() < 1e-15); // the wrist hangs 0.55 m below
-/// assert!((p.trunk_relative[1][0][2] - 0.2).abs() < 1e-15);
+/// assert!((p.point(1)[0][1] + 0.55).abs() < 1e-15); // the wrist hangs 0.55 m below
+/// assert!((p.point(4)[0][2] - 0.2).abs() < 1e-15);
 /// ```
 pub fn forward(
     trunk: &[Quat],
@@ -101,43 +109,173 @@ pub fn forward(
         Input::new("hand", hand),
     ];
     let n = common_len(&inp)?;
-    // R(q/|q|)·(0, −l, 0) without normalising q: v + s·(w·(u×v) + u×(u×v)), s = 2/|q|².
-    let down = |q: &Quat, l: f64| {
-        let (w, u) = (q[0], Vector3::new(q[1], q[2], q[3]));
-        let v = Vector3::new(0.0, -l, 0.0);
-        let c = u.cross(&v);
-        v + (c * w + u.cross(&c)) * (2.0 / (w * w + u.norm_squared()))
-    };
-    let s = Vector3::from(shoulder);
-    // One kernel computes all six outputs (18 values) for each row.
-    let kernel = |i: usize| {
-        let e = down(&at(upper_arm, i), lengths.upper_arm);
-        let w = e + down(&at(forearm, i), lengths.forearm);
-        let h = w + down(&at(hand, i), hand_len);
-        let t = unit(&quat(&at(trunk, i))).conjugate();
-        let (et, wt, ht) = (s + rotate_vec(&t, &e), s + rotate_vec(&t, &w), s + rotate_vec(&t, &h));
-        let mut o = [0.0; 18];
-        for (k, v) in [e, w, h, et, wt, ht].iter().enumerate() {
-            o[3 * k..3 * k + 3].copy_from_slice(v.as_slice());
-        }
-        o
-    };
-    let mut out = map_rows(&inp, kernel, |i| {
+    let chain = Chain { lengths: [lengths.upper_arm, lengths.forearm, hand_len], shoulder };
+    let segs = Segments { trunk, upper_arm, forearm, hand };
+    // Blocks of rows on vector lanes; a block with a non-finite output (an input that is not
+    // finite, a zero quaternion) or a trunk whose norm needs rescaling sends the call to the
+    // per-row path, which sorts the rows out.
+    let (blocks, flags) = crate::batch::fill_rows(n.div_ceil(W), Blocks { chain, segs });
+    if flags == 0 {
+        let mut rows = blocks.into_flattened();
+        rows.truncate(n);
+        return Ok(Positions { rows });
+    }
+    let kernel = |i: usize| chain.row(segs.row(i));
+    let mut rows = map_rows(&inp, kernel, |i| {
         let names = ["trunk", "upper_arm", "forearm", "hand"];
         let segs = [trunk, upper_arm, forearm, hand];
         let k = (0..4).find(|&k| quat(&at(segs[k], i)).norm() == 0.0).unwrap_or(0);
         Error::ZeroNorm { arg: names[k], row: i }
     })?;
-    debug_assert_eq!(out.len(), n);
+    debug_assert_eq!(rows.len(), n);
     // A missing (NaN) segment row blanks the whole batch row; keep what is still defined: the
     // elbow needs only the upper arm, the wrist the forearm too, the trunk-frame ones the trunk.
-    for (i, o) in out.iter_mut().enumerate() {
+    for (i, o) in rows.iter_mut().enumerate() {
         if o[0].is_nan() {
             *o = kernel(i).map(|x| if x.is_finite() { x } else { f64::NAN });
         }
     }
-    let col = |k: usize| out.iter().map(|o| [o[3 * k], o[3 * k + 1], o[3 * k + 2]]).collect::<Vec<_>>();
-    Ok(Positions { shoulder_relative: [col(0), col(1), col(2)], trunk_relative: [col(3), col(4), col(5)] })
+    Ok(Positions { rows })
+}
+
+/// Rows per block of [`forward`]'s vectorised path (the lanes of [`F`]).
+const W: usize = 4;
+
+/// What [`forward`] needs besides the orientations.
+#[derive(Clone, Copy)]
+struct Chain {
+    /// Upper arm, forearm and hand, m (the hand 0 without a hand segment).
+    lengths: [f64; 3],
+    shoulder: Vec3,
+}
+
+/// The four segments' orientations (each one row or `n`).
+#[derive(Clone, Copy)]
+struct Segments<'a> {
+    trunk: &'a [Quat],
+    upper_arm: &'a [Quat],
+    forearm: &'a [Quat],
+    hand: &'a [Quat],
+}
+
+impl Segments<'_> {
+    /// Row `i` of each (broadcasting single rows).
+    #[inline(always)]
+    fn row(&self, i: usize) -> [Quat; 4] {
+        [at(self.trunk, i), at(self.upper_arm, i), at(self.forearm, i), at(self.hand, i)]
+    }
+}
+
+/// `R(q/|q|)·(0, −l, 0)` on lanes without normalising `q`: `v + s·(w·c + u×c)` with `c = u×v =
+/// (−z·v_y, 0, x·v_y)` and `s = 2/|q|²`. Non-finite wherever `q` is not finite or zero (an
+/// infinite component meets `s = 0` or a zero factor).
+#[inline(always)]
+fn down<const N: usize>(q: [F<N>; 4], l: f64) -> [F<N>; 3] {
+    let [w, x, y, z] = q;
+    let vy = F::splat(-l);
+    let (cx, cz) = (-(z * vy), x * vy);
+    let s = F::splat(2.0) / (w * w + x * x + y * y + z * z);
+    // `v`'s zeros added too: a hanging segment's point reads +0, not −0.
+    let zero = F::splat(0.0);
+    [zero + (cx * w + y * cz) * s, vy + (z * cx - x * cz) * s, zero + (cz * w - y * cx) * s]
+}
+
+/// `q / |q|` on lanes, and whether `|q|²` lies in [`unit`]'s direct range (where that is what
+/// `unit` computes, up to the order of the sum of squares).
+#[inline(always)]
+fn normalised<const N: usize>(q: [F<N>; 4]) -> ([F<N>; 4], M<N>) {
+    let [w, x, y, z] = q;
+    let n2 = w * w + x * x + y * y + z * z;
+    let tame = F::splat(1e-290).lt(n2).and(n2.lt(F::splat(1e290)));
+    let norm = n2.sqrt();
+    ([w / norm, x / norm, y / norm, z / norm], tame)
+}
+
+/// `p` rotated by the conjugate of the unit quaternion `t`, plus `o`: `p + w·k + u×k` with
+/// `u = −t_xyz`, `k = 2·u×p`.
+#[inline(always)]
+fn into_frame<const N: usize>(t: [F<N>; 4], p: [F<N>; 3], o: &Vec3) -> [F<N>; 3] {
+    let (w, u) = (t[0], [-t[1], -t[2], -t[3]]);
+    let cross = |a: [F<N>; 3], b: [F<N>; 3]| {
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    };
+    let two = F::splat(2.0);
+    let k = cross(u, p).map(|c| two * c);
+    let uk = cross(u, k);
+    std::array::from_fn(|j| F::splat(o[j]) + (p[j] + w * k[j] + uk[j]))
+}
+
+impl Chain {
+    /// The six points of `N` rows (quaternion columns `q[segment][component]`, the trunk already
+    /// a unit quaternion): the one formula of the block and the row path.
+    #[inline(always)]
+    fn points<const N: usize>(&self, q: [[F<N>; 4]; 4]) -> [[F<N>; 3]; 6] {
+        let [t, ua, fa, ha] = q;
+        let add = |a: [F<N>; 3], b: [F<N>; 3]| std::array::from_fn(|j| a[j] + b[j]);
+        let e = down(ua, self.lengths[0]);
+        let w = add(e, down(fa, self.lengths[1]));
+        let h = add(w, down(ha, self.lengths[2]));
+        let s = &self.shoulder;
+        [e, w, h, into_frame(t, e, s), into_frame(t, w, s), into_frame(t, h, s)]
+    }
+
+    /// One row of [`forward`]: [`Self::points`] on one lane, the trunk normalised as in the
+    /// blocks, or by [`unit`] (which rescales) when its norm is out of that direct range.
+    #[inline(always)]
+    fn row(&self, q: [Quat; 4]) -> [f64; 18] {
+        let lanes = |r: &Quat| r.map(|x| F([x]));
+        let (t, tame) = normalised(lanes(&q[0]));
+        let t = if tame.0[0] {
+            t
+        } else {
+            let u = unit(&quat(&q[0]));
+            lanes(&[u.w, u.i, u.j, u.k])
+        };
+        let p = self.points::<1>([t, lanes(&q[1]), lanes(&q[2]), lanes(&q[3])]);
+        std::array::from_fn(|k| p[k / 3][k % 3].0[0])
+    }
+}
+
+/// [`forward`]'s rows in blocks of [`W`], for [`crate::batch::fill_rows`]; a partial last block
+/// padded with identities. Flags a block with a non-finite output or a trunk out of
+/// [`unit`]'s direct range.
+#[derive(Clone, Copy)]
+struct Blocks<'a> {
+    chain: Chain,
+    segs: Segments<'a>,
+}
+
+impl crate::batch::RowFn<[[f64; 18]; W], u64> for Blocks<'_> {
+    #[inline(always)]
+    fn row<const FMA: bool>(self, b: usize) -> ([[f64; 18]; W], u64) {
+        // Each segment's block of rows: its one row repeated, or W consecutive rows (the last
+        // block padded with identities).
+        let block = |seg: &[Quat]| -> [F<W>; 4] {
+            let rows: [Quat; W] = if seg.len() == 1 {
+                [seg[0]; W]
+            } else if let Some(r) = seg.get(b * W..b * W + W) {
+                r.try_into().unwrap_or_else(|_| unreachable!())
+            } else {
+                std::array::from_fn(|r| seg.get(b * W + r).copied().unwrap_or([1.0, 0.0, 0.0, 0.0]))
+            };
+            std::array::from_fn(|c| F(std::array::from_fn(|r| rows[r][c])))
+        };
+        let g = &self.segs;
+        let q = [block(g.trunk), block(g.upper_arm), block(g.forearm), block(g.hand)];
+        let (t, tame) = normalised(q[0]);
+        let p = self.chain.points::<W>([t, q[1], q[2], q[3]]);
+        let mut bits = 0u64;
+        for v in p.iter().flatten() {
+            for x in v.0 {
+                bits |= (x.to_bits() & 0x7ff0_0000_0000_0000).wrapping_add(1 << 52);
+            }
+        }
+        let rare = u64::from(bits >> 63 != 0 || tame.count() < W);
+        // Through memory, as `to_euler`'s blocks: built straight from the lanes, the rows split
+        // the block's arithmetic into pieces along the rows.
+        let cols: [[f64; W]; 18] = std::hint::black_box(std::array::from_fn(|k| p[k / 3][k % 3].0));
+        (std::array::from_fn(|r| std::array::from_fn(|k| cols[k][r])), rare)
+    }
 }
 
 /// The seed's planar chain: elbow, wrist and hand `(x, y)` positions (m, x anterior, y up,
@@ -205,13 +343,52 @@ mod tests {
         )
         .unwrap();
         for (k, v) in [&e, &w, &h].iter().enumerate() {
-            let q = p.shoulder_relative[k][0];
+            let q = p.point(k)[0];
             assert!((q[0] - v[0][0]).abs() < 1e-15 && (q[1] - v[0][1]).abs() < 1e-15 && q[2].abs() < 1e-15);
         }
         // Shoulder flexion in ISB terms is plane 90°, elevation θ₁.
         let ua = rotation_of(Joint::Shoulder, Side::Right, &[std::f64::consts::FRAC_PI_2, a1, 0.0]);
         let p2 = forward(&[[1.0, 0.0, 0.0, 0.0]], &[ua], &[ua], None, &l, [0.0; 3]).unwrap();
-        assert!((p2.shoulder_relative[0][0][0] - e[0][0]).abs() < 1e-15);
+        assert!((p2.point(0)[0][0] - e[0][0]).abs() < 1e-15);
+    }
+
+    #[test]
+    fn block_path_is_the_row_path_and_a_nan_row_changes_no_other_row() {
+        let mut rng = crate::test_rng::Xorshift(0x9e37_79b9_7f4a_7c15);
+        let mut quats =
+            |n: usize| -> Vec<Quat> { (0..n).map(|_| std::array::from_fn(|_| rng.uniform())).collect() };
+        let n = 1003; // a partial last block
+        let (t, u, f, h) = (quats(n), quats(n), quats(n), quats(n));
+        let l = Lengths::default();
+        let s = [0.01, 0.35, 0.18];
+        let chain = Chain { lengths: [l.upper_arm, l.forearm, l.hand], shoulder: s };
+        let segs = Segments { trunk: &t, upper_arm: &u, forearm: &f, hand: &h };
+        let want: Vec<[f64; 18]> = (0..n).map(|i| chain.row(segs.row(i))).collect();
+        for got in crate::simd::on_each_level(|| forward(&t, &u, &f, Some(&h), &l, s).unwrap()) {
+            // bit for bit, on every instruction set
+            assert!(
+                got.rows == want,
+                "first difference at row {:?}",
+                got.rows.iter().zip(&want).position(|(a, b)| a != b)
+            );
+        }
+        // A missing forearm row: the call takes the per-row path, and the other rows stay.
+        let mut f2 = f.clone();
+        f2[500] = [f64::NAN; 4];
+        let got = forward(&t, &u, &f2, Some(&h), &l, s).unwrap();
+        for (i, (g, w)) in got.rows.iter().zip(&want).enumerate() {
+            if i == 500 {
+                assert!(g[3..6].iter().all(|x| x.is_nan()) && g[..3] == w[..3]); // the elbow stays
+            } else {
+                assert!(g == w, "row {i}");
+            }
+        }
+        // A trunk out of `unit`'s direct range is rescaled (the row path), not lost.
+        let mut t2 = t.clone();
+        t2[7] = t2[7].map(|x| x * 1e200);
+        let got = forward(&t2, &u, &f, Some(&h), &l, s).unwrap();
+        assert!(got.rows[7].iter().all(|x| x.is_finite()));
+        assert!(got.rows[7].iter().zip(&want[7]).all(|(a, b)| (a - b).abs() < 1e-15));
     }
 
     #[test]
@@ -223,7 +400,7 @@ mod tests {
             Err(Error::Value { arg: "forearm", .. })
         ));
         let p = forward(&id, &[[f64::NAN; 4], id[0]], &id, None, &Lengths::default(), [0.0; 3]).unwrap();
-        assert!(p.trunk_relative[2][0][0].is_nan() && p.trunk_relative[2][1][0].is_finite());
+        assert!(p.point(5)[0][0].is_nan() && p.point(5)[1][0].is_finite());
         let e = forward(&id, &[[0.0; 4], id[0]], &id, None, &Lengths::default(), [0.0; 3]);
         assert!(matches!(e, Err(Error::ZeroNorm { arg: "upper_arm", row: 0 })));
         let l = forward(&id, &[id[0]; 3], &[id[0]; 2], None, &Lengths::default(), [0.0; 3]);
