@@ -6,9 +6,15 @@
 //! benches/bench_rotation.py). `madvise(MADV_HUGEPAGE)` lets the kernel back such buffers
 //! with 2 MiB pages, which cuts the faults by 512×. The hint is advisory: where huge pages are
 //! off, nothing changes.
+//!
+//! A freed buffer of [`HUGE`] to [`KEEP`] bytes is kept for the next allocation of the same
+//! layout (the same call again, the next recording of a batch): pages already mapped are
+//! reused instead of fresh ones that the kernel zero-fills first (the C library maps each
+//! buffer above 32 MB afresh). At most one buffer is held.
 #![allow(unsafe_code)] // GlobalAlloc is an unsafe trait; every call forwards to `System`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::Mutex;
 
 /// Buffers at least this large get the hint (NumPy uses the same threshold).
 const HUGE: usize = 4 << 20;
@@ -28,9 +34,33 @@ fn advise(p: *mut u8, size: usize) {
     }
 }
 
-// SAFETY: all methods forward to `System`, which upholds the GlobalAlloc contract.
+/// One freed large buffer kept for the next allocation of the same layout: a result the size of
+/// the last one (the same call again, the next chunk of a stream) then reuses pages that are
+/// already mapped instead of faulting in fresh ones, which the kernel zero-fills first. At most
+/// [`KEEP`] bytes stay held.
+static SPARE: Mutex<Option<(usize, Layout)>> = Mutex::new(None);
+const KEEP: usize = 256 << 20;
+
+fn take_spare(layout: Layout) -> Option<*mut u8> {
+    let mut spare = SPARE.lock().ok()?;
+    match *spare {
+        Some((p, l)) if l == layout => {
+            *spare = None;
+            Some(p as *mut u8)
+        }
+        _ => None,
+    }
+}
+
+// SAFETY: all methods forward to `System`, which upholds the GlobalAlloc contract; a kept
+// buffer was allocated by `System` with exactly the layout it is handed out for.
 unsafe impl GlobalAlloc for HugePageHint {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if layout.size() >= HUGE
+            && let Some(p) = take_spare(layout)
+        {
+            return p;
+        }
         let p = unsafe { System.alloc(layout) };
         advise(p, layout.size());
         p
@@ -43,6 +73,18 @@ unsafe impl GlobalAlloc for HugePageHint {
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        let size = layout.size();
+        if (HUGE..=KEEP).contains(&size)
+            && let Ok(mut spare) = SPARE.lock()
+        {
+            // Keep this one; the one kept before (if any) goes back to the system.
+            let old = spare.replace((ptr as usize, layout));
+            drop(spare);
+            if let Some((p, l)) = old {
+                unsafe { System.dealloc(p as *mut u8, l) }
+            }
+            return;
+        }
         unsafe { System.dealloc(ptr, layout) }
     }
 
