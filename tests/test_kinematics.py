@@ -627,3 +627,32 @@ def test_hinge_angles_of_a_chain_from_6d_orientations(n_segments):
             rmse.append(np.sqrt(np.mean(np.degrees(wrap(h.angle - (truth - truth[0]))) ** 2)))
         # Measured (seeds 3, 4, 5): one heading 1.3–11.9°, windowed 0.4–5.2°.
         assert rmse[0] < 12.5 and rmse[1] < 6.0, (k, rmse)
+
+
+def test_repeated_large_calls_reuse_the_output_buffer_and_stay_exact() -> None:
+    """The binding keeps one freed large buffer for the next result of the same size
+    (``alloc.rs``): the second of two 10⁶-row forward kinematics faults in (almost) no fresh
+    pages, and its values are those of the rows computed alone (nothing of the first result
+    is left in the reused buffer)."""
+    resource = pytest.importorskip("resource")
+    rng = np.random.default_rng(5)
+    m = 1_000_000
+    model = K.ArmModel()
+
+    def faults() -> int:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+    a = [rng.normal(size=(m, 4)) for _ in range(4)]
+    b = [rng.normal(size=(m, 4)) for _ in range(4)]
+    f0 = faults()
+    first = K.forward_kinematics(model, *a)
+    f1 = faults()
+    del first
+    second = K.forward_kinematics(model, *b)
+    f2 = faults()
+    rows = K.forward_kinematics(model, *(q[-1000:] for q in b))
+    np.testing.assert_array_equal(second.hand_trunk[-1000:], rows.hand_trunk)
+    np.testing.assert_array_equal(second.elbow[-1000:], rows.elbow)
+    if f1 - f0 < 100:
+        pytest.skip("the first call faulted in no fresh pages here: nothing to compare")
+    assert f2 - f1 < (f1 - f0) / 4, (f1 - f0, f2 - f1)
