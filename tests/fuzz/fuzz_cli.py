@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from fuzz_worker import answer
 
 #: command → its valid baseline call (fixture names are replaced by their paths; ``OUT`` is the
 #: result the call writes, checked to be absent after a failure).
@@ -205,12 +206,4 @@ def serve(conn: Any) -> None:
     with tempfile.TemporaryDirectory() as d:
         _fixtures(Path(d))
         np.seterr(all="ignore")
-        conn.send("ready")
-        while True:
-            spec = conn.recv()
-            if spec is None:
-                return
-            try:
-                conn.send(verdict(spec, Path(d)))
-            except Exception as e:
-                conn.send({"key": str(spec), "problems": [f"harness error: {type(e).__name__}: {e}"]})
+        answer(conn, lambda spec: verdict(spec, Path(d)))

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from fuzz_worker import answer
 
 HEADER = "t,gx,gy,gz,ax,ay,az\n"
 
@@ -220,12 +221,4 @@ def serve(conn: Any) -> None:
     warnings.simplefilter("ignore")
     imuflow.set_num_threads(1)
     os.environ.setdefault("IMUFLOW_PROGRESS", "0")
-    conn.send("ready")
-    while True:
-        spec = conn.recv()
-        if spec is None:
-            return
-        try:
-            conn.send(verdict(spec))
-        except Exception as e:
-            conn.send({"key": str(spec), "problems": [f"harness error: {type(e).__name__}: {e}"]})
+    answer(conn, verdict)

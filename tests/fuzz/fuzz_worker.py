@@ -475,12 +475,19 @@ def serve(conn: Any) -> None:
 
     imuflow.set_num_threads(1)
     fixtures = tbl.Fixtures()
+    answer(conn, lambda spec: verdict(spec, fixtures, tbl.TABLE))
+
+
+def answer(conn: Any, verdict: Any) -> None:
+    """Every worker's loop, once set up: says "ready", then a verdict for each spec until
+    ``None`` (a failure of the harness itself is reported as a problem of that spec)."""
     conn.send("ready")
     while True:
         spec = conn.recv()
         if spec is None:
             return
         try:
-            conn.send(verdict(spec, fixtures, tbl.TABLE))
+            conn.send(verdict(spec))
         except Exception as e:
-            conn.send({"key": spec.get("key"), "problems": [f"harness error: {type(e).__name__}: {e}"]})
+            problem = f"harness error: {type(e).__name__}: {e}"
+            conn.send({"key": str(spec.get("key", spec)), "problems": [problem]})

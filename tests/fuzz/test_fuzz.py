@@ -83,14 +83,22 @@ class Worker:
         self.proc = None
 
 
-@pytest.fixture(scope="module")
-def worker() -> Any:
-    w = Worker()
-    yield w
-    if w.proc is not None and w.proc.is_alive():
-        w.conn.send(None)
-        w.proc.join(5)
-    w.stop()
+def serving(target: Any = None) -> Any:
+    """A module-scoped fixture: a :class:`Worker` running ``target``, stopped after the module."""
+
+    @pytest.fixture(scope="module")
+    def fixture() -> Any:
+        w = Worker(target=target)
+        yield w
+        if w.proc is not None and w.proc.is_alive():
+            w.conn.send(None)
+            w.proc.join(5)
+        w.stop()
+
+    return fixture
+
+
+worker = serving()
 
 
 def public_names() -> set[str]:

@@ -12,17 +12,9 @@ from __future__ import annotations
 
 import fuzz_cli
 import pytest
-from test_fuzz import Worker
+from test_fuzz import Worker, serving
 
-
-@pytest.fixture(scope="module")
-def cli_worker() -> object:
-    w = Worker(target=fuzz_cli.serve)
-    yield w
-    if w.proc is not None and w.proc.is_alive():
-        w.conn.send(None)
-        w.proc.join(5)
-    w.stop()
+cli_worker = serving(fuzz_cli.serve)
 
 
 @pytest.mark.parametrize("command", sorted(fuzz_cli.BASE))

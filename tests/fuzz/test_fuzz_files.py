@@ -11,17 +11,9 @@ from __future__ import annotations
 
 import fuzz_files
 import pytest
-from test_fuzz import Worker
+from test_fuzz import Worker, serving
 
-
-@pytest.fixture(scope="module")
-def file_worker() -> object:
-    w = Worker(target=fuzz_files.serve)
-    yield w
-    if w.proc is not None and w.proc.is_alive():
-        w.conn.send(None)
-        w.proc.join(5)
-    w.stop()
+file_worker = serving(fuzz_files.serve)
 
 
 @pytest.mark.parametrize("call", sorted(fuzz_files.CALLS))

@@ -2,18 +2,14 @@
 //! `cargo run --release -p imuflow --example euler_speed [ROWS]`; `IMUFLOW_SIMD` picks the path.
 
 use imuflow::rotation::{Sequence, to_euler};
+mod common;
+
 use std::hint::black_box;
 use std::time::Instant;
 
 fn main() {
     let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(200_000);
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut next = common::uniform();
     let q: Vec<[f64; 4]> = (0..n)
         .map(|_| {
             let r = [next(), next(), next(), next()];

@@ -3,19 +3,15 @@
 //! picks the path. Under `valgrind --tool=callgrind` it gives instructions per row.
 
 use imuflow::kinematics::{Lengths, forward};
+mod common;
+
 use std::hint::black_box;
 use std::time::Instant;
 
 fn main() {
     let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(200_000);
     let runs: usize = std::env::args().nth(2).and_then(|a| a.parse().ok()).unwrap_or(20);
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut next = common::uniform();
     let mut quats = || -> Vec<[f64; 4]> { (0..n).map(|_| [next(), next(), next(), next()]).collect() };
     let (t, u, f, h) = (quats(), quats(), quats(), quats());
     imuflow::batch::set_num_threads(1).expect("one thread");
