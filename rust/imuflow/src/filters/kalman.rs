@@ -68,12 +68,15 @@ use super::settings::{
 };
 use super::state::{checked, unit_state};
 use super::{
-    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, MAG_REJECTED, MAX_READING, REST, exp_tiny,
-    field_parts, gain, initial, low_pass, mul_renorm, unit_factor,
+    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, Job, MAG_REJECTED, MAX_READING, Output,
+    PREFETCH_AHEAD, REST, big, exp_tiny, field_parts, gain, initial, low_pass, mul_renorm, prefetch_rows,
+    push, unit_factor,
 };
 use crate::error::Result;
 use crate::fastmath;
+use crate::orientation::Frame;
 use crate::rotation::quaternion::rotate_vec;
+use crate::simd::{F, F4};
 use nalgebra::{Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
 crate::settings! {
@@ -200,9 +203,9 @@ pub struct Kalman {
 /// (`exp_m1` per sample was ~5 % of the update, and divisions are slow).
 #[derive(Clone, Debug)]
 struct Gains {
-    /// `[dt, tau_rest, tau_mag_ref, mag_norm_th, mag_dip_th, tau_acc, tau_mag, tau_mag_gate]`
-    /// they were computed for.
-    key: [f64; 8],
+    /// The `dt` they were computed for (NaN: none; `set_settings` resets it, so the settings
+    /// need no place in the key).
+    dt: f64,
     /// `1/dt` (the measurement noise variances are densities over `dt`).
     inv_dt: f64,
     /// `max(tau_acc, dt)/dt`: readings per correlation time of the accelerometer's error.
@@ -275,6 +278,13 @@ fn mirror(p: &mut Matrix6<f64>) {
 /// magnetometer sample (rad).
 const INIT_HEADING_STD: f64 = 0.5;
 
+/// Whether every component is finite (`0·x` is ±0 for finite `x`, NaN for an infinity or NaN):
+/// five operations, where three `is_finite` tests and their branches were ~4 each.
+#[inline(always)]
+fn finite(v: &Vector3<f64>) -> bool {
+    v.x * 0.0 + v.y * 0.0 + v.z * 0.0 == 0.0
+}
+
 /// Column `j` of the symmetric `p` read from its lower triangle.
 #[inline(always)]
 fn column(p: &Matrix6<f64>, j: usize) -> Vector6<f64> {
@@ -299,7 +309,7 @@ impl Kalman {
             rest: RestDetector::default(),
             mag_gate_dir: [0.0, 1.0],
             gains: Gains {
-                key: [f64::NAN; 8],
+                dt: f64::NAN,
                 inv_dt: 0.0,
                 acc_corr: 0.0,
                 mag_corr: 0.0,
@@ -371,20 +381,10 @@ impl Kalman {
 
     fn update_gains(&mut self, dt: f64) {
         let s = &self.settings;
-        let key = [
-            dt,
-            s.tau_rest,
-            s.tau_mag_ref,
-            s.mag_norm_th,
-            s.mag_dip_th,
-            s.tau_acc,
-            s.tau_mag,
-            s.tau_mag_gate,
-        ];
-        if self.gains.key != key {
+        if self.gains.dt != dt {
             let inv_dt = 1.0 / dt.max(1e-9);
             self.gains = Gains {
-                key,
+                dt,
                 inv_dt,
                 acc_corr: s.tau_acc.max(dt) * inv_dt,
                 mag_corr: s.tau_mag.max(dt) * inv_dt,
@@ -394,6 +394,129 @@ impl Kalman {
                 field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
                 gate: gain(dt, s.tau_mag_gate),
             };
+        }
+    }
+
+    /// [`Filter::update`] with the rows' finiteness given (gyr, acc, mag; see `run_rows`).
+    #[inline(always)]
+    fn step(
+        &mut self,
+        gyr: &Vector3<f64>,
+        acc: &Vector3<f64>,
+        mag: Option<&Vector3<f64>>,
+        dt: f64,
+        [gyr_ok, acc_ok, mag_ok]: [bool; 3],
+    ) -> u8 {
+        let mag = mag.filter(|m| mag_ok && m.norm_squared() > 0.0);
+        if !self.initialised
+            && let Some((q, with_mag)) = initial(acc, mag)
+        {
+            self.q = q;
+            self.initialised = true;
+            self.reset_covariance(0.05);
+            // The heading of one magnetometer sample is uncertain (noise, and tan(dip) times the
+            // first sample's tilt error): a wide prior lets the first readings average it.
+            self.p[(2, 2)] = INIT_HEADING_STD * INIT_HEADING_STD;
+            if !with_mag {
+                // Heading unknown without the field: variance 1 about the sensor's z axis,
+                // written in the reference frame, lets the first readings set it.
+                let z = rotate_vec(&q, &Vector3::z());
+                let s2 = 0.05 * 0.05;
+                let p11 = Matrix3::identity() * s2 + z * z.transpose() * (1.0 - s2);
+                self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p11);
+            }
+            self.acc_lp = rotate_vec(&q, acc);
+            self.acc_lp1 = self.acc_lp;
+            if let Some(m) = mag {
+                let mr = rotate_vec(&q, m);
+                self.mag_ref = field_parts(&mr);
+            }
+            self.mag_gate_dir = [0.0, 1.0];
+            return if mag.is_some() { 0 } else { MAG_REJECTED };
+        }
+        if !gyr_ok {
+            return GYR_MISSING;
+        }
+        self.update_gains(dt);
+        let w = gyr - self.bias;
+        self.q = mul_renorm(self.q, exp_tiny(&(w * dt)));
+        // The reference-frame error is constant over the step but for the bias error:
+        // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise on the lower
+        // triangle (P is symmetric here; P21 = P12ᵀ is the block stored below the diagonal):
+        // P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g, P22 ← P22 + Q_b.
+        let rot = rotation(&self.q);
+        self.predict_covariance(&rot, &w, dt);
+        // Sequential updates, all linearised about the predicted state: each adds its
+        // correction to `dx`, with its residual corrected to first order by the previous ones
+        // (as if the state had been reset in between), and the sum is applied once.
+        let mut dx = Vector6::zeros();
+        let mut flags = 0;
+        if acc_ok && self.rest_detect(gyr, acc, dt) {
+            self.rest_update(gyr, acc, &mut dx);
+            flags |= REST;
+        }
+        if !(acc_ok && self.acc_update(acc, &rot, &mut dx)) {
+            flags |= ACC_REJECTED;
+        }
+        match mag {
+            Some(m) if self.mag_update(m, &rot, &mut dx) => {}
+            _ => flags |= MAG_REJECTED,
+        }
+        if flags & (REST | ACC_REJECTED | MAG_REJECTED) != ACC_REJECTED | MAG_REJECTED {
+            self.apply(&dx);
+        }
+        flags
+    }
+
+    /// The covariance prediction `P ← Φ P Φᵀ + Q`: the reference-frame error is constant over
+    /// the step but for the bias error, `Φ = [[I, −B], [0, I]]` with `B = R dt` (`R` of the new
+    /// `q`), applied blockwise on the lower triangle (P is symmetric; P21 = P12ᵀ is the block
+    /// below the diagonal): P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g,
+    /// P22 ← P22 + Q_b. The 3-vectors are columns of four lanes (the last unused), so each
+    /// operation is one vector instruction; every entry is the sum of the same products in the
+    /// same order as the matrix products `P22 Bᵀ` and the dot products of the columns.
+    #[inline(always)]
+    fn predict_covariance(&mut self, rot: &Matrix3<f64>, w: &Vector3<f64>, dt: f64) {
+        let pm = self.p;
+        let l = |i: usize, j: usize| pm[(i, j)];
+        let v = |a: f64, b: f64, c: f64| F([a, b, c, 0.0]);
+        let s = F4::splat;
+        // Row k of B^T = R^T dt as a column over i: B^T[k][i] = R[i][k]·dt.
+        let bt: [F4; 3] = std::array::from_fn(|k| v(rot[(0, k)], rot[(1, k)], rot[(2, k)]) * s(dt));
+        let b = |k: usize, c: usize| bt[k].0[c];
+        // N21 = P21 − P22 Bᵀ, column c: P21[:, c] − Σ_m P22[:, m]·Bᵀ[m][c].
+        let p22 = [v(l(3, 3), l(4, 3), l(5, 3)), v(l(4, 3), l(4, 4), l(5, 4)), v(l(5, 3), l(5, 4), l(5, 5))];
+        let n21: [F4; 3] = std::array::from_fn(|c| {
+            let p21 = v(l(3, c), l(4, c), l(5, c));
+            p21 - ((p22[0] * s(b(0, c)) + p22[1] * s(b(1, c))) + p22[2] * s(b(2, c)))
+        });
+        // White noise plus the rate-proportional error (scale factor, misalignment).
+        let st = &self.settings;
+        let (sg, sr) = (st.gyr_noise, st.gyr_rate_noise);
+        // Capped at π² rad² (no attitude information left), so absurd rates (|ω| ≳ 1e150,
+        // where |ω|² overflows) keep P finite instead of poisoning it with inf.
+        let qg = ((sg * sg + sr * sr * w.norm_squared()) * dt).min(std::f64::consts::PI.powi(2));
+        // D = P21ᵀBᵀ + B N21 by columns: D[i][j] = P21[:, i]·Bᵀ[:, j] + Bᵀ[:, i]·N21[:, j], the
+        // rows of P21 (over i) times Bᵀ's entries, plus the rows of Bᵀ times N21's.
+        let p21r = [v(l(3, 0), l(3, 1), l(3, 2)), v(l(4, 0), l(4, 1), l(4, 2)), v(l(5, 0), l(5, 1), l(5, 2))];
+        for j in 0..3 {
+            let n = |k: usize| s(n21[j].0[k]);
+            let d = ((p21r[0] * s(b(0, j)) + p21r[1] * s(b(1, j))) + p21r[2] * s(b(2, j)))
+                + ((bt[0] * n(0) + bt[1] * n(1)) + bt[2] * n(2));
+            let col = v(l(0, j), l(1, j), l(2, j)) - d;
+            for i in j..3 {
+                // (`x − d` is `x + (−d)` bit for bit)
+                self.p[(i, j)] = if i == j { l(i, j) + (qg - d.0[i]) } else { col.0[i] };
+            }
+        }
+        for (c, n) in n21.iter().enumerate() {
+            for r in 0..3 {
+                self.p[(3 + r, c)] = n.0[r];
+            }
+        }
+        let qb = st.bias_noise * st.bias_noise * dt;
+        for i in 3..6 {
+            self.p[(i, i)] += qb;
         }
     }
 
@@ -583,93 +706,42 @@ impl Filter for Kalman {
         settings.validate()?;
         self.settings = settings;
         // The gains were derived from the old settings.
-        self.gains.key = [f64::NAN; 8];
+        self.gains.dt = f64::NAN;
         Ok(())
     }
 
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
-        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
-        let acc_ok = acc.iter().all(|x| x.is_finite());
-        if !self.initialised
-            && let Some((q, with_mag)) = initial(acc, mag)
-        {
-            self.q = q;
-            self.initialised = true;
-            self.reset_covariance(0.05);
-            // The heading of one magnetometer sample is uncertain (noise, and tan(dip) times the
-            // first sample's tilt error): a wide prior lets the first readings average it.
-            self.p[(2, 2)] = INIT_HEADING_STD * INIT_HEADING_STD;
-            if !with_mag {
-                // Heading unknown without the field: variance 1 about the sensor's z axis,
-                // written in the reference frame, lets the first readings set it.
-                let z = rotate_vec(&q, &Vector3::z());
-                let s2 = 0.05 * 0.05;
-                let p11 = Matrix3::identity() * s2 + z * z.transpose() * (1.0 - s2);
-                self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p11);
+        self.step(gyr, acc, mag, dt, [finite(gyr), finite(acc), mag.is_some_and(finite)])
+    }
+
+    /// [`Filter::update`]'s loop, inlined into the driver (so its AVX2 build covers the update)
+    /// and testing each row for finiteness once: the update takes the result, and only a row
+    /// that is not finite is searched for infinities.
+    #[inline(always)]
+    fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
+        for i in start..job.gyr.len() {
+            if i % 8 == 0 {
+                prefetch_rows(job, out, i + PREFETCH_AHEAD, 8);
             }
-            self.acc_lp = rotate_vec(&q, acc);
-            self.acc_lp1 = self.acc_lp;
-            if let Some(m) = mag {
-                let mr = rotate_vec(&q, m);
-                self.mag_ref = field_parts(&mr);
+            let dt = job.dt.at(i);
+            let (g, a) = (Vector3::from(job.gyr[i]), Vector3::from(job.acc[i]));
+            let (gf, af) = (finite(&g), finite(&a));
+            if !(gf & af) {
+                *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
             }
-            self.mag_gate_dir = [0.0, 1.0];
-            return if mag.is_some() { 0 } else { MAG_REJECTED };
+            let flags = match job.mag {
+                Some(m) => {
+                    let mv = Vector3::from(m[i]);
+                    let mf = finite(&mv);
+                    if !mf {
+                        *inf |= big(&m[i]);
+                    }
+                    self.step(&g, &a, Some(&mv), dt, [gf, af, mf])
+                }
+                None => self.step(&g, &a, None, dt, [gf, af, false]),
+            };
+            push(self, frame, out, flags);
         }
-        if !gyr.iter().all(|x| x.is_finite()) {
-            return GYR_MISSING;
-        }
-        self.update_gains(dt);
-        let s = &self.settings;
-        let w = gyr - self.bias;
-        self.q = mul_renorm(self.q, exp_tiny(&(w * dt)));
-        // The reference-frame error is constant over the step but for the bias error:
-        // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise on the lower
-        // triangle (P is symmetric here; P21 = P12ᵀ is the block stored below the diagonal):
-        // P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g, P22 ← P22 + Q_b.
-        let rot = rotation(&self.q);
-        let bt = rot.transpose() * dt;
-        let p21 = self.p.fixed_view::<3, 3>(3, 0).into_owned();
-        let l = |i, j| self.p[(i, j)];
-        let p22 =
-            Matrix3::new(l(3, 3), l(4, 3), l(5, 3), l(4, 3), l(4, 4), l(5, 4), l(5, 3), l(5, 4), l(5, 5));
-        let n21 = p21 - p22 * bt;
-        // White noise plus the rate-proportional error (scale factor, misalignment).
-        let (sg, sr) = (s.gyr_noise, s.gyr_rate_noise);
-        // Capped at π² rad² (no attitude information left), so absurd rates (|ω| ≳ 1e150,
-        // where |ω|² overflows) keep P finite instead of poisoning it with inf.
-        let qg = ((sg * sg + sr * sr * w.norm_squared()) * dt).min(std::f64::consts::PI.powi(2));
-        for j in 0..3 {
-            for i in j..3 {
-                let d = p21.column(i).dot(&bt.column(j)) + bt.column(i).dot(&n21.column(j));
-                self.p[(i, j)] += if i == j { qg - d } else { -d };
-            }
-        }
-        self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n21);
-        let qb = s.bias_noise * s.bias_noise * dt;
-        for i in 3..6 {
-            self.p[(i, i)] += qb;
-        }
-        // Sequential updates, all linearised about the predicted state: each adds its
-        // correction to `dx`, with its residual corrected to first order by the previous ones
-        // (as if the state had been reset in between), and the sum is applied once.
-        let mut dx = Vector6::zeros();
-        let mut flags = 0;
-        if acc_ok && self.rest_detect(gyr, acc, dt) {
-            self.rest_update(gyr, acc, &mut dx);
-            flags |= REST;
-        }
-        if !(acc_ok && self.acc_update(acc, &rot, &mut dx)) {
-            flags |= ACC_REJECTED;
-        }
-        match mag {
-            Some(m) if self.mag_update(m, &rot, &mut dx) => {}
-            _ => flags |= MAG_REJECTED,
-        }
-        if flags & (REST | ACC_REJECTED | MAG_REJECTED) != ACC_REJECTED | MAG_REJECTED {
-            self.apply(&dx);
-        }
-        flags
     }
 
     fn quat(&self) -> Quaternion<f64> {
