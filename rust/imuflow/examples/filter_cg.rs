@@ -8,6 +8,7 @@
 //! target/release/examples/filter_cg hash [FILE...]
 //! ```
 //!
+//! `time` instead of `run` prints the best of 7 calls in ns/sample.
 //! `FILTER` is `cf` or `kalman`, `MODE` `9d` or `6d`; `N` samples go through `filters::run`
 //! (the driver the binding calls, dispatched as `IMUFLOW_SIMD` says). The difference of two `N`
 //! gives the per-sample cost. The data are `benches/bench_filters.py`'s kind (a smooth rotation
@@ -156,7 +157,7 @@ fn hash(d: &Data, name: &str) {
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     match a.get(1).map(String::as_str) {
-        Some("run") => {
+        Some(what @ ("run" | "time")) => {
             let n: usize = a[4].parse().expect("N");
             let d = a.get(5).map_or_else(|| bench_data(n), |p| file_data(p));
             let n = n.min(d.gyr.len());
@@ -166,7 +167,7 @@ fn main() {
                 m => panic!("mode {m}: 9d or 6d"),
             };
             let job = Job::new(&d.gyr[..n], &d.acc[..n], mag, Dt::Fixed(1.0 / d.rate), None).expect("a job");
-            match a[2].as_str() {
+            let once = || match a[2].as_str() {
                 "cf" => {
                     black_box(run(&mut Complementary::default(), &job, Frame::Enu).map(|o| o.quat.len()).ok())
                 }
@@ -175,6 +176,19 @@ fn main() {
                 }
                 f => panic!("filter {f}: cf or kalman"),
             };
+            if what == "run" {
+                once();
+            } else {
+                // Best of 7 calls, ns/sample (wall clock: noise while other processes run).
+                let best = (0..7)
+                    .map(|_| {
+                        let t0 = std::time::Instant::now();
+                        once();
+                        t0.elapsed().as_secs_f64()
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                println!("{:.1}", best / n as f64 * 1e9);
+            }
         }
         Some("hash") => {
             hash(&bench_data(20_000), "bench");
@@ -183,6 +197,6 @@ fn main() {
                 hash(&file_data(p), name);
             }
         }
-        _ => eprintln!("usage: filter_cg run cf|kalman 9d|6d N [FILE] | filter_cg hash [FILE...]"),
+        _ => eprintln!("usage: filter_cg run|time cf|kalman 9d|6d N [FILE] | filter_cg hash [FILE...]"),
     }
 }

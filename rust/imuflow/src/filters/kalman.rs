@@ -77,7 +77,7 @@ use crate::fastmath;
 use crate::orientation::Frame;
 use crate::rotation::quaternion::rotate_vec;
 use crate::simd::{F, F4};
-use nalgebra::{Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
+use nalgebra::{ArrayStorage, Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
 crate::settings! {
     /// Settings of [`Kalman`] (noise values are physical: one setting for every recording).
@@ -288,7 +288,9 @@ fn finite(v: &Vector3<f64>) -> bool {
 /// Column `j` of the symmetric `p` read from its lower triangle.
 #[inline(always)]
 fn column(p: &Matrix6<f64>, j: usize) -> Vector6<f64> {
-    Vector6::from_fn(|i, _| if i >= j { p[(i, j)] } else { p[(j, i)] })
+    // (element by element: `from_fn` goes through an iterator nalgebra does not always inline)
+    let l = |i: usize| if i >= j { p[(i, j)] } else { p[(j, i)] };
+    Vector6::new(l(0), l(1), l(2), l(3), l(4), l(5))
 }
 
 impl Kalman {
@@ -350,6 +352,7 @@ impl Kalman {
     /// so it holds for the projected gains too); `w(j)` supplies column `j` of the last term.
     /// Only the lower triangle is kept up to date (column `j` is updated from row `j` rounded
     /// down to even: whole pairs vectorise), which keeps `P` exactly symmetric.
+    #[inline(always)]
     fn downdate<const M: usize>(
         &mut self,
         k0: &SMatrix<f64, 6, M>,
@@ -369,6 +372,7 @@ impl Kalman {
 
     /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped); the filtered specific force turns
     /// with the orientation (to first order), so it stays in the quasi-inertial frame.
+    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
         // A reference-frame correction, e ⊗ q, normalised by q's own factor (off the chain).
@@ -379,9 +383,17 @@ impl Kalman {
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
     }
 
+    #[inline(always)]
     fn update_gains(&mut self, dt: f64) {
-        let s = &self.settings;
         if self.gains.dt != dt {
+            self.new_gains(dt);
+        }
+    }
+
+    #[cold]
+    fn new_gains(&mut self, dt: f64) {
+        let s = &self.settings;
+        {
             let inv_dt = 1.0 / dt.max(1e-9);
             self.gains = Gains {
                 dt,
@@ -522,6 +534,7 @@ impl Kalman {
 
     /// Rest: gyroscope and accelerometer within their thresholds of their low-pass values (and
     /// the gyroscope's low-pass value a plausible bias) for `rest_min_t`.
+    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
     fn rest_detect(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dt: f64) -> bool {
         let s = &self.settings;
         if !s.rest_detection {
@@ -555,6 +568,7 @@ impl Kalman {
 
     /// The accelerometer update, `rot` the rotation matrix of `q` before the correction `dx`
     /// of this step so far (to which its own is added).
+    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
     fn acc_update(&mut self, acc: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
         let n2 = acc.norm_squared();
         // A reading beyond MAX_READING would overflow once rotated: no direction to use.
@@ -587,7 +601,10 @@ impl Kalman {
         let a = self.acc_lp * (1.0 / ln2.sqrt());
         let a = a + dx.fixed_rows::<3>(0).cross(&a);
         let z = Vector2::new(a.y, -a.x);
-        let mut c: SMatrix<f64, 6, 2> = self.p.fixed_view::<6, 2>(0, 0).into_owned();
+        // P's first two columns (`into_owned` of a view copies through an iterator nalgebra
+        // does not inline).
+        let cols = &self.p.data.0;
+        let mut c = SMatrix::<f64, 6, 2>::from_array_storage(ArrayStorage([cols[0], cols[1]]));
         c[(0, 1)] = c[(1, 0)]; // (only the lower triangle is up to date)
         let (s00, s10, s11) = (c[(0, 0)] + r, c[(1, 0)], c[(1, 1)] + r);
         let det = s00 * s11 - s10 * s10;
@@ -607,7 +624,7 @@ impl Kalman {
         let v = rot.row(2).transpose();
         let t = si * z;
         let kd = c0 * t.x + c1 * t.y;
-        let db = kd.fixed_rows::<3>(3).into_owned();
+        let db = Vector3::new(kd[3], kd[4], kd[5]);
         let db = db - v * v.dot(&db);
         *dx += Vector6::new(kd[0], kd[1], 0.0, db.x, db.y, db.z);
         // V K₀Cᵀ Vᵀ = U S⁻¹ Uᵀ with U = V C: row 2 of C, and v·(vᵀC_b) in the bias rows.
@@ -626,6 +643,7 @@ impl Kalman {
     }
 
     /// The magnetometer update, `rot` and `dx` as in [`Kalman::acc_update`].
+    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
     fn mag_update(&mut self, mag: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
         // The field in the corrected frame, to first order in the correction so far.
         let m = rot * mag;
