@@ -76,7 +76,6 @@ use crate::error::Result;
 use crate::fastmath;
 use crate::orientation::Frame;
 use crate::rotation::quaternion::rotate_vec;
-use crate::simd::{F, F4};
 use nalgebra::{ArrayStorage, Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
 crate::settings! {
@@ -484,23 +483,22 @@ impl Kalman {
     /// the step but for the bias error, `Φ = [[I, −B], [0, I]]` with `B = R dt` (`R` of the new
     /// `q`), applied blockwise on the lower triangle (P is symmetric; P21 = P12ᵀ is the block
     /// below the diagonal): P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g,
-    /// P22 ← P22 + Q_b. The 3-vectors are columns of four lanes (the last unused), so each
-    /// operation is one vector instruction; every entry is the sum of the same products in the
-    /// same order as the matrix products `P22 Bᵀ` and the dot products of the columns.
+    /// P22 ← P22 + Q_b. Written out entry by entry, each the sum of the same products in the
+    /// same order as the matrix product `P22 Bᵀ` and the dot products of columns it replaces
+    /// (as small vectors of four lanes LLVM split them into scalars anyway, with more moves).
     #[inline(always)]
     fn predict_covariance(&mut self, rot: &Matrix3<f64>, w: &Vector3<f64>, dt: f64) {
         let pm = self.p;
         let l = |i: usize, j: usize| pm[(i, j)];
-        let v = |a: f64, b: f64, c: f64| F([a, b, c, 0.0]);
-        let s = F4::splat;
-        // Row k of B^T = R^T dt as a column over i: B^T[k][i] = R[i][k]·dt.
-        let bt: [F4; 3] = std::array::from_fn(|k| v(rot[(0, k)], rot[(1, k)], rot[(2, k)]) * s(dt));
-        let b = |k: usize, c: usize| bt[k].0[c];
-        // N21 = P21 − P22 Bᵀ, column c: P21[:, c] − Σ_m P22[:, m]·Bᵀ[m][c].
-        let p22 = [v(l(3, 3), l(4, 3), l(5, 3)), v(l(4, 3), l(4, 4), l(5, 4)), v(l(5, 3), l(5, 4), l(5, 5))];
-        let n21: [F4; 3] = std::array::from_fn(|c| {
-            let p21 = v(l(3, c), l(4, c), l(5, c));
-            p21 - ((p22[0] * s(b(0, c)) + p22[1] * s(b(1, c))) + p22[2] * s(b(2, c)))
+        // Bᵀ = Rᵀ dt: bt[k][i] = Bᵀ[k][i] = R[i][k]·dt.
+        let bt: [[f64; 3]; 3] = std::array::from_fn(|k| std::array::from_fn(|i| rot[(i, k)] * dt));
+        // P22 from its lower triangle.
+        let p22 = |r: usize, m: usize| if r >= m { l(3 + r, 3 + m) } else { l(3 + m, 3 + r) };
+        // N21 = P21 − P22 Bᵀ: n21[c][r] = P21[r][c] − Σ_m P22[r][m]·Bᵀ[m][c], summed in order.
+        let n21: [[f64; 3]; 3] = std::array::from_fn(|c| {
+            std::array::from_fn(|r| {
+                l(3 + r, c) - ((p22(r, 0) * bt[0][c] + p22(r, 1) * bt[1][c]) + p22(r, 2) * bt[2][c])
+            })
         });
         // White noise plus the rate-proportional error (scale factor, misalignment).
         let st = &self.settings;
@@ -508,22 +506,19 @@ impl Kalman {
         // Capped at π² rad² (no attitude information left), so absurd rates (|ω| ≳ 1e150,
         // where |ω|² overflows) keep P finite instead of poisoning it with inf.
         let qg = ((sg * sg + sr * sr * w.norm_squared()) * dt).min(std::f64::consts::PI.powi(2));
-        // D = P21ᵀBᵀ + B N21 by columns: D[i][j] = P21[:, i]·Bᵀ[:, j] + Bᵀ[:, i]·N21[:, j], the
-        // rows of P21 (over i) times Bᵀ's entries, plus the rows of Bᵀ times N21's.
-        let p21r = [v(l(3, 0), l(3, 1), l(3, 2)), v(l(4, 0), l(4, 1), l(4, 2)), v(l(5, 0), l(5, 1), l(5, 2))];
+        // P11 −= D, D[i][j] = P21[:, i]·Bᵀ[:, j] + Bᵀ[:, i]·N21[:, j] (each dot product summed in
+        // order), on the lower triangle.
         for j in 0..3 {
-            let n = |k: usize| s(n21[j].0[k]);
-            let d = ((p21r[0] * s(b(0, j)) + p21r[1] * s(b(1, j))) + p21r[2] * s(b(2, j)))
-                + ((bt[0] * n(0) + bt[1] * n(1)) + bt[2] * n(2));
-            let col = v(l(0, j), l(1, j), l(2, j)) - d;
             for i in j..3 {
+                let d = ((l(3, i) * bt[0][j] + l(4, i) * bt[1][j]) + l(5, i) * bt[2][j])
+                    + ((bt[0][i] * n21[j][0] + bt[1][i] * n21[j][1]) + bt[2][i] * n21[j][2]);
                 // (`x − d` is `x + (−d)` bit for bit)
-                self.p[(i, j)] = if i == j { l(i, j) + (qg - d.0[i]) } else { col.0[i] };
+                self.p[(i, j)] = if i == j { l(i, j) + (qg - d) } else { l(i, j) - d };
             }
         }
         for (c, n) in n21.iter().enumerate() {
             for r in 0..3 {
-                self.p[(3 + r, c)] = n.0[r];
+                self.p[(3 + r, c)] = n[r];
             }
         }
         let qb = st.bias_noise * st.bias_noise * dt;
@@ -552,15 +547,20 @@ impl Kalman {
     /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`; the
     /// first update of a step, so the correction `dx` is still zero and is set. The gravity
     /// magnitude is learned here too.
+    #[inline(never)] // (rare; inlined, the whole update came out slower)
     fn rest_update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dx: &mut Vector6<f64>) {
         self.g = low_pass(self.g, acc.norm(), self.gains.rest);
         // Rare (only at rest): the whole P12 column block is read, so mirror first.
         mirror(&mut self.p);
         let r = self.settings.rest_gyr_noise.powi(2) * self.gains.inv_dt;
         let y = gyr - self.bias;
-        let sm = self.p.fixed_view::<3, 3>(3, 3).into_owned() + Matrix3::identity() * r;
+        let cols = &self.p.data.0;
+        // (the blocks copied from P's columns: `into_owned` of a view copies through an iterator)
+        let p22 = |c: usize| [cols[c][3], cols[c][4], cols[c][5]];
+        let sm =
+            Matrix3::from_array_storage(ArrayStorage([p22(3), p22(4), p22(5)])) + Matrix3::identity() * r;
         let Some(si) = sym_inverse(&sm) else { return };
-        let c: SMatrix<f64, 6, 3> = self.p.fixed_view::<6, 3>(0, 3).into_owned();
+        let c = SMatrix::<f64, 6, 3>::from_array_storage(ArrayStorage([cols[3], cols[4], cols[5]]));
         let k = c * si;
         self.downdate(&k, &c, |_| Vector6::zeros());
         *dx = k * y;
