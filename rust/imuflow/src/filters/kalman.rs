@@ -217,6 +217,16 @@ struct Gains {
     mag_ref: f64,
     field: FieldTolerance,
     gate: f64,
+    /// Products of settings the update used to form per sample (the same operations, once):
+    /// `gyr_noise²`, `gyr_rate_noise²`, `bias_noise²·dt`, `acc_noise²`, `acc_lin_factor²`,
+    /// `acc_noise²·acc_inflation_max`, `mag_noise²`.
+    gyr_var: f64,
+    rate_var: f64,
+    qb: f64,
+    acc_var: f64,
+    lin_var: f64,
+    acc_var_max: f64,
+    mag_var: f64,
 }
 
 /// The rotation matrix of the unit `q` (`matrix_of`, built in place).
@@ -319,6 +329,13 @@ impl Kalman {
                 mag_ref: 0.0,
                 field: FieldTolerance::new(0.0, 0.0),
                 gate: 0.0,
+                gyr_var: 0.0,
+                rate_var: 0.0,
+                qb: 0.0,
+                acc_var: 0.0,
+                lin_var: 0.0,
+                acc_var_max: 0.0,
+                mag_var: 0.0,
             },
         };
         k.reset_covariance(0.05);
@@ -404,6 +421,13 @@ impl Kalman {
                 mag_ref: gain(dt, s.tau_mag_ref),
                 field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
                 gate: gain(dt, s.tau_mag_gate),
+                gyr_var: s.gyr_noise * s.gyr_noise,
+                rate_var: s.gyr_rate_noise * s.gyr_rate_noise,
+                qb: s.bias_noise * s.bias_noise * dt,
+                acc_var: s.acc_noise * s.acc_noise,
+                lin_var: s.acc_lin_factor * s.acc_lin_factor,
+                acc_var_max: s.acc_noise * s.acc_noise * s.acc_inflation_max,
+                mag_var: s.mag_noise * s.mag_noise,
             };
         }
     }
@@ -501,11 +525,10 @@ impl Kalman {
             })
         });
         // White noise plus the rate-proportional error (scale factor, misalignment).
-        let st = &self.settings;
-        let (sg, sr) = (st.gyr_noise, st.gyr_rate_noise);
+        let g = &self.gains;
         // Capped at π² rad² (no attitude information left), so absurd rates (|ω| ≳ 1e150,
         // where |ω|² overflows) keep P finite instead of poisoning it with inf.
-        let qg = ((sg * sg + sr * sr * w.norm_squared()) * dt).min(std::f64::consts::PI.powi(2));
+        let qg = ((g.gyr_var + g.rate_var * w.norm_squared()) * dt).min(std::f64::consts::PI.powi(2));
         // P11 −= D, D[i][j] = P21[:, i]·Bᵀ[:, j] + Bᵀ[:, i]·N21[:, j] (each dot product summed in
         // order), on the lower triangle.
         for j in 0..3 {
@@ -521,7 +544,7 @@ impl Kalman {
                 self.p[(3 + r, c)] = n[r];
             }
         }
-        let qb = st.bias_noise * st.bias_noise * dt;
+        let qb = g.qb;
         for i in 3..6 {
             self.p[(i, i)] += qb;
         }
@@ -588,9 +611,8 @@ impl Kalman {
         self.acc_lp = low_pass(self.acc_lp, self.acc_lp1, kl);
         let e = ag - self.acc_lp;
         self.lin = low_pass(self.lin, e.norm_squared() / (self.g * self.g), kl);
-        let var0 = s.acc_noise * s.acc_noise;
-        let c2 = s.acc_lin_factor * s.acc_lin_factor;
-        let r = (var0 + c2 * self.lin).min(var0 * s.acc_inflation_max) * self.gains.acc_corr;
+        let gs = &self.gains;
+        let r = (gs.acc_var + gs.lin_var * self.lin).min(gs.acc_var_max) * gs.acc_corr;
         let ln2 = self.acc_lp.norm_squared();
         if ln2 <= 0.0 {
             return false;
@@ -673,8 +695,8 @@ impl Kalman {
         let psi = fastmath::atan2(m.x, m.y);
         let ct = -m.z / h2;
         let (hx, hy) = (ct * m.x, ct * m.y);
-        let (sm, sb) = (self.settings.mag_noise, self.settings.acc_bias);
-        let r = (sm * sm + (hx * hx + hy * hy) * sb * sb) * self.gains.mag_corr;
+        let sb = self.settings.acc_bias;
+        let r = (self.gains.mag_var + (hx * hx + hy * hy) * sb * sb) * self.gains.mag_corr;
         let c = column(&self.p, 0) * hx + column(&self.p, 1) * hy + column(&self.p, 2);
         let hph = hx * c[0] + hy * c[1] + c[2];
         if let Some(n) = self.settings.mag_gate {
@@ -682,7 +704,7 @@ impl Kalman {
             // may be right while its direction is turned).
             let d = self.mag_gate_dir;
             let psi_lp = fastmath::atan2(d[0], d[1]);
-            if psi_lp * psi_lp > n * n * (hph + sm * sm) {
+            if psi_lp * psi_lp > n * n * (hph + self.gains.mag_var) {
                 return false;
             }
         }
