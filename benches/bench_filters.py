@@ -26,14 +26,16 @@ accelerometer low-pass ~25, loading and checking the inputs ~30 (counted before 
 changes: ~416 in all). From Python, 10⁶ samples take ~32 ms once the output memory is reused
 (the first calls of a process also pay for fresh pages: page faults and, with transparent huge
 pages on a fragmented machine, compaction).
-KalmanFilter (~1300 instructions/sample by
-callgrind, throughput-bound): the covariance prediction (~210), the quaternion step (~105), the
-two covariance downdates (~150), the rest detector (~60); the attitude error is kept in the
-reference frame so the measurement Jacobians are constant. Mahony (~440 instructions per update, ~600
-with the driver): the error is formed from the rows of R(q) (no rotation on the chain) and the
-field reference's horizontal magnitude is the previous update's (no square root on the chain:
-~50 → ~44 ns per update); two quaternion products per update. Its latency matters: moving the
-cross products after the square root made it slower. For many short recordings (``run_many``) the
+KalmanFilter (~1135 instructions/sample by callgrind in ``examples/filter_cg.rs``, 1685 before its
+update was inlined into the AVX2 driver; docs/simd.md): the covariance prediction ~220, the
+accelerometer update ~220 and the magnetometer's ~70 plus their covariance downdates ~95, the
+low-pass steps and quaternion products ~150, the reset ~85, the driver's loads, prefetches and
+output ~110; the attitude error is kept in the reference frame so the measurement Jacobians are
+constant. Mahony (~440 instructions per update, ~600 with the driver): the error is formed from
+the rows of R(q) (no rotation on the chain) and the field reference's horizontal magnitude is the
+previous update's (no square root on the chain: ~50 → ~44 ns per update); two quaternion products
+per update. Its latency matters: moving the cross products after the square root made it slower.
+For many short recordings (``run_many``) the
 per-recording cost dominates below ~1000 samples: ~3 us of argument checks, ~2 us in the
 core call (borrowing the inputs, 64 recordings at a time; three output arrays), ~0.5 us
 wrapping the result (the flags are decoded only on access). The offline estimate

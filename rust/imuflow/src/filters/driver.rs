@@ -427,14 +427,28 @@ mod tests {
         let acc: Vec<Vec3> = (0..n).map(|i| [0.1 * (i as f64).cos(), 0.2, 9.8]).collect();
         let mag: Vec<Vec3> = (0..n).map(|i| [0.5 * (i as f64 * 0.3).sin(), 20.0, -40.0]).collect();
         let job = Job { gyr: &gyr, acc: &acc, mag: Some(&mag), dt: Dt::Fixed(0.01), q0: None };
-        let (mut a, mut b) = (Complementary::default(), Complementary::default());
-        let (mut oa, mut ob) = (Output::default(), Output::default());
-        let (mut ia, mut ib) = (false, false);
-        a.run_rows(&job, Frame::Enu, &mut oa, 0, &mut ia);
-        // SAFETY: AVX2 is present (checked above).
-        unsafe { rows_avx2(&mut b, &job, Frame::Enu, &mut ob, 0, &mut ib) };
-        let bits = |o: &Output| o.quat.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let bits = |o: &Output| {
+            let q = o.quat.iter().flatten().chain(o.bias.iter().flatten()).chain(o.sigma.iter().flatten());
+            q.map(|x| x.to_bits()).collect::<Vec<_>>()
+        };
+        fn both<F: Filter>(f: F, job: &Job<'_>) -> (Output, Output, F, F) {
+            let (mut a, mut b) = (f.clone(), f);
+            let (mut oa, mut ob) = (Output::default(), Output::default());
+            let (mut ia, mut ib) = (false, false);
+            a.run_rows(job, Frame::Enu, &mut oa, 0, &mut ia);
+            // SAFETY: AVX2 is present (checked by the caller).
+            unsafe { rows_avx2(&mut b, job, Frame::Enu, &mut ob, 0, &mut ib) };
+            (oa, ob, a, b)
+        }
+        let (oa, ob, a, b) = both(Complementary::default(), &job);
         assert_eq!(bits(&oa), bits(&ob));
         assert_eq!(a.state(), b.state());
+        // The Kalman filter's update is inlined into the AVX2 loop (its own `run_rows`).
+        for job in [job, job.without_mag()] {
+            let (oa, ob, a, b) = both(Kalman::default(), &job);
+            assert_eq!(bits(&oa), bits(&ob));
+            assert_eq!(oa.flags, ob.flags);
+            assert_eq!(a.state(), b.state());
+        }
     }
 }
