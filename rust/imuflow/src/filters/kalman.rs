@@ -68,13 +68,15 @@ use super::settings::{
 };
 use super::state::{checked, unit_state};
 use super::{
-    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, MAG_REJECTED, MAX_READING, REST, exp_tiny,
-    field_parts, gain, initial, low_pass, mul_renorm, unit_factor,
+    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, Job, MAG_REJECTED, MAX_READING, Output,
+    PREFETCH_AHEAD, REST, big, exp_tiny, field_parts, gain, initial, low_pass, mul_renorm, prefetch_rows,
+    push, unit_factor,
 };
 use crate::error::Result;
 use crate::fastmath;
+use crate::orientation::Frame;
 use crate::rotation::quaternion::rotate_vec;
-use nalgebra::{Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
+use nalgebra::{ArrayStorage, Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
 crate::settings! {
     /// Settings of [`Kalman`] (noise values are physical: one setting for every recording).
@@ -200,9 +202,9 @@ pub struct Kalman {
 /// (`exp_m1` per sample was ~5 % of the update, and divisions are slow).
 #[derive(Clone, Debug)]
 struct Gains {
-    /// `[dt, tau_rest, tau_mag_ref, mag_norm_th, mag_dip_th, tau_acc, tau_mag, tau_mag_gate]`
-    /// they were computed for.
-    key: [f64; 8],
+    /// The `dt` they were computed for (NaN: none; `set_settings` resets it, so the settings
+    /// need no place in the key).
+    dt: f64,
     /// `1/dt` (the measurement noise variances are densities over `dt`).
     inv_dt: f64,
     /// `max(tau_acc, dt)/dt`: readings per correlation time of the accelerometer's error.
@@ -215,6 +217,16 @@ struct Gains {
     mag_ref: f64,
     field: FieldTolerance,
     gate: f64,
+    /// Products of settings the update used to form per sample (the same operations, once):
+    /// `gyr_noise²`, `gyr_rate_noise²`, `bias_noise²·dt`, `acc_noise²`, `acc_lin_factor²`,
+    /// `acc_noise²·acc_inflation_max`, `mag_noise²`.
+    gyr_var: f64,
+    rate_var: f64,
+    qb: f64,
+    acc_var: f64,
+    lin_var: f64,
+    acc_var_max: f64,
+    mag_var: f64,
 }
 
 /// The rotation matrix of the unit `q` (`matrix_of`, built in place).
@@ -275,10 +287,19 @@ fn mirror(p: &mut Matrix6<f64>) {
 /// magnetometer sample (rad).
 const INIT_HEADING_STD: f64 = 0.5;
 
+/// Whether every component is finite (`0·x` is ±0 for finite `x`, NaN for an infinity or NaN):
+/// five operations, where three `is_finite` tests and their branches were ~4 each.
+#[inline(always)]
+fn finite(v: &Vector3<f64>) -> bool {
+    v.x * 0.0 + v.y * 0.0 + v.z * 0.0 == 0.0
+}
+
 /// Column `j` of the symmetric `p` read from its lower triangle.
 #[inline(always)]
 fn column(p: &Matrix6<f64>, j: usize) -> Vector6<f64> {
-    Vector6::from_fn(|i, _| if i >= j { p[(i, j)] } else { p[(j, i)] })
+    // (element by element: `from_fn` goes through an iterator nalgebra does not always inline)
+    let l = |i: usize| if i >= j { p[(i, j)] } else { p[(j, i)] };
+    Vector6::new(l(0), l(1), l(2), l(3), l(4), l(5))
 }
 
 impl Kalman {
@@ -299,7 +320,7 @@ impl Kalman {
             rest: RestDetector::default(),
             mag_gate_dir: [0.0, 1.0],
             gains: Gains {
-                key: [f64::NAN; 8],
+                dt: f64::NAN,
                 inv_dt: 0.0,
                 acc_corr: 0.0,
                 mag_corr: 0.0,
@@ -308,6 +329,13 @@ impl Kalman {
                 mag_ref: 0.0,
                 field: FieldTolerance::new(0.0, 0.0),
                 gate: 0.0,
+                gyr_var: 0.0,
+                rate_var: 0.0,
+                qb: 0.0,
+                acc_var: 0.0,
+                lin_var: 0.0,
+                acc_var_max: 0.0,
+                mag_var: 0.0,
             },
         };
         k.reset_covariance(0.05);
@@ -340,6 +368,7 @@ impl Kalman {
     /// so it holds for the projected gains too); `w(j)` supplies column `j` of the last term.
     /// Only the lower triangle is kept up to date (column `j` is updated from row `j` rounded
     /// down to even: whole pairs vectorise), which keeps `P` exactly symmetric.
+    #[inline(always)]
     fn downdate<const M: usize>(
         &mut self,
         k0: &SMatrix<f64, 6, M>,
@@ -359,6 +388,7 @@ impl Kalman {
 
     /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped); the filtered specific force turns
     /// with the orientation (to first order), so it stays in the quasi-inertial frame.
+    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
         // A reference-frame correction, e ⊗ q, normalised by q's own factor (off the chain).
@@ -369,22 +399,20 @@ impl Kalman {
         self.bias = (self.bias + Vector3::new(dx[3], dx[4], dx[5])).map(|b| b.clamp(-clip, clip));
     }
 
+    #[inline(always)]
     fn update_gains(&mut self, dt: f64) {
+        if self.gains.dt != dt {
+            self.new_gains(dt);
+        }
+    }
+
+    #[cold]
+    fn new_gains(&mut self, dt: f64) {
         let s = &self.settings;
-        let key = [
-            dt,
-            s.tau_rest,
-            s.tau_mag_ref,
-            s.mag_norm_th,
-            s.mag_dip_th,
-            s.tau_acc,
-            s.tau_mag,
-            s.tau_mag_gate,
-        ];
-        if self.gains.key != key {
+        {
             let inv_dt = 1.0 / dt.max(1e-9);
             self.gains = Gains {
-                key,
+                dt,
                 inv_dt,
                 acc_corr: s.tau_acc.max(dt) * inv_dt,
                 mag_corr: s.tau_mag.max(dt) * inv_dt,
@@ -393,12 +421,138 @@ impl Kalman {
                 mag_ref: gain(dt, s.tau_mag_ref),
                 field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
                 gate: gain(dt, s.tau_mag_gate),
+                gyr_var: s.gyr_noise * s.gyr_noise,
+                rate_var: s.gyr_rate_noise * s.gyr_rate_noise,
+                qb: s.bias_noise * s.bias_noise * dt,
+                acc_var: s.acc_noise * s.acc_noise,
+                lin_var: s.acc_lin_factor * s.acc_lin_factor,
+                acc_var_max: s.acc_noise * s.acc_noise * s.acc_inflation_max,
+                mag_var: s.mag_noise * s.mag_noise,
             };
+        }
+    }
+
+    /// [`Filter::update`] with the rows' finiteness given (gyr, acc, mag; see `run_rows`).
+    #[inline(always)]
+    fn step(
+        &mut self,
+        gyr: &Vector3<f64>,
+        acc: &Vector3<f64>,
+        mag: Option<&Vector3<f64>>,
+        dt: f64,
+        [gyr_ok, acc_ok, mag_ok]: [bool; 3],
+    ) -> u8 {
+        let mag = mag.filter(|m| mag_ok && m.norm_squared() > 0.0);
+        if !self.initialised
+            && let Some((q, with_mag)) = initial(acc, mag)
+        {
+            self.q = q;
+            self.initialised = true;
+            self.reset_covariance(0.05);
+            // The heading of one magnetometer sample is uncertain (noise, and tan(dip) times the
+            // first sample's tilt error): a wide prior lets the first readings average it.
+            self.p[(2, 2)] = INIT_HEADING_STD * INIT_HEADING_STD;
+            if !with_mag {
+                // Heading unknown without the field: variance 1 about the sensor's z axis,
+                // written in the reference frame, lets the first readings set it.
+                let z = rotate_vec(&q, &Vector3::z());
+                let s2 = 0.05 * 0.05;
+                let p11 = Matrix3::identity() * s2 + z * z.transpose() * (1.0 - s2);
+                self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p11);
+            }
+            self.acc_lp = rotate_vec(&q, acc);
+            self.acc_lp1 = self.acc_lp;
+            if let Some(m) = mag {
+                let mr = rotate_vec(&q, m);
+                self.mag_ref = field_parts(&mr);
+            }
+            self.mag_gate_dir = [0.0, 1.0];
+            return if mag.is_some() { 0 } else { MAG_REJECTED };
+        }
+        if !gyr_ok {
+            return GYR_MISSING;
+        }
+        self.update_gains(dt);
+        let w = gyr - self.bias;
+        self.q = mul_renorm(self.q, exp_tiny(&(w * dt)));
+        // The reference-frame error is constant over the step but for the bias error:
+        // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise on the lower
+        // triangle (P is symmetric here; P21 = P12ᵀ is the block stored below the diagonal):
+        // P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g, P22 ← P22 + Q_b.
+        let rot = rotation(&self.q);
+        self.predict_covariance(&rot, &w, dt);
+        // Sequential updates, all linearised about the predicted state: each adds its
+        // correction to `dx`, with its residual corrected to first order by the previous ones
+        // (as if the state had been reset in between), and the sum is applied once.
+        let mut dx = Vector6::zeros();
+        let mut flags = 0;
+        if acc_ok && self.rest_detect(gyr, acc, dt) {
+            self.rest_update(gyr, acc, &mut dx);
+            flags |= REST;
+        }
+        if !(acc_ok && self.acc_update(acc, &rot, &mut dx)) {
+            flags |= ACC_REJECTED;
+        }
+        match mag {
+            Some(m) if self.mag_update(m, &rot, &mut dx) => {}
+            _ => flags |= MAG_REJECTED,
+        }
+        if flags & (REST | ACC_REJECTED | MAG_REJECTED) != ACC_REJECTED | MAG_REJECTED {
+            self.apply(&dx);
+        }
+        flags
+    }
+
+    /// The covariance prediction `P ← Φ P Φᵀ + Q`: the reference-frame error is constant over
+    /// the step but for the bias error, `Φ = [[I, −B], [0, I]]` with `B = R dt` (`R` of the new
+    /// `q`), applied blockwise on the lower triangle (P is symmetric; P21 = P12ᵀ is the block
+    /// below the diagonal): P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g,
+    /// P22 ← P22 + Q_b. Written out entry by entry, each the sum of the same products in the
+    /// same order as the matrix product `P22 Bᵀ` and the dot products of columns it replaces
+    /// (as small vectors of four lanes LLVM split them into scalars anyway, with more moves).
+    #[inline(always)]
+    fn predict_covariance(&mut self, rot: &Matrix3<f64>, w: &Vector3<f64>, dt: f64) {
+        let pm = self.p;
+        let l = |i: usize, j: usize| pm[(i, j)];
+        // Bᵀ = Rᵀ dt: bt[k][i] = Bᵀ[k][i] = R[i][k]·dt.
+        let bt: [[f64; 3]; 3] = std::array::from_fn(|k| std::array::from_fn(|i| rot[(i, k)] * dt));
+        // P22 from its lower triangle.
+        let p22 = |r: usize, m: usize| if r >= m { l(3 + r, 3 + m) } else { l(3 + m, 3 + r) };
+        // N21 = P21 − P22 Bᵀ: n21[c][r] = P21[r][c] − Σ_m P22[r][m]·Bᵀ[m][c], summed in order.
+        let n21: [[f64; 3]; 3] = std::array::from_fn(|c| {
+            std::array::from_fn(|r| {
+                l(3 + r, c) - ((p22(r, 0) * bt[0][c] + p22(r, 1) * bt[1][c]) + p22(r, 2) * bt[2][c])
+            })
+        });
+        // White noise plus the rate-proportional error (scale factor, misalignment).
+        let g = &self.gains;
+        // Capped at π² rad² (no attitude information left), so absurd rates (|ω| ≳ 1e150,
+        // where |ω|² overflows) keep P finite instead of poisoning it with inf.
+        let qg = ((g.gyr_var + g.rate_var * w.norm_squared()) * dt).min(std::f64::consts::PI.powi(2));
+        // P11 −= D, D[i][j] = P21[:, i]·Bᵀ[:, j] + Bᵀ[:, i]·N21[:, j] (each dot product summed in
+        // order), on the lower triangle.
+        for j in 0..3 {
+            for i in j..3 {
+                let d = ((l(3, i) * bt[0][j] + l(4, i) * bt[1][j]) + l(5, i) * bt[2][j])
+                    + ((bt[0][i] * n21[j][0] + bt[1][i] * n21[j][1]) + bt[2][i] * n21[j][2]);
+                // (`x − d` is `x + (−d)` bit for bit)
+                self.p[(i, j)] = if i == j { l(i, j) + (qg - d) } else { l(i, j) - d };
+            }
+        }
+        for (c, n) in n21.iter().enumerate() {
+            for r in 0..3 {
+                self.p[(3 + r, c)] = n[r];
+            }
+        }
+        let qb = g.qb;
+        for i in 3..6 {
+            self.p[(i, i)] += qb;
         }
     }
 
     /// Rest: gyroscope and accelerometer within their thresholds of their low-pass values (and
     /// the gyroscope's low-pass value a plausible bias) for `rest_min_t`.
+    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
     fn rest_detect(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dt: f64) -> bool {
         let s = &self.settings;
         if !s.rest_detection {
@@ -416,15 +570,20 @@ impl Kalman {
     /// Zero-rate update at rest: the gyroscope reads the bias, `z = b + n`, `H = [0, I]`; the
     /// first update of a step, so the correction `dx` is still zero and is set. The gravity
     /// magnitude is learned here too.
+    #[inline(never)] // (rare; inlined, the whole update came out slower)
     fn rest_update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dx: &mut Vector6<f64>) {
         self.g = low_pass(self.g, acc.norm(), self.gains.rest);
         // Rare (only at rest): the whole P12 column block is read, so mirror first.
         mirror(&mut self.p);
         let r = self.settings.rest_gyr_noise.powi(2) * self.gains.inv_dt;
         let y = gyr - self.bias;
-        let sm = self.p.fixed_view::<3, 3>(3, 3).into_owned() + Matrix3::identity() * r;
+        let cols = &self.p.data.0;
+        // (the blocks copied from P's columns: `into_owned` of a view copies through an iterator)
+        let p22 = |c: usize| [cols[c][3], cols[c][4], cols[c][5]];
+        let sm =
+            Matrix3::from_array_storage(ArrayStorage([p22(3), p22(4), p22(5)])) + Matrix3::identity() * r;
         let Some(si) = sym_inverse(&sm) else { return };
-        let c: SMatrix<f64, 6, 3> = self.p.fixed_view::<6, 3>(0, 3).into_owned();
+        let c = SMatrix::<f64, 6, 3>::from_array_storage(ArrayStorage([cols[3], cols[4], cols[5]]));
         let k = c * si;
         self.downdate(&k, &c, |_| Vector6::zeros());
         *dx = k * y;
@@ -432,6 +591,7 @@ impl Kalman {
 
     /// The accelerometer update, `rot` the rotation matrix of `q` before the correction `dx`
     /// of this step so far (to which its own is added).
+    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
     fn acc_update(&mut self, acc: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
         let n2 = acc.norm_squared();
         // A reading beyond MAX_READING would overflow once rotated: no direction to use.
@@ -451,9 +611,8 @@ impl Kalman {
         self.acc_lp = low_pass(self.acc_lp, self.acc_lp1, kl);
         let e = ag - self.acc_lp;
         self.lin = low_pass(self.lin, e.norm_squared() / (self.g * self.g), kl);
-        let var0 = s.acc_noise * s.acc_noise;
-        let c2 = s.acc_lin_factor * s.acc_lin_factor;
-        let r = (var0 + c2 * self.lin).min(var0 * s.acc_inflation_max) * self.gains.acc_corr;
+        let gs = &self.gains;
+        let r = (gs.acc_var + gs.lin_var * self.lin).min(gs.acc_var_max) * gs.acc_corr;
         let ln2 = self.acc_lp.norm_squared();
         if ln2 <= 0.0 {
             return false;
@@ -464,7 +623,10 @@ impl Kalman {
         let a = self.acc_lp * (1.0 / ln2.sqrt());
         let a = a + dx.fixed_rows::<3>(0).cross(&a);
         let z = Vector2::new(a.y, -a.x);
-        let mut c: SMatrix<f64, 6, 2> = self.p.fixed_view::<6, 2>(0, 0).into_owned();
+        // P's first two columns (`into_owned` of a view copies through an iterator nalgebra
+        // does not inline).
+        let cols = &self.p.data.0;
+        let mut c = SMatrix::<f64, 6, 2>::from_array_storage(ArrayStorage([cols[0], cols[1]]));
         c[(0, 1)] = c[(1, 0)]; // (only the lower triangle is up to date)
         let (s00, s10, s11) = (c[(0, 0)] + r, c[(1, 0)], c[(1, 1)] + r);
         let det = s00 * s11 - s10 * s10;
@@ -484,7 +646,7 @@ impl Kalman {
         let v = rot.row(2).transpose();
         let t = si * z;
         let kd = c0 * t.x + c1 * t.y;
-        let db = kd.fixed_rows::<3>(3).into_owned();
+        let db = Vector3::new(kd[3], kd[4], kd[5]);
         let db = db - v * v.dot(&db);
         *dx += Vector6::new(kd[0], kd[1], 0.0, db.x, db.y, db.z);
         // V K₀Cᵀ Vᵀ = U S⁻¹ Uᵀ with U = V C: row 2 of C, and v·(vᵀC_b) in the bias rows.
@@ -503,6 +665,7 @@ impl Kalman {
     }
 
     /// The magnetometer update, `rot` and `dx` as in [`Kalman::acc_update`].
+    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
     fn mag_update(&mut self, mag: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
         // The field in the corrected frame, to first order in the correction so far.
         let m = rot * mag;
@@ -532,8 +695,8 @@ impl Kalman {
         let psi = fastmath::atan2(m.x, m.y);
         let ct = -m.z / h2;
         let (hx, hy) = (ct * m.x, ct * m.y);
-        let (sm, sb) = (self.settings.mag_noise, self.settings.acc_bias);
-        let r = (sm * sm + (hx * hx + hy * hy) * sb * sb) * self.gains.mag_corr;
+        let sb = self.settings.acc_bias;
+        let r = (self.gains.mag_var + (hx * hx + hy * hy) * sb * sb) * self.gains.mag_corr;
         let c = column(&self.p, 0) * hx + column(&self.p, 1) * hy + column(&self.p, 2);
         let hph = hx * c[0] + hy * c[1] + c[2];
         if let Some(n) = self.settings.mag_gate {
@@ -541,7 +704,7 @@ impl Kalman {
             // may be right while its direction is turned).
             let d = self.mag_gate_dir;
             let psi_lp = fastmath::atan2(d[0], d[1]);
-            if psi_lp * psi_lp > n * n * (hph + sm * sm) {
+            if psi_lp * psi_lp > n * n * (hph + self.gains.mag_var) {
                 return false;
             }
         }
@@ -583,93 +746,42 @@ impl Filter for Kalman {
         settings.validate()?;
         self.settings = settings;
         // The gains were derived from the old settings.
-        self.gains.key = [f64::NAN; 8];
+        self.gains.dt = f64::NAN;
         Ok(())
     }
 
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
-        let mag = mag.filter(|m| m.iter().all(|x| x.is_finite()) && m.norm_squared() > 0.0);
-        let acc_ok = acc.iter().all(|x| x.is_finite());
-        if !self.initialised
-            && let Some((q, with_mag)) = initial(acc, mag)
-        {
-            self.q = q;
-            self.initialised = true;
-            self.reset_covariance(0.05);
-            // The heading of one magnetometer sample is uncertain (noise, and tan(dip) times the
-            // first sample's tilt error): a wide prior lets the first readings average it.
-            self.p[(2, 2)] = INIT_HEADING_STD * INIT_HEADING_STD;
-            if !with_mag {
-                // Heading unknown without the field: variance 1 about the sensor's z axis,
-                // written in the reference frame, lets the first readings set it.
-                let z = rotate_vec(&q, &Vector3::z());
-                let s2 = 0.05 * 0.05;
-                let p11 = Matrix3::identity() * s2 + z * z.transpose() * (1.0 - s2);
-                self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p11);
+        self.step(gyr, acc, mag, dt, [finite(gyr), finite(acc), mag.is_some_and(finite)])
+    }
+
+    /// [`Filter::update`]'s loop, inlined into the driver (so its AVX2 build covers the update)
+    /// and testing each row for finiteness once: the update takes the result, and only a row
+    /// that is not finite is searched for infinities.
+    #[inline(always)]
+    fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
+        for i in start..job.gyr.len() {
+            if i % 8 == 0 {
+                prefetch_rows(job, out, i + PREFETCH_AHEAD, 8);
             }
-            self.acc_lp = rotate_vec(&q, acc);
-            self.acc_lp1 = self.acc_lp;
-            if let Some(m) = mag {
-                let mr = rotate_vec(&q, m);
-                self.mag_ref = field_parts(&mr);
+            let dt = job.dt.at(i);
+            let (g, a) = (Vector3::from(job.gyr[i]), Vector3::from(job.acc[i]));
+            let (gf, af) = (finite(&g), finite(&a));
+            if !(gf & af) {
+                *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
             }
-            self.mag_gate_dir = [0.0, 1.0];
-            return if mag.is_some() { 0 } else { MAG_REJECTED };
+            let flags = match job.mag {
+                Some(m) => {
+                    let mv = Vector3::from(m[i]);
+                    let mf = finite(&mv);
+                    if !mf {
+                        *inf |= big(&m[i]);
+                    }
+                    self.step(&g, &a, Some(&mv), dt, [gf, af, mf])
+                }
+                None => self.step(&g, &a, None, dt, [gf, af, false]),
+            };
+            push(self, frame, out, flags);
         }
-        if !gyr.iter().all(|x| x.is_finite()) {
-            return GYR_MISSING;
-        }
-        self.update_gains(dt);
-        let s = &self.settings;
-        let w = gyr - self.bias;
-        self.q = mul_renorm(self.q, exp_tiny(&(w * dt)));
-        // The reference-frame error is constant over the step but for the bias error:
-        // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise on the lower
-        // triangle (P is symmetric here; P21 = P12ᵀ is the block stored below the diagonal):
-        // P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g, P22 ← P22 + Q_b.
-        let rot = rotation(&self.q);
-        let bt = rot.transpose() * dt;
-        let p21 = self.p.fixed_view::<3, 3>(3, 0).into_owned();
-        let l = |i, j| self.p[(i, j)];
-        let p22 =
-            Matrix3::new(l(3, 3), l(4, 3), l(5, 3), l(4, 3), l(4, 4), l(5, 4), l(5, 3), l(5, 4), l(5, 5));
-        let n21 = p21 - p22 * bt;
-        // White noise plus the rate-proportional error (scale factor, misalignment).
-        let (sg, sr) = (s.gyr_noise, s.gyr_rate_noise);
-        // Capped at π² rad² (no attitude information left), so absurd rates (|ω| ≳ 1e150,
-        // where |ω|² overflows) keep P finite instead of poisoning it with inf.
-        let qg = ((sg * sg + sr * sr * w.norm_squared()) * dt).min(std::f64::consts::PI.powi(2));
-        for j in 0..3 {
-            for i in j..3 {
-                let d = p21.column(i).dot(&bt.column(j)) + bt.column(i).dot(&n21.column(j));
-                self.p[(i, j)] += if i == j { qg - d } else { -d };
-            }
-        }
-        self.p.fixed_view_mut::<3, 3>(3, 0).copy_from(&n21);
-        let qb = s.bias_noise * s.bias_noise * dt;
-        for i in 3..6 {
-            self.p[(i, i)] += qb;
-        }
-        // Sequential updates, all linearised about the predicted state: each adds its
-        // correction to `dx`, with its residual corrected to first order by the previous ones
-        // (as if the state had been reset in between), and the sum is applied once.
-        let mut dx = Vector6::zeros();
-        let mut flags = 0;
-        if acc_ok && self.rest_detect(gyr, acc, dt) {
-            self.rest_update(gyr, acc, &mut dx);
-            flags |= REST;
-        }
-        if !(acc_ok && self.acc_update(acc, &rot, &mut dx)) {
-            flags |= ACC_REJECTED;
-        }
-        match mag {
-            Some(m) if self.mag_update(m, &rot, &mut dx) => {}
-            _ => flags |= MAG_REJECTED,
-        }
-        if flags & (REST | ACC_REJECTED | MAG_REJECTED) != ACC_REJECTED | MAG_REJECTED {
-            self.apply(&dx);
-        }
-        flags
     }
 
     fn quat(&self) -> Quaternion<f64> {
