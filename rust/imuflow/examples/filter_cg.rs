@@ -22,6 +22,8 @@ use imuflow::filters::{Complementary, ComplementarySettings, Dt, Filter, Job, Ka
 use imuflow::orientation::Frame;
 use std::hint::black_box;
 
+mod common;
+
 type Rows = Vec<[f64; 3]>;
 
 /// The recording: gyr, acc, mag rows and the rate.
@@ -33,27 +35,13 @@ struct Data {
 }
 
 fn bench_data(n: usize) -> Data {
-    // As examples/filter_speed.rs (the noise matters: the rejection and rest logic branch on it).
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut noise = move |s: f64| {
-        let mut u = 0.0;
-        for _ in 0..4 {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            u += (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-        }
-        u * s * 3f64.sqrt()
-    };
-    let (mut gyr, mut acc, mut mag) = (Vec::new(), Vec::new(), Vec::new());
-    for i in 0..n {
-        let t = i as f64 / 285.714;
-        let w = |k: f64| (0.7 * t + k).sin() + 0.3 * (2.3 * t + 2.0 * k).sin() + 0.005;
-        gyr.push([w(0.0) + noise(0.01), w(1.0) + noise(0.01), w(2.0) + noise(0.01)]);
-        acc.push([noise(0.3), noise(0.3), 9.81 + noise(0.3)]);
-        mag.push([noise(1.0), 20.0 + noise(1.0), -40.0 + noise(1.0)]);
+    let rows = common::bench_rows(n);
+    Data {
+        gyr: rows.iter().map(|r| r[0]).collect(),
+        acc: rows.iter().map(|r| r[1]).collect(),
+        mag: rows.iter().map(|r| r[2]).collect(),
+        rate: 285.714,
     }
-    Data { gyr, acc, mag, rate: 285.714 }
 }
 
 fn file_data(path: &str) -> Data {

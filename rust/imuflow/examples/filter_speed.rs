@@ -5,33 +5,13 @@ use imuflow::filters::{Complementary, Dt, Filter, GyroIntegrator, Job, Kalman, M
 use imuflow::orientation::Frame;
 use nalgebra::Vector3;
 use std::hint::black_box;
+
+mod common;
 use std::time::Instant;
 
 fn data(n: usize) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
-    // As benches/bench_filters.py: a smooth rotation plus noise (noise matters: the rejection
-    // and rest logic branch on it).
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut noise = move |s: f64| {
-        // Sum of four uniforms (xorshift): roughly normal, standard deviation `s`.
-        let mut u = 0.0;
-        for _ in 0..4 {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            u += (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-        }
-        u * s * 3f64.sqrt()
-    };
-    (0..n)
-        .map(|i| {
-            let t = i as f64 / 285.714;
-            let w = |k: f64| (0.7 * t + k).sin() + 0.3 * (2.3 * t + 2.0 * k).sin() + 0.005;
-            let g = Vector3::new(w(0.0) + noise(0.01), w(1.0) + noise(0.01), w(2.0) + noise(0.01));
-            let a = Vector3::new(noise(0.3), noise(0.3), 9.81 + noise(0.3));
-            let m = Vector3::new(noise(1.0), 20.0 + noise(1.0), -40.0 + noise(1.0));
-            (g, a, m)
-        })
-        .collect()
+    let v = Vector3::from;
+    common::bench_rows(n).into_iter().map(|[g, a, m]| (v(g), v(a), v(m))).collect()
 }
 
 /// Whether the optional command-line argument selects `name` (for `perf record`).
