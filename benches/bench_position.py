@@ -168,7 +168,7 @@ def broad() -> None:
     gyr, acc, opt, rate = b["imu_gyr"], b["imu_acc"], b["opt_pos"], b["rate"]
     q = imuflow.ComplementaryFilter().run(gyr, acc, rate=rate).quat
     kw = {k: v for k, v in KW.items() if k != "detector"}
-    periods = KW["detector"].stride_periods if "detector" in KW else None  # type: ignore[attr-defined]
+    periods = KW["detector"].stride_periods if "detector" in KW else position.Detector().stride_periods  # type: ignore[attr-defined]
     det = position.Detector(min_duration=1.0, stride_periods=periods)
     r = position.track(gyr, acc, rate=rate, method="dedrift", quat=q, detector=det, **kw)
     lin = position.remove_gravity(q, acc)
@@ -211,13 +211,16 @@ def main() -> None:
     p.add_argument("--n", type=int, default=1_000_000)
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--time-offset", default=None, help='"auto" or seconds, for the accuracy tracks')
-    p.add_argument("--stride-periods", type=float, default=None, help="Detector(stride_periods=) of tracks")
+    p.add_argument(
+        "--stride-periods", default=None, help='Detector(stride_periods=) of tracks: a number or "none"'
+    )
     p.add_argument("--accuracy-only", action="store_true")
     a = p.parse_args()
     if a.time_offset is not None:
         KW["time_offset"] = a.time_offset if a.time_offset == "auto" else float(a.time_offset)
     if a.stride_periods is not None:
-        KW["detector"] = position.Detector(stride_periods=a.stride_periods)
+        c = None if a.stride_periods.lower() == "none" else float(a.stride_periods)
+        KW["detector"] = position.Detector(stride_periods=c)
     print(f"load average {os.getloadavg()[0]:.2f}; accuracy settings {KW or 'defaults'}")
     if not a.accuracy_only:
         speed(a.n, a.repeat)

@@ -6,7 +6,8 @@ Run: ``python benches/position_callgrind.py [--what fwd rts adaptive shoe period
 120 000 samples of a simulated walk (200 Hz, MEMS errors) under ``valgrind --tool=callgrind``;
 the difference of the two instruction totals over 100 000 samples is the cost per sample, free
 of the start-up (imports, data). ``fwd``: ``track(smooth=False)``; ``rts``: ``track()``;
-``adaptive``/``shoe``: ``detect``; ``periods``: ``detect(stride_periods=1.25)``; ``stream``:
+``adaptive``/``shoe``: ``detect``; ``periods``: ``detect(stride_periods=1.25)``; ``fixed``:
+``detect(stride_periods=None)`` (the fixed stride window); ``stream``:
 ``Tracker`` in chunks of 1000. Never part of the test suite; prints a table, asserts nothing.
 """
 
@@ -30,6 +31,7 @@ elif what == "rts": position.track(g, a, rate=200.0)
 elif what == "adaptive": position.detect(g, a, rate=200.0)
 elif what == "shoe": position.detect(g, a, rate=200.0, kind="shoe")
 elif what == "periods": position.detect(g, a, rate=200.0, stride_periods=1.25)
+elif what == "fixed": position.detect(g, a, rate=200.0, stride_periods=None)
 elif what == "stream":
     tr = position.Tracker(rate=200.0)
     for k in range(0, n, 1000): tr.update(g[k:k + 1000], a[k:k + 1000])

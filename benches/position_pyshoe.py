@@ -6,8 +6,9 @@ leave-one-session-out evaluation of the adaptive detector's constants (a session
 prefix of the file names: each session is scored with the constants that do best on the other
 sessions); ``--cv-offset`` the leave-one-session-out choice between ``time_offset=None`` and
 ``"auto"`` (the per-recording gyroscope timing estimate), with the estimates per trial;
-``--cv-periods`` the table with ``Detector(stride_periods=1.25)`` (the stride window widened to
-the recording's stride period) and the leave-one-session-out choice of ``stride_periods``;
+``--cv-periods`` the tables with ``Detector(stride_periods=c)``, c = None, 1.0, 1.25, 1.5 (the
+stride window widened to c causal stride periods) and the leave-one-session-out choice of
+``stride_periods``;
 ``--threads`` sets the core's thread pool.
 
 Metric (PyShoe's, Wagstaff, Peretroukhin & Kelly 2020, as the data README states it): both tracks
@@ -179,10 +180,11 @@ def main() -> None:
         print(f"  height RMSE median: None {np.median(z[0]):.3f} m, auto {np.median(z[1]):.3f} m")
         loso(trials, [{"time_offset": None}, {"time_offset": "auto"}], lambda g: g)
     if args.cv_periods:
-        wide = position.Detector(stride_periods=1.25)
-        table(trials, run(trials, detector=wide), "Detector(stride_periods=1.25)")
-        sw = [wide.detect(t["gyr"], t["acc"], timestamps=t["ts"]).stride_window for t in trials]
-        print("  stride windows, s: " + " ".join(f"{w:.2f}" for w in sw))
+        for c in (None, 1.0, 1.25, 1.5):
+            wide = position.Detector(stride_periods=c)
+            table(trials, run(trials, detector=wide), f"Detector(stride_periods={c})")
+            sw = [wide.detect(t["gyr"], t["acc"], timestamps=t["ts"]).stride_window for t in trials]
+            print("  widest stride windows, s: " + " ".join(f"{w:.2f}" for w in sw))
         grid = [{"stride_periods": c} for c in (None, 1.0, 1.25, 1.5, 2.0)]
         loso(trials, grid, lambda g: {"detector": position.Detector(**g)})
     rows = run(trials, detector=position.Detector(kind="shoe"))

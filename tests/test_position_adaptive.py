@@ -77,19 +77,26 @@ def test_stride_periods_widen_the_window_to_the_gaits_period() -> None:
     from scipy.ndimage import minimum_filter1d
 
     gyr, acc, slow = _crawl()
-    fixed = position.Detector().detect(gyr, acc, rate=200.0)
+    fixed = position.Detector(stride_periods=None).detect(gyr, acc, rate=200.0)
     assert fixed.stride_window == 1.5 and fixed.mask[slow].mean() > 0.9
     d = position.Detector(stride_periods=1.25)
     r = d.detect(gyr, acc, rate=200.0)
     assert abs(r.stride_window - 3.75) < 0.1
+    # the period is known from the past (two 3 s cycles in most of the last five estimates,
+    # one a second): from 11 s on the window is 1.25 × 3 s
     m = round(r.stride_window * 200.0) // 2
     ref = np.clip(2.0 * minimum_filter1d(r.stat, 2 * m + 1, mode="nearest"), 1e4, 1e6)
-    np.testing.assert_array_equal(r.threshold, ref)
-    assert not r.mask[slow].any() and r.mask[gyr[:, 1] == 0.0].mean() > 0.9
+    np.testing.assert_array_equal(r.threshold[2200:-m], ref[2200:-m])
+    assert np.array_equal(r.threshold[:1000], fixed.threshold[:1000])  # before any period
+    assert not r.mask[2200:][slow[2200:]].any() and r.mask[gyr[:, 1] == 0.0].mean() > 0.9
+    # the default, one period, holds a 3 s window there (but in the last cycle, whose next
+    # stance is past the end)
+    default = position.Detector().detect(gyr, acc, rate=200.0)
+    assert abs(default.stride_window - 3.0) < 0.1 and not default.mask[2200:-600][slow[2200:-600]].any()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = position.track(gyr, acc, rate=200.0, detector=d)
-        base = position.track(gyr, acc, rate=200.0)
+        base = position.track(gyr, acc, rate=200.0, detector=position.Detector(stride_periods=None))
     assert res.info["stride_window"] == r.stride_window and base.info["stride_window"] == 1.5
     np.testing.assert_array_equal(res.zupt, r.mask)
     from imuflow.recording import Recording

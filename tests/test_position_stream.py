@@ -119,6 +119,8 @@ def test_timestamps_with_repeats_nan_rows_in_a_stance_and_saturation() -> None:
         {"detector": position.Detector(kind="combined", window=0.02)},
         {"eskf": position.EskfSettings(bias=True), "frame": "NED"},
         {"q0": [1.0, 0.0, 0.0, 0.0], "eskf": position.EskfSettings(level_noise=0.01)},
+        {"detector": position.Detector(stride_periods=None)},
+        {"detector": position.Detector(stride_periods=1.5, stride_window=0.5)},
     ],
 )
 def test_settings_take_effect_in_the_stream_as_in_one_call(kw) -> None:
@@ -126,6 +128,33 @@ def test_settings_take_effect_in_the_stream_as_in_one_call(kw) -> None:
     one = position.track(gyr, acc, rate=100.0, smooth=False, **kw)
     got = stream(position.Tracker(rate=100.0, **kw), gyr, acc, list(range(37, len(acc), 37)))
     assert_same(got, one)
+
+
+def _slow_then_fast() -> tuple[np.ndarray, np.ndarray]:
+    """A foot at 200 Hz: 6 slow strides of 3.5 s (long stances), then 10 of 1.1 s, then 5 slow."""
+    parts = []
+    for k, (n, st, sw) in enumerate([(6, 3.5, 0.35), (10, 1.1, 0.6), (5, 3.5, 0.35)]):
+        w = position.simulate_walk(strides=n, rate=200.0, stride_time=st, swing=sw, rest=0.5)
+        rec = sim.simulate(w.motion, sim.ImuErrors(), seed=10 + k)
+        parts.append((rec.gyr, rec.acc))
+    return np.concatenate([g for g, _ in parts]), np.concatenate([a for _, a in parts])
+
+
+def test_a_changing_stride_period_streams_bit_for_bit() -> None:
+    gyr, acc = _slow_then_fast()
+    d = position.Detector()
+    det = d.detect(gyr, acc, rate=200.0)
+    assert det.stride_window > 3.0  # widened on the slow strides
+    one = position.track(gyr, acc, rate=200.0, smooth=False)
+    rng = np.random.default_rng(3)
+    cuts = sorted({*rng.integers(1, len(acc), 40).tolist(), *range(4000, 9000, 333)})
+    assert_same(stream(position.Tracker(rate=200.0), gyr, acc, cuts), one)
+    # pickled while the window narrows and widens
+    for at in (4500, 5500, 8000):
+        tr = position.Tracker(rate=200.0)
+        first = tr.update(gyr[:at], acc[:at])
+        rest = stream(pickle.loads(pickle.dumps(tr)), gyr[at:], acc[at:], [at // 3])
+        assert np.array_equal(np.concatenate([first.pos, rest["pos"]]), one.pos), at
 
 
 def test_pickle_mid_stream_resumes_exactly() -> None:
@@ -156,10 +185,15 @@ def test_delay_is_the_look_ahead() -> None:
     assert tr.delay is None
     gyr, acc = walk(strides=4)
     out = tr.update(gyr[:16], acc[:16])
-    assert len(out) == 0 and tr.delay == pytest.approx((5 + 150) / 200.0)
-    # after the initial attitude, the estimates lag the input by the delay (in samples)
+    # at most half the SHOE window and half the widest stride window (stride_periods × 5 s)
+    assert len(out) == 0 and tr.delay == pytest.approx((5 + 500) / 200.0)
+    # after the initial attitude, the estimates lag the input by half the windows at that
+    # sample: a walk's stride (1.1 s) is shorter than stride_window, 1.5 s (150 samples)
     tr.update(gyr[16:1500], acc[16:1500])
     assert tr.info["rows_out"] == 1500 - 155
+    fixed = position.Tracker(rate=200.0, detector=position.Detector(stride_periods=None))
+    fixed.update(gyr[:16], acc[:16])
+    assert fixed.delay == pytest.approx((5 + 150) / 200.0)
     shoe = position.Detector(kind="shoe", min_duration=0.1)
     assert position.Tracker(rate=100.0, detector=shoe).delay is None
 
@@ -247,7 +281,7 @@ def test_bad_input_as_track() -> None:
     with pytest.raises(ImuflowError, match="max_unaided"):
         position.Tracker(rate=100.0, max_unaided=0.0)
     with pytest.raises(ImuflowError, match="stride_periods"):
-        position.Tracker(rate=100.0, detector=position.Detector(stride_periods=1.25))
+        position.Tracker(rate=100.0, detector=position.Detector(stride_periods=0.0))
     tr = position.Tracker(rate=200.0)
     tr.update(gyr[:500], acc[:500])
     state = tr.__getstate__()["state"].copy()
@@ -307,4 +341,18 @@ def test_pyshoe_and_xio_recordings_stream_as_one_call() -> None:
             warnings.simplefilter("ignore")
             one = position.track(g, a, timestamps=ts, smooth=False)
             got = stream(position.Tracker(), g, a, list(range(1000, len(ts), 1000)), ts=ts)
+        assert_same(got, one)
+    # the crawl, whose stride window widens to its 3.5 s stride period as it goes
+    crawl = d / "pyshoe_vicon" / "2018-02-09-11-19-39.mat"
+    if crawl.is_file():
+        import scipy.io as sio
+
+        m = sio.loadmat(crawl, squeeze_me=True)
+        imu, ts = np.asarray(m["imu"], float), np.asarray(m["ts"], float)
+        g, a = np.ascontiguousarray(imu[:, 3:6]), np.ascontiguousarray(imu[:, :3])
+        assert position.detect(g, a, timestamps=ts).stride_window > 3.0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            one = position.track(g, a, timestamps=ts, smooth=False)
+            got = stream(position.Tracker(), g, a, list(range(777, len(ts), 777)), ts=ts)
         assert_same(got, one)

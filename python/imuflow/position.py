@@ -173,7 +173,7 @@ class Detection:
     threshold: F64
     #: Window length in samples.
     window: int
-    #: The adaptive detector's stride window, s (widened with ``stride_periods``).
+    #: The adaptive detector's widest stride window, s (widened with ``stride_periods``).
     stride_window: float
 
 
@@ -200,10 +200,14 @@ class Detector:
       adaptive ZUPT of Wagstaff, Peretroukhin & Kelly 2017/2020, which switches the SHOE
       threshold by gait). Constants chosen by leave-one-session-out on the PyShoe trials.
 
-    ``stride_periods`` (offline, default ``None``): widen the stride window to at least this many
-    of the recording's stride periods (the first strong peak of the autocorrelation of ``|ω|``,
-    0.4–5 s), so that slow gait (a crawl's stances come seconds apart) has a stance in every
-    window; the window used is ``Detection.stride_window``. :class:`Tracker` takes none.
+    ``stride_periods`` (default 1.0: every window holds a stride; ``None``: the fixed
+    ``stride_window``): widen the stride window to at least this many stride periods, the
+    period known at each sample from the samples up to it (the first strong peak, 0.4–5 s, of
+    the autocorrelation of ``|ω|`` over the last 20 s, updated every second, the median of the
+    last five estimates), so that slow gait (a crawl's stances come seconds apart) has a stance
+    in every window; the window's half width changes by at most a sample per sample.
+    ``Detection.stride_window`` is the widest window used. :class:`Tracker` gives the same
+    (its :attr:`~Tracker.delay` grows to half the widest window it can use: 2.5 s).
 
     Zero-velocity runs shorter than ``min_duration`` s are discarded.
 
@@ -229,7 +233,7 @@ class Detector:
     stride_window: float = _DET_DEFAULTS[10]
     gamma_min: float = _DET_DEFAULTS[11]
     gamma_max: float = _DET_DEFAULTS[12]
-    stride_periods: float | None = None
+    stride_periods: float | None = None if np.isnan(_DET_DEFAULTS[13]) else _DET_DEFAULTS[13]
 
     def _args(self) -> list[float]:
         return [
@@ -725,12 +729,13 @@ class Tracker:
     Every estimate equals, bit for bit, the same row of one ``track(gyr, acc, rate=...,
     smooth=False)`` (or ``timestamps=``) call over all the samples, wherever the chunks are cut
     — inside a stance too. An estimate is returned once it is final: the detector looks
-    ahead (half its window, plus half the stride window for the adaptive detector, plus
-    ``detector.min_duration``), which is :attr:`delay` s; positions for samples up to
-    ``t − delay`` are final. Rows with missing (NaN) values wait for the next finite row (they
-    are interpolated), and nothing comes out before the initial attitude is known (the first
-    stance, up to ``init_window`` s of it). :meth:`finish` returns the rest, with the windows
-    shortened at the end as one call does.
+    ahead (half its window, plus half the stride window for the adaptive detector — with
+    ``stride_periods``, the default, half the window at that sample, at most half of
+    ``stride_periods`` × 5 s — plus ``detector.min_duration``), at most :attr:`delay` s;
+    positions for samples up to ``t − delay`` are final. Rows with missing (NaN) values wait
+    for the next finite row (they are interpolated), and nothing comes out before the initial
+    attitude is known (the first stance, up to ``init_window`` s of it). :meth:`finish` returns
+    the rest, with the windows shortened at the end as one call does.
 
     The settings are :func:`track`'s (``method`` is ``"eskf"``; no ``mag``, ``zupt`` or
     ``quat``). Timestamps that repeat or go back are dropped (with a warning, as in

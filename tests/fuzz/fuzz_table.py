@@ -122,16 +122,16 @@ def filter_settings(name: str, f: Fixtures) -> tuple[Callable[..., Any], list[An
     return call(settings_call(lambda **kw: cls(**kw).run(f.g, f.a, f.m, rate=100.0), dict(cls().settings)))
 
 
-def track_settings(cls: Any, f: Fixtures) -> tuple[Callable[..., Any], list[Any], dict[str, Any]]:
-    """``position.track`` with a ``Detector`` or ``EskfSettings`` built with every field."""
+def track_settings(
+    cls: Any, f: Fixtures, stream: bool = False
+) -> tuple[Callable[..., Any], list[Any], dict[str, Any]]:
+    """``position.track`` (or, with ``stream``, ``position.Tracker``) with a ``Detector`` or
+    ``EskfSettings`` built with every field."""
     key = "detector" if cls is position.Detector else "eskf"
     defaults = {fl.name: getattr(cls(), fl.name) for fl in dataclasses.fields(cls)}
-    return call(
-        settings_call(
-            lambda **kw: position.track(f.walk_rec.gyr, f.walk_rec.acc, rate=100.0, **{key: cls(**kw)}),
-            defaults,
-        )
-    )
+    run = track_stream if stream else position.track
+    g, a = f.walk_rec.gyr, f.walk_rec.acc
+    return call(settings_call(lambda **kw: run(g, a, rate=100.0, **{key: cls(**kw)}), defaults))
 
 
 def two_updates(gyr: Any, acc: Any, mag: Any, **kw: Any) -> list[Any]:
@@ -284,6 +284,10 @@ TABLE: dict[str, Entry] = {
     },
     "position.Detector": Entry(lambda f: track_settings(position.Detector, f)),
     "position.EskfSettings": Entry(lambda f: track_settings(position.EskfSettings, f)),
+    # the stream takes every detector setting too (stride_periods, its default, since the twelfth session)
+    "position.Tracker.detector": Entry(
+        lambda f: track_settings(position.Detector, f, stream=True), quat_out=r"\[\d+\]\.quat"
+    ),
     # ---- filters' methods with every optional argument (rate given: dt, timestamps and q0 are drawn)
     **{
         f"{name}.run": Entry(

@@ -1,7 +1,7 @@
 //! Instructions per sample of the position pipeline under callgrind (the Rust-level counts in
 //! docs/position.md): `cargo build --release -p imuflow --example position_cg`, then
 //! `valgrind --tool=callgrind target/release/examples/position_cg N what` with `what` one of
-//! fwd, rts, adaptive, shoe, stream; the difference of two N gives the per-sample cost.
+//! fwd, rts, adaptive, fixed (`stride_periods: None`), shoe, stream; the difference of two N gives the per-sample cost.
 use imuflow::position::{self, Detector, DetectorKind, TrackSettings, Tracker};
 use imuflow::simulate::{self, Frame, ImuErrors, MagneticField, walking};
 use std::hint::black_box;
@@ -23,9 +23,10 @@ fn main() {
             let r = position::track(g, ac, None, Some(200.0), None, None, None, None, &s).unwrap();
             black_box(&r.pos);
         }
-        "adaptive" | "shoe" => {
+        "adaptive" | "shoe" | "fixed" => {
             let d = Detector {
                 kind: if what == "shoe" { DetectorKind::Shoe } else { DetectorKind::Adaptive },
+                stride_periods: if what == "fixed" { None } else { Detector::default().stride_periods },
                 ..Default::default()
             };
             black_box(position::detect(g, ac, &t, &d).unwrap().mask);

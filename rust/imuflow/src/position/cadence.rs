@@ -1,51 +1,279 @@
-//! The stride period of a foot recording, for the adaptive detector's widened stride window
-//! ([`super::zupt::Detector::stride_periods`]).
+//! The stride period of a foot recording from its past, for the adaptive detector's widened
+//! stride window ([`super::zupt::Detector::stride_periods`]).
+//!
+//! The period known at a sample depends on the rows up to it only, so that [`super::track`]
+//! and the streaming tracker ([`super::stream::Tracker`]) use the same window at every sample:
+//! the lag of the first strong peak of the autocorrelation of `|ω|` (means over 0.05 s bins)
+//! over the last [`HISTORY`] s, updated every [`UPDATE_BINS`] bins (≈ 1 s). The lagged products
+//! are running sums over the history (one bin in, one out: O(lags) per bin), summed afresh every
+//! [`AFRESH_BINS`] bins (≈ 3.4 min; at fixed bin indices) against rounding drift.
 
 use crate::rotation::quaternion::Vec3;
 
-/// The stride period of a foot recording, s: the lag of the first strong peak of the
-/// autocorrelation of `|ω|` (means over 0.05 s bins, NaN rows left out, the mean removed)
-/// between 0.4 and 5 s — the shortest lag whose local maximum reaches 0.8 of the highest, so
-/// that a multiple of the period is not taken for it. Lags need two periods of data; `None`
-/// without a positive peak. O(n) (at most 100 lags of n/b bins).
-pub fn stride_period(gyr: &[Vec3], dt: f64) -> Option<f64> {
-    if !(dt > 0.0 && dt.is_finite()) {
-        return None;
+/// The history of the period estimate, s: four of the longest periods (5 s), twice what an
+/// autocorrelation needs to tell a period from its multiple.
+pub const HISTORY: f64 = 20.0;
+/// The bins of `|ω|`, s.
+const BIN: f64 = 0.05;
+/// The lags searched, s: from a fast run's stride to a crawl's.
+const LAG_MIN: f64 = 0.4;
+const LAG_MAX: f64 = 5.0;
+/// Bins between two estimates (≈ 1 s).
+pub const UPDATE_BINS: usize = 20;
+/// Estimates whose median is the period known (a lag taken once for another peak does not move
+/// the window).
+const MEDIAN_OF: usize = 5;
+/// Bins between two fresh summations of the running sums.
+const AFRESH_BINS: usize = 4096;
+
+/// The causal stride period estimate (see the module docs); its state pickles
+/// ([`Cadence::pack`], [`Cadence::unpack`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cadence {
+    /// Rows per bin, the bin length (s), bins of history, the lags searched (bins).
+    b: usize,
+    bs: f64,
+    hist: usize,
+    lo: usize,
+    kmax: usize,
+    // --- state ---
+    /// The open bin: sum and count of its finite `|ω|`, its rows.
+    sum: f64,
+    cnt: usize,
+    rows: usize,
+    /// The last bin's value (a bin without any finite row takes it).
+    last: f64,
+    /// Bins closed.
+    nbins: usize,
+    /// The last `hist` bins, newest first from slot `hist − 1 − (j mod hist)` of bin `j`, and
+    /// again `hist` slots on (so that a run of lags is one slice).
+    ring: Vec<f64>,
+    /// The same bins oldest first: bin `j` in slot `j mod hist` (and `hist` slots on).
+    fwd: Vec<f64>,
+    /// `Σ y_i y_{i+k}` over the pairs in the history, k = 0..=kmax+1.
+    a: Vec<f64>,
+    /// `Σ y_i` over the history.
+    w: f64,
+    period: Option<f64>,
+    /// The last estimates, s (0 for none), oldest first.
+    recent: [f64; MEDIAN_OF],
+    /// Scratch: the autocorrelation at lags 0..=kmax+1.
+    ac: Vec<f64>,
+}
+
+impl Cadence {
+    /// The estimator for sample period `dt` s (none found for a period that is not positive).
+    pub fn new(dt: f64) -> Self {
+        let dt = if dt > 0.0 && dt.is_finite() { dt } else { f64::INFINITY };
+        let b = ((BIN / dt).round() as usize).max(1);
+        let bs = b as f64 * dt;
+        // Bounded by the lags and history of 0.05 s bins (a bin of rows can be shorter only at
+        // rates whose row count per bin does not fit a usize).
+        let kmax = ((LAG_MAX / bs).round() as usize).min((LAG_MAX / BIN) as usize);
+        // At least twice the longest lag and its neighbour, so that a pair never wraps.
+        let hist = ((HISTORY / bs).round() as usize).min((HISTORY / BIN) as usize).max(2 * kmax + 4);
+        Cadence {
+            b,
+            bs,
+            hist,
+            lo: ((LAG_MIN / bs).round() as usize).max(1),
+            kmax,
+            sum: 0.0,
+            cnt: 0,
+            rows: 0,
+            last: 0.0,
+            nbins: 0,
+            ring: vec![0.0; 2 * hist],
+            fwd: vec![0.0; 2 * hist],
+            a: vec![0.0; kmax + 2],
+            w: 0.0,
+            period: None,
+            recent: [0.0; MEDIAN_OF],
+            ac: vec![0.0; kmax + 2],
+        }
     }
-    let b = ((0.05 / dt).round() as usize).max(1);
-    let mut x: Vec<f64> = gyr
-        .chunks_exact(b)
-        .map(|c| {
-            let (mut s, mut k) = (0.0, 0usize);
-            for w in c {
-                let m = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
-                if !m.is_nan() {
-                    s += m;
-                    k += 1;
-                }
+
+    /// The longest period it can find, s.
+    pub fn max_period(&self) -> f64 {
+        if self.kmax == 0 { 0.0 } else { self.kmax as f64 * self.bs }
+    }
+
+    /// The period known (s), `None` before one is found.
+    pub fn period(&self) -> Option<f64> {
+        self.period
+    }
+
+    /// Takes the next row's angular rate (NaN rows left out) and returns the period known
+    /// after it.
+    #[inline(always)]
+    pub fn push(&mut self, g: &Vec3) -> Option<f64> {
+        let m = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        if !m.is_nan() {
+            self.sum += m;
+            self.cnt += 1;
+        }
+        self.rows += 1;
+        if self.rows == self.b {
+            self.close();
+        }
+        self.period
+    }
+
+    /// Closes a bin (inlined, so that its loops are compiled for the caller's instruction set:
+    /// element by element, the same numbers on every path).
+    #[inline(always)]
+    fn close(&mut self) {
+        let v = if self.cnt > 0 { self.sum / self.cnt as f64 } else { self.last };
+        (self.sum, self.cnt, self.rows, self.last) = (0.0, 0, 0, v);
+        let (h, j, nk) = (self.hist, self.nbins, self.kmax + 2);
+        let (p, f) = (h - 1 - j % h, j % h);
+        if j >= h {
+            // Bin j − h leaves (its slots are bin j's): its pairs with the bins after it.
+            let ys = self.fwd[f];
+            for (a, y) in self.a.iter_mut().zip(&self.fwd[f..f + nk]) {
+                *a -= ys * y;
             }
-            if k > 0 { s / k as f64 } else { f64::NAN }
-        })
-        .collect();
-    let nb = x.len();
-    let (sum, cnt) = x.iter().filter(|v| !v.is_nan()).fold((0.0, 0usize), |(s, c), v| (s + v, c + 1));
-    if cnt == 0 {
-        return None;
+            self.w -= ys;
+        }
+        self.ring[p] = v;
+        self.ring[p + h] = v;
+        self.fwd[f] = v;
+        self.fwd[f + h] = v;
+        self.w += v;
+        let pairs = nk.min(j + 1);
+        for (a, y) in self.a[..pairs].iter_mut().zip(&self.ring[p..p + pairs]) {
+            *a += v * y;
+        }
+        self.nbins += 1;
+        if self.nbins.is_multiple_of(AFRESH_BINS) {
+            self.afresh();
+        }
+        if self.nbins.is_multiple_of(UPDATE_BINS) {
+            let p = self.estimate().unwrap_or(0.0);
+            self.recent.rotate_left(1);
+            self.recent[MEDIAN_OF - 1] = p;
+            let mut r = self.recent;
+            r.sort_by(f64::total_cmp);
+            let m = r[MEDIAN_OF / 2];
+            self.period = (m > 0.0).then_some(m);
+        }
     }
-    let mean = sum / cnt as f64;
-    for v in &mut x {
-        *v = if v.is_nan() { 0.0 } else { *v - mean };
+
+    /// The running sums summed afresh over the history.
+    #[inline(never)]
+    fn afresh(&mut self) {
+        let (h, nk) = (self.hist, self.kmax + 2);
+        let nb = self.nbins.min(h);
+        let p = h - 1 - (self.nbins - 1) % h; // the newest bin's slot; older ones follow
+        let y = &self.ring[p..p + nb];
+        self.w = y.iter().sum();
+        for (k, a) in self.a.iter_mut().enumerate().take(nk) {
+            *a = if k < nb { y[k..].iter().zip(y).map(|(u, v)| u * v).sum() } else { 0.0 };
+        }
     }
-    let bs = b as f64 * dt;
-    let lo = ((0.4 / bs).round() as usize).max(1);
-    let hi = ((5.0 / bs).round() as usize).min(nb / 2);
-    if hi < lo {
-        return None;
+
+    /// The lag of the first strong peak of the autocorrelation over the history (mean
+    /// removed), between `LAG_MIN` and `LAG_MAX`, at most half the history held: the shortest
+    /// lag whose local maximum reaches 0.8 of the highest, so that a multiple of the period is
+    /// not taken for it; `None` without a positive peak.
+    #[inline(never)]
+    fn estimate(&mut self) -> Option<f64> {
+        let h = self.hist;
+        let nb = self.nbins.min(h);
+        let hi = self.kmax.min(nb / 2).min(nb.saturating_sub(2));
+        if hi < self.lo {
+            return None;
+        }
+        let newest = h - 1 - (self.nbins - 1) % h;
+        let oldest = newest + nb - 1;
+        let mu = self.w / nb as f64;
+        // Σ over the pairs at lag k of (y_i − μ)(y_{i+k} − μ): the pairs leave out the k newest
+        // bins on one side and the k oldest on the other.
+        let (mut head, mut tail) = (0.0, 0.0);
+        for k in 0..=hi + 1 {
+            let m = (nb - k) as f64;
+            self.ac[k] = (self.a[k] - mu * ((self.w - tail) + (self.w - head)) + mu * mu * m) / m;
+            tail += self.ring[newest + k];
+            head += self.ring[oldest - k];
+        }
+        let ac = &self.ac;
+        let peak = |k: usize| ac[k] > 0.0 && ac[k] >= ac[k - 1] && ac[k] >= ac[k + 1];
+        let top = (self.lo..=hi).filter(|&k| peak(k)).map(|k| ac[k]).fold(f64::NEG_INFINITY, f64::max);
+        (self.lo..=hi).find(|&k| peak(k) && ac[k] >= 0.8 * top).map(|k| k as f64 * self.bs)
     }
-    let ac: Vec<f64> = (0..=hi + 1)
-        .map(|k| x[..nb - k].iter().zip(&x[k..]).map(|(a, b)| a * b).sum::<f64>() / (nb - k) as f64)
-        .collect();
-    let peak = |k: usize| ac[k] > 0.0 && ac[k] >= ac[k - 1] && ac[k] >= ac[k + 1];
-    let top = (lo..=hi).filter(|&k| peak(k)).map(|k| ac[k]).fold(f64::NEG_INFINITY, f64::max);
-    (lo..=hi).find(|&k| peak(k) && ac[k] >= 0.8 * top).map(|k| k as f64 * bs)
+
+    /// The state as numbers (the constants follow from the sample period).
+    pub(crate) fn pack(&self, o: &mut Vec<f64>) {
+        o.extend_from_slice(&[self.sum, self.cnt as f64, self.rows as f64, self.last, self.nbins as f64]);
+        o.extend_from_slice(&self.ring[..self.hist]);
+        o.extend_from_slice(&self.a);
+        o.push(self.w);
+        o.extend_from_slice(&[f64::from(u8::from(self.period.is_some())), self.period.unwrap_or(0.0)]);
+        o.extend_from_slice(&self.recent);
+    }
+
+    /// The number of values [`Cadence::pack`] writes.
+    pub(crate) fn packed_len(&self) -> usize {
+        5 + self.hist + self.a.len() + 3 + MEDIAN_OF
+    }
+
+    /// Restores [`Cadence::pack`]'s values (`None` if they are not a state of this estimator).
+    pub(crate) fn unpack(&mut self, v: &[f64]) -> Option<()> {
+        if v.len() != self.packed_len() {
+            return None;
+        }
+        let count = |x: f64| {
+            (x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x < 2f64.powi(52)).then_some(x as usize)
+        };
+        let (cnt, rows, nbins) = (count(v[1])?, count(v[2])?, count(v[4])?);
+        if cnt > rows || rows >= self.b {
+            return None;
+        }
+        let h = self.hist;
+        let (ring, rest) = v[5..].split_at(h);
+        let (a, rest) = rest.split_at(self.a.len());
+        let period = match rest[1] {
+            0.0 => None,
+            1.0 => Some(rest[2]),
+            _ => return None,
+        };
+        self.recent.copy_from_slice(&rest[3..]);
+        (self.sum, self.cnt, self.rows, self.last, self.nbins) = (v[0], cnt, rows, v[3], nbins);
+        self.ring[..h].copy_from_slice(ring);
+        self.ring[h..].copy_from_slice(ring);
+        // Slot h − 1 − i of the newest-first ring is slot i of the oldest-first one.
+        for (i, y) in ring.iter().rev().enumerate() {
+            self.fwd[i] = *y;
+            self.fwd[i + h] = *y;
+        }
+        self.a.copy_from_slice(a);
+        self.w = rest[0];
+        self.period = period;
+        Some(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_running_sums_equal_fresh_sums() {
+        // Past the fresh summation at 4096 bins and a full history turned over many times.
+        let gyr: Vec<Vec3> = (0..50_000)
+            .map(|k| [((k * 7919) % 101) as f64 * 0.01, (k as f64 * 0.004).sin() * 3.0, 0.0])
+            .collect();
+        let mut c = Cadence::new(0.005);
+        for (k, g) in gyr.iter().enumerate() {
+            c.push(g);
+            if k % 3331 == 0 || k == 49_999 {
+                let mut fresh = c.clone();
+                fresh.afresh();
+                for (x, y) in c.a.iter().zip(&fresh.a) {
+                    assert!((x - y).abs() <= 1e-9 * y.abs().max(1.0), "{k}: {x} {y}");
+                }
+                assert!((c.w - fresh.w).abs() <= 1e-9 * fresh.w.abs().max(1.0));
+            }
+        }
+    }
 }

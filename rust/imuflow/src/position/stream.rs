@@ -25,7 +25,7 @@
 
 use super::eskf::{EskfSettings, Forward};
 use super::track::{Method, TrackSettings, check_settings, initial_attitude, saturated_row, to_frame};
-use super::zupt::{DetectorKind, Sums, nominal_period, statistic, threshold};
+use super::zupt::{DetectorKind, MinQueue, StrideHalf, Sums, nominal_period, statistic, threshold};
 use crate::error::{Error, Result, check_magnitude, check_q0, check_times};
 use crate::filters::timebase::{MAX_INTERVAL, NOMINAL_WINDOW};
 use crate::rotation::quaternion::{Quat, Vec3, quat, row};
@@ -48,12 +48,14 @@ struct Row {
     fin: bool,
     mask: bool,
     lapsed: bool,
+    /// The adaptive threshold's half stride window, samples.
+    half: usize,
     gf: Vector3<f64>,
     af: Vector3<f64>,
 }
 
 impl Row {
-    const LEN: usize = 22;
+    const LEN: usize = 23;
     fn pack(&self, o: &mut Vec<f64>) {
         o.push(self.t);
         o.extend_from_slice(&self.g);
@@ -66,6 +68,7 @@ impl Row {
         for b in [self.det, self.fin, self.mask, self.lapsed] {
             o.push(f64::from(u8::from(b)));
         }
+        o.push(self.half as f64);
         o.extend_from_slice(self.gf.as_slice());
         o.extend_from_slice(self.af.as_slice());
     }
@@ -83,6 +86,7 @@ impl Row {
             fin: r.b()?,
             mask: r.b()?,
             lapsed: r.b()?,
+            half: r.u()?,
             gf: Vector3::from(r.v3()?),
             af: Vector3::from(r.v3()?),
         })
@@ -177,6 +181,7 @@ pub struct Tracker {
     n_in: usize,
     n: usize,
     emitted_in: usize,
+    c_half: usize,
     c_stat: usize,
     c_thr: usize,
     c_run: usize,
@@ -193,8 +198,11 @@ pub struct Tracker {
     sums: Sums,
     lo: usize,
     hi: usize,
-    mq: VecDeque<usize>,
-    mq_next: usize,
+    mq: MinQueue,
+    /// The lower end of the last adaptive threshold's window (rows before it are not needed).
+    thr_lo: usize,
+    /// The stride window's half widths with `stride_periods` (once the sample period is known).
+    sh: Option<StrideHalf>,
     run_keep: bool,
     false_start: Option<f64>,
     rest_found: bool,
@@ -203,7 +211,8 @@ pub struct Tracker {
     fwd: Option<Fwd>,
 }
 
-const VERSION: f64 = 1.0;
+/// The state's layout: 2 since the time-varying stride window (`stride_periods`).
+const VERSION: f64 = 2.0;
 
 struct Reader<'a>(&'a [f64]);
 
@@ -271,12 +280,6 @@ impl Tracker {
                 msg: "the streaming tracker runs method \"eskf\" (de-drift needs each period's end).".into(),
             });
         }
-        if s.detector.stride_periods.is_some() {
-            return Err(Error::Value {
-                arg: "stride_periods",
-                msg: "the streaming tracker takes none (the stride period is the whole recording's).".into(),
-            });
-        }
         if s.time_offset.is_some() {
             return Err(Error::Value {
                 arg: "time_offset",
@@ -303,6 +306,7 @@ impl Tracker {
             n_in: 0,
             n: 0,
             emitted_in: 0,
+            c_half: 0,
             c_stat: 0,
             c_thr: 0,
             c_run: 0,
@@ -319,8 +323,9 @@ impl Tracker {
             sums: Sums::default(),
             lo: 0,
             hi: 0,
-            mq: VecDeque::new(),
-            mq_next: 0,
+            mq: MinQueue::new(0),
+            thr_lo: 0,
+            sh: None,
             run_keep: false,
             false_start: None,
             rest_found: false,
@@ -341,7 +346,7 @@ impl Tracker {
     pub fn delay(&self) -> Option<f64> {
         let dt = self.dt?;
         let d = &self.s.detector;
-        let ahead = d.window_samples(dt) / 2 + self.half_stride(dt);
+        let ahead = d.window_samples(dt) / 2 + d.max_stride_half(dt);
         Some(ahead.max(1) as f64 * dt + d.min_duration)
     }
 
@@ -359,11 +364,6 @@ impl Tracker {
     /// Input rows taken in, and estimates emitted.
     pub fn rows(&self) -> (usize, usize) {
         (self.n_in, self.emitted_in)
-    }
-
-    fn half_stride(&self, dt: f64) -> usize {
-        let d = &self.s.detector;
-        if d.kind == DetectorKind::Adaptive { d.stride_samples(dt) / 2 } else { 0 }
     }
 
     fn row(&self, k: usize) -> &Row {
@@ -467,6 +467,7 @@ impl Tracker {
                 fin: false,
                 mask: false,
                 lapsed: false,
+                half: 0,
                 gf: Vector3::zeros(),
                 af: Vector3::zeros(),
             });
@@ -498,6 +499,7 @@ impl Tracker {
             if n > NOMINAL_WINDOW || (fin && n > 0) {
                 let ts: Vec<f64> = self.rows.iter().take(NOMINAL_WINDOW + 1).map(|r| r.t).collect();
                 self.dt = Some(nominal_period(&ts));
+                self.sh = self.s.detector.stride_halves(nominal_period(&ts));
             } else {
                 return Ok(());
             }
@@ -506,9 +508,21 @@ impl Tracker {
         let d = self.s.detector.clone();
         let w = d.window_samples(dt);
         let (back, ahead) = ((w - 1) / 2, w / 2);
-        let hl = self.half_stride(dt);
         let g = d.gravity;
         let mag = d.needs_magnitude();
+        let adaptive = d.kind == DetectorKind::Adaptive;
+
+        // 0. The adaptive threshold's half stride window at each row (from the rows up to it).
+        let hl = d.max_stride_half(dt);
+        while self.c_half < n {
+            let k = self.c_half;
+            let h = match self.sh.as_mut() {
+                Some(sh) => sh.next(&self.rows[k - self.base].g),
+                None => hl,
+            };
+            self.row_mut(k).half = h;
+            self.c_half += 1;
+        }
 
         // 1. The detector's statistic: the sliding sums of one call, step by step.
         while self.c_stat < n {
@@ -538,35 +552,22 @@ impl Tracker {
             self.row_mut(k).stat = st;
             self.c_stat += 1;
         }
-        // 2. The threshold (the adaptive one: the lowest statistic over ±hl, a monotonic queue).
-        let key = |v: f64| if v.is_nan() { f64::INFINITY } else { v };
+        // 2. The threshold (the adaptive one: the lowest statistic over ±h, a monotonic queue).
         while self.c_thr < self.c_stat {
             let k = self.c_thr;
-            let thr = if d.kind == DetectorKind::Adaptive {
-                let need = k.saturating_add(hl);
+            let thr = if adaptive {
+                let h = self.row(k).half;
+                let need = k.saturating_add(h);
                 let complete = fin && self.c_stat == n;
                 if need >= self.c_stat && !complete {
                     break;
                 }
-                let top = need.min(n - 1);
-                while self.mq_next <= top {
-                    let v = key(self.row(self.mq_next).stat);
-                    while let Some(&b) = self.mq.back() {
-                        if key(self.row(b).stat) >= v {
-                            self.mq.pop_back();
-                        } else {
-                            break;
-                        }
-                    }
-                    self.mq.push_back(self.mq_next);
-                    self.mq_next += 1;
+                let (lo, top) = (k.saturating_sub(h), need.min(n - 1));
+                while self.mq.next() <= top {
+                    self.mq.push(self.rows[self.mq.next() - self.base].stat);
                 }
-                let lo = k.saturating_sub(hl);
-                while self.mq.front().is_some_and(|&f| f < lo) {
-                    self.mq.pop_front();
-                }
-                let f = *self.mq.front().expect("the window holds sample k");
-                (d.ratio * key(self.row(f).stat)).clamp(d.gamma_min, d.gamma_max)
+                self.thr_lo = lo;
+                (d.ratio * self.mq.min(lo)).clamp(d.gamma_min, d.gamma_max)
             } else {
                 threshold(&d)
             };
@@ -674,7 +675,7 @@ impl Tracker {
         // 7. Rows no stage needs any more.
         let mut need = self
             .lo
-            .min(self.c_thr.saturating_sub(hl))
+            .min(if adaptive { self.thr_lo } else { self.c_thr })
             .min(self.c_out.saturating_sub(1))
             .min(self.c_fill_g)
             .min(self.c_fill_a);
@@ -788,6 +789,7 @@ impl Tracker {
             self.n_in,
             self.n,
             self.emitted_in,
+            self.c_half,
             self.c_stat,
             self.c_thr,
             self.c_run,
@@ -798,7 +800,8 @@ impl Tracker {
             self.init_scan,
             self.lo,
             self.hi,
-            self.mq_next,
+            self.mq.next(),
+            self.thr_lo,
         ] {
             o.push(u as f64);
         }
@@ -814,6 +817,13 @@ impl Tracker {
             o.push(f64::from(u8::from(b)));
         }
         o.extend(self.counts.iter().map(|&c| c as f64));
+        match &self.sh {
+            None => o.push(0.0),
+            Some(sh) => {
+                o.push(1.0);
+                sh.pack(&mut o);
+            }
+        }
         match &self.fwd {
             None => o.push(0.0),
             Some(Fwd::Nine(f)) => pack_fwd(f, &mut o),
@@ -830,11 +840,18 @@ impl Tracker {
     /// (checked for its layout and the order of its counters; the tracker is unchanged on error).
     pub fn set_state(&mut self, values: &[f64]) -> Result<()> {
         let mut r = Reader(values);
-        if r.f()? != VERSION {
-            return Err(bad_state("unknown version"));
+        let version = r.f()?;
+        if version != VERSION {
+            return Err(Error::Value {
+                arg: "state",
+                msg: format!(
+                    "expected a state of layout {VERSION} (this imuflow), got {version}: a state of an older \
+                     imuflow cannot be resumed (its stride window was fixed); start a new tracker."
+                ),
+            });
         }
         let mut t = self.clone();
-        let mut u = [0usize; 15];
+        let mut u = [0usize; 17];
         for x in u.iter_mut() {
             *x = r.u()?;
         }
@@ -843,6 +860,7 @@ impl Tracker {
             t.n_in,
             t.n,
             t.emitted_in,
+            t.c_half,
             t.c_stat,
             t.c_thr,
             t.c_run,
@@ -853,8 +871,10 @@ impl Tracker {
             t.init_scan,
             t.lo,
             t.hi,
-            t.mq_next,
+            _,
+            t.thr_lo,
         ] = u;
+        let mq_next = u[15];
         t.last_g = r.opt_u()?;
         t.last_a = r.opt_u()?;
         t.t0_raw = r.opt()?;
@@ -869,6 +889,15 @@ impl Tracker {
         for c in t.counts.iter_mut() {
             *c = r.u()?;
         }
+        let want = t.dt.and_then(|dt| self.s.detector.stride_halves(dt));
+        t.sh = match (r.b()?, want) {
+            (false, None) => None,
+            (true, Some(mut sh)) => {
+                sh.unpack(r.take(sh.packed_len())?).ok_or_else(|| bad_state("the stride period's state"))?;
+                Some(sh)
+            }
+            _ => return Err(bad_state("the stride window's setting differs from the settings'")),
+        };
         let nst = r.u()?;
         let es = self.s.eskf.clone();
         t.fwd = match (nst, es.bias.is_some()) {
@@ -887,13 +916,17 @@ impl Tracker {
             && t.c_out <= t.c_run
             && t.c_run <= t.c_thr
             && t.c_thr <= t.c_stat
-            && t.c_stat <= t.n
+            && t.c_stat <= t.c_half
+            && t.c_half <= t.n
+            && (t.c_half == 0 || t.dt.is_some())
+            && t.thr_lo <= t.c_thr
+            && (t.s.detector.kind != DetectorKind::Adaptive || t.base <= t.thr_lo)
             && t.c_out <= t.c_fill_g.min(t.c_fill_a)
             && t.c_fill_g.max(t.c_fill_a) <= t.n
             && t.lo <= t.hi
             && t.base <= t.lo
             && t.hi < t.n.max(1)
-            && t.mq_next <= t.c_stat
+            && mq_next <= t.c_stat
             && t.emitted_in <= t.n_in
             && t.n <= t.n_in
             && (t.fwd.is_some() || t.base == 0)
@@ -902,9 +935,7 @@ impl Tracker {
             return Err(bad_state("its counters are out of order"));
         }
         // The sliding minimum's queue is rebuilt from the rows it covers (an exact minimum).
-        t.mq.clear();
-        let hl = t.dt.map_or(0, |dt| t.half_stride(dt));
-        t.mq_next = t.c_thr.saturating_sub(hl).max(t.base);
+        t.mq = MinQueue::new(t.thr_lo.max(t.base));
         *self = t;
         Ok(())
     }
@@ -931,12 +962,18 @@ mod tests {
     use crate::position::track;
 
     fn walk(n: usize) -> (Vec<Vec3>, Vec<Vec3>) {
+        gait(n, |_| 1.1)
+    }
+
+    /// A walking foot whose stride lasts `period(k)` s at sample `k`.
+    fn gait(n: usize, period: impl Fn(usize) -> f64) -> (Vec<Vec3>, Vec<Vec3>) {
         let rate = 200.0;
         let mut gyr = Vec::with_capacity(n);
         let mut acc = Vec::with_capacity(n);
+        let mut cycles = 0.0;
         for k in 0..n {
-            let t = k as f64 / rate;
-            let ph = (t / 1.1).fract();
+            cycles += 1.0 / (rate * period(k));
+            let ph = cycles.fract();
             let swing = ph > 0.45;
             let s = if swing { (std::f64::consts::PI * (ph - 0.45) / 0.55).sin() } else { 0.0 };
             let jitter = ((k * 7919) % 101) as f64 * 1e-4;
@@ -990,6 +1027,60 @@ mod tests {
             let st: Vec<u64> = c.stat.iter().map(|x| x.to_bits()).collect();
             assert_eq!(st, one.stat.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
         }
+    }
+
+    #[test]
+    fn a_changing_stride_period_streams_bit_for_bit() {
+        // Walking (1.1 s), a crawl-like 3.2 s stride from 25 s, walking again from 50 s: the
+        // stride window widens and narrows while chunks are cut.
+        let n = 15_000;
+        let (g, a) = gait(n, |k| if (5000..10_000).contains(&k) { 3.2 } else { 1.1 });
+        let d = crate::position::Detector { stride_periods: Some(1.0), ..Default::default() };
+        let s = TrackSettings { smooth: false, detector: d.clone(), ..Default::default() };
+        let one = track(&g, &a, None, Some(200.0), None, None, None, None, &s).unwrap();
+        let det = crate::position::detect(&g, &a, &one.t, &d).unwrap();
+        assert!((det.stride_window - 3.2).abs() <= 0.15, "{}", det.stride_window);
+        let mut sh = d.stride_halves(0.005).unwrap();
+        let halves: Vec<usize> = g.iter().map(|r| sh.next(r)).collect();
+        assert_eq!((halves[4000], halves[14_999]), (150, 150), "{halves:?}");
+        assert!((310..=330).contains(&halves[9000]), "{}", halves[9000]);
+        let mut tr = Tracker::new(&s, Some(200.0), None).unwrap();
+        assert_eq!(tr.delay(), None);
+        let cuts: Vec<usize> = [1, 17, 4999, 5000, 5001, 6003, 7777, 9990, 10_000, 10_001, 12_345]
+            .into_iter()
+            .chain((13_000..14_000).step_by(97))
+            .collect();
+        let c = stream(&mut tr, &g, &a, None, &cuts);
+        // Half the SHOE window (5 samples) and half the widest stride window (5 s: 500).
+        assert_eq!(tr.delay(), Some(505.0 * 0.005));
+        assert_eq!(c.pos, one.pos);
+        assert_eq!(c.vel, one.vel);
+        assert_eq!(c.zupt, one.zupt);
+        assert_eq!(c.pos_sd, one.pos_sd);
+        // Resumed from a state taken while the window widens.
+        for at in [5200, 6100, 10_150] {
+            let mut tr = Tracker::new(&s, Some(200.0), None).unwrap();
+            let first = tr.update(&g[..at], &a[..at], None).unwrap();
+            let mut resumed = Tracker::new(&s, Some(200.0), None).unwrap();
+            resumed.set_state(&tr.state()).unwrap();
+            let rest = stream(&mut resumed, &g[at..], &a[at..], None, &[at + 333 - at]);
+            let mut pos = first.pos.clone();
+            pos.extend(rest.pos.iter().copied());
+            assert_eq!(pos, one.pos, "{at}");
+        }
+        // A state of another stride setting is refused.
+        let fixed = TrackSettings {
+            smooth: false,
+            detector: crate::position::Detector { stride_periods: None, ..Default::default() },
+            ..Default::default()
+        };
+        let mut tr = Tracker::new(&s, Some(200.0), None).unwrap();
+        tr.update(&g[..3000], &a[..3000], None).unwrap();
+        assert!(Tracker::new(&fixed, Some(200.0), None).unwrap().set_state(&tr.state()).is_err());
+        let mut old = tr.state();
+        old[0] = 1.0;
+        let e = Tracker::new(&s, Some(200.0), None).unwrap().set_state(&old).unwrap_err();
+        assert!(e.to_string().contains("older"), "{e}");
     }
 
     #[test]

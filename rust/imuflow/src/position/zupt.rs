@@ -29,7 +29,7 @@
 //! physical. Window sums slide by one sample and are recomputed from scratch every 1024 samples
 //! (at fixed sample indices), which bounds rounding drift at O(1) cost per sample.
 
-pub use super::cadence::stride_period;
+use super::cadence::Cadence;
 use crate::error::{Error, MAX_MAGNITUDE, Result, check_magnitude};
 use crate::filters::timebase::NOMINAL_WINDOW;
 use crate::filters::{Spacing, TimeBase};
@@ -103,10 +103,11 @@ pub struct Detector {
     pub gamma_min: f64,
     /// Adaptive: highest threshold (SHOE units, default 10⁶: 1.7 rad/s, 10 m/s²).
     pub gamma_max: f64,
-    /// Adaptive, offline: widen the stride window to at least this many of the recording's
-    /// stride periods ([`stride_period`]), so that slow gait (a crawl's stances come seconds
-    /// apart) still has a stance in every window (`None`: the fixed window). A property of the
-    /// whole recording: the streaming tracker takes none.
+    /// Adaptive: widen the stride window to at least this many stride periods (default 1: a
+    /// window holds a stride), the period known at each sample from the rows up to it
+    /// ([`Cadence`]), so that slow gait (a crawl's stances come seconds apart) still has a
+    /// stance in every window (`None`: the fixed window). The window's half width follows by at
+    /// most a sample per sample ([`StrideHalf`]).
     pub stride_periods: Option<f64>,
 }
 
@@ -128,7 +129,8 @@ impl Default for Detector {
             stride_window: 1.5,
             gamma_min: 1e4,
             gamma_max: 1e6,
-            stride_periods: None,
+            // Every window holds at least one stride (`docs/position.md`, twelfth session).
+            stride_periods: Some(1.0),
         }
     }
 }
@@ -201,16 +203,173 @@ impl Detector {
         stride_samples(self.stride_window, dt)
     }
 
-    /// The stride window the adaptive detector uses on `gyr` at sample period `dt`, s:
-    /// `stride_window`, or with `stride_periods = c` at least `c` stride periods.
-    pub fn stride_window_for(&self, gyr: &[Vec3], dt: f64) -> f64 {
+    /// The half widths of the adaptive detector's stride window sample by sample, at sample
+    /// period `dt` s (`None` for a fixed window).
+    pub(crate) fn stride_halves(&self, dt: f64) -> Option<StrideHalf> {
         match (self.kind, self.stride_periods) {
-            (DetectorKind::Adaptive, Some(c)) => match stride_period(gyr, dt) {
-                Some(p) => self.stride_window.max(c * p),
-                None => self.stride_window,
-            },
-            _ => self.stride_window,
+            (DetectorKind::Adaptive, Some(c)) => Some(StrideHalf::new(self.stride_window, c, dt)),
+            _ => None,
         }
+    }
+
+    /// The widest half stride window in samples at sample period `dt` s (0 but for the
+    /// adaptive detector): how far its threshold looks ahead.
+    pub fn max_stride_half(&self, dt: f64) -> usize {
+        match (self.kind, self.stride_halves(dt)) {
+            (DetectorKind::Adaptive, Some(h)) => h.max_half(),
+            (DetectorKind::Adaptive, None) => self.stride_samples(dt) / 2,
+            _ => 0,
+        }
+    }
+}
+
+/// The adaptive detector's half stride window at each sample with `stride_periods = c`:
+/// `round(max(L, c·T)/δt)/2` samples, `T` the stride period known from the rows up to the
+/// sample ([`Cadence`]), changing by at most one sample per sample, so that both ends of the
+/// window `[k − h_k, k + h_k]` never go back (a monotonic queue gives its exact minimum, in one
+/// call and in a stream alike).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StrideHalf {
+    cad: Cadence,
+    window: f64,
+    c: f64,
+    dt: f64,
+    h: Option<usize>,
+    /// The widest window asked for so far, s.
+    widest: f64,
+    /// The period the target was formed for, and the target (half width, samples).
+    seen: Option<f64>,
+    target: usize,
+}
+
+impl StrideHalf {
+    fn new(window: f64, c: f64, dt: f64) -> Self {
+        let target = stride_samples(window, dt) / 2;
+        StrideHalf { cad: Cadence::new(dt), window, c, dt, h: None, widest: window, seen: None, target }
+    }
+
+    /// The half width at the next row (its angular rate `g`).
+    #[inline(always)]
+    pub(crate) fn next(&mut self, g: &Vec3) -> usize {
+        let p = self.cad.push(g);
+        if p != self.seen {
+            // A new estimate (once a second at most).
+            let w = p.map_or(self.window, |p| self.window.max(self.c * p));
+            self.widest = self.widest.max(w);
+            (self.seen, self.target) = (p, stride_samples(w, self.dt) / 2);
+        }
+        let target = self.target;
+        let h = match self.h {
+            Some(h) => target.clamp(h.saturating_sub(1), h + 1),
+            None => target,
+        };
+        self.h = Some(h);
+        h
+    }
+
+    /// The widest half width it can give.
+    pub(crate) fn max_half(&self) -> usize {
+        stride_samples(self.window.max(self.c * self.cad.max_period()), self.dt) / 2
+    }
+
+    /// The widest stride window asked for so far, s.
+    pub(crate) fn widest(&self) -> f64 {
+        self.widest
+    }
+
+    /// The state as numbers.
+    pub(crate) fn pack(&self, o: &mut Vec<f64>) {
+        o.extend_from_slice(&[
+            f64::from(u8::from(self.h.is_some())),
+            self.h.unwrap_or(0) as f64,
+            self.widest,
+        ]);
+        self.cad.pack(o);
+    }
+
+    /// The number of values [`StrideHalf::pack`] writes.
+    pub(crate) fn packed_len(&self) -> usize {
+        3 + self.cad.packed_len()
+    }
+
+    /// Restores [`StrideHalf::pack`]'s values (`None` if they are not a state of it).
+    pub(crate) fn unpack(&mut self, v: &[f64]) -> Option<()> {
+        if v.len() != self.packed_len() || !(v[1] >= 0.0 && v[1].fract() == 0.0 && v[1] < 2f64.powi(52)) {
+            return None;
+        }
+        let h = match v[0] {
+            0.0 => None,
+            1.0 => Some(v[1] as usize),
+            _ => return None,
+        };
+        let mut cad = self.cad.clone();
+        cad.unpack(&v[3..])?;
+        let w = cad.period().map_or(self.window, |p| self.window.max(self.c * p));
+        (self.h, self.widest, self.seen, self.target) =
+            (h, v[2], cad.period(), stride_samples(w, self.dt) / 2);
+        self.cad = cad;
+        Some(())
+    }
+}
+
+/// The lowest value over a window of a series whose ends never go back: a monotonic queue of
+/// the candidates (index and value, NaN as +∞) in a ring that grows as needed.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct MinQueue {
+    idx: Vec<usize>,
+    val: Vec<f64>,
+    /// Ring positions of the front and one past the back (counters; the ring is `mask + 1`).
+    head: usize,
+    tail: usize,
+    mask: usize,
+    /// The index the next value pushed has.
+    next: usize,
+}
+
+impl MinQueue {
+    /// An empty queue whose first value pushed has index `next`.
+    pub(crate) fn new(next: usize) -> Self {
+        MinQueue { idx: vec![0; 64], val: vec![0.0; 64], head: 0, tail: 0, mask: 63, next }
+    }
+
+    /// The index the next value pushed has.
+    pub(crate) fn next(&self) -> usize {
+        self.next
+    }
+
+    /// Pushes the value of index `next`.
+    #[inline(always)]
+    pub(crate) fn push(&mut self, x: f64) {
+        let v = if x.is_nan() { f64::INFINITY } else { x };
+        while self.tail != self.head && self.val[(self.tail - 1) & self.mask] >= v {
+            self.tail -= 1;
+        }
+        if self.tail - self.head > self.mask {
+            self.grow();
+        }
+        let i = self.tail & self.mask;
+        (self.idx[i], self.val[i]) = (self.next, v);
+        self.tail += 1;
+        self.next += 1;
+    }
+
+    #[inline(never)]
+    fn grow(&mut self) {
+        let cap = 2 * (self.mask + 1);
+        let (mut idx, mut val) = (vec![0; cap], vec![0.0; cap]);
+        for (j, c) in (self.head..self.tail).enumerate() {
+            (idx[j], val[j]) = (self.idx[c & self.mask], self.val[c & self.mask]);
+        }
+        (self.tail, self.head, self.mask, self.idx, self.val) = (self.tail - self.head, 0, cap - 1, idx, val);
+    }
+
+    /// The lowest value pushed from index `lo` on (+∞ for none).
+    #[inline(always)]
+    pub(crate) fn min(&mut self, lo: usize) -> f64 {
+        while self.head != self.tail && self.idx[self.head & self.mask] < lo {
+            self.head += 1;
+        }
+        if self.head == self.tail { f64::INFINITY } else { self.val[self.head & self.mask] }
     }
 }
 
@@ -242,8 +401,8 @@ pub struct Detection {
     pub threshold: Vec<f64>,
     /// The window in samples.
     pub window: usize,
-    /// The adaptive detector's stride window, s ([`Detector::stride_window_for`]; the setting
-    /// for the other detectors).
+    /// The adaptive detector's widest stride window, s (with `stride_periods`, the widest
+    /// `max(stride_window, c·T)` asked for; else the setting).
     pub stride_window: f64,
 }
 
@@ -403,11 +562,26 @@ fn detect_rows(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection
         }
         stat.push(statistic(&s, d, g));
     }
-    let sw = d.stride_window_for(gyr, dt);
-    let thr = match d.kind {
-        DetectorKind::Adaptive => sliding_min_map(&stat, stride_samples(sw, dt) / 2, |x| {
-            (d.ratio * x).clamp(d.gamma_min, d.gamma_max)
-        }),
+    let mut sw = d.stride_window;
+    let adapt = |x: f64| (d.ratio * x).clamp(d.gamma_min, d.gamma_max);
+    let thr = match (d.kind, d.stride_halves(dt)) {
+        (DetectorKind::Adaptive, Some(mut sh)) => {
+            // Plain loops: inlined into the kernel (compiled for its instruction set).
+            let mut halves = Vec::with_capacity(n);
+            for g in gyr {
+                halves.push(sh.next(g));
+            }
+            sw = sh.widest();
+            let (mut q, mut thr) = (MinQueue::new(0), Vec::with_capacity(n));
+            for (k, &h) in halves.iter().enumerate() {
+                while q.next() <= (k + h).min(n - 1) {
+                    q.push(stat[q.next()]);
+                }
+                thr.push(adapt(q.min(k.saturating_sub(h))));
+            }
+            thr
+        }
+        (DetectorKind::Adaptive, None) => sliding_min_map(&stat, d.stride_samples(dt) / 2, adapt),
         _ => vec![threshold(d); n],
     };
     let mut mask: Vec<bool> = stat.iter().zip(&thr).map(|(&x, &g)| x < g).collect();
@@ -627,37 +801,64 @@ mod tests {
         (t, gyr, acc, slow)
     }
 
+    /// The period known after every row of `gyr` at period `dt`.
+    fn periods(gyr: &[Vec3], dt: f64) -> Vec<Option<f64>> {
+        let mut c = Cadence::new(dt);
+        gyr.iter().map(|g| c.push(g)).collect()
+    }
+
     #[test]
     fn stride_period_is_the_cycle_not_a_multiple_or_a_part() {
         let (t, gyr, _, _) = crawl(6000);
-        let p = stride_period(&gyr, t[1] - t[0]).unwrap();
-        assert!((p - 3.0).abs() <= 0.05, "{p}");
+        let p = periods(&gyr, t[1] - t[0]);
+        // Known once the history holds two cycles (6 s) in most of the last five estimates
+        // (one a second), from the past only: a row's period does not depend on the rows after it.
+        assert!(p[..1199].iter().all(|p| p.is_none() || (p.unwrap() - 3.0).abs() > 0.05));
+        for x in &p[1800..] {
+            assert!((x.unwrap() - 3.0).abs() <= 0.05, "{x:?}");
+        }
+        let mut cut = gyr[..3000].to_vec();
+        cut.extend(vec![[0.0, 9.0, 0.0]; 3000]);
+        assert_eq!(periods(&cut, 0.005)[..3000], p[..3000]);
         // A walking-like cycle of 1.1 s with a weaker half-period bump.
-        let gyr: Vec<Vec3> = t
+        let walk: Vec<Vec3> = t
             .iter()
             .map(|&x| {
                 let a = (std::f64::consts::PI * x / 1.1).sin().powi(2);
                 [0.0, 4.0 * a * a + 0.5 * (2.0 * std::f64::consts::PI * x / 0.55).sin().abs(), 0.0]
             })
             .collect();
-        let p = stride_period(&gyr, 0.005).unwrap();
-        assert!((p - 1.1).abs() <= 0.05, "{p}");
-        assert_eq!(stride_period(&vec![[0.0; 3]; 2000], 0.005), None);
-        assert_eq!(stride_period(&gyr[..100], 0.005), None);
-        assert_eq!(stride_period(&gyr, 0.0), None);
+        let p = periods(&walk, 0.005);
+        assert!((p[5999].unwrap() - 1.1).abs() <= 0.05, "{:?}", p[5999]);
+        // The crawl after the walk: the history forgets the walk within its 20 s.
+        let mut both = walk.clone();
+        both.extend(crawl(8000).1);
+        let p = periods(&both, 0.005);
+        assert!((p[6000 + 7999].unwrap() - 3.0).abs() <= 0.05, "{:?}", p[13999]);
+        assert!(periods(&vec![[0.0; 3]; 2000], 0.005).iter().all(|p| p.is_none()));
+        assert!(periods(&walk[..100], 0.005).iter().all(|p| p.is_none()));
+        assert!(periods(&walk, 0.0).iter().all(|p| p.is_none()));
+        // NaN rows are left out; a bin of NaN rows holds the last bin's value.
+        let mut holes = walk.clone();
+        for r in holes.iter_mut().skip(2000).take(300) {
+            *r = [f64::NAN; 3];
+        }
+        assert!((periods(&holes, 0.005)[5999].unwrap() - 1.1).abs() <= 0.05);
     }
 
     #[test]
     fn stride_periods_keep_a_slow_gaits_motion_out_of_its_stances() {
         let (t, gyr, acc, slow) = crawl(6000);
-        let fixed = detect(&gyr, &acc, &t, &Detector::default()).unwrap();
+        let fixed = detect(&gyr, &acc, &t, &Detector { stride_periods: None, ..Default::default() }).unwrap();
         assert_eq!(fixed.stride_window, 1.5);
         let d = Detector { stride_periods: Some(1.25), ..Default::default() };
         let wide = detect(&gyr, &acc, &t, &d).unwrap();
         assert!((wide.stride_window - 3.75).abs() < 0.1, "{}", wide.stride_window);
         assert_eq!(wide.stat, fixed.stat);
-        let passed = |m: &[bool]| m.iter().zip(&slow).filter(|(z, s)| **z && **s).count();
-        let n_slow = slow.iter().filter(|&&s| s).count();
+        // Once the period is known (9 s) and the window has widened (≤ 1.1 s more):
+        let known = 2100;
+        let passed = |m: &[bool]| m.iter().zip(&slow).skip(known).filter(|(z, s)| **z && **s).count();
+        let n_slow = slow.iter().skip(known).filter(|&&s| s).count();
         // The fixed window passes the slow motion for stance; the widened one does not, and
         // keeps every still stance.
         assert!(passed(&fixed.mask) > n_slow * 9 / 10, "{} of {n_slow}", passed(&fixed.mask));
@@ -669,9 +870,20 @@ mod tests {
                 assert!(wide.mask[k], "{k}");
             }
         }
+        // The threshold is the exact minimum over the time-varying window.
+        let mut sh = d.stride_halves(0.005).unwrap();
+        for k in 0..t.len() {
+            let h = sh.next(&gyr[k]);
+            let m = wide.stat[k.saturating_sub(h)..=(k + h).min(t.len() - 1)]
+                .iter()
+                .fold(f64::INFINITY, |a, &b| a.min(b));
+            assert_eq!(wide.threshold[k], (d.ratio * m).clamp(d.gamma_min, d.gamma_max), "{k}");
+        }
+        assert_eq!(d.max_stride_half(0.005), 625);
         // Not for the fixed detectors, and a bad value is refused.
         let shoe = Detector { kind: DetectorKind::Shoe, stride_periods: Some(1.25), ..Default::default() };
-        assert_eq!(shoe.stride_window_for(&gyr, 0.005), 1.5);
+        assert!(shoe.stride_halves(0.005).is_none());
+        assert_eq!(detect(&gyr, &acc, &t, &shoe).unwrap().stride_window, 1.5);
         for c in [0.0, -1.0, f64::NAN, f64::INFINITY] {
             let bad = Detector { stride_periods: Some(c), ..Default::default() };
             assert!(detect(&gyr, &acc, &t, &bad).is_err());
