@@ -35,6 +35,9 @@ use crate::filters::timebase::NOMINAL_WINDOW;
 use crate::filters::{Spacing, TimeBase};
 use crate::rotation::quaternion::Vec3;
 
+/// The smallest SHOE noise level accepted (m/s² or rad/s).
+const MIN_SIGMA: f64 = 1e-9;
+
 /// The test statistic of a detector.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DetectorKind {
@@ -159,6 +162,22 @@ impl Detector {
                     msg: format!("expected a positive finite number, got {x}."),
                 });
             }
+        }
+        // Bounds that keep the SHOE statistic finite for any accepted input (|x| ≤ MAX_MAGNITUDE):
+        // noise levels far below any sensor's, gravity within the inputs' bound.
+        for (arg, x) in [("sigma_acc", self.sigma_acc), ("sigma_gyr", self.sigma_gyr)] {
+            if x < MIN_SIGMA {
+                return Err(Error::Value {
+                    arg,
+                    msg: format!("expected at least {MIN_SIGMA:e}, got {x:e}."),
+                });
+            }
+        }
+        if self.gravity > MAX_MAGNITUDE {
+            return Err(Error::Value {
+                arg: "gravity",
+                msg: format!("expected at most {MAX_MAGNITUDE:e}, got {:e}.", self.gravity),
+            });
         }
         if let Some(c) = self.stride_periods
             && !(c.is_finite() && c > 0.0)
