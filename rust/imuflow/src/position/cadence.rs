@@ -164,7 +164,8 @@ impl Cadence {
     fn afresh(&mut self) {
         let (h, nk) = (self.hist, self.kmax + 2);
         let nb = self.nbins.min(h);
-        let p = h - 1 - (self.nbins - 1) % h; // the newest bin's slot; older ones follow
+        // The newest bin's slot (older ones follow); before the first bin, nothing is summed.
+        let p = self.nbins.checked_sub(1).map_or(0, |n| h - 1 - n % h);
         let y = &self.ring[p..p + nb];
         self.w = y.iter().sum();
         for (k, a) in self.a.iter_mut().enumerate().take(nk) {

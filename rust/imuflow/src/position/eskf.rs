@@ -28,7 +28,7 @@
 //! `x⁻_{k+1}` with the step's mean specific force, and the upper triangle of `P⁺_k` are stored
 //! (512 bytes per sample with 9 states); `F`, `Q` and `P⁻_{k+1}` are recomputed.
 
-use crate::error::{Error, MAX_MAGNITUDE, Result};
+use crate::error::{Error, Result};
 use crate::rotation::quaternion::{exp_rotvec, log_rotvec, rotate_vec};
 use nalgebra::{Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -117,17 +117,7 @@ impl EskfSettings {
                 });
             }
         }
-        // Gravity enters every specific force: beyond the physical range of the signals it
-        // overflows the strides' statistics.
-        if self.gravity > MAX_MAGNITUDE {
-            return Err(Error::Value {
-                arg: "gravity",
-                msg: format!(
-                    "expected m/s² within the physical range (±{MAX_MAGNITUDE:e}), got {:e}.",
-                    self.gravity
-                ),
-            });
-        }
+        super::gravity::check_gravity(self.gravity)?;
         Ok(())
     }
 }

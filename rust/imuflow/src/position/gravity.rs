@@ -10,6 +10,19 @@ use crate::orientation::Frame;
 use crate::rotation::quaternion::{Quat, Vec3, quat, rotate_vec};
 use nalgebra::Vector3;
 
+/// A gravity setting within the physical range of the signals (it enters every specific force:
+/// beyond ±[`crate::error::MAX_MAGNITUDE`] it overflows the strides' statistics).
+pub fn check_gravity(g: f64) -> Result<()> {
+    use crate::error::MAX_MAGNITUDE;
+    if g > MAX_MAGNITUDE {
+        return Err(Error::Value {
+            arg: "gravity",
+            msg: format!("expected m/s² within the physical range (±{MAX_MAGNITUDE:e}), got {g:e}."),
+        });
+    }
+    Ok(())
+}
+
 /// The up direction of `frame`, times `g`.
 #[inline]
 pub fn gravity_up(frame: Frame, g: f64) -> Vector3<f64> {

@@ -173,12 +173,7 @@ impl Detector {
                 });
             }
         }
-        if self.gravity > MAX_MAGNITUDE {
-            return Err(Error::Value {
-                arg: "gravity",
-                msg: format!("expected at most {MAX_MAGNITUDE:e}, got {:e}.", self.gravity),
-            });
-        }
+        super::gravity::check_gravity(self.gravity)?;
         if let Some(c) = self.stride_periods
             && !(c.is_finite() && c > 0.0)
         {
