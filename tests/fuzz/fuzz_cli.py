@@ -65,14 +65,15 @@ def hostile_values(option: str, action: Any) -> list[tuple[str, bool]]:
         first = str(next(iter(action.choices)))
         out += [("", True), ("nope", True), (first.upper() + "X", True), (f" {first}", True)]
         return out
-    name = getattr(action.type, "__name__", "")
-    if name in ("positive_float", "positive_int"):
+    from imuflow.cli import _common as c
+
+    if action.type in (c.positive_float, c.positive_int):
         out += [(v, True) for v in BAD_NUMBERS]
-        out += [("1e-320", False), ("1.5", name == "positive_int")]
+        out += [("1e-320", False), ("1.5", action.type is c.positive_int)]
         if option not in POOL_SIZES:
             out += [("1e308", False), ("99999999999999999999", False)]
         return out
-    if name == "Path" or action.dest in ("file", "inputs"):
+    if action.type is c.path or action.dest == "inputs":
         return [
             ("", True),
             ("missing/nowhere.csv", False),
@@ -121,7 +122,7 @@ def _argv(spec: dict[str, Any]) -> list[str]:
     if not option.startswith("-"):  # the positional input
         argv[1] = value
         return argv
-    if option in argv and option not in KEYED and option not in ("--units", "--option"):
+    if option in argv:  # an option of the baseline itself (`--out`, `--jobs` …): its value replaced
         argv[argv.index(option) + 1] = value
         return argv
     return [*argv, option, value]

@@ -317,10 +317,20 @@ def check_destination(
         parent = parent.parent
     if not parent.is_dir():
         raise Usage(f"{option} {dest}: {parent} is a file, not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):  # the file system's answer: exit status 1
+    # The file system's answer, not the permission bits (root passes `os.access` where the
+    # file system refuses: /proc, a read-only mount): an empty file made and removed; exit 1.
+    import tempfile
+
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".imuflow-probe-", dir=parent)
+    except OSError as e:
         from imuflow.errors import FileFormatError
 
-        raise FileFormatError(f"Cannot write {dest} ({option}): the folder {parent} is not writable.")
+        raise FileFormatError(
+            f"Cannot write {dest} ({option}): the folder {parent} is not writable ({e.strerror or e})."
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def publish(dest: Path, overwrite: bool, write: Any) -> None:
@@ -343,18 +353,14 @@ def publish(dest: Path, overwrite: bool, write: Any) -> None:
         _remove(tmp)
 
 
-def publish_out(a: argparse.Namespace, write: Any) -> None:
-    """:func:`publish` to ``--out``."""
-    publish(a.out, a.overwrite, write)
-
-
 def write_out(a: argparse.Namespace, rf: Any) -> None:
-    """Writes ``rf`` to ``--out`` (see :func:`publish_out`)."""
+    """Writes ``rf`` to ``--out`` (see :func:`publish`)."""
     from imuflow.io.results import write_result
 
     fmt = result_format(a.out)
-    publish_out(
-        a,
+    publish(
+        a.out,
+        a.overwrite,
         lambda tmp: write_result(
             tmp, rf, format=fmt, orientation=a.orientation, seq=a.seq, degrees=a.degrees
         ),

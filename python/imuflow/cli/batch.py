@@ -148,10 +148,10 @@ def run(a: argparse.Namespace) -> int:
         print(f"imuflow batch: error: no recordings found in {a.inputs!r}", file=sys.stderr)
         return 1
     print(report.table(all_rows=a.all))
-    failed = sum(o.status == "failed" for o in report.outcomes)
-    if failed:
+    if not report.ok:
         print(
-            f"imuflow batch: error: {failed} of {len(report.outcomes)} input(s) failed (listed above)",
+            f"imuflow batch: error: {len(report.failed)} of {len(report.outcomes)} input(s) failed "
+            "(listed above)",
             file=sys.stderr,
         )
     return 0 if report.ok else 1

@@ -19,7 +19,7 @@ from imuflow.cli._common import (
     output_options,
     path,
     product_parser,
-    publish_out,
+    publish,
     read_one,
     read_options,
     reader_options,
@@ -137,7 +137,7 @@ def run(a: argparse.Namespace) -> int:
                   not a.no_signals, CHUNK, a.overwrite, read)  # fmt: skip
         chunks = io.read_chunks(a.file, CHUNK, format=a.format, sensor=a.sensor, **read)
         try:
-            publish_out(a, lambda tmp: _stream(job, tmp, chunks, tally.add))
+            publish(a.out, a.overwrite, lambda tmp: _stream(job, tmp, chunks, tally.add))
         except ImuflowError as e:
             raise type(e)(str(e) if str(a.file) in str(e) else f"{a.file}: {e}") from None
         print("\n".join(tally.lines(f, time.perf_counter() - t0, a.file)))
