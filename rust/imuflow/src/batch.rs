@@ -338,7 +338,7 @@ fn any_non_finite(xs: &[f64]) -> bool {
 
 /// `acc` with the sign bit set if any of `xs` is NaN or infinite (see [`any_non_finite`]).
 #[inline(always)]
-fn non_finite_bits(acc: u64, xs: &[f64]) -> u64 {
+pub(crate) fn non_finite_bits(acc: u64, xs: &[f64]) -> u64 {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
     const ONE: u64 = 1 << 52;
     xs.iter().fold(acc, |acc, x| acc | (x.to_bits() & EXP).wrapping_add(ONE))

@@ -19,7 +19,7 @@
 
 use crate::batch::{Input, at, common_len, map_rows, never_invalid};
 use crate::error::{Error, Result};
-use crate::rotation::quaternion::{Quat, Vec3, quat, unit};
+use crate::rotation::quaternion::{Quat, Vec3, quat, tame_lanes, unit};
 use crate::simd::{F, M};
 
 /// Segment lengths in metres (joint centre to joint centre; the hand to its chosen end point).
@@ -186,7 +186,7 @@ fn down<const N: usize>(q: [F<N>; 4], l: f64) -> [F<N>; 3] {
 fn normalised<const N: usize>(q: [F<N>; 4]) -> ([F<N>; 4], M<N>) {
     let [w, x, y, z] = q;
     let n2 = w * w + x * x + y * y + z * z;
-    let tame = F::splat(1e-290).lt(n2).and(n2.lt(F::splat(1e290)));
+    let tame = tame_lanes(n2);
     let norm = n2.sqrt();
     ([w / norm, x / norm, y / norm, z / norm], tame)
 }
@@ -264,12 +264,7 @@ impl crate::batch::RowFn<[[f64; 18]; W], u64> for Blocks<'_> {
         let q = [block(g.trunk), block(g.upper_arm), block(g.forearm), block(g.hand)];
         let (t, tame) = normalised(q[0]);
         let p = self.chain.points::<W>([t, q[1], q[2], q[3]]);
-        let mut bits = 0u64;
-        for v in p.iter().flatten() {
-            for x in v.0 {
-                bits |= (x.to_bits() & 0x7ff0_0000_0000_0000).wrapping_add(1 << 52);
-            }
-        }
+        let bits = p.iter().flatten().fold(0, |acc, v| crate::batch::non_finite_bits(acc, &v.0));
         let rare = u64::from(bits >> 63 != 0 || tame.count() < W);
         // Through memory, as `to_euler`'s blocks: built straight from the lanes, the rows split
         // the block's arithmetic into pieces along the rows.

@@ -370,7 +370,7 @@ impl Plan {
         let (w, x, y, z) = (col(0), col(1), col(2), col(3));
         let splat = F::<N>::splat;
         let n2 = w * w + x * x + y * y + z * z;
-        let tame = splat(1e-290).lt(n2).and(n2.lt(splat(1e290)));
+        let tame = crate::rotation::quaternion::tame_lanes(n2);
         let axis = |k: usize| match k {
             0 => x,
             1 => y,

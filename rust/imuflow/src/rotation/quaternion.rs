@@ -43,6 +43,14 @@ pub fn unit(q: &Quaternion<f64>) -> Quaternion<f64> {
     }
 }
 
+/// Which of `N` squared norms lie in [`unit`]'s and [`tame`]'s direct range (no rescaling), as
+/// a lane mask for the block kernels.
+#[inline(always)]
+pub(crate) fn tame_lanes<const N: usize>(n2: crate::simd::F<N>) -> crate::simd::M<N> {
+    use crate::simd::F;
+    F::splat(1e-290).lt(n2).and(n2.lt(F::splat(1e290)))
+}
+
 /// `q` scaled to a norm near 1 when its squared norm would overflow or underflow (for
 /// the kernels that divide by `|q|²` instead of normalising).
 #[inline]
