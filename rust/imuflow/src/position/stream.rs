@@ -25,7 +25,9 @@
 
 use super::eskf::{EskfSettings, Forward};
 use super::track::{Method, TrackSettings, check_settings, initial_attitude, saturated_row, to_frame};
-use super::zupt::{DetectorKind, MinQueue, StrideHalf, Sums, nominal_period, statistic, threshold};
+use super::zupt::{
+    DetectorKind, MinQueue, StrideHalf, Sums, adaptive_threshold, nominal_period, statistic, threshold,
+};
 use crate::error::{Error, Result, check_magnitude, check_q0, check_times};
 use crate::filters::timebase::{MAX_INTERVAL, NOMINAL_WINDOW};
 use crate::rotation::quaternion::{Quat, Vec3, quat, row};
@@ -567,7 +569,7 @@ impl Tracker {
                     self.mq.push(self.rows[self.mq.next() - self.base].stat);
                 }
                 self.thr_lo = lo;
-                (d.ratio * self.mq.min(lo)).clamp(d.gamma_min, d.gamma_max)
+                adaptive_threshold(&d, self.mq.min(lo))
             } else {
                 threshold(&d)
             };

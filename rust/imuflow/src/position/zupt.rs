@@ -268,7 +268,7 @@ impl StrideHalf {
         let p = self.cad.push(g);
         if p != self.seen {
             // A new estimate (once a second at most).
-            let w = p.map_or(self.window, |p| self.window.max(self.c * p));
+            let w = self.window_for(p);
             self.widest = self.widest.max(w);
             (self.seen, self.target) = (p, stride_samples(w, self.dt) / 2);
         }
@@ -281,9 +281,14 @@ impl StrideHalf {
         h
     }
 
+    /// The stride window for the period `p` known, s: `max(L, c·T)`.
+    fn window_for(&self, p: Option<f64>) -> f64 {
+        p.map_or(self.window, |p| self.window.max(self.c * p))
+    }
+
     /// The widest half width it can give.
     pub(crate) fn max_half(&self) -> usize {
-        stride_samples(self.window.max(self.c * self.cad.max_period()), self.dt) / 2
+        stride_samples(self.window_for(Some(self.cad.max_period())), self.dt) / 2
     }
 
     /// The widest stride window asked for so far, s.
@@ -318,7 +323,7 @@ impl StrideHalf {
         };
         let mut cad = self.cad.clone();
         cad.unpack(&v[3..])?;
-        let w = cad.period().map_or(self.window, |p| self.window.max(self.c * p));
+        let w = self.window_for(cad.period());
         (self.h, self.widest, self.seen, self.target) =
             (h, v[2], cad.period(), stride_samples(w, self.dt) / 2);
         self.cad = cad;
@@ -577,7 +582,7 @@ fn detect_rows(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection
         stat.push(statistic(&s, d, g));
     }
     let mut sw = d.stride_window;
-    let adapt = |x: f64| (d.ratio * x).clamp(d.gamma_min, d.gamma_max);
+    let adapt = |x: f64| adaptive_threshold(d, x);
     let thr = match (d.kind, d.stride_halves(dt)) {
         (DetectorKind::Adaptive, Some(mut sh)) => {
             // Plain loops: inlined into the kernel (compiled for its instruction set).
@@ -672,6 +677,13 @@ pub(crate) fn threshold(d: &Detector) -> f64 {
         DetectorKind::Combined => 1.0,
         DetectorKind::Adaptive => d.gamma_min,
     }
+}
+
+/// The adaptive threshold over a window whose lowest statistic is `lowest`: `ratio` times it,
+/// within `[gamma_min, gamma_max]`.
+#[inline(always)]
+pub(crate) fn adaptive_threshold(d: &Detector, lowest: f64) -> f64 {
+    (d.ratio * lowest).clamp(d.gamma_min, d.gamma_max)
 }
 
 #[inline(always)]
