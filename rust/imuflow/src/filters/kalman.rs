@@ -409,27 +409,25 @@ impl Kalman {
     #[cold]
     fn new_gains(&mut self, dt: f64) {
         let s = &self.settings;
-        {
-            let inv_dt = 1.0 / dt.max(1e-9);
-            self.gains = Gains {
-                dt,
-                inv_dt,
-                acc_corr: s.tau_acc.max(dt) * inv_dt,
-                mag_corr: s.tau_mag.max(dt) * inv_dt,
-                acc: gain(dt, 0.5 * s.tau_acc),
-                rest: gain(dt, s.tau_rest),
-                mag_ref: gain(dt, s.tau_mag_ref),
-                field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
-                gate: gain(dt, s.tau_mag_gate),
-                gyr_var: s.gyr_noise * s.gyr_noise,
-                rate_var: s.gyr_rate_noise * s.gyr_rate_noise,
-                qb: s.bias_noise * s.bias_noise * dt,
-                acc_var: s.acc_noise * s.acc_noise,
-                lin_var: s.acc_lin_factor * s.acc_lin_factor,
-                acc_var_max: s.acc_noise * s.acc_noise * s.acc_inflation_max,
-                mag_var: s.mag_noise * s.mag_noise,
-            };
-        }
+        let inv_dt = 1.0 / dt.max(1e-9);
+        self.gains = Gains {
+            dt,
+            inv_dt,
+            acc_corr: s.tau_acc.max(dt) * inv_dt,
+            mag_corr: s.tau_mag.max(dt) * inv_dt,
+            acc: gain(dt, 0.5 * s.tau_acc),
+            rest: gain(dt, s.tau_rest),
+            mag_ref: gain(dt, s.tau_mag_ref),
+            field: FieldTolerance::new(s.mag_norm_th, s.mag_dip_th),
+            gate: gain(dt, s.tau_mag_gate),
+            gyr_var: s.gyr_noise * s.gyr_noise,
+            rate_var: s.gyr_rate_noise * s.gyr_rate_noise,
+            qb: s.bias_noise * s.bias_noise * dt,
+            acc_var: s.acc_noise * s.acc_noise,
+            lin_var: s.acc_lin_factor * s.acc_lin_factor,
+            acc_var_max: s.acc_noise * s.acc_noise * s.acc_inflation_max,
+            mag_var: s.mag_noise * s.mag_noise,
+        };
     }
 
     /// [`Filter::update`] with the rows' finiteness given (gyr, acc, mag; see `run_rows`).
@@ -475,10 +473,6 @@ impl Kalman {
         self.update_gains(dt);
         let w = gyr - self.bias;
         self.q = mul_renorm(self.q, exp_tiny(&(w * dt)));
-        // The reference-frame error is constant over the step but for the bias error:
-        // Φ = [[I, −B], [0, I]] with B = R dt (R of the new q), applied blockwise on the lower
-        // triangle (P is symmetric here; P21 = P12ᵀ is the block stored below the diagonal):
-        // P21 ← P21 − P22 Bᵀ, P11 ← P11 − P21ᵀBᵀ − B P21(new) + Q_g, P22 ← P22 + Q_b.
         let rot = rotation(&self.q);
         self.predict_covariance(&rot, &w, dt);
         // Sequential updates, all linearised about the predicted state: each adds its
