@@ -189,9 +189,8 @@ pub fn align_vectors(a: &[Vec3], b: &[Vec3], weights: Option<&[f64]>) -> Result<
     }
     let (c, s) = kabsch(&bm);
     // Σ wᵢ|aᵢ − R bᵢ|² = Σ wᵢ(|aᵢ|² + |bᵢ|²) − 2 tr(Rᵀ B), in the scaled units: a and b have
-    // different scales, so expand term by term. The trace of the rotation returned (polished),
-    // not the SVD's Σs, whose small singular values nalgebra can get wrong by 1e-6 relative.
-    let ssd = sw * (sa * sa * wa2 + sb * sb * wb2 - 2.0 * sa * sb * (c.transpose() * bm).trace());
+    // different scales, so expand term by term.
+    let ssd = sw * (sa * sa * wa2 + sb * sb * wb2 - 2.0 * sa * sb * s.sum());
     let rssd = ssd.max(0.0).sqrt();
     let zeta = (s[0] + s[1]) * (s[1] + s[2]) * (s[2] + s[0]);
     let kappa = s[0] * s[1] + s[1] * s[2] + s[2] * s[0];
