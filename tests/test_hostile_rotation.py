@@ -29,6 +29,13 @@ def _same_rotation(p: np.ndarray, q: np.ndarray, tol: float) -> bool:
 @example(b=np.array([[0, 2**-14, 0], [0, 1.0, 1.0], [0, 0, 0], [0, 0, 0], [3.0, 0, 0]]), seed=1, noise=0.0)
 # An entry of 1e-136 beside ones: nalgebra's SVD was 0.03 rad off (tiny entries are flushed).
 @example(b=np.array([[1e-136, 0, 2.45294111], [0, 9.359375, 0]]), seed=9, noise=0.0)
+# Nearly of rank two with noise: nalgebra's small singular values were 1e-4 relative off, so an
+# rssd from Σs read 0.040312 against 0.040363 (it is now summed term by term).
+@example(
+    b=np.array([[6.5, 0.125, 5.0], [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 7.0, 0]]),
+    seed=0,
+    noise=0.01,
+)
 def test_align_vectors_matches_scipy(b: np.ndarray, seed: int, noise: float) -> None:
     rng = np.random.default_rng(seed)
     truth = rot.normalize(rng.normal(size=4))

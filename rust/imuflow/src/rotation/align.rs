@@ -179,19 +179,22 @@ pub fn align_vectors(a: &[Vec3], b: &[Vec3], weights: Option<&[f64]>) -> Result<
         });
     }
     let mut bm = Matrix3::zeros();
-    let (mut wa2, mut wb2) = (0.0, 0.0);
     for i in 0..n {
         let (ai, bi) = (Vector3::from(a[i]) / sa, Vector3::from(b[i]) / sb);
-        let wi = w[i] / sw;
-        bm += ai * bi.transpose() * wi;
-        wa2 += wi * ai.norm_squared();
-        wb2 += wi * bi.norm_squared();
+        bm += ai * bi.transpose() * (w[i] / sw);
     }
     let (c, s) = kabsch(&bm);
-    // Σ wᵢ|aᵢ − R bᵢ|² = Σ wᵢ(|aᵢ|² + |bᵢ|²) − 2 tr(Rᵀ B), in the scaled units: a and b have
-    // different scales, so expand term by term.
-    let ssd = sw * (sa * sa * wa2 + sb * sb * wb2 - 2.0 * sa * sb * s.sum());
-    let rssd = ssd.max(0.0).sqrt();
+    // Σ wᵢ|aᵢ − R bᵢ|² summed term by term, in units of the larger scale: the expansion
+    // Σ wᵢ(|aᵢ|² + |bᵢ|²) − 2Σs cancels near an exact fit, and nalgebra's small singular
+    // values can be 1e-4 relative off on a nearly rank-2 B.
+    let m = sa.max(sb);
+    let ssd: f64 = (0..n)
+        .map(|i| {
+            let e = Vector3::from(a[i]) / m - c * (Vector3::from(b[i]) / m);
+            (w[i] / sw) * e.norm_squared()
+        })
+        .sum();
+    let rssd = m * sw.sqrt() * ssd.sqrt();
     let zeta = (s[0] + s[1]) * (s[1] + s[2]) * (s[2] + s[0]);
     let kappa = s[0] * s[1] + s[1] * s[2] + s[2] * s[0];
     // scipy's mean(w)/ζ·(κI + BBᵀ) in the original units: B = sw·sa·sb·B̂, ζ and κ scale alike.
