@@ -157,6 +157,27 @@ def test_written_in_chunks_equals_written_at_once(fmt: str, sim: Recording, tmp_
     assert concat([ResultFile.of(c) for c in chunks]).recording == read_result(one).recording
 
 
+def test_an_hdf5_file_written_in_its_last_append_is_contiguous(sim: Recording, tmp_path: Path) -> None:
+    _needs("result-hdf5")
+    import h5py
+
+    f = imuflow.ComplementaryFilter()
+    rf = ResultFile.of(sim, f.run(sim), filter=f)
+    whole, chunked = tmp_path / "whole.h5", tmp_path / "chunked.h5"
+    write_result(whole, rf)
+    with open_writer(chunked) as w:
+        w.append(rf)
+    with h5py.File(whole) as a, h5py.File(chunked) as b:
+        assert sorted(a) == sorted(b)
+        assert all(a[k].chunks is None and b[k].chunks is not None for k in a)
+    assert read_result(whole) == read_result(chunked) == read_result(tmp_path / "whole.h5")
+    assert [len(c) for c in io.read_chunks(whole, 1500)] == [1500, 500]
+    with pytest.raises(FileFormatError, match="last chunk"), open_writer(tmp_path / "x.h5") as w:
+        w.append(rf, last=True)
+        w.append(rf)
+    assert not (tmp_path / "x.h5").exists()
+
+
 def test_npz_streams_in_chunks(sim: Recording, tmp_path: Path) -> None:
     rec = Recording(
         gyr=sim.gyr, acc=sim.acc, mag=sim.mag, rate=sim.rate, quat=sim.quat, name="x", meta={"k": 1}

@@ -18,8 +18,9 @@ orchestrates only; the filters are the core's.
   (:func:`imuflow.position.track`: positions, velocity, stance samples, the stride table). A
   file of several sensors gives a folder named after it (``session/``), one result per sensor.
 * **Bounded memory.** Causal filters stream: the input is read in chunks of ``chunk`` samples
-  (:func:`imuflow.io.read_chunks`: npz and the result formats never load more than a chunk),
-  each chunk goes through :meth:`~imuflow.filters.ComplementaryFilter.update` (the state and
+  (:func:`imuflow.io.read_chunks`: npz and the result formats never hold more than two chunks:
+  the next is read before the current is written, so a one-chunk file is written whole), each
+  chunk goes through :meth:`~imuflow.filters.ComplementaryFilter.update` (the state and
   time base carry over) and is appended to the output; the file equals a one-shot run's.
   :class:`~imuflow.filters.OfflineEstimator` needs the whole recording and reads it whole.
 * **One machine:** ``jobs`` worker processes (default: every CPU available), each with
@@ -56,7 +57,7 @@ import shutil
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -398,6 +399,19 @@ def _describe(f: Any) -> dict[str, Any]:
     return describe(f)
 
 
+def _with_last(items: Iterable[Any]) -> Iterator[tuple[Any, bool]]:
+    """Each item with whether it is the last (read one ahead)."""
+    it = iter(items)
+    try:
+        cur = next(it)
+    except StopIteration:
+        return
+    for nxt in it:
+        yield cur, False
+        cur = nxt
+    yield cur, True
+
+
 def _stream(job: Job, tmp: Path, recs: Iterable[Any], seen: Callable[[Any, Any], None] | None = None) -> int:
     """Runs the filter over chunks of one recording, appending each to ``tmp``; ``seen(chunk,
     result)`` is called on each (the command line's summary)."""
@@ -410,14 +424,14 @@ def _stream(job: Job, tmp: Path, recs: Iterable[Any], seen: Callable[[Any, Any],
     with open_writer(
         tmp, format=job.out_format, orientation=job.orientation, seq=job.seq, degrees=job.degrees
     ) as w:
-        for i, rec in enumerate(recs):
+        for i, (rec, last) in enumerate(_with_last(recs)):
             if isinstance(f, OfflineEstimator):
                 res = f.run(rec)
             else:
                 res = f.run(rec) if i == 0 else f.update(rec)
             rf = ResultFile.of(rec, res, signals=job.signals, meta={"source": str(job.source)})
             rf.settings = settings
-            w.append(rf)
+            w.append(rf, last=last)
             if seen is not None:
                 seen(rec, res)
             n += len(rec)

@@ -470,7 +470,9 @@ def _split(head: dict[str, Any], table: NDArray[Any] | dict[str, NDArray[Any]]) 
 class ResultWriter:
     """Writes a result file in chunks: :meth:`append` each chunk (a :class:`ResultFile` of the
     next samples, same columns), then :meth:`close`. Used as a context manager; on an error
-    inside the ``with`` block the partial file is removed."""
+    inside the ``with`` block the partial file is removed. ``append(rf, last=True)`` says that
+    no chunk follows: an HDF5 file written in one such append gets contiguous datasets (no
+    chunk index to build), the same values as a chunked one."""
 
     def __init__(
         self, path: Path, kind: str, orientation: str = "quat", seq: str = "ZYX", degrees: bool = False
@@ -481,8 +483,11 @@ class ResultWriter:
         self.rows = 0
         self._sink: Any = None
         self._columns: list[list[str]] | None = None
+        self._last = False
 
-    def append(self, rf: ResultFile) -> None:
+    def append(self, rf: ResultFile, *, last: bool = False) -> None:
+        if self._last:
+            raise FileFormatError(f"{str(self.path)!r} was given its last chunk; nothing can follow it.")
         blocks = _blocks(rf, self.orientation, self.seq, self.degrees, start=self.rows)
         _ensure_space(self.path, len(rf) * sum(len(b.columns) for b in blocks) * _BYTES[self.kind])
         if self._sink is None:
@@ -493,8 +498,9 @@ class ResultWriter:
             raise FileFormatError(
                 f"Expected every chunk written to {str(self.path)!r} to have the same columns."
             )
-        self._sink.write(blocks)
+        self._sink.write(blocks, last=bool(last))
         self.rows += len(rf)
+        self._last = bool(last)
 
     def close(self) -> None:
         if self._sink is None:
@@ -548,7 +554,7 @@ class _CsvSink:
         self.fh.write(f"# {MAGIC} {json.dumps(head, allow_nan=False)}\n".encode())
         self.fh.write((",".join(c for b in blocks for c in b.columns) + "\n").encode())
 
-    def write(self, blocks: list[_Block]) -> None:
+    def write(self, blocks: list[_Block], last: bool) -> None:
         from imuflow import _core
 
         # The core writes each double in its shortest round-trip text (Żmij), so a CSV file is
@@ -572,7 +578,7 @@ class _ParquetSink:
         # Dictionary encoding of sensor floats (nearly all distinct) costs ~6x the write time.
         self.writer = pq.ParquetWriter(str(path), schema, use_dictionary=False)
 
-    def write(self, blocks: list[_Block]) -> None:
+    def write(self, blocks: list[_Block], last: bool) -> None:
         arrays = [
             self.pa.array(np.ascontiguousarray(b.data[:, i])) for b in blocks for i in range(len(b.columns))
         ]
@@ -591,26 +597,39 @@ _H5_CHUNK = 8192
 
 
 class _Hdf5Sink:
-    """Writes whole chunks as raw bytes (``write_direct_chunk``): h5py's selection machinery
-    otherwise costs about as much as the rest of a batch job (docs/io_write.md). Rows short of a
-    chunk wait in ``tail`` for the next append; ``close`` writes the last, zero-padded chunk."""
+    """A whole file in one append (``last``) is written as contiguous datasets: HDF5 then builds
+    no chunk index (docs/batch.md). Otherwise whole chunks are written as raw bytes
+    (``write_direct_chunk``): h5py's selection machinery costs about as much as the rest of a
+    batch job (docs/io_write.md). Rows short of a chunk wait in ``tail`` for the next append;
+    ``close`` writes the last, zero-padded chunk."""
 
     def __init__(self, path: Path, head: dict[str, Any], blocks: list[_Block]) -> None:
         h5py = _h5py()
         self.f = h5py.File(path, "w")
         self.f.attrs["imuflow"] = json.dumps(head, allow_nan=False)
         self.tail: dict[str, NDArray[Any]] = {}
-        for b in blocks:
-            k = len(b.columns)
+
+    def _create(self, b: _Block, data: NDArray[Any] | None) -> Any:
+        k = len(b.columns)
+        if data is not None:
+            d = self.f.create_dataset(b.name, data=data)
+        else:
             # h5py's guessed chunks for an empty, growing dataset are tiny (~4× slower writes)
             d = self.f.create_dataset(
                 b.name, shape=(0, k), maxshape=(None, k), dtype=b.data.dtype, chunks=(_H5_CHUNK, k)
             )
-            d.attrs["columns"] = b.columns
             self.tail[b.name] = np.empty((0, k), dtype=b.data.dtype)
+        d.attrs["columns"] = b.columns
+        return d
 
-    def write(self, blocks: list[_Block]) -> None:
+    def write(self, blocks: list[_Block], last: bool) -> None:
+        whole = last and not self.f.keys()
         for b in blocks:
+            if whole:
+                self._create(b, np.ascontiguousarray(b.data))
+                continue
+            if b.name not in self.f:
+                self._create(b, None)
             d = self.f[b.name]
             d.resize(d.shape[0] + len(b.data), axis=0)
             rows = np.concatenate([self.tail[b.name], b.data]) if len(self.tail[b.name]) else b.data
@@ -717,7 +736,7 @@ def write_result(
     """
     rf = _as_result_file(obj, recording, filter)
     with open_writer(path, format=format, orientation=orientation, seq=seq, degrees=degrees) as w:
-        w.append(rf)
+        w.append(rf, last=True)
 
 
 # ----- readers ------------------------------------------------------------------------------------
