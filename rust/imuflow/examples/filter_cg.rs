@@ -9,7 +9,7 @@
 //! ```
 //!
 //! `time` instead of `run` prints the best of 7 calls in ns/sample.
-//! `FILTER` is `cf` or `kalman`, `MODE` `9d` or `6d`; `N` samples go through `filters::run`
+//! `FILTER` is `cf`, `kalman`, `madgwick`, `mahony`, `euler` or `gyro` (defaults), `MODE` `9d` or `6d`; `N` samples go through `filters::run`
 //! (the driver the binding calls, dispatched as `IMUFLOW_SIMD` says). The difference of two `N`
 //! gives the per-sample cost. The data are `benches/bench_filters.py`'s kind (a smooth rotation
 //! with noise at 285.714 Hz), or `FILE`: raw little-endian f64 rows of gyr, acc, mag (9 per row,
@@ -17,8 +17,12 @@
 //! e.g. a BROAD trial written by
 //! `np.hstack([f["imu_gyr"], f["imu_acc"], f["imu_mag"]]).tofile("/tmp/07@285.7142857142857.f64")`.
 //! `hash` prints a digest of quat, bias, flags, sigma and the final state per set-up (defaults,
-//! gates off, 6D, NED, jittered timestamps, missing rows) for the built-in data and each file.
-use imuflow::filters::{Complementary, ComplementarySettings, Dt, Filter, Job, Kalman, KalmanSettings, run};
+//! gates off, 6D, NED, jittered timestamps, missing rows) for the built-in data and each file:
+//! the CF and Kalman lines first, then the other filters' (defaults).
+use imuflow::filters::{
+    Complementary, ComplementarySettings, Dt, EulerComplementary, Filter, GyroIntegrator, Job, Kalman,
+    KalmanSettings, Madgwick, Mahony, run,
+};
 use imuflow::orientation::Frame;
 use std::hint::black_box;
 
@@ -111,7 +115,7 @@ fn hash(d: &Data, name: &str) {
     let k_gate = KalmanSettings { acc_gate: Some(1.0), rest_detection: false, ..Default::default() };
     let cf = |s: &ComplementarySettings| Complementary::with_settings(s.clone()).unwrap();
     let k = |s: &KalmanSettings| Kalman::with_settings(s.clone()).unwrap();
-    let mut lines = Vec::new();
+    let (mut lines, mut others) = (Vec::new(), Vec::new());
     for (data, tag) in [(d, ""), (&holes, "+holes")] {
         for mag in [true, false] {
             let m = if mag { "9d" } else { "6d" };
@@ -133,10 +137,24 @@ fn hash(d: &Data, name: &str) {
                             digest(k(&k_gate), data, mag, frame, dt)
                         ));
                     }
+                    others.push(format!(
+                        "madgwick/{key} {}",
+                        digest(Madgwick::default(), data, mag, frame, dt)
+                    ));
+                    others.push(format!("mahony/{key} {}", digest(Mahony::default(), data, mag, frame, dt)));
+                    others.push(format!(
+                        "euler/{key} {}",
+                        digest(EulerComplementary::default(), data, mag, frame, dt)
+                    ));
+                    others.push(format!(
+                        "gyro/{key} {}",
+                        digest(GyroIntegrator::default(), data, mag, frame, dt)
+                    ));
                 }
             }
         }
     }
+    lines.append(&mut others);
     for l in lines {
         println!("{l}");
     }
@@ -155,14 +173,17 @@ fn main() {
                 m => panic!("mode {m}: 9d or 6d"),
             };
             let job = Job::new(&d.gyr[..n], &d.acc[..n], mag, Dt::Fixed(1.0 / d.rate), None).expect("a job");
+            fn go<F: Filter>(mut f: F, job: &Job<'_>) -> Option<usize> {
+                black_box(run(&mut f, job, Frame::Enu).map(|o| o.quat.len()).ok())
+            }
             let once = || match a[2].as_str() {
-                "cf" => {
-                    black_box(run(&mut Complementary::default(), &job, Frame::Enu).map(|o| o.quat.len()).ok())
-                }
-                "kalman" => {
-                    black_box(run(&mut Kalman::default(), &job, Frame::Enu).map(|o| o.quat.len()).ok())
-                }
-                f => panic!("filter {f}: cf or kalman"),
+                "cf" => go(Complementary::default(), &job),
+                "kalman" => go(Kalman::default(), &job),
+                "madgwick" => go(Madgwick::default(), &job),
+                "mahony" => go(Mahony::default(), &job),
+                "euler" => go(EulerComplementary::default(), &job),
+                "gyro" => go(GyroIntegrator::default(), &job),
+                f => panic!("filter {f}: cf, kalman, madgwick, mahony, euler or gyro"),
             };
             if what == "run" {
                 once();
@@ -185,6 +206,6 @@ fn main() {
                 hash(&file_data(p), name);
             }
         }
-        _ => eprintln!("usage: filter_cg run|time cf|kalman 9d|6d N [FILE] | filter_cg hash [FILE...]"),
+        _ => eprintln!("usage: filter_cg run|time FILTER 9d|6d N [FILE] | filter_cg hash [FILE...]"),
     }
 }

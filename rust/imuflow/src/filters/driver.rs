@@ -309,6 +309,13 @@ fn prefetch(p: *const i8) {
     let _ = p;
 }
 
+/// Whether every component is finite (`0·x` is ±0 for finite `x`, NaN for an infinity or NaN):
+/// five operations, where three `is_finite` tests and their branches were ~4 each.
+#[inline(always)]
+pub(crate) fn finite(v: &Vector3<f64>) -> bool {
+    v.x * 0.0 + v.y * 0.0 + v.z * 0.0 == 0.0
+}
+
 /// Whether a row holds an infinite value.
 #[inline(always)]
 pub(crate) fn big(v: &Vec3) -> bool {

@@ -68,13 +68,11 @@ use super::settings::{
 };
 use super::state::{checked, unit_state};
 use super::{
-    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, Job, MAG_REJECTED, MAX_READING, Output,
-    PREFETCH_AHEAD, REST, big, exp_tiny, field_parts, gain, initial, low_pass, mul_renorm, prefetch_rows,
-    push, unit_factor,
+    ACC_REJECTED, FieldTolerance, Filter, GYR_MISSING, MAG_REJECTED, MAX_READING, REST, exp_tiny,
+    field_parts, finite, gain, initial, low_pass, mul_renorm, unit_factor,
 };
 use crate::error::Result;
 use crate::fastmath;
-use crate::orientation::Frame;
 use crate::rotation::quaternion::rotate_vec;
 use nalgebra::{ArrayStorage, Matrix2, Matrix3, Matrix6, Quaternion, SMatrix, Vector2, Vector3, Vector6};
 
@@ -286,13 +284,6 @@ fn mirror(p: &mut Matrix6<f64>) {
 /// Initial standard deviation of the heading error when it comes from the first
 /// magnetometer sample (rad).
 const INIT_HEADING_STD: f64 = 0.5;
-
-/// Whether every component is finite (`0·x` is ±0 for finite `x`, NaN for an infinity or NaN):
-/// five operations, where three `is_finite` tests and their branches were ~4 each.
-#[inline(always)]
-fn finite(v: &Vector3<f64>) -> bool {
-    v.x * 0.0 + v.y * 0.0 + v.z * 0.0 == 0.0
-}
 
 /// Column `j` of the symmetric `p` read from its lower triangle.
 #[inline(always)]
@@ -748,34 +739,16 @@ impl Filter for Kalman {
         self.step(gyr, acc, mag, dt, [finite(gyr), finite(acc), mag.is_some_and(finite)])
     }
 
-    /// [`Filter::update`]'s loop, inlined into the driver (so its AVX2 build covers the update)
-    /// and testing each row for finiteness once: the update takes the result, and only a row
-    /// that is not finite is searched for infinities.
     #[inline(always)]
-    fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
-        for i in start..job.gyr.len() {
-            if i % 8 == 0 {
-                prefetch_rows(job, out, i + PREFETCH_AHEAD, 8);
-            }
-            let dt = job.dt.at(i);
-            let (g, a) = (Vector3::from(job.gyr[i]), Vector3::from(job.acc[i]));
-            let (gf, af) = (finite(&g), finite(&a));
-            if !(gf & af) {
-                *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
-            }
-            let flags = match job.mag {
-                Some(m) => {
-                    let mv = Vector3::from(m[i]);
-                    let mf = finite(&mv);
-                    if !mf {
-                        *inf |= big(&m[i]);
-                    }
-                    self.step(&g, &a, Some(&mv), dt, [gf, af, mf])
-                }
-                None => self.step(&g, &a, None, dt, [gf, af, false]),
-            };
-            push(self, frame, out, flags);
-        }
+    fn update_tested(
+        &mut self,
+        gyr: &Vector3<f64>,
+        acc: &Vector3<f64>,
+        mag: Option<&Vector3<f64>>,
+        dt: f64,
+        finite: [bool; 3],
+    ) -> u8 {
+        self.step(gyr, acc, mag, dt, finite)
     }
 
     fn quat(&self) -> Quaternion<f64> {

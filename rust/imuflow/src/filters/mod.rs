@@ -46,7 +46,7 @@ pub use state::Pack;
 pub use stream::{Chunk, Samples, Stream};
 pub use timebase::{GAP_FACTOR, Spacing, TimeBase, Timed};
 
-pub(crate) use driver::{PREFETCH_AHEAD, big, prefetch_rows, push, run_rows_blocked};
+pub(crate) use driver::{PREFETCH_AHEAD, big, finite, prefetch_rows, push, run_rows_blocked};
 pub(crate) use kernels::{
     EXP_SMALL, FieldTolerance, begin, exp_small, exp_tiny, field_parts, initial, low_pass, mul_renorm,
     renorm, unit_factor,
@@ -149,24 +149,48 @@ pub trait Filter: Clone + Send + Sync {
         let _ = (filters, jobs, frame, sink);
         None
     }
+    /// [`Filter::update`] of a row whose finiteness the caller has tested (`finite`: gyr, acc,
+    /// mag), so a filter that tests it too can take the result; the default ignores it.
+    #[inline(always)]
+    fn update_tested(
+        &mut self,
+        gyr: &Vector3<f64>,
+        acc: &Vector3<f64>,
+        mag: Option<&Vector3<f64>>,
+        dt: f64,
+        finite: [bool; 3],
+    ) -> u8 {
+        let _ = finite;
+        self.update(gyr, acc, mag, dt)
+    }
     /// Processes rows `start..` of `job`, appending to `out` (orientation in `frame`) and
-    /// setting `inf` if an input is infinite. The default calls [`Filter::update`] per row; a
-    /// filter may override it with a faster arrangement that gives the same numbers.
+    /// setting `inf` if an input is infinite. The default tests each row for finiteness once
+    /// (only a row that is not finite is searched for infinities) and calls
+    /// [`Filter::update_tested`]; it is inlined into the driver, so the driver's AVX2 build
+    /// covers the update. A filter may override it with a faster arrangement that gives the
+    /// same numbers.
+    #[inline(always)]
     fn run_rows(&mut self, job: &Job<'_>, frame: Frame, out: &mut Output, start: usize, inf: &mut bool) {
         for i in start..job.gyr.len() {
             if i % 8 == 0 {
                 prefetch_rows(job, out, i + PREFETCH_AHEAD, 8);
             }
             let dt = job.dt.at(i);
-            *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
-            let g = Vector3::from(job.gyr[i]);
-            let a = Vector3::from(job.acc[i]);
+            let (g, a) = (Vector3::from(job.gyr[i]), Vector3::from(job.acc[i]));
+            let (gf, af) = (finite(&g), finite(&a));
+            if !(gf & af) {
+                *inf |= big(&job.gyr[i]) | big(&job.acc[i]);
+            }
             let flags = match job.mag {
                 Some(m) => {
-                    *inf |= big(&m[i]);
-                    self.update(&g, &a, Some(&Vector3::from(m[i])), dt)
+                    let mv = Vector3::from(m[i]);
+                    let mf = finite(&mv);
+                    if !mf {
+                        *inf |= big(&m[i]);
+                    }
+                    self.update_tested(&g, &a, Some(&mv), dt, [gf, af, mf])
                 }
-                None => self.update(&g, &a, None, dt),
+                None => self.update_tested(&g, &a, None, dt, [gf, af, false]),
             };
             push(self, frame, out, flags);
         }
