@@ -199,6 +199,14 @@ pub(crate) fn check_job(job: &Job<'_>, scan: bool) -> Result<()> {
 /// Runs `f` over one recording from its current state, converting output to `frame`
 /// (`job.q0`, in `frame`, replaces the state's orientation first).
 pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> {
+    let mut out = Output::default();
+    run_into(f, job, frame, &mut out)?;
+    Ok(out)
+}
+
+/// [`run`] into `out`, which is cleared first and keeps its allocations (many short runs in a
+/// row allocate once). On an error `out` holds no meaningful rows.
+pub fn run_into<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame, out: &mut Output) -> Result<()> {
     // Lengths and spacing were checked when the job was made. Infinite inputs are searched for
     // in the loop itself, where the rows are in registers anyway (a separate pass over the
     // inputs cost ~5 % of a run, memory-bound); if one is seen, the state is restored and the
@@ -206,12 +214,16 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
     let saved = f.clone();
     let mut inf = false;
     let n = job.gyr.len();
-    let mut out = Output {
-        quat: Vec::with_capacity(n),
-        bias: Vec::with_capacity(n),
-        flags: Vec::with_capacity(n),
-        sigma: Vec::with_capacity(if f.sigma().is_some() { n } else { 0 }),
-    };
+    out.quat.clear();
+    out.bias.clear();
+    out.flags.clear();
+    out.sigma.clear();
+    out.quat.reserve(n);
+    out.bias.reserve(n);
+    out.flags.reserve(n);
+    if f.sigma().is_some() {
+        out.sigma.reserve(n);
+    }
     let mut start = 0;
     if let Some(q0) = job.q0 {
         let q = quat(&q0);
@@ -229,12 +241,12 @@ pub fn run<F: Filter>(f: &mut F, job: &Job<'_>, frame: Frame) -> Result<Output> 
             start = 1;
         }
     }
-    rows(f, job, frame, &mut out, start, &mut inf);
+    rows(f, job, frame, out, start, &mut inf);
     if inf {
         *f = saved;
         check_job(job, true)?;
     }
-    Ok(out)
+    Ok(())
 }
 
 /// [`Filter::run_rows`], compiled a second time for AVX2 and chosen at run time: the filters'

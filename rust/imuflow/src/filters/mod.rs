@@ -34,7 +34,7 @@ mod stream;
 pub mod timebase;
 
 pub use complementary::{Complementary, ComplementarySettings, ComplementaryState};
-pub use driver::{Dt, Job, Output, run, run_many};
+pub use driver::{Dt, Job, Output, run, run_into, run_many};
 pub use euler::{EulerComplementary, EulerSettings, EulerState};
 pub use gyro::{GyroIntegrator, GyroSettings, GyroState, strapdown};
 pub use kalman::{Kalman, KalmanSettings, KalmanState};

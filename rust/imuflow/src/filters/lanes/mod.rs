@@ -25,7 +25,7 @@ pub mod score;
 
 use super::driver::check_job;
 use super::timebase::Spacing;
-use super::{Chunk, Filter, Job, Output, Samples, Stream, TimeBase, big, run};
+use super::{Chunk, Filter, Job, Output, Samples, Stream, TimeBase, big, run, run_into};
 use crate::error::Result;
 use crate::orientation::Frame;
 use crate::rotation::quaternion::{Quat, Vec3};
@@ -572,7 +572,9 @@ pub fn run_stacked<F: Filter>(
     let r = windows.len();
     let n = quat.len().checked_div(r).unwrap_or(0);
     let engine = if available::<F>() && n > 0 { Engine::Lanes } else { Engine::Single };
-    let step = if engine == Engine::Lanes { LANES } else { 1 };
+    // One stream at a time: short windows grouped (about 4096 rows a task), so one output
+    // buffer serves a group and the pool's tasks are not per window.
+    let step = if engine == Engine::Lanes { LANES } else { (4096 / n.max(1)).clamp(1, 64) };
     let fail = |q: &mut [Quat], b: &mut [Vec3], f: &mut [u8]| {
         q.fill([f64::NAN; 4]);
         b.fill([f64::NAN; 3]);
@@ -603,12 +605,13 @@ pub fn run_stacked<F: Filter>(
                 })
                 .collect();
         }
+        let mut o = Output::default();
         js.iter()
             .enumerate()
             .map(|(l, j)| {
                 let s = l * n..(l + 1) * n;
-                match run(&mut template.clone(), j, frame) {
-                    Ok(o) => {
+                match run_into(&mut template.clone(), j, frame, &mut o) {
+                    Ok(()) => {
                         q[s.clone()].copy_from_slice(&o.quat);
                         b[s.clone()].copy_from_slice(&o.bias);
                         f[s].copy_from_slice(&o.flags);
