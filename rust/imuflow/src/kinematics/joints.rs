@@ -213,10 +213,22 @@ pub fn joint_angles(
     let n = crate::batch::common_len(&inp)?;
     // The block path (4 rows per lane set); a NaN, infinite or zero row sends the whole call to
     // the per-row path below, which reports it (and is the `IMUFLOW_SIMD=scalar` reference).
-    let fast = (crate::simd::level() > crate::simd::Level::Scalar && n >= 4)
-        .then(|| angle_blocks(joint, side, proximal, distal, n))
-        .filter(|a| a.iter().all(|r| r[0].is_finite() && r[1].is_finite() && r[2].is_finite()));
-    let angles = if let Some(a) = fast { a } else { joint_angles_rows(joint, side, proximal, distal, &inp)? };
+    let fast = if crate::simd::level() > crate::simd::Level::Scalar && n >= W {
+        angle_blocks(joint, side, proximal, distal, n, gimbal_tol)
+    } else {
+        None
+    };
+    if let Some((angles, flagged)) = fast {
+        // Every row is defined here; the gimbal test per row only where a block found a row
+        // within the tolerance (or redid one), since no other row can be.
+        let gimbal = if flagged {
+            angles.iter().map(|a| joint.singularity_distance(a) <= gimbal_tol).collect()
+        } else {
+            vec![false; n]
+        };
+        return Ok(JointAngles { angles, gimbal, missing: vec![false; n] });
+    }
+    let angles = joint_angles_rows(joint, side, proximal, distal, &inp)?;
     let missing: Vec<bool> = angles.iter().map(|a| a[0].is_nan()).collect();
     let gimbal =
         angles.iter().map(|a| !a[0].is_nan() && joint.singularity_distance(a) <= gimbal_tol).collect();
@@ -246,102 +258,71 @@ fn joint_angles_rows(
     )
 }
 
-/// Rows per part when [`angle_blocks`] runs on several threads (as `rotation::to_euler`).
-const PAR_ROWS: usize = 1 << 14;
+/// Rows per block of the block path (the lanes of [`crate::simd::F4`]).
+const W: usize = 4;
+/// [`JointBlocks`]' flags: a row of the block needs the per-row code (near the singularity, zero
+/// or not finite: its angles were set to NaN); a row lies within the gimbal tolerance.
+const REDO: u64 = 1;
+const GIMBAL: u64 = 2;
 
-/// [`joint_angles`]' angles on blocks of 4 rows over [`crate::simd::F4`] lanes, dispatched
-/// ([`crate::simd::dispatch`]); parts of [`PAR_ROWS`] rows in parallel on more than one thread.
-/// `n` rows; an input of one row broadcasts. Rows near the singularity take [`angles_fast`]'s
-/// scalar fallback; non-finite results (NaN, infinite or zero rows) are left for the caller.
-fn angle_blocks(joint: Joint, side: Side, p: &[Quat], q: &[Quat], n: usize) -> Vec<[f64; 3]> {
-    let k = |lo: usize, hi: usize| JointBlocks { joint, side, p, q, lo, hi };
-    if crate::batch::num_threads() > 1 && n >= 2 * PAR_ROWS {
-        use rayon::prelude::*;
-        let parts: Vec<Vec<[f64; 3]>> = crate::batch::pool().install(|| {
-            (0..n.div_ceil(PAR_ROWS))
-                .into_par_iter()
-                .map(|c| crate::simd::dispatch(k(c * PAR_ROWS, ((c + 1) * PAR_ROWS).min(n))))
-                .collect()
-        });
-        parts.into_iter().flatten().collect()
-    } else {
-        crate::simd::dispatch(k(0, n))
+/// [`joint_angles`]' angles on blocks of [`W`] rows over [`crate::simd::F4`] lanes, written
+/// straight into the output by [`crate::batch::fill_rows`] (dispatched, in parts on the pool for
+/// large inputs); `n` rows, an input of one row broadcasts. Rows near the singularity are redone
+/// by [`scalar_angles`] (the closed form's own fallback); `None` when a row stays undefined (NaN,
+/// infinite or zero: the caller's per-row path reports it). With the angles, whether any row
+/// was flagged (within `tol` of the singularity, or redone).
+fn angle_blocks(
+    joint: Joint,
+    side: Side,
+    p: &[Quat],
+    q: &[Quat],
+    n: usize,
+    tol: f64,
+) -> Option<(Vec<[f64; 3]>, bool)> {
+    let (blocks, flags) = crate::batch::fill_rows(n.div_ceil(W), JointBlocks { joint, side, p, q, tol });
+    let mut out = blocks.into_flattened();
+    out.truncate(n);
+    if flags & REDO != 0 {
+        for (i, o) in out.iter_mut().enumerate() {
+            if !o.iter().all(|v| v.is_finite()) {
+                *o = scalar_angles(joint, side, &at(p, i), &at(q, i));
+                if !o.iter().all(|v| v.is_finite()) {
+                    return None;
+                }
+            }
+        }
     }
+    Some((out, flags != 0))
 }
 
-/// Rows `lo..hi` of [`angle_blocks`], for [`crate::simd::dispatch`].
+/// The block kernel of [`angle_blocks`], for [`crate::batch::fill_rows`]: block `b` of rows.
+#[derive(Clone, Copy)]
 struct JointBlocks<'a> {
     joint: Joint,
     side: Side,
     p: &'a [Quat],
     q: &'a [Quat],
-    lo: usize,
-    hi: usize,
+    tol: f64,
 }
 
-impl crate::simd::Kernel for JointBlocks<'_> {
-    type Output = Vec<[f64; 3]>;
-
+impl crate::batch::RowFn<[[f64; 3]; W], u64> for JointBlocks<'_> {
     #[inline(always)]
-    fn run<const FMA: bool>(self) -> Vec<[f64; 3]> {
-        let JointBlocks { joint, side, p, q, lo, hi } = self;
-        let (bp, bq) = (p.len() == 1, q.len() == 1);
-        let n = hi - lo;
-        let mut out: Vec<[[f64; 3]; 4]> = Vec::with_capacity(n.div_ceil(4));
-        let mut singular = false;
-        if !bp && !bq {
-            // The common case: both inputs row by row, blocks read in place.
-            let (pb, _) = p[lo..hi].as_chunks::<4>();
-            let (qb, _) = q[lo..hi].as_chunks::<4>();
-            // A plain loop (see `rotation::euler::EulerBlocks`: an iterator's fold was not
-            // inlined into the `target_feature` function).
-            for k in 0..pb.len() {
-                let (o, m) = angle_block::<FMA>(joint, side, &pb[k], &qb[k]);
-                singular |= m.count() > 0;
-                out.push(o);
+    fn row<const FMA: bool>(self, b: usize) -> ([[f64; 3]; W], u64) {
+        // A segment's block: its one row repeated, or W consecutive rows; a partial last block
+        // is padded with a rotation far from both decompositions' singularities (Rx(1.29 rad)
+        // after the identity), so that padding is never flagged.
+        let block = |seg: &[Quat], pad: Quat| -> [Quat; W] {
+            if seg.len() == 1 {
+                [seg[0]; W]
+            } else if let Some(r) = seg.get(b * W..b * W + W) {
+                r.try_into().unwrap_or_else(|_| unreachable!())
+            } else {
+                std::array::from_fn(|r| seg.get(b * W + r).copied().unwrap_or(pad))
             }
-        }
-        // The rest (a partial block, or an input that broadcasts), padded with the identity.
-        let mut k = lo + 4 * out.len();
-        while k < hi {
-            let (mut a, mut b) = ([[1.0, 0.0, 0.0, 0.0]; 4], [[1.0, 0.0, 0.0, 0.0]; 4]);
-            for l in 0..(hi - k).min(4) {
-                a[l] = p[if bp { 0 } else { k + l }];
-                b[l] = q[if bq { 0 } else { k + l }];
-            }
-            let (o, m) = angle_block::<FMA>(joint, side, &a, &b);
-            singular |= m.count() > 0;
-            out.push(o);
-            k += 4;
-        }
-        let mut out = out.into_flattened();
-        out.truncate(n);
-        if singular {
-            // Near the singularity: the scalar closed form's own fallback ([`angles_of`]),
-            // found again per row (rare).
-            for (i, o) in out.iter_mut().enumerate() {
-                let (a, b) = (&p[if bp { 0 } else { lo + i }], &q[if bq { 0 } else { lo + i }]);
-                if near_singular(joint, side, a, b) {
-                    *o = scalar_angles(joint, side, a, b);
-                }
-            }
-        }
-        out
+        };
+        let (a, d) = (block(self.p, [1.0, 0.0, 0.0, 0.0]), block(self.q, [0.8, 0.6, 0.0, 0.0]));
+        angle_block::<FMA>(self.joint, self.side, &a, &d, self.tol)
     }
-}
-
-/// Whether [`angle_block`] marks the row `a* ⊗ b` as near the singularity (the same test as
-/// [`angles_fast`]'s: the middle angle's cosine or sine within 1e-6 of `|r|²`).
-fn near_singular(joint: Joint, side: Side, a: &Quat, b: &Quat) -> bool {
-    let r = quat(a).conjugate() * quat(b);
-    let [w, x, y, z] = mirror(side, row(&r));
-    let n2 = w * w + x * x + y * y + z * z;
-    let s = match joint {
-        Joint::Shoulder => (2.0 * (x * y + w * z)).hypot(2.0 * (y * z - w * x)),
-        _ => (2.0 * (x * z - w * y)).hypot(w * w - x * x - y * y + z * z),
-    };
-    // Loose by 10 % so that no lane the block kernel marked is missed by rounding.
-    s.is_nan() || s <= 1.1e-6 * n2
 }
 
 /// One row of the per-row path: the joint rotation `p* ⊗ q`, mirrored, by [`angles_fast`].
@@ -352,15 +333,19 @@ fn scalar_angles(joint: Joint, side: Side, p: &Quat, q: &Quat) -> [f64; 3] {
 }
 
 /// [`angles_fast`]'s closed forms on 4 rows: `r = a* ⊗ b` (Hamilton), mirrored for a left arm,
-/// then the matrix elements and three `atan2_f4`; the mask marks lanes within 1e-6 of the
-/// singularity (relative to `|r|²`), which the caller recomputes per row.
+/// then the matrix elements and three `atan2_f4`. Lanes within 1e-6 of the singularity
+/// (relative to `|r|²`; also zero and non-finite ones) get NaN angles; [`REDO`] when a lane's
+/// angles are not finite;
+/// [`GIMBAL`] when a lane's middle angle is within `tol` of the singularity
+/// ([`Joint::singularity_distance`] on lanes).
 #[inline(always)]
 fn angle_block<const FMA: bool>(
     joint: Joint,
     side: Side,
     a: &[Quat; 4],
     b: &[Quat; 4],
-) -> ([[f64; 3]; 4], crate::simd::M4) {
+    tol: f64,
+) -> ([[f64; 3]; 4], u64) {
     use crate::fastmath::atan2_f4;
     use crate::rotation::euler::wrap_lanes;
     use crate::simd::{F, F4};
@@ -395,9 +380,21 @@ fn angle_block<const FMA: bool>(
             (atan2_f4::<FMA>(-r01, r11), atan2_f4::<FMA>(r21, c), atan2_f4::<FMA>(-r20, r22), c)
         }
     };
-    let (first, third) = (wrap_lanes(first), wrap_lanes(third));
-    let singular = s.le(F4::splat(1e-6) * n2);
-    (std::array::from_fn(|l| [first.0[l], middle.0[l], third.0[l]]), singular)
+    // Not `s <= 1e-6·|r|²` but its negation, so that NaN lanes are not `fine` either.
+    let fine = (F4::splat(1e-6) * n2).lt(s);
+    let first = fine.select(wrap_lanes(first), F4::splat(f64::NAN));
+    let third = wrap_lanes(third);
+    let m = middle.abs();
+    let dist = match joint {
+        Joint::Shoulder => m.min((F4::splat(PI) - m).abs()),
+        _ => (F4::splat(FRAC_PI_2) - m).abs(),
+    };
+    let bad = [first, middle, third].iter().fold(0, |acc, v| crate::batch::non_finite_bits(acc, &v.0));
+    let flags = (bad >> 63) * REDO + u64::from(dist.le(F4::splat(tol)).any()) * GIMBAL;
+    // Through memory, as `rotation::euler`'s blocks: rows built straight from the lanes made the
+    // vectoriser split the block's arithmetic into `xmm` pieces and scalars.
+    let cols = std::hint::black_box([first.0, middle.0, third.0]);
+    (std::array::from_fn(|l| [cols[0][l], cols[1][l], cols[2][l]]), flags)
 }
 
 /// The distal segment's global orientation from the proximal one's and the joint's ISB angles
@@ -875,7 +872,6 @@ mod tests {
 
     #[test]
     fn block_kernel_matches_the_row_path() {
-        use crate::simd::Kernel;
         let mut rng = crate::test_rng::Xorshift(0x2545_F491_4F6C_DD1Du64);
         let mut next = move || rng.uniform();
         let n = 2003; // a partial last block
@@ -894,9 +890,12 @@ mod tests {
                 for prox in [&p[..], &p[..1]] {
                     let inp = [Input::new("proximal", prox), Input::new("distal", &q)];
                     let want = joint_angles_rows(joint, side, prox, &q, &inp).unwrap();
-                    let k = |lo, hi| JointBlocks { joint, side, p: prox, q: &q, lo, hi };
-                    let split = [k(0, 1000).run::<false>(), k(1000, n).run::<false>()].concat();
-                    for got in [split, k(0, n).run::<true>(), angle_blocks(joint, side, prox, &q, n)] {
+                    let tol = 1e-3;
+                    let got = crate::simd::on_each_level(|| angle_blocks(joint, side, prox, &q, n, tol));
+                    let flagged = (0..n).any(|i| joint.singularity_distance(&want[i]) <= tol);
+                    for (got, flags) in got.into_iter().map(|g| g.expect("finite rows")) {
+                        // The flag is set whenever a row needs the gimbal test.
+                        assert!(flags || !flagged, "{joint:?} {side:?}");
                         for (i, (g, w)) in got.iter().zip(&want).enumerate() {
                             for c in 0..3 {
                                 // Bound: the closed forms' rounding (products, FMA) through atan2.
@@ -908,6 +907,17 @@ mod tests {
                         }
                     }
                 }
+                // The padding of a partial last block is never flagged; a NaN or zero row
+                // leaves the block path (the per-row path reports it: a NaN row is missing).
+                let (_, flags) = angle_blocks(joint, side, &p[..7], &q[..7], 7, 1e-3).unwrap();
+                assert!(!flags, "{joint:?} {side:?}");
+                let mut bad = q.clone();
+                bad[1001] = [f64::NAN; 4];
+                assert!(angle_blocks(joint, side, &p, &bad, n, 1e-3).is_none());
+                let j = joint_angles(joint, side, &p, &bad, 1e-3).unwrap();
+                assert!(j.missing.iter().enumerate().all(|(i, m)| *m == (i == 1001)));
+                bad[1001] = [0.0; 4];
+                assert!(angle_blocks(joint, side, &p, &bad, n, 1e-3).is_none());
             }
         }
     }
