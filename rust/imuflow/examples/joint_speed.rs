@@ -1,6 +1,7 @@
 //! Per-row cost of `joint_angles` without Python (random unit quaternion pairs, one thread):
-//! `cargo run --release -p imuflow --example joint_speed [ROWS] [RUNS] [JOINT] [SIDE]`
-//! (JOINT `shoulder`, `elbow` or `both`, the default, alternating; SIDE `right` or `left`);
+//! `cargo run --release -p imuflow --example joint_speed [ROWS] [RUNS] [JOINT] [SIDE] [TOL]`
+//! (JOINT `shoulder`, `elbow` or `both`, the default, alternating; SIDE `right` or `left`; TOL
+//! the gimbal tolerance in degrees, by default Python's 5°);
 //! `IMUFLOW_SIMD` picks the path. Under `valgrind --tool=callgrind` it gives instructions per
 //! row (the difference of two row counts).
 
@@ -19,6 +20,7 @@ fn main() {
         Some(j) => vec![Joint::parse(j).expect("a joint")],
     };
     let side = Side::parse(arg(4).as_deref().unwrap_or("right")).expect("a side");
+    let tol = arg(5).and_then(|a| a.parse::<f64>().ok()).unwrap_or(5.0).to_radians();
     let mut next = common::uniform();
     let mut quats = || -> Vec<[f64; 4]> {
         (0..n)
@@ -36,7 +38,7 @@ fn main() {
         // Alternating, so that both joints see the same state of the machine.
         for (j, joint) in joints.iter().enumerate() {
             let t0 = Instant::now();
-            black_box(joint_angles(*joint, side, black_box(&p), &d, 1e-3).expect("finite rows"));
+            black_box(joint_angles(*joint, side, black_box(&p), &d, tol).expect("finite rows"));
             best[j] = best[j].min(t0.elapsed().as_secs_f64());
         }
     }

@@ -221,11 +221,7 @@ pub fn joint_angles(
     if let Some((angles, flagged)) = fast {
         // Every row is defined here; the gimbal test per row only where a block found a row
         // within the tolerance (or redid one), since no other row can be.
-        let gimbal = if flagged {
-            angles.iter().map(|a| joint.singularity_distance(a) <= gimbal_tol).collect()
-        } else {
-            vec![false; n]
-        };
+        let gimbal = if flagged { gimbal_rows(joint, &angles, gimbal_tol) } else { vec![false; n] };
         return Ok(JointAngles { angles, gimbal, missing: vec![false; n] });
     }
     let angles = joint_angles_rows(joint, side, proximal, distal, &inp)?;
@@ -233,6 +229,17 @@ pub fn joint_angles(
     let gimbal =
         angles.iter().map(|a| !a[0].is_nan() && joint.singularity_distance(a) <= gimbal_tol).collect();
     Ok(JointAngles { angles, gimbal, missing })
+}
+
+/// Whether each row of (finite) angles is within `tol` of the singularity: the test of
+/// [`Joint::singularity_distance`] written once per joint outside the loop, so that the loop has
+/// no branch and is vectorised (with the default tolerance of 5° some rows of most recordings
+/// are flagged, so this runs on most calls).
+fn gimbal_rows(joint: Joint, angles: &[[f64; 3]], tol: f64) -> Vec<bool> {
+    match joint {
+        Joint::Shoulder => angles.iter().map(|a| a[1].abs().min((PI - a[1].abs()).abs()) <= tol).collect(),
+        _ => angles.iter().map(|a| (FRAC_PI_2 - a[1].abs()).abs() <= tol).collect(),
+    }
 }
 
 /// The per-row path of [`joint_angles`].
