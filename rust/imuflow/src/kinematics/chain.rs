@@ -111,6 +111,9 @@ pub fn forward(
     let n = common_len(&inp)?;
     let chain = Chain { lengths: [lengths.upper_arm, lengths.forearm, hand_len], shoulder };
     let segs = Segments { trunk, upper_arm, forearm, hand };
+    if let Some(rows) = every_row(&chain, &segs, n) {
+        return Ok(Positions { rows });
+    }
     // Blocks of rows on vector lanes; a block with a non-finite output (an input that is not
     // finite, a zero quaternion) or a trunk whose norm needs rescaling sends the call to the
     // per-row path, which sorts the rows out.
@@ -234,6 +237,28 @@ impl Chain {
         let p = self.points::<1>([t, lanes(&q[1]), lanes(&q[2]), lanes(&q[3])]);
         std::array::from_fn(|k| p[k / 3][k % 3].0[0])
     }
+}
+
+/// [`forward`] when every segment has `n` rows and one thread runs it: [`Chain::points`] on one
+/// lane per row in a plain loop ([`crate::batch::map_rows_finite`]), which the compiler
+/// vectorises across rows itself, its loads and its 18-value rows as shuffles of whole registers
+/// (the block path's rows went to memory and back one value at a time). `None` when an output
+/// is not finite (a NaN, infinite or zero input reaches an output, and a trunk out of [`unit`]'s
+/// direct range is made to): the block path sorts those calls out, bit for bit the same rows.
+fn every_row(chain: &Chain, segs: &Segments<'_>, n: usize) -> Option<Vec<[f64; 18]>> {
+    if [segs.trunk, segs.upper_arm, segs.forearm, segs.hand].iter().any(|s| s.len() != n) {
+        return None;
+    }
+    // Slices of exactly `n` rows, so that the loop over `0..n` needs no bounds checks.
+    let (t, u, f, h) = (&segs.trunk[..n], &segs.upper_arm[..n], &segs.forearm[..n], &segs.hand[..n]);
+    let chain = *chain;
+    crate::batch::map_rows_finite(n, move |i| {
+        let lane = |r: &Quat| r.map(|x| F([x]));
+        let (mut t, tame) = normalised(lane(&t[i]));
+        t[0] = tame.select(t[0], F([f64::NAN]));
+        let p = chain.points::<1>([t, lane(&u[i]), lane(&f[i]), lane(&h[i])]);
+        std::array::from_fn(|k| p[k / 3][k % 3].0[0])
+    })
 }
 
 /// [`forward`]'s rows in blocks of [`W`], for [`crate::batch::fill_rows`]; a partial last block
@@ -365,6 +390,15 @@ mod tests {
                 got.rows == want,
                 "first difference at row {:?}",
                 got.rows.iter().zip(&want).position(|(a, b)| a != b)
+            );
+        }
+        // A fixed trunk (one row) takes the block path: the same bits as the row formula too.
+        let want1: Vec<[f64; 18]> = (0..n).map(|i| chain.row([t[0], u[i], f[i], h[i]])).collect();
+        for got in crate::simd::on_each_level(|| forward(&t[..1], &u, &f, Some(&h), &l, s).unwrap()) {
+            assert!(
+                got.rows == want1,
+                "first difference at row {:?}",
+                got.rows.iter().zip(&want1).position(|(a, b)| a != b)
             );
         }
         // A missing forearm row: the call takes the per-row path, and the other rows stay.
