@@ -1,14 +1,15 @@
 """Instructions per sample of the position pipeline by callgrind: a proxy for speed that a busy
 machine does not disturb.
 
-Run: ``python benches/position_callgrind.py [--what fwd rts adaptive shoe periods stream]`` (needs
-``valgrind``). For each target a child Python runs it on the first 20 000 and on the first
-120 000 samples of a simulated walk (200 Hz, MEMS errors) under ``valgrind --tool=callgrind``;
-the difference of the two instruction totals over 100 000 samples is the cost per sample, free
-of the start-up (imports, data). ``fwd``: ``track(smooth=False)``; ``rts``: ``track()``;
-``adaptive``/``shoe``: ``detect``; ``periods``: ``detect(stride_periods=1.25)``; ``fixed``:
-``detect(stride_periods=None)`` (the fixed stride window); ``stream``:
-``Tracker`` in chunks of 1000. Never part of the test suite; prints a table, asserts nothing.
+Run: ``python benches/position_callgrind.py [--what fwd rts adaptive shoe ared amvd mag combined
+periods fixed stream]`` (needs ``valgrind``). For each target a child Python runs it on the first
+20 000 and on the first 120 000 samples of a simulated walk (200 Hz, MEMS errors) under
+``valgrind --tool=callgrind``; the difference of the two instruction totals over 100 000 samples
+is the cost per sample, free of the start-up (imports, data). ``fwd``: ``track(smooth=False)``;
+``rts``: ``track()``; ``adaptive``, ``shoe``, ``ared``, ``amvd``, ``mag``, ``combined``:
+``detect`` of that kind; ``periods``: ``detect(stride_periods=1.25)``; ``fixed``:
+``detect(stride_periods=None)`` (the fixed stride window); ``stream``: ``Tracker`` in chunks of
+1000. Never part of the test suite; prints a table, asserts nothing.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ g = np.load(d + "/gyr.npy")[:n].copy(); a = np.load(d + "/acc.npy")[:n].copy()
 if what == "fwd": position.track(g, a, rate=200.0, smooth=False)
 elif what == "rts": position.track(g, a, rate=200.0)
 elif what == "adaptive": position.detect(g, a, rate=200.0)
-elif what == "shoe": position.detect(g, a, rate=200.0, kind="shoe")
+elif what in ("shoe", "ared", "amvd", "mag", "combined"): position.detect(g, a, rate=200.0, kind=what)
 elif what == "periods": position.detect(g, a, rate=200.0, stride_periods=1.25)
 elif what == "fixed": position.detect(g, a, rate=200.0, stride_periods=None)
 elif what == "stream":

@@ -25,6 +25,17 @@ pub const UPDATE_BINS: usize = 20;
 const MEDIAN_OF: usize = 5;
 /// Bins between two fresh summations of the running sums.
 const AFRESH_BINS: usize = 4096;
+/// Room for the local maxima among the lags (every lag of a plateau is one).
+const PEAKS: usize = (LAG_MAX / BIN) as usize + 1;
+
+/// `a_k = (a_k − x·old_k) + y·new_k`, element by element (a function of its own, so that the
+/// compiler knows the slices apart and uses vectors: the same operations on every path).
+#[inline(always)]
+fn slide(a: &mut [f64], old: &[f64], x: f64, new: &[f64], y: f64) {
+    for ((a, o), n) in a.iter_mut().zip(old).zip(new) {
+        *a = (*a - x * o) + y * n;
+    }
+}
 
 /// The causal stride period estimate (see the module docs); its state pickles
 /// ([`Cadence::pack`], [`Cadence::unpack`]).
@@ -119,6 +130,31 @@ impl Cadence {
         self.period
     }
 
+    /// Takes the rows of `g` up to the open bin's end, as [`Cadence::push`] would but without
+    /// closing the bin: how many it took, and whether the bin is full (then
+    /// [`Cadence::close_bin`] closes it, as `push` of its last row does).
+    #[inline(always)]
+    pub(crate) fn add_rows(&mut self, g: &[Vec3]) -> (usize, bool) {
+        let took = (self.b - self.rows).min(g.len());
+        let (mut sum, mut cnt) = (self.sum, self.cnt);
+        for r in &g[..took] {
+            let m = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+            // A NaN row adds +0 (the sum of magnitudes is never −0: it stays as it is).
+            let ok = !m.is_nan();
+            sum += if ok { m } else { 0.0 };
+            cnt += usize::from(ok);
+        }
+        (self.sum, self.cnt, self.rows) = (sum, cnt, self.rows + took);
+        (took, self.rows == self.b)
+    }
+
+    /// Closes the full bin [`Cadence::add_rows`] filled; the period known after it.
+    #[inline(always)]
+    pub(crate) fn close_bin(&mut self) -> Option<f64> {
+        self.close();
+        self.period
+    }
+
     /// Closes a bin (inlined, so that its loops are compiled for the caller's instruction set:
     /// element by element, the same numbers on every path).
     #[inline(always)]
@@ -127,23 +163,23 @@ impl Cadence {
         (self.sum, self.cnt, self.rows, self.last) = (0.0, 0, 0, v);
         let (h, j, nk) = (self.hist, self.nbins, self.kmax + 2);
         let (p, f) = (h - 1 - j % h, j % h);
-        if j >= h {
-            // Bin j − h leaves (its slots are bin j's): its pairs with the bins after it.
-            let ys = self.fwd[f];
-            for (a, y) in self.a.iter_mut().zip(&self.fwd[f..f + nk]) {
-                *a -= ys * y;
-            }
-            self.w -= ys;
-        }
         self.ring[p] = v;
         self.ring[p + h] = v;
+        if j >= h {
+            // Bin j − h leaves (its slots are bin j's): its pairs with the bins after it go,
+            // and bin j's pairs with the bins before it come, each sum in that order (one pass).
+            let ys = self.fwd[f];
+            slide(&mut self.a, &self.fwd[f..f + nk], ys, &self.ring[p..p + nk], v);
+            self.w -= ys;
+        } else {
+            let pairs = nk.min(j + 1);
+            for (a, y) in self.a[..pairs].iter_mut().zip(&self.ring[p..p + pairs]) {
+                *a += v * y;
+            }
+        }
         self.fwd[f] = v;
         self.fwd[f + h] = v;
         self.w += v;
-        let pairs = nk.min(j + 1);
-        for (a, y) in self.a[..pairs].iter_mut().zip(&self.ring[p..p + pairs]) {
-            *a += v * y;
-        }
         self.nbins += 1;
         if self.nbins.is_multiple_of(AFRESH_BINS) {
             self.afresh();
@@ -187,20 +223,36 @@ impl Cadence {
         }
         let newest = h - 1 - (self.nbins - 1) % h;
         let oldest = newest + nb - 1;
-        let mu = self.w / nb as f64;
+        let (w, mu) = (self.w, self.w / nb as f64);
+        let mm = mu * mu;
         // Σ over the pairs at lag k of (y_i − μ)(y_{i+k} − μ): the pairs leave out the k newest
         // bins on one side and the k oldest on the other.
-        let (mut head, mut tail) = (0.0, 0.0);
-        for k in 0..=hi + 1 {
-            let m = (nb - k) as f64;
-            self.ac[k] = (self.a[k] - mu * ((self.w - tail) + (self.w - head)) + mu * mu * m) / m;
-            tail += self.ring[newest + k];
-            head += self.ring[oldest - k];
+        let n1 = hi + 2;
+        let (ac, a) = (&mut self.ac[..n1], &self.a[..n1]);
+        let newer = &self.ring[newest..newest + n1];
+        let older = &self.ring[oldest + 1 - n1..=oldest];
+        let (mut head, mut tail, mut m) = (0.0, 0.0, nb as f64);
+        for k in 0..n1 {
+            // m = nb − k pairs (exact: small integers).
+            ac[k] = (a[k] - mu * ((w - tail) + (w - head)) + mm * m) / m;
+            tail += newer[k];
+            head += older[n1 - 1 - k];
+            m -= 1.0;
         }
-        let ac = &self.ac;
-        let peak = |k: usize| ac[k] > 0.0 && ac[k] >= ac[k - 1] && ac[k] >= ac[k + 1];
-        let top = (self.lo..=hi).filter(|&k| peak(k)).map(|k| ac[k]).fold(f64::NEG_INFINITY, f64::max);
-        (self.lo..=hi).find(|&k| peak(k) && ac[k] >= 0.8 * top).map(|k| k as f64 * self.bs)
+        // The local maxima (positive) among lags lo..=hi, in order; then the first reaching 0.8
+        // of the highest (a maximum does no rounding: the same whatever the order).
+        let mut peaks = [0usize; PEAKS];
+        let (mut np, mut top) = (0, f64::NEG_INFINITY);
+        let ac = &self.ac[..n1];
+        for k in self.lo..=hi {
+            let x = ac[k];
+            if x > 0.0 && x >= ac[k - 1] && x >= ac[k + 1] {
+                peaks[np] = k;
+                np += 1;
+                top = top.max(x);
+            }
+        }
+        peaks[..np].iter().find(|&&k| ac[k] >= 0.8 * top).map(|&k| k as f64 * self.bs)
     }
 
     /// The state as numbers (the constants follow from the sample period).

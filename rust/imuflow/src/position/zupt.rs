@@ -266,12 +266,58 @@ impl StrideHalf {
     #[inline(always)]
     pub(crate) fn next(&mut self, g: &Vec3) -> usize {
         let p = self.cad.push(g);
+        self.retarget(p);
+        self.step()
+    }
+
+    /// [`StrideHalf::next`] of each row of `gyr`, appended to `out`: bin by bin, the period
+    /// changing only where a bin closes (its last row). Returns the least and the greatest
+    /// half width appended (`(usize::MAX, 0)` for none).
+    #[inline(always)]
+    pub(crate) fn fill(&mut self, gyr: &[Vec3], out: &mut Vec<usize>) -> (usize, usize) {
+        let (mut lo, mut hi) = (usize::MAX, 0);
+        let mut rest = gyr;
+        while !rest.is_empty() {
+            let (took, full) = self.cad.add_rows(rest);
+            rest = &rest[took..];
+            let same = if full { took - 1 } else { took };
+            let t = self.target;
+            if self.h == Some(t) {
+                out.extend(std::iter::repeat_n(t, same));
+                if same > 0 {
+                    (lo, hi) = (lo.min(t), hi.max(t));
+                }
+            } else {
+                for _ in 0..same {
+                    let h = self.step();
+                    (lo, hi) = (lo.min(h), hi.max(h));
+                    out.push(h);
+                }
+            }
+            if full {
+                let p = self.cad.close_bin();
+                self.retarget(p);
+                let h = self.step();
+                (lo, hi) = (lo.min(h), hi.max(h));
+                out.push(h);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// A new target where the period known `p` changed (once a second at most).
+    #[inline(always)]
+    fn retarget(&mut self, p: Option<f64>) {
         if p != self.seen {
-            // A new estimate (once a second at most).
             let w = self.window_for(p);
             self.widest = self.widest.max(w);
             (self.seen, self.target) = (p, stride_samples(w, self.dt) / 2);
         }
+    }
+
+    /// The half width one sample on: a sample closer to the target.
+    #[inline(always)]
+    fn step(&mut self) -> usize {
         let target = self.target;
         let h = match self.h {
             Some(h) => target.clamp(h.saturating_sub(1), h + 1),
@@ -439,44 +485,47 @@ impl Sums {
     /// root per row, needed by MAG and the combined test only).
     #[inline(always)]
     pub(crate) fn add(&mut self, a: &Vec3, w: &Vec3, g: f64, s: f64, mag: bool) {
-        let t = Term::of(a, w, g, mag);
-        if s > 0.0 { self.push(&t) } else { self.pop(&t) }
+        let t = if mag { Term::of::<true>(a, w, g) } else { Term::of::<false>(a, w, g) };
+        if s > 0.0 { self.push::<true>(&t) } else { self.pop::<true>(&t) }
     }
 
-    /// Adds a row's terms. (`x + t` and `x − t` are exactly `x + s·t` for `s = ±1`: the sums
-    /// are those of multiplying by the sign, without the products.)
+    /// Adds a row's terms (`MAG`: the magnitude term too). A row with a missing value adds
+    /// zeros, which leaves every sum as it is: the sums start at +0 and never become −0
+    /// (`x + y` is −0 only for two −0, `x − y` only for −0 − +0), and `x + 0 = x` for any other
+    /// `x`. (`x + t` and `x − t` are exactly `x + s·t` for `s = ±1`: the sums are those of
+    /// multiplying by the sign, without the products.)
     #[inline(always)]
-    fn push(&mut self, t: &Term) {
-        if t.ok {
-            self.c += 1.0;
-            for j in 0..3 {
-                self.a[j] += t.a[j];
-            }
-            self.aa += t.aa;
-            self.ww += t.ww;
+    fn push<const MAG: bool>(&mut self, t: &Term) {
+        self.c += t.c;
+        for j in 0..3 {
+            self.a[j] += t.a[j];
+        }
+        self.aa += t.aa;
+        self.ww += t.ww;
+        if MAG {
             self.m += t.m;
         }
     }
 
-    /// Removes a row's terms.
+    /// Removes a row's terms (zeros for a row with a missing value, as [`Sums::push`]).
     #[inline(always)]
-    fn pop(&mut self, t: &Term) {
-        if t.ok {
-            self.c -= 1.0;
-            for j in 0..3 {
-                self.a[j] -= t.a[j];
-            }
-            self.aa -= t.aa;
-            self.ww -= t.ww;
+    fn pop<const MAG: bool>(&mut self, t: &Term) {
+        self.c -= t.c;
+        for j in 0..3 {
+            self.a[j] -= t.a[j];
+        }
+        self.aa -= t.aa;
+        self.ww -= t.ww;
+        if MAG {
             self.m -= t.m;
         }
     }
 }
 
-/// One row's terms of the window sums (none for a row with a missing value: `ok` false).
+/// One row's terms of the window sums (zeros for a row with a missing value: `c` 0, else 1).
 #[derive(Clone, Copy, Debug, Default)]
 struct Term {
-    ok: bool,
+    c: f64,
     a: [f64; 3],
     aa: f64,
     ww: f64,
@@ -485,19 +534,21 @@ struct Term {
 
 impl Term {
     #[inline(always)]
-    fn of(a: &Vec3, w: &Vec3, g: f64, mag: bool) -> Term {
-        // Infinite values were rejected before, so the sum is NaN exactly when a value is.
-        if (a[0] + a[1] + a[2] + w[0] + w[1] + w[2]).is_nan() {
+    fn of<const MAG: bool>(a: &Vec3, w: &Vec3, g: f64) -> Term {
+        let aa = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
+        let ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+        // Infinite values and those beyond ±MAX_MAGNITUDE (1e100) were rejected before, so the
+        // sum of squares is finite, and NaN exactly when a value is.
+        if (aa + ww).is_nan() {
             return Term::default();
         }
-        let aa = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
-        let m = if mag {
+        let m = if MAG {
             let r = aa.sqrt() - g;
             r * r
         } else {
             0.0
         };
-        Term { ok: true, a: *a, aa, ww: w[0] * w[0] + w[1] * w[1] + w[2] * w[2], m }
+        Term { c: 1.0, a: *a, aa, ww, m }
     }
 }
 
@@ -555,52 +606,31 @@ fn detect_rows(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection
     let n = acc.len();
     let dt = nominal_period(t);
     let w = d.window_samples(dt);
-    let (back, ahead) = ((w - 1) / 2, w / 2);
     let g = d.gravity;
-    let window = |k: usize| (k.saturating_sub(back), (k + ahead).min(n.saturating_sub(1)));
-    let mag = d.needs_magnitude();
-    let mut stat = Vec::with_capacity(n);
-    let mut s = Sums::default();
-    let term = |i: usize| Term::of(&acc[i], &gyr[i], g, mag);
-    for k in 0..n {
-        if k % 1024 == 0 {
-            // Summed afresh now and then, against the rounding of long running sums.
-            let (l, h) = window(k);
-            s = Sums::default();
-            for i in l..=h {
-                s.push(&term(i));
-            }
-        } else {
-            // The row `k + ahead` enters and the row `k − back − 1` leaves, in that order.
-            if k + ahead < n {
-                s.push(&term(k + ahead));
-            }
-            if k > back {
-                s.pop(&term(k - back - 1));
-            }
+    // One loop per statistic (no test of the kind per sample; the magnitude term only where
+    // it is used).
+    let stat = match d.kind {
+        DetectorKind::Shoe | DetectorKind::Adaptive => {
+            window_stats::<false>(gyr, acc, w, g, |s| shoe(s, d, g))
         }
-        stat.push(statistic(&s, d, g));
-    }
+        DetectorKind::Ared => window_stats::<false>(gyr, acc, w, g, ared),
+        DetectorKind::Amvd => window_stats::<false>(gyr, acc, w, g, amvd),
+        DetectorKind::Mag => window_stats::<true>(gyr, acc, w, g, mag),
+        DetectorKind::Combined => window_stats::<true>(gyr, acc, w, g, |s| combined(s, d)),
+    };
     let mut sw = d.stride_window;
     let adapt = |x: f64| adaptive_threshold(d, x);
     let thr = match (d.kind, d.stride_halves(dt)) {
         (DetectorKind::Adaptive, Some(mut sh)) => {
-            // Plain loops: inlined into the kernel (compiled for its instruction set).
             let mut halves = Vec::with_capacity(n);
-            for g in gyr {
-                halves.push(sh.next(g));
-            }
+            let (lo, hi) = sh.fill(gyr, &mut halves);
             sw = sh.widest();
-            let (mut q, mut thr) = (MinQueue::new(0), Vec::with_capacity(n));
-            for (k, &h) in halves.iter().enumerate() {
-                while q.next() <= (k + h).min(n - 1) {
-                    q.push(stat[q.next()]);
-                }
-                thr.push(adapt(q.min(k.saturating_sub(h))));
-            }
-            thr
+            window_min_map(&stat, |k| halves[k], lo, hi, adapt)
         }
-        (DetectorKind::Adaptive, None) => sliding_min_map(&stat, d.stride_samples(dt) / 2, adapt),
+        (DetectorKind::Adaptive, None) => {
+            let h = d.stride_samples(dt) / 2;
+            window_min_map(&stat, |_| h, h, h, adapt)
+        }
         _ => vec![threshold(d); n],
     };
     let mut mask: Vec<bool> = stat.iter().zip(&thr).map(|(&x, &g)| x < g).collect();
@@ -610,59 +640,130 @@ fn detect_rows(gyr: &[Vec3], acc: &[Vec3], t: &[f64], d: &Detector) -> Detection
     Detection { mask, stat, threshold: thr, window: w, stride_window: sw }
 }
 
-/// `min_{|j−k| ≤ h} x_j` for every `k` (NaN left out; +∞ where all are NaN), O(n) whatever
-/// `h`: van Herk (1992) / Gil & Werman (1993) — over blocks of `m = 2h + 1` samples of the
-/// +∞-padded series, prefix minima `g` and suffix minima `r`, and the window starting at `i`
-/// is `min(r_i, g_{i+m−1})`; block by block, without branches on the data.
-pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
-    sliding_min_map(x, h, |m| m)
+/// The statistic `f` of the sums over a window of `w` rows centred on each row (shortened at
+/// the ends): sliding sums, each row's terms added as it enters and removed as it leaves,
+/// summed afresh every 1024 rows (at fixed row indices) against the rounding of long running
+/// sums. `MAG`: with the magnitude term.
+#[inline(always)]
+fn window_stats<const MAG: bool>(
+    gyr: &[Vec3],
+    acc: &[Vec3],
+    w: usize,
+    g: f64,
+    f: impl Fn(&Sums) -> f64,
+) -> Vec<f64> {
+    let n = acc.len();
+    let (back, ahead) = ((w - 1) / 2, w / 2);
+    let mut stat = Vec::with_capacity(n);
+    let mut s = Sums::default();
+    let term = |i: usize| Term::of::<MAG>(&acc[i], &gyr[i], g);
+    for k in 0..n {
+        if k % 1024 == 0 {
+            let (l, h) = (k.saturating_sub(back), (k + ahead).min(n - 1));
+            s = Sums::default();
+            for i in l..=h {
+                s.push::<MAG>(&term(i));
+            }
+        } else {
+            // The row `k + ahead` enters and the row `k − back − 1` leaves, in that order.
+            if k + ahead < n {
+                s.push::<MAG>(&term(k + ahead));
+            }
+            if k > back {
+                s.pop::<MAG>(&term(k - back - 1));
+            }
+        }
+        stat.push(f(&s));
+    }
+    stat
 }
 
-/// `f` of each [`sliding_min`] (formed in its last pass: no vector of the minima).
+/// `min_{|j−k| ≤ h} x_j` for every `k` (NaN left out; +∞ where all are NaN), O(n) whatever
+/// `h`: van Herk (1992) / Gil & Werman (1993), as [`window_min_map`] forms it.
+pub fn sliding_min(x: &[f64], h: usize) -> Vec<f64> {
+    window_min_map(x, |_| h, h, h, |m| m)
+}
+
+/// `f(min x_j over |j − k| ≤ h_k, 0 ≤ j < n)` for every `k`, NaN left out (+∞ for none), for
+/// half widths `h_k = half(k)` between `lo` and `hi` that change by at most one per sample,
+/// so that both ends of the window never go back. Over the series padded with `hi` values +∞
+/// on each side (the window then never shortens), in blocks of `b = 2 lo + 1` samples, the
+/// minima of each block's prefixes and suffixes (van Herk 1992, Gil & Werman 1993): a window
+/// of at least `b` samples from `l` to `u` is its first block's suffix from `l`, its last
+/// block's prefix to `u` and the whole blocks between (none while the half width is `lo`,
+/// e.g. all of a walk). Exact: a minimum does no rounding, whatever the order.
 #[inline(always)]
-fn sliding_min_map(x: &[f64], h: usize, f: impl Fn(f64) -> f64) -> Vec<f64> {
+fn window_min_map(
+    x: &[f64],
+    half: impl Fn(usize) -> usize,
+    lo: usize,
+    hi: usize,
+    f: impl Fn(f64) -> f64,
+) -> Vec<f64> {
     let n = x.len();
-    let h = h.min(n); // a wider window is the whole series (and 2h + 1 cannot overflow)
-    let m = 2 * h + 1;
-    let len = n + 2 * h;
-    let mut out = Vec::with_capacity(n);
     if n == 0 {
-        return out;
+        return Vec::new();
     }
-    // The padded series, read where needed: no vector of it (nor of its minima) is formed, only
-    // a block's suffix minima and two blocks' prefix minima, which stay in cache.
-    let val = |i: usize| -> f64 {
-        match x.get(i.wrapping_sub(h)) {
-            Some(a) if !a.is_nan() => *a,
-            _ => f64::INFINITY,
-        }
-    };
-    let prefix = |start: usize, q: &mut [f64]| {
+    // A window wider than the series is the whole series (and 2h + 1 cannot overflow).
+    let (lo, pad) = (lo.min(n), hi.min(n));
+    let b = 2 * lo + 1;
+    let len = (n + 2 * pad).div_ceil(b) * b;
+    // NaN never reaches a comparison: `if v < m { v } else { m }` is one `minsd`.
+    let min = |m: f64, v: f64| if v < m { v } else { m };
+    let mut suf = vec![f64::INFINITY; len];
+    for (o, &v) in suf[pad..pad + n].iter_mut().zip(x) {
+        *o = if v.is_nan() { f64::INFINITY } else { v };
+    }
+    let mut pre = vec![f64::INFINITY; len];
+    for (p, s) in pre.chunks_exact_mut(b).zip(suf.chunks_exact(b)) {
         let mut run = f64::INFINITY;
-        for (i, o) in q.iter_mut().enumerate().take(len.saturating_sub(start)) {
-            run = run.min(val(start + i));
+        for (o, &v) in p.iter_mut().zip(s) {
+            run = min(run, v);
             *o = run;
         }
-    };
-    let (mut r, mut q_cur, mut q_next) =
-        (vec![f64::INFINITY; m], vec![f64::INFINITY; m], vec![f64::INFINITY; m]);
-    prefix(0, &mut q_cur);
-    let mut j0 = 0;
-    while j0 < n {
-        // Block [j0, j0 + m) is whole (j0 < n), its suffix minima into `r`.
-        r[m - 1] = val(j0 + m - 1);
-        for i in (0..m - 1).rev() {
-            r[i] = val(j0 + i).min(r[i + 1]);
+    }
+    for s in suf.chunks_exact_mut(b) {
+        let mut run = f64::INFINITY;
+        for o in s.iter_mut().rev() {
+            run = min(run, *o);
+            *o = run;
         }
-        prefix(j0 + m, &mut q_next);
-        // Output k = j0 + i: min(r_k, g_{k+m−1}); g_{j0+m−1} ends this block, the others are
-        // in the next.
-        out.push(f(r[0].min(q_cur[m - 1])));
-        for i in 1..m.min(n - j0) {
-            out.push(f(r[i].min(q_next[i - 1])));
+    }
+    let mut out = Vec::with_capacity(n);
+    // The starts of the blocks after those of the window's ends (moved on as the ends move).
+    let next_block = |i: usize| (i / b + 1) * b;
+    let (mut k, mut nl, mut nu) = (0, 0, 0);
+    while k < n {
+        let h = half(k).min(n);
+        if h == lo {
+            // A run of the shortest window: one block's suffix and the next one's prefix.
+            let mut e = k + 1;
+            while e < n && half(e).min(n) == lo {
+                e += 1;
+            }
+            let (l, u) = (k + pad - lo, k + pad + lo);
+            out.extend(suf[l..l + e - k].iter().zip(&pre[u..u + e - k]).map(|(&s, &p)| f(min(s, p))));
+            (k, nl) = (e, 0);
+            continue;
         }
-        std::mem::swap(&mut q_cur, &mut q_next);
-        j0 += m;
+        let (l, u) = (k + pad - h, k + pad + h);
+        if nl == 0 {
+            (nl, nu) = (next_block(l), next_block(u));
+        }
+        while l >= nl {
+            nl += b;
+        }
+        while u >= nu {
+            nu += b;
+        }
+        let mut m = min(suf[l], pre[u]);
+        let mut s = nl;
+        while s + b < nu {
+            m = min(m, pre[s + b - 1]);
+            s += b;
+        }
+        out.push(f(m));
+        k += 1;
     }
     out
 }
@@ -686,29 +787,57 @@ pub(crate) fn adaptive_threshold(d: &Detector, lowest: f64) -> f64 {
     (d.ratio * lowest).clamp(d.gamma_min, d.gamma_max)
 }
 
+/// The statistic of detector `d` over window sums `s` (NaN for a window without a finite row).
 #[inline(always)]
 pub(crate) fn statistic(s: &Sums, d: &Detector, g: f64) -> f64 {
+    match d.kind {
+        DetectorKind::Shoe | DetectorKind::Adaptive => shoe(s, d, g),
+        DetectorKind::Ared => ared(s),
+        DetectorKind::Amvd => amvd(s),
+        DetectorKind::Mag => mag(s),
+        DetectorKind::Combined => combined(s, d),
+    }
+}
+
+// The count is a sum of ±1: an exact integer (no rounding needed).
+
+#[inline(always)]
+fn shoe(s: &Sums, d: &Detector, g: f64) -> f64 {
     if s.c < 0.5 {
         return f64::NAN;
     }
-    // The count is a sum of ±1: an exact integer (no rounding needed).
     let c = s.c;
     let na = (s.a[0] * s.a[0] + s.a[1] * s.a[1] + s.a[2] * s.a[2]).sqrt();
-    let ared = || (s.ww.max(0.0) / c).sqrt();
-    let amvd = || (s.aa / c - (na / c) * (na / c)).max(0.0).sqrt();
-    let mag = || (s.m.max(0.0) / c).sqrt();
-    match d.kind {
-        DetectorKind::Shoe | DetectorKind::Adaptive => {
-            let acc = (s.aa - 2.0 * g * na + c * g * g).max(0.0);
-            (acc / (d.sigma_acc * d.sigma_acc) + s.ww.max(0.0) / (d.sigma_gyr * d.sigma_gyr)) / c
-        }
-        DetectorKind::Ared => ared(),
-        DetectorKind::Amvd => amvd(),
-        DetectorKind::Mag => mag(),
-        DetectorKind::Combined => {
-            (ared() / d.gyr_threshold).max(amvd() / d.acc_var_threshold).max(mag() / d.acc_mag_threshold)
-        }
+    let acc = (s.aa - 2.0 * g * na + c * g * g).max(0.0);
+    (acc / (d.sigma_acc * d.sigma_acc) + s.ww.max(0.0) / (d.sigma_gyr * d.sigma_gyr)) / c
+}
+
+#[inline(always)]
+fn ared(s: &Sums) -> f64 {
+    if s.c < 0.5 { f64::NAN } else { (s.ww.max(0.0) / s.c).sqrt() }
+}
+
+#[inline(always)]
+fn amvd(s: &Sums) -> f64 {
+    if s.c < 0.5 {
+        return f64::NAN;
     }
+    let c = s.c;
+    let na = (s.a[0] * s.a[0] + s.a[1] * s.a[1] + s.a[2] * s.a[2]).sqrt();
+    (s.aa / c - (na / c) * (na / c)).max(0.0).sqrt()
+}
+
+#[inline(always)]
+fn mag(s: &Sums) -> f64 {
+    if s.c < 0.5 { f64::NAN } else { (s.m.max(0.0) / s.c).sqrt() }
+}
+
+#[inline(always)]
+fn combined(s: &Sums, d: &Detector) -> f64 {
+    if s.c < 0.5 {
+        return f64::NAN;
+    }
+    (ared(s) / d.gyr_threshold).max(amvd(s) / d.acc_var_threshold).max(mag(s) / d.acc_mag_threshold)
 }
 
 /// Clears runs of `true` shorter than `min` seconds.
@@ -789,6 +918,58 @@ mod tests {
                 assert_eq!(m[k], direct, "h {h} k {k}");
             }
         }
+    }
+
+    #[test]
+    fn window_min_over_changing_half_widths_is_the_direct_min() {
+        // Half widths stepping by at most one, from the shortest to over three times it (whole
+        // blocks between the ends), runs of the shortest between; NaN values and the ends.
+        let x: Vec<f64> =
+            (0..3000).map(|k| if k % 41 == 7 { f64::NAN } else { ((k * 7919) % 1009) as f64 }).collect();
+        for lo in [0usize, 1, 5, 40] {
+            let mut h = lo;
+            let halves: Vec<usize> = (0..x.len())
+                .map(|k| {
+                    let target = if (k / 400) % 2 == 1 { 3 * lo + 7 } else { lo };
+                    h = target.clamp(h.saturating_sub(1), h + 1);
+                    h
+                })
+                .collect();
+            let hi = *halves.iter().max().unwrap();
+            let m = window_min_map(&x, |k| halves[k], lo, hi, |m| m);
+            for (k, &h) in halves.iter().enumerate() {
+                let direct = x[k.saturating_sub(h)..=(k + h).min(x.len() - 1)]
+                    .iter()
+                    .filter(|v| !v.is_nan())
+                    .fold(f64::INFINITY, |a, &b| a.min(b));
+                assert_eq!(m[k], direct, "lo {lo} k {k} h {h}");
+            }
+        }
+    }
+
+    #[test]
+    fn stride_half_widths_in_bins_equal_those_row_by_row() {
+        // The crawl's widening window and NaN rows, filled in pieces cut inside bins.
+        let (_, mut gyr, _, _) = crawl(6000);
+        for r in gyr.iter_mut().skip(2500).take(37) {
+            *r = [f64::NAN; 3];
+        }
+        let d = Detector { stride_periods: Some(1.25), ..Default::default() };
+        let mut one = d.stride_halves(0.005).unwrap();
+        let rows: Vec<usize> = gyr.iter().map(|g| one.next(g)).collect();
+        let mut sh = d.stride_halves(0.005).unwrap();
+        let mut filled = Vec::new();
+        let (mut lo, mut hi) = (usize::MAX, 0);
+        let mut s = 0;
+        for e in [1, 7, 10, 23, 1999, 2000, 4567, 6000] {
+            let (l, h) = sh.fill(&gyr[s..e], &mut filled);
+            (lo, hi) = (lo.min(l), hi.max(h));
+            s = e;
+        }
+        assert_eq!(filled, rows);
+        assert_eq!(sh, one);
+        assert_eq!((lo, hi), (*rows.iter().min().unwrap(), *rows.iter().max().unwrap()));
+        assert!(hi > lo + 100, "{lo} {hi}");
     }
 
     #[test]
