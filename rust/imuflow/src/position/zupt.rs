@@ -655,25 +655,47 @@ fn window_stats<const MAG: bool>(
     let n = acc.len();
     let (back, ahead) = ((w - 1) / 2, w / 2);
     let mut stat = Vec::with_capacity(n);
-    let mut s = Sums::default();
     let term = |i: usize| Term::of::<MAG>(&acc[i], &gyr[i], g);
-    for k in 0..n {
-        if k % 1024 == 0 {
-            let (l, h) = (k.saturating_sub(back), (k + ahead).min(n - 1));
-            s = Sums::default();
-            for i in l..=h {
-                s.push::<MAG>(&term(i));
-            }
-        } else {
-            // The row `k + ahead` enters and the row `k − back − 1` leaves, in that order.
-            if k + ahead < n {
-                s.push::<MAG>(&term(k + ahead));
-            }
-            if k > back {
-                s.pop::<MAG>(&term(k - back - 1));
-            }
+    // A row's terms, formed as it enters, are kept until it leaves `w` rows later: a ring of
+    // more than `min(w, n)` slots (the rows of one window never share one).
+    let mask = (w.min(n) + 1).next_power_of_two() - 1;
+    let mut ring = vec![Term::default(); mask + 1];
+    let mut k0 = 0;
+    while k0 < n {
+        let k1 = (k0 + 1024).min(n);
+        let (l, h) = (k0.saturating_sub(back), (k0 + ahead).min(n - 1));
+        let mut s = Sums::default();
+        for i in l..=h {
+            let t = term(i);
+            ring[i & mask] = t;
+            s.push::<MAG>(&t);
         }
         stat.push(f(&s));
+        // Then the row `k + ahead` enters (while there is one) and the row `k − back − 1`
+        // leaves (once there is one), in that order: rows k0 + 1..a only enter, a..b both,
+        // b..k1 only leave.
+        let a = (back + 1).clamp(k0 + 1, k1);
+        let b = n.saturating_sub(ahead).clamp(a, k1);
+        for k in k0 + 1..a {
+            if k + ahead < n {
+                let t = term(k + ahead);
+                ring[(k + ahead) & mask] = t;
+                s.push::<MAG>(&t);
+            }
+            stat.push(f(&s));
+        }
+        for k in a..b {
+            let (t, out) = (term(k + ahead), ring[(k - back - 1) & mask]);
+            ring[(k + ahead) & mask] = t;
+            s.push::<MAG>(&t);
+            s.pop::<MAG>(&out);
+            stat.push(f(&s));
+        }
+        for k in b..k1 {
+            s.pop::<MAG>(&ring[(k - back - 1) & mask]);
+            stat.push(f(&s));
+        }
+        k0 = k1;
     }
     stat
 }
@@ -901,6 +923,18 @@ mod tests {
             }
             let direct = statistic(&s, &d, d.gravity);
             assert!((direct - r.stat[k]).abs() <= 1e-9 * direct.abs().max(1.0));
+        }
+    }
+
+    #[test]
+    fn a_window_wider_than_the_recording_is_the_whole_recording() {
+        let (t, gyr, acc, _) = crawl(500);
+        for kind in ["adaptive", "shoe", "combined"] {
+            let kind = DetectorKind::parse(kind).unwrap();
+            let huge = Detector { kind, window: 1e9, stride_window: 1e9, ..Default::default() };
+            let whole = Detector { kind, window: 5.0, stride_window: 5.0, ..Default::default() };
+            let (a, b) = (detect(&gyr, &acc, &t, &huge).unwrap(), detect(&gyr, &acc, &t, &whole).unwrap());
+            assert_eq!((a.stat, a.threshold, a.mask), (b.stat, b.threshold, b.mask));
         }
     }
 
