@@ -751,7 +751,8 @@ fn window_min_map(
             *o = run;
         }
     }
-    let mut out = Vec::with_capacity(n);
+    // The output is written over the suffix minima (no fresh array): `k ≤ l`, so every read
+    // is at or ahead of the writes.
     // The starts of the blocks after those of the window's ends (moved on as the ends move).
     let next_block = |i: usize| (i / b + 1) * b;
     let (mut k, mut nl, mut nu) = (0, 0, 0);
@@ -764,7 +765,9 @@ fn window_min_map(
                 e += 1;
             }
             let (l, u) = (k + pad - lo, k + pad + lo);
-            out.extend(suf[l..l + e - k].iter().zip(&pre[u..u + e - k]).map(|(&s, &p)| f(min(s, p))));
+            for i in 0..e - k {
+                suf[k + i] = f(min(suf[l + i], pre[u + i]));
+            }
             (k, nl) = (e, 0);
             continue;
         }
@@ -784,10 +787,11 @@ fn window_min_map(
             m = min(m, pre[s + b - 1]);
             s += b;
         }
-        out.push(f(m));
+        suf[k] = f(m);
         k += 1;
     }
-    out
+    suf.truncate(n);
+    suf
 }
 
 /// The threshold a statistic is compared with (the adaptive detector's floor).
