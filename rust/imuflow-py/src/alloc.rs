@@ -11,6 +11,12 @@
 //! layout (the same call again, the next recording of a batch): pages already mapped are
 //! reused instead of fresh ones that the kernel zero-fills first (the C library maps each
 //! buffer above 32 MB afresh). At most one buffer is held.
+//!
+//! Freed buffers of [`MID`] to [`HUGE`] bytes (a detector's or a kernel's arrays for 10⁵–10⁶
+//! rows) are kept likewise, up to [`SLOTS`] of them: the C library serves these from its heap,
+//! whose top it gives back to the kernel once more than a few MB are free, so every call
+//! faulted its pages in afresh (about as costly as a detector's arithmetic). At most
+//! `SLOTS × HUGE` bytes stay held.
 #![allow(unsafe_code)] // GlobalAlloc is an unsafe trait; every call forwards to `System`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -41,6 +47,29 @@ fn advise(p: *mut u8, size: usize) {
 static SPARE: Mutex<Option<(usize, Layout)>> = Mutex::new(None);
 const KEEP: usize = 256 << 20;
 
+/// Mid-sized freed buffers kept for reuse (see the module docs), each with its layout.
+static MID_SPARE: Mutex<[Option<(usize, Layout)>; SLOTS]> = Mutex::new([None; SLOTS]);
+const MID: usize = 256 << 10;
+const SLOTS: usize = 8;
+
+fn take_mid(layout: Layout) -> Option<*mut u8> {
+    let mut slots = MID_SPARE.lock().ok()?;
+    let slot = slots.iter_mut().find(|s| matches!(s, Some((_, l)) if *l == layout))?;
+    slot.take().map(|(p, _)| p as *mut u8)
+}
+
+/// Keeps a mid-sized buffer in a free slot; `false` when every slot is taken.
+fn keep_mid(ptr: *mut u8, layout: Layout) -> bool {
+    let Ok(mut slots) = MID_SPARE.lock() else { return false };
+    match slots.iter_mut().find(|s| s.is_none()) {
+        Some(slot) => {
+            *slot = Some((ptr as usize, layout));
+            true
+        }
+        None => false,
+    }
+}
+
 fn take_spare(layout: Layout) -> Option<*mut u8> {
     let mut spare = SPARE.lock().ok()?;
     match *spare {
@@ -58,6 +87,11 @@ unsafe impl GlobalAlloc for HugePageHint {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if layout.size() >= HUGE
             && let Some(p) = take_spare(layout)
+        {
+            return p;
+        }
+        if (MID..HUGE).contains(&layout.size())
+            && let Some(p) = take_mid(layout)
         {
             return p;
         }
@@ -83,6 +117,9 @@ unsafe impl GlobalAlloc for HugePageHint {
             if let Some((p, l)) = old {
                 unsafe { System.dealloc(p as *mut u8, l) }
             }
+            return;
+        }
+        if (MID..HUGE).contains(&size) && keep_mid(ptr, layout) {
             return;
         }
         unsafe { System.dealloc(ptr, layout) }
