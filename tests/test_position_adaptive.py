@@ -248,3 +248,32 @@ def test_initial_attitude_from_the_first_still_window_whatever_the_mounting(moun
     res = position.track(r.apply(rec.gyr), r.apply(rec.acc), rate=200.0)
     e = position.position_errors(res.pos, walk.motion.pos)
     assert e.max() < 0.02 and not res.unaided.any() and len(res.strides) == 6
+
+
+def test_repeated_detector_calls_reuse_their_pages_and_stay_exact() -> None:
+    """The binding keeps freed buffers of 256 KB–4 MB for the next allocation of the same size
+    (``alloc.rs``): a second detection over 1.5·10⁵ samples faults in far fewer fresh pages
+    than the first, and its result is bit for bit that of a later call on the same data (nothing
+    of the first call's values is left in the reused memory)."""
+    resource = pytest.importorskip("resource")
+
+    def faults() -> int:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+    rng = np.random.default_rng(3)
+    n = 150_007  # a length no other test uses, so the first call finds no kept buffer
+    gyr = [rng.normal(0, 2.0, (n, 3)) * (np.arange(n) % 200 > 80)[:, None] for _ in range(2)]
+    acc = np.array([0.0, 0.0, 9.81]) + rng.normal(0, 0.5, (n, 3))
+    det = position.Detector()
+    f0 = faults()
+    first = det.detect(gyr[0], acc, rate=200.0)
+    f1 = faults()
+    del first
+    second = det.detect(gyr[1], acc, rate=200.0)
+    f2 = faults()
+    again = det.detect(gyr[1].copy(), acc.copy(), rate=200.0)
+    for name in ("stat", "threshold", "mask"):
+        np.testing.assert_array_equal(getattr(second, name), getattr(again, name))
+    if f1 - f0 < 100:
+        pytest.skip("the first call faulted in no fresh pages here: nothing to compare")
+    assert f2 - f1 < (f1 - f0) / 4, (f1 - f0, f2 - f1)
