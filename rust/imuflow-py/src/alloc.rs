@@ -17,6 +17,9 @@
 //! whose top it gives back to the kernel once more than a few MB are free, so every call
 //! faulted its pages in afresh (about as costly as a detector's arithmetic). At most
 //! `SLOTS × HUGE` bytes stay held.
+//!
+//! The caches are only tried (`try_lock`): an allocation never waits for another thread, and a
+//! process forked while a thread held a lock just goes to the system allocator.
 #![allow(unsafe_code)] // GlobalAlloc is an unsafe trait; every call forwards to `System`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -53,14 +56,14 @@ const MID: usize = 256 << 10;
 const SLOTS: usize = 8;
 
 fn take_mid(layout: Layout) -> Option<*mut u8> {
-    let mut slots = MID_SPARE.lock().ok()?;
+    let mut slots = MID_SPARE.try_lock().ok()?;
     let slot = slots.iter_mut().find(|s| matches!(s, Some((_, l)) if *l == layout))?;
     slot.take().map(|(p, _)| p as *mut u8)
 }
 
 /// Keeps a mid-sized buffer in a free slot; `false` when every slot is taken.
 fn keep_mid(ptr: *mut u8, layout: Layout) -> bool {
-    let Ok(mut slots) = MID_SPARE.lock() else { return false };
+    let Ok(mut slots) = MID_SPARE.try_lock() else { return false };
     match slots.iter_mut().find(|s| s.is_none()) {
         Some(slot) => {
             *slot = Some((ptr as usize, layout));
@@ -71,7 +74,7 @@ fn keep_mid(ptr: *mut u8, layout: Layout) -> bool {
 }
 
 fn take_spare(layout: Layout) -> Option<*mut u8> {
-    let mut spare = SPARE.lock().ok()?;
+    let mut spare = SPARE.try_lock().ok()?;
     match *spare {
         Some((p, l)) if l == layout => {
             *spare = None;
@@ -109,7 +112,7 @@ unsafe impl GlobalAlloc for HugePageHint {
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         let size = layout.size();
         if (HUGE..=KEEP).contains(&size)
-            && let Ok(mut spare) = SPARE.lock()
+            && let Ok(mut spare) = SPARE.try_lock()
         {
             // Keep this one; the one kept before (if any) goes back to the system.
             let old = spare.replace((ptr as usize, layout));
