@@ -262,15 +262,18 @@ def test_dask_cluster_with_a_worker_killed_mid_run(tmp_path: Path) -> None:
         report = run_batch(src, out, client=client, out_format="result-hdf5")
         t.join()
     assert killed, "no worker was killed: the test did not test anything"
-    # A rerun of a task whose worker died after publishing finds the output and skips it.
+    # Dask reruns every task whose result was still in the killed worker's memory: a rerun of
+    # one that had published its output finds it and skips it (several can, when tasks are
+    # short). Nothing is lost: every input has one outcome and a correct output.
     assert report.ok and {o.status for o in report.outcomes} <= {"done", "skipped"}, report.table(
         all_rows=True
     )
-    assert report.count("done") >= n - 1 and len(report.outcomes) == n
+    assert report.count("done") >= 1 and len(report.outcomes) == n
+    assert sorted(o.source.name for o in report.outcomes) == [f"r{i:02d}.npz" for i in range(n)]
     assert sorted(p.name for p in out.iterdir()) == [f"r{i:02d}.h5" for i in range(n)]
     assert _no_temporaries(out)
     expect = imuflow.ComplementaryFilter().run(base)
-    for i in (0, n - 1):
+    for i in range(n):
         got = read_result(out / f"r{i:02d}.h5")
         assert got.result == expect and len(got) == len(base)
 
