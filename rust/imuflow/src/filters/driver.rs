@@ -462,7 +462,8 @@ mod tests {
         let (oa, ob, a, b) = both(Complementary::default(), &job);
         assert_eq!(bits(&oa), bits(&ob));
         assert_eq!(a.state(), b.state());
-        // The Kalman filter's update is inlined into the AVX2 loop (its own `run_rows`).
+        // The Kalman filter's update is inlined into the AVX2 loop (the default `run_rows`, which
+        // hands it the rows' finiteness).
         for job in [job, job.without_mag()] {
             let (oa, ob, a, b) = both(Kalman::default(), &job);
             assert_eq!(bits(&oa), bits(&ob));

@@ -379,7 +379,7 @@ impl Kalman {
 
     /// The reset `q ← exp(δθ) ⊗ q`, `b ← b + δb` (clipped); the filtered specific force turns
     /// with the orientation (to first order), so it stays in the quasi-inertial frame.
-    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
+    #[inline(always)] // (in the AVX2 build of the driver, as `update_tested`)
     fn apply(&mut self, dx: &Vector6<f64>) {
         let dth = Vector3::new(dx[0], dx[1], dx[2]);
         // A reference-frame correction, e ⊗ q, normalised by q's own factor (off the chain).
@@ -419,73 +419,6 @@ impl Kalman {
             acc_var_max: s.acc_noise * s.acc_noise * s.acc_inflation_max,
             mag_var: s.mag_noise * s.mag_noise,
         };
-    }
-
-    /// [`Filter::update`] with the rows' finiteness given (gyr, acc, mag; see `run_rows`).
-    #[inline(always)]
-    fn step(
-        &mut self,
-        gyr: &Vector3<f64>,
-        acc: &Vector3<f64>,
-        mag: Option<&Vector3<f64>>,
-        dt: f64,
-        [gyr_ok, acc_ok, mag_ok]: [bool; 3],
-    ) -> u8 {
-        let mag = mag.filter(|m| mag_ok && m.norm_squared() > 0.0);
-        if !self.initialised
-            && let Some((q, with_mag)) = initial(acc, mag)
-        {
-            self.q = q;
-            self.initialised = true;
-            self.reset_covariance(0.05);
-            // The heading of one magnetometer sample is uncertain (noise, and tan(dip) times the
-            // first sample's tilt error): a wide prior lets the first readings average it.
-            self.p[(2, 2)] = INIT_HEADING_STD * INIT_HEADING_STD;
-            if !with_mag {
-                // Heading unknown without the field: variance 1 about the sensor's z axis,
-                // written in the reference frame, lets the first readings set it.
-                let z = rotate_vec(&q, &Vector3::z());
-                let s2 = 0.05 * 0.05;
-                let p11 = Matrix3::identity() * s2 + z * z.transpose() * (1.0 - s2);
-                self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p11);
-            }
-            self.acc_lp = rotate_vec(&q, acc);
-            self.acc_lp1 = self.acc_lp;
-            if let Some(m) = mag {
-                let mr = rotate_vec(&q, m);
-                self.mag_ref = field_parts(&mr);
-            }
-            self.mag_gate_dir = [0.0, 1.0];
-            return if mag.is_some() { 0 } else { MAG_REJECTED };
-        }
-        if !gyr_ok {
-            return GYR_MISSING;
-        }
-        self.update_gains(dt);
-        let w = gyr - self.bias;
-        self.q = mul_renorm(self.q, exp_tiny(&(w * dt)));
-        let rot = rotation(&self.q);
-        self.predict_covariance(&rot, &w, dt);
-        // Sequential updates, all linearised about the predicted state: each adds its
-        // correction to `dx`, with its residual corrected to first order by the previous ones
-        // (as if the state had been reset in between), and the sum is applied once.
-        let mut dx = Vector6::zeros();
-        let mut flags = 0;
-        if acc_ok && self.rest_detect(gyr, acc, dt) {
-            self.rest_update(gyr, acc, &mut dx);
-            flags |= REST;
-        }
-        if !(acc_ok && self.acc_update(acc, &rot, &mut dx)) {
-            flags |= ACC_REJECTED;
-        }
-        match mag {
-            Some(m) if self.mag_update(m, &rot, &mut dx) => {}
-            _ => flags |= MAG_REJECTED,
-        }
-        if flags & (REST | ACC_REJECTED | MAG_REJECTED) != ACC_REJECTED | MAG_REJECTED {
-            self.apply(&dx);
-        }
-        flags
     }
 
     /// The covariance prediction `P ← Φ P Φᵀ + Q`: the reference-frame error is constant over
@@ -537,7 +470,7 @@ impl Kalman {
 
     /// Rest: gyroscope and accelerometer within their thresholds of their low-pass values (and
     /// the gyroscope's low-pass value a plausible bias) for `rest_min_t`.
-    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
+    #[inline(always)] // (in the AVX2 build of the driver, as `update_tested`)
     fn rest_detect(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, dt: f64) -> bool {
         let s = &self.settings;
         if !s.rest_detection {
@@ -576,7 +509,7 @@ impl Kalman {
 
     /// The accelerometer update, `rot` the rotation matrix of `q` before the correction `dx`
     /// of this step so far (to which its own is added).
-    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
+    #[inline(always)] // (in the AVX2 build of the driver, as `update_tested`)
     fn acc_update(&mut self, acc: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
         let n2 = acc.norm_squared();
         // A reading beyond MAX_READING would overflow once rotated: no direction to use.
@@ -650,7 +583,7 @@ impl Kalman {
     }
 
     /// The magnetometer update, `rot` and `dx` as in [`Kalman::acc_update`].
-    #[inline(always)] // (in the AVX2 build of the driver, as `step`)
+    #[inline(always)] // (in the AVX2 build of the driver, as `update_tested`)
     fn mag_update(&mut self, mag: &Vector3<f64>, rot: &Matrix3<f64>, dx: &mut Vector6<f64>) -> bool {
         // The field in the corrected frame, to first order in the correction so far.
         let m = rot * mag;
@@ -736,9 +669,10 @@ impl Filter for Kalman {
     }
 
     fn update(&mut self, gyr: &Vector3<f64>, acc: &Vector3<f64>, mag: Option<&Vector3<f64>>, dt: f64) -> u8 {
-        self.step(gyr, acc, mag, dt, [finite(gyr), finite(acc), mag.is_some_and(finite)])
+        self.update_tested(gyr, acc, mag, dt, [finite(gyr), finite(acc), mag.is_some_and(finite)])
     }
 
+    /// The update itself, with the rows' finiteness as `run_rows` tested it.
     #[inline(always)]
     fn update_tested(
         &mut self,
@@ -746,9 +680,63 @@ impl Filter for Kalman {
         acc: &Vector3<f64>,
         mag: Option<&Vector3<f64>>,
         dt: f64,
-        finite: [bool; 3],
+        [gyr_ok, acc_ok, mag_ok]: [bool; 3],
     ) -> u8 {
-        self.step(gyr, acc, mag, dt, finite)
+        let mag = mag.filter(|m| mag_ok && m.norm_squared() > 0.0);
+        if !self.initialised
+            && let Some((q, with_mag)) = initial(acc, mag)
+        {
+            self.q = q;
+            self.initialised = true;
+            self.reset_covariance(0.05);
+            // The heading of one magnetometer sample is uncertain (noise, and tan(dip) times the
+            // first sample's tilt error): a wide prior lets the first readings average it.
+            self.p[(2, 2)] = INIT_HEADING_STD * INIT_HEADING_STD;
+            if !with_mag {
+                // Heading unknown without the field: variance 1 about the sensor's z axis,
+                // written in the reference frame, lets the first readings set it.
+                let z = rotate_vec(&q, &Vector3::z());
+                let s2 = 0.05 * 0.05;
+                let p11 = Matrix3::identity() * s2 + z * z.transpose() * (1.0 - s2);
+                self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&p11);
+            }
+            self.acc_lp = rotate_vec(&q, acc);
+            self.acc_lp1 = self.acc_lp;
+            if let Some(m) = mag {
+                let mr = rotate_vec(&q, m);
+                self.mag_ref = field_parts(&mr);
+            }
+            self.mag_gate_dir = [0.0, 1.0];
+            return if mag.is_some() { 0 } else { MAG_REJECTED };
+        }
+        if !gyr_ok {
+            return GYR_MISSING;
+        }
+        self.update_gains(dt);
+        let w = gyr - self.bias;
+        self.q = mul_renorm(self.q, exp_tiny(&(w * dt)));
+        let rot = rotation(&self.q);
+        self.predict_covariance(&rot, &w, dt);
+        // Sequential updates, all linearised about the predicted state: each adds its
+        // correction to `dx`, with its residual corrected to first order by the previous ones
+        // (as if the state had been reset in between), and the sum is applied once.
+        let mut dx = Vector6::zeros();
+        let mut flags = 0;
+        if acc_ok && self.rest_detect(gyr, acc, dt) {
+            self.rest_update(gyr, acc, &mut dx);
+            flags |= REST;
+        }
+        if !(acc_ok && self.acc_update(acc, &rot, &mut dx)) {
+            flags |= ACC_REJECTED;
+        }
+        match mag {
+            Some(m) if self.mag_update(m, &rot, &mut dx) => {}
+            _ => flags |= MAG_REJECTED,
+        }
+        if flags & (REST | ACC_REJECTED | MAG_REJECTED) != ACC_REJECTED | MAG_REJECTED {
+            self.apply(&dx);
+        }
+        flags
     }
 
     fn quat(&self) -> Quaternion<f64> {
