@@ -51,6 +51,19 @@ pub fn at<T: Copy>(rows: &[T], i: usize) -> T {
     rows[if rows.len() == 1 { 0 } else { i }]
 }
 
+/// Block `b` of `W` rows of a broadcasting argument, for the block kernels: its one row
+/// repeated, or rows `b·W..(b + 1)·W`, a partial last block padded with `pad`.
+#[inline(always)]
+pub(crate) fn block_of<T: Copy, const W: usize>(rows: &[T], b: usize, pad: T) -> [T; W] {
+    if rows.len() == 1 {
+        [rows[0]; W]
+    } else if let Some(r) = rows.get(b * W..b * W + W) {
+        r.try_into().unwrap_or_else(|_| unreachable!())
+    } else {
+        std::array::from_fn(|r| rows.get(b * W + r).copied().unwrap_or(pad))
+    }
+}
+
 /// The common length of broadcasting arguments: all equal, or 1.
 pub fn common_len(inputs: &[Input<'_>]) -> Result<usize> {
     let mut n = 1;

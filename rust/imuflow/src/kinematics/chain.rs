@@ -273,16 +273,10 @@ struct Blocks<'a> {
 impl crate::batch::RowFn<[[f64; 18]; W], u64> for Blocks<'_> {
     #[inline(always)]
     fn row<const FMA: bool>(self, b: usize) -> ([[f64; 18]; W], u64) {
-        // Each segment's block of rows: its one row repeated, or W consecutive rows (the last
-        // block padded with identities).
+        // Each segment's block of rows as quaternion columns (the last block padded with
+        // identities).
         let block = |seg: &[Quat]| -> [F<W>; 4] {
-            let rows: [Quat; W] = if seg.len() == 1 {
-                [seg[0]; W]
-            } else if let Some(r) = seg.get(b * W..b * W + W) {
-                r.try_into().unwrap_or_else(|_| unreachable!())
-            } else {
-                std::array::from_fn(|r| seg.get(b * W + r).copied().unwrap_or([1.0, 0.0, 0.0, 0.0]))
-            };
+            let rows: [Quat; W] = crate::batch::block_of(seg, b, [1.0, 0.0, 0.0, 0.0]);
             std::array::from_fn(|c| F(std::array::from_fn(|r| rows[r][c])))
         };
         let g = &self.segs;

@@ -236,9 +236,10 @@ pub fn joint_angles(
 /// no branch and is vectorised (with the default tolerance of 5° some rows of most recordings
 /// are flagged, so this runs on most calls).
 fn gimbal_rows(joint: Joint, angles: &[[f64; 3]], tol: f64) -> Vec<bool> {
+    // (every joint but the shoulder has the elbow's decomposition and distance)
     match joint {
-        Joint::Shoulder => angles.iter().map(|a| a[1].abs().min((PI - a[1].abs()).abs()) <= tol).collect(),
-        _ => angles.iter().map(|a| (FRAC_PI_2 - a[1].abs()).abs() <= tol).collect(),
+        Joint::Shoulder => angles.iter().map(|a| Joint::Shoulder.singularity_distance(a) <= tol).collect(),
+        _ => angles.iter().map(|a| Joint::Elbow.singularity_distance(a) <= tol).collect(),
     }
 }
 
@@ -315,19 +316,10 @@ struct JointBlocks<'a> {
 impl crate::batch::RowFn<[[f64; 3]; W], u64> for JointBlocks<'_> {
     #[inline(always)]
     fn row<const FMA: bool>(self, b: usize) -> ([[f64; 3]; W], u64) {
-        // A segment's block: its one row repeated, or W consecutive rows; a partial last block
-        // is padded with a rotation far from both decompositions' singularities (Rx(1.29 rad)
-        // after the identity), so that padding is never flagged.
-        let block = |seg: &[Quat], pad: Quat| -> [Quat; W] {
-            if seg.len() == 1 {
-                [seg[0]; W]
-            } else if let Some(r) = seg.get(b * W..b * W + W) {
-                r.try_into().unwrap_or_else(|_| unreachable!())
-            } else {
-                std::array::from_fn(|r| seg.get(b * W + r).copied().unwrap_or(pad))
-            }
-        };
-        let (a, d) = (block(self.p, [1.0, 0.0, 0.0, 0.0]), block(self.q, [0.8, 0.6, 0.0, 0.0]));
+        // A partial last block is padded with a rotation far from both decompositions'
+        // singularities (Rx(1.29 rad) after the identity), so that padding is never flagged.
+        let a = crate::batch::block_of(self.p, b, [1.0, 0.0, 0.0, 0.0]);
+        let d = crate::batch::block_of(self.q, b, [0.8, 0.6, 0.0, 0.0]);
         angle_block::<FMA>(self.joint, self.side, &a, &d, self.tol)
     }
 }
