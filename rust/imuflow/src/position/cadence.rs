@@ -118,21 +118,15 @@ impl Cadence {
     /// after it.
     #[inline(always)]
     pub fn push(&mut self, g: &Vec3) -> Option<f64> {
-        let m = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-        if !m.is_nan() {
-            self.sum += m;
-            self.cnt += 1;
-        }
-        self.rows += 1;
-        if self.rows == self.b {
+        if self.add_rows(std::slice::from_ref(g)).1 {
             self.close();
         }
         self.period
     }
 
-    /// Takes the rows of `g` up to the open bin's end, as [`Cadence::push`] would but without
-    /// closing the bin: how many it took, and whether the bin is full (then
-    /// [`Cadence::close_bin`] closes it, as `push` of its last row does).
+    /// Takes the rows of `g` up to the open bin's end without closing the bin: how many it
+    /// took, and whether the bin is full (then [`Cadence::close_bin`] closes it, as
+    /// [`Cadence::push`] of its last row does).
     #[inline(always)]
     pub(crate) fn add_rows(&mut self, g: &[Vec3]) -> (usize, bool) {
         let took = (self.b - self.rows).min(g.len());
